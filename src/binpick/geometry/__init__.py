@@ -1,0 +1,25 @@
+"""Geometry: camera model, rigid transforms, the geodesic sphere."""
+
+from binpick.geometry.camera import Camera
+from binpick.geometry.sphere import GeodesicSphere
+from binpick.geometry.transforms import (
+    RigidTransform,
+    axis_angle,
+    look_at,
+    matrix_to_quat,
+    quat_to_matrix,
+    random_rotation,
+    rotation_angle,
+)
+
+__all__ = [
+    "Camera",
+    "GeodesicSphere",
+    "RigidTransform",
+    "axis_angle",
+    "look_at",
+    "matrix_to_quat",
+    "quat_to_matrix",
+    "random_rotation",
+    "rotation_angle",
+]
