@@ -1,1 +1,20 @@
-"""binpick.sim."""
+"""The simulator: piles settled in MuJoCo, images path-traced in Mitsuba 3, ground truth by ray casting."""
+
+from binpick.sim.mjcf import Bin
+from binpick.sim.pile import Pile, PlacedPart, SettleReport, make_pile
+from binpick.sim.rig import RigSettings, light_directions, photometric_camera, stereo_cameras
+from binpick.sim.scene import make_scene, render_pile
+
+__all__ = [
+    "Bin",
+    "Pile",
+    "PlacedPart",
+    "RigSettings",
+    "SettleReport",
+    "light_directions",
+    "make_pile",
+    "make_scene",
+    "photometric_camera",
+    "render_pile",
+    "stereo_cameras",
+]

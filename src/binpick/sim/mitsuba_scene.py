@@ -1,0 +1,184 @@
+"""Mitsuba 3 scenes of the bin, its parts, the lights and the projector, and their rendering.
+
+The ``scalar_rgb`` variant on the CPU; the path tracer (``max_depth`` ≥ 3) gives cast shadows and
+mutual illumination between parts, which photometric stereo must flag as impossible triples.
+"""
+
+from __future__ import annotations
+
+import tempfile
+from collections.abc import Sequence
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+import trimesh
+
+from binpick.geometry.camera import Camera
+
+__all__ = ["PlyCache", "Surface", "camera_to_world_matrix", "render", "write_ply"]
+
+_VARIANT = "scalar_rgb"
+
+
+def _mi():  # noqa: ANN202 - the mitsuba module
+    import mitsuba as mi
+
+    if mi.variant() != _VARIANT:
+        mi.set_variant(_VARIANT)
+    return mi
+
+
+@dataclass(frozen=True)
+class Surface:
+    """A mesh placed in the world with a material.
+
+    Attributes
+    ----------
+    ply : Path
+        Mesh file in the object frame (mm), with vertex normals when ``smooth``.
+    to_world : (4, 4) ndarray
+        Object-to-world transform, mm.
+    albedo : float
+        Diffuse reflectance.
+    glossy : bool
+        Rough plastic (GGX coat) instead of Lambertian.
+    roughness : float
+    smooth : bool
+        Interpolate vertex normals (curved parts); False shades flat faces (boxes, meshes).
+    """
+
+    ply: Path
+    to_world: np.ndarray
+    albedo: float
+    glossy: bool = False
+    roughness: float = 0.12
+    smooth: bool = True
+
+
+def write_ply(mesh: trimesh.Trimesh, path: Path, *, normals: bool) -> Path:
+    """Binary little-endian PLY with float32 positions (and vertex normals), as Mitsuba reads it."""
+    v = np.asarray(mesh.vertices, dtype=np.float32)
+    cols = [v]
+    props = ["x", "y", "z"]
+    if normals:
+        cols.append(np.asarray(mesh.vertex_normals, dtype=np.float32))
+        props += ["nx", "ny", "nz"]
+    f = np.asarray(mesh.faces, dtype=np.int32)
+    header = "ply\nformat binary_little_endian 1.0\n"
+    header += f"element vertex {len(v)}\n" + "".join(f"property float {p}\n" for p in props)
+    header += f"element face {len(f)}\nproperty list uchar int vertex_indices\nend_header\n"
+    faces = np.empty(len(f), dtype=[("n", "u1"), ("i", "<i4", 3)])
+    faces["n"], faces["i"] = 3, f
+    with open(path, "wb") as fh:
+        fh.write(header.encode())
+        fh.write(np.concatenate(cols, axis=1).astype("<f4").tobytes())
+        fh.write(faces.tobytes())
+    return path
+
+
+def camera_to_world_matrix(cam: Camera) -> np.ndarray:
+    """Mitsuba's camera-to-world matrix for an OpenCV camera: Mitsuba's camera x points left and y up."""
+    inv = cam.pose.inverse()
+    m = np.eye(4)
+    r = inv.rotation
+    m[:3, 0], m[:3, 1], m[:3, 2], m[:3, 3] = -r[:, 0], -r[:, 1], r[:, 2], inv.translation
+    return m
+
+
+def _sensor(cam: Camera, spp: int, seed: int) -> dict:
+    mi = _mi()
+    fov = float(np.degrees(2 * np.arctan(cam.width / (2 * cam.fx))))
+    return {
+        "type": "perspective",
+        "fov": fov,
+        "fov_axis": "x",
+        "principal_point_offset_x": float((cam.cx - (cam.width - 1) / 2) / cam.width),
+        "principal_point_offset_y": float((cam.cy - (cam.height - 1) / 2) / cam.height),
+        "near_clip": 1.0,
+        "far_clip": 1e5,
+        "to_world": mi.ScalarTransform4f(camera_to_world_matrix(cam).tolist()),
+        "film": {"type": "hdrfilm", "width": cam.width, "height": cam.height, "pixel_format": "luminance",
+                 "rfilter": {"type": "box"}},
+        "sampler": {"type": "independent", "sample_count": int(spp), "seed": int(seed)},
+    }
+
+
+def _bsdf(s: Surface) -> dict:
+    rgb = {"type": "rgb", "value": [s.albedo] * 3}
+    if s.glossy:
+        return {"type": "roughplastic", "distribution": "ggx", "alpha": s.roughness, "int_ior": 1.49,
+                "diffuse_reflectance": rgb, "nonlinear": False}
+    return {"type": "diffuse", "reflectance": rgb}
+
+
+def render(
+    camera: Camera,
+    surfaces: Sequence[Surface],
+    *,
+    lights: np.ndarray | None = None,
+    projector: dict | None = None,
+    spp: int = 64,
+    max_depth: int = 4,
+    seed: int = 0,
+) -> np.ndarray:
+    """Path-trace one linear grey image.
+
+    Parameters
+    ----------
+    camera : Camera
+        Pinhole (distortion is applied afterwards by the caller).
+    surfaces : sequence of Surface
+    lights : (L, 3) ndarray, optional
+        Distant lights: unit world directions towards each light; irradiance π (so a Lambertian
+        surface of albedo ρ facing the light has radiance ρ).
+    projector : dict, optional
+        ``{'texture': (h, w) float array in [0, 1], 'eye', 'target' (world mm), 'fov_deg'}``; the
+        irradiance at 1 m on axis is 1.
+    spp, max_depth, seed : int
+
+    Returns
+    -------
+    (H, W) float32 ndarray
+        Radiance.
+    """
+    mi = _mi()
+    scene: dict = {"type": "scene", "integrator": {"type": "path", "max_depth": int(max_depth)},
+                   "sensor": _sensor(camera, spp, seed)}
+    for k, s in enumerate(surfaces):
+        scene[f"shape{k}"] = {"type": "ply", "filename": str(s.ply), "face_normals": not s.smooth,
+                              "to_world": mi.ScalarTransform4f(np.asarray(s.to_world).tolist()), "bsdf": _bsdf(s)}
+    for k, d in enumerate(np.zeros((0, 3)) if lights is None else lights):
+        scene[f"light{k}"] = {"type": "directional", "direction": (-np.asarray(d)).tolist(),
+                              "irradiance": {"type": "rgb", "value": float(np.pi)}}
+    if projector is not None:
+        tex = np.ascontiguousarray(np.repeat(np.asarray(projector["texture"], dtype=np.float32)[..., None], 3, 2))
+        scene["projector"] = {
+            "type": "projector",
+            "irradiance": {"type": "bitmap", "bitmap": mi.Bitmap(tex), "filter_type": "nearest", "raw": True},
+            "scale": 1e6,
+            "fov": float(projector["fov_deg"]),
+            "to_world": mi.ScalarTransform4f().look_at(origin=list(map(float, projector["eye"])),
+                                                       target=list(map(float, projector["target"])), up=[0, 1, 0]),
+        }
+    img = np.array(mi.render(mi.load_dict(scene)), dtype=np.float32)
+    return img[..., 0] if img.ndim == 3 else img
+
+
+class PlyCache:
+    """PLY files of meshes, written once per mesh into a temporary folder that lives with the object."""
+
+    def __init__(self) -> None:
+        self._dir = tempfile.TemporaryDirectory(prefix="binpick-ply-")
+        self._paths: dict[tuple[int, bool], Path] = {}
+
+    def get(self, mesh: trimesh.Trimesh, *, smooth: bool) -> Path:
+        key = (id(mesh), smooth)
+        if key not in self._paths:
+            self._paths[key] = write_ply(mesh, Path(self._dir.name) / f"m{len(self._paths)}.ply", normals=smooth)
+        return self._paths[key]
+
+    def close(self) -> None:
+        self._dir.cleanup()
+
+

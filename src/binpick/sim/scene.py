@@ -1,0 +1,293 @@
+"""Simulated scenes: a settled pile, rendered for photometric and PRISM stereo, with calibration sets
+and ground truth (the scene bundle of DESIGN.md)."""
+
+from __future__ import annotations
+
+import logging
+import time
+from collections.abc import Callable, Sequence
+
+import numpy as np
+
+from binpick.geometry.camera import Camera
+from binpick.io.scene import Scene
+from binpick.objects import PartModel
+from binpick.sim.mitsuba_scene import PlyCache, Surface, render
+from binpick.sim.pile import Pile, make_pile
+from binpick.sim.rig import RigSettings, light_directions, photometric_camera, projector_pose, stereo_cameras
+from binpick.sim.sensor import expose
+from binpick.sim.world import BIN_ALBEDO, WorldGeometry, bin_meshes
+
+__all__ = ["INTERREFLECTION_THRESHOLD", "make_scene", "render_pile"]
+
+log = logging.getLogger(__name__)
+
+INTERREFLECTION_THRESHOLD = 0.02  # relative brightness change that counts as mutual illumination
+SMOOTH_PARTS = ("torus", "sphere")
+
+Progress = Callable[[str], None]
+
+
+def _smooth(model: PartModel) -> bool:
+    return model.name in SMOOTH_PARTS
+
+
+def _render_camera(cam: Camera, surfaces: Sequence[Surface], **kw) -> np.ndarray:  # noqa: ANN003
+    """Render through ``cam``; a distorted lens is rendered as a wider pinhole image, then remapped."""
+    if not cam.has_distortion:
+        return render(cam, surfaces, **kw)
+    import cv2
+
+    xy = cam.pixel_rays(cam.pixel_grid().reshape(-1, 2))[:, :2]
+    half_w = int(np.ceil(np.abs(xy[:, 0]).max() * cam.fx)) + 2
+    half_h = int(np.ceil(np.abs(xy[:, 1]).max() * cam.fy)) + 2
+    wide = Camera(2 * half_w + 1, 2 * half_h + 1, cam.fx, cam.fy, half_w, half_h, cam.pose)
+    img = render(wide, surfaces, **kw)
+    mx = (xy[:, 0] * cam.fx + half_w).reshape(cam.height, cam.width).astype(np.float32)
+    my = (xy[:, 1] * cam.fy + half_h).reshape(cam.height, cam.width).astype(np.float32)
+    return cv2.remap(img, mx, my, cv2.INTER_LINEAR, borderMode=cv2.BORDER_CONSTANT, borderValue=0)
+
+
+def _texture(s: RigSettings, seed: int) -> np.ndarray:
+    w, h = s.texture_size
+    return (np.random.default_rng([seed, 7]).random((h, w)) > 0.5).astype(np.float32)
+
+
+def render_pile(
+    pile: Pile,
+    settings: RigSettings | None = None,
+    *,
+    seed: int = 0,
+    progress: Progress | None = None,
+) -> Scene:
+    """Render a settled pile into a complete scene bundle.
+
+    Renders the three photometric images (and once more direct-only, for the interreflection mask),
+    the photometric calibration sphere, the stereo pair under the projector, and the stereo
+    calibration plate at each height; ray-casts the ground truth.
+
+    Parameters
+    ----------
+    pile : Pile
+    settings : RigSettings, optional
+    seed : int
+        Seeds the path tracer, the sensor noise, the albedos and the projector texture.
+    progress : callable, optional
+        Called with a short label after each image.
+
+    Returns
+    -------
+    Scene
+        Images (uint16 or uint8 DN), cameras, lights, projector, calibration description, true
+        poses and ``truth`` arrays.
+    """
+    s = settings or RigSettings()
+    tick = progress or (lambda _label: None)
+    rng = np.random.default_rng([seed, 1])
+    noise_rng = np.random.default_rng([seed, 2]) if s.noise else None
+    t0 = time.perf_counter()
+    plys = PlyCache()
+    try:
+        albedos = s.albedo * (1 + s.albedo_jitter * rng.uniform(-1, 1, len(pile.parts)))
+        surfaces, geo = [], []
+        for m in bin_meshes(pile.bin):
+            surfaces.append(Surface(plys.get(m, smooth=False), np.eye(4), BIN_ALBEDO, smooth=False))
+            geo.append((m, 0, False))
+        for k, part in enumerate(pile.parts):
+            model = pile.models[part.model]
+            sm = _smooth(model)
+            surfaces.append(Surface(plys.get(model.mesh, smooth=sm), part.pose.matrix(), float(albedos[k]),
+                                    s.material == "glossy", s.roughness, sm))
+            wm = model.mesh.copy()
+            wm.apply_transform(part.pose.matrix())
+            geo.append((wm, k + 1, sm))
+        world = WorldGeometry(geo)
+
+        cam_p = photometric_camera(s)
+        left, right = stereo_cameras(s)
+        lights_w = light_directions(s)
+        scene = Scene(cameras={"photometric": cam_p, "stereo/left": left, "stereo/right": right})
+        dig = lambda img, white: expose(img, white=white, bits=s.bits, full_well=s.full_well,  # noqa: E731
+                                        read_noise=s.read_noise, rng=noise_rng)
+
+        # photometric set, and its truth
+        tv = world.camera_view(cam_p)
+        pts = tv["points"].reshape(-1, 3).astype(np.float64)
+        nw = tv.pop("_world_normals").reshape(-1, 3)
+        hit = np.isfinite(pts).all(1)
+        shadows, inter, frac = [], [], []
+        for k, L in enumerate(lights_w):
+            full = render(cam_p, surfaces, lights=L[None], spp=s.spp, max_depth=s.max_depth, seed=seed * 101 + k)
+            tick(f"photometric/{k}")
+            # same seed and spp: the camera rays and the direct-light samples are then the very ones of
+            # the full render, so the difference is the interreflected light alone
+            direct = render(cam_p, surfaces, lights=L[None], spp=s.spp, max_depth=2, seed=seed * 101 + k)
+            tick(f"photometric/{k} direct")
+            scene.add_image(f"photometric/{k}", dig(full, 1.0), "photometric")
+            sh = np.zeros(len(pts), dtype=bool)
+            lit = hit & (nw @ L > 0)
+            sh[hit] = True
+            sh[lit] = world.occluded(pts[lit], np.broadcast_to(L, (int(lit.sum()), 3)), normals=nw[lit])
+            shadows.append(sh.reshape(cam_p.height, cam_p.width))
+            ind = _indirect(full, direct)
+            inter.append(ind > INTERREFLECTION_THRESHOLD * np.maximum(direct, 1e-3))
+            frac.append((ind / np.maximum(full, 1e-3)).astype(np.float16))
+        truth = {f"photometric/{k}": v for k, v in tv.items()}
+        truth["photometric/shadow"] = np.stack(shadows)
+        truth["photometric/interreflection"] = np.stack(inter)
+        truth["photometric/indirect_fraction"] = np.stack(frac)
+        scene.lights = [
+            {"direction": (cam_p.pose.rotation @ L).tolist(), "direction_world": L.tolist(), "irradiance": float(np.pi)}
+            for L in lights_w
+        ]
+
+        # photometric calibration: a sphere of the parts' material in the empty bin
+        rc = s.calibration_sphere_radius
+        from binpick.objects import sphere as sphere_model
+
+        sph = sphere_model(rc)
+        to_w = np.eye(4)
+        to_w[:3, 3] = (0.0, 0.0, rc)
+        cal_surf = [x for x in surfaces[: len(bin_meshes(pile.bin))]]
+        cal_surf.append(Surface(plys.get(sph.mesh, smooth=True), to_w, s.albedo, s.material == "glossy", s.roughness))
+        for k, L in enumerate(lights_w):
+            img = render(cam_p, cal_surf, lights=L[None], spp=s.spp, max_depth=s.max_depth, seed=seed * 103 + k)
+            scene.add_image(f"calibration/photometric/{k}", dig(img, 1.0), "photometric")
+            tick(f"calibration/photometric/{k}")
+        cal_geo = WorldGeometry([*((m, 0, False) for m in bin_meshes(pile.bin)), (_placed(sph.mesh, to_w), 1, True)])
+        cv = cal_geo.camera_view(cam_p)
+        truth["calibration/photometric/normals"] = cv["normals"]
+        truth["calibration/photometric/mask"] = cv["instances"] == 1
+        scene.calibration["photometric"] = {"object": "sphere", "center": [0.0, 0.0, rc], "radius": rc,
+                                            "albedo": s.albedo, "material": s.material}
+
+        # stereo pair under the projector
+        eye, target, pfov = projector_pose(s)
+        proj = {"texture": _texture(s, seed), "eye": eye, "target": target, "fov_deg": pfov}
+        white_s = 1.0  # the projector's irradiance is 1 at 1 m on its axis, like the lights' π / π
+        for name, cam in (("left", left), ("right", right)):
+            img = _render_camera(cam, surfaces, projector=proj, spp=s.spp, max_depth=s.max_depth, seed=seed * 107)
+            scene.add_image(f"stereo/{name}", dig(img, white_s), f"stereo/{name}")
+            tick(f"stereo/{name}")
+        lv = world.camera_view(left)
+        lv.pop("_world_normals")
+        for key, v in lv.items():
+            truth[f"stereo/left/{key}"] = v
+        truth.update(_true_disparity(world, left, right, lv["points"]))
+        scene.projector = {"eye": eye.tolist(), "target": target.tolist(), "fov_deg": pfov,
+                           "texture_size": list(s.texture_size), "texture_seed": [int(seed), 7]}
+
+        # stereo calibration: a flat plate at known heights, alone under the projector
+        plate = _plate_mesh()
+        heights = [float(h) for h in s.plate_heights]
+        for k, hgt in enumerate(heights):
+            to_w = np.eye(4)
+            to_w[2, 3] = hgt
+            ps = [Surface(plys.get(plate, smooth=False), to_w, s.albedo, False, s.roughness, False)]
+            for name, cam in (("left", left), ("right", right)):
+                img = _render_camera(cam, ps, projector=proj, spp=max(8, s.spp // 4), max_depth=2, seed=seed * 109 + k)
+                scene.add_image(f"calibration/stereo/{k}/{name}", dig(img, white_s), f"stereo/{name}")
+                tick(f"calibration/stereo/{k}/{name}")
+        scene.calibration["stereo"] = {"object": "plate", "heights": heights}
+    finally:
+        plys.close()
+
+    scene.truth = truth
+    scene.parts = [
+        {"id": k + 1, "model": pile.models[p.model].spec(), "pose": p.pose.to_dict(), "albedo": float(albedos[k])}
+        for k, p in enumerate(pile.parts)
+    ]
+    scene.meta = {
+        "generator": "binpick.sim", "seed": int(seed), "pile_seed": int(pile.seed),
+        "bin": pile.bin.to_dict(), "settle": pile.settle.to_dict(), "rig": s.to_dict(),
+        "bit_depth": s.bits, "white_level": int(0.9 * (2**s.bits - 1)),
+        "render_seconds": round(time.perf_counter() - t0, 2),
+    }
+    return scene
+
+
+def _indirect(full: np.ndarray, direct: np.ndarray) -> np.ndarray:
+    """Interreflected radiance, smoothed over 3 × 3 pixels: mutual illumination varies slowly, while
+    the path tracer's noise in it does not."""
+    from scipy.ndimage import uniform_filter
+
+    return uniform_filter(np.clip(full - direct, 0, None), 3)
+
+
+def _placed(mesh, to_world: np.ndarray):  # noqa: ANN001, ANN202 - trimesh in, trimesh out
+    m = mesh.copy()
+    m.apply_transform(to_world)
+    return m
+
+
+def _plate_mesh():  # noqa: ANN202
+    import trimesh
+
+    m = trimesh.creation.box(extents=(1400.0, 1100.0, 10.0))
+    m.apply_translation((0, 0, -5.0))
+    return m
+
+
+def _true_disparity(world: WorldGeometry, left: Camera, right: Camera, points: np.ndarray) -> dict[str, np.ndarray]:
+    """Where each left pixel's surface point lands in the right image, and whether the right camera sees it."""
+    p = points.reshape(-1, 3).astype(np.float64)
+    ok = np.isfinite(p).all(1)
+    uv_r = np.full((len(p), 2), np.nan)
+    uv_r[ok] = right.project(p[ok])
+    uv_l = left.pixel_grid().reshape(-1, 2)
+    visible = np.zeros(len(p), dtype=bool)
+    if ok.any():
+        c = right.center
+        d = p[ok] - c
+        dist = np.linalg.norm(d, axis=1)
+        h = world.cast(np.broadcast_to(c, d.shape).copy(), d / dist[:, None])
+        visible[ok] = np.abs(h.distance - dist) < 0.5
+    inside = (uv_r[:, 0] >= -0.5) & (uv_r[:, 0] <= right.width - 0.5) & (uv_r[:, 1] >= -0.5) & (uv_r[:, 1] <= right.height - 0.5)
+    shape = (left.height, left.width)
+    return {
+        "stereo/disparity": (uv_l[:, 0] - uv_r[:, 0]).reshape(shape).astype(np.float32),
+        "stereo/vertical": (uv_r[:, 1] - uv_l[:, 1]).reshape(shape).astype(np.float32),
+        "stereo/visible_right": (visible & inside).reshape(shape),
+    }
+
+
+def make_scene(
+    seed: int = 0,
+    n_objects: int = 10,
+    model: str | PartModel | Sequence[str | PartModel] = "torus",
+    *,
+    settings: RigSettings | None = None,
+    progress: Progress | None = None,
+    **rig: object,
+) -> Scene:
+    """A pile of ``n_objects`` parts, settled in MuJoCo and rendered with Mitsuba 3, with ground truth.
+
+    Parameters
+    ----------
+    seed : int
+        Seeds the pile and the rendering: the same seed gives the same bytes.
+    n_objects : int
+    model : str, PartModel or sequence
+        ``'torus'`` (default, the paper's doughnut), ``'cylinder'``, ``'box'``, a mesh path, or a mix.
+    settings : RigSettings, optional
+    progress : callable, optional
+    **rig
+        Overrides of :class:`RigSettings` fields (``width=160, height=120, spp=8``).
+
+    Returns
+    -------
+    Scene
+    """
+    s = settings or RigSettings()
+    if rig:
+        d = s.to_dict()
+        unknown = sorted(set(rig) - set(d))
+        if unknown:
+            from binpick.errors import InputError
+
+            msg = f"unknown rig settings {unknown}; see binpick.sim.RigSettings"
+            raise InputError(msg)
+        d.update(rig)
+        s = RigSettings.from_dict(d)
+    pile = make_pile(n_objects, model, seed=seed)
+    return render_pile(pile, s, seed=seed, progress=progress)
