@@ -31,6 +31,8 @@ class DisparityMap:
         Empty, or why the map is all invalid (e.g. a textureless pair).
     grid : dict
         The paper-style coarse grid output (e.g. 36 × 26 cells): ``{'u', 'v', 'disparity', 'quality'}``.
+    distinctiveness : (H, W) float32 ndarray or None
+        Peak agreement minus the agreement of the best other peak, in [0, 1]; NaN where invalid.
     """
 
     disparity: NDArray[np.float32]
@@ -39,12 +41,15 @@ class DisparityMap:
     valid: NDArray[np.bool_]
     reason: str = ""
     grid: dict = field(default_factory=dict)
+    distinctiveness: NDArray[np.float32] | None = None
 
     def __post_init__(self) -> None:
         check_shape(self.disparity, ["H", "W"], name="disparity")
         h, w = self.disparity.shape
         for name in ("vertical", "quality", "valid"):
             check_shape(getattr(self, name), [h, w], name=name)
+        if self.distinctiveness is not None:
+            check_shape(self.distinctiveness, [h, w], name="distinctiveness")
 
     @property
     def shape(self) -> tuple[int, int]:

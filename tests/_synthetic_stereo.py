@@ -1,0 +1,149 @@
+"""Synthetic stereo data with exact ground truth, for the PRISM tests.
+
+* :func:`random_dot_pair` — a random-dot left image and the right image warped by a known smooth
+  disparity and vertical-offset field (sub-pixel, cubic interpolation of one continuous texture).
+* :func:`plate_rig` / :func:`render_plate` — two pinhole cameras about 1 m above a flat plate, about
+  150 mm apart, slightly verged (optionally rolled and distorted), and a projector throwing a random
+  texture onto the plate; each image is rendered analytically (ray ∩ plane z = h, then the projector's
+  texture at that point).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+from scipy import ndimage
+
+from binpick.geometry import Camera, RigidTransform, axis_angle
+
+
+def _texture(rng: np.random.Generator, shape: tuple[int, int], blur: float) -> np.ndarray:
+    t = rng.random(shape)
+    t = ndimage.gaussian_filter(t, blur, mode="wrap")
+    return (t - t.mean()) / t.std()
+
+
+def _sample(tex: np.ndarray, x: np.ndarray, y: np.ndarray, scale: float) -> np.ndarray:
+    """Texture value at continuous texture coordinates ``(x, y) * scale`` (cubic, wrapping)."""
+    return ndimage.map_coordinates(tex, [y * scale, x * scale], order=3, mode="grid-wrap")
+
+
+def disparity_field(shape: tuple[int, int]) -> tuple[np.ndarray, np.ndarray]:
+    """Smooth left-image disparity ``d(u, v)`` (5 .. 11 px) and vertical offset ``e(u, v)`` (±0.6 px)."""
+    h, w = shape
+    v, u = np.mgrid[0:h, 0:w].astype(np.float64)
+    d = 8.0 + 2.0 * np.sin(2 * np.pi * u / w) * np.cos(np.pi * v / h) + 1.0 * (v / h)
+    e = 0.6 * np.sin(np.pi * (u / w + v / h))
+    return d, e
+
+
+def random_dot_pair(
+    shape: tuple[int, int] = (120, 160), *, seed: int = 0, noise: float = 0.01, vertical: bool = True
+) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """A random-dot pair and its true left disparity and vertical offset.
+
+    Left ``(u, v)`` shows texture point ``(u, v)``; right ``(u', v')`` shows the texture point ``(u, v)``
+    with ``u' = u - d(u, v)``, ``v' = v + e(u, v)``, found by fixed-point iteration.
+
+    Returns
+    -------
+    left, right : (H, W) float32 ndarray
+    d, e : (H, W) float64 ndarray
+    """
+    rng = np.random.default_rng(seed)
+    h, w = shape
+    tex = _texture(rng, (h // 2 + 64, w // 2 + 64), 0.7)
+    field = lambda uu, vv: tuple(  # noqa: E731
+        ndimage.map_coordinates(f, [vv, uu], order=1, mode="nearest") for f in disparity_field(shape)
+    )
+    v, u = np.mgrid[0:h, 0:w].astype(np.float64)
+    left = _sample(tex, u, v, 0.5)
+    # For every right pixel find the left pixel (u, v) that lands on it.
+    ul, vl = u.copy(), v.copy()
+    for _ in range(30):
+        d, e = field(ul, vl)
+        if not vertical:
+            e = np.zeros_like(e)
+        ul, vl = u + d, v - e
+    right = _sample(tex, ul, vl, 0.5)
+    d, e = disparity_field(shape)
+    if not vertical:
+        e = np.zeros_like(e)
+    left = left + noise * rng.standard_normal(left.shape)
+    right = right + noise * rng.standard_normal(right.shape)
+    return left.astype(np.float32), right.astype(np.float32), d, e
+
+
+@dataclass(frozen=True)
+class PlateRig:
+    """Two cameras and a projector over a flat plate (world mm, z up, floor z = 0)."""
+
+    left: Camera
+    right: Camera
+    projector: Camera
+    texture: np.ndarray
+
+
+def plate_rig(
+    *,
+    width: int = 320,
+    height: int = 240,
+    baseline: float = 150.0,
+    distance: float = 1000.0,
+    roll_deg: float = 0.5,
+    distortion: float = -0.05,
+    seed: int = 0,
+) -> PlateRig:
+    """Stereo cameras ``distance`` above the floor, verged on the floor's centre, with a projector."""
+    rng = np.random.default_rng(seed)
+    target = np.array([0.0, 0.0, 0.0])
+    up = (0.0, 1.0, 0.0)
+    cams = []
+    for sign, roll in ((-1, 0.0), (1, roll_deg)):
+        eye = np.array([sign * baseline / 2, 0.0, distance])
+        cam = Camera.looking_at(eye, target, width=width, height=height, fov_x_deg=40.0, up=up,
+                                distortion=(distortion, 0, 0, 0, 0) if sign > 0 else (0.5 * distortion, 0, 0, 0, 0))
+        if roll:
+            r = axis_angle((0, 0, 1), np.radians(roll)) @ cam.pose.rotation
+            cam = Camera(cam.width, cam.height, cam.fx, cam.fy, cam.cx, cam.cy,
+                         RigidTransform(r, r @ -eye), cam.distortion)
+        cams.append(cam)
+    projector = Camera.looking_at((0.0, 30.0, distance), target, width=1024, height=1024, fov_x_deg=45.0, up=up)
+    tex = _texture(rng, (1024, 1024), 1.0)
+    return PlateRig(cams[0], cams[1], projector, tex)
+
+
+def render_plate(rig: PlateRig, z: float | np.ndarray, *, seed: int = 0, noise: float = 0.005,
+                 supersample: int = 2) -> tuple[np.ndarray, np.ndarray]:
+    """Left and right images of the textured surface ``z`` (a plate height in mm, or a callable-free
+    per-pixel height is not supported: ``z`` is one height)."""
+    rng = np.random.default_rng(seed)
+    out = []
+    for cam in (rig.left, rig.right):
+        acc = np.zeros((cam.height, cam.width))
+        offs = (np.arange(supersample) + 0.5) / supersample - 0.5
+        for oy in offs:
+            for ox in offs:
+                uv = cam.pixel_grid() + np.array([ox, oy])
+                p = plane_points(cam, uv, float(z))
+                q = rig.projector.project(p)
+                acc += _sample(rig.texture, q[..., 0], q[..., 1], 1.0)
+        img = acc / supersample**2 + noise * rng.standard_normal(acc.shape)
+        out.append(img.astype(np.float32))
+    return out[0], out[1]
+
+
+def plane_points(cam: Camera, uv: np.ndarray, z: float) -> np.ndarray:
+    """World points where the rays through pixels ``(..., 2)`` meet the plane of height ``z``."""
+    rays = cam.pixel_rays(uv) @ cam.pose.rotation  # camera-frame direction to world: R^T r
+    c = cam.center
+    t = (z - c[2]) / rays[..., 2]
+    return c + t[..., None] * rays
+
+
+def plate_disparity(rig: PlateRig, z: float) -> tuple[np.ndarray, np.ndarray]:
+    """True left disparity and vertical offset of the plate at height ``z``."""
+    uv = rig.left.pixel_grid()
+    q = rig.right.project(plane_points(rig.left, uv, z))
+    return uv[..., 0] - q[..., 0], q[..., 1] - uv[..., 1]
