@@ -1,1 +1,19 @@
-"""binpick.egi."""
+"""Orientation histograms (EGIs), viewer-dependent prototype tables and attitude by EGI matching
+(Ikeuchi et al. 1986, sec. 2.3 and sec. 2.4 steps 5-6)."""
+
+from binpick.egi.attitude import Attitude
+from binpick.egi.gaussian_image import EGI, histogram
+from binpick.egi.matching import Classification, classify, match, match_brute_force
+from binpick.egi.table import PrototypeTable, prototypes
+
+__all__ = [
+    "EGI",
+    "Attitude",
+    "Classification",
+    "PrototypeTable",
+    "classify",
+    "histogram",
+    "match",
+    "match_brute_force",
+    "prototypes",
+]

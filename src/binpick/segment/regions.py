@@ -27,6 +27,9 @@ class Region:
         ``(u, v)`` pixel coordinates of the centroid.
     bbox : (4,) ndarray of int
         ``(u_min, v_min, u_max, v_max)``, inclusive.
+    reason : str
+        Empty for a region; for the "no region" result of :func:`~binpick.segment.select_target`, why
+        nothing qualified (then the object is falsy, the mask empty and the area 0).
     """
 
     label: int
@@ -35,3 +38,12 @@ class Region:
     euler_number: int
     centroid: NDArray[np.float64]
     bbox: NDArray[np.int64]
+    reason: str = ""
+
+    def __bool__(self) -> bool:
+        return not self.reason
+
+    @classmethod
+    def none(cls, shape: tuple[int, int], reason: str) -> Region:
+        """The falsy "no region" of image size ``shape`` ``(H, W)``, carrying ``reason``."""
+        return cls(0, np.zeros(shape, dtype=bool), 0, 0, np.full(2, np.nan), np.full(4, -1, dtype=np.int64), reason)

@@ -1,0 +1,256 @@
+"""Segmentation of a needle map into isolated regions of continuous smooth surface, and the choice of
+the target region (Ikeuchi et al. 1986, sec. 2.4 steps 3 and 4)."""
+
+from __future__ import annotations
+
+from collections.abc import Iterator
+from dataclasses import dataclass
+
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+from scipy import ndimage, sparse
+from scipy.sparse.csgraph import connected_components
+from skimage.measure import euler_number as _skimage_euler
+
+from binpick._validate import check_shape
+from binpick.errors import InputError
+from binpick.objects.model import PartModel
+from binpick.photometric.needle import NeedleMap
+from binpick.segment.regions import Region
+
+__all__ = ["Regions", "euler_number", "segment", "select_target", "smooth_neighbours"]
+
+
+@dataclass(frozen=True)
+class Regions:
+    """The region map.
+
+    Attributes
+    ----------
+    labels : (H, W) int32 ndarray
+        Region label per pixel (1, 2, ... in order of decreasing area); 0 where no region is (invalid
+        pixels, and pieces smaller than the minimum area).
+    regions : tuple of Region
+        ``regions[k].label == k + 1``.
+    """
+
+    labels: NDArray[np.int32]
+    regions: tuple[Region, ...]
+
+    def __len__(self) -> int:
+        return len(self.regions)
+
+    def __iter__(self) -> Iterator[Region]:
+        return iter(self.regions)
+
+    def __getitem__(self, k: int) -> Region:
+        return self.regions[k]
+
+    @property
+    def shape(self) -> tuple[int, int]:
+        return self.labels.shape
+
+
+def smooth_neighbours(
+    normals: NDArray[np.floating], valid: NDArray[np.bool_], max_turn_deg: float
+) -> tuple[NDArray[np.bool_], NDArray[np.bool_]]:
+    """Which 4-neighbour pairs are joined: both valid and the normal turns by at most ``max_turn_deg``.
+
+    Parameters
+    ----------
+    normals : (H, W, 3) ndarray
+        Unit normals (any values where not ``valid``).
+    valid : (H, W) bool ndarray
+    max_turn_deg : float
+
+    Returns
+    -------
+    right : (H, W-1) bool ndarray
+        Pixel ``(v, u)`` is joined to ``(v, u+1)``.
+    down : (H-1, W) bool ndarray
+        Pixel ``(v, u)`` is joined to ``(v+1, u)``.
+    """
+    n = np.where(valid[..., None], normals, 0.0).astype(np.float64)
+    c = np.cos(np.radians(max_turn_deg))
+    right = valid[:, :-1] & valid[:, 1:] & (np.einsum("ijk,ijk->ij", n[:, :-1], n[:, 1:]) >= c)
+    down = valid[:-1] & valid[1:] & (np.einsum("ijk,ijk->ij", n[:-1], n[1:]) >= c)
+    return right, down
+
+
+def euler_number(mask: ArrayLike, *, min_hole_area: int = 0) -> int:
+    """Euler number of a 4-connected binary region: components minus holes (8-connected background).
+
+    Holes of fewer than ``min_hole_area`` pixels (single invalid pixels inside a surface) are filled first.
+    """
+    m = np.pad(np.asarray(mask, dtype=bool), 1)
+    if min_hole_area > 1:
+        holes, n = ndimage.label(~m, structure=np.ones((3, 3), dtype=bool))
+        sizes = np.bincount(holes.ravel(), minlength=n + 1)
+        small = sizes < min_hole_area
+        small[0] = small[holes[0, 0]] = False  # the foreground, and the background around the region
+        m = m | small[holes]
+    return int(_skimage_euler(m, connectivity=1))
+
+
+def segment(
+    needle: NeedleMap,
+    *,
+    max_turn_deg: float = 30.0,
+    min_area: int = 50,
+    min_hole_area: int = 16,
+) -> Regions:
+    """Cut a needle map into isolated regions of continuous smooth surface.
+
+    Two neighbouring pixels (4-neighbourhood) belong to the same region when both have a normal and the
+    normal turns between them by no more than ``max_turn_deg``; the needle map's invalid pixels
+    (impossible brightness triples from mutual illumination, shadows, masked pixels) separate regions.
+    Connected pieces of at least ``min_area`` pixels are the regions (Ikeuchi et al. 1986, sec. 2.4
+    step 3).
+
+    Parameters
+    ----------
+    needle : NeedleMap
+    max_turn_deg : float
+        Largest turn of the normal between neighbouring pixels within one region, degrees.
+    min_area : int
+        Smallest region kept, pixels.
+    min_hole_area : int
+        Holes smaller than this (pixels) do not count in a region's Euler number.
+
+    Returns
+    -------
+    Regions
+        Empty (``len == 0``) when the needle map has no valid pixel.
+
+    Raises
+    ------
+    InputError
+        Not a NeedleMap, or options out of range.
+
+    Notes
+    -----
+    The paper marks boundary pixels and labels what is left; here the cut is between pixels, so a
+    region keeps its rim pixels (where the normal turns fastest and the EGI weighs most) as long as
+    they join a neighbour smoothly.
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> from binpick.photometric import NeedleMap
+    >>> n = np.full((20, 30, 3), np.nan); n[2:18, 2:12] = (0, 0, -1); n[2:18, 16:28] = (0, 0.6, -0.8)
+    >>> [r.area for r in segment(NeedleMap.from_normals(n), min_area=10)]
+    [192, 160]
+    """
+    if not isinstance(needle, NeedleMap):
+        msg = f"segment needs a NeedleMap, got {type(needle).__name__}; wrap normals with NeedleMap.from_normals"
+        raise InputError(msg)
+    if not 0 < max_turn_deg < 180:
+        msg = f"max_turn_deg must be in (0, 180) degrees, got {max_turn_deg}"
+        raise InputError(msg)
+    if min_area < 1 or min_hole_area < 0:
+        msg = f"min_area must be >= 1 and min_hole_area >= 0, got {min_area} and {min_hole_area}"
+        raise InputError(msg)
+    h, w = needle.shape
+    valid = np.asarray(needle.valid, dtype=bool)
+    right, down = smooth_neighbours(needle.normals, valid, max_turn_deg)
+    idx = np.arange(h * w).reshape(h, w)
+    src = np.concatenate([idx[:, :-1][right], idx[:-1][down]])
+    dst = np.concatenate([idx[:, 1:][right], idx[1:][down]])
+    graph = sparse.coo_matrix((np.ones(len(src), dtype=np.int8), (src, dst)), shape=(h * w, h * w))
+    _, comp = connected_components(graph, directed=False)
+    comp = np.where(valid.ravel(), comp, -1)
+    ids, counts = np.unique(comp[comp >= 0], return_counts=True)
+    keep = counts >= min_area
+    order = np.argsort(-counts[keep], kind="stable")
+    kept = ids[keep][order]
+    lut = np.zeros(comp.max() + 2 if comp.size else 1, dtype=np.int32)
+    lut[kept + 1] = np.arange(1, len(kept) + 1, dtype=np.int32)
+    labels = lut[comp + 1].reshape(h, w)
+    regions = tuple(_region(labels, k, min_hole_area) for k in range(1, len(kept) + 1))
+    return Regions(labels, regions)
+
+
+def _region(labels: NDArray[np.int32], k: int, min_hole_area: int) -> Region:
+    vv, uu = np.nonzero(labels == k)
+    u0, u1, v0, v1 = int(uu.min()), int(uu.max()), int(vv.min()), int(vv.max())
+    mask = labels == k
+    crop = mask[v0 : v1 + 1, u0 : u1 + 1]
+    return Region(
+        label=k,
+        mask=mask,
+        area=len(uu),
+        euler_number=euler_number(crop, min_hole_area=min_hole_area),
+        centroid=np.array([uu.mean(), vv.mean()]),
+        bbox=np.array([u0, v0, u1, v1], dtype=np.int64),
+    )
+
+
+def select_target(
+    regions: Regions,
+    model: PartModel | None = None,
+    *,
+    euler_number: int | None = None,
+    heights: ArrayLike | None = None,
+    min_area: int = 0,
+    area_tie: float = 0.1,
+) -> Region:
+    """The target region: Euler number that fits the part, then the largest area (sec. 2.4 step 4).
+
+    Parameters
+    ----------
+    regions : Regions
+        From :func:`segment`.
+    model : PartModel, optional
+        Gives the Euler number wanted (``model.euler_number``: 0 for the torus, 1 otherwise).
+    euler_number : int, optional
+        The Euler number wanted, instead of the model's; with neither, any Euler number qualifies.
+    heights : (H, W) array_like, optional
+        Height of the surface per pixel (world z, mm; NaN where unknown). Among qualifying regions whose
+        area is within ``area_tie`` of the largest, the topmost (highest median height) wins.
+    min_area : int
+        Smallest qualifying area, pixels.
+    area_tie : float
+        Relative area difference treated as a tie.
+
+    Returns
+    -------
+    Region
+        The chosen region, or a falsy :meth:`Region.none` whose ``reason`` says why none qualified.
+
+    Raises
+    ------
+    InputError
+        ``regions`` is not a Regions, or ``heights`` has another shape.
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> from binpick.photometric import NeedleMap
+    >>> target = select_target(segment(NeedleMap.from_normals(np.full((8, 8, 3), np.nan))), euler_number=0)
+    >>> bool(target), target.reason
+    (False, 'no regions: the needle map has no valid surface of at least the minimum area')
+    """
+    if not isinstance(regions, Regions):
+        msg = f"select_target needs the Regions from segment(), got {type(regions).__name__}"
+        raise InputError(msg)
+    shape = regions.shape
+    h = None
+    if heights is not None:
+        h = np.asarray(heights, dtype=np.float64)
+        check_shape(h, list(shape), name="heights")
+    if len(regions) == 0:
+        return Region.none(shape, "no regions: the needle map has no valid surface of at least the minimum area")
+    want = euler_number if euler_number is not None else (model.euler_number if model is not None else None)
+    fits = [r for r in regions if (want is None or r.euler_number == want) and r.area >= min_area]
+    if not fits:
+        found = sorted({r.euler_number for r in regions})
+        msg = (f"none of the {len(regions)} regions has Euler number {want} and area >= {min_area} px "
+               f"(Euler numbers found: {found}, largest area {max(r.area for r in regions)} px)")
+        return Region.none(shape, msg)
+    largest = max(r.area for r in fits)
+    ties = [r for r in fits if r.area >= (1 - area_tie) * largest]
+    if h is None or len(ties) == 1:
+        return max(ties, key=lambda r: r.area)
+    with np.errstate(all="ignore"):
+        tops = [np.nanmedian(np.where(r.mask, h, np.nan)) if np.isfinite(h[r.mask]).any() else -np.inf for r in ties]
+    return ties[int(np.argmax(tops))]
