@@ -17,8 +17,12 @@ _CUT = 9.0  # exp(-9) ≈ 1.2e-4 of the peak
 
 
 def correlation_numpy(
-    p: NDArray[np.float64], w: NDArray[np.float64], q: NDArray[np.float64], o: NDArray[np.float64],
-    rotations: NDArray[np.float64], kappa: float,
+    p: NDArray[np.float64],
+    w: NDArray[np.float64],
+    q: NDArray[np.float64],
+    o: NDArray[np.float64],
+    rotations: NDArray[np.float64],
+    kappa: float,
 ) -> NDArray[np.float64]:
     """Reference implementation.
 
@@ -69,12 +73,19 @@ def _correlation_nb(p, w, q, o, rotations, kappa):  # pragma: no cover - compile
 
 
 def correlation(
-    p: NDArray[np.float64], w: NDArray[np.float64], q: NDArray[np.float64], o: NDArray[np.float64],
-    rotations: NDArray[np.float64], kappa: float,
+    p: NDArray[np.float64],
+    w: NDArray[np.float64],
+    q: NDArray[np.float64],
+    o: NDArray[np.float64],
+    rotations: NDArray[np.float64],
+    kappa: float,
 ) -> NDArray[np.float64]:
     """Numba kernel; same parameters and result as :func:`correlation_numpy`."""
     return _correlation_nb(
-        np.ascontiguousarray(p, dtype=np.float64), np.ascontiguousarray(w, dtype=np.float64),
-        np.ascontiguousarray(q, dtype=np.float64), np.ascontiguousarray(o, dtype=np.float64),
-        np.ascontiguousarray(rotations, dtype=np.float64).reshape(-1, 3, 3), float(kappa),
+        np.ascontiguousarray(p, dtype=np.float64),
+        np.ascontiguousarray(w, dtype=np.float64),
+        np.ascontiguousarray(q, dtype=np.float64),
+        np.ascontiguousarray(o, dtype=np.float64),
+        np.ascontiguousarray(rotations, dtype=np.float64).reshape(-1, 3, 3),
+        float(kappa),
     )

@@ -84,9 +84,7 @@ class NormalImage:
     depth: NDArray[np.float32]
 
 
-def render_normals(
-    parts: Sequence[tuple[PartModel, RigidTransform]], camera: Camera
-) -> NormalImage:
+def render_normals(parts: Sequence[tuple[PartModel, RigidTransform]], camera: Camera) -> NormalImage:
     """Ray-cast parts placed in the camera frame (camera at the origin, OpenCV axes).
 
     Parameters

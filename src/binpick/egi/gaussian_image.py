@@ -151,9 +151,17 @@ def egi_from_samples(
 def _empty(sphere: GeodesicSphere, viewer: NDArray[np.float64], reason: str) -> EGI:
     c = sphere.n_cells
     return EGI(
-        masses=np.zeros(c), cell_normals=np.zeros((c, 3)), sphere=sphere, viewer=viewer,
-        mass_center=np.full(3, np.nan), height=float("nan"), axes=np.full((3, 3), np.nan),
-        inertia=np.full(2, np.nan), total_area=0.0, n_samples=0, reason=reason,
+        masses=np.zeros(c),
+        cell_normals=np.zeros((c, 3)),
+        sphere=sphere,
+        viewer=viewer,
+        mass_center=np.full(3, np.nan),
+        height=float("nan"),
+        axes=np.full((3, 3), np.nan),
+        inertia=np.full(2, np.nan),
+        total_area=0.0,
+        n_samples=0,
+        reason=reason,
     )
 
 
@@ -235,7 +243,8 @@ def histogram(
     sel = m & needle.valid
     if camera is not None:
         if (camera.height, camera.width) != (h, w):
-            msg = f"camera is {camera.width}x{camera.height} but the needle map is {w}x{h}; use camera.with_size({w}, {h})"
+            size = f"{camera.width}x{camera.height}"
+            msg = f"camera is {size}, the needle map {w}x{h}; use camera.with_size({w}, {h})"
             raise InputError(msg)
         vv, uu = np.nonzero(sel)
         rays = camera.pixel_rays(np.stack([uu, vv], -1).astype(np.float64))

@@ -1,4 +1,4 @@
-"""Attitude by EGI matching (Ikeuchi et al. 1986, sec. 2.3 and sec. 2.4 step 6), constrained and brute force."""
+"""Attitude by EGI matching (Ikeuchi et al. 1986, sec. 2.3, sec. 2.4 step 6): constrained and brute force."""
 
 from __future__ import annotations
 
@@ -35,7 +35,9 @@ def _aggregate(masses: NDArray, cell_normals: NDArray, level: int) -> tuple[NDAr
     n_to = 20 * 4**level
     parent = np.arange(len(masses)) % n_to
     m = np.bincount(parent, weights=masses, minlength=n_to)
-    s = np.stack([np.bincount(parent, weights=masses * cell_normals[:, k], minlength=n_to) for k in range(3)], 1)
+    s = np.stack(
+        [np.bincount(parent, weights=masses * cell_normals[:, k], minlength=n_to) for k in range(3)], 1
+    )
     norm = np.linalg.norm(s, axis=1)
     keep = (m > 0) & (norm > 0)
     return s[keep] / norm[keep, None], m[keep]
@@ -59,13 +61,14 @@ def _table_points(table: PrototypeTable, level: int, kappa: float) -> list[_Poin
     key = (level, kappa)
     if key not in per_table:
         per_table[key] = [
-            _point_set(table.masses[i], table.cell_normals[i].astype(np.float64), level, kappa) for i in range(len(table))
+            _point_set(table.masses[i], table.cell_normals[i].astype(np.float64), level, kappa)
+            for i in range(len(table))
         ]
     return per_table[key]
 
 
 def _scores(proto: _PointSet, obs: _PointSet, rotations: NDArray, kappa: float) -> NDArray[np.float64]:
-    """Normalised correlation in [0, 1] of the prototype rotated by each of ``rotations`` with the observation."""
+    """Normalised correlation in [0, 1] of the observation and the prototype turned by each rotation."""
     if proto.self_k <= 0 or obs.self_k <= 0:
         return np.zeros(len(rotations))
     k = correlation(proto.points, proto.weights, obs.points, obs.weights, rotations, kappa)
@@ -98,8 +101,10 @@ def _check(egi: EGI, table: PrototypeTable) -> None:
         msg = f"match needs a PrototypeTable from binpick.egi.prototypes(model), got {type(table).__name__}"
         raise InputError(msg)
     if egi.sphere.level != table.sphere.level:
-        msg = (f"the EGI is on a level-{egi.sphere.level} sphere but the prototypes on level {table.sphere.level}; "
-               "build both on the same GeodesicSphere")
+        msg = (
+            f"the EGI is on a level-{egi.sphere.level} sphere, the prototypes on level {table.sphere.level}; "
+            "build both on the same GeodesicSphere"
+        )
         raise InputError(msg)
 
 
@@ -115,7 +120,13 @@ class _Candidate:
 
 
 def _refine(
-    cand: _Candidate, table: PrototypeTable, obs: _PointSet, level: int, kappa: float, max_evals: int, step: float
+    cand: _Candidate,
+    table: PrototypeTable,
+    obs: _PointSet,
+    level: int,
+    kappa: float,
+    max_evals: int,
+    step: float,
 ) -> _Candidate:
     """Nelder–Mead over a rotation vector that perturbs the candidate's rotation in the camera frame."""
     proto = _table_points(table, level, kappa)[cand.view]
@@ -129,31 +140,53 @@ def _refine(
         return -float(correlation(proto.points, proto.weights, obs.points, obs.weights, r, kappa)[0]) / norm
 
     simplex = np.vstack([np.zeros(3), step * np.eye(3)])
-    res = minimize(cost, np.zeros(3), method="Nelder-Mead",
-                   options={"initial_simplex": simplex, "maxfev": max_evals, "xatol": 2e-3, "fatol": 2e-5})
+    res = minimize(
+        cost,
+        np.zeros(3),
+        method="Nelder-Mead",
+        options={"initial_simplex": simplex, "maxfev": max_evals, "xatol": 2e-3, "fatol": 2e-5},
+    )
     return _Candidate(cand.view, _rodrigues(res.x) @ r0, -float(res.fun))
 
 
 def _finish(
-    ranked: list[_Candidate], egi: EGI, table: PrototypeTable, obs_fine: _PointSet, *, n_refine: int,
-    max_evals: int, step: float,
+    ranked: list[_Candidate],
+    egi: EGI,
+    table: PrototypeTable,
+    obs_fine: _PointSet,
+    *,
+    n_refine: int,
+    max_evals: int,
+    step: float,
 ) -> Attitude:
     level, kappa = _FINE
-    refined = sorted((_refine(c, table, obs_fine, level, kappa, max_evals, step) for c in ranked[:n_refine]),
-                     key=lambda c: -c.score)
+    refined = sorted(
+        (_refine(c, table, obs_fine, level, kappa, max_evals, step) for c in ranked[:n_refine]),
+        key=lambda c: -c.score,
+    )
     best = refined[0]
     # The refined rotation may look at the part from nearer another stored view: switch and polish.
     idx, s = table.canonical((best.rotation.T @ egi.viewer)[None])
     if int(idx[0]) != best.view:
-        polished = _refine(_Candidate(int(idx[0]), best.rotation @ s[0]), table, obs_fine, level, kappa,
-                           max_evals // 2, step / 3)
+        polished = _refine(
+            _Candidate(int(idx[0]), best.rotation @ s[0]),
+            table,
+            obs_fine,
+            level,
+            kappa,
+            max_evals // 2,
+            step / 3,
+        )
         best = polished if polished.score >= best.score else best
     others = tuple((c.rotation, c.score) for c in refined[1:])
     return Attitude(best.rotation, float(best.score), others)
 
 
 def _observed(egi: EGI) -> tuple[_PointSet, _PointSet]:
-    return (_point_set(egi.masses, egi.cell_normals, *_COARSE), _point_set(egi.masses, egi.cell_normals, *_FINE))
+    return (
+        _point_set(egi.masses, egi.cell_normals, *_COARSE),
+        _point_set(egi.masses, egi.cell_normals, *_FINE),
+    )
 
 
 def _rank(cands: list[_Candidate], table: PrototypeTable, obs: _PointSet) -> list[_Candidate]:
@@ -225,7 +258,9 @@ def match(
     table = prototypes
     coarse, fine = _observed(egi)
     if table.kind == "spherical":
-        return Attitude(np.eye(3), float(_scores(_table_points(table, *_FINE)[0], fine, np.eye(3)[None], _FINE[1])[0]))
+        return Attitude(
+            np.eye(3), float(_scores(_table_points(table, *_FINE)[0], fine, np.eye(3)[None], _FINE[1])[0])
+        )
     dh = np.abs(table.heights - egi.height)
     views = np.flatnonzero(dh <= height_tol)
     if len(views) < min_views:
@@ -257,11 +292,14 @@ def super_fibonacci(n: int) -> NDArray[np.float64]:
     alpha, beta = 2 * np.pi * s / phi, 2 * np.pi * s / psi
     q = np.stack([r * np.sin(alpha), r * np.cos(alpha), big_r * np.sin(beta), big_r * np.cos(beta)], 1)
     w, x, y, z = q.T
-    return np.stack([
-        np.stack([1 - 2 * (y * y + z * z), 2 * (x * y - w * z), 2 * (x * z + w * y)], -1),
-        np.stack([2 * (x * y + w * z), 1 - 2 * (x * x + z * z), 2 * (y * z - w * x)], -1),
-        np.stack([2 * (x * z - w * y), 2 * (y * z + w * x), 1 - 2 * (x * x + y * y)], -1),
-    ], 1)
+    return np.stack(
+        [
+            np.stack([1 - 2 * (y * y + z * z), 2 * (x * y - w * z), 2 * (x * z + w * y)], -1),
+            np.stack([2 * (x * y + w * z), 1 - 2 * (x * x + z * z), 2 * (y * z - w * x)], -1),
+            np.stack([2 * (x * z - w * y), 2 * (y * z + w * x), 1 - 2 * (x * x + y * y)], -1),
+        ],
+        1,
+    )
 
 
 def match_brute_force(

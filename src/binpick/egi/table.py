@@ -101,14 +101,23 @@ class PrototypeTable:
     def egi(self, i: int) -> EGI:
         """The prototype EGI seen from view ``i`` (object frame)."""
         return EGI(
-            masses=self.masses[i], cell_normals=self.cell_normals[i].astype(np.float64), sphere=self.sphere,
-            viewer=self.views[i], mass_center=self.mass_centers[i], height=float(self.heights[i]),
-            axes=self.axes[i], inertia=self.inertia[i], total_area=float(self.total_areas[i]), n_samples=0,
+            masses=self.masses[i],
+            cell_normals=self.cell_normals[i].astype(np.float64),
+            sphere=self.sphere,
+            viewer=self.views[i],
+            mass_center=self.mass_centers[i],
+            height=float(self.heights[i]),
+            axes=self.axes[i],
+            inertia=self.inertia[i],
+            total_area=float(self.total_areas[i]),
+            n_samples=0,
         )
 
     @cached_property
     def _axis_frame(self) -> tuple[NDArray[np.float64], NDArray[np.float64], NDArray[np.float64]]:
-        a = np.asarray(self.symmetry.axis if self.symmetry.axis is not None else [0, 0, 1.0], dtype=np.float64)
+        a = np.asarray(
+            self.symmetry.axis if self.symmetry.axis is not None else [0, 0, 1.0], dtype=np.float64
+        )
         a = a / np.linalg.norm(a)
         e = _perpendicular(a)
         return a, e, np.cross(a, e)
@@ -229,14 +238,22 @@ def prototypes(
         msg = f"n_rays must be at least 8, got {n_rays}"
         raise InputError(msg)
     kind, views = _views(model, n_views)
-    params = {"level": sphere.level, "n_views": len(views), "kind": kind, "n_rays": n_rays,
-              "min_cos": min_cos, "format": _FORMAT}
+    params = {
+        "level": sphere.level,
+        "n_views": len(views),
+        "kind": kind,
+        "n_rays": n_rays,
+        "min_cos": min_cos,
+        "format": _FORMAT,
+    }
     key = hashlib.sha256(json.dumps(params, sort_keys=True).encode()).hexdigest()[:12]
     path = cache_dir("egi") / f"{model.name}_{model.mesh_hash}_{key}.npz" if cache else None
     if path is not None and path.exists():
         with np.load(path) as z:
             arrays = {k: z[k] for k in z.files}
-        return PrototypeTable(model.name, model.mesh_hash, model.symmetry, kind, sphere, params=params, **arrays)
+        return PrototypeTable(
+            model.name, model.mesh_hash, model.symmetry, kind, sphere, params=params, **arrays
+        )
     egis = []
     for d in views:
         n, px = orthographic_view(model, d, n_rays=n_rays)

@@ -142,7 +142,7 @@ def segment(
     [192, 160]
     """
     if not isinstance(needle, NeedleMap):
-        msg = f"segment needs a NeedleMap, got {type(needle).__name__}; wrap normals with NeedleMap.from_normals"
+        msg = f"segment needs a NeedleMap, not {type(needle).__name__}; use NeedleMap.from_normals(normals)"
         raise InputError(msg)
     if not 0 < max_turn_deg < 180:
         msg = f"max_turn_deg must be in (0, 180) degrees, got {max_turn_deg}"
@@ -239,18 +239,25 @@ def select_target(
         h = np.asarray(heights, dtype=np.float64)
         check_shape(h, list(shape), name="heights")
     if len(regions) == 0:
-        return Region.none(shape, "no regions: the needle map has no valid surface of at least the minimum area")
+        return Region.none(
+            shape, "no regions: the needle map has no valid surface of at least the minimum area"
+        )
     want = euler_number if euler_number is not None else (model.euler_number if model is not None else None)
     fits = [r for r in regions if (want is None or r.euler_number == want) and r.area >= min_area]
     if not fits:
         found = sorted({r.euler_number for r in regions})
-        msg = (f"none of the {len(regions)} regions has Euler number {want} and area >= {min_area} px "
-               f"(Euler numbers found: {found}, largest area {max(r.area for r in regions)} px)")
+        msg = (
+            f"none of the {len(regions)} regions has Euler number {want} and area >= {min_area} px "
+            f"(Euler numbers found: {found}, largest area {max(r.area for r in regions)} px)"
+        )
         return Region.none(shape, msg)
     largest = max(r.area for r in fits)
     ties = [r for r in fits if r.area >= (1 - area_tie) * largest]
     if h is None or len(ties) == 1:
         return max(ties, key=lambda r: r.area)
     with np.errstate(all="ignore"):
-        tops = [np.nanmedian(np.where(r.mask, h, np.nan)) if np.isfinite(h[r.mask]).any() else -np.inf for r in ties]
+        tops = [
+            np.nanmedian(np.where(r.mask, h, np.nan)) if np.isfinite(h[r.mask]).any() else -np.inf
+            for r in ties
+        ]
     return ties[int(np.argmax(tops))]

@@ -46,4 +46,6 @@ class Region:
     @classmethod
     def none(cls, shape: tuple[int, int], reason: str) -> Region:
         """The falsy "no region" of image size ``shape`` ``(H, W)``, carrying ``reason``."""
-        return cls(0, np.zeros(shape, dtype=bool), 0, 0, np.full(2, np.nan), np.full(4, -1, dtype=np.int64), reason)
+        return cls(
+            0, np.zeros(shape, dtype=bool), 0, 0, np.full(2, np.nan), np.full(4, -1, dtype=np.int64), reason
+        )
