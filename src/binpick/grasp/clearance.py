@@ -1,0 +1,338 @@
+"""Finger clearance against an elevation map (Ikeuchi et al. 1986, sec. 3.3, Fig. 15).
+
+Each finger sweeps a rectangular prism along the approach. Its bottom face, the fingertip, lies in the
+gripper work plane ``a(x - x0) + b(y - y0) + c(z - z0) = 0`` through the grasp points, with
+``(-a, -b, -c)`` the approach direction; the face is ``finger_thickness`` by ``finger_width`` and
+starts ``clearance_margin`` beyond its grasp point, away from the part. An elevation point above the
+plane inside a footprint means a collision. The finger clearance is the distance from the plane down
+to the highest obstacle point in the footprints: positive when the configuration is collision-free,
+and the best configuration is the one whose highest obstacle point is lowest.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numba
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+from scipy import ndimage
+
+from binpick.errors import InputError
+from binpick.grasp.configurations import Configurations
+from binpick.grasp.gripper import Gripper
+from binpick.prism.maps import ElevationMap
+
+__all__ = [
+    "FingerLattice",
+    "fill_unknown",
+    "finger_clearance",
+    "finger_footprints",
+    "highest_obstacle",
+    "highest_obstacle_numpy",
+]
+
+_MAX_LEVELS = 256
+
+
+def fill_unknown(grid: ArrayLike) -> NDArray[np.float64]:
+    """Replace unknown heights (NaN) by the highest known height nearby.
+
+    Unknown cells are filled ring by ring from their known neighbours (a 3 x 3 maximum, repeated), so
+    a hole in the map becomes an obstacle as tall as the tallest thing at its rim, never free space.
+
+    Parameters
+    ----------
+    grid : (Ny, Nx) array_like
+        World heights, mm; NaN (or inf) where unknown.
+
+    Returns
+    -------
+    (Ny, Nx) float64 ndarray
+        With every cell finite.
+
+    Raises
+    ------
+    InputError
+        No cell is known.
+
+    Examples
+    --------
+    >>> fill_unknown([[0.0, np.nan, 5.0]]).tolist()
+    [[0.0, 5.0, 5.0]]
+    """
+    g = np.array(grid, dtype=np.float64)
+    if g.ndim != 2:
+        msg = f"elevation grid must be (Ny, Nx), got shape {g.shape}"
+        raise InputError(msg)
+    unknown = ~np.isfinite(g)
+    if unknown.all():
+        msg = "the elevation map has no known height; check the stereo result (all NaN)"
+        raise InputError(msg)
+    if not unknown.any():
+        return g
+    g[unknown] = -np.inf
+    while unknown.any():
+        grown = ndimage.maximum_filter(g, size=3, mode="nearest")
+        newly = unknown & np.isfinite(grown)
+        g[newly] = grown[newly]
+        unknown &= ~newly
+    return g
+
+
+@dataclass(frozen=True)
+class FingerLattice:
+    """Where the footprint of one finger is sampled, relative to its grasp point.
+
+    Attributes
+    ----------
+    c : (Nc,) ndarray
+        Offsets along the closing direction beyond the grasp point, mm (from ``clearance_margin`` to
+        ``clearance_margin + finger_thickness``).
+    w : (Nw,) ndarray
+        Offsets along the width direction, mm (``-finger_width / 2`` to ``finger_width / 2``).
+    """
+
+    c: NDArray[np.float64]
+    w: NDArray[np.float64]
+
+    @classmethod
+    def for_grid(cls, gripper: Gripper, step: float) -> FingerLattice:
+        """Samples no more than ``step / sqrt(2)`` apart, so that every grid cell under a footprint
+        of any orientation holds at least one sample."""
+        spacing = step / np.sqrt(2)
+        nc = int(np.ceil(gripper.finger_thickness / spacing)) + 1
+        nw = int(np.ceil(gripper.finger_width / spacing)) + 1
+        c = gripper.clearance_margin + np.linspace(0.0, gripper.finger_thickness, nc)
+        w = np.linspace(-gripper.finger_width / 2, gripper.finger_width / 2, nw)
+        return cls(c, w)
+
+
+def _levels(approach: NDArray[np.float64], reach: float, step: float) -> NDArray[np.int64]:
+    """Samples along each finger line: enough that the line's ground track crosses at most one cell
+    between samples; 1 for a vertical approach."""
+    horiz = np.linalg.norm(approach[:, :2], axis=1)
+    k = np.ceil(2 * reach * horiz * np.sqrt(2) / step).astype(np.int64)
+    return np.clip(k, 1, _MAX_LEVELS)
+
+
+def highest_obstacle_numpy(
+    heights: NDArray[np.float64],
+    origin: NDArray[np.float64],
+    step: float,
+    position: NDArray[np.float64],
+    approach: NDArray[np.float64],
+    closing: NDArray[np.float64],
+    opening: NDArray[np.float64],
+    lattice_c: NDArray[np.float64],
+    lattice_w: NDArray[np.float64],
+    reach: float,
+    levels: NDArray[np.int64],
+) -> NDArray[np.float64]:
+    """Highest obstacle point above the work plane in both footprints; plain numpy reference.
+
+    Every lattice point q of a fingertip face starts a line ``q + t N`` with ``N = -approach``
+    (towards the hand), ``t`` in ``[-reach, reach]`` cut into ``levels[m]`` equal pieces. Each piece
+    looks up the height ``h`` of the grid cell under its centre; the solid below the elevation map
+    fills the line where ``t <= (h - q_z) / N_z``, so the piece contributes the highest such ``t``
+    within it. The result is the largest ``t`` over all pieces, lines and both fingers, clipped below
+    at ``-reach``: the paper's largest value of ``a(x - x0) + b(y - y0) + c(z - z0)``.
+
+    Parameters
+    ----------
+    heights : (Ny, Nx) float64 ndarray
+        World heights, all finite (see :func:`fill_unknown`). Outside the grid the nearest edge cell
+        is used.
+    origin : (2,) ndarray
+        World ``(x, y)`` of cell ``(0, 0)``, mm.
+    step : float
+        Cell size, mm.
+    position, approach, closing : (M, 3) float64 ndarray
+        World frame; ``approach`` must point downward (``approach[:, 2] < 0``).
+    opening : (M,) float64 ndarray
+        Contact distance, mm.
+    lattice_c, lattice_w : (Nc,), (Nw,) float64 ndarray
+        See :class:`FingerLattice`.
+    reach : float
+        mm; the result lies in ``[-reach, reach]``.
+    levels : (M,) int64 ndarray
+        Pieces per line.
+
+    Returns
+    -------
+    (M,) float64 ndarray
+        mm; the finger clearance is its negative.
+    """
+    m_total = len(opening)
+    out = np.full(m_total, -reach)
+    ny, nx = heights.shape
+    for k in np.unique(levels):
+        sel = np.flatnonzero(levels == k)
+        for chunk in np.array_split(sel, max(1, len(sel) * len(lattice_c) * len(lattice_w) * int(k) // 2_000_000)):
+            n = -approach[chunk]
+            cl, op, pos = closing[chunk], opening[chunk], position[chunk]
+            wd = np.cross(approach[chunk], cl)
+            dt = 2 * reach / k
+            t = reach - (np.arange(k) + 0.5) * dt  # (K,), top first
+            best = np.full(len(chunk), -reach)
+            for side in (-1.0, 1.0):
+                cc = side * (op[:, None] / 2 + lattice_c[None, :])  # (m, Nc)
+                q = (pos[:, None, None, :] + cc[:, :, None, None] * cl[:, None, None, :]
+                     + lattice_w[None, None, :, None] * wd[:, None, None, :])  # (m, Nc, Nw, 3)
+                xy = q[..., None, :2] + t[:, None] * n[:, None, None, None, :2]  # (m, Nc, Nw, K, 2)
+                j = np.clip(np.rint((xy[..., 0] - origin[0]) / step), 0, nx - 1).astype(np.int64)
+                i = np.clip(np.rint((xy[..., 1] - origin[1]) / step), 0, ny - 1).astype(np.int64)
+                h = heights[i, j]
+                tstar = (h - q[..., None, 2]) / n[:, None, None, None, 2]
+                val = np.where(tstar >= t - dt / 2, np.minimum(tstar, t + dt / 2), -np.inf)
+                best = np.maximum(best, val.reshape(len(chunk), -1).max(axis=1))
+            out[chunk] = best
+    return out
+
+
+@numba.njit(cache=True, nogil=True)
+def _highest_numba(heights, origin, step, position, approach, closing, opening, lattice_c, lattice_w,
+                   reach, levels):  # pragma: no cover - compiled
+    m_total = opening.shape[0]
+    ny, nx = heights.shape
+    out = np.empty(m_total)
+    for m in range(m_total):
+        ax, ay, az = approach[m, 0], approach[m, 1], approach[m, 2]
+        cx, cy, cz = closing[m, 0], closing[m, 1], closing[m, 2]
+        wx, wy, wz = ay * cz - az * cy, az * cx - ax * cz, ax * cy - ay * cx
+        nxv, nyv, nzv = -ax, -ay, -az
+        k = levels[m]
+        dt = 2.0 * reach / k
+        best = -reach
+        for side in (-1.0, 1.0):
+            for ci in range(lattice_c.shape[0]):
+                co = side * (opening[m] / 2.0 + lattice_c[ci])
+                for wi in range(lattice_w.shape[0]):
+                    wo = lattice_w[wi]
+                    qx = position[m, 0] + co * cx + wo * wx
+                    qy = position[m, 1] + co * cy + wo * wy
+                    qz = position[m, 2] + co * cz + wo * wz
+                    for s in range(k):
+                        t = reach - (s + 0.5) * dt
+                        if t + dt / 2.0 <= best:
+                            break
+                        j = int(np.rint((qx + t * nxv - origin[0]) / step))
+                        i = int(np.rint((qy + t * nyv - origin[1]) / step))
+                        j = min(max(j, 0), nx - 1)
+                        i = min(max(i, 0), ny - 1)
+                        tstar = (heights[i, j] - qz) / nzv
+                        if tstar >= t - dt / 2.0:
+                            v = min(tstar, t + dt / 2.0)
+                            if v > best:
+                                best = v
+                            break
+        out[m] = best
+    return out
+
+
+def highest_obstacle(
+    heights: NDArray[np.float64],
+    origin: NDArray[np.float64],
+    step: float,
+    position: NDArray[np.float64],
+    approach: NDArray[np.float64],
+    closing: NDArray[np.float64],
+    opening: NDArray[np.float64],
+    lattice_c: NDArray[np.float64],
+    lattice_w: NDArray[np.float64],
+    reach: float,
+    levels: NDArray[np.int64],
+) -> NDArray[np.float64]:
+    """Compiled (numba) :func:`highest_obstacle_numpy`, same arguments and result.
+
+    Each line is walked from the top down and stops at its first solid piece, or as soon as it cannot
+    beat the highest point found so far.
+    """
+    return _highest_numba(
+        np.ascontiguousarray(heights, dtype=np.float64), np.asarray(origin, dtype=np.float64), float(step),
+        np.ascontiguousarray(position, dtype=np.float64), np.ascontiguousarray(approach, dtype=np.float64),
+        np.ascontiguousarray(closing, dtype=np.float64), np.ascontiguousarray(opening, dtype=np.float64),
+        np.ascontiguousarray(lattice_c, dtype=np.float64), np.ascontiguousarray(lattice_w, dtype=np.float64),
+        float(reach), np.ascontiguousarray(levels, dtype=np.int64),
+    )
+
+
+def _check_downward(configs: Configurations) -> None:
+    if len(configs) and np.any(configs.approach[:, 2] >= -1e-6):
+        bad = int(np.sum(configs.approach[:, 2] >= -1e-6))
+        msg = (
+            f"{bad} configurations approach horizontally or from below (approach z >= 0); the "
+            "elevation map only describes what lies below a hand coming from above. Drop them first"
+        )
+        raise InputError(msg)
+
+
+def finger_clearance(
+    configs: Configurations,
+    elevation: ElevationMap,
+    gripper: Gripper,
+    *,
+    backend: str = "numba",
+    filled: NDArray[np.float64] | None = None,
+) -> NDArray[np.float64]:
+    """Finger clearance of every configuration against an elevation map (sec. 3.3).
+
+    Parameters
+    ----------
+    configs : Configurations
+        M configurations in the world frame, approaching from above.
+    elevation : ElevationMap
+        World heights; NaN cells count as obstacles as tall as the highest known height next to them.
+    gripper : Gripper
+    backend : {'numba', 'numpy'}
+        The compiled kernel or its plain numpy reference (same result).
+    filled : (Ny, Nx) ndarray, optional
+        ``fill_unknown(elevation.grid)``, when the caller has it already.
+
+    Returns
+    -------
+    (M,) float64 ndarray
+        Distance, mm, from the work plane down to the highest obstacle point in the two finger
+        footprints, along the approach. Positive means collision-free; negative is how far the
+        obstacle reaches above the fingertips. Clipped to ``[-finger_length, finger_length]``.
+
+    Raises
+    ------
+    InputError
+        A configuration does not approach from above, or the map is all unknown.
+    """
+    if backend not in ("numba", "numpy"):
+        msg = f"backend must be 'numba' or 'numpy', got {backend!r}"
+        raise InputError(msg)
+    _check_downward(configs)
+    if len(configs) == 0:
+        return np.zeros(0)
+    heights = fill_unknown(elevation.grid) if filled is None else filled
+    lat = FingerLattice.for_grid(gripper, elevation.step)
+    reach = gripper.finger_length
+    levels = _levels(configs.approach, reach, elevation.step)
+    fn = highest_obstacle if backend == "numba" else highest_obstacle_numpy
+    hi = fn(heights, elevation.origin, elevation.step, configs.position, configs.approach, configs.closing,
+            configs.opening, lat.c, lat.w, reach, levels)
+    return -hi
+
+
+def finger_footprints(configs: Configurations, gripper: Gripper) -> NDArray[np.float64]:
+    """Corners of both fingertip faces in the work plane, world frame.
+
+    Returns
+    -------
+    (M, 2, 4, 3) float64 ndarray
+        For each configuration, finger 0 (on the first contact's side) and finger 1, four corners in
+        order around the rectangle, mm.
+    """
+    wd = configs.width_direction
+    c0 = gripper.clearance_margin
+    c1 = c0 + gripper.finger_thickness
+    hw = gripper.finger_width / 2
+    out = np.empty((len(configs), 2, 4, 3))
+    for f, side in enumerate((-1.0, 1.0)):
+        for k, (c, w) in enumerate(((c0, -hw), (c1, -hw), (c1, hw), (c0, hw))):
+            off = side * (configs.opening / 2 + c)
+            out[:, f, k] = configs.position + off[:, None] * configs.closing + w * wd
+    return out

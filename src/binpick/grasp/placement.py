@@ -1,0 +1,227 @@
+"""Placing the part model in the world from the vision results (Ikeuchi et al. 1986, sec. 4).
+
+The attitude (EGI matching) gives the rotation, the target region's centroid gives a line of sight,
+and the elevation map (PRISM) gives how far along that line the part lies.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import trimesh
+from numpy.typing import NDArray
+
+from binpick.egi.attitude import Attitude
+from binpick.errors import InputError
+from binpick.geometry.camera import Camera
+from binpick.geometry.transforms import RigidTransform
+from binpick.objects.model import PartModel
+from binpick.prism.maps import ElevationMap
+from binpick.segment.regions import Region
+
+__all__ = ["exclude_target", "locate", "model_heights", "part_surfaces"]
+
+
+def _cell_centres(origin: NDArray, step: float, shape: tuple[int, int]) -> tuple[NDArray, NDArray]:
+    ny, nx = shape
+    return origin[0] + np.arange(nx) * step, origin[1] + np.arange(ny) * step
+
+
+def part_surfaces(
+    mesh: trimesh.Trimesh, origin: NDArray, step: float, shape: tuple[int, int]
+) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+    """Top and bottom surface heights of a world-frame mesh over a grid.
+
+    Returns
+    -------
+    top, bottom : (Ny, Nx) float64 ndarray
+        World z of the highest and lowest surface point above each cell centre, mm; NaN where the
+        mesh is not over the cell.
+    """
+    origin = np.asarray(origin, dtype=np.float64)
+    xs, ys = _cell_centres(origin, step, shape)
+    lo, hi = mesh.bounds
+    jj = np.flatnonzero((xs >= lo[0] - step) & (xs <= hi[0] + step))
+    ii = np.flatnonzero((ys >= lo[1] - step) & (ys <= hi[1] + step))
+    top = np.full(shape, np.nan)
+    bottom = np.full(shape, np.nan)
+    if len(ii) == 0 or len(jj) == 0:
+        return top, bottom
+    gi, gj = (a.ravel() for a in np.meshgrid(ii, jj, indexing="ij"))
+    n = len(gi)
+    above = np.column_stack([xs[gj], ys[gi], np.full(n, hi[2] + 1.0)])
+    below = np.column_stack([xs[gj], ys[gi], np.full(n, lo[2] - 1.0)])
+    for start, d, out in ((above, -1.0, top), (below, 1.0, bottom)):
+        locs, idx, _ = mesh.ray.intersects_location(start, np.tile([0.0, 0.0, d], (n, 1)), multiple_hits=False)
+        out[gi[idx], gj[idx]] = locs[:, 2]
+    return top, bottom
+
+
+def exclude_target(
+    heights: NDArray[np.float64],
+    elevation: ElevationMap,
+    model: PartModel,
+    pose: RigidTransform,
+    *,
+    tol: float = 3.0,
+) -> NDArray[np.float64]:
+    """Heights with the target's own top surface replaced by its underside.
+
+    An elevation map is a height field: everything below a measured surface counts as solid. For
+    the target that is wrong where its shape is known: a finger may pass beside it and under its
+    overhangs (the inner finger of a tilted grasp goes through the doughnut's hole and under the
+    inner lip, Fig. 24). Cells whose height the placed model explains (within ``tol`` of its top
+    surface) therefore take the height of the model's underside instead; what lies below the
+    underside stays unknown and so solid. The part's own body is kept out of the fingers' way by the
+    legal grasp configurations, not by this test.
+
+    Parameters
+    ----------
+    heights : (Ny, Nx) ndarray
+        Finite world heights on ``elevation``'s grid (:func:`binpick.grasp.fill_unknown`), mm.
+    elevation : ElevationMap
+        For the grid's origin and step.
+    model : PartModel
+    pose : RigidTransform
+        The target's object-to-world pose.
+    tol : float
+        mm.
+
+    Returns
+    -------
+    (Ny, Nx) float64 ndarray
+    """
+    mesh = model.mesh.copy()
+    mesh.apply_transform(pose.matrix())
+    top, bottom = part_surfaces(mesh, elevation.origin, elevation.step, heights.shape)
+    own = np.isfinite(top) & np.isfinite(bottom) & (np.abs(heights - top) <= tol)
+    out = np.array(heights, dtype=np.float64)
+    out[own] = np.minimum(out[own], bottom[own])
+    return out
+
+
+def model_heights(model: PartModel, rotation: NDArray[np.float64], xy: NDArray[np.float64]) -> NDArray[np.float64]:
+    """Height of the part's top surface above its centre, seen from above, at horizontal offsets.
+
+    Parameters
+    ----------
+    model : PartModel
+    rotation : (3, 3) ndarray
+        Object-to-world rotation.
+    xy : (N, 2) ndarray
+        World ``(x, y)`` offsets from the part's centre, mm.
+
+    Returns
+    -------
+    (N,) float64 ndarray
+        ``z`` of the topmost surface point above each offset, relative to the centre, mm; NaN where
+        the part is not under that offset.
+    """
+    xy = np.asarray(xy, dtype=np.float64).reshape(-1, 2)
+    top = model.bounding_radius + 1.0
+    # Rays in the object frame: the world's downward rays rotated back.
+    origins_w = np.column_stack([xy, np.full(len(xy), top)])
+    origins = origins_w @ rotation  # R^T x, row-wise
+    down = np.array([0.0, 0.0, -1.0]) @ rotation
+    out = np.full(len(xy), np.nan)
+    if len(xy) == 0:
+        return out
+    locs, idx, _ = model.mesh.ray.intersects_location(origins, np.tile(down, (len(xy), 1)), multiple_hits=False)
+    if len(idx):
+        out[idx] = (locs @ rotation.T)[:, 2]
+    return out
+
+
+def _region_cells(region: Region, elevation: ElevationMap, camera: Camera) -> tuple[NDArray, NDArray]:
+    """World points ``(x, y, z)`` of the elevation cells that the camera sees inside the region."""
+    g = elevation.grid
+    ii, jj = np.nonzero(np.isfinite(g))
+    pts = np.column_stack([elevation.origin[0] + jj * elevation.step, elevation.origin[1] + ii * elevation.step,
+                           g[ii, jj]])
+    uv = camera.project(pts)
+    ok = np.all(np.isfinite(uv), axis=1)
+    u = np.rint(uv[:, 0]).astype(np.int64, copy=False) if ok.any() else np.zeros(len(pts), dtype=np.int64)
+    v = np.rint(uv[:, 1]).astype(np.int64, copy=False) if ok.any() else np.zeros(len(pts), dtype=np.int64)
+    h, w = region.mask.shape
+    ok &= (u >= 0) & (u < w) & (v >= 0) & (v < h)
+    inside = np.zeros(len(pts), dtype=bool)
+    inside[ok] = region.mask[v[ok], u[ok]]
+    return pts[inside], inside
+
+
+def locate(
+    target: Region,
+    attitude: Attitude,
+    elevation: ElevationMap,
+    model: PartModel,
+    camera: Camera,
+    *,
+    iterations: int = 4,
+) -> RigidTransform:
+    """The target's object-to-world pose from its region, attitude and the elevation map.
+
+    The world rotation is ``camera.pose.rotation.T @ attitude.rotation`` (the attitude is
+    object-to-camera). The part's centre lies on the line of sight through the region's centroid;
+    its height is where the model, so rotated, best explains the elevation over the region: the
+    median, over the elevation cells the camera sees inside the region, of the measured height minus
+    the model's top-surface height above its centre at that cell. The centre moves along the line of
+    sight as its height changes, so the two are found together in a few rounds.
+
+    Parameters
+    ----------
+    target : Region
+        The target region in ``camera``'s image.
+    attitude : Attitude
+    elevation : ElevationMap
+    model : PartModel
+    camera : Camera
+        The camera the region and attitude refer to (the photometric one).
+    iterations : int
+        Rounds of the height / line-of-sight update.
+
+    Returns
+    -------
+    RigidTransform
+        Object-to-world, mm.
+
+    Raises
+    ------
+    InputError
+        The attitude is a failed one, the region's mask does not match the camera, or no elevation
+        cell with a known height falls inside the region.
+
+    Notes
+    -----
+    The paper takes the elevation at the pickup point. For a part of revolution such as the torus the
+    centroid of its silhouette is the image of its centre, so the line of sight is exact; for other
+    parts it is an approximation.
+    """
+    if not attitude:
+        msg = f"cannot place the target: the attitude is a failed one ({attitude.reason})"
+        raise InputError(msg)
+    if target.mask.shape != (camera.height, camera.width):
+        msg = f"region mask has shape {target.mask.shape} but the camera is {camera.height}x{camera.width}"
+        raise InputError(msg)
+    rot = camera.pose.rotation.T @ np.asarray(attitude.rotation, dtype=np.float64)
+    left, _, right = np.linalg.svd(rot)
+    rot = left @ right
+    pts, _ = _region_cells(target, elevation, camera)
+    if len(pts) == 0:
+        msg = "no elevation cell with a known height lies inside the target region; check the stereo map covers it"
+        raise InputError(msg)
+    eye = camera.center
+    ray = camera.pose.rotation.T @ camera.pixel_rays(np.asarray(target.centroid, dtype=np.float64))
+    if abs(ray[2]) < 1e-9:
+        msg = "the line of sight through the region centroid is horizontal; the height cannot place the part"
+        raise InputError(msg)
+    z_top = float(np.percentile(pts[:, 2], 95))
+    extent = float(np.max((model.mesh.vertices @ rot.T)[:, 2]))
+    zc = z_top - extent
+    for _ in range(iterations):
+        centre = eye + ray * (zc - eye[2]) / ray[2]
+        rel = model_heights(model, rot, pts[:, :2] - centre[:2])
+        ok = np.isfinite(rel)
+        if ok.sum() < 3:
+            break
+        zc = float(np.median(pts[ok, 2] - rel[ok]))
+    centre = eye + ray * (zc - eye[2]) / ray[2]
+    return RigidTransform(rot, centre)

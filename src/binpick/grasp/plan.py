@@ -1,0 +1,325 @@
+"""Choosing a collision-free grasp: the paper's three strategies and one for any mesh (sec. 4)."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from typing import Literal
+
+import numpy as np
+from numpy.typing import NDArray
+
+from binpick.egi.attitude import Attitude
+from binpick.errors import InputError
+from binpick.geometry.camera import Camera
+from binpick.geometry.transforms import RigidTransform
+from binpick.grasp.clearance import fill_unknown, finger_clearance
+from binpick.grasp.configurations import (
+    Configurations,
+    fingers_enter_part,
+    mesh_configurations,
+    torus_configurations,
+)
+from binpick.grasp.gripper import Gripper
+from binpick.grasp.placement import exclude_target, locate
+from binpick.objects.model import PartModel
+from binpick.prism.maps import ElevationMap
+from binpick.segment.regions import Region
+
+__all__ = ["STRATEGIES", "Grasp", "GraspPlan", "Scored", "plan"]
+
+Strategy = Literal["simple", "ring2d", "ring3d", "antipodal"]
+STRATEGIES: tuple[str, ...] = ("simple", "ring2d", "ring3d", "antipodal")
+_FLIP = np.diag([1.0, -1.0, -1.0])
+
+
+@dataclass(frozen=True)
+class Grasp:
+    """One grasp configuration placed in the world, with its finger clearance.
+
+    Attributes
+    ----------
+    position : (3,) ndarray
+        World point midway between the two contacts, mm.
+    approach : (3,) ndarray
+        Unit world direction from the hand towards the part (usually downward).
+    closing : (3,) ndarray
+        Unit world direction along the line through the contacts.
+    opening : float
+        Distance between the contacts, mm.
+    clearance : float
+        Finger clearance, mm; positive when collision-free.
+    strategy : str
+    params : dict of str to float
+        The configuration's parameters: ``alpha``, ``beta`` (radians) and ``grasp_class`` for the
+        torus, ``pair`` and ``theta`` for a mesh.
+    """
+
+    position: NDArray[np.float64]
+    approach: NDArray[np.float64]
+    closing: NDArray[np.float64]
+    opening: float
+    clearance: float
+    strategy: str
+    params: dict[str, float] = field(default_factory=dict)
+
+    @property
+    def collision_free(self) -> bool:
+        return self.clearance > 0
+
+    @property
+    def contacts(self) -> NDArray[np.float64]:
+        """(2, 3) the two grasp points, world, mm."""
+        h = self.opening / 2 * self.closing
+        return np.stack([self.position - h, self.position + h])
+
+    def to_dict(self) -> dict:
+        return {
+            "position_mm": self.position.tolist(), "approach": self.approach.tolist(),
+            "closing": self.closing.tolist(), "opening_mm": float(self.opening),
+            "clearance_mm": float(self.clearance), "strategy": self.strategy,
+            "params": {k: float(v) for k, v in self.params.items()},
+        }
+
+
+@dataclass(frozen=True)
+class Scored:
+    """Every configuration a strategy considered, in the world, with its finger clearance.
+
+    Attributes
+    ----------
+    configurations : Configurations
+        M configurations, world frame.
+    clearance : (M,) ndarray
+        mm; positive when collision-free.
+    strategy : str
+    """
+
+    configurations: Configurations
+    clearance: NDArray[np.float64]
+    strategy: str
+
+    def __len__(self) -> int:
+        return len(self.clearance)
+
+    def grasp(self, index: int) -> Grasp:
+        c = self.configurations
+        return Grasp(
+            c.position[index].copy(), c.approach[index].copy(), c.closing[index].copy(), float(c.opening[index]),
+            float(self.clearance[index]), self.strategy, {k: float(v[index]) for k, v in c.params.items()},
+        )
+
+    def to_dict(self) -> dict:
+        c = self.configurations
+        return {
+            "position_mm": c.position.tolist(), "approach": c.approach.tolist(), "closing": c.closing.tolist(),
+            "opening_mm": c.opening.tolist(), "clearance_mm": self.clearance.tolist(),
+            "params": {k: v.tolist() for k, v in c.params.items()},
+        }
+
+
+@dataclass(frozen=True)
+class GraspPlan:
+    """The result of :func:`plan`: the best collision-free grasp and everything scored.
+
+    Falsy, with ``best`` None and a ``reason``, when no collision-free grasp exists.
+
+    Attributes
+    ----------
+    best : Grasp or None
+    scored : Scored
+    reason : str
+        Empty on success.
+    pose : RigidTransform or None
+        The target's object-to-world pose used.
+    gripper : Gripper or None
+    """
+
+    best: Grasp | None
+    scored: Scored
+    reason: str = ""
+    pose: RigidTransform | None = None
+    gripper: Gripper | None = None
+
+    def __bool__(self) -> bool:
+        return self.best is not None
+
+    def to_dict(self, *, include_scored: bool = True) -> dict:
+        d: dict = {
+            "best": None if self.best is None else self.best.to_dict(),
+            "reason": self.reason,
+            "strategy": self.scored.strategy,
+            "n_scored": len(self.scored),
+            "pose": None if self.pose is None else self.pose.to_dict(),
+            "gripper": None if self.gripper is None else self.gripper.to_dict(),
+        }
+        if include_scored:
+            d["scored"] = self.scored.to_dict()
+        return d
+
+
+def _is_torus(model: PartModel) -> bool:
+    return model.name == "torus" and {"major_radius", "minor_radius"} <= set(model.params)
+
+
+def _object_configurations(
+    model: PartModel, gripper: Gripper, strategy: str, n_alpha: int, betas: NDArray | None, friction: float,
+    seed: int,
+) -> Configurations:
+    if strategy == "antipodal" or (strategy == "simple" and not _is_torus(model)):
+        return mesh_configurations(model.mesh, gripper, friction=friction, seed=seed)
+    if not _is_torus(model):
+        msg = f"strategy {strategy!r} models the part as a doughnut; {model.name!r} is not a torus: use 'antipodal'"
+        raise InputError(msg)
+    r_big, r = model.params["major_radius"], model.params["minor_radius"]
+    if strategy == "simple":
+        c = torus_configurations(r_big, r, gripper, n_alpha=n_alpha, classes=(2,))
+    elif strategy == "ring2d":
+        c = torus_configurations(r_big, r, gripper, n_alpha=n_alpha)
+    else:
+        b = np.radians(np.arange(-60.0, 60.1, 7.5)) if betas is None else np.asarray(betas, dtype=np.float64)
+        c = torus_configurations(r_big, r, gripper, n_alpha=n_alpha, betas=b)
+    # The legal rotation is limited by the part's shape: a finger must not enter the doughnut itself
+    # (a wide inner finger does not fit in the hole).
+    return c.subset(~fingers_enter_part(model.mesh, c, gripper))
+
+
+def _best_index(clearance: NDArray[np.float64], approach: NDArray[np.float64]) -> int:
+    """Greatest clearance; among equal ones (e.g. all at the reach) the most nearly vertical approach."""
+    top = clearance.max()
+    tied = np.flatnonzero(clearance >= top - 1e-9)
+    return int(tied[np.argmin(approach[tied, 2])])
+
+
+def plan(
+    target: Region | None,
+    attitude: Attitude | None,
+    elevation: ElevationMap,
+    model: PartModel,
+    gripper: Gripper | None = None,
+    *,
+    strategy: Strategy = "ring3d",
+    camera: Camera | None = None,
+    pose: RigidTransform | None = None,
+    n_alpha: int = 72,
+    betas: NDArray[np.float64] | None = None,
+    max_tilt: float = np.radians(60.0),
+    friction: float = 0.0,
+    seed: int = 0,
+    backend: str = "numba",
+    exclude_own: bool = True,
+) -> GraspPlan:
+    """A collision-free grasp of the target with the greatest finger clearance.
+
+    Parameters
+    ----------
+    target : Region or None
+        The target region (in ``camera``'s image). Not needed when ``pose`` is given.
+    attitude : Attitude or None
+        Object-to-camera rotation from EGI matching. Not needed when ``pose`` is given.
+    elevation : ElevationMap
+        World heights; NaN is an obstacle as tall as the highest known height around it.
+    model : PartModel
+    gripper : Gripper, optional
+        Defaults to ``Gripper()``.
+    strategy : {'simple', 'ring2d', 'ring3d', 'antipodal'}
+        ``'simple'`` grips at the highest point of the target (Example 1: for the torus, the class 2
+        grasp whose tube centre is highest) and only checks that one configuration. ``'ring2d'``
+        searches the 2D ring model's configurations over ``alpha`` (Example 2), ``'ring3d'`` the 3D
+        model's over ``alpha`` and ``beta`` (Example 3). ``'antipodal'`` searches the legal
+        configurations found on the mesh (any part).
+    camera : Camera, optional
+        Needed with ``target`` and ``attitude`` to place the part (:func:`locate`).
+    pose : RigidTransform, optional
+        The target's object-to-world pose, given directly (constructed scenes, tests, ground truth).
+    n_alpha : int
+        Axial planes of the torus models (72 = every 5°).
+    betas : (B,) ndarray, optional
+        Tilts of the 3D model, radians; default every 7.5° from -60° to 60°.
+    max_tilt : float
+        Largest angle between the approach and straight down, radians; steeper configurations are
+        not considered.
+    friction : float
+        Friction coefficient for the antipodal search; 0 demands collinear normals.
+    seed : int
+        Seeds the antipodal surface sampling.
+    backend : {'numba', 'numpy'}
+        Clearance kernel.
+    exclude_own : bool
+        Let the fingers pass beside and under the target where its placed model explains the
+        elevation map (:func:`binpick.grasp.exclude_target`), instead of taking the height field
+        below its surface as solid.
+
+    Returns
+    -------
+    GraspPlan
+        Truthy with ``best`` when a collision-free configuration exists; falsy with ``reason``
+        otherwise. ``scored`` holds every configuration considered with its clearance.
+
+    Raises
+    ------
+    InputError
+        Unknown strategy, a doughnut strategy for a part that is not a torus, no pose and no means to
+        find one, or an elevation map with no known height.
+
+    Notes
+    -----
+    For the torus the pose is first turned by the part's up/down symmetry so that its axis points up
+    in the world; ``beta > 0`` then tilts the hand to come from above the hole, the inner finger
+    going down through it (Fig. 24). Class 1 grasps are offered only to grippers that open wide
+    enough; with the default gripper they are discarded, as in the paper.
+    """
+    if strategy not in STRATEGIES:
+        msg = f"unknown strategy {strategy!r}; choose one of {', '.join(STRATEGIES)}"
+        raise InputError(msg)
+    gripper = Gripper() if gripper is None else gripper
+    if not isinstance(gripper, Gripper):
+        msg = f"gripper must be a binpick.grasp.Gripper, got {type(gripper).__name__}"
+        raise InputError(msg)
+    if not isinstance(elevation, ElevationMap):
+        msg = f"elevation must be an ElevationMap, got {type(elevation).__name__}; use ElevationMap.from_grid"
+        raise InputError(msg)
+    if not isinstance(model, PartModel):
+        msg = f"model must be a PartModel (binpick.objects.torus(), ...), got {type(model).__name__}"
+        raise InputError(msg)
+    if not 0 < max_tilt <= np.pi / 2:
+        msg = f"max_tilt must be in (0, pi/2] radians, got {max_tilt}"
+        raise InputError(msg)
+    if pose is None:
+        if target is None or attitude is None or camera is None:
+            msg = "plan needs either pose=RigidTransform(...) or target, attitude and camera to locate the part"
+            raise InputError(msg)
+        pose = locate(target, attitude, elevation, model, camera)
+    if _is_torus(model) and (pose.rotation @ [0.0, 0.0, 1.0])[2] < 0:
+        pose = RigidTransform(pose.rotation @ _FLIP, pose.translation)
+    filled = fill_unknown(elevation.grid)
+    if exclude_own:
+        filled = exclude_target(filled, elevation, model, pose)
+
+    obj = _object_configurations(model, gripper, strategy, n_alpha, betas, friction, seed)
+    world = obj.transformed(pose)
+    empty = Scored(world.subset(np.zeros(0, dtype=np.int64)), np.zeros(0), strategy)
+    if len(world) == 0:
+        msg = (
+            f"no legal grasp configuration of the {model.name} fits the gripper "
+            f"(openings {gripper.min_opening:g}-{gripper.max_opening:g} mm with a {gripper.clearance_margin:g} mm margin)"
+        )
+        return GraspPlan(None, empty, msg, pose, gripper)
+    world = world.subset(world.approach[:, 2] <= -np.cos(max_tilt))
+    if len(world) == 0:
+        msg = f"no legal grasp configuration approaches from above within {np.degrees(max_tilt):.0f}° of vertical"
+        return GraspPlan(None, empty, msg, pose, gripper)
+    if strategy == "simple":
+        z = np.round(world.position[:, 2], 9)
+        world = world.subset(np.array([int(np.argmax(z))]))
+    clearance = finger_clearance(world, elevation, gripper, backend=backend, filled=filled)
+    scored = Scored(world, clearance, strategy)
+    i = _best_index(clearance, world.approach)
+    if clearance[i] <= 0:
+        g = scored.grasp(i)
+        where = ", ".join(f"{k}={np.degrees(v):.1f}°" for k, v in g.params.items() if k in ("alpha", "beta", "theta"))
+        msg = (
+            f"all {len(world)} configurations collide; the best reaches {-clearance[i]:.1f} mm into an "
+            f"obstacle ({where})"
+        )
+        return GraspPlan(None, scored, msg, pose, gripper)
+    return GraspPlan(scored.grasp(i), scored, "", pose, gripper)
