@@ -1,6 +1,11 @@
-"""Binary correlation of packed sign descriptors: a numba kernel and its plain numpy reference.
+"""Binary correlation of packed sign descriptors: numba kernels and their plain numpy references.
 
-Both functions have the same signature and give the same result (STYLE.md rule 4); ``tests`` check it.
+Each compiled function has a numpy twin with the same signature and the same result (STYLE.md rule 4);
+the tests check that they agree on random input.
+
+* :func:`correlate` — the agreement counts over a band of candidates (a cost volume).
+* :func:`band_peaks` — the correlation peak of each pixel over its own band, its sub-pixel position,
+  agreement and distinctiveness, without storing the volume (what matching uses).
 """
 
 from __future__ import annotations
@@ -10,18 +15,45 @@ from numba import njit, prange, types
 from numba.extending import intrinsic
 from numpy.typing import NDArray
 
-__all__ = ["correlate", "correlate_numba", "correlate_numpy"]
+__all__ = [
+    "EQUIANGULAR",
+    "PARABOLA",
+    "band_peaks",
+    "band_peaks_numba",
+    "band_peaks_numpy",
+    "correlate",
+    "correlate_numba",
+    "correlate_numpy",
+    "pack_rows",
+    "pack_rows_numba",
+    "pack_rows_numpy",
+]
+
+EQUIANGULAR = 0
+PARABOLA = 1
+
+_F32 = NDArray[np.float32]
+_Peaks = tuple[_F32, _F32, _F32, _F32, NDArray[np.bool_]]
 
 
 @intrinsic
-def _popcount(typingctx, x):  # noqa: ARG001 - numba's intrinsic protocol
+def _popcount(typingctx, x):
     """The CPU's population count of a ``uint64`` (LLVM ``ctpop``)."""
     sig = types.uint64(types.uint64)
 
-    def codegen(context, builder, signature, args):  # noqa: ARG001
+    def codegen(context, builder, signature, args):
         return builder.ctpop(args[0])
 
     return sig, codegen
+
+
+def _popcount_numpy(x: NDArray[np.uint64]) -> NDArray[np.int64]:
+    """Population count of every ``uint64`` along the last axis, summed."""
+    b = np.unpackbits(np.ascontiguousarray(x).view(np.uint8).reshape(*x.shape[:-1], -1), axis=-1)
+    return b.sum(axis=-1, dtype=np.int64)
+
+
+# --- the cost volume -------------------------------------------------------------------------------
 
 
 def correlate_numpy(
@@ -56,16 +88,13 @@ def correlate_numpy(
     h, w, k = left.shape
     out = np.full((h, w, n_e, n_d), -1, dtype=np.int16)
     vv, uu = np.mgrid[0:h, 0:w]
-    nbits = 64 * k
     for j in range(n_e):
         vr = vv + e_lo + j
         for i in range(n_d):
             ur = uu - (d_lo + i)
             ok = (vr >= 0) & (vr < h) & (ur >= 0) & (ur < w)
-            x = left[ok] ^ right[vr[ok], ur[ok]]
-            # popcount of uint64 words: bytes, then a table.
-            pc = np.unpackbits(x.view(np.uint8).reshape(x.shape[0], -1), axis=1).sum(axis=1)
-            out[ok, j, i] = (nbits - pc).astype(np.int16)
+            pc = _popcount_numpy(left[ok] ^ right[vr[ok], ur[ok]])
+            out[ok, j, i] = (64 * k - pc).astype(np.int16)
     return out
 
 
@@ -77,13 +106,9 @@ def _correlate_numba(left, right, d_lo, n_d, e_lo, n_e, out):  # pragma: no cove
         for u in range(w):
             for j in range(n_e):
                 vr = v + e_lo[v, u] + j
-                if vr < 0 or vr >= h:
-                    for i in range(n_d):
-                        out[v, u, j, i] = -1
-                    continue
                 for i in range(n_d):
                     ur = u - (d_lo[v, u] + i)
-                    if ur < 0 or ur >= w:
+                    if vr < 0 or vr >= h or ur < 0 or ur >= w:
                         out[v, u, j, i] = -1
                         continue
                     pc = 0
@@ -112,3 +137,286 @@ def correlate_numba(
 
 
 correlate = correlate_numba
+
+
+# --- peaks over per-pixel bands --------------------------------------------------------------------
+
+
+def band_peaks_numpy(
+    left: NDArray[np.uint64],
+    right: NDArray[np.uint64],
+    d_lo: NDArray[np.int32],
+    d_n: NDArray[np.int32],
+    e_lo: NDArray[np.int32],
+    n_e: int,
+    d_first: int,
+    d_last: int,
+    kind: int,
+) -> _Peaks:
+    """The correlation peak of every pixel over its own band of candidates.
+
+    Parameters
+    ----------
+    left, right : (H, W, K) uint64 ndarray
+        Packed sign descriptors.
+    d_lo, d_n : (H, W) int32 ndarray
+        Each pixel's candidate disparities ``d_lo .. d_lo + d_n - 1`` (``d_n >= 1``).
+    e_lo : (H, W) int32 ndarray
+        Each pixel's first candidate vertical offset.
+    n_e : int
+        Number of candidate vertical offsets.
+    d_first, d_last : int
+        A peak at a disparity outside ``d_first .. d_last`` is not interior (it may lie outside the range).
+    kind : {0, 1}
+        Sub-pixel fit: :data:`EQUIANGULAR` (V-shaped) or :data:`PARABOLA`.
+
+    Returns
+    -------
+    disparity, vertical : (H, W) float32 ndarray
+        Sub-pixel peak position (the vertical offset by a parabola); NaN where there is no candidate.
+    agreement : (H, W) float32 ndarray
+        Fraction of agreeing signs at the peak (0.5 = chance).
+    distinctiveness : (H, W) float32 ndarray
+        Peak agreement minus that of the best other local maximum over disparity (or of the lowest
+        candidate, if there is no other maximum).
+    interior : (H, W) bool ndarray
+        The peak has both disparity neighbours inside the band and lies within ``d_first .. d_last``.
+    """
+    h, w, k = left.shape
+    nbits = 64 * k
+    n_d = int(d_n.max())
+    c = correlate_numpy(left, right, d_lo, n_d, e_lo, n_e).astype(np.float64)
+    inband = np.arange(n_d)[None, None, :] < d_n[:, :, None]
+    c[~np.broadcast_to(inband[:, :, None, :], c.shape)] = -1
+    c[c < 0] = -np.inf
+    flat = c.reshape(h, w, -1)
+    kbest = flat.argmax(axis=2)  # first maximum in (e, d) order, as the compiled kernel
+    j, i = np.divmod(kbest, n_d)
+    vv, uu = np.mgrid[0:h, 0:w]
+    best = flat[vv, uu, kbest]
+    found = np.isfinite(best)
+    cm = np.where(i > 0, c[vv, uu, j, np.maximum(i - 1, 0)], -np.inf)
+    cp = np.where(i < n_d - 1, c[vv, uu, j, np.minimum(i + 1, n_d - 1)], -np.inf)
+    d_int = d_lo + i
+    interior = found & np.isfinite(cm) & np.isfinite(cp) & (d_int >= d_first) & (d_int <= d_last)
+    dd = np.where(interior, _subpixel_numpy(cm, best, cp, kind), 0.0)
+    em = np.where(j > 0, c[vv, uu, np.maximum(j - 1, 0), i], -np.inf)
+    ep = np.where(j < n_e - 1, c[vv, uu, np.minimum(j + 1, n_e - 1), i], -np.inf)
+    v_in = found & np.isfinite(em) & np.isfinite(ep)
+    de = np.where(v_in, _subpixel_numpy(em, best, ep, PARABOLA), 0.0)
+    curve = c.max(axis=2)
+    pad = np.full((h, w, 1), -np.inf)
+    lft = np.concatenate([pad, curve[:, :, :-1]], axis=2)
+    rgt = np.concatenate([curve[:, :, 1:], pad], axis=2)
+    local = (curve >= lft) & (curve >= rgt) & np.isfinite(curve)
+    near = np.abs(np.arange(n_d)[None, None, :] - i[:, :, None]) <= 1
+    others = np.where(local & ~near, curve, -np.inf).max(axis=2)
+    lowest = np.where(np.isfinite(curve), curve, np.inf).min(axis=2)
+    second = np.where(np.isfinite(others), others, lowest)
+    agreement = np.where(found, best / nbits, 0.0).astype(np.float32)
+    distinct = np.where(found, (best - second) / nbits, 0.0).astype(np.float32)
+    disparity = np.where(found, d_int + dd, np.nan).astype(np.float32)
+    vertical = np.where(found, e_lo + j + de, np.nan).astype(np.float32)
+    return disparity, vertical, agreement, distinct, interior
+
+
+def _subpixel_numpy(cm: NDArray, c0: NDArray, cp: NDArray, kind: int) -> NDArray[np.float64]:
+    with np.errstate(divide="ignore", invalid="ignore"):
+        if kind == PARABOLA:
+            den = 2.0 * (2.0 * c0 - cm - cp)
+        else:
+            den = 2.0 * np.maximum(c0 - cm, c0 - cp)
+        off = np.where(den > 0, (cp - cm) / den, 0.0)
+    return np.clip(np.nan_to_num(off), -0.5, 0.5)
+
+
+@njit(cache=True, nogil=True, inline="always")
+def _subpixel_one(cm, c0, cp, kind):  # pragma: no cover - compiled
+    if kind == 1:
+        den = 2.0 * (2.0 * c0 - cm - cp)
+    else:
+        den = 2.0 * max(c0 - cm, c0 - cp)
+    if den <= 0:
+        return 0.0
+    off = (cp - cm) / den
+    return min(0.5, max(-0.5, off))
+
+
+@njit(parallel=True, cache=True, nogil=True)
+def _band_peaks_numba(
+    left, right, d_lo, d_n, e_lo, n_e, d_first, d_last, kind, n_max, o_d, o_e, o_a, o_s, o_in
+):  # pragma: no cover - compiled
+    h, w, k = left.shape
+    nbits = 64 * k
+    for v in prange(h):
+        cost = np.empty((n_e, n_max), dtype=np.int32)
+        curve = np.empty(n_max, dtype=np.int32)
+        for u in range(w):
+            nd = d_n[v, u]
+            dl = d_lo[v, u]
+            el = e_lo[v, u]
+            best = -1
+            bi = 0
+            bj = 0
+            for j in range(n_e):
+                vr = v + el + j
+                for i in range(nd):
+                    ur = u - (dl + i)
+                    c = -1
+                    if vr >= 0 and vr < h and ur >= 0 and ur < w:
+                        pc = 0
+                        for q in range(k):
+                            pc += _popcount(left[v, u, q] ^ right[vr, ur, q])
+                        c = nbits - pc
+                    cost[j, i] = c
+                    if c > best:
+                        best = c
+                        bi = i
+                        bj = j
+            if best < 0:
+                o_d[v, u] = np.nan
+                o_e[v, u] = np.nan
+                o_a[v, u] = 0.0
+                o_s[v, u] = 0.0
+                o_in[v, u] = False
+                continue
+            cm = cost[bj, bi - 1] if bi > 0 else -1
+            cp = cost[bj, bi + 1] if bi < nd - 1 else -1
+            dint = dl + bi
+            inside = cm >= 0 and cp >= 0 and dint >= d_first and dint <= d_last
+            dd = _subpixel_one(float(cm), float(best), float(cp), kind) if inside else 0.0
+            em = cost[bj - 1, bi] if bj > 0 else -1
+            ep = cost[bj + 1, bi] if bj < n_e - 1 else -1
+            de = _subpixel_one(float(em), float(best), float(ep), 1) if (em >= 0 and ep >= 0) else 0.0
+            for i in range(nd):
+                m = -1
+                for j in range(n_e):
+                    if cost[j, i] > m:
+                        m = cost[j, i]
+                curve[i] = m
+            other = -1
+            lowest = nbits + 1
+            for i in range(nd):
+                ci = curve[i]
+                if ci < 0:
+                    continue
+                if ci < lowest:
+                    lowest = ci
+                if abs(i - bi) <= 1:
+                    continue
+                lft = curve[i - 1] if i > 0 else -1
+                rgt = curve[i + 1] if i < nd - 1 else -1
+                if ci >= lft and ci >= rgt and ci > other:
+                    other = ci
+            second = other if other >= 0 else lowest
+            o_d[v, u] = dint + dd
+            o_e[v, u] = el + bj + de
+            o_a[v, u] = best / nbits
+            o_s[v, u] = (best - second) / nbits
+            o_in[v, u] = inside
+
+
+def band_peaks_numba(
+    left: NDArray[np.uint64],
+    right: NDArray[np.uint64],
+    d_lo: NDArray[np.int32],
+    d_n: NDArray[np.int32],
+    e_lo: NDArray[np.int32],
+    n_e: int,
+    d_first: int,
+    d_last: int,
+    kind: int,
+) -> _Peaks:
+    """The compiled twin of :func:`band_peaks_numpy` (same signature, same result)."""
+    h, w, _ = left.shape
+    outs = [np.empty((h, w), np.float32) for _ in range(4)] + [np.empty((h, w), np.bool_)]
+    d_n = np.ascontiguousarray(d_n, dtype=np.int32)
+    _band_peaks_numba(
+        np.ascontiguousarray(left), np.ascontiguousarray(right),
+        np.ascontiguousarray(d_lo, dtype=np.int32), d_n, np.ascontiguousarray(e_lo, dtype=np.int32),
+        int(n_e), int(d_first), int(d_last), int(kind), max(1, int(d_n.max())), *outs,
+    )
+    return outs[0], outs[1], outs[2], outs[3], outs[4]
+
+
+band_peaks = band_peaks_numba
+
+
+# --- packing sign bits -----------------------------------------------------------------------------
+
+
+def pack_rows_numpy(signs: NDArray[np.bool_], patch: int) -> NDArray[np.uint64]:
+    """Packed sign descriptors of a ``patch × patch`` window (stride 1) around every pixel.
+
+    Parameters
+    ----------
+    signs : (H, W) bool ndarray
+    patch : {8, 16, 32}
+
+    Returns
+    -------
+    (H, W, patch**2 // 64) uint64 ndarray
+        Bit ``b`` of word ``q`` is the sign at row offset ``q * (64 // patch) + b // patch - patch // 2``
+        and column offset ``b % patch - patch // 2``; samples outside the image are 0.
+    """
+    h, w = signs.shape
+    half = patch // 2
+    pad = patch
+    s = np.zeros((h + 2 * pad, w + 2 * pad), dtype=np.uint64)
+    s[pad : pad + h, pad : pad + w] = signs
+    rows = np.zeros((h + 2 * pad, w), dtype=np.uint64)
+    for j in range(patch):
+        c0 = pad + j - half
+        rows |= s[:, c0 : c0 + w] << np.uint64(j)
+    per_word = 64 // patch
+    words = patch * patch // 64
+    out = np.zeros((h, w, words), dtype=np.uint64)
+    for q in range(words):
+        for r in range(per_word):
+            r0 = pad + q * per_word + r - half
+            out[:, :, q] |= rows[r0 : r0 + h] << np.uint64(r * patch)
+    return out
+
+
+@njit(parallel=True, cache=True, nogil=True)
+def _pack_rows_numba(signs, patch, out):  # pragma: no cover - compiled
+    h, w = signs.shape
+    half = patch // 2
+    per_word = 64 // patch
+    words = patch * patch // 64
+    top = np.uint64(patch - 1)
+    one = np.uint64(1)
+    rows = np.zeros((h + 2 * patch, w), dtype=np.uint64)
+    for y in prange(h):
+        # Bit j of a row word is the sign at column x + j - half; slide it along the row.
+        acc = np.uint64(0)
+        for j in range(patch):
+            xx = j - half
+            if xx >= 0 and xx < w and signs[y, xx]:
+                acc |= one << np.uint64(j)
+        rows[y + patch, 0] = acc
+        for x in range(1, w):
+            acc >>= one
+            xx = x + patch - 1 - half
+            if xx < w and signs[y, xx]:
+                acc |= one << top
+            rows[y + patch, x] = acc
+    for y in prange(h):
+        for q in range(words):
+            base = y + q * per_word - half + patch
+            for x in range(w):
+                acc = np.uint64(0)
+                for r in range(per_word):
+                    acc |= rows[base + r, x] << np.uint64(r * patch)
+                out[y, x, q] = acc
+
+
+def pack_rows_numba(signs: NDArray[np.bool_], patch: int) -> NDArray[np.uint64]:
+    """The compiled twin of :func:`pack_rows_numpy` (same signature, same result)."""
+    h, w = signs.shape
+    out = np.empty((h, w, patch * patch // 64), dtype=np.uint64)
+    _pack_rows_numba(np.ascontiguousarray(signs, dtype=np.bool_), int(patch), out)
+    return out
+
+
+pack_rows = pack_rows_numba

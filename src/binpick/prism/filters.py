@@ -1,9 +1,9 @@
 """∇²G filtering and packed sign descriptors (Ikeuchi et al. 1986, sec. 2.2; Nishihara 1984).
 
 The PRISM matcher does not match zero-crossing contours: it matches the *sign* of the image convolved
-with a Laplacian of a Gaussian. Here the sign map of each scale is packed into bits: every pixel gets a
-descriptor of ``p × p`` sign samples of the patch around it, ``p * p / 64`` ``uint64`` words, so that the
-binary correlation of two patches is an XOR and a popcount per word.
+with a Laplacian of a Gaussian. Here the sign map of each scale is packed into bits: every pixel gets
+the ``p × p`` signs of the patch around it as ``p * p / 64`` ``uint64`` words (``64 / p`` rows per word),
+so that the binary correlation of two patches is an XOR and a popcount per word.
 """
 
 from __future__ import annotations
@@ -15,6 +15,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from binpick.errors import InputError
+from binpick.prism._kernels import pack_rows
 
 __all__ = ["laplacian_of_gaussian", "pack_signs", "sigma_of_width"]
 
@@ -56,49 +57,23 @@ def laplacian_of_gaussian(image: NDArray[np.float32], sigma: float) -> NDArray[n
     return cv2.add(a, b)
 
 
-def pack_signs(signs: NDArray[np.bool_], *, patch: int = 16, stride: int = 1) -> NDArray[np.uint64]:
-    """Pack the sign samples of the patch around every pixel into ``uint64`` words.
+def pack_signs(signs: NDArray[np.bool_], *, patch: int = 16) -> NDArray[np.uint64]:
+    """Pack the signs of the ``patch × patch`` window around every pixel into ``uint64`` words.
 
     Parameters
     ----------
     signs : (H, W) bool ndarray
         The sign of the ∇²G image (True where positive).
     patch : {8, 16, 32}
-        Samples per side of the patch; the descriptor has ``patch**2`` bits.
-    stride : int
-        Pixels between samples; the patch covers ``(patch - 1) * stride + 1`` pixels per side.
+        Window side in pixels; the descriptor has ``patch**2`` bits.
 
     Returns
     -------
     (H, W, patch**2 // 64) uint64 ndarray
-        Bit ``j`` of word ``k`` holds the sign at row offset ``(i - patch // 2) * stride`` and column offset
-        ``(j % patch - patch // 2) * stride`` with ``i = k * (64 // patch) + j // patch``. Samples outside
-        the image are 0.
+        Each word holds ``64 // patch`` window rows; samples outside the image are 0
+        (layout: :func:`binpick.prism._kernels.pack_rows_numpy`).
     """
     if patch not in (8, 16, 32):
-        msg = f"patch must be 8, 16 or 32 samples per side, got {patch}"
+        msg = f"patch must be 8, 16 or 32 pixels per side, got {patch}"
         raise InputError(msg)
-    if stride < 1:
-        msg = f"stride must be at least 1 pixel, got {stride}"
-        raise InputError(msg)
-    h, w = signs.shape
-    half = patch // 2
-    pad = half * stride + stride
-    s = np.zeros((h + 2 * pad, w + 2 * pad), dtype=np.uint64)
-    s[pad : pad + h, pad : pad + w] = signs
-    # Row words: the `patch` horizontal samples of every (padded) row, as the low bits of one word.
-    rows = np.zeros((h + 2 * pad, w), dtype=np.uint64)
-    for j in range(patch):
-        c0 = pad + (j - half) * stride
-        rows |= s[:, c0 : c0 + w] << np.uint64(j)
-    per_word = 64 // patch
-    words = patch * patch // 64
-    out = np.zeros((h, w, words), dtype=np.uint64)
-    for k in range(words):
-        acc = np.zeros((h, w), dtype=np.uint64)
-        for q in range(per_word):
-            i = k * per_word + q
-            r0 = pad + (i - half) * stride
-            acc |= rows[r0 : r0 + h] << np.uint64(q * patch)
-        out[:, :, k] = acc
-    return out
+    return pack_rows(np.asarray(signs, dtype=bool), patch)

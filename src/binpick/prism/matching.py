@@ -8,17 +8,16 @@ the coarse scale guiding the finer ones; each match carries a quality measure.
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from typing import TYPE_CHECKING, Literal
 
 import cv2
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
-from scipy import ndimage
 
 from binpick._validate import as_image
 from binpick.errors import InputError
-from binpick.prism._kernels import correlate
+from binpick.prism._kernels import EQUIANGULAR, PARABOLA, band_peaks
 from binpick.prism.filters import laplacian_of_gaussian, pack_signs, sigma_of_width
 from binpick.prism.maps import DisparityMap
 
@@ -39,6 +38,9 @@ class _Level:
     agreement: NDArray[np.float32]  # peak agreement fraction, 0.5 = chance
     distinctiveness: NDArray[np.float32]
     valid: NDArray[np.bool_]
+    dense_d: NDArray[np.float32] | None = None  # the disparity everywhere, invalid pixels filled
+    dense_e: NDArray[np.float32] | None = None
+    descriptors: tuple[NDArray[np.uint64], NDArray[np.uint64]] | None = None  # full resolution, if made
 
 
 def match(
@@ -57,6 +59,7 @@ def match(
     refine: int = 2,
     left_right_check: bool = True,
     left_right_tolerance: float = 1.0,
+    fill: bool = False,
     heights: HeightTable | None = None,
     grid_shape: tuple[int, int] = (36, 26),
 ) -> DisparityMap:
@@ -91,6 +94,10 @@ def match(
         Also match right to left and keep only matches that agree within ``left_right_tolerance`` px.
     left_right_tolerance : float
         Pixels.
+    fill : bool
+        Give every pixel a disparity: an unmatched pixel takes the smaller (farther) of the nearest
+        matched disparities to its left and right on its row, as an occluded pixel would. Filled pixels
+        are marked valid with quality 0 and NaN distinctiveness.
     heights : HeightTable, optional
         Calibration tables; their vertical-disparity table predicts the vertical offset at each pixel
         from the disparity, and only ``vertical_range`` pixels around the prediction are searched.
@@ -150,21 +157,20 @@ def match(
     vguide = _vertical_guide(heights, (h, w)) if heights is not None else None
     lv = _match_levels(lf, rf, dmin, dmax, vguide=vguide, **opts)
     if lv is None:
-        return _all_invalid((h, w), "no scale found a distinct correlation peak (no usable texture?)", grid_shape)
+        reason = "no scale found a distinct correlation peak (no usable texture?)"
+        return _all_invalid((h, w), reason, grid_shape)
     valid = lv.valid.copy()
     if left_right_check:
-        rguide = None
-        if vguide is not None:
-            rguide = _mirrored_guide(vguide, w)
-        rv = _match_levels(rf[:, ::-1], lf[:, ::-1], dmin, dmax, vguide=rguide, **opts)
-        if rv is None:
-            valid[:] = False
-        else:
-            valid &= _consistent(lv, rv.disparity[:, ::-1], left_right_tolerance)
+        back = _match_back(lf, rf, lv, dmin, dmax, widths[-1], patch, band, int(vertical_range) > 0)
+        valid &= _consistent(lv, back, left_right_tolerance)
     disparity = np.where(valid, lv.disparity, np.nan).astype(np.float32)
     vertical = np.where(valid, lv.vertical, np.nan).astype(np.float32)
     quality = np.where(valid, np.clip(2.0 * lv.agreement - 1.0, 0.0, 1.0), 0.0).astype(np.float32)
     distinct = np.where(valid, lv.distinctiveness, np.nan).astype(np.float32)
+    if fill and valid.any():
+        disparity = _fill_background(disparity, valid)
+        vertical = _fill(np.nan_to_num(vertical), valid)
+        valid = np.ones_like(valid)
     reason = "" if valid.any() else "no match passed the agreement, distinctiveness and left-right tests"
     return DisparityMap(
         disparity, vertical, quality, valid, reason, _grid(disparity, quality, valid, grid_shape), distinct
@@ -228,11 +234,43 @@ def _resize(field: NDArray[np.float32], shape: tuple[int, int]) -> NDArray[np.fl
 
 
 def _fill(field: NDArray[np.float32], valid: NDArray[np.bool_]) -> NDArray[np.float32]:
-    """Invalid entries take the value of the nearest valid one."""
+    """Invalid entries take the value of the nearest valid one on their row (rows without any, on
+    their column)."""
     if valid.all():
         return field
-    idx = ndimage.distance_transform_edt(~valid, return_distances=False, return_indices=True)
-    return field[idx[0], idx[1]]
+    if not valid.any():
+        return np.zeros_like(field)
+    out, row_ok = _fill_rows(field, valid, nearest=True)
+    if not row_ok.all():
+        out = _fill_rows(out.T, np.broadcast_to(row_ok[:, None], out.shape).T, nearest=True)[0].T
+    return np.ascontiguousarray(out)
+
+
+def _fill_background(field: NDArray[np.float32], valid: NDArray[np.bool_]) -> NDArray[np.float32]:
+    """Invalid entries take the smaller of the nearest valid values left and right on their row."""
+    out, row_ok = _fill_rows(field, valid, nearest=False)
+    if not row_ok.all():
+        out = _fill_rows(out.T, np.broadcast_to(row_ok[:, None], out.shape).T, nearest=True)[0].T
+    return np.ascontiguousarray(out, dtype=np.float32)
+
+
+def _fill_rows(
+    field: NDArray[np.float32], valid: NDArray[np.bool_], *, nearest: bool
+) -> tuple[NDArray[np.float32], NDArray[np.bool_]]:
+    h, w = field.shape
+    cols = np.arange(w)
+    left = np.maximum.accumulate(np.where(valid, cols, -1), axis=1)
+    right = np.minimum.accumulate(np.where(valid, cols, w)[:, ::-1], axis=1)[:, ::-1]
+    rows = np.arange(h)[:, None]
+    has_l, has_r = left >= 0, right < w
+    fl = field[rows, np.clip(left, 0, w - 1)]
+    fr = field[rows, np.clip(right, 0, w - 1)]
+    if nearest:
+        pick = np.where(has_l & (~has_r | (cols - left <= right - cols)), fl, fr)
+    else:
+        pick = np.where(has_l & has_r, np.minimum(fl, fr), np.where(has_l, fl, fr))
+    out = np.where(valid, field, pick).astype(np.float32)
+    return out, valid.any(axis=1)
 
 
 def _match_levels(
@@ -267,7 +305,7 @@ def _match_levels(
         ev = math.ceil(vertical_range / factor)
         if guide_d is None:
             d_lo = np.full(shape, lo_all, dtype=np.int32)
-            n_d = hi_all - lo_all + 1
+            d_n = np.full(shape, hi_all - lo_all + 1, dtype=np.int32)
             e_c = np.zeros(shape, np.float32)
             if vguide is not None:
                 e_c = vguide.predict(np.full(shape, 0.5 * (dmin + dmax)), factor) / factor
@@ -277,7 +315,7 @@ def _match_levels(
             ratio = prev_factor / factor
             gd = _resize(guide_d, shape) * ratio
             ge = _resize(guide_e, shape) * ratio
-            d_lo, n_d = _band(gd, band, patch, lo_all, hi_all)
+            d_lo, d_n = _band(gd, band, patch, lo_all, hi_all)
             if vguide is not None:
                 ge = vguide.predict(gd * factor, factor) / factor
                 e_lo = (np.rint(ge) - ev).astype(np.int32)
@@ -287,20 +325,24 @@ def _match_levels(
                 n_e = 3
             else:
                 e_lo, n_e = np.zeros(shape, np.int32), 1
-        counts = correlate(dl, dr, d_lo, n_d, e_lo, n_e)
-        lev = _peaks(
-            counts, d_lo, e_lo, 64 * dl.shape[2], subpixel,
-            lo_all + 1, hi_all - 1, min_agreement, min_distinctiveness,
+        kind = EQUIANGULAR if subpixel == "equiangular" else PARABOLA
+        d, e, agreement, distinct, interior = band_peaks(
+            dl, dr, d_lo, d_n, e_lo, n_e, lo_all + 1, hi_all - 1, kind
         )
+        ok = interior & (agreement >= min_agreement) & (distinct >= min_distinctiveness)
+        lev = _Level(np.where(ok, d, np.nan), np.where(ok, e, np.nan), agreement, distinct, ok)
         if not lev.valid.any():
             return None
-        guide_d = _fill(np.nan_to_num(lev.disparity), lev.valid)
-        guide_e = _fill(np.nan_to_num(lev.vertical), lev.valid)
+        if factor != factors[-1]:
+            guide_d = _fill(np.nan_to_num(lev.disparity), lev.valid)
+            guide_e = _fill(np.nan_to_num(lev.vertical), lev.valid)
         prev_factor = factor
         result = lev
     assert result is not None
     if prev_factor != 1:
         result = _upsample_level(result, left.shape, prev_factor)
+    else:
+        result = replace(result, descriptors=(dl, dr))
     if refine > 0:
         result = _refine(
             left, right, result, sigma=sigma_of_width(widths[-1]) / 2.0, window=3.0 * patch / 16.0,
@@ -364,10 +406,11 @@ def _refine(
             dd = np.where(sxx > 1e-30, -sxr / np.maximum(sxx, 1e-30), 0.0)
         d = d + np.clip(dd, -0.5, 0.5)
     valid = lev.valid & (np.abs(d - d0) < 1.0) & (np.abs(e - e0) < 1.0)
+    e_out = e if vertical else np.nan_to_num(lev.vertical)
     return _Level(
-        np.where(valid, d, np.nan).astype(np.float32),
-        np.where(valid, e if vertical else lev.vertical, np.nan).astype(np.float32),
-        lev.agreement, lev.distinctiveness, valid,
+        np.where(valid, d, np.nan).astype(np.float32), np.where(valid, e_out, np.nan).astype(np.float32),
+        lev.agreement, lev.distinctiveness, valid, d.astype(np.float32), e_out.astype(np.float32),
+        lev.descriptors,
     )
 
 
@@ -382,110 +425,96 @@ def _upsample_level(lev: _Level, shape: tuple[int, int], factor: int) -> _Level:
 
 def _band(
     guide: NDArray[np.float32], band: int, patch: int, lo_all: int, hi_all: int
-) -> tuple[NDArray[np.int32], int]:
-    """First candidate and count of the disparity band around the guide.
+) -> tuple[NDArray[np.int32], NDArray[np.int32]]:
+    """First candidate and count of each pixel's disparity band around the guide.
 
-    The band spans the guide's range over the patch (a discontinuity inside the patch keeps both
-    sides' disparities as candidates), widened by ``band``, and is at most ``2 band + 1 + 2 patch // 4``.
+    The band spans the guide's range over half the patch (a discontinuity inside the patch keeps both
+    sides' disparities as candidates), widened by ``band``, and is at most ``2 band + 1 + patch // 2``
+    wide (centred on the pixel's own guide where the range is wider).
     """
-    lo = np.floor(ndimage.minimum_filter(guide, size=patch // 2 + 1)) - band
-    hi = np.ceil(ndimage.maximum_filter(guide, size=patch // 2 + 1)) + band
-    cap = 2 * band + 1 + 2 * (patch // 4)
-    width = hi - lo + 1
-    n_d = int(min(cap, max(2 * band + 1, width.max())))
-    own = np.rint(guide) - n_d // 2
-    lo = np.where(width > n_d, own, lo)
-    lo = np.clip(lo, lo_all, max(lo_all, hi_all - n_d + 1))
-    return lo.astype(np.int32), n_d
+    kernel = np.ones((patch // 2 + 1, patch // 2 + 1), np.uint8)
+    g = np.ascontiguousarray(guide, dtype=np.float32)
+    lo = np.floor(cv2.erode(g, kernel)) - band
+    hi = np.ceil(cv2.dilate(g, kernel)) + band
+    cap = 2 * band + 1 + patch // 2
+    wide = hi - lo + 1 > cap
+    own = np.rint(g)
+    lo = np.where(wide, own - cap // 2, lo)
+    hi = np.where(wide, own + cap // 2, hi)
+    lo = np.clip(lo, lo_all, hi_all)
+    hi = np.clip(hi, lo_all, hi_all)
+    return lo.astype(np.int32), np.maximum(hi - lo + 1, 1).astype(np.int32)
 
 
-def _peaks(
-    counts: NDArray[np.int16],
-    d_lo: NDArray[np.int32],
-    e_lo: NDArray[np.int32],
-    nbits: int,
-    subpixel: Subpixel,
-    d_first: int,
-    d_last: int,
-    min_agreement: float,
-    min_distinctiveness: float,
-) -> _Level:
-    """Correlation peak, sub-pixel position, agreement and distinctiveness of every pixel."""
-    h, w, n_e, n_d = counts.shape
-    c = counts.astype(np.float32)
-    c[counts < 0] = -np.inf
-    flat = c.reshape(h, w, n_e * n_d)
-    k = flat.argmax(axis=2)
-    j, i = np.divmod(k, n_d)
-    vv, uu = np.mgrid[0:h, 0:w]
-    best = flat[vv, uu, k]
-    cm = np.where(i > 0, c[vv, uu, j, np.maximum(i - 1, 0)], -np.inf)
-    cp = np.where(i < n_d - 1, c[vv, uu, j, np.minimum(i + 1, n_d - 1)], -np.inf)
-    d_int = d_lo + i
-    interior = np.isfinite(cm) & np.isfinite(cp) & (d_int >= d_first) & (d_int <= d_last) & np.isfinite(best)
-    dd = _subpixel(np.where(interior, cm, 0), best, np.where(interior, cp, 0), subpixel)
-    em = np.where(j > 0, c[vv, uu, np.maximum(j - 1, 0), i], -np.inf)
-    ep = np.where(j < n_e - 1, c[vv, uu, np.minimum(j + 1, n_e - 1), i], -np.inf)
-    v_in = np.isfinite(em) & np.isfinite(ep)
-    de = np.where(v_in, _subpixel(np.where(v_in, em, 0), best, np.where(v_in, ep, 0), "parabola"), 0.0)
-    # Distinctiveness: the peak against the best other local maximum of the curve over disparity.
-    curve = c.max(axis=2)
-    left_n = np.concatenate([np.full((h, w, 1), -np.inf, np.float32), curve[:, :, :-1]], axis=2)
-    right_n = np.concatenate([curve[:, :, 1:], np.full((h, w, 1), -np.inf, np.float32)], axis=2)
-    local = (curve >= left_n) & (curve >= right_n) & np.isfinite(curve)
-    near = np.abs(np.arange(n_d)[None, None, :] - i[:, :, None]) <= 1
-    others = np.where(local & ~near, curve, -np.inf).max(axis=2)
-    floor = np.where(np.isfinite(curve), curve, np.inf).min(axis=2)
-    second = np.where(np.isfinite(others), others, floor)
-    agreement = np.where(np.isfinite(best), best / nbits, 0.0).astype(np.float32)
-    distinct = np.where(np.isfinite(best), (best - second) / nbits, 0.0).astype(np.float32)
-    valid = interior & (agreement >= min_agreement) & (distinct >= min_distinctiveness)
-    disparity = np.where(valid, d_int + dd, np.nan).astype(np.float32)
-    vertical = np.where(valid, e_lo + j + de, np.nan).astype(np.float32)
-    return _Level(disparity, vertical, agreement, distinct, valid)
+def _match_back(
+    left: NDArray[np.float32],
+    right: NDArray[np.float32],
+    lv: _Level,
+    dmin: int,
+    dmax: int,
+    width: float,
+    patch: int,
+    band: int,
+    vertical: bool,
+) -> NDArray[np.float32]:
+    """Right-to-left disparity at full resolution, searched around the left answer mapped to the right."""
+    if lv.descriptors is not None:
+        dl, dr = lv.descriptors
+    else:
+        sigma = sigma_of_width(width)
+        dl = pack_signs(laplacian_of_gaussian(left, sigma) > 0, patch=patch)
+        dr = pack_signs(laplacian_of_gaussian(right, sigma) > 0, patch=patch)
+    h, w = left.shape
+    vv, uu = np.mgrid[0:h, 0:w].astype(np.float32)
+    if lv.dense_d is not None and lv.dense_e is not None:
+        dfill, efill = lv.dense_d, lv.dense_e
+    else:
+        dfill = _fill(np.nan_to_num(lv.disparity), lv.valid)
+        efill = _fill(np.nan_to_num(lv.vertical), lv.valid)
+    if not vertical:
+        efill = np.zeros_like(dfill)
+    g = dfill
+    for _ in range(2):  # right pixel u_r sees left u_r + d(u_r + d): a fixed point
+        g = cv2.remap(dfill, uu + g, vv, cv2.INTER_NEAREST, borderMode=cv2.BORDER_REPLICATE)
+    ge = cv2.remap(efill, uu + g, vv, cv2.INTER_NEAREST, borderMode=cv2.BORDER_REPLICATE)
+    lo_all, hi_all = dmin - 1, dmax + 1
+    d_lo, d_n = _band(-g, band, patch, -hi_all, -lo_all)
+    if vertical:
+        e_lo, n_e = (np.rint(-ge) - 1).astype(np.int32), 3
+    else:
+        e_lo, n_e = np.zeros((h, w), np.int32), 1
+    d, _, _, _, interior = band_peaks(dr, dl, d_lo, d_n, e_lo, n_e, -hi_all + 1, -lo_all - 1, PARABOLA)
+    return np.where(interior, -d, np.nan).astype(np.float32)
 
 
-def _subpixel(cm: NDArray, c0: NDArray, cp: NDArray, kind: Subpixel) -> NDArray[np.float32]:
-    """Offset in (-0.5, 0.5) of the peak from the middle of three samples."""
-    with np.errstate(divide="ignore", invalid="ignore"):
-        if kind == "parabola":
-            den = 2.0 * (2.0 * c0 - cm - cp)
-        else:
-            den = 2.0 * np.maximum(c0 - cm, c0 - cp)
-        off = np.where(den > 0, (cp - cm) / den, 0.0)
-    return np.clip(np.nan_to_num(off), -0.5, 0.5).astype(np.float32)
-
-
-def _consistent(lv: _Level, right_disp: NDArray[np.float32], tol: float) -> NDArray[np.bool_]:
-    """Left matches whose right pixel matches back within ``tol`` pixels."""
-    h, w = right_disp.shape
+def _consistent(lv: _Level, back: NDArray[np.float32], tol: float) -> NDArray[np.bool_]:
+    """Left matches whose right pixel matches back within ``tol`` pixels (``back``: right-view disparity)."""
+    h, w = back.shape
     vv, uu = np.mgrid[0:h, 0:w]
     d = np.nan_to_num(lv.disparity)
     ur = np.clip(np.rint(uu - d).astype(np.int64), 0, w - 1)
     vr = np.clip(np.rint(vv + np.nan_to_num(lv.vertical)).astype(np.int64), 0, h - 1)
-    back = right_disp[vr, ur]
-    return np.abs(back - d) <= tol
+    return np.abs(back[vr, ur] - d) <= tol
 
 
 def _grid(
     disparity: NDArray[np.float32], quality: NDArray[np.float32], valid: NDArray[np.bool_],
     grid_shape: tuple[int, int],
 ) -> dict:
-    """The paper-style output: median disparity and mean quality of the valid pixels of each cell."""
+    """The paper-style output: mean disparity and mean quality of the valid pixels of each cell."""
     h, w = disparity.shape
     nx, ny = (int(x) for x in grid_shape)
     nx, ny = max(1, min(nx, w)), max(1, min(ny, h))
     ue, ve = np.linspace(0, w, nx + 1), np.linspace(0, h, ny + 1)
-    gd = np.full((ny, nx), np.nan, np.float32)
-    gq = np.zeros((ny, nx), np.float32)
-    ui, vi = np.floor(ue).astype(int), np.floor(ve).astype(int)
-    for a in range(ny):
-        for b in range(nx):
-            sl = (slice(vi[a], vi[a + 1]), slice(ui[b], ui[b + 1]))
-            m = valid[sl]
-            if m.any():
-                gd[a, b] = np.median(disparity[sl][m])
-                gq[a, b] = quality[sl][m].mean()
+    cu = np.minimum((np.arange(w) * nx) // w, nx - 1)
+    cv = np.minimum((np.arange(h) * ny) // h, ny - 1)
+    cell = (cv[:, None] * nx + cu[None, :])[valid]
+    n = np.bincount(cell, minlength=nx * ny)
+    sd = np.bincount(cell, weights=disparity[valid], minlength=nx * ny)
+    sq = np.bincount(cell, weights=quality[valid], minlength=nx * ny)
+    with np.errstate(invalid="ignore", divide="ignore"):
+        gd = np.where(n > 0, sd / n, np.nan).reshape(ny, nx).astype(np.float32)
+        gq = np.where(n > 0, sq / n, 0.0).reshape(ny, nx).astype(np.float32)
     return {
         "u": (0.5 * (ue[:-1] + ue[1:]) - 0.5).astype(np.float32),
         "v": (0.5 * (ve[:-1] + ve[1:]) - 0.5).astype(np.float32),
@@ -495,32 +524,20 @@ def _grid(
 
 @dataclass(frozen=True)
 class _VerticalGuide:
-    """Vertical offset predicted by a height table, as a function of full-resolution disparity."""
+    """Vertical offset predicted by a height table from full-resolution disparity and position."""
 
     table: HeightTable
-    shape: tuple[int, int]
-    mirrored: bool = False
 
     def predict(self, disparity: NDArray, factor: int) -> NDArray[np.float32]:
         """Full-resolution vertical offset at each pixel of a level reduced by ``factor``."""
         h, w = disparity.shape
         vv, uu = np.mgrid[0:h, 0:w].astype(np.float64)
         u, v = (uu + 0.5) * factor - 0.5, (vv + 0.5) * factor - 0.5
-        if self.mirrored:
-            # Right-to-left matching of mirrored images: right pixel (u', v) is mirrored, its left match
-            # is at u = W - 1 - u' + d, and the vertical offset is negated.
-            ul = (self.shape[1] - 1 - u) + disparity
-            vl = v - 0.0
-            return -self.table.vertical(disparity, ul, vl).astype(np.float32)
         return self.table.vertical(disparity, u, v).astype(np.float32)
 
 
 def _vertical_guide(table: HeightTable, shape: tuple[int, int]) -> _VerticalGuide:
     if tuple(table.image_shape) != tuple(shape):
-        msg = f"height table was calibrated on {table.image_shape} images, the pair is {shape}"
+        msg = f"height table was calibrated on {tuple(table.image_shape)} images, the pair is {shape}"
         raise InputError(msg)
-    return _VerticalGuide(table, shape)
-
-
-def _mirrored_guide(guide: _VerticalGuide, w: int) -> _VerticalGuide:  # noqa: ARG001
-    return _VerticalGuide(guide.table, guide.shape, mirrored=True)
+    return _VerticalGuide(table)
