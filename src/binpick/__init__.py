@@ -13,8 +13,20 @@ from typing import Any
 __version__ = "0.1.0"
 
 _SUBPACKAGES = (
-    "bench", "cli", "egi", "eval", "geometry", "grasp", "io", "objects", "photometric", "pipeline", "prism",
-    "report", "segment", "sim",
+    "bench",
+    "cli",
+    "egi",
+    "eval",
+    "geometry",
+    "grasp",
+    "io",
+    "objects",
+    "photometric",
+    "pipeline",
+    "prism",
+    "report",
+    "segment",
+    "sim",
 )
 __all__ = ["__version__", *_SUBPACKAGES]
 

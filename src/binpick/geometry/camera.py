@@ -51,7 +51,10 @@ class Camera:
         d[: given.size] = given
         object.__setattr__(self, "distortion", d)
         if self.width < 1 or self.height < 1 or self.fx <= 0 or self.fy <= 0:
-            msg = f"camera needs positive size and focal lengths, got {self.width}x{self.height}, f=({self.fx}, {self.fy})"
+            msg = (
+                "camera needs positive size and focal lengths, "
+                f"got {self.width}x{self.height}, f=({self.fx}, {self.fy})"
+            )
             raise InputError(msg)
 
     @classmethod
@@ -73,7 +76,7 @@ class Camera:
         return cls(width, height, f, f, (width - 1) / 2, (height - 1) / 2, RigidTransform(r, t), np.asarray(distortion))
 
     @property
-    def K(self) -> NDArray[np.float64]:  # noqa: N802 - the usual name of the intrinsic matrix
+    def K(self) -> NDArray[np.float64]:
         """The 3×3 intrinsic matrix."""
         return np.array([[self.fx, 0, self.cx], [0, self.fy, self.cy], [0, 0, 1.0]])
 
@@ -90,8 +93,14 @@ class Camera:
         """The same camera resampled to another image size (intrinsics scaled, same field of view)."""
         sx, sy = width / self.width, height / self.height
         return Camera(
-            width, height, self.fx * sx, self.fy * sy, (self.cx + 0.5) * sx - 0.5, (self.cy + 0.5) * sy - 0.5,
-            self.pose, self.distortion,
+            width,
+            height,
+            self.fx * sx,
+            self.fy * sy,
+            (self.cx + 0.5) * sx - 0.5,
+            (self.cy + 0.5) * sy - 0.5,
+            self.pose,
+            self.distortion,
         )
 
     def world_to_camera(self, points: ArrayLike) -> NDArray[np.float64]:
@@ -144,7 +153,7 @@ class Camera:
         uv = np.asarray(uv, dtype=np.float64)
         xd = np.stack([(uv[..., 0] - self.cx) / self.fx, (uv[..., 1] - self.cy) / self.fy], axis=-1)
         xy = self.undistort(xd)
-        return np.concatenate([xy, np.ones(xy.shape[:-1] + (1,))], axis=-1)
+        return np.concatenate([xy, np.ones((*xy.shape[:-1], 1))], axis=-1)
 
     def unproject(self, uv: ArrayLike, depth: ArrayLike) -> NDArray[np.float64]:
         """World points (mm) seen at pixels ``(..., 2)`` with camera-frame z-depth ``depth`` (mm)."""
@@ -158,8 +167,12 @@ class Camera:
 
     def to_dict(self) -> dict:
         return {
-            "width": self.width, "height": self.height,
-            "fx": self.fx, "fy": self.fy, "cx": self.cx, "cy": self.cy,
+            "width": self.width,
+            "height": self.height,
+            "fx": self.fx,
+            "fy": self.fy,
+            "cx": self.cx,
+            "cy": self.cy,
             "distortion": self.distortion.tolist(),
             "pose": self.pose.to_dict(),
         }
@@ -168,8 +181,14 @@ class Camera:
     def from_dict(cls, d: dict) -> Camera:
         try:
             return cls(
-                int(d["width"]), int(d["height"]), float(d["fx"]), float(d["fy"]), float(d["cx"]), float(d["cy"]),
-                RigidTransform.from_dict(d["pose"]), np.asarray(d.get("distortion", [0] * 5), dtype=np.float64),
+                int(d["width"]),
+                int(d["height"]),
+                float(d["fx"]),
+                float(d["fy"]),
+                float(d["cx"]),
+                float(d["cy"]),
+                RigidTransform.from_dict(d["pose"]),
+                np.asarray(d.get("distortion", [0] * 5), dtype=np.float64),
             )
         except KeyError as e:
             msg = f"camera description lacks {e.args[0]!r}; it needs width, height, fx, fy, cx, cy and pose"

@@ -48,8 +48,13 @@ def save_bundle(scene: Scene, path: str | os.PathLike, *, overwrite: bool = Fals
                 raise BundleError(msg)
             f = _image_file(role)
             write_image(tmp / f, im)
-            images[role] = {"file": f, "camera": cam, "width": int(im.shape[1]), "height": int(im.shape[0]),
-                            "dtype": str(im.dtype)}
+            images[role] = {
+                "file": f,
+                "camera": cam,
+                "width": int(im.shape[1]),
+                "height": int(im.shape[0]),
+                "dtype": str(im.dtype),
+            }
         doc = {
             "schema_version": SCHEMA_VERSION,
             "units": "mm",
@@ -108,7 +113,10 @@ def load_bundle(path: str | os.PathLike) -> Scene:
         raise BundleError(msg) from e
     version = doc.get("schema_version")
     if version != SCHEMA_VERSION:
-        msg = f"{sj}: schema_version {version!r} is not supported (this binpick reads {SCHEMA_VERSION}); upgrade binpick or re-export"
+        msg = (
+            f"{sj}: schema_version {version!r} is not supported (this binpick reads {SCHEMA_VERSION}); "
+            "upgrade binpick or re-export the bundle"
+        )
         raise BundleError(msg)
     if doc.get("units", "mm") != "mm":
         msg = f"{sj}: units {doc.get('units')!r}; binpick bundles are in mm"
@@ -118,18 +126,27 @@ def load_bundle(path: str | os.PathLike) -> Scene:
     except InputError as e:
         msg = f"{sj}: {e}"
         raise BundleError(msg) from e
-    scene = Scene(cameras=cameras, lights=doc.get("lights", []), projector=doc.get("projector"),
-                  calibration=doc.get("calibration", {}), parts=doc.get("parts", []), meta=doc.get("meta", {}))
+    scene = Scene(
+        cameras=cameras,
+        lights=doc.get("lights", []),
+        projector=doc.get("projector"),
+        calibration=doc.get("calibration", {}),
+        parts=doc.get("parts", []),
+        meta=doc.get("meta", {}),
+    )
     for role, info in doc.get("images", {}).items():
         cam = info.get("camera")
         if cam not in cameras:
-            msg = f"{sj}: image {role!r} names camera {cam!r}, which is not among the cameras ({', '.join(cameras) or 'none'})"
+            have = ", ".join(cameras) or "none"
+            msg = f"{sj}: image {role!r} names camera {cam!r}, which is not among the cameras ({have})"
             raise BundleError(msg)
         im = read_image(root / info["file"])
         c = cameras[cam]
         if im.shape != (c.height, c.width):
-            msg = (f"{root / info['file']} ({role}) is {im.shape[1]}x{im.shape[0]} but camera {cam!r} is "
-                   f"{c.width}x{c.height}; fix the image or the camera in scene.json")
+            msg = (
+                f"{root / info['file']} ({role}) is {im.shape[1]}x{im.shape[0]} but camera {cam!r} is "
+                f"{c.width}x{c.height}; fix the image or the camera in scene.json"
+            )
             raise BundleError(msg)
         scene.images[role] = im
         scene.image_cameras[role] = cam

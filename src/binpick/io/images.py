@@ -30,7 +30,7 @@ def read_image(path: Path) -> np.ndarray:
         raise BundleError(msg)
     try:
         a = iio.imread(path)
-    except Exception as e:  # noqa: BLE001 - imageio raises many types for a broken file
+    except Exception as e:
         msg = f"cannot read image {path}: {e}; re-export it as PNG or TIFF"
         raise BundleError(msg) from e
     if a.ndim == 3:

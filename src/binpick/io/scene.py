@@ -65,7 +65,9 @@ class Scene:
             raise BundleError(msg)
         cam = self.cameras[camera]
         if image.shape != (cam.height, cam.width):
-            msg = f"image {role!r} is {image.shape[1]}x{image.shape[0]} but camera {camera!r} is {cam.width}x{cam.height}"
+            msg = (
+                f"image {role!r} is {image.shape[1]}x{image.shape[0]} but camera {camera!r} is {cam.width}x{cam.height}"
+            )
             raise BundleError(msg)
         if image.dtype not in (np.uint8, np.uint16):
             msg = f"image {role!r} has dtype {image.dtype}; bundles hold uint8 or uint16 linear images"
@@ -96,4 +98,7 @@ class Scene:
         n = len(self.stereo_heights)
         roles = [f"calibration/stereo/{k}/{s}" for k in range(n) for s in ("left", "right")]
         self.require(roles)
-        return [(self.images[f"calibration/stereo/{k}/left"], self.images[f"calibration/stereo/{k}/right"]) for k in range(n)]
+        return [
+            (self.images[f"calibration/stereo/{k}/left"], self.images[f"calibration/stereo/{k}/right"])
+            for k in range(n)
+        ]

@@ -36,11 +36,17 @@ def check_mesh(mesh: trimesh.Trimesh, *, name: str = "mesh") -> None:
     areas = mesh.area_faces
     tiny = int(np.sum(areas <= 1e-12 * max(mesh.area, 1e-300)))
     if tiny:
-        msg = f"{name} is degenerate: {tiny} of {len(areas)} triangles have zero area; remove them (e.g. trimesh's update_faces(nondegenerate_faces()))"
+        msg = (
+            f"{name} is degenerate: {tiny} of {len(areas)} triangles have zero area; "
+            "remove them (trimesh: mesh.update_faces(mesh.nondegenerate_faces()))"
+        )
         raise MeshError(msg)
     if not mesh.is_watertight:
         edges = trimesh.grouping.group_rows(mesh.edges_sorted, require_count=1)
-        msg = f"{name} is not watertight: {len(edges)} open edges (holes); close the holes (e.g. trimesh.repair.fill_holes) or export a solid"
+        msg = (
+            f"{name} is not watertight: {len(edges)} open edges (holes); "
+            "close the holes (e.g. trimesh.repair.fill_holes) or export a solid"
+        )
         raise MeshError(msg)
     if not mesh.is_winding_consistent:
         msg = f"{name} has inconsistent triangle winding; fix it (trimesh.repair.fix_winding) before use"
@@ -58,9 +64,9 @@ def convex_decomposition(mesh: trimesh.Trimesh, *, threshold: float = 0.05, seed
     list of (V, 3) ndarray
         Vertices of each convex piece, object frame, mm.
     """
-    import coacd  # deferred: only meshes of arbitrary shape need it
-
     import hashlib
+
+    import coacd  # deferred: only meshes of arbitrary shape need it
 
     h = hashlib.sha256(np.ascontiguousarray(mesh.vertices).tobytes() + np.ascontiguousarray(mesh.faces).tobytes())
     path = cache_dir("coacd") / f"{h.hexdigest()[:16]}_{threshold:g}_{seed}.npz"
@@ -68,7 +74,9 @@ def convex_decomposition(mesh: trimesh.Trimesh, *, threshold: float = 0.05, seed
         with np.load(path) as z:
             return [z[k] for k in sorted(z.files, key=lambda s: int(s[1:]))]
     coacd.set_log_level("error")
-    parts = coacd.run_coacd(coacd.Mesh(np.asarray(mesh.vertices), np.asarray(mesh.faces)), threshold=threshold, seed=seed)
+    parts = coacd.run_coacd(
+        coacd.Mesh(np.asarray(mesh.vertices), np.asarray(mesh.faces)), threshold=threshold, seed=seed
+    )
     pieces = [np.asarray(v, dtype=np.float64) for v, _ in parts]
     tmp = path.with_suffix(".tmp.npz")
     np.savez(tmp, **{f"p{i}": p for i, p in enumerate(pieces)})
@@ -76,7 +84,9 @@ def convex_decomposition(mesh: trimesh.Trimesh, *, threshold: float = 0.05, seed
     return pieces
 
 
-def from_mesh(mesh: trimesh.Trimesh, *, name: str = "mesh", center: bool = True, source: str | None = None) -> PartModel:
+def from_mesh(
+    mesh: trimesh.Trimesh, *, name: str = "mesh", center: bool = True, source: str | None = None
+) -> PartModel:
     """A part from a watertight trimesh (mm). ``center`` moves the centre of mass to the origin."""
     check_mesh(mesh, name=name)
     mesh = mesh.copy()
@@ -105,7 +115,7 @@ def from_file(path: str | Path, *, scale: float = 1.0) -> PartModel:
         raise MeshError(msg)
     try:
         mesh = trimesh.load(p, force="mesh", process=True)
-    except Exception as e:  # noqa: BLE001 - trimesh raises many types for unreadable files
+    except Exception as e:
         msg = f"cannot read mesh {p}: {e}"
         raise MeshError(msg) from e
     if not isinstance(mesh, trimesh.Trimesh):

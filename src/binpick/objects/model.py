@@ -90,4 +90,5 @@ class PartModel:
         return {"kind": self.name if self.name in ("torus", "cylinder", "box", "sphere") else "mesh", **self.params}
 
     def __repr__(self) -> str:
-        return f"PartModel({self.name!r}, {self.params}, {len(self.mesh.faces)} triangles, {len(self.collision)} collision pieces)"
+        n, c = len(self.mesh.faces), len(self.collision)
+        return f"PartModel({self.name!r}, {self.params}, {n} triangles, {c} collision pieces)"

@@ -23,7 +23,8 @@ def _positive(**kw: float) -> None:
 def torus_mesh(major_radius: float, minor_radius: float, *, n_major: int = 72, n_minor: int = 36) -> trimesh.Trimesh:
     """Watertight torus about object z, ``2 * n_major * n_minor`` triangles, outward normals."""
     th, ph = np.meshgrid(
-        np.linspace(0, 2 * np.pi, n_major, endpoint=False), np.linspace(0, 2 * np.pi, n_minor, endpoint=False),
+        np.linspace(0, 2 * np.pi, n_major, endpoint=False),
+        np.linspace(0, 2 * np.pi, n_minor, endpoint=False),
         indexing="ij",
     )
     rho = major_radius + minor_radius * np.cos(ph)
@@ -97,5 +98,9 @@ def sphere(radius: float = 20.0) -> PartModel:
     _positive(radius=radius)
     mesh = trimesh.creation.icosphere(subdivisions=4, radius=radius)
     return PartModel(
-        "sphere", {"radius": float(radius)}, mesh, Symmetry.sphere(), (CollisionGeom("sphere", np.array([radius, 0, 0.0])),)
+        "sphere",
+        {"radius": float(radius)},
+        mesh,
+        Symmetry.sphere(),
+        (CollisionGeom("sphere", np.array([radius, 0, 0.0])),),
     )

@@ -21,7 +21,7 @@ __all__ = ["PlyCache", "Surface", "camera_to_world_matrix", "render", "write_ply
 _VARIANT = "scalar_rgb"
 
 
-def _mi():  # noqa: ANN202 - the mitsuba module
+def _mi():
     import mitsuba as mi
 
     if mi.variant() != _VARIANT:
@@ -98,8 +98,13 @@ def _sensor(cam: Camera, spp: int, seed: int) -> dict:
         "near_clip": 1.0,
         "far_clip": 1e5,
         "to_world": mi.ScalarTransform4f(camera_to_world_matrix(cam).tolist()),
-        "film": {"type": "hdrfilm", "width": cam.width, "height": cam.height, "pixel_format": "luminance",
-                 "rfilter": {"type": "box"}},
+        "film": {
+            "type": "hdrfilm",
+            "width": cam.width,
+            "height": cam.height,
+            "pixel_format": "luminance",
+            "rfilter": {"type": "box"},
+        },
         "sampler": {"type": "independent", "sample_count": int(spp), "seed": int(seed)},
     }
 
@@ -107,8 +112,14 @@ def _sensor(cam: Camera, spp: int, seed: int) -> dict:
 def _bsdf(s: Surface) -> dict:
     rgb = {"type": "rgb", "value": [s.albedo] * 3}
     if s.glossy:
-        return {"type": "roughplastic", "distribution": "ggx", "alpha": s.roughness, "int_ior": 1.49,
-                "diffuse_reflectance": rgb, "nonlinear": False}
+        return {
+            "type": "roughplastic",
+            "distribution": "ggx",
+            "alpha": s.roughness,
+            "int_ior": 1.49,
+            "diffuse_reflectance": rgb,
+            "nonlinear": False,
+        }
     return {"type": "diffuse", "reflectance": rgb}
 
 
@@ -143,14 +154,25 @@ def render(
         Radiance.
     """
     mi = _mi()
-    scene: dict = {"type": "scene", "integrator": {"type": "path", "max_depth": int(max_depth)},
-                   "sensor": _sensor(camera, spp, seed)}
+    scene: dict = {
+        "type": "scene",
+        "integrator": {"type": "path", "max_depth": int(max_depth)},
+        "sensor": _sensor(camera, spp, seed),
+    }
     for k, s in enumerate(surfaces):
-        scene[f"shape{k}"] = {"type": "ply", "filename": str(s.ply), "face_normals": not s.smooth,
-                              "to_world": mi.ScalarTransform4f(np.asarray(s.to_world).tolist()), "bsdf": _bsdf(s)}
+        scene[f"shape{k}"] = {
+            "type": "ply",
+            "filename": str(s.ply),
+            "face_normals": not s.smooth,
+            "to_world": mi.ScalarTransform4f(np.asarray(s.to_world).tolist()),
+            "bsdf": _bsdf(s),
+        }
     for k, d in enumerate(np.zeros((0, 3)) if lights is None else lights):
-        scene[f"light{k}"] = {"type": "directional", "direction": (-np.asarray(d)).tolist(),
-                              "irradiance": {"type": "rgb", "value": float(np.pi)}}
+        scene[f"light{k}"] = {
+            "type": "directional",
+            "direction": (-np.asarray(d)).tolist(),
+            "irradiance": {"type": "rgb", "value": float(np.pi)},
+        }
     if projector is not None:
         tex = np.ascontiguousarray(np.repeat(np.asarray(projector["texture"], dtype=np.float32)[..., None], 3, 2))
         scene["projector"] = {
@@ -158,8 +180,9 @@ def render(
             "irradiance": {"type": "bitmap", "bitmap": mi.Bitmap(tex), "filter_type": "nearest", "raw": True},
             "scale": 1e6,
             "fov": float(projector["fov_deg"]),
-            "to_world": mi.ScalarTransform4f().look_at(origin=list(map(float, projector["eye"])),
-                                                       target=list(map(float, projector["target"])), up=[0, 1, 0]),
+            "to_world": mi.ScalarTransform4f().look_at(
+                origin=list(map(float, projector["eye"])), target=list(map(float, projector["target"])), up=[0, 1, 0]
+            ),
         }
     img = np.array(mi.render(mi.load_dict(scene)), dtype=np.float32)
     return img[..., 0] if img.ndim == 3 else img
@@ -180,5 +203,3 @@ class PlyCache:
 
     def close(self) -> None:
         self._dir.cleanup()
-
-

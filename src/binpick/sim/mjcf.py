@@ -10,7 +10,7 @@ import numpy as np
 
 from binpick.objects.model import CollisionGeom, PartModel
 
-__all__ = ["MM", "Bin", "bin_xml", "part_body_xml", "part_assets_xml"]
+__all__ = ["MM", "Bin", "bin_xml", "part_assets_xml", "part_body_xml"]
 
 MM = 1e-3  # metres per millimetre
 
@@ -42,8 +42,10 @@ class Bin:
         lx, ly, h = self.size
         p = np.asarray(points)
         return (
-            (np.abs(p[..., 0]) <= lx / 2 + margin) & (np.abs(p[..., 1]) <= ly / 2 + margin)
-            & (p[..., 2] >= -margin) & (p[..., 2] <= h + margin)
+            (np.abs(p[..., 0]) <= lx / 2 + margin)
+            & (np.abs(p[..., 1]) <= ly / 2 + margin)
+            & (p[..., 2] >= -margin)
+            & (p[..., 2] <= h + margin)
         )
 
 
@@ -91,6 +93,6 @@ def part_body_xml(model: PartModel, name: str, tag: str, pos_mm: np.ndarray, qua
     """A free body for one part, its geoms in the object frame."""
     geoms = "\n".join(_geom_xml(g, name, tag, k) for k, g in enumerate(model.collision))
     return (
-        f"<body name={quoteattr(name)} pos=\"{_v(pos_mm)}\" quat=\"{_v(quat, 1.0)}\">\n"
+        f'<body name={quoteattr(name)} pos="{_v(pos_mm)}" quat="{_v(quat, 1.0)}">\n'
         f'<freejoint name="{name}_free"/>\n{geoms}\n</body>'
     )

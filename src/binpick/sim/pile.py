@@ -13,7 +13,7 @@ from binpick.geometry.transforms import RigidTransform, matrix_to_quat, quat_to_
 from binpick.objects import PartModel, get
 from binpick.sim.mjcf import MM, Bin, bin_xml, part_assets_xml, part_body_xml
 
-__all__ = ["PlacedPart", "Pile", "SettleReport", "build_model_xml", "make_pile"]
+__all__ = ["Pile", "PlacedPart", "SettleReport", "build_model_xml", "make_pile"]
 
 log = logging.getLogger(__name__)
 
@@ -86,17 +86,23 @@ class Pile:
         return self.models[self.parts[k].model]
 
 
-def build_model_xml(b: Bin, models: Sequence[PartModel], parts: Sequence[tuple[int, np.ndarray, np.ndarray]],
-                    *, timestep: float = 0.002, extra_world: str = "", extra_assets: str = "") -> str:
+def build_model_xml(
+    b: Bin,
+    models: Sequence[PartModel],
+    parts: Sequence[tuple[int, np.ndarray, np.ndarray]],
+    *,
+    timestep: float = 0.002,
+    extra_world: str = "",
+    extra_assets: str = "",
+) -> str:
     """MJCF of a bin with free parts ``(model index, position mm, quaternion wxyz)``."""
     assets = "\n".join(part_assets_xml(m, f"m{i}") for i, m in enumerate(models)) + extra_assets
-    bodies = "\n".join(
-        part_body_xml(models[mi], f"part{k}", f"m{mi}", pos, q) for k, (mi, pos, q) in enumerate(parts)
-    )
+    bodies = "\n".join(part_body_xml(models[mi], f"part{k}", f"m{mi}", pos, q) for k, (mi, pos, q) in enumerate(parts))
     return f"""<mujoco model="binpick_pile">
 <compiler angle="radian" autolimits="true"/>
 <option timestep="{timestep}" gravity="0 0 -9.81" integrator="implicitfast" cone="elliptic" impratio="10"/>
-<default><geom density="1200" friction="0.6 0.01 0.001" solref="0.004 1" solimp="0.95 0.99 0.0005" condim="4"/></default>
+<default><geom density="1200" friction="0.6 0.01 0.002" solref="0.004 1" solimp="0.95 0.99 0.0005"
+ condim="6"/></default>
 <asset>{assets}</asset>
 <worldbody>
 {bin_xml(b)}
@@ -131,11 +137,11 @@ def make_pile(
     model: str | PartModel | Sequence[str | PartModel] = "torus",
     *,
     seed: int = 0,
-    bin: Bin | None = None,  # noqa: A002 - the paper's word
+    bin: Bin | None = None,
     max_time: float = 6.0,
     speed_threshold: float = 2.0,
     quiet_time: float = 0.2,
-    spread: float = 0.6,
+    spread: float = 0.5,
 ) -> Pile:
     """Drop ``n_objects`` parts with random attitudes into a bin and step MuJoCo until they are at rest.
 
@@ -190,9 +196,9 @@ def make_pile(
         msg = f"MuJoCo refused the pile model: {e}"
         raise SimulationError(msg) from e
     d = mujoco.MjData(m)
-    quiet_steps = int(round(quiet_time / m.opt.timestep))
+    quiet_steps = round(quiet_time / m.opt.timestep)
     calm = 0
-    max_steps = int(round(max_time / m.opt.timestep))
+    max_steps = round(max_time / m.opt.timestep)
     lin = ang = np.inf
     for _step in range(max_steps):
         mujoco.mj_step(m, d)
@@ -205,7 +211,8 @@ def make_pile(
     pen = float(max(0.0, -min((d.contact[i].dist for i in range(d.ncon)), default=0.0))) / MM
     qpos = d.qpos.reshape(n_objects, 7)
     parts = tuple(
-        PlacedPart(int(which[k]), RigidTransform(quat_to_matrix(qpos[k, 3:]), qpos[k, :3] / MM)) for k in range(n_objects)
+        PlacedPart(int(which[k]), RigidTransform(quat_to_matrix(qpos[k, 3:]), qpos[k, :3] / MM))
+        for k in range(n_objects)
     )
     rep = SettleReport(calm >= quiet_steps, float(d.time), lin, ang, pen)
     log.info("pile of %d settled=%s after %.2f s; residual %.2f mm/s", n_objects, rep.settled, rep.sim_time, lin)

@@ -31,7 +31,8 @@ class RigSettings:
     fov_deg : float
         Horizontal field of view of every camera.
     light_elevation_deg : float
-        Elevation of the three distant lights above the floor plane.
+        Elevation of the three distant lights above the floor plane. 60° by default, not 45°: under
+        45° lights the default bin's 150 mm walls shadow half of the pile in each image.
     light_azimuths_deg : tuple of float
         Azimuths of the lights, degrees from world +x towards +y.
     material : {'matte', 'glossy'}
@@ -72,7 +73,7 @@ class RigSettings:
     max_depth: int = 4
     camera_height: float = 1000.0
     fov_deg: float = 30.0
-    light_elevation_deg: float = 45.0
+    light_elevation_deg: float = 60.0
     light_azimuths_deg: tuple[float, float, float] = (90.0, 210.0, 330.0)
     material: str = "matte"
     albedo: float = 0.7
@@ -145,8 +146,18 @@ def stereo_cameras(s: RigSettings) -> tuple[Camera, Camera]:
             roll, tilt = np.radians(s.misalign_deg)
             r = axis_angle((0, 0, 1), roll) @ axis_angle((1, 0, 0), tilt) @ r
         f = 0.5 * s.width / np.tan(np.radians(s.fov_deg) / 2)
-        cams.append(Camera(s.width, s.height, f, f, (s.width - 1) / 2, (s.height - 1) / 2,
-                           RigidTransform(r, -r @ eye), np.array([s.distortion_k1, 0, 0, 0, 0])))
+        cams.append(
+            Camera(
+                s.width,
+                s.height,
+                f,
+                f,
+                (s.width - 1) / 2,
+                (s.height - 1) / 2,
+                RigidTransform(r, -r @ eye),
+                np.array([s.distortion_k1, 0, 0, 0, 0]),
+            )
+        )
     return cams[0], cams[1]
 
 

@@ -32,7 +32,7 @@ def _smooth(model: PartModel) -> bool:
     return model.name in SMOOTH_PARTS
 
 
-def _render_camera(cam: Camera, surfaces: Sequence[Surface], **kw) -> np.ndarray:  # noqa: ANN003
+def _render_camera(cam: Camera, surfaces: Sequence[Surface], **kw) -> np.ndarray:
     """Render through ``cam``; a distorted lens is rendered as a wider pinhole image, then remapped."""
     if not cam.has_distortion:
         return render(cam, surfaces, **kw)
@@ -96,8 +96,16 @@ def render_pile(
         for k, part in enumerate(pile.parts):
             model = pile.models[part.model]
             sm = _smooth(model)
-            surfaces.append(Surface(plys.get(model.mesh, smooth=sm), part.pose.matrix(), float(albedos[k]),
-                                    s.material == "glossy", s.roughness, sm))
+            surfaces.append(
+                Surface(
+                    plys.get(model.mesh, smooth=sm),
+                    part.pose.matrix(),
+                    float(albedos[k]),
+                    s.material == "glossy",
+                    s.roughness,
+                    sm,
+                )
+            )
             wm = model.mesh.copy()
             wm.apply_transform(part.pose.matrix())
             geo.append((wm, k + 1, sm))
@@ -107,8 +115,9 @@ def render_pile(
         left, right = stereo_cameras(s)
         lights_w = light_directions(s)
         scene = Scene(cameras={"photometric": cam_p, "stereo/left": left, "stereo/right": right})
-        dig = lambda img, white: expose(img, white=white, bits=s.bits, full_well=s.full_well,  # noqa: E731
-                                        read_noise=s.read_noise, rng=noise_rng)
+
+        def dig(img: np.ndarray, white: float) -> np.ndarray:
+            return expose(img, white=white, bits=s.bits, full_well=s.full_well, read_noise=s.read_noise, rng=noise_rng)
 
         # photometric set, and its truth
         tv = world.camera_view(cam_p)
@@ -158,8 +167,13 @@ def render_pile(
         cv = cal_geo.camera_view(cam_p)
         truth["calibration/photometric/normals"] = cv["normals"]
         truth["calibration/photometric/mask"] = cv["instances"] == 1
-        scene.calibration["photometric"] = {"object": "sphere", "center": [0.0, 0.0, rc], "radius": rc,
-                                            "albedo": s.albedo, "material": s.material}
+        scene.calibration["photometric"] = {
+            "object": "sphere",
+            "center": [0.0, 0.0, rc],
+            "radius": rc,
+            "albedo": s.albedo,
+            "material": s.material,
+        }
 
         # stereo pair under the projector
         eye, target, pfov = projector_pose(s)
@@ -174,8 +188,13 @@ def render_pile(
         for key, v in lv.items():
             truth[f"stereo/left/{key}"] = v
         truth.update(_true_disparity(world, left, right, lv["points"]))
-        scene.projector = {"eye": eye.tolist(), "target": target.tolist(), "fov_deg": pfov,
-                           "texture_size": list(s.texture_size), "texture_seed": [int(seed), 7]}
+        scene.projector = {
+            "eye": eye.tolist(),
+            "target": target.tolist(),
+            "fov_deg": pfov,
+            "texture_size": list(s.texture_size),
+            "texture_seed": [int(seed), 7],
+        }
 
         # stereo calibration: a flat plate at known heights, alone under the projector
         plate = _plate_mesh()
@@ -198,9 +217,14 @@ def render_pile(
         for k, p in enumerate(pile.parts)
     ]
     scene.meta = {
-        "generator": "binpick.sim", "seed": int(seed), "pile_seed": int(pile.seed),
-        "bin": pile.bin.to_dict(), "settle": pile.settle.to_dict(), "rig": s.to_dict(),
-        "bit_depth": s.bits, "white_level": int(0.9 * (2**s.bits - 1)),
+        "generator": "binpick.sim",
+        "seed": int(seed),
+        "pile_seed": int(pile.seed),
+        "bin": pile.bin.to_dict(),
+        "settle": pile.settle.to_dict(),
+        "rig": s.to_dict(),
+        "bit_depth": s.bits,
+        "white_level": int(0.9 * (2**s.bits - 1)),
         "render_seconds": round(time.perf_counter() - t0, 2),
     }
     return scene
@@ -214,13 +238,13 @@ def _indirect(full: np.ndarray, direct: np.ndarray) -> np.ndarray:
     return uniform_filter(np.clip(full - direct, 0, None), 3)
 
 
-def _placed(mesh, to_world: np.ndarray):  # noqa: ANN001, ANN202 - trimesh in, trimesh out
+def _placed(mesh, to_world: np.ndarray):
     m = mesh.copy()
     m.apply_transform(to_world)
     return m
 
 
-def _plate_mesh():  # noqa: ANN202
+def _plate_mesh():
     import trimesh
 
     m = trimesh.creation.box(extents=(1400.0, 1100.0, 10.0))
@@ -242,7 +266,12 @@ def _true_disparity(world: WorldGeometry, left: Camera, right: Camera, points: n
         dist = np.linalg.norm(d, axis=1)
         h = world.cast(np.broadcast_to(c, d.shape).copy(), d / dist[:, None])
         visible[ok] = np.abs(h.distance - dist) < 0.5
-    inside = (uv_r[:, 0] >= -0.5) & (uv_r[:, 0] <= right.width - 0.5) & (uv_r[:, 1] >= -0.5) & (uv_r[:, 1] <= right.height - 0.5)
+    inside = (
+        (uv_r[:, 0] >= -0.5)
+        & (uv_r[:, 0] <= right.width - 0.5)
+        & (uv_r[:, 1] >= -0.5)
+        & (uv_r[:, 1] <= right.height - 0.5)
+    )
     shape = (left.height, left.width)
     return {
         "stereo/disparity": (uv_l[:, 0] - uv_r[:, 0]).reshape(shape).astype(np.float32),

@@ -111,7 +111,9 @@ class WorldGeometry:
             point[hit], normal[hit], dist[hit], inst[hit] = p, nrm, s, self.face_instance[t]
         return RayHits(hit, point, dist, normal, inst)
 
-    def occluded(self, points: np.ndarray, directions: np.ndarray, *, normals: np.ndarray, eps: float = 0.05) -> np.ndarray:
+    def occluded(
+        self, points: np.ndarray, directions: np.ndarray, *, normals: np.ndarray, eps: float = 0.05
+    ) -> np.ndarray:
         """Whether anything lies between each point and infinity along ``directions`` (a shadow ray)."""
         o = points + eps * normals + 1e-3 * directions
         return self._ray.intersects_any(o, directions)

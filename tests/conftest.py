@@ -1,0 +1,32 @@
+"""Shared fixtures: small simulated scenes, rendered once per test session."""
+
+from __future__ import annotations
+
+import os
+from pathlib import Path
+
+import pytest
+
+SHARED_DATA = Path(__file__).resolve().parents[2] / "shared" / "data"
+
+
+@pytest.fixture(scope="session", autouse=True)
+def _private_cache(tmp_path_factory: pytest.TempPathFactory) -> None:
+    # tests never read or fill the user's cache
+    os.environ.setdefault("BINPICK_CACHE", str(tmp_path_factory.mktemp("binpick-cache")))
+
+
+@pytest.fixture(scope="session")
+def small_scene():
+    """Three tori at 160 × 120, noise off: fast enough to share across tests."""
+    import binpick as bp
+
+    return bp.sim.make_scene(seed=3, n_objects=3, width=160, height=120, spp=16, noise=False)
+
+
+@pytest.fixture(scope="session")
+def lone_torus_scene():
+    """One torus at 320 × 240 (its tube must span several pixels), noise off, for radiometry."""
+    import binpick as bp
+
+    return bp.sim.make_scene(seed=1, n_objects=1, width=320, height=240, spp=16, noise=False)

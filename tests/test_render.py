@@ -1,0 +1,123 @@
+"""The simulator's images are physically honest (issue 3): radiometry, shadows, geometry, determinism."""
+
+import numpy as np
+import pytest
+from scipy.ndimage import binary_erosion
+
+import binpick as bp
+from binpick.sim.mitsuba_scene import PlyCache, Surface
+from binpick.sim.scene import _render_camera
+from binpick.sim.world import WorldGeometry
+
+
+def _white(scene) -> float:
+    return scene.meta["white_level"]
+
+
+def test_matte_brightness_is_albedo_times_cosine(lone_torus_scene):
+    sc = lone_torus_scene
+    inst = sc.truth["photometric/instances"]
+    n = sc.truth["photometric/normals"]
+    albedo = sc.parts[0]["albedo"]
+    core = binary_erosion(inst == 1, iterations=1)
+    for k, light in enumerate(sc.lights):
+        ok = core & ~sc.truth["photometric/shadow"][k] & ~sc.truth["photometric/interreflection"][k]
+        expect = albedo * np.clip(n[ok] @ np.asarray(light["direction"]), 0, None)
+        got = sc.images[f"photometric/{k}"][ok] / _white(sc)
+        sel = expect > 0.15
+        rel = np.abs(got[sel] - expect[sel]) / expect[sel]
+        assert sel.sum() > 100
+        assert np.median(rel) < 0.02 and np.percentile(rel, 90) < 0.05
+
+
+def test_shadow_masks_agree_with_dark_pixels(small_scene):
+    sc = small_scene
+    parts = binary_erosion(sc.truth["photometric/instances"] >= 0, iterations=2)
+    for k in range(3):
+        img = sc.images[f"photometric/{k}"].astype(float) / _white(sc)
+        sh = binary_erosion(sc.truth["photometric/shadow"][k], iterations=2) & parts
+        lit = binary_erosion(~sc.truth["photometric/shadow"][k], iterations=2) & parts
+        assert sh.sum() > 50 and lit.sum() > 50
+        assert np.percentile(img[sh], 95) < 0.03  # only interreflected light reaches shadows
+        assert np.median(img[lit]) > 5 * np.percentile(img[sh], 95)
+
+
+def test_plate_depth_is_the_plate_height(small_scene):
+    from binpick.sim.scene import _plate_mesh
+
+    left = small_scene.cameras["stereo/left"]
+    for h in small_scene.stereo_heights:
+        m = _plate_mesh()
+        m.apply_translation((0, 0, h))
+        z = WorldGeometry([(m, 0, False)]).camera_view(left)["points"][..., 2]
+        assert np.nanmax(np.abs(z - h)) < 0.1
+
+
+def test_true_disparity_reprojects_onto_the_same_point(small_scene):
+    sc = small_scene
+    left, right = sc.cameras["stereo/left"], sc.cameras["stereo/right"]
+    vis = sc.truth["stereo/visible_right"]
+    v, u = np.nonzero(vis)
+    d, dv = sc.truth["stereo/disparity"][vis], sc.truth["stereo/vertical"][vis]
+    x = left.unproject(np.stack([u, v], 1).astype(float), sc.truth["stereo/left/depth"][vis])
+    ray = right.pixel_rays(np.stack([u - d, v + dv], 1))
+    ray = right.pose.inverse().apply_vectors(ray / np.linalg.norm(ray, axis=1, keepdims=True))
+    w = x - right.center
+    miss = np.linalg.norm(w - (w * ray).sum(1, keepdims=True) * ray, axis=1)
+    assert vis.mean() > 0.5 and np.percentile(miss, 99.9) < 0.05
+    assert np.nanmedian(d) > 0  # a left/right pair has positive disparity
+    assert np.nanmax(np.abs(dv)) > 0.1  # the rig is misaligned: not rectified
+
+
+def test_rendered_silhouettes_match_the_truth_through_a_distorted_lens(small_scene):
+    sc = small_scene
+    cam = sc.cameras["stereo/left"]
+    assert cam.has_distortion
+    plys = PlyCache()
+    try:
+        surfs, geo = [], []
+        for p in sc.parts:
+            model = bp.objects.from_spec(p["model"])
+            pose = bp.geometry.RigidTransform.from_dict(p["pose"])
+            surfs.append(Surface(plys.get(model.mesh, smooth=True), pose.matrix(), 0.8))
+            wm = model.mesh.copy()
+            wm.apply_transform(pose.matrix())
+            geo.append((wm, p["id"], True))
+        img = _render_camera(cam, surfs, lights=np.array([[0, 0, 1.0]]), spp=16, max_depth=2)
+    finally:
+        plys.close()
+    truth = WorldGeometry(geo).camera_view(cam)["instances"] > 0
+    seen = img > 0.3  # about half-covered pixels of a surface facing the light
+    iou = (seen & truth).sum() / (seen | truth).sum()
+    assert iou > 0.85
+    # a flipped axis, a mislaid principal point or a wrong distortion sign moves the centroid by pixels
+    np.testing.assert_allclose(np.argwhere(seen).mean(0), np.argwhere(truth).mean(0), atol=0.3)
+
+
+def test_same_seed_same_bytes(small_scene):
+    again = bp.sim.make_scene(seed=3, n_objects=3, width=160, height=120, spp=16, noise=False)
+    for k, im in small_scene.images.items():
+        np.testing.assert_array_equal(again.images[k], im, err_msg=k)
+
+
+def test_sensor_noise_is_seeded_and_quantised():
+    from binpick.sim.sensor import expose
+
+    rad = np.full((40, 40), 0.5)
+    a = expose(rad, white=1.0, bits=12, full_well=20000, read_noise=4, rng=np.random.default_rng(0))
+    b = expose(rad, white=1.0, bits=12, full_well=20000, read_noise=4, rng=np.random.default_rng(0))
+    np.testing.assert_array_equal(a, b)
+    assert a.dtype == np.uint16 and a.max() <= 4095
+    mean = 0.5 * 0.9 * 4095
+    assert abs(a.mean() - mean) < 3
+    # shot noise: sigma = sqrt(electrons) scaled to DN
+    expect_sd = np.sqrt(0.5 * 20000) * (0.9 * 4095 / 20000)
+    assert 0.8 < a.std() / expect_sd < 1.2
+    assert expose(rad, white=1.0, bits=8, full_well=2e4, read_noise=0, rng=None).dtype == np.uint8
+
+
+def test_bad_rig_settings():
+    with pytest.raises(bp.errors.InputError, match="material"):
+        bp.sim.RigSettings(material="chrome")
+    with pytest.raises(bp.errors.InputError, match="unknown rig settings"):
+        bp.sim.make_scene(0, 1, widht=100)
