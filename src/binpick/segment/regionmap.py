@@ -98,14 +98,18 @@ def segment(
     max_turn_deg: float = 30.0,
     min_area: int = 50,
     min_hole_area: int = 16,
+    rim_cos: float = 0.3,
+    max_grow: int = 8,
 ) -> Regions:
     """Cut a needle map into isolated regions of continuous smooth surface.
 
-    Two neighbouring pixels (4-neighbourhood) belong to the same region when both have a normal and the
-    normal turns between them by no more than ``max_turn_deg``; the needle map's invalid pixels
-    (impossible brightness triples from mutual illumination, shadows, masked pixels) separate regions.
-    Connected pieces of at least ``min_area`` pixels are the regions (Ikeuchi et al. 1986, sec. 2.4
-    step 3).
+    Boundaries are where the normal turns by more than ``max_turn_deg`` between neighbouring pixels
+    (4-neighbourhood), where the surface is seen at a grazing angle (``|n_z| < rim_cos``: the occluding
+    rims, where one part hides another), and where the needle map is invalid (impossible brightness
+    triples from mutual illumination, shadows, masked pixels). The connected pieces of what is left are
+    the cores of the regions; boundary pixels are then handed back, ring by ring (``max_grow`` rings), to
+    a core they join smoothly, so that a region keeps its rim. Pieces of at least ``min_area`` pixels are
+    the regions (Ikeuchi et al. 1986, sec. 2.4 step 3).
 
     Parameters
     ----------
@@ -116,6 +120,11 @@ def segment(
         Smallest region kept, pixels.
     min_hole_area : int
         Holes smaller than this (pixels) do not count in a region's Euler number.
+    rim_cos : float
+        Pixels whose normal is within ``arccos(rim_cos)`` of perpendicular to the camera axis are
+        boundary pixels (0 turns this off).
+    max_grow : int
+        Rings of boundary pixels handed back to the regions.
 
     Returns
     -------
@@ -129,9 +138,9 @@ def segment(
 
     Notes
     -----
-    The paper marks boundary pixels and labels what is left; here the cut is between pixels, so a
-    region keeps its rim pixels (where the normal turns fastest and the EGI weighs most) as long as
-    they join a neighbour smoothly.
+    The paper marks boundary pixels and labels what is left; giving the rims back afterwards keeps the
+    pixels where the EGI weighs most (grazing normals) without letting them bridge two parts: a boundary
+    pixel joins one region only, so two cores never merge through it.
 
     Examples
     --------
@@ -147,18 +156,29 @@ def segment(
     if not 0 < max_turn_deg < 180:
         msg = f"max_turn_deg must be in (0, 180) degrees, got {max_turn_deg}"
         raise InputError(msg)
+    if not 0 <= rim_cos < 1 or max_grow < 0:
+        msg = f"rim_cos must be in [0, 1) and max_grow >= 0, got {rim_cos} and {max_grow}"
+        raise InputError(msg)
     if min_area < 1 or min_hole_area < 0:
         msg = f"min_area must be >= 1 and min_hole_area >= 0, got {min_area} and {min_hole_area}"
         raise InputError(msg)
     h, w = needle.shape
     valid = np.asarray(needle.valid, dtype=bool)
     right, down = smooth_neighbours(needle.normals, valid, max_turn_deg)
-    idx = np.arange(h * w).reshape(h, w)
-    src = np.concatenate([idx[:, :-1][right], idx[:-1][down]])
-    dst = np.concatenate([idx[:, 1:][right], idx[1:][down]])
-    graph = sparse.coo_matrix((np.ones(len(src), dtype=np.int8), (src, dst)), shape=(h * w, h * w))
-    _, comp = connected_components(graph, directed=False)
-    comp = np.where(valid.ravel(), comp, -1)
+    # Boundary pixels: next to a sharp turn of the normal, or seen at grazing angle (occluding rims).
+    sharp_r, sharp_d = valid[:, :-1] & valid[:, 1:] & ~right, valid[:-1] & valid[1:] & ~down
+    boundary = np.zeros((h, w), dtype=bool)
+    boundary[:, :-1] |= sharp_r
+    boundary[:, 1:] |= sharp_r
+    boundary[:-1] |= sharp_d
+    boundary[1:] |= sharp_d
+    with np.errstate(invalid="ignore"):
+        boundary |= valid & ~(np.abs(needle.normals[..., 2]) >= rim_cos)
+    core = valid & ~boundary
+    comp = _components(core, right, down)
+    comp = _grow(comp, valid, right, down, max_grow)
+    rest = _components(valid & (comp < 0), right, down)
+    comp = np.where(rest >= 0, rest + comp.max() + 1, comp).ravel()
     ids, counts = np.unique(comp[comp >= 0], return_counts=True)
     keep = counts >= min_area
     order = np.argsort(-counts[keep], kind="stable")
@@ -168,6 +188,43 @@ def segment(
     labels = lut[comp + 1].reshape(h, w)
     regions = tuple(_region(labels, k, min_hole_area) for k in range(1, len(kept) + 1))
     return Regions(labels, regions)
+
+
+def _components(mask: NDArray[np.bool_], right: NDArray[np.bool_], down: NDArray[np.bool_]) -> NDArray[np.int64]:
+    """Connected components of ``mask`` pixels joined by smooth edges; -1 outside ``mask``."""
+    h, w = mask.shape
+    r, d = right & mask[:, :-1] & mask[:, 1:], down & mask[:-1] & mask[1:]
+    idx = np.arange(h * w).reshape(h, w)
+    src = np.concatenate([idx[:, :-1][r], idx[:-1][d]])
+    dst = np.concatenate([idx[:, 1:][r], idx[1:][d]])
+    graph = sparse.coo_matrix((np.ones(len(src), dtype=np.int8), (src, dst)), shape=(h * w, h * w))
+    _, comp = connected_components(graph, directed=False)
+    return np.where(mask.ravel(), comp, -1).reshape(h, w)
+
+
+def _grow(
+    comp: NDArray[np.int64], valid: NDArray[np.bool_], right: NDArray[np.bool_], down: NDArray[np.bool_], steps: int
+) -> NDArray[np.int64]:
+    """Hand boundary pixels, one ring per step, to a neighbouring region they join smoothly."""
+    comp = comp.copy()
+    for _ in range(steps):
+        free = valid & (comp < 0)
+        if not free.any():
+            break
+        new = np.full_like(comp, -1)
+        # (neighbour's label, edge smooth) for the four neighbours of every pixel
+        for lab, ok in (
+            (np.pad(comp[:, 1:], ((0, 0), (0, 1)), constant_values=-1), np.pad(right, ((0, 0), (0, 1)))),
+            (np.pad(comp[:, :-1], ((0, 0), (1, 0)), constant_values=-1), np.pad(right, ((0, 0), (1, 0)))),
+            (np.pad(comp[1:], ((0, 1), (0, 0)), constant_values=-1), np.pad(down, ((0, 1), (0, 0)))),
+            (np.pad(comp[:-1], ((1, 0), (0, 0)), constant_values=-1), np.pad(down, ((1, 0), (0, 0)))),
+        ):
+            take = free & (new < 0) & ok & (lab >= 0)
+            new[take] = lab[take]
+        if not (new >= 0).any():
+            break
+        comp = np.where(new >= 0, new, comp)
+    return comp
 
 
 def _region(labels: NDArray[np.int32], k: int, min_hole_area: int) -> Region:
@@ -239,9 +296,7 @@ def select_target(
         h = np.asarray(heights, dtype=np.float64)
         check_shape(h, list(shape), name="heights")
     if len(regions) == 0:
-        return Region.none(
-            shape, "no regions: the needle map has no valid surface of at least the minimum area"
-        )
+        return Region.none(shape, "no regions: the needle map has no valid surface of at least the minimum area")
     want = euler_number if euler_number is not None else (model.euler_number if model is not None else None)
     fits = [r for r in regions if (want is None or r.euler_number == want) and r.area >= min_area]
     if not fits:
@@ -256,8 +311,5 @@ def select_target(
     if h is None or len(ties) == 1:
         return max(ties, key=lambda r: r.area)
     with np.errstate(all="ignore"):
-        tops = [
-            np.nanmedian(np.where(r.mask, h, np.nan)) if np.isfinite(h[r.mask]).any() else -np.inf
-            for r in ties
-        ]
+        tops = [np.nanmedian(np.where(r.mask, h, np.nan)) if np.isfinite(h[r.mask]).any() else -np.inf for r in ties]
     return ties[int(np.argmax(tops))]
