@@ -226,3 +226,12 @@ def test_raycast_two_parts_give_two_instances_facing_the_camera():
     rays = CAMERA.pixel_rays(CAMERA.pixel_grid())
     assert np.all(np.einsum("ijk,ijk->ij", needle.normals, rays)[needle.valid] < 0)
     np.testing.assert_array_equal(needle.valid, ids > 0)
+
+
+def test_egi_figure_draws_on_the_sphere(tmp_path):
+    from binpick.report.egi import egi_figure
+
+    fig = egi_figure(_egi(TORUS, axis_angle([1, 0, 0], 2.5)), title="torus")
+    fig.savefig(tmp_path / "egi.png", dpi=60)
+    assert (tmp_path / "egi.png").stat().st_size > 1000
+    assert "no valid" in egi_figure(bp.egi.histogram(np.full((4, 4, 3), np.nan))).axes[0].get_title()

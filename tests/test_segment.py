@@ -133,3 +133,15 @@ def test_bad_input():
         bp.segment.select_target([], TORUS)
     with pytest.raises(InputError, match="heights"):
         bp.segment.select_target(bp.segment.segment(needle), TORUS, heights=np.zeros((3, 3)))
+
+
+def test_region_map_figure_outlines_the_target(tmp_path):
+    from binpick.report.regions import region_map_figure
+
+    needle, _ = view([(TORUS, axis_angle([1, 0, 0], np.pi), (-40.0, 0.0, 300.0)), (BOX, np.eye(3), (45, 0, 220))])
+    regions = bp.segment.segment(needle)
+    fig = region_map_figure(regions, bp.segment.select_target(regions, TORUS))
+    fig.savefig(tmp_path / "regions.png", dpi=60)
+    assert "target 2" in fig.axes[0].get_title() or "target 1" in fig.axes[0].get_title()
+    no = bp.segment.select_target(regions, euler_number=-3)
+    assert "no target" in region_map_figure(regions, no).axes[0].get_title()
