@@ -91,8 +91,8 @@ def plate_rig(
     height: int = 240,
     baseline: float = 150.0,
     distance: float = 1000.0,
-    roll_deg: float = 0.5,
-    distortion: float = -0.05,
+    roll_deg: float = 0.3,
+    distortion: float = -0.02,
     seed: int = 0,
 ) -> PlateRig:
     """Stereo cameras ``distance`` above the floor, verged on the floor's centre, with a projector."""
@@ -102,22 +102,22 @@ def plate_rig(
     cams = []
     for sign, roll in ((-1, 0.0), (1, roll_deg)):
         eye = np.array([sign * baseline / 2, 0.0, distance])
+        k1 = distortion if sign > 0 else 0.5 * distortion
         cam = Camera.looking_at(eye, target, width=width, height=height, fov_x_deg=40.0, up=up,
-                                distortion=(distortion, 0, 0, 0, 0) if sign > 0 else (0.5 * distortion, 0, 0, 0, 0))
+                                distortion=(k1, 0, 0, 0, 0))
         if roll:
             r = axis_angle((0, 0, 1), np.radians(roll)) @ cam.pose.rotation
             cam = Camera(cam.width, cam.height, cam.fx, cam.fy, cam.cx, cam.cy,
                          RigidTransform(r, r @ -eye), cam.distortion)
         cams.append(cam)
-    projector = Camera.looking_at((0.0, 30.0, distance), target, width=1024, height=1024, fov_x_deg=45.0, up=up)
-    tex = _texture(rng, (1024, 1024), 1.0)
+    projector = Camera.looking_at((0.0, 30.0, distance), target, width=256, height=256, fov_x_deg=45.0, up=up)
+    tex = _texture(rng, (256, 256), 0.8)
     return PlateRig(cams[0], cams[1], projector, tex)
 
 
-def render_plate(rig: PlateRig, z: float | np.ndarray, *, seed: int = 0, noise: float = 0.005,
+def render_plate(rig: PlateRig, z: float, *, seed: int = 0, noise: float = 0.005,
                  supersample: int = 2) -> tuple[np.ndarray, np.ndarray]:
-    """Left and right images of the textured surface ``z`` (a plate height in mm, or a callable-free
-    per-pixel height is not supported: ``z`` is one height)."""
+    """Left and right images of the plate at height ``z`` (mm) under the projected texture."""
     rng = np.random.default_rng(seed)
     out = []
     for cam in (rig.left, rig.right):

@@ -1,5 +1,23 @@
-"""PRISM binocular stereo (Nishihara 1984; Ikeuchi et al. 1986, sec. 2.2)."""
+"""PRISM binocular stereo (Nishihara 1984; Ikeuchi et al. 1986, sec. 2.2).
 
+``match`` finds the disparity of a stereo pair by binary correlation of ∇²G signs at three scales, the
+coarse guiding the fine; ``calibrate_heights`` measures the tables that turn disparity into height from
+a flat plate at known heights; ``HeightTable.elevation`` makes the elevation map.
+"""
+
+from binpick.prism.filters import laplacian_of_gaussian, pack_signs
+from binpick.prism.heights import DEFAULT_PLATE_HEIGHTS, HeightTable, calibrate_heights, load_heights
 from binpick.prism.maps import DisparityMap, ElevationMap
+from binpick.prism.matching import match
 
-__all__ = ["DisparityMap", "ElevationMap"]
+__all__ = [
+    "DEFAULT_PLATE_HEIGHTS",
+    "DisparityMap",
+    "ElevationMap",
+    "HeightTable",
+    "calibrate_heights",
+    "laplacian_of_gaussian",
+    "load_heights",
+    "match",
+    "pack_signs",
+]

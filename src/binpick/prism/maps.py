@@ -73,6 +73,9 @@ class ElevationMap:
         World z per pixel of the left stereo camera (NaN where unknown).
     points : (H, W, 3) float32 ndarray or None
         World XYZ per pixel of the left stereo camera.
+    frame : {'world', 'pixel'}
+        ``'world'``: the grid is on world XY (mm). ``'pixel'``: no camera was known, so the grid is the
+        per-pixel height on the left image (x = u, y = v, step 1 pixel).
     """
 
     grid: NDArray[np.float32]
@@ -80,6 +83,7 @@ class ElevationMap:
     step: float
     height: NDArray[np.float32] | None = None
     points: NDArray[np.float32] | None = None
+    frame: str = "world"
 
     def __post_init__(self) -> None:
         check_shape(self.grid, ["Ny", "Nx"], name="grid")

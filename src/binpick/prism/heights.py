@@ -1,0 +1,431 @@
+"""Height calibration tables: disparity to height, and vertical disparity, by position in the image.
+
+Ikeuchi et al. 1986, sec. 2.2: "Two conversion tables are used. One gives absolute elevation as a
+function of horizontal disparity. The other table gives vertical disparity as a function of horizontal
+disparity. Together they allow cameras with large, but stable, geometric distortion to be used. Both
+mappings depend on position in the image." Both are measured here from images of a flat textured plate
+at known heights.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+from collections.abc import Sequence
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+
+from binpick._validate import as_image
+from binpick.errors import CalibrationError, InputError
+from binpick.geometry import Camera
+from binpick.prism.maps import DisparityMap, ElevationMap
+from binpick.prism.matching import match
+
+__all__ = ["DEFAULT_PLATE_HEIGHTS", "HeightTable", "calibrate_heights", "load_heights"]
+
+DEFAULT_PLATE_HEIGHTS = (0.0, 30.0, 60.0, 90.0, 120.0, 150.0)
+_FORMAT = 1
+
+
+def _monomials(degree: int) -> list[tuple[int, int]]:
+    return [(i, k - i) for k in range(degree + 1) for i in range(k + 1)]
+
+
+@dataclass(frozen=True)
+class HeightTable:
+    """Per-position tables of height vs disparity and vertical disparity vs disparity.
+
+    At left pixel ``(u, v)`` and horizontal disparity ``d`` (``t = (d - d_center) / d_scale``)::
+
+        height(u, v, d)   = (a_0 + a_1 t + ... + a_n t^n) / (1 + b t)          (mm, world z)
+        vertical(u, v, d) =  c_0 + c_1 t + ... + c_m t^m                        (pixels)
+
+    where every coefficient ``a_j``, ``b``, ``c_j`` is a 2-D polynomial of degree ``spatial_degree``
+    in the normalised image position. A pinhole pair maps height to disparity by a ratio of linear
+    functions at each pixel, so ``n = 1`` with ``b`` is exact without distortion; ``n = 2`` absorbs
+    lens distortion.
+
+    Attributes
+    ----------
+    image_shape : (int, int)
+        ``(H, W)`` of the images the tables were measured on.
+    d_center, d_scale : float
+        Disparity normalisation, pixels.
+    height_coef : (n + 1, P) ndarray
+        Numerator coefficients of each power of ``t``, over the ``P`` spatial monomials.
+    denom_coef : (P,) ndarray
+        ``b``; zeros for a polynomial (not rational) table.
+    vertical_coef : (m + 1, P) ndarray
+    spatial_degree : int
+    camera : Camera or None
+        The left camera (world-to-camera pose, mm); needed for world XY.
+    plate_heights : (K,) ndarray
+        Heights of the calibration plates, mm.
+    disparity_range : (float, float)
+        Disparities seen on the plates; outside it the tables extrapolate.
+    residuals : dict
+        Fit statistics per plate: ``'median_mm'``, ``'p95_mm'``, ``'valid_pct'`` lists.
+    """
+
+    image_shape: tuple[int, int]
+    d_center: float
+    d_scale: float
+    height_coef: NDArray[np.float64]
+    denom_coef: NDArray[np.float64]
+    vertical_coef: NDArray[np.float64]
+    spatial_degree: int
+    camera: Camera | None = None
+    plate_heights: NDArray[np.float64] = field(default_factory=lambda: np.zeros(0))
+    disparity_range: tuple[float, float] = (0.0, 0.0)
+    residuals: dict = field(default_factory=dict)
+
+    # -- evaluation ------------------------------------------------------------------------------
+
+    def _basis(self, u: NDArray, v: NDArray) -> NDArray[np.float64]:
+        h, w = self.image_shape
+        x = (np.asarray(u, dtype=np.float64) - (w - 1) / 2) / (w / 2)
+        y = (np.asarray(v, dtype=np.float64) - (h - 1) / 2) / (h / 2)
+        return np.stack([x**i * y**k for i, k in _monomials(self.spatial_degree)], axis=-1)
+
+    def _uv(self, shape: tuple[int, ...], u: ArrayLike | None, v: ArrayLike | None) -> tuple[NDArray, NDArray]:
+        if u is None or v is None:
+            if tuple(shape) != tuple(self.image_shape):
+                msg = (
+                    f"disparity of shape {shape} needs pixel positions u, v, or the calibrated "
+                    f"image shape {tuple(self.image_shape)}"
+                )
+                raise InputError(msg)
+            vv, uu = np.mgrid[0 : shape[0], 0 : shape[1]]
+            return uu, vv
+        return np.broadcast_to(np.asarray(u, np.float64), shape), np.broadcast_to(np.asarray(v, np.float64), shape)
+
+    def height(
+        self, disparity: ArrayLike, u: ArrayLike | None = None, v: ArrayLike | None = None
+    ) -> NDArray[np.float64]:
+        """Height (world z, mm) of disparity ``d`` seen at left pixels ``(u, v)`` (default: every pixel)."""
+        d = np.asarray(disparity, dtype=np.float64)
+        uu, vv = self._uv(d.shape, u, v)
+        b = self._basis(uu, vv)
+        t = (d - self.d_center) / self.d_scale
+        num = np.zeros(d.shape)
+        for j in range(self.height_coef.shape[0] - 1, -1, -1):
+            num = num * t + b @ self.height_coef[j]
+        den = 1.0 + t * (b @ self.denom_coef)
+        with np.errstate(divide="ignore", invalid="ignore"):
+            return num / den
+
+    def vertical(
+        self, disparity: ArrayLike, u: ArrayLike | None = None, v: ArrayLike | None = None
+    ) -> NDArray[np.float64]:
+        """Predicted vertical disparity (pixels) of disparity ``d`` at left pixels ``(u, v)``."""
+        d = np.asarray(disparity, dtype=np.float64)
+        uu, vv = self._uv(d.shape, u, v)
+        b = self._basis(uu, vv)
+        t = np.nan_to_num((d - self.d_center) / self.d_scale)
+        out = np.zeros(d.shape)
+        for j in range(self.vertical_coef.shape[0] - 1, -1, -1):
+            out = out * t + b @ self.vertical_coef[j]
+        return out
+
+    def elevation(
+        self,
+        disp: DisparityMap,
+        *,
+        grid_step: float = 2.0,
+        bounds: tuple[float, float, float, float] | None = None,
+        camera: Camera | None = None,
+    ) -> ElevationMap:
+        """The elevation map of a disparity map.
+
+        Parameters
+        ----------
+        disp : DisparityMap
+            Of the calibrated image size.
+        grid_step : float
+            World XY grid spacing, mm.
+        bounds : (x_min, x_max, y_min, y_max), optional
+            World extent of the grid, mm; by default that of the measured points (0.5 to 99.5 percentiles).
+        camera : Camera, optional
+            The left camera (world-to-camera pose, mm); by default the one given at calibration.
+
+        Returns
+        -------
+        ElevationMap
+            ``height``: world z per left pixel (NaN where not valid). With a camera, ``points`` holds the
+            world XYZ of every pixel (its ray, undistorted, meets the plane ``z = height``) and ``grid``
+            the mean height of the points in each ``grid_step`` cell (NaN where none). Without one,
+            ``grid`` is the per-pixel height itself, ``frame`` is ``'pixel'`` (x = u, y = v, step 1).
+
+        Raises
+        ------
+        InputError
+            The disparity map is not of the calibrated size, or ``grid_step`` is not positive.
+        """
+        if tuple(disp.shape) != tuple(self.image_shape):
+            msg = f"disparity map is {disp.shape}; these tables were calibrated on {tuple(self.image_shape)} images"
+            raise InputError(msg)
+        if not grid_step > 0:
+            msg = f"grid_step must be positive (mm), got {grid_step}"
+            raise InputError(msg)
+        d = np.where(disp.valid, disp.disparity, np.nan)
+        height = self.height(d).astype(np.float32)
+        cam = camera if camera is not None else self.camera
+        if cam is None:
+            return ElevationMap(height.copy(), np.zeros(2), 1.0, height, None, frame="pixel")
+        if (cam.height, cam.width) != tuple(self.image_shape):
+            cam = cam.with_size(self.image_shape[1], self.image_shape[0])
+        points = _plane_points(cam, height)
+        return ElevationMap(*_rasterise(points, grid_step, bounds), height, points.astype(np.float32))
+
+    # -- files -----------------------------------------------------------------------------------
+
+    def save(self, path: str | os.PathLike) -> None:
+        """Write the tables to an ``.npz`` file."""
+        np.savez(
+            path, format=_FORMAT, image_shape=np.asarray(self.image_shape), d_center=self.d_center,
+            d_scale=self.d_scale, height_coef=self.height_coef, denom_coef=self.denom_coef,
+            vertical_coef=self.vertical_coef, spatial_degree=self.spatial_degree,
+            camera=json.dumps(self.camera.to_dict() if self.camera is not None else None),
+            plate_heights=self.plate_heights, disparity_range=np.asarray(self.disparity_range),
+            residuals=json.dumps(self.residuals),
+        )
+
+    @classmethod
+    def load(cls, path: str | os.PathLike) -> HeightTable:
+        """Read tables written by :meth:`save`."""
+        try:
+            with np.load(path, allow_pickle=False) as z:
+                f: dict[str, Any] = {k: z[k] for k in z.files}
+        except (OSError, ValueError) as e:
+            msg = f"cannot read height tables from {os.fspath(path)!r}: {e}"
+            raise CalibrationError(msg) from None
+        if int(f.get("format", -1)) != _FORMAT:
+            msg = f"{os.fspath(path)!r} is not a binpick height-table file (format {f.get('format')})"
+            raise CalibrationError(msg)
+        cam = json.loads(str(f["camera"]))
+        return cls(
+            tuple(int(x) for x in f["image_shape"]), float(f["d_center"]), float(f["d_scale"]),
+            f["height_coef"], f["denom_coef"], f["vertical_coef"], int(f["spatial_degree"]),
+            Camera.from_dict(cam) if cam is not None else None, f["plate_heights"],
+            tuple(float(x) for x in f["disparity_range"]), json.loads(str(f["residuals"])),
+        )
+
+
+def load_heights(path: str | os.PathLike) -> HeightTable:
+    """Read height tables saved by :meth:`HeightTable.save`."""
+    return HeightTable.load(path)
+
+
+def _plane_points(cam: Camera, height: NDArray[np.float32]) -> NDArray[np.float64]:
+    """World points where the left pixels' rays meet the planes ``z = height`` (NaN where unknown)."""
+    rays = cam.pixel_rays(cam.pixel_grid())  # camera frame, z = 1, undistorted
+    world_dirs = rays @ cam.pose.rotation  # R^T r
+    c = cam.center
+    with np.errstate(divide="ignore", invalid="ignore"):
+        t = (height.astype(np.float64) - c[2]) / world_dirs[..., 2]
+    return c + t[..., None] * world_dirs
+
+
+def _rasterise(
+    points: NDArray[np.float64], step: float, bounds: tuple[float, float, float, float] | None
+) -> tuple[NDArray[np.float32], NDArray[np.float64], float]:
+    """Mean height of the points in each cell of a regular world XY grid."""
+    ok = np.isfinite(points).all(axis=-1)
+    p = points[ok]
+    if bounds is None:
+        if p.size == 0:
+            return np.full((1, 1), np.nan, np.float32), np.zeros(2), float(step)
+        # Robust extent: a few stray matches must not blow the grid up.
+        (xa, xb), (ya, yb) = np.percentile(p[:, 0], [0.5, 99.5]), np.percentile(p[:, 1], [0.5, 99.5])
+        bounds = (xa, max(xb, xa + step), ya, max(yb, ya + step))
+    x0, x1, y0, y1 = (float(b) for b in bounds)
+    if not (x1 > x0 and y1 > y0):
+        msg = f"bounds must be (x_min, x_max, y_min, y_max) with min < max, got {bounds}"
+        raise InputError(msg)
+    nx, ny = int(np.floor((x1 - x0) / step)) + 1, int(np.floor((y1 - y0) / step)) + 1
+    j = np.rint((p[:, 0] - x0) / step).astype(np.int64)
+    i = np.rint((p[:, 1] - y0) / step).astype(np.int64)
+    inside = (i >= 0) & (i < ny) & (j >= 0) & (j < nx)
+    cell = i[inside] * nx + j[inside]
+    n = np.bincount(cell, minlength=nx * ny)
+    s = np.bincount(cell, weights=p[inside, 2], minlength=nx * ny)
+    with np.errstate(invalid="ignore", divide="ignore"):
+        grid = np.where(n > 0, s / n, np.nan).reshape(ny, nx).astype(np.float32)
+    return grid, np.array([x0, y0]), float(step)
+
+
+def calibrate_heights(
+    plate_pairs: Sequence[tuple[ArrayLike, ArrayLike]],
+    plate_heights: Sequence[float] = DEFAULT_PLATE_HEIGHTS,
+    *,
+    camera: Camera | None = None,
+    min_disparity: int | None = None,
+    max_disparity: int | None = None,
+    vertical_range: int = 8,
+    degree: int = 2,
+    vertical_degree: int = 2,
+    spatial_degree: int = 4,
+    rational: bool = True,
+    sample_step: int = 4,
+    match_options: dict | None = None,
+) -> HeightTable:
+    """Measure the height and vertical-disparity tables from a flat textured plate at known heights.
+
+    Parameters
+    ----------
+    plate_pairs : sequence of K (left, right) image pairs
+        The plate under the projected texture at each height; all images of one size.
+    plate_heights : sequence of K floats
+        World z of the plate's surface in each pair, mm (by default 0, 30, ..., 150).
+    camera : Camera, optional
+        The left camera (world-to-camera pose, OpenCV frame, mm); kept in the table for world XY.
+    min_disparity, max_disparity : int, optional
+        Disparity range searched on the plates; by default a quarter of the image width either way.
+    vertical_range : int
+        Vertical offsets searched on the plates, pixels (verged or rolled cameras need several).
+    degree : int
+        Degree in disparity of the height table's numerator.
+    vertical_degree : int
+        Degree in disparity of the vertical-disparity table.
+    spatial_degree : int
+        Degree of the 2-D polynomials over the image that carry every coefficient.
+    rational : bool
+        Divide by ``1 + b t`` (exact for a pinhole pair); False for a plain polynomial in disparity.
+    sample_step : int
+        Use every ``sample_step``-th pixel in each direction of each plate for the fit.
+    match_options : dict, optional
+        More keyword arguments for :func:`binpick.prism.match`.
+
+    Returns
+    -------
+    HeightTable
+
+    Raises
+    ------
+    CalibrationError
+        Fewer plates or distinct heights than the tables have unknowns, a plate with too few matches,
+        or a degenerate fit.
+    InputError
+        Images of different sizes or bad pixel values.
+    """
+    pairs = list(plate_pairs)
+    heights = np.asarray(plate_heights, dtype=np.float64).ravel()
+    if len(pairs) != heights.size:
+        msg = f"got {len(pairs)} plate pairs but {heights.size} plate heights; give one height per pair"
+        raise CalibrationError(msg)
+    unknowns = degree + 1 + int(rational)
+    if np.unique(heights).size < max(unknowns, vertical_degree + 1):
+        msg = (
+            f"{np.unique(heights).size} distinct plate heights cannot fix a table of degree {degree}"
+            f"{' (rational)' if rational else ''}; give at least {max(unknowns, vertical_degree + 1)} "
+            "or lower the degree"
+        )
+        raise CalibrationError(msg)
+    if not np.isfinite(heights).all():
+        msg = "plate heights must be finite numbers (mm)"
+        raise CalibrationError(msg)
+    shape: tuple[int, int] | None = None
+    samples = []
+    valid_pct = []
+    opts = dict(match_options or {})
+    for k, pair in enumerate(pairs):
+        try:
+            left, right = pair
+        except (TypeError, ValueError):
+            msg = f"plate pair {k} must be a (left, right) pair of images"
+            raise CalibrationError(msg) from None
+        lf, rf = as_image(left, name=f"plate {k} left"), as_image(right, name=f"plate {k} right")
+        if shape is None:
+            shape = lf.shape
+        if lf.shape != shape or rf.shape != shape:
+            msg = f"plate {k} images are {lf.shape} and {rf.shape}; all plates must be {shape}"
+            raise InputError(msg)
+        w = shape[1]
+        lo = -(w // 4) if min_disparity is None else int(min_disparity)
+        hi = w // 4 if max_disparity is None else int(max_disparity)
+        dm = match(lf, rf, min_disparity=lo, max_disparity=hi, vertical_range=vertical_range, **opts)
+        sub = np.zeros(shape, bool)
+        sub[::sample_step, ::sample_step] = True
+        m = dm.valid & sub
+        valid_pct.append(100.0 * float(dm.valid.mean()))
+        if dm.valid.mean() < 0.1:
+            msg = (
+                f"plate {k} (height {heights[k]} mm): only {100 * dm.valid.mean():.1f}% of pixels matched "
+                f"({dm.reason or 'check the texture and the disparity range'})"
+            )
+            raise CalibrationError(msg)
+        vv, uu = np.nonzero(m)
+        samples.append((uu, vv, dm.disparity[m].astype(np.float64), dm.vertical[m].astype(np.float64),
+                        np.full(uu.size, heights[k])))
+    assert shape is not None
+    u, v, d, e, h = (np.concatenate(x) for x in zip(*samples, strict=True))
+    d_lo, d_hi = float(np.percentile(d, 0.5)), float(np.percentile(d, 99.5))
+    d_center, d_scale = 0.5 * (d_lo + d_hi), max(0.5 * (d_hi - d_lo), 1e-3)
+    table = HeightTable(
+        shape, d_center, d_scale, np.zeros((degree + 1, 0)), np.zeros(0), np.zeros((vertical_degree + 1, 0)),
+        int(spatial_degree), camera, heights, (float(d.min()), float(d.max())),
+    )
+    b = table._basis(u, v)
+    t = (d - d_center) / d_scale
+    hc, dc = _fit_height(b, t, h, degree, rational)
+    vc = _fit_vertical(b, t, e, vertical_degree)
+    table = HeightTable(
+        shape, d_center, d_scale, hc, dc, vc, int(spatial_degree), camera, heights,
+        (float(d.min()), float(d.max())),
+    )
+    res = table.height(d, u, v) - h
+    med, p95 = [], []
+    for k in range(len(pairs)):
+        r = res[h == heights[k]]
+        med.append(float(np.median(r)))
+        p95.append(float(np.percentile(np.abs(r), 95)))
+    return HeightTable(
+        shape, d_center, d_scale, hc, dc, vc, int(spatial_degree), camera, heights,
+        (float(d.min()), float(d.max())), {"median_mm": med, "p95_mm": p95, "valid_pct": valid_pct},
+    )
+
+
+def _fit_height(
+    b: NDArray[np.float64], t: NDArray[np.float64], h: NDArray[np.float64], degree: int, rational: bool
+) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+    """Least squares of ``h (1 + B t) = N(t)``, reweighted to height residuals, with outliers dropped."""
+    p = b.shape[1]
+    cols = [b * (t**j)[:, None] for j in range(degree + 1)]
+    if rational:
+        cols.append(-b * (h * t)[:, None])
+    a = np.concatenate(cols, axis=1)
+    keep = np.ones(h.size, bool)
+    weight = np.ones(h.size)
+    coef = np.zeros(a.shape[1])
+    for _ in range(4):
+        sol, _, rank, _ = np.linalg.lstsq(a[keep] * weight[keep, None], h[keep] * weight[keep], rcond=None)
+        if rank < a.shape[1]:
+            msg = "height-table fit is degenerate; give plates that fill the image and distinct heights"
+            raise CalibrationError(msg)
+        coef = sol
+        den = 1.0 + t * (b @ coef[(degree + 1) * p :]) if rational else np.ones(h.size)
+        weight = 1.0 / np.maximum(np.abs(den), 1e-3)
+        r = (a @ coef - h) * weight
+        mad = 1.4826 * np.median(np.abs(r[keep])) + 1e-9
+        keep = np.abs(r) < max(4.0 * mad, 1e-6)
+    hc = coef[: (degree + 1) * p].reshape(degree + 1, p)
+    dc = coef[(degree + 1) * p :] if rational else np.zeros(p)
+    return hc, dc
+
+
+def _fit_vertical(
+    b: NDArray[np.float64], t: NDArray[np.float64], e: NDArray[np.float64], degree: int
+) -> NDArray[np.float64]:
+    p = b.shape[1]
+    a = np.concatenate([b * (t**j)[:, None] for j in range(degree + 1)], axis=1)
+    keep = np.isfinite(e)
+    coef = np.zeros(a.shape[1])
+    for _ in range(3):
+        coef = np.linalg.lstsq(a[keep], e[keep], rcond=None)[0]
+        r = a @ coef - e
+        mad = 1.4826 * np.median(np.abs(r[keep])) + 1e-9
+        keep = np.isfinite(e) & (np.abs(r) < 4.0 * mad)
+    return coef.reshape(degree + 1, p)
