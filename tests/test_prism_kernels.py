@@ -1,0 +1,67 @@
+"""The compiled PRISM kernels agree with their numpy references; ∇²G and packing behave."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from binpick.errors import InputError
+from binpick.prism import _kernels as K
+from binpick.prism.filters import laplacian_of_gaussian, pack_signs, sigma_of_width
+
+
+@pytest.mark.parametrize("patch", [8, 16, 32])
+def test_pack_rows_numba_matches_numpy(patch: int) -> None:
+    signs = np.random.default_rng(patch).random((37, 45)) > 0.5
+    np.testing.assert_array_equal(K.pack_rows_numba(signs, patch), K.pack_rows_numpy(signs, patch))
+
+
+def test_pack_layout_holds_the_window_signs() -> None:
+    signs = np.random.default_rng(1).random((40, 40)) > 0.5
+    words = pack_signs(signs, patch=16)
+    y, x = 20, 17
+    bits = np.unpackbits(words[y, x].view(np.uint8), bitorder="little")
+    window = signs[y - 8 : y + 8, x - 8 : x + 8].ravel()
+    np.testing.assert_array_equal(bits.astype(bool), window)
+
+
+def test_correlate_numba_matches_numpy() -> None:
+    rng = np.random.default_rng(0)
+    left = K.pack_rows_numpy(rng.random((30, 40)) > 0.5, 16)
+    right = K.pack_rows_numpy(rng.random((30, 40)) > 0.5, 16)
+    d_lo = rng.integers(-5, 10, (30, 40)).astype(np.int32)
+    e_lo = rng.integers(-2, 1, (30, 40)).astype(np.int32)
+    a = K.correlate_numba(left, right, d_lo, 7, e_lo, 3)
+    b = K.correlate_numpy(left, right, d_lo, 7, e_lo, 3)
+    np.testing.assert_array_equal(a, b)
+    assert (a == -1).any() and a.max() > 128
+
+
+@pytest.mark.parametrize("kind", [K.EQUIANGULAR, K.PARABOLA])
+def test_band_peaks_numba_matches_numpy(kind: int) -> None:
+    rng = np.random.default_rng(3 + kind)
+    base = rng.random((30, 60)) > 0.5
+    left = K.pack_rows_numpy(base, 16)
+    right = K.pack_rows_numpy(np.roll(base, -4, axis=1) ^ (rng.random((30, 60)) > 0.9), 16)
+    d_lo = rng.integers(-2, 6, (30, 60)).astype(np.int32)
+    d_n = rng.integers(1, 9, (30, 60)).astype(np.int32)
+    e_lo = rng.integers(-2, 1, (30, 60)).astype(np.int32)
+    a = K.band_peaks_numba(left, right, d_lo, d_n, e_lo, 3, 0, 10, kind)
+    b = K.band_peaks_numpy(left, right, d_lo, d_n, e_lo, 3, 0, 10, kind)
+    for x, y in zip(a, b, strict=True):
+        assert x.shape == y.shape and x.dtype == y.dtype
+        np.testing.assert_allclose(x, y, atol=1e-6, equal_nan=True)
+
+
+def test_laplacian_of_gaussian_zero_on_constant_and_sign_of_a_dot() -> None:
+    flat = np.full((40, 40), 7.0, np.float32)
+    assert np.abs(laplacian_of_gaussian(flat, 2.0)).max() < 1e-4
+    dot = np.zeros((41, 41), np.float32)
+    dot[20, 20] = 1.0
+    r = laplacian_of_gaussian(dot, sigma_of_width(8.0))
+    assert r[20, 20] < 0 < r[20, 30] or r[20, 20] < 0  # a bright dot has a negative ∇²G centre
+    assert r.dtype == np.float32
+    with pytest.raises(InputError):
+        laplacian_of_gaussian(flat, 0.0)
+    with pytest.raises(InputError):
+        pack_signs(flat > 0, patch=12)

@@ -1,0 +1,172 @@
+"""PRISM matching on synthetic pairs with known disparity, invariances, bad input, and Middlebury."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+import binpick as bp
+from _synthetic_stereo import random_dot_pair
+from binpick.errors import InputError
+
+MIDDLEBURY = Path(__file__).resolve().parents[2] / "shared" / "data" / "middlebury2001"
+
+
+@pytest.fixture(scope="module")
+def dots():
+    left, right, d, e = random_dot_pair((120, 160), seed=0)
+    return left, right, d, e, bp.prism.match(left, right, min_disparity=0, max_disparity=16)
+
+
+def _interior(shape: tuple[int, int]) -> np.ndarray:
+    m = np.zeros(shape, bool)
+    m[12:-12, 20:-12] = True  # the right image shows nothing left of u = d near the left border
+    return m
+
+
+def test_result_shapes_and_types(dots) -> None:
+    left, _, _, _, dm = dots
+    assert isinstance(dm, bp.prism.DisparityMap)
+    assert dm.shape == left.shape
+    for a in (dm.disparity, dm.vertical, dm.quality, dm.distinctiveness):
+        assert a.dtype == np.float32 and a.shape == left.shape
+    assert dm.valid.dtype == bool
+    assert np.isnan(dm.disparity[~dm.valid]).all() and np.isfinite(dm.disparity[dm.valid]).all()
+    assert (dm.quality[dm.valid] > 0).all() and (dm.quality <= 1).all()
+    assert dm.reason == ""
+    assert dm.grid["disparity"].shape == (26, 36) and dm.grid["u"].shape == (36,)
+
+
+def test_random_dot_field_recovered_within_quarter_pixel(dots) -> None:
+    _, _, d, e, dm = dots
+    m = _interior(d.shape)
+    assert dm.valid[m].mean() > 0.9
+    good = m & dm.valid
+    err = np.abs(dm.disparity[good] - d[good])
+    assert np.mean(err <= 0.25) >= 0.99, f"p99 error {np.percentile(err, 99):.3f} px"
+    verr = np.abs(dm.vertical[good] - e[good])
+    assert np.mean(verr <= 0.25) >= 0.99, f"vertical p99 error {np.percentile(verr, 99):.3f} px"
+
+
+def test_signs_only_is_coarser_but_right(dots) -> None:
+    left, right, d, _, _ = dots
+    dm = bp.prism.match(left, right, min_disparity=0, max_disparity=16, refine=0, subpixel="parabola")
+    good = _interior(d.shape) & dm.valid
+    assert np.median(np.abs(dm.disparity[good] - d[good])) < 0.2
+    assert np.mean(np.abs(dm.disparity[good] - d[good]) < 1.0) > 0.99
+
+
+def test_rectified_pair_without_vertical_search() -> None:
+    left, right, d, _ = random_dot_pair((120, 160), seed=1, vertical=False)
+    dm = bp.prism.match(left, right, min_disparity=0, max_disparity=16, vertical_range=0)
+    good = _interior(d.shape) & dm.valid
+    assert good.sum() > 0.9 * _interior(d.shape).sum()
+    assert np.mean(np.abs(dm.disparity[good] - d[good]) <= 0.25) >= 0.99
+    assert np.all(dm.vertical[dm.valid] == 0)
+
+
+def test_swapping_the_pair_negates_disparity(dots) -> None:
+    left, right, _, _, dm = dots
+    # Right as left, without mirroring: the disparity of the right view, negative.
+    back = bp.prism.match(right, left, min_disparity=-16, max_disparity=0)
+    # Mirrored and swapped: a normal pair again, the same disparity, positive.
+    mirror = bp.prism.match(right[:, ::-1], left[:, ::-1], min_disparity=0, max_disparity=16)
+    mirrored = mirror.disparity[:, ::-1]
+    w = left.shape[1]
+    v, u = np.nonzero(dm.valid)
+    ur = np.rint(u - dm.disparity[v, u]).astype(int)
+    inside = (ur >= 0) & (ur < w)
+    v, u, ur = v[inside], u[inside], ur[inside]
+    d = dm.disparity[v, u]
+    neg, pos = back.disparity[v, ur], mirrored[v, ur]
+    ok = np.isfinite(neg) & np.isfinite(pos)
+    assert ok.mean() > 0.85
+    assert np.median(np.abs(neg[ok] + d[ok])) < 0.1
+    assert np.median(np.abs(pos[ok] - d[ok])) < 0.1
+    assert np.nanmedian(back.disparity) < 0 < np.nanmedian(mirror.disparity)
+
+
+def test_fill_gives_every_pixel(dots) -> None:
+    left, right, _, _, _ = dots
+    dm = bp.prism.match(left, right, min_disparity=0, max_disparity=16, fill=True)
+    assert dm.valid.all() and np.isfinite(dm.disparity).all()
+
+
+@pytest.mark.parametrize(
+    ("kwargs", "words"),
+    [
+        ({"min_disparity": 5, "max_disparity": 5}, "empty disparity range"),
+        ({"min_disparity": 9, "max_disparity": 3}, "empty disparity range"),
+        ({"min_disparity": 0, "max_disparity": 400}, "as wide as the image"),
+        ({"min_disparity": 0.5, "max_disparity": 8}, "whole number"),
+        ({"vertical_range": -1}, "vertical_range"),
+        ({"widths": (8.0, 16.0)}, "coarse to fine"),
+        ({"subpixel": "cubic"}, "subpixel"),
+        ({"patch": 12}, "patch"),
+    ],
+)
+def test_bad_options(dots, kwargs: dict, words: str) -> None:
+    left, right = dots[0], dots[1]
+    with pytest.raises(InputError, match=words):
+        bp.prism.match(left, right, **kwargs)
+
+
+def test_bad_images(dots) -> None:
+    left, right = dots[0], dots[1]
+    with pytest.raises(InputError, match="differ in size"):
+        bp.prism.match(left, right[:, :-1])
+    bad = left.copy()
+    bad[3, 4] = np.nan
+    with pytest.raises(InputError, match="non-finite"):
+        bp.prism.match(bad, right)
+    bad[3, 4] = np.inf
+    with pytest.raises(InputError, match="non-finite"):
+        bp.prism.match(left, bad)
+    with pytest.raises(InputError, match="colour"):
+        bp.prism.match(np.zeros((40, 40, 3)), np.zeros((40, 40, 3)))
+    with pytest.raises(InputError, match="too small"):
+        bp.prism.match(left[:10, :10], right[:10, :10], max_disparity=4)
+
+
+@pytest.mark.parametrize("value", [0, 128])
+def test_textureless_pair_gives_all_invalid_with_reason(value: int) -> None:
+    flat = np.full((60, 80), value, np.uint8)
+    dm = bp.prism.match(flat, flat, min_disparity=0, max_disparity=16)
+    assert not dm.valid.any() and np.isnan(dm.disparity).all()
+    assert "textureless" in dm.reason
+
+
+def test_texture_only_in_one_image_is_not_a_crash(dots) -> None:
+    left = dots[0]
+    dm = bp.prism.match(left, np.zeros_like(left), min_disparity=0, max_disparity=16)
+    assert not dm.valid.any() and "textureless" in dm.reason
+
+
+def test_integer_images_are_accepted(dots) -> None:
+    left, right = dots[0], dots[1]
+    to8 = lambda a: np.clip(128 + 40 * a, 0, 255).astype(np.uint8)  # noqa: E731
+    dm = bp.prism.match(to8(left), to8(right), min_disparity=0, max_disparity=16)
+    assert dm.valid.mean() > 0.6
+
+
+def _middlebury(name: str):
+    import imageio.v3 as iio
+
+    d = MIDDLEBURY / name
+    grey = lambda a: a if a.ndim == 2 else a[..., :3].mean(2)  # noqa: E731
+    left, right = grey(iio.imread(d / "imL.png")), grey(iio.imread(d / "imR.png"))
+    scale = float((d / "info.txt").read_text().split()[0])
+    gt = grey(iio.imread(d / "groundtruth.png")).astype(np.float64) / scale
+    nonocc = grey(iio.imread(d / "nonocc.png")) == 255
+    return left, right, gt, nonocc & (gt > 0)
+
+
+@pytest.mark.skipif(not MIDDLEBURY.is_dir(), reason=f"Middlebury data not found at {MIDDLEBURY}")
+def test_middlebury_tsukuba_bad2() -> None:
+    left, right, gt, mask = _middlebury("tsukuba")
+    dm = bp.prism.match(left, right, min_disparity=0, max_disparity=16, vertical_range=0, fill=True)
+    assert np.nanmedian(dm.disparity[dm.valid]) > 0
+    bad2 = 100 * np.mean(~(np.abs(dm.disparity[mask] - gt[mask]) <= 2))
+    assert bad2 < 10.0, f"bad-2 {bad2:.1f} %"  # measured 6.9 % (SGBM here: about 4 %)
