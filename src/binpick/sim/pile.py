@@ -94,8 +94,14 @@ def build_model_xml(
     timestep: float = 0.002,
     extra_world: str = "",
     extra_assets: str = "",
+    extra: str = "",
 ) -> str:
-    """MJCF of a bin with free parts ``(model index, position mm, quaternion wxyz)``."""
+    """MJCF of a bin with free parts ``(model index, position mm, quaternion wxyz)``.
+
+    ``extra_world`` is placed in the world body before the parts, ``extra_assets`` in the assets, and
+    ``extra`` after the world body (top-level sections such as ``<equality>``, ``<actuator>``,
+    ``<contact>`` or ``<visual>``). Everything in metres.
+    """
     assets = "\n".join(part_assets_xml(m, f"m{i}") for i, m in enumerate(models)) + extra_assets
     bodies = "\n".join(part_body_xml(models[mi], f"part{k}", f"m{mi}", pos, q) for k, (mi, pos, q) in enumerate(parts))
     return f"""<mujoco model="binpick_pile">
@@ -109,6 +115,7 @@ def build_model_xml(
 {extra_world}
 {bodies}
 </worldbody>
+{extra}
 </mujoco>"""
 
 
