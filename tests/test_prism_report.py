@@ -1,0 +1,45 @@
+"""Figures of PRISM results and the stereo benchmark's pile figures on synthetic data."""
+
+from __future__ import annotations
+
+import numpy as np
+
+import binpick as bp
+from _synthetic_stereo import plate_disparity, plate_rig, random_dot_pair, render_plate
+from binpick.bench.stereo import bad2_pct, pile_records
+from binpick.report.elevation import disparity_figure, elevation_figure, save_figure
+
+
+def test_figures_are_written(tmp_path) -> None:
+    left, right, _, _ = random_dot_pair((60, 80), seed=4)
+    dm = bp.prism.match(left, right, min_disparity=0, max_disparity=16)
+    save_figure(disparity_figure(dm), tmp_path / "disp.png")
+    yy, xx = np.mgrid[0:30, 0:40]
+    grid = np.where((xx - 20) ** 2 + (yy - 15) ** 2 < 64, 40.0, 0.0).astype(np.float32)
+    grid[0, 0] = np.nan
+    save_figure(elevation_figure(bp.prism.ElevationMap.from_grid(grid, (0, 0), 5.0)), tmp_path / "elev.png")
+    assert (tmp_path / "disp.png").stat().st_size > 1000 and (tmp_path / "elev.png").stat().st_size > 1000
+
+
+def test_bad2_counts_missing_as_bad() -> None:
+    t = np.zeros((2, 2))
+    d = np.array([[0.5, 3.0], [np.nan, -1.9]])
+    assert bad2_pct(d, t, np.ones((2, 2), bool)) == 50.0
+
+
+def test_pile_records_on_a_synthetic_plate() -> None:
+    rig = plate_rig(width=160, height=120, seed=2, distortion=0.0, roll_deg=0.0)
+    heights = (0.0, 40.0, 80.0, 120.0)
+    pairs = [render_plate(rig, z, seed=k) for k, z in enumerate(heights)]
+    table = bp.prism.calibrate_heights(pairs, heights, camera=rig.left, degree=1, vertical_degree=1,
+                                       spatial_degree=2)
+    z = 60.0
+    left, right = render_plate(rig, z, seed=9)
+    td, _ = plate_disparity(rig, z)
+    recs = list(pile_records(left, right, td, np.full(td.shape, z), table, min_disparity=-40,
+                             max_disparity=40, vertical_range=4))
+    got = {(r["method"], r["metric"]): r["value"] for r in recs}
+    assert {m for m, _ in got} == {"prism", "prism_filled", "opencv_bm", "opencv_sgbm"}
+    assert all(r["bench"] == "stereo" and r["case"] == "sim/pile" for r in recs)
+    assert got[("prism", "height_median_mm")] < 1.0
+    assert got[("prism_filled", "bad2_pct")] < 15.0
