@@ -6,6 +6,8 @@ import json
 
 import numpy as np
 import pytest
+
+import binpick as bp
 from _synthetic_piles import (
     CENTRE,
     add_block,
@@ -15,8 +17,6 @@ from _synthetic_piles import (
     torus_grid,
     torus_pose,
 )
-
-import binpick as bp
 from binpick.errors import InputError, MeshError
 from binpick.geometry import Camera, RigidTransform, axis_angle
 from binpick.grasp import (
@@ -146,7 +146,6 @@ def test_numba_kernel_agrees_with_numpy_reference():
 
 def test_vertical_clearance_is_the_height_gap_to_the_highest_point_in_the_footprints():
     grid = np.zeros((101, 101))
-    grid = add_block(np.pad(grid, ((0, 100), (0, 100))), 0, 0, 0, 0, 0)[:101, :101] if False else grid
     grid[:, 60:] = 7.0  # a step beyond x = 60 mm
     e = bp.prism.maps.ElevationMap.from_grid(grid, [0.0, 0.0], 1.0)
     g = Gripper()
@@ -261,7 +260,7 @@ def test_exclude_target_opens_only_the_space_under_the_target():
     from binpick.grasp.placement import exclude_target
 
     pose = torus_pose(30.0)
-    pose = RigidTransform(pose.rotation, pose.translation + [0.0, 0.0, 15.0])  # resting on something
+    pose = RigidTransform(pose.rotation, pose.translation + np.array([0.0, 0.0, 15.0]))  # resting on something
     grid = add_block(torus_grid(pose), 0.0, 30.0, 0.0, 30.0, 50.0)
     out = exclude_target(grid, elevation(grid), TORUS, pose)
     changed = out != grid
@@ -305,7 +304,7 @@ def test_nan_elevation_is_never_free():
     holey = grid.copy()
     x, y = np.meshgrid(np.arange(201.0), np.arange(201.0))
     holey[(x > cx + 40) & (x < cx + 55) & (np.abs(y - cy) < 30)] = np.nan
-    free = plan(None, None, elevation(add_block(grid, 0, 0, 0, 0, 0)), TORUS, strategy="ring2d", pose=pose)
+    free = plan(None, None, elevation(grid), TORUS, strategy="ring2d", pose=pose)
     p = plan(None, None, elevation(holey), TORUS, strategy="ring2d", pose=pose)
     alpha = np.angle(np.exp(1j * p.scored.configurations.params["alpha"]))
     near = np.abs(alpha) < np.radians(10)

@@ -190,12 +190,25 @@ def highest_obstacle_numpy(
     return out
 
 
+_BLOCK = 8  # cells per side of the coarse maximum grid that bounds where a line can meet the solid
+
+
+def _block_max(heights: NDArray[np.float64]) -> NDArray[np.float64]:
+    ny, nx = heights.shape
+    by, bx = -(-ny // _BLOCK), -(-nx // _BLOCK)
+    pad = np.full((by * _BLOCK, bx * _BLOCK), -np.inf)
+    pad[:ny, :nx] = heights
+    return pad.reshape(by, _BLOCK, bx, _BLOCK).max(axis=(1, 3))
+
+
 @numba.njit(cache=True, nogil=True)
-def _highest_numba(heights, origin, step, position, approach, closing, opening, lattice_c, lattice_w,
+def _highest_numba(heights, coarse, origin, step, position, approach, closing, opening, lattice_c, lattice_w,
                    reach, levels):  # pragma: no cover - compiled
     m_total = opening.shape[0]
     ny, nx = heights.shape
     out = np.empty(m_total)
+    c_hi = lattice_c[lattice_c.shape[0] - 1]
+    w_hi = max(abs(lattice_w[0]), abs(lattice_w[lattice_w.shape[0] - 1]))
     for m in range(m_total):
         ax, ay, az = approach[m, 0], approach[m, 1], approach[m, 2]
         cx, cy, cz = closing[m, 0], closing[m, 1], closing[m, 2]
@@ -204,6 +217,18 @@ def _highest_numba(heights, origin, step, position, approach, closing, opening, 
         k = levels[m]
         dt = 2.0 * reach / k
         best = -reach
+        # The highest cell any line of this configuration can pass over bounds where its walk starts.
+        ext = opening[m] / 2.0 + c_hi
+        rx = ext * abs(cx) + w_hi * abs(wx) + reach * abs(nxv) + step
+        ry = ext * abs(cy) + w_hi * abs(wy) + reach * abs(nyv) + step
+        j0 = min(max(int(np.floor((position[m, 0] - rx - origin[0]) / step)), 0), nx - 1) // _BLOCK
+        j1 = min(max(int(np.ceil((position[m, 0] + rx - origin[0]) / step)), 0), nx - 1) // _BLOCK
+        i0 = min(max(int(np.floor((position[m, 1] - ry - origin[1]) / step)), 0), ny - 1) // _BLOCK
+        i1 = min(max(int(np.ceil((position[m, 1] + ry - origin[1]) / step)), 0), ny - 1) // _BLOCK
+        hmax = -np.inf
+        for bi in range(i0, i1 + 1):
+            for bj in range(j0, j1 + 1):
+                hmax = max(hmax, coarse[bi, bj])
         for side in (-1.0, 1.0):
             for ci in range(lattice_c.shape[0]):
                 co = side * (opening[m] / 2.0 + lattice_c[ci])
@@ -212,7 +237,9 @@ def _highest_numba(heights, origin, step, position, approach, closing, opening, 
                     qx = position[m, 0] + co * cx + wo * wx
                     qy = position[m, 1] + co * cy + wo * wy
                     qz = position[m, 2] + co * cz + wo * wz
-                    for s in range(k):
+                    # Pieces wholly above the highest cell of the map cannot be solid: skip them.
+                    s0 = int(np.floor((reach - (hmax - qz) / nzv) / dt))
+                    for s in range(max(s0, 0), k):
                         t = reach - (s + 0.5) * dt
                         if t + dt / 2.0 <= best:
                             break
@@ -245,11 +272,13 @@ def highest_obstacle(
 ) -> NDArray[np.float64]:
     """Compiled (numba) :func:`highest_obstacle_numpy`, same arguments and result.
 
-    Each line is walked from the top down and stops at its first solid piece, or as soon as it cannot
-    beat the highest point found so far.
+    Each line is walked from the top down, starting at the highest cell in the configuration's reach
+    (looked up on a coarse grid of 8 x 8 cell maxima), and stops at its first solid piece or as soon
+    as it cannot beat the highest point found so far.
     """
+    h = np.ascontiguousarray(heights, dtype=np.float64)
     return _highest_numba(
-        np.ascontiguousarray(heights, dtype=np.float64), np.asarray(origin, dtype=np.float64), float(step),
+        h, _block_max(h), np.asarray(origin, dtype=np.float64), float(step),
         np.ascontiguousarray(position, dtype=np.float64), np.ascontiguousarray(approach, dtype=np.float64),
         np.ascontiguousarray(closing, dtype=np.float64), np.ascontiguousarray(opening, dtype=np.float64),
         np.ascontiguousarray(lattice_c, dtype=np.float64), np.ascontiguousarray(lattice_w, dtype=np.float64),

@@ -131,7 +131,7 @@ def torus_configurations(
     Examples
     --------
     >>> c = torus_configurations(30.0, 10.0, Gripper(), n_alpha=8)
-    >>> len(c), sorted(set(c.params["grasp_class"]))
+    >>> len(c), sorted(set(c.params["grasp_class"].tolist()))
     (8, [2.0])
     """
     r_big, r = float(major_radius), float(minor_radius)

@@ -301,7 +301,8 @@ def plan(
     if len(world) == 0:
         msg = (
             f"no legal grasp configuration of the {model.name} fits the gripper "
-            f"(openings {gripper.min_opening:g}-{gripper.max_opening:g} mm with a {gripper.clearance_margin:g} mm margin)"
+            f"(openings {gripper.min_opening:g}-{gripper.max_opening:g} mm "
+            f"with a {gripper.clearance_margin:g} mm margin)"
         )
         return GraspPlan(None, empty, msg, pose, gripper)
     world = world.subset(world.approach[:, 2] <= -np.cos(max_tilt))
@@ -316,7 +317,8 @@ def plan(
     i = _best_index(clearance, world.approach)
     if clearance[i] <= 0:
         g = scored.grasp(i)
-        where = ", ".join(f"{k}={np.degrees(v):.1f}°" for k, v in g.params.items() if k in ("alpha", "beta", "theta"))
+        angles = [(k, v) for k, v in g.params.items() if k in ("alpha", "beta", "theta")]
+        where = ", ".join(f"{k}={np.degrees(v):.1f}°" for k, v in angles)
         msg = (
             f"all {len(world)} configurations collide; the best reaches {-clearance[i]:.1f} mm into an "
             f"obstacle ({where})"

@@ -15,8 +15,8 @@ from numpy.typing import NDArray
 
 from binpick.errors import InputError
 from binpick.geometry.transforms import RigidTransform, axis_angle
-from binpick.objects.model import PartModel
 from binpick.grasp.placement import part_surfaces
+from binpick.objects.model import PartModel
 from binpick.prism.maps import ElevationMap
 
 __all__ = ["Pile", "drop_pile", "part_surfaces", "render_heights"]
@@ -60,13 +60,16 @@ def drop_pile(
     size: float = 200.0,
     step: float = 1.0,
     tilt_deg: float = 30.0,
+    max_rest: float = 30.0,
+    tries: int = 20,
 ) -> Pile:
     """Drop ``n_parts`` copies of ``model`` at random onto a square bin floor ``size`` mm across.
 
     Each part gets a uniform random turn about the vertical, a tilt of its axis (object z) from the
     vertical with a half-normal spread ``tilt_deg``, a random position inside the bin (kept a
     bounding radius from the edges), and comes to rest at the lowest height where it lies on the
-    floor or the parts below it.
+    floor or the parts below it. A part whose underside would rest higher than ``max_rest`` mm is
+    tried elsewhere, up to ``tries`` spots, as if it slid off the stack.
     """
     if n_parts < 1 or size <= 0 or step <= 0:
         msg = f"drop_pile needs n_parts >= 1, size > 0 and step > 0, got {n_parts}, {size}, {step}"
@@ -84,12 +87,20 @@ def drop_pile(
         azim = rng.uniform(0, 2 * np.pi)
         spin = rng.uniform(0, 2 * np.pi)
         rot = axis_angle([np.cos(azim), np.sin(azim), 0.0], tilt) @ axis_angle([0, 0, 1.0], spin)
-        xy = rng.uniform(rad, size - rad, 2) if size > 2 * rad else np.full(2, size / 2)
-        mesh = model.mesh.copy()
-        mesh.apply_transform(RigidTransform(rot, [xy[0], xy[1], 0.0]).matrix())
-        top, bottom = part_surfaces(mesh, origin, step, shape)
-        ok = np.isfinite(bottom)
-        z = float(np.max(grid[ok] - bottom[ok])) if ok.any() else 0.0
+        # Parts slide off tall stacks: of a few random spots, take the first low enough, else the lowest.
+        best = None
+        for _ in range(tries):
+            xy = rng.uniform(rad, size - rad, 2) if size > 2 * rad else np.full(2, size / 2)
+            mesh = model.mesh.copy()
+            mesh.apply_transform(RigidTransform(rot, [xy[0], xy[1], 0.0]).matrix())
+            top, bottom = part_surfaces(mesh, origin, step, shape)
+            ok = np.isfinite(bottom)
+            z = float(np.max(grid[ok] - bottom[ok])) if ok.any() else 0.0
+            if best is None or z < best[0]:
+                best = (z, xy, top)
+            if z + float(np.nanmin(bottom)) <= max_rest:
+                break
+        z, xy, top = best
         grid = np.fmax(grid, top + z)
         poses.append(RigidTransform(rot, [xy[0], xy[1], z]))
         tops.append(top + z)
