@@ -43,3 +43,15 @@ def test_pile_records_on_a_synthetic_plate() -> None:
     assert all(r["bench"] == "stereo" and r["case"] == "sim/pile" for r in recs)
     assert got[("prism", "height_median_mm")] < 1.0
     assert got[("prism_filled", "bad2_pct")] < 15.0
+
+
+def test_bench_records_quick() -> None:
+    from binpick.bench.stereo import MIDDLEBURY, records
+
+    recs = list(records(quick=True))
+    cases = {r["case"] for r in recs}
+    assert "speed/320x240/d64" in cases
+    assert ("middlebury/tsukuba" in cases) == MIDDLEBURY.is_dir()
+    methods = {r["method"] for r in recs if r["case"] == "speed/320x240/d64"}
+    assert {"prism", "opencv_bm", "opencv_sgbm"} <= methods
+    assert all(np.isfinite(r["value"]) for r in recs)

@@ -125,6 +125,21 @@ def match(
     Near its peak the sign agreement of ∇²G-filtered texture falls off linearly, not quadratically
     (agreement is ``1/2 + arcsin(ρ)/π`` of the filtered images' correlation ``ρ``), so the default
     sub-pixel fit is the equiangular (V-shaped) one; ``'parabola'`` is kept for comparison.
+
+    Sign correlation alone locates a 16-pixel patch to about 0.1 px. With ``refine > 0`` the match is
+    then polished by gradient (Lucas-Kanade) steps on the finest ∇²G *values* — a departure from the
+    paper, which used the signs only — bringing random-dot pairs to a few hundredths of a pixel. The
+    left-right check matches the right image back at full resolution around the left answer only.
+
+    Examples
+    --------
+    >>> import numpy as np, binpick as bp
+    >>> rng = np.random.default_rng(0)
+    >>> left = rng.random((64, 96)).astype(np.float32)
+    >>> right = np.roll(left, -5, axis=1)  # right(u) = left(u + 5): disparity 5
+    >>> dm = bp.prism.match(left, right, min_disparity=0, max_disparity=16)
+    >>> round(float(np.nanmedian(dm.disparity)), 1)
+    5.0
     """
     lf = as_image(left, name="left")
     rf = as_image(right, name="right")
