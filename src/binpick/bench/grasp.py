@@ -9,11 +9,12 @@ Cases
 ``sim/pile``
     Piles of 10 tori dropped at random onto a 260 mm bin floor (:func:`binpick.grasp.synthetic.drop_pile`),
     until the renderer-made piles are wired in. Each strategy plans on an *estimated* elevation map
-    (the true height field sampled every 2 mm, 0.5 mm noise, 3 % of cells and half of the cells at
-    steep edges unknown) with a perturbed pose (2° and 1 mm), and its chosen grasp is then checked
-    against the TRUE 1 mm height field: ``collision_free_pct`` is the share of visible targets whose
-    chosen grasp is collision-free on the truth, ``clearance_mm`` the mean true finger clearance of the
-    grasps chosen, ``found_pct`` the share of targets given a grasp at all.
+    (the true height field sampled every 2 mm, 0.5 mm noise, 3 % of cells and half of the cells just
+    before a rise of more than 8 mm along the stereo baseline, x, unknown) with a perturbed pose
+    (2° and 1 mm), and its chosen grasp is then checked against the TRUE 1 mm height field:
+    ``collision_free_pct`` is the share of visible targets whose chosen grasp is collision-free on
+    the truth, ``clearance_mm`` the mean true finger clearance of the grasps chosen, ``found_pct``
+    the share of targets given a grasp at all.
 """
 
 from __future__ import annotations
@@ -115,9 +116,9 @@ def estimate_elevation(truth: ElevationMap, rng: np.random.Generator, *, every: 
                        dropout: float = 0.03) -> ElevationMap:
     """A stereo-like estimate of a true height field: coarser, noisy, with unknown cells (NaN)."""
     g = np.asarray(truth.grid, dtype=np.float64)[::every, ::every].copy()
+    # Stereo with a baseline along x loses the low cells just before a rise in +x (occlusion).
     steep = np.zeros(g.shape, dtype=bool)
-    steep[:, 1:] |= np.abs(np.diff(g, axis=1)) > 8.0
-    steep[1:, :] |= np.abs(np.diff(g, axis=0)) > 8.0
+    steep[:, :-1] = np.diff(g, axis=1) > 8.0
     g += rng.normal(0.0, noise, g.shape)
     g[(rng.random(g.shape) < dropout) | (steep & (rng.random(g.shape) < 0.5))] = np.nan
     return ElevationMap.from_grid(g, truth.origin, truth.step * every)
