@@ -121,3 +121,35 @@ def test_bad_rig_settings():
         bp.sim.RigSettings(material="chrome")
     with pytest.raises(bp.errors.InputError, match="unknown rig settings"):
         bp.sim.make_scene(0, 1, widht=100)
+
+
+def test_llvm_and_scalar_variants_agree_within_noise(small_scene):
+    import mitsuba as mi
+
+    from binpick.sim.mitsuba_scene import _mi, render
+
+    _mi()
+    sc = small_scene
+    cam = sc.cameras["photometric"]
+    plys = PlyCache()
+    try:
+        surfs = []
+        for p in sc.parts:
+            model = bp.objects.from_spec(p["model"])
+            pose = bp.geometry.RigidTransform.from_dict(p["pose"])
+            surfs.append(Surface(plys.get(model.mesh, smooth=True), pose.matrix(), 0.7))
+        light = np.array([[0.3, 0.2, 0.93]])
+        before = mi.variant()
+        images = {}
+        for v in ("scalar_rgb", "llvm_ad_rgb"):
+            try:
+                mi.set_variant(v)
+            except (ImportError, AttributeError):
+                pytest.skip(f"Mitsuba variant {v} is not available here")
+            images[v] = render(cam, surfs, lights=light, spp=32, max_depth=3)
+        mi.set_variant(before)
+    finally:
+        plys.close()
+    a, b = images["scalar_rgb"], images["llvm_ad_rgb"]
+    assert abs(a.mean() - b.mean()) < 0.01 * a.mean()
+    assert np.median(np.abs(a - b)) < 1e-4  # only antialiasing at edges differs

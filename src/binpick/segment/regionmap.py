@@ -249,6 +249,7 @@ def select_target(
     euler_number: int | None = None,
     heights: ArrayLike | None = None,
     min_area: int = 0,
+    max_area: int | None = None,
     area_tie: float = 0.1,
 ) -> Region:
     """The target region: Euler number that fits the part, then the largest area (sec. 2.4 step 4).
@@ -266,6 +267,9 @@ def select_target(
         area is within ``area_tie`` of the largest, the topmost (highest median height) wins.
     min_area : int
         Smallest qualifying area, pixels.
+    max_area : int, optional
+        Largest qualifying area, pixels: a region bigger than one part can look (the floor, a wall's
+        rim) is not a part.
     area_tie : float
         Relative area difference treated as a tie.
 
@@ -298,11 +302,13 @@ def select_target(
     if len(regions) == 0:
         return Region.none(shape, "no regions: the needle map has no valid surface of at least the minimum area")
     want = euler_number if euler_number is not None else (model.euler_number if model is not None else None)
-    fits = [r for r in regions if (want is None or r.euler_number == want) and r.area >= min_area]
+    top = max_area if max_area is not None else np.inf
+    fits = [r for r in regions if (want is None or r.euler_number == want) and min_area <= r.area <= top]
     if not fits:
         found = sorted({r.euler_number for r in regions})
+        within = f"area in [{min_area}, {top}] px" if max_area is not None else f"area >= {min_area} px"
         msg = (
-            f"none of the {len(regions)} regions has Euler number {want} and area >= {min_area} px "
+            f"none of the {len(regions)} regions has Euler number {want} and {within} "
             f"(Euler numbers found: {found}, largest area {max(r.area for r in regions)} px)"
         )
         return Region.none(shape, msg)

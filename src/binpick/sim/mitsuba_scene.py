@@ -1,11 +1,12 @@
 """Mitsuba 3 scenes of the bin, its parts, the lights and the projector, and their rendering.
 
-The ``scalar_rgb`` variant on the CPU; the path tracer (``max_depth`` ≥ 3) gives cast shadows and
+On the CPU (``llvm_ad_rgb`` where LLVM 19 is installed, else ``scalar_rgb``); the path tracer (``max_depth`` ≥ 3) gives cast shadows and
 mutual illumination between parts, which photometric stereo must flag as impossible triples.
 """
 
 from __future__ import annotations
 
+import os
 import tempfile
 from collections.abc import Sequence
 from dataclasses import dataclass
@@ -18,14 +19,35 @@ from binpick.geometry.camera import Camera
 
 __all__ = ["PlyCache", "Surface", "camera_to_world_matrix", "render", "write_ply"]
 
-_VARIANT = "scalar_rgb"
+_LLVM_CANDIDATES = ("/usr/lib/x86_64-linux-gnu/libLLVM-19.so", "/usr/lib/llvm-19/lib/libLLVM-19.so")
 
 
-def _mi():
+def choose_variant() -> str:
+    """The Mitsuba variant to render with.
+
+    ``$BINPICK_MITSUBA_VARIANT`` when set; otherwise ``llvm_ad_rgb`` when Debian's LLVM 19 is installed
+    (about twice as fast on these machines; the machine's LLVM 14 and 15 do not work with Dr.Jit),
+    else ``scalar_rgb``. Both give images that agree within the path tracer's noise (tested).
+    """
+    forced = os.environ.get("BINPICK_MITSUBA_VARIANT")
+    if forced:
+        return forced
+    lib = os.environ.get("DRJIT_LIBLLVM_PATH") or next((p for p in _LLVM_CANDIDATES if os.path.exists(p)), None)
+    if lib:
+        os.environ.setdefault("DRJIT_LIBLLVM_PATH", lib)
+        return "llvm_ad_rgb"
+    return "scalar_rgb"
+
+
+def _mi():  # noqa: ANN202 - the mitsuba module
     import mitsuba as mi
 
-    if mi.variant() != _VARIANT:
-        mi.set_variant(_VARIANT)
+    if mi.variant() is None:
+        variant = choose_variant()
+        try:
+            mi.set_variant(variant)
+        except (ImportError, AttributeError, RuntimeError):
+            mi.set_variant("scalar_rgb")
     return mi
 
 
@@ -184,7 +206,7 @@ def render(
                 origin=list(map(float, projector["eye"])), target=list(map(float, projector["target"])), up=[0, 1, 0]
             ),
         }
-    img = np.array(mi.render(mi.load_dict(scene)), dtype=np.float32)
+    img = np.array(mi.render(mi.load_dict(scene), seed=int(seed)), dtype=np.float32)
     return img[..., 0] if img.ndim == 3 else img
 
 

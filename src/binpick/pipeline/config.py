@@ -1,0 +1,193 @@
+"""Pipeline configuration: a TOML file with documented defaults; every option is also a CLI flag."""
+
+from __future__ import annotations
+
+import dataclasses
+import tomllib
+from dataclasses import dataclass, field, fields
+from pathlib import Path
+from typing import Any
+
+from binpick.errors import InputError
+
+__all__ = ["Config", "GraspConfig", "PhotometricConfig", "SegmentConfig", "StereoConfig", "load_config"]
+
+
+@dataclass(frozen=True)
+class PhotometricConfig:
+    """Photometric stereo (sec. 2.1)."""
+
+    mode: str = "albedo_free"
+    """Lookup-table index: 'brightness' (the paper's table on raw triples) or 'albedo_free' (normalised
+    triples; parts may differ in albedo from the calibration object)."""
+    refine: bool = True
+    """Run the detailed pass over the target region with a finer table (sec. 2.4 step 5)."""
+
+
+@dataclass(frozen=True)
+class StereoConfig:
+    """PRISM stereo (sec. 2.2)."""
+
+    min_disparity: int | None = None
+    """Smallest disparity searched, px; None takes it from the height table's calibrated range."""
+    max_disparity: int | None = None
+    """Largest disparity searched, px; None takes it from the height table."""
+    grid_step: float = 2.0
+    """Spacing of the elevation map's world XY grid, mm."""
+
+
+@dataclass(frozen=True)
+class SegmentConfig:
+    """Segmentation and target choice (sec. 2.4 steps 3-4)."""
+
+    max_turn_deg: float = 30.0
+    """A boundary where the normal turns more than this between neighbouring pixels, degrees."""
+    min_area: int = 50
+    """Smallest region kept, pixels."""
+    floor_height: float = 4.0
+    """Pixels that stereo puts lower than this above the bin floor are background, mm."""
+
+
+@dataclass(frozen=True)
+class GraspConfig:
+    """Grasp planning (secs. 3-4)."""
+
+    strategy: str = "auto"
+    """'simple', 'ring2d', 'ring3d', 'antipodal', or 'auto' (ring3d for a torus, antipodal otherwise)."""
+    finger_width: float = 10.0
+    """Finger breadth across the closing direction and the approach, mm."""
+    finger_thickness: float = 6.0
+    """Finger thickness along the closing direction, mm."""
+    finger_length: float = 40.0
+    """How far the fingers reach past the hand along the approach, mm."""
+    min_opening: float = 2.0
+    """Narrowest grasp, mm."""
+    max_opening: float = 50.0
+    """Widest the jaws open, mm."""
+    clearance_margin: float = 2.0
+    """Gap between each finger and its contact during the approach, mm."""
+    friction: float = 0.0
+    """Coefficient of friction at the contacts; 0 demands exactly collinear normals (sec. 3.1)."""
+
+
+@dataclass(frozen=True)
+class Config:
+    """Everything :func:`binpick.pipeline.run` can be told."""
+
+    model: str = "auto"
+    """The part: 'torus', 'cylinder', 'box', a mesh path, or 'auto' (from the bundle's parts, else torus)."""
+    concurrent: bool = True
+    """Run the photometric and stereo branches at the same time, as the paper's two Lisp machines did."""
+    photometric: PhotometricConfig = field(default_factory=PhotometricConfig)
+    stereo: StereoConfig = field(default_factory=StereoConfig)
+    segment: SegmentConfig = field(default_factory=SegmentConfig)
+    grasp: GraspConfig = field(default_factory=GraspConfig)
+
+    def to_dict(self) -> dict[str, Any]:
+        return dataclasses.asdict(self)
+
+    def replace(self, **dotted: Any) -> Config:
+        """A copy with options changed by dotted name: ``cfg.replace(**{"grasp.strategy": "simple"})``."""
+        d = self.to_dict()
+        for key, value in dotted.items():
+            node = d
+            *path, leaf = key.split(".")
+            for p in path:
+                if p not in node or not isinstance(node[p], dict):
+                    msg = f"unknown option {key!r}; see 'binpick config --print'"
+                    raise InputError(msg)
+                node = node[p]
+            if leaf not in node:
+                msg = f"unknown option {key!r}; see 'binpick config --print'"
+                raise InputError(msg)
+            node[leaf] = value
+        return _from_dict(d, "config")
+
+    def to_toml(self) -> str:
+        """The configuration as TOML, each option with its documentation as a comment."""
+        out = [
+            "# binpick pipeline configuration (binpick config --print). Every option is also a flag of",
+            "# 'binpick run' and 'binpick demo': --section.option VALUE, e.g. --grasp.strategy simple.",
+            "",
+        ]
+        out += _toml_section(self, "")
+        return "\n".join(out) + "\n"
+
+
+def _docs(cls: type) -> dict[str, str]:
+    """Attribute docstrings (the string literal after each field) of a dataclass, read from its source."""
+    import ast
+    import inspect
+    import textwrap
+
+    tree = ast.parse(textwrap.dedent(inspect.getsource(cls)))
+    body = tree.body[0].body  # type: ignore[attr-defined]
+    docs = {}
+    for a, b in zip(body, body[1:], strict=False):
+        if isinstance(a, ast.AnnAssign) and isinstance(b, ast.Expr) and isinstance(b.value, ast.Constant):
+            docs[a.target.id] = " ".join(str(b.value.value).split())  # type: ignore[union-attr]
+    return docs
+
+
+def _toml_value(v: Any) -> str:
+    import tomli_w
+
+    return tomli_w.dumps({"x": v}).split("=", 1)[1].strip()
+
+
+def _toml_section(obj: Any, name: str) -> list[str]:
+    docs = _docs(type(obj))
+    scalars, subs = [], []
+    for f in fields(obj):
+        v = getattr(obj, f.name)
+        if dataclasses.is_dataclass(v):
+            subs.append((f.name, v))
+            continue
+        doc = docs.get(f.name, "")
+        if doc:
+            scalars.append(f"# {doc}")
+        scalars.append(f"{f.name} = {_toml_value(v)}" if v is not None else f"# {f.name} = (unset: automatic)")
+    lines = ([f"[{name}]"] if name else []) + scalars + [""]
+    for sub_name, sub in subs:
+        lines += _toml_section(sub, f"{name}.{sub_name}" if name else sub_name)
+    return lines
+
+
+def _from_dict(d: dict, where: str, cls: type = Config) -> Any:
+    kw = {}
+    known = {f.name: f for f in fields(cls)}
+    for k, v in d.items():
+        if k not in known:
+            msg = f"{where}: unknown option {k!r}; known: {', '.join(known)}"
+            raise InputError(msg)
+        sub = known[k].default_factory if known[k].default_factory is not dataclasses.MISSING else None
+        if sub is not None and dataclasses.is_dataclass(sub):
+            if not isinstance(v, dict):
+                msg = f"{where}: {k} must be a table of options"
+                raise InputError(msg)
+            kw[k] = _from_dict(v, f"{where} [{k}]", sub)
+        else:
+            kw[k] = v
+    return cls(**kw)
+
+
+def load_config(path: str | Path | None) -> Config:
+    """Read a TOML configuration; missing options keep their defaults. ``None`` gives the defaults.
+
+    Raises
+    ------
+    InputError
+        The file is missing, is not TOML, or names an unknown option.
+    """
+    if path is None:
+        return Config()
+    p = Path(path)
+    if not p.is_file():
+        msg = f"config file {p} does not exist; write one with 'binpick config --print > {p.name}'"
+        raise InputError(msg)
+    try:
+        d = tomllib.loads(p.read_text())
+    except tomllib.TOMLDecodeError as e:
+        msg = f"{p} is not valid TOML: {e}"
+        raise InputError(msg) from e
+    return _from_dict(d, str(p))

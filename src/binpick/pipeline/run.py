@@ -1,0 +1,267 @@
+"""The whole flow of the paper's Fig. 10, from the images of a bundle to a grasp configuration."""
+
+from __future__ import annotations
+
+import os
+import time
+from collections.abc import Callable
+from concurrent.futures import ThreadPoolExecutor
+from pathlib import Path
+
+import numpy as np
+
+from binpick import egi as egi_mod
+from binpick import grasp as grasp_mod
+from binpick import objects, prism, segment
+from binpick.errors import BundleError
+from binpick.geometry.camera import Camera
+from binpick.io.bundle import load_bundle
+from binpick.io.scene import PHOTOMETRIC_ROLES, STEREO_ROLES, Scene
+from binpick.objects import PartModel
+from binpick.photometric import NeedleMap, Reason
+from binpick.pipeline.calibration import Tables, calibrate_photometric, calibrate_stereo, load_tables
+from binpick.pipeline.config import Config
+from binpick.pipeline.result import PickResult
+from binpick.prism import ElevationMap
+
+__all__ = ["max_part_area", "pixel_heights", "resolve_model", "run"]
+
+Progress = Callable[[str], None]
+
+
+def resolve_model(config: Config, scene: Scene) -> PartModel:
+    """The part model the configuration names; 'auto' takes the bundle's first part, else the torus."""
+    if config.model != "auto":
+        return objects.get(config.model)
+    if scene.parts:
+        return objects.from_spec(scene.parts[0]["model"])
+    return objects.torus()
+
+
+def pixel_heights(camera: Camera, elevation: ElevationMap, *, iterations: int = 3) -> np.ndarray:
+    """World height seen at every pixel of ``camera``: each pixel's ray meets the elevation surface.
+
+    Fixed-point iteration from the median height: the ray's world XY at height z, the elevation there,
+    again. ``(H, W)`` float32, NaN where the elevation map knows nothing.
+    """
+    rays = camera.pose.inverse().apply_vectors(camera.pixel_rays(camera.pixel_grid()))
+    c = camera.center
+    z = np.full(rays.shape[:2], np.nanmedian(elevation.grid) if np.isfinite(elevation.grid).any() else 0.0)
+    for _ in range(iterations):
+        s = (z - c[2]) / rays[..., 2]
+        xy = c[:2] + s[..., None] * rays[..., :2]
+        h = elevation.sample(xy)
+        z = np.where(np.isfinite(h), h, z)
+    return np.where(np.isfinite(h), z, np.nan).astype(np.float32)
+
+
+def max_part_area(model: PartModel, camera: Camera, elevation: ElevationMap) -> int:
+    """Most pixels one part can cover: its bounding disc seen at the closest height measured."""
+    top = float(np.nanmax(elevation.grid)) if np.isfinite(elevation.grid).any() else 0.0
+    z = max(float(camera.center[2]) - top - model.bounding_radius, 1.0)
+    r_px = model.bounding_radius * max(camera.fx, camera.fy) / z
+    return int(np.ceil(np.pi * r_px**2))
+
+
+def _strategy(config: Config, model: PartModel) -> str:
+    s = config.grasp.strategy
+    if s == "auto":
+        return "ring3d" if model.name == "torus" else "antipodal"
+    return s
+
+
+def _gripper(config: Config) -> grasp_mod.Gripper:
+    g = config.grasp
+    return grasp_mod.Gripper(
+        finger_width=g.finger_width,
+        finger_thickness=g.finger_thickness,
+        finger_length=g.finger_length,
+        min_opening=g.min_opening,
+        max_opening=g.max_opening,
+        clearance_margin=g.clearance_margin,
+    )
+
+
+def run(
+    bundle: Scene | str | os.PathLike,
+    config: Config | None = None,
+    *,
+    tables: Tables | None = None,
+    progress: Progress | None = None,
+) -> PickResult:
+    """Find a part in the pile, its attitude and height, and a collision-free grasp.
+
+    The photometric branch (needle map) and the PRISM branch (elevation map) run concurrently; then
+    segmentation, target selection, the detailed needle map over the target, EGI matching and grasp
+    planning follow (Ikeuchi et al. 1986, Fig. 10 and sec. 2.4).
+
+    Parameters
+    ----------
+    bundle : Scene or path
+        A scene bundle with ``photometric/0..2``, ``stereo/left`` and ``stereo/right`` images.
+    config : Config, optional
+    tables : Tables, optional
+        Calibrations to use; otherwise the bundle's saved tables (``binpick calibrate``), else
+        calibrated now from its calibration sets.
+    progress : callable, optional
+        Called with each stage's name as it starts.
+
+    Returns
+    -------
+    PickResult
+        ``ok`` False with a ``reason`` when there is nothing to pick.
+
+    Raises
+    ------
+    BundleError
+        A role is missing, or the bundle has no calibration and no tables were given.
+    """
+    cfg = config or Config()
+    say = progress or (lambda _stage: None)
+    scene = bundle if isinstance(bundle, Scene) else load_bundle(bundle)
+    scene.require(PHOTOMETRIC_ROLES + STEREO_ROLES)
+    for cam in ("photometric", "stereo/left"):
+        if cam not in scene.cameras:
+            msg = f"the bundle has no {cam!r} camera; add its intrinsics and pose to scene.json"
+            raise BundleError(msg)
+    model = resolve_model(cfg, scene)
+    timings: dict[str, float] = {}
+    calib: dict[str, str] = {}
+
+    t = time.perf_counter()
+    if tables is None:
+        say("calibration")
+        if isinstance(bundle, Scene):
+            tables = Tables(calibrate_photometric(scene, cfg), calibrate_stereo(scene))
+            calib = {"photometric": "calibrated", "stereo": "calibrated"}
+        else:
+            tables, calib = load_tables(Path(bundle), scene, cfg)
+    else:
+        calib = {"photometric": "given", "stereo": "given"}
+    timings["calibration"] = time.perf_counter() - t
+
+    cam_p, left = scene.cameras["photometric"], scene.cameras["stereo/left"]
+    images = scene.stack(PHOTOMETRIC_ROLES)
+    t_start = time.perf_counter()
+
+    def photometric_branch() -> tuple:
+        t0 = time.perf_counter()
+        needle = tables.photometric.apply(images)
+        return needle, time.perf_counter() - t0
+
+    def stereo_branch() -> tuple:
+        t0 = time.perf_counter()
+        lo, hi = tables.heights.disparity_range
+        dmin = cfg.stereo.min_disparity if cfg.stereo.min_disparity is not None else int(np.floor(lo)) - 4
+        dmax = cfg.stereo.max_disparity if cfg.stereo.max_disparity is not None else int(np.ceil(hi)) + 8
+        disp = prism.match(
+            scene.images["stereo/left"],
+            scene.images["stereo/right"],
+            min_disparity=dmin,
+            max_disparity=dmax,
+            heights=tables.heights,
+        )
+        t1 = time.perf_counter()
+        elev = tables.heights.elevation(disp, grid_step=cfg.stereo.grid_step, camera=left)
+        return disp, elev, t1 - t0, time.perf_counter() - t1
+
+    say("photometric + stereo")
+    if cfg.concurrent:
+        with ThreadPoolExecutor(max_workers=2) as ex:
+            fp, fs = ex.submit(photometric_branch), ex.submit(stereo_branch)
+            needle, timings["photometric"] = fp.result()
+            disp, elev, timings["stereo"], timings["elevation"] = fs.result()
+    else:
+        needle, timings["photometric"] = photometric_branch()
+        disp, elev, timings["stereo"], timings["elevation"] = stereo_branch()
+    timings["vision_branches"] = time.perf_counter() - t_start
+
+    inter: dict = {
+        "needle": needle,
+        "disparity": disp,
+        "elevation": elev,
+        "model": model,
+        "images": images,
+        "camera": cam_p,
+    }
+    result = PickResult(ok=False, model=model.spec(), calibration=calib, intermediates=inter, timings=timings)
+
+    say("segmentation")
+    t0 = time.perf_counter()
+    heights_px = pixel_heights(cam_p, elev)
+    # the hybrid use of the two sensors: what stereo puts on the bin floor is background, not a part
+    floor = heights_px < cfg.segment.floor_height
+    seen = NeedleMap(
+        np.where(floor[..., None], np.nan, needle.normals).astype(np.float32),
+        needle.valid & ~floor,
+        needle.albedo,
+        np.where(floor & needle.valid, Reason.MASKED, needle.reason).astype(np.uint8),
+    )
+    regions = segment.segment(seen, max_turn_deg=cfg.segment.max_turn_deg, min_area=cfg.segment.min_area)
+    target = segment.select_target(regions, model, heights=heights_px, max_area=max_part_area(model, cam_p, elev))
+    timings["segmentation"] = time.perf_counter() - t0
+    inter.update(regions=regions, target=target, pixel_heights=heights_px)
+    if not target:
+        result.reason = f"no target region: {target.reason}"
+        timings["latency"] = time.perf_counter() - t_start
+        return result
+    result.target = {
+        "label": target.label,
+        "area_px": target.area,
+        "euler_number": target.euler_number,
+        "centroid_uv": target.centroid,
+        "bbox": target.bbox,
+    }
+
+    say("detailed needle map")
+    t0 = time.perf_counter()
+    needle_t = needle
+    if cfg.photometric.refine:
+        needle_t = tables.photometric.refine(images, target.mask).apply(images, mask=target.mask)
+    timings["detailed_needle_map"] = time.perf_counter() - t0
+    inter["needle_target"] = needle_t
+
+    say("EGI matching")
+    t0 = time.perf_counter()
+    egi = egi_mod.histogram(needle_t, target.mask, camera=cam_p)
+    protos = egi_mod.prototypes(model)
+    attitude = egi_mod.match(egi, protos)
+    timings["egi"] = time.perf_counter() - t0
+    inter.update(egi=egi, attitude=attitude)
+    if not attitude:
+        result.reason = f"no attitude: {attitude.reason}"
+        timings["latency"] = time.perf_counter() - t_start
+        return result
+    r_world = cam_p.pose.rotation.T @ attitude.rotation
+    result.attitude = {
+        "rotation_camera": attitude.rotation,
+        "rotation_world": r_world,
+        "axis_world": r_world[:, 2],
+        "score": attitude.score,
+    }
+
+    say("grasp planning")
+    t0 = time.perf_counter()
+    gp = grasp_mod.plan(
+        target,
+        attitude,
+        elev,
+        model,
+        _gripper(cfg),
+        strategy=_strategy(cfg, model),
+        camera=cam_p,
+        friction=cfg.grasp.friction,
+    )
+    timings["grasp"] = time.perf_counter() - t0
+    timings["latency"] = time.perf_counter() - t_start
+    inter["plan"] = gp
+    if gp.pose is not None:
+        result.pose = gp.pose.to_dict()
+    clear = np.asarray(gp.scored.clearance) if gp.scored is not None else np.zeros(0)
+    result.candidates = {"scored": int(clear.size), "collision_free": int(np.sum(clear > 0))}
+    if not gp:
+        result.reason = f"no collision-free grasp: {gp.reason}"
+        return result
+    result.ok = True
+    result.grasp = gp.best.to_dict()
+    return result
