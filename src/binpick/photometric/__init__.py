@@ -1,5 +1,27 @@
-"""Photometric stereo (Ikeuchi et al. 1986, sec. 2.1): lookup-table calibration, needle maps."""
+"""Photometric stereo (Ikeuchi et al. 1986, sec. 2.1): lookup-table calibration, needle maps.
 
-from binpick.photometric.needle import NeedleMap, Reason
+``calibrate`` or ``calibrate_sphere`` make a :class:`LookupTable` from a calibration object of the
+parts' material; ``table.apply(images)`` gives the :class:`NeedleMap`; ``table.refine(images,
+region)`` a finer table for the detailed pass inside a target region. ``least_squares`` (Woodham
+1980) is the baseline, with lights from ``estimate_lights``.
+"""
 
-__all__ = ["NeedleMap", "Reason"]
+from binpick.photometric.lstsq import LightEstimate, estimate_lights, least_squares
+from binpick.photometric.needle import NeedleMap, Reason, angular_error
+from binpick.photometric.sphere import SphereFit, calibrate_sphere, find_sphere
+from binpick.photometric.table import MODES, LookupTable, calibrate
+
+__all__ = [
+    "MODES",
+    "LightEstimate",
+    "LookupTable",
+    "NeedleMap",
+    "Reason",
+    "SphereFit",
+    "angular_error",
+    "calibrate",
+    "calibrate_sphere",
+    "estimate_lights",
+    "find_sphere",
+    "least_squares",
+]

@@ -10,7 +10,7 @@ from numpy.typing import NDArray
 
 from binpick._validate import check_shape
 
-__all__ = ["NeedleMap", "Reason"]
+__all__ = ["NeedleMap", "Reason", "angular_error"]
 
 
 class Reason(IntEnum):
@@ -63,3 +63,17 @@ class NeedleMap:
         albedo = np.where(v, 1.0, np.nan).astype(np.float32)
         reason = np.where(v, Reason.OK, Reason.MASKED).astype(np.uint8)
         return cls(n, v, albedo, reason)
+
+
+def angular_error(normals: NDArray, truth: NDArray) -> NDArray[np.float64]:
+    """Angle between two ``(..., 3)`` normal fields, radians; NaN where either is NaN.
+
+    Both are normalised first, so scaled vectors (e.g. albedo times normal) compare by direction.
+    """
+    a = np.asarray(normals, dtype=np.float64)
+    b = np.asarray(truth, dtype=np.float64)
+    with np.errstate(invalid="ignore", divide="ignore"):
+        a = a / np.linalg.norm(a, axis=-1, keepdims=True)
+        b = b / np.linalg.norm(b, axis=-1, keepdims=True)
+        # atan2 of |a x b| and a . b stays accurate for small angles, where arccos does not.
+        return np.arctan2(np.linalg.norm(np.cross(a, b), axis=-1), (a * b).sum(-1))

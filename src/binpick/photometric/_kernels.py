@@ -1,0 +1,179 @@
+"""The lookup of a needle map: quantise each brightness triple, gather one table cell.
+
+Two implementations with the same signature (STYLE.md rule 4): :func:`lookup_numpy`, the plain
+reference, and :func:`lookup_numba`, the single-threaded compiled kernel that ``LookupTable.apply``
+uses. ``tests/test_photometric_kernels.py`` checks that they agree on random input.
+
+Arguments of both
+-----------------
+images : (3, H, W) float32 ndarray
+    Brightness, already checked finite.
+mask : (H, W) bool ndarray, or (0, 0) when every pixel is wanted
+index : (B0 * B1 * B2,) or (B0 * B1,) int32 ndarray
+    The table, flattened C-order: a row of ``normals`` per cell, -1 for an impossible cell.
+normals : (P, 3) float32 ndarray
+    Unit normals of the filled cells.
+magnitude : (P,) float32 ndarray
+    The calibration object's brightness at each filled cell (|triple| or the triple's sum).
+lo, inv_step : (C,) float64 ndarray
+    Grid origin and reciprocal cell size per index coordinate (C = 3 or 2).
+bins : (C,) int64 ndarray
+    Cells per index coordinate.
+dark, saturation : (3,) float32 ndarray
+    A channel below ``dark`` is shadow, one at or above ``saturation`` is saturated.
+albedo_free : bool
+    Index by the triple itself (False) or by its normalised coordinates ``(a, b) / (a + b + c)`` (True).
+
+Returns
+-------
+normals : (H, W, 3) float32, NaN where not valid
+valid : (H, W) bool
+albedo : (H, W) float32, NaN where not valid
+reason : (H, W) uint8, :class:`binpick.photometric.needle.Reason` codes
+"""
+
+from __future__ import annotations
+
+import numba
+import numpy as np
+from numpy.typing import NDArray
+
+from binpick.photometric.needle import Reason
+
+__all__ = ["lookup_numba", "lookup_numpy"]
+
+_OK, _MASKED, _SHADOW, _SATURATED, _IMPOSSIBLE = (
+    int(Reason.OK), int(Reason.MASKED), int(Reason.SHADOW), int(Reason.SATURATED), int(Reason.IMPOSSIBLE),
+)
+
+LookupResult = tuple[NDArray[np.float32], NDArray[np.bool_], NDArray[np.float32], NDArray[np.uint8]]
+
+
+def _cell_coordinates(
+    images: NDArray[np.float32], albedo_free: bool
+) -> tuple[list[NDArray[np.float64]], NDArray[np.float64]]:
+    a, b, c = (images[k].astype(np.float64) for k in range(3))
+    if not albedo_free:
+        return [a, b, c], np.sqrt(a * a + b * b + c * c)
+    s = a + b + c
+    with np.errstate(divide="ignore", invalid="ignore"):
+        return [a / s, b / s], s
+
+
+def lookup_numpy(
+    images: NDArray[np.float32],
+    mask: NDArray[np.bool_],
+    index: NDArray[np.int32],
+    normals: NDArray[np.float32],
+    magnitude: NDArray[np.float32],
+    lo: NDArray[np.float64],
+    inv_step: NDArray[np.float64],
+    bins: NDArray[np.int64],
+    dark: NDArray[np.float32],
+    saturation: NDArray[np.float32],
+    albedo_free: bool,
+) -> LookupResult:
+    """The reference lookup in plain numpy (see the module docstring for the arguments)."""
+    _, h, w = images.shape
+    reason = np.full((h, w), _OK, dtype=np.uint8)
+    coords, mag = _cell_coordinates(images, albedo_free)
+    flat = np.zeros((h, w), dtype=np.int64)
+    inside = np.ones((h, w), dtype=bool)
+    for k, x in enumerate(coords):
+        with np.errstate(invalid="ignore"):
+            q = np.floor((x - lo[k]) * inv_step[k])
+        inside &= (q >= 0) & (q < bins[k])
+        flat = flat * bins[k] + np.clip(np.nan_to_num(q), 0, bins[k] - 1).astype(np.int64)
+    cell = np.where(inside, index[flat], -1)
+    reason[cell < 0] = _IMPOSSIBLE
+    reason[(images < dark[:, None, None]).any(0)] = _SHADOW
+    reason[(images >= saturation[:, None, None]).any(0)] = _SATURATED
+    if mask.size:
+        reason[~mask] = _MASKED
+    valid = reason == _OK
+    out_n = np.full((h, w, 3), np.nan, dtype=np.float32)
+    out_a = np.full((h, w), np.nan, dtype=np.float32)
+    out_n[valid] = normals[cell[valid]]
+    out_a[valid] = (mag[valid] / magnitude[cell[valid]]).astype(np.float32)
+    return out_n, valid, out_a, reason
+
+
+@numba.njit(cache=True, nogil=True)
+def _lookup_kernel(
+    images, mask, index, normals, magnitude, lo, inv_step, bins, dark, saturation, albedo_free,
+    out_n, out_v, out_a, out_r,
+):  # pragma: no cover - compiled; agreement with lookup_numpy is tested
+    _, h, w = images.shape
+    use_mask = mask.shape[0] > 0
+    nan = np.float32(np.nan)
+    b1, b2 = bins[1], bins[2] if bins.shape[0] == 3 else 1
+    for i in range(h):
+        for j in range(w):
+            # float64 arithmetic, as the reference, so both pick the same cell on a boundary
+            a = np.float64(images[0, i, j])
+            b = np.float64(images[1, i, j])
+            c = np.float64(images[2, i, j])
+            r = _OK
+            if use_mask and not mask[i, j]:
+                r = _MASKED
+            elif a >= saturation[0] or b >= saturation[1] or c >= saturation[2]:
+                r = _SATURATED
+            elif a < dark[0] or b < dark[1] or c < dark[2]:
+                r = _SHADOW
+            else:
+                if albedo_free:
+                    m = a + b + c
+                    x0 = (a / m - lo[0]) * inv_step[0]
+                    x1 = (b / m - lo[1]) * inv_step[1]
+                    x2 = 0.0
+                else:
+                    m = np.sqrt(a * a + b * b + c * c)
+                    x0 = (a - lo[0]) * inv_step[0]
+                    x1 = (b - lo[1]) * inv_step[1]
+                    x2 = (c - lo[2]) * inv_step[2]
+                if x0 < 0 or x1 < 0 or x2 < 0 or x0 >= bins[0] or x1 >= b1 or x2 >= b2:
+                    r = _IMPOSSIBLE
+                else:
+                    cell = index[(int(x0) * b1 + int(x1)) * b2 + int(x2)]
+                    if cell < 0:
+                        r = _IMPOSSIBLE
+                    else:
+                        out_n[i, j, 0] = normals[cell, 0]
+                        out_n[i, j, 1] = normals[cell, 1]
+                        out_n[i, j, 2] = normals[cell, 2]
+                        out_a[i, j] = m / magnitude[cell]
+                        out_v[i, j] = True
+                        out_r[i, j] = _OK
+                        continue
+            out_n[i, j, 0] = nan
+            out_n[i, j, 1] = nan
+            out_n[i, j, 2] = nan
+            out_a[i, j] = nan
+            out_v[i, j] = False
+            out_r[i, j] = r
+
+
+def lookup_numba(
+    images: NDArray[np.float32],
+    mask: NDArray[np.bool_],
+    index: NDArray[np.int32],
+    normals: NDArray[np.float32],
+    magnitude: NDArray[np.float32],
+    lo: NDArray[np.float64],
+    inv_step: NDArray[np.float64],
+    bins: NDArray[np.int64],
+    dark: NDArray[np.float32],
+    saturation: NDArray[np.float32],
+    albedo_free: bool,
+) -> LookupResult:
+    """The compiled lookup, one core (see the module docstring for the arguments)."""
+    _, h, w = images.shape
+    out_n = np.empty((h, w, 3), dtype=np.float32)
+    out_v = np.empty((h, w), dtype=np.bool_)
+    out_a = np.empty((h, w), dtype=np.float32)
+    out_r = np.empty((h, w), dtype=np.uint8)
+    _lookup_kernel(
+        images, mask, index, normals, magnitude, lo, inv_step, bins, dark, saturation, bool(albedo_free),
+        out_n, out_v, out_a, out_r,
+    )
+    return out_n, out_v, out_a, out_r

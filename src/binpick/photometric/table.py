@@ -1,0 +1,659 @@
+"""The calibrated lookup table of photometric stereo (Ikeuchi et al. 1986, sec. 2.1 and sec. 2.4 step 5).
+
+Images of a calibration object of known shape, taken under the three lights, give pairs
+(brightness triple, surface normal). The table quantises brightness space on a regular grid and
+stores in each cell the normal of the calibration samples nearest to the cell, or marks the cell
+*impossible* when no sample lies within a tolerance: a triple no orientation of this material
+produces under these lights (shadow edges, mutual illumination). Applying the table is one
+quantisation and one gather per pixel.
+
+Two modes:
+
+``'brightness'``
+    A 3-D table indexed by the triple itself, as in the paper. It assumes the part has the
+    calibration object's material and albedo; a triple off the calibration surface is impossible,
+    which is what flags mutual illumination.
+``'albedo_free'``
+    A 2-D table indexed by the normalised triple ``(a, b) / (a + b + c)`` (coordinates on the
+    simplex), for parts of the same kind of reflectance but another albedo. It also returns the
+    relative albedo, the triple's sum over the calibration object's sum at that cell.
+"""
+
+from __future__ import annotations
+
+import json
+from collections.abc import Sequence
+from dataclasses import dataclass, field, replace
+from pathlib import Path
+from typing import Literal
+
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+from scipy import ndimage
+from scipy.spatial import cKDTree
+
+from binpick._validate import as_image_stack, check_shape
+from binpick.errors import CalibrationError, InputError
+from binpick.photometric._kernels import lookup_numba
+from binpick.photometric.needle import NeedleMap
+
+__all__ = ["DEFAULT_MAX_BYTES", "MODES", "TABLE_VERSION", "LookupTable", "calibrate"]
+
+Mode = Literal["brightness", "albedo_free"]
+MODES: tuple[str, ...] = ("brightness", "albedo_free")
+TABLE_VERSION = 1
+DEFAULT_MAX_BYTES = 64 * 2**20
+_MIN_SAMPLES = 50
+# A noise vector of C independent coordinates, each of standard deviation σ, is longer than
+# 2.5 σ √C with probability below 0.2 % (C = 2 or 3): the part of the tolerance due to noise.
+_NOISE_SIGMAS = 2.5
+_NEIGHBOURS = 8
+_BANDWIDTH_SIGMAS = 1.0
+_CELLS_PER_TOLERANCE = 1.0
+_CHUNK = 200_000
+
+
+@dataclass(frozen=True, eq=False)
+class LookupTable:
+    """A photometric-stereo lookup table: brightness triple -> unit normal or impossible.
+
+    Made by :func:`calibrate` or :func:`binpick.photometric.calibrate_sphere`; use :meth:`apply`.
+
+    Attributes
+    ----------
+    mode : {'brightness', 'albedo_free'}
+        What indexes the table (see the module docstring).
+    index : (B0, B1, B2) or (B0, B1) int32 ndarray
+        Per cell, a row of ``normals``, or -1 for an impossible cell.
+    normals : (P, 3) float32 ndarray
+        Unit normals of the filled cells, camera frame (OpenCV), facing the camera.
+    magnitude : (P,) float32 ndarray
+        The calibration object's brightness at each filled cell: the triple's length
+        (``'brightness'``) or sum (``'albedo_free'``), in image units.
+    lo, step : (C,) float64 ndarray
+        Grid origin and cell size per index coordinate (image units, or simplex units).
+    tolerance : float
+        Largest distance, in index units, from a cell's centre to its nearest calibration sample
+        for the cell to be filled (beyond the half-diagonal of a cell).
+    dark, saturation : (3,) float32 ndarray
+        Per channel, brightness below ``dark`` is shadow and at or above ``saturation`` is saturated.
+    noise : (C,) float64 ndarray
+        Standard deviation of the calibration images' noise per index coordinate.
+    image_shape : (int, int)
+        ``(H, W)`` of the calibration images; :meth:`apply` requires the same.
+    samples, sample_normals : (N, 3) float32 ndarray
+        The calibration samples (triples and normals) that :meth:`refine` rebuilds from.
+    provenance : dict
+        JSON-serialisable record of how the table was made (source, version, settings).
+    """
+
+    mode: str
+    index: NDArray[np.int32]
+    normals: NDArray[np.float32]
+    magnitude: NDArray[np.float32]
+    lo: NDArray[np.float64]
+    step: NDArray[np.float64]
+    tolerance: float
+    dark: NDArray[np.float32]
+    saturation: NDArray[np.float32]
+    noise: NDArray[np.float64]
+    image_shape: tuple[int, int]
+    samples: NDArray[np.float32]
+    sample_normals: NDArray[np.float32]
+    provenance: dict = field(default_factory=dict)
+
+    @property
+    def bins(self) -> tuple[int, ...]:
+        """Cells per index coordinate."""
+        return tuple(int(b) for b in self.index.shape)
+
+    @property
+    def nbytes(self) -> int:
+        """Memory the lookup needs (index plus the filled cells), bytes."""
+        return int(self.index.nbytes + self.normals.nbytes + self.magnitude.nbytes)
+
+    @property
+    def filled_fraction(self) -> float:
+        """Share of cells holding a normal."""
+        return float(self.normals.shape[0] / self.index.size)
+
+    def apply(self, images: ArrayLike | Sequence[ArrayLike], mask: ArrayLike | None = None) -> NeedleMap:
+        """The needle map of a scene: one quantisation and one table lookup per pixel.
+
+        Parameters
+        ----------
+        images : (3, H, W) array_like, any integer or float dtype
+            The scene under the calibration's three lights, in the calibration's units and order.
+        mask : (H, W) array_like of bool, optional
+            Pixels to look up; the rest get ``Reason.MASKED``. Use it with a :meth:`refine` table
+            for the detailed pass inside a target region.
+
+        Returns
+        -------
+        NeedleMap
+            Normals in the camera frame; ``albedo`` relative to the calibration object;
+            ``reason`` is SATURATED (a channel at the sensor's ceiling), SHADOW (a channel below
+            the dark level) or IMPOSSIBLE (no calibrated orientation gives this triple).
+
+        Raises
+        ------
+        InputError
+            Not three images, non-finite values, another image size than the calibration's, a
+            mask of another size, or an all-black image.
+        """
+        imgs = as_image_stack(images, count=3)
+        h, w = imgs.shape[1:]
+        if (h, w) != tuple(self.image_shape):
+            ch, cw = self.image_shape
+            msg = (
+                f"images are {w}x{h} but this table was calibrated on {cw}x{ch} images; a table belongs "
+                f"to one camera and lighting set-up: calibrate again with images of the same size"
+            )
+            raise InputError(msg)
+        m = np.zeros((0, 0), dtype=bool) if mask is None else _as_mask(mask, (h, w), name="mask")
+        n, v, a, r = lookup_numba(
+            np.ascontiguousarray(imgs), m, self.index.reshape(-1), self.normals, self.magnitude,
+            self.lo, 1.0 / self.step, np.asarray(self.index.shape, dtype=np.int64), self.dark, self.saturation,
+            self.mode == "albedo_free",
+        )
+        if not v.any():
+            # Only when nothing was found is it worth the pass that tells a black image apart.
+            _check_not_black(imgs, m if m.size else None)
+        return NeedleMap(n, v, a, r)
+
+    def refine(
+        self,
+        images: ArrayLike | Sequence[ArrayLike],
+        region: ArrayLike,
+        *,
+        bins: int | None = None,
+        max_bytes: int = DEFAULT_MAX_BYTES,
+    ) -> LookupTable:
+        """A finer table for the detailed pass inside ``region`` (Ikeuchi et al. 1986, sec. 2.4 step 5).
+
+        The new table spans only the brightness range met inside the region, with as many cells as
+        the memory budget allows, so its cells are finer than this table's. Apply it with
+        ``fine.apply(images, mask=region)``.
+
+        Parameters
+        ----------
+        images : (3, H, W) array_like
+            The scene images the region comes from.
+        region : (H, W) array_like of bool
+            The target region.
+        bins : int, optional
+            Cells per index coordinate; by default the most that fit in ``max_bytes``.
+        max_bytes : int
+            Memory budget of the new table, bytes.
+
+        Raises
+        ------
+        InputError
+            Bad images or region, or a region with no lit, unsaturated pixel.
+        """
+        imgs = as_image_stack(images, count=3)
+        h, w = imgs.shape[1:]
+        reg = _as_mask(region, (h, w), name="region")
+        tri = imgs[:, reg].T
+        lit = (tri >= self.dark).all(1) & (tri < self.saturation).all(1)
+        if not lit.any():
+            msg = "region has no pixel lit in all three images and unsaturated; give a region on the part"
+            raise InputError(msg)
+        coords = _index_coordinates(tri[lit].astype(np.float64), self.mode)
+        reach = self.tolerance + 0.5 * float(np.linalg.norm(self.step))
+        hi_parent = self.lo + self.step * np.asarray(self.index.shape)
+        lo = np.maximum(coords.min(0) - reach, self.lo)
+        hi = np.minimum(coords.max(0) + reach, hi_parent)
+        if np.any(hi <= lo):
+            msg = "the region's brightness lies outside this table's range: nothing to refine"
+            raise InputError(msg)
+        nb = bins if bins is not None else _default_bins(
+            hi - lo, self.tolerance, max_bytes, per_tolerance=2 * _CELLS_PER_TOLERANCE
+        )
+        fine = _build(
+            _index_coordinates(self.samples.astype(np.float64), self.mode),
+            self.sample_normals.astype(np.float64),
+            _magnitude(self.samples.astype(np.float64), self.mode),
+            lo, hi, _check_bins(nb, len(lo), max_bytes), self.tolerance, _bandwidth(self.noise),
+        )
+        prov = {**self.provenance, "refined": {"bins": list(fine[0].shape), "region_pixels": int(reg.sum())}}
+        return replace(self, index=fine[0], normals=fine[1], magnitude=fine[2], lo=lo, step=fine[3], provenance=prov)
+
+    def save(self, path: str | Path) -> Path:
+        """Write the table and its provenance to a ``.npz`` file; returns the path written."""
+        p = Path(path)
+        if p.suffix != ".npz":
+            p = p.with_suffix(p.suffix + ".npz")
+        np.savez_compressed(
+            p, index=self.index, normals=self.normals, magnitude=self.magnitude, lo=self.lo, step=self.step,
+            dark=self.dark, saturation=self.saturation, noise=self.noise, samples=self.samples,
+            sample_normals=self.sample_normals, provenance=np.array(json.dumps(self._header())),
+        )
+        return p
+
+    @classmethod
+    def load(cls, path: str | Path) -> LookupTable:
+        """Read a table written by :meth:`save`.
+
+        Raises
+        ------
+        CalibrationError
+            The file is not a binpick lookup table, or of a newer version than this binpick reads.
+        """
+        p = Path(path)
+        try:
+            with np.load(p, allow_pickle=False) as z:
+                arrays = {k: z[k] for k in z.files}
+        except (OSError, ValueError) as e:
+            msg = f"cannot read lookup table {p}: {e}"
+            raise CalibrationError(msg) from None
+        need = {"index", "normals", "magnitude", "lo", "step", "dark", "saturation", "noise", "samples",
+                "sample_normals", "provenance"}
+        if missing := need - set(arrays):
+            msg = f"{p} is not a binpick lookup table: it lacks {sorted(missing)}"
+            raise CalibrationError(msg)
+        head = json.loads(str(arrays.pop("provenance")))
+        if int(head.get("version", 0)) > TABLE_VERSION:
+            msg = f"{p} is a version {head['version']} table; this binpick reads up to {TABLE_VERSION}: upgrade"
+            raise CalibrationError(msg)
+        return cls(
+            mode=head["mode"], tolerance=float(head["tolerance"]), image_shape=tuple(head["image_shape"]),
+            provenance=head["provenance"], **arrays,
+        )
+
+    def _header(self) -> dict:
+        return {
+            "version": TABLE_VERSION, "mode": self.mode, "tolerance": self.tolerance,
+            "image_shape": list(self.image_shape), "provenance": self.provenance,
+        }
+
+
+def calibrate(
+    images: ArrayLike | Sequence[ArrayLike],
+    normals: ArrayLike,
+    mask: ArrayLike,
+    *,
+    mode: Mode = "brightness",
+    bins: int | None = None,
+    dark: float | ArrayLike | None = None,
+    saturation: float | ArrayLike | None = None,
+    tolerance: float | None = None,
+    supersample: int = 1,
+    max_bytes: int = DEFAULT_MAX_BYTES,
+) -> LookupTable:
+    """A lookup table from images of any object of known shape (Ikeuchi et al. 1986, sec. 2.1).
+
+    Parameters
+    ----------
+    images : (3, H, W) array_like, any integer or float dtype
+        The calibration object under the three lights.
+    normals : (H, W, 3) array_like
+        Its unit normals, camera frame (OpenCV: x right, y down, z forward), facing the camera
+        (n_z < 0); read only inside ``mask``.
+    mask : (H, W) array_like of bool
+        The pixels on the object with known normals.
+    mode : {'brightness', 'albedo_free'}
+        Index by the triple (same albedo as the calibration object) or by the normalised triple.
+    bins : int, optional
+        Cells per index coordinate; by default the most that fit in ``max_bytes``.
+    dark : float or (3,) array_like, optional
+        Shadow level per channel. By default the calibration object's darkest level (its attached
+        shadows) plus three times its noise, or 2 % of its range if that is larger.
+    saturation : float or (3,) array_like, optional
+        Sensor ceiling; by default the integer dtype's maximum, none for float images.
+    tolerance : float, optional
+        Fill radius in index units; by default 2.5 noise standard deviations (summed over the
+        coordinates) or the samples' 95th-percentile spacing, whichever is larger.
+    supersample : int
+        Take ``supersample²`` samples per pixel, images and normals bilinearly interpolated, so
+        that the samples lie densely on the calibration surface.
+    max_bytes : int
+        Memory budget of the table, bytes (default 64 MiB).
+
+    Returns
+    -------
+    LookupTable
+
+    Raises
+    ------
+    InputError
+        Not three images; normals or mask of another size; normals not unit, not finite, or
+        facing away from the camera inside the mask; an all-black image.
+    CalibrationError
+        Too few pixels lit in all three images to calibrate from.
+    """
+    imgs = as_image_stack(images, count=3)
+    h, w = imgs.shape[1:]
+    msk = _as_mask(mask, (h, w), name="mask")
+    nrm = np.asarray(normals, dtype=np.float64)
+    check_shape(nrm, [h, w, 3], name="normals")
+    inside = nrm[msk]
+    length = np.linalg.norm(inside, axis=1)
+    bad = ~np.isfinite(length) | (np.abs(length - 1) > 0.05)
+    if bad.any():
+        msg = (
+            f"normals has {int(bad.sum())} pixels inside the mask that are not unit vectors (or not finite); "
+            f"give unit normals there or leave those pixels out of the mask"
+        )
+        raise InputError(msg)
+    if np.mean(inside[:, 2] < 0) < 0.5:
+        msg = (
+            "most normals inside the mask face away from the camera (n_z > 0); binpick's normals are in the "
+            "OpenCV camera frame (x right, y down, z forward) facing the camera: from a y-up, z-towards-viewer "
+            "frame multiply them by (1, -1, -1)"
+        )
+        raise InputError(msg)
+    if supersample == 1:
+        points = _pixel_points(msk)
+        tri = imgs[:, msk].T.astype(np.float64)
+        pn = inside / length[:, None]
+    else:
+        points = _subpixel_points(msk, supersample)
+        tri = _bilinear(imgs, points)
+        pn = _bilinear(np.moveaxis(nrm, -1, 0), points)
+        pn /= np.linalg.norm(pn, axis=1, keepdims=True)
+    return _calibrate_samples(
+        imgs, msk, tri, pn, mode=mode, bins=bins, dark=dark, saturation=_saturation(images, saturation),
+        tolerance=tolerance, max_bytes=max_bytes, source={"source": "calibrate", "supersample": supersample},
+    )
+
+
+# --------------------------------------------------------------------------------------------------
+# Shared with calibrate_sphere
+
+
+def _calibrate_samples(
+    imgs: NDArray[np.float32],
+    pixel_mask: NDArray[np.bool_],
+    triples: NDArray[np.float64],
+    normals: NDArray[np.float64],
+    *,
+    mode: str,
+    bins: int | None,
+    dark: float | ArrayLike | None,
+    saturation: NDArray[np.float32],
+    tolerance: float | None,
+    max_bytes: int,
+    source: dict,
+) -> LookupTable:
+    """Build a table from calibration samples (triples and normals at sample points)."""
+    if mode not in MODES:
+        msg = f"mode must be one of {MODES}, got {mode!r}"
+        raise InputError(msg)
+    if not pixel_mask.any():
+        msg = "the calibration mask is empty; give the pixels of the calibration object"
+        raise InputError(msg)
+    _check_not_black(imgs, pixel_mask)
+    noise_raw = _laplacian_noise(imgs, pixel_mask)
+    dk = _dark_level(imgs, pixel_mask, noise_raw) if dark is None else _per_channel(dark, "dark")
+    lit = (triples >= dk).all(1) & (triples < saturation).all(1)
+    if lit.sum() < _MIN_SAMPLES:
+        msg = (
+            f"only {int(lit.sum())} calibration samples are lit in all three images (need {_MIN_SAMPLES}); "
+            f"check that each light reaches the calibration object, or lower dark (now {dk.tolist()})"
+        )
+        raise CalibrationError(msg)
+    tri, nrm = triples[lit], normals[lit]
+    coords = _index_coordinates(tri, mode)
+    if mode == "brightness":
+        noise = noise_raw.astype(np.float64)
+    else:
+        with np.errstate(divide="ignore", invalid="ignore"):
+            lit_px = pixel_mask & (imgs >= dk[:, None, None]).all(0)
+            sums = imgs.sum(0)
+            noise = _laplacian_noise((imgs[:2] / np.where(lit_px, sums, 1)).astype(np.float32), lit_px)
+    tol = float(tolerance) if tolerance is not None else _default_tolerance(coords, noise)
+    if not np.isfinite(tol) or tol < 0:
+        msg = f"tolerance must be a non-negative number of index units, got {tolerance}"
+        raise InputError(msg)
+    c = coords.shape[1]
+    if mode == "brightness":
+        # Below the dark level a pixel is shadow before any lookup, so the grid starts there.
+        lo = dk.astype(np.float64)
+        hi = coords.max(0) + tol + 1e-6 * (coords.max(0) - lo + 1)
+    else:
+        lo = np.maximum(coords.min(0) - tol, 0.0)
+        hi = np.minimum(coords.max(0) + tol, 1.0) + 1e-9
+    nb = bins if bins is not None else _default_bins(hi - lo, tol, max_bytes, per_tolerance=_CELLS_PER_TOLERANCE)
+    nb = _check_bins(nb, c, max_bytes)
+    index, pal_n, pal_m, step = _build(coords, nrm, _magnitude(tri, mode), lo, hi, nb, tol, _bandwidth(noise))
+    h, w = imgs.shape[1:]
+    prov = {
+        **source, "mode": mode, "image_shape": [h, w], "sample_count": int(lit.sum()),
+        "dark": dk.tolist(), "saturation": [None if not np.isfinite(s) else float(s) for s in saturation],
+        "tolerance": tol, "noise": noise.tolist(), "bins": list(index.shape), "version": TABLE_VERSION,
+    }
+    return LookupTable(
+        mode=mode, index=index, normals=pal_n, magnitude=pal_m, lo=lo, step=step, tolerance=tol,
+        dark=dk.astype(np.float32), saturation=saturation.astype(np.float32), noise=noise, image_shape=(h, w),
+        samples=tri.astype(np.float32), sample_normals=nrm.astype(np.float32), provenance=prov,
+    )
+
+
+def _build(
+    coords: NDArray[np.float64],
+    normals: NDArray[np.float64],
+    magnitude: NDArray[np.float64],
+    lo: NDArray[np.float64],
+    hi: NDArray[np.float64],
+    bins: int,
+    tolerance: float,
+    bandwidth: float,
+) -> tuple[NDArray[np.int32], NDArray[np.float32], NDArray[np.float32], NDArray[np.float64]]:
+    """Fill the grid over ``[lo, hi)`` from samples; returns (index, normals, magnitude, step).
+
+    Samples are first pooled per cell (mean normal, mean magnitude, count); every cell whose centre
+    lies within ``tolerance`` plus half a cell's diagonal of a pooled sample gets the normalised,
+    count- and Gaussian-distance-weighted (``bandwidth``) mean normal of its nearest pooled samples.
+    """
+    c = coords.shape[1]
+    dims = (bins,) * c
+    step = (hi - lo) / bins
+    q = np.floor((coords - lo) / step).astype(np.int64)
+    keep = ((q >= 0) & (q < bins)).all(1)
+    q, normals, magnitude, coords = q[keep], normals[keep], magnitude[keep], coords[keep]
+    index = np.full(dims, -1, dtype=np.int32)
+    if q.shape[0] == 0:
+        return index, np.zeros((0, 3), np.float32), np.zeros(0, np.float32), step
+    flat = np.ravel_multi_index(tuple(q.T), dims)
+    cells, inv, counts = np.unique(flat, return_inverse=True, return_counts=True)
+    pooled = lambda x: np.bincount(inv, weights=x, minlength=cells.size)  # noqa: E731
+    centroid = np.stack([pooled(coords[:, k]) for k in range(c)], 1) / counts[:, None]
+    nsum = np.stack([pooled(normals[:, k]) for k in range(3)], 1)
+    msum = pooled(magnitude)
+    half_diag = 0.5 * float(np.linalg.norm(step))
+    reach = tolerance + half_diag
+    # Candidate cells: those near an occupied cell, found by offsetting the occupied cells.
+    r = np.ceil(reach / step).astype(np.int64)
+    grids = np.meshgrid(*[np.arange(-k, k + 1) for k in r], indexing="ij")
+    offsets = np.stack([g.ravel() for g in grids], 1)
+    # A centroid lies within half a diagonal of its cell's centre.
+    offsets = offsets[np.linalg.norm(offsets * step, axis=1) <= reach + half_diag]
+    occupied = np.stack(np.unravel_index(cells, dims), 1)
+    candidate = np.zeros(index.size, dtype=bool)
+    for off in offsets:
+        t = occupied + off
+        ok = ((t >= 0) & (t < bins)).all(1)
+        candidate[np.ravel_multi_index(tuple(t[ok].T), dims)] = True
+    cand = np.flatnonzero(candidate)
+    centres = (np.stack(np.unravel_index(cand, dims), 1) + 0.5) * step + lo
+    tree = cKDTree(centroid)
+    d1, _ = tree.query(centres, k=1, distance_upper_bound=reach)
+    cand, centres = cand[np.isfinite(d1)], centres[np.isfinite(d1)]
+    k = min(_NEIGHBOURS, cells.size)
+    # Gaussian weights over the noise scale make the cell's normal the local mean of the samples
+    # (what a noisy calibration supports); measured from the nearest, so that none underflows.
+    b = max(bandwidth, half_diag)
+    n = np.zeros((len(cand), 3))
+    wm = np.zeros(len(cand))
+    wc = np.zeros(len(cand))
+    for lo_i in range(0, len(cand), _CHUNK):
+        sl = slice(lo_i, lo_i + _CHUNK)
+        d, j = tree.query(centres[sl], k=k, distance_upper_bound=reach + 3 * b)
+        d, j = d.reshape(-1, k), j.reshape(-1, k)
+        near = np.isfinite(d)
+        js = np.where(near, j, 0)
+        dd = np.where(near, d, 0.0)
+        wgt = np.where(near, np.exp(-0.5 * (dd * dd - dd[:, :1] ** 2) / (b * b)), 0.0)
+        n[sl] = np.einsum("mk,mkc->mc", wgt, nsum[js])
+        wm[sl] = (wgt * msum[js]).sum(1)
+        wc[sl] = (wgt * counts[js]).sum(1)
+    length = np.linalg.norm(n, axis=1)
+    # Opposite normals cancelling out means the cell is ambiguous, not a direction.
+    filled = length > 1e-6 * wc
+    n = n[filled] / length[filled, None]
+    mag = wm[filled] / wc[filled]
+    index.reshape(-1)[cand[filled]] = np.arange(int(filled.sum()), dtype=np.int32)
+    return index, n.astype(np.float32), mag.astype(np.float32), step
+
+
+def _bandwidth(noise: NDArray[np.float64]) -> float:
+    return _BANDWIDTH_SIGMAS * float(np.sqrt(np.sum(noise**2)))
+
+
+def _index_coordinates(triples: NDArray[np.float64], mode: str) -> NDArray[np.float64]:
+    """``(N, 3)`` triples to the table's ``(N, C)`` index coordinates."""
+    if mode == "brightness":
+        return triples
+    return triples[:, :2] / triples.sum(1, keepdims=True)
+
+
+def _magnitude(triples: NDArray[np.float64], mode: str) -> NDArray[np.float64]:
+    return np.linalg.norm(triples, axis=1) if mode == "brightness" else triples.sum(1)
+
+
+def _default_bins(extent: NDArray[np.float64], tolerance: float, max_bytes: int, *, per_tolerance: float) -> int:
+    """Cells per coordinate: ``per_tolerance`` cells across the tolerance, within the memory budget.
+
+    Cells much finer than the tolerance (which is at least the noise) buy no accuracy, only
+    memory and build time.
+    """
+    c = len(extent)
+    # The int32 index takes 3/4 of the budget; the filled cells' normals and magnitudes the rest.
+    budget = int(np.floor((0.75 * max_bytes / 4) ** (1.0 / c)))
+    wanted = int(np.ceil(float(np.max(extent)) * per_tolerance / max(tolerance, 1e-12)))
+    return max(16, min(budget, wanted))
+
+
+def _check_bins(bins: int, c: int, max_bytes: int) -> int:
+    b = int(bins)
+    if b < 2 or b != bins:
+        msg = f"bins must be an integer >= 2, got {bins}"
+        raise InputError(msg)
+    if 4 * b**c > max_bytes:
+        msg = (
+            f"a table of {b}^{c} cells needs {4 * b**c / 2**20:.0f} MiB, over max_bytes "
+            f"({max_bytes / 2**20:.0f} MiB); lower bins or raise max_bytes"
+        )
+        raise InputError(msg)
+    return b
+
+
+def _default_tolerance(coords: NDArray[np.float64], noise: NDArray[np.float64]) -> float:
+    """Tolerance from the calibration's own noise, at least the samples' spacing."""
+    noise_part = _NOISE_SIGMAS * float(np.sqrt(np.sum(noise**2)))
+    rng = np.random.default_rng(0)
+    probe = coords if len(coords) <= 20000 else coords[rng.choice(len(coords), 20000, replace=False)]
+    d, _ = cKDTree(coords).query(probe, k=2)
+    spacing = float(np.percentile(d[:, 1], 95))
+    return max(noise_part, spacing)
+
+
+def _laplacian_noise(images: NDArray[np.float32], mask: NDArray[np.bool_]) -> NDArray[np.float64]:
+    """Per-channel noise σ from the residual of each pixel against its four neighbours' mean.
+
+    For independent noise of σ the residual has σ·√(5/4); the median absolute deviation keeps edges
+    and highlights from inflating it.
+    """
+    inner = ndimage.binary_erosion(mask, structure=ndimage.generate_binary_structure(2, 1))
+    out = np.zeros(images.shape[0])
+    if inner.sum() < 10:
+        return out
+    for k, im in enumerate(images.astype(np.float64)):
+        nb = (np.roll(im, 1, 0) + np.roll(im, -1, 0) + np.roll(im, 1, 1) + np.roll(im, -1, 1)) / 4
+        r = (im - nb)[inner]
+        out[k] = 1.4826 * np.median(np.abs(r - np.median(r))) / np.sqrt(1.25)
+    return out
+
+
+def _dark_level(
+    imgs: NDArray[np.float32], mask: NDArray[np.bool_], noise: NDArray[np.float64]
+) -> NDArray[np.float32]:
+    """The calibration object's attached-shadow level plus a margin, per channel."""
+    v = imgs[:, mask].astype(np.float64)
+    p1, p99 = np.percentile(v, 1, axis=1), np.percentile(v, 99, axis=1)
+    return (p1 + np.maximum(3 * noise, 0.02 * (p99 - p1))).astype(np.float32)
+
+
+def _per_channel(x: float | ArrayLike, name: str) -> NDArray[np.float32]:
+    a = np.asarray(x, dtype=np.float64)
+    if a.ndim == 0:
+        a = np.full(3, float(a))
+    if a.shape != (3,) or np.isnan(a).any():
+        msg = f"{name} must be a number or 3 numbers (one per image), got {x!r}"
+        raise InputError(msg)
+    return a.astype(np.float32)
+
+
+def _saturation(images: object, saturation: float | ArrayLike | None) -> NDArray[np.float32]:
+    if saturation is not None:
+        return _per_channel(saturation, "saturation")
+    first = images[0] if isinstance(images, (list, tuple)) else images
+    dtype = np.asarray(first).dtype
+    top = float(np.iinfo(dtype).max) if np.issubdtype(dtype, np.integer) else np.inf
+    return np.full(3, top, dtype=np.float32)
+
+
+def _as_mask(mask: ArrayLike, shape: tuple[int, int], *, name: str) -> NDArray[np.bool_]:
+    m = np.asarray(mask)
+    if m.ndim == 3 and m.shape[-1] in (3, 4):
+        msg = f"{name} has shape {m.shape}; give one channel, e.g. {name}[..., 0] > 0"
+        raise InputError(msg)
+    check_shape(m, list(shape), name=name)
+    if m.dtype != bool:
+        if not (np.issubdtype(m.dtype, np.integer) or np.issubdtype(m.dtype, np.floating)):
+            msg = f"{name} has dtype {m.dtype}; give a bool array"
+            raise InputError(msg)
+        m = m > 0
+    return np.ascontiguousarray(m)
+
+
+def _check_not_black(imgs: NDArray[np.float32], mask: NDArray[np.bool_] | None) -> None:
+    for k in range(imgs.shape[0]):
+        top = float(imgs[k][mask].max()) if mask is not None and mask.any() else float(imgs[k].max())
+        if top <= 0:
+            where = " inside the mask" if mask is not None else ""
+            msg = f"image {k} is all black{where}; check that light {k} was on and the exposure"
+            raise InputError(msg)
+
+
+def _pixel_points(mask: NDArray[np.bool_]) -> NDArray[np.float64]:
+    """``(N, 2)`` pixel centres ``(u, v)`` of the mask, in the order of ``image[mask]``."""
+    v, u = np.nonzero(mask)
+    return np.stack([u, v], 1).astype(np.float64)
+
+
+def _subpixel_points(mask: NDArray[np.bool_], s: int) -> NDArray[np.float64]:
+    """``s × s`` points tiling each pixel whose 3×3 neighbourhood is in the mask, ``(N, 2)`` ``(u, v)``."""
+    if s < 1 or int(s) != s:
+        msg = f"supersample must be a positive integer, got {s}"
+        raise InputError(msg)
+    inner = ndimage.binary_erosion(mask, structure=np.ones((3, 3), bool))
+    centres = _pixel_points(inner)
+    off = (np.arange(s) + 0.5) / s - 0.5
+    ou, ov = np.meshgrid(off, off)
+    return (centres[:, None, :] + np.stack([ou.ravel(), ov.ravel()], 1)[None]).reshape(-1, 2)
+
+
+def _bilinear(stack: NDArray, points: NDArray[np.float64]) -> NDArray[np.float64]:
+    """Sample a ``(C, H, W)`` stack at ``(N, 2)`` points ``(u, v)``; returns ``(N, C)``."""
+    _, h, w = stack.shape
+    u = np.clip(points[:, 0], 0, w - 1.000001)
+    v = np.clip(points[:, 1], 0, h - 1.000001)
+    u0, v0 = np.floor(u).astype(np.int64), np.floor(v).astype(np.int64)
+    fu, fv = (u - u0)[:, None], (v - v0)[:, None]
+    s = np.moveaxis(stack, 0, -1).astype(np.float64)
+    return (
+        s[v0, u0] * (1 - fu) * (1 - fv) + s[v0, u0 + 1] * fu * (1 - fv)
+        + s[v0 + 1, u0] * (1 - fu) * fv + s[v0 + 1, u0 + 1] * fu * fv
+    )
