@@ -490,7 +490,7 @@ def execute(
     *,
     target_id: int | None = None,
     gripper: Gripper | None = None,
-    grip_force: float = 10.0,
+    grip_force: float = 20.0,
     depth: float = 3.0,
     start_distance: float = 100.0,
     lift: float = 100.0,

@@ -20,9 +20,10 @@ __all__ = ["FINGER_CONTACT", "HAND_BODIES", "HandSpec", "hand_xml"]
 HAND_BODIES = ("hand", "finger_left", "finger_right")
 """Body names of the hand: the palm (a free body welded to the mocap wrist) and the two fingers."""
 
-FINGER_CONTACT = 'priority="1" condim="4" friction="0.8 0.02 0.0001"'
-"""Contact attributes of every hand geom: they override the part's (priority), elliptic cone with
-torsional friction (condim 4), sliding friction 0.8."""
+FINGER_CONTACT = 'priority="1" condim="4" friction="0.8 0.003 0.0001"'
+"""Contact attributes of every hand geom: they override the part's (priority); sliding friction 0.8 and
+torsional friction (condim 4, in the model's elliptic cone) of 3 mm, about what a rubber pad with a
+contact patch a few millimetres across resists turning."""
 
 
 @dataclass(frozen=True)
@@ -48,7 +49,7 @@ class HandSpec:
     """
 
     gripper: Gripper
-    grip_force: float = 10.0
+    grip_force: float = 20.0
     palm_height: float = 20.0
     palm_mass: float = 0.4
     finger_mass: float = 0.04
