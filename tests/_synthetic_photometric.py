@@ -14,7 +14,7 @@ import numpy as np
 import trimesh
 from numpy.typing import NDArray
 
-from binpick.geometry import axis_angle
+from binpick.geometry import Camera, axis_angle
 from binpick.objects import torus
 
 SHAPE = (120, 160)  # (H, W)
@@ -149,3 +149,37 @@ def errors_deg(normals: NDArray, truth: NDArray, where: NDArray[np.bool_]) -> ND
     a, b = normals[where].astype(np.float64), truth[where]
     dot = np.clip((a * b).sum(1) / np.linalg.norm(a, axis=1) / np.linalg.norm(b, axis=1), -1, 1)
     return np.degrees(np.arccos(dot))
+
+
+def perspective_sphere(
+    camera: Camera, centre: NDArray[np.float64], radius: float, *, light_dirs: NDArray = LIGHTS,
+    albedo: float = 0.8, aa: int = 4,
+) -> Scene:
+    """A Lambertian sphere of ``radius`` mm at ``centre`` (camera frame, mm) seen through ``camera``."""
+    h, w = camera.height, camera.width
+    off = (np.arange(aa) + 0.5) / aa - 0.5
+    v, u = np.mgrid[0:h, 0:w].astype(np.float64)
+    c = np.asarray(centre, dtype=np.float64)
+
+    def hit(uu: NDArray, vv: NDArray) -> tuple[NDArray, NDArray]:
+        rays = camera.pixel_rays(np.stack([uu, vv], -1))
+        rays /= np.linalg.norm(rays, axis=-1, keepdims=True)
+        b = rays @ c
+        disc = b * b - c @ c + radius * radius
+        t = b - np.sqrt(np.clip(disc, 0, None))
+        return (t[..., None] * rays - c) / radius, disc > 0
+
+    acc = np.zeros((len(light_dirs), h, w))
+    for du in off:
+        for dv in off:
+            n, on = hit(u + du, v + dv)
+            acc += np.where(on, shade(n, light_dirs, albedo=albedo), 0.0)
+    n, _ = hit(u, v)
+    # Pixels whose whole footprint is on the sphere: all four corners hit it.
+    mask = np.ones((h, w), bool)
+    for du in (-0.5, 0.5):
+        for dv in (-0.5, 0.5):
+            mask &= hit(u + du, v + dv)[1]
+    normals = np.where(mask[..., None], n, np.nan)
+    attached = np.stack([(normals @ li) <= 0 for li in light_dirs]) & mask
+    return Scene((acc / aa**2).astype(np.float32), normals, mask, np.zeros_like(attached), attached)

@@ -131,13 +131,17 @@ def find_sphere(images: ArrayLike | Sequence[ArrayLike], *, camera: Camera | Non
     if camera is not None and (camera.width, camera.height) != (w, h):
         msg = f"camera is {camera.width}x{camera.height} but the images are {w}x{h}; give the camera of these images"
         raise InputError(msg)
-    blob = _brightest_blob(imgs.max(0))
+    brightest = imgs.max(0)
+    blob, background = _brightest_blob(brightest)
     outline = _outline(blob)
     if outline.shape[0] < 20:
         msg = _refusal("the brightest blob is too small to be a sphere (outline of fewer than 20 points)")
         raise CalibrationError(msg)
     fit = _fit_circle(outline) if camera is None else _fit_cone(outline, camera)
     _check_sphere_like(fit, outline, blob)
+    limb = _limb_points(brightest, fit, background)
+    if len(limb) >= 20:
+        fit = _fit_circle(limb) if camera is None else _fit_cone(limb, camera)
     return fit
 
 
@@ -206,8 +210,8 @@ def _refusal(why: str) -> str:
     )
 
 
-def _brightest_blob(b: NDArray[np.float32]) -> NDArray[np.bool_]:
-    """The largest connected region clearly brighter than the background, holes filled."""
+def _brightest_blob(b: NDArray[np.float32]) -> tuple[NDArray[np.bool_], float]:
+    """The largest connected region clearly brighter than the background, holes filled, and the background level."""
     from skimage.filters import threshold_otsu
 
     if float(b.max()) <= float(b.min()):
@@ -225,7 +229,7 @@ def _brightest_blob(b: NDArray[np.float32]) -> NDArray[np.bool_]:
         msg = _refusal("nothing stands out from the background")
         raise CalibrationError(msg)
     sizes = np.bincount(labels.ravel())[1:]
-    return ndimage.binary_fill_holes(labels == (1 + int(np.argmax(sizes))))
+    return ndimage.binary_fill_holes(labels == (1 + int(np.argmax(sizes)))), bg_level
 
 
 def _outline(blob: NDArray[np.bool_]) -> NDArray[np.float64]:
@@ -238,6 +242,37 @@ def _outline(blob: NDArray[np.bool_]) -> NDArray[np.float64]:
         return np.zeros((0, 2))
     c = max(contours, key=len) - 1.0
     return np.stack([c[:, 1], c[:, 0]], 1)
+
+
+def _limb_points(b: NDArray[np.float32], fit: SphereFit, background: float) -> NDArray[np.float64]:
+    """Sub-pixel limb points: where each radial profile crosses half-way from the rim to the background.
+
+    The blob's outline sits where brightness crosses a low threshold, which puts it outside the
+    limb by up to half a pixel (an anti-aliased pixel counts as in when a small part of it is on
+    the sphere). Half-way between the brightness just inside the limb and the background's is
+    where half of a pixel is covered, i.e. the limb itself.
+    """
+    n = int(np.clip(4 * np.pi * fit.radius, 64, 2048))
+    theta = 2 * np.pi * np.arange(n) / n
+    direction = np.stack([np.cos(theta), np.sin(theta)], 1)
+    radii = fit.radius + np.arange(-2.5, 2.5001, 0.05)
+    pts = fit.center + radii[None, :, None] * direction[:, None, :]
+    prof = _bilinear(b[None], pts.reshape(-1, 2)).reshape(n, len(radii))
+    # The brightness at the limb, extrapolated from two fully covered points (shading varies fast there).
+    inner = _bilinear(b[None], fit.center + (fit.radius - 2.5) * direction)[:, 0]
+    rim = _bilinear(b[None], fit.center + (fit.radius - 1.5) * direction)[:, 0]
+    rim = np.maximum(rim + 1.5 * (rim - inner), 0.5 * rim)
+    level = 0.5 * (rim + background)
+    above = prof >= level[:, None]
+    # The last radius still above the level, then the linear crossing to the next.
+    last = len(radii) - 1 - np.argmax(above[:, ::-1], axis=1)
+    ok = above.any(1) & (last < len(radii) - 1) & (rim - background > 0)
+    i = np.arange(n)[ok]
+    j = last[ok]
+    p0, p1 = prof[i, j], prof[i, j + 1]
+    frac = np.clip((p0 - level[i]) / np.maximum(p0 - p1, 1e-12), 0, 1)
+    r = radii[j] + frac * (radii[1] - radii[0])
+    return fit.center + r[:, None] * direction[i]
 
 
 def _circle_through(p: NDArray[np.float64]) -> tuple[NDArray[np.float64], float] | None:

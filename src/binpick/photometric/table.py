@@ -208,7 +208,7 @@ class LookupTable:
             msg = "the region's brightness lies outside this table's range: nothing to refine"
             raise InputError(msg)
         nb = bins if bins is not None else _default_bins(
-            hi - lo, self.tolerance, max_bytes, per_tolerance=2 * _CELLS_PER_TOLERANCE
+            hi - lo, self.tolerance, max_bytes, per_tolerance=3 * _CELLS_PER_TOLERANCE
         )
         fine = _build(
             _index_coordinates(self.samples.astype(np.float64), self.mode),
