@@ -30,3 +30,11 @@ def lone_torus_scene():
     import binpick as bp
 
     return bp.sim.make_scene(seed=1, n_objects=1, width=320, height=240, spp=16, noise=False)
+
+
+@pytest.fixture(scope="session")
+def lone_torus_640():
+    """One torus at the default 640 × 480 (few samples per pixel), for the whole pipeline."""
+    import binpick as bp
+
+    return bp.sim.make_scene(seed=1, n_objects=1, width=640, height=480, spp=4, noise=False)

@@ -156,6 +156,7 @@ def locate(
     camera: Camera,
     *,
     iterations: int = 4,
+    refine: bool = True,
 ) -> RigidTransform:
     """The target's object-to-world pose from its region, attitude and the elevation map.
 
@@ -177,6 +178,10 @@ def locate(
         The camera the region and attitude refer to (the photometric one).
     iterations : int
         Rounds of the height / line-of-sight update.
+    refine : bool
+        Then fit the placed model to the elevation points over the region (robust least squares of the
+        points' distances to its surface, over the centre and a small rotation): a partly hidden part's
+        visible centroid is not the image of its centre, and the stereo points say where it is.
 
     Returns
     -------
@@ -224,4 +229,55 @@ def locate(
             break
         zc = float(np.median(pts[ok, 2] - rel[ok]))
     centre = eye + ray * (zc - eye[2]) / ray[2]
+    if refine and len(pts) >= 12:
+        rot, centre = fit_to_points(model, rot, centre, pts)
     return RigidTransform(rot, centre)
+
+
+def fit_to_points(
+    model: PartModel,
+    rotation: NDArray[np.float64],
+    centre: NDArray[np.float64],
+    points: NDArray[np.float64],
+    *,
+    max_points: int = 600,
+    scale: float = 1.5,
+    max_tilt: float = np.radians(10.0),
+) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+    """Refine a part's pose so that its surface passes through measured points (world mm).
+
+    Minimises the soft-L1 loss (scale ``scale`` mm) of the points' signed distances to the surface over
+    the centre and a rotation vector; a rotation further than ``max_tilt`` from the start is refused,
+    since the points see only the top of the part and the EGI's attitude is the better guide there.
+    """
+    from scipy.optimize import least_squares
+
+    from binpick.geometry.transforms import axis_angle
+    from binpick.objects.distance import surface_distance
+
+    pts = points
+    if len(pts) > max_points:
+        pts = pts[np.random.default_rng(0).choice(len(pts), max_points, replace=False)]
+    # a part of revolution does not change when spun about its axis: fit only the two tilts across it
+    axis = model.symmetry.axis
+    if axis is not None:
+        a = rotation @ axis
+        e1 = np.cross(a, [1.0, 0, 0] if abs(a[0]) < 0.9 else [0, 1.0, 0])
+        e1 /= np.linalg.norm(e1)
+        tilt_basis = np.stack([e1, np.cross(a, e1)])
+    else:
+        tilt_basis = np.eye(3)
+
+    def rot_of(w: NDArray[np.float64]) -> NDArray[np.float64]:
+        v = w @ tilt_basis
+        ang = float(np.linalg.norm(v))
+        return rotation if ang < 1e-12 else axis_angle(v / ang, ang) @ rotation
+
+    def residual(x: NDArray[np.float64]) -> NDArray[np.float64]:
+        return surface_distance(model, (pts - (centre + x[:3])) @ rot_of(x[3:]))
+
+    n = 3 + len(tilt_basis)
+    sol = least_squares(residual, np.zeros(n), loss="soft_l1", f_scale=scale, x_scale=[5.0] * 3 + [0.05] * (n - 3))
+    if not sol.success or np.linalg.norm(sol.x[3:]) > max_tilt or np.linalg.norm(sol.x[:3]) > model.bounding_radius:
+        return rotation, centre
+    return rot_of(sol.x[3:]), centre + sol.x[:3]

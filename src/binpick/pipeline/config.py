@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import dataclasses
+import itertools
 import tomllib
 from dataclasses import dataclass, field, fields
 from pathlib import Path
@@ -11,6 +12,12 @@ from typing import Any
 from binpick.errors import InputError
 
 __all__ = ["Config", "GraspConfig", "PhotometricConfig", "SegmentConfig", "StereoConfig", "load_config"]
+
+
+def _choice(name: str, value: object, choices: tuple[str, ...]) -> None:
+    if value not in choices:
+        msg = f"{name} must be one of {', '.join(choices)}; got {value!r}"
+        raise InputError(msg)
 
 
 @dataclass(frozen=True)
@@ -22,6 +29,9 @@ class PhotometricConfig:
     triples; parts may differ in albedo from the calibration object)."""
     refine: bool = True
     """Run the detailed pass over the target region with a finer table (sec. 2.4 step 5)."""
+
+    def __post_init__(self) -> None:
+        _choice("photometric.mode", self.mode, ("brightness", "albedo_free"))
 
 
 @dataclass(frozen=True)
@@ -68,6 +78,17 @@ class GraspConfig:
     """Gap between each finger and its contact during the approach, mm."""
     friction: float = 0.0
     """Coefficient of friction at the contacts; 0 demands exactly collinear normals (sec. 3.1)."""
+
+    def __post_init__(self) -> None:
+        _choice("grasp.strategy", self.strategy, ("auto", "simple", "ring2d", "ring3d", "antipodal"))
+        if not 0 < self.min_opening < self.max_opening:
+            msg = (
+                f"grasp openings must satisfy 0 < min_opening < max_opening, got {self.min_opening}, {self.max_opening}"
+            )
+            raise InputError(msg)
+        if self.friction < 0:
+            msg = f"grasp.friction must be >= 0, got {self.friction}"
+            raise InputError(msg)
 
 
 @dataclass(frozen=True)
@@ -123,7 +144,7 @@ def _docs(cls: type) -> dict[str, str]:
     tree = ast.parse(textwrap.dedent(inspect.getsource(cls)))
     body = tree.body[0].body  # type: ignore[attr-defined]
     docs = {}
-    for a, b in zip(body, body[1:], strict=False):
+    for a, b in itertools.pairwise(body):
         if isinstance(a, ast.AnnAssign) and isinstance(b, ast.Expr) and isinstance(b.value, ast.Constant):
             docs[a.target.id] = " ".join(str(b.value.value).split())  # type: ignore[union-attr]
     return docs

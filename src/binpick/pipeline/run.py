@@ -56,8 +56,9 @@ def pixel_heights(camera: Camera, elevation: ElevationMap, *, iterations: int = 
 
 
 def max_part_area(model: PartModel, camera: Camera, elevation: ElevationMap) -> int:
-    """Most pixels one part can cover: its bounding disc seen at the closest height measured."""
-    top = float(np.nanmax(elevation.grid)) if np.isfinite(elevation.grid).any() else 0.0
+    """Most pixels one part can cover: its bounding disc seen at the highest height measured (99th
+    percentile, so that a few stereo outliers do not raise the bound)."""
+    top = float(np.nanpercentile(elevation.grid, 99)) if np.isfinite(elevation.grid).any() else 0.0
     z = max(float(camera.center[2]) - top - model.bounding_radius, 1.0)
     r_px = model.bounding_radius * max(camera.fx, camera.fy) / z
     return int(np.ceil(np.pi * r_px**2))

@@ -1,0 +1,50 @@
+"""``binpick run BUNDLE``: the pipeline on a bundle — from real cameras or from ``binpick sim``."""
+
+from __future__ import annotations
+
+import argparse
+import sys
+from pathlib import Path
+
+from binpick.cli._options import add_config_arguments, config_from_args
+
+
+def add_parser(sub: argparse._SubParsersAction) -> None:
+    p = sub.add_parser(
+        "run",
+        help="find a part and a collision-free grasp in a bundle",
+        description="Run the whole pipeline (photometric stereo, PRISM stereo, segmentation, EGI attitude, grasp "
+        "planning) on a scene bundle and write the result and a report. Uses BUNDLE/tables/ when "
+        "'binpick calibrate' wrote them, else calibrates from the bundle's calibration sets.",
+        epilog="examples:\n  binpick run scene0\n  binpick run scene0 --out picks/scene0 --grasp.strategy ring2d\n"
+        "  binpick run scene0 --config binpick.toml --json",
+        formatter_class=argparse.RawDescriptionHelpFormatter,
+    )
+    p.add_argument("bundle", type=Path, help="bundle folder (scene.json, images, optional truth.npz)")
+    p.add_argument("--out", type=Path, help="output folder (default: <bundle>-pick)")
+    p.add_argument("--json", action="store_true", help="print result.json to stdout instead of the summary")
+    add_config_arguments(p)
+    p.set_defaults(func=run)
+
+
+def run(args: argparse.Namespace) -> int:
+    from binpick.cli._output import summary, write_outputs
+    from binpick.eval import pick_errors
+    from binpick.io import load_bundle
+    from binpick.pipeline import load_tables
+    from binpick.pipeline import run as run_pipeline
+
+    cfg = config_from_args(args)
+    scene = load_bundle(args.bundle)
+    tables, _ = load_tables(args.bundle, scene, cfg)
+    result = run_pipeline(scene, cfg, tables=tables)
+    errors = pick_errors(result, scene) if scene.truth else {}
+    result.errors = errors
+    out = args.out or args.bundle.with_name(args.bundle.name + "-pick")
+    write_outputs(result, out, scene=scene, errors=errors)
+    if args.json:
+        print(result.to_json())
+    else:
+        print(summary(result, errors))
+        print(f"wrote {out}/report.html, result.json, elevation.ply", file=sys.stderr)
+    return 0 if result.ok else 1

@@ -1,0 +1,87 @@
+"""The whole pipeline on simulated bundles (issue 8)."""
+
+import json
+
+import numpy as np
+import pytest
+
+import binpick as bp
+from binpick.errors import BundleError, InputError
+from binpick.pipeline import Config, load_config
+
+
+@pytest.fixture(scope="module")
+def lone_result(lone_torus_640):
+    return bp.pipeline.run(lone_torus_640)
+
+
+def test_a_lone_torus_is_found_and_grasped(lone_result, lone_torus_640):
+    r = lone_result
+    assert r.ok, r.reason
+    e = bp.eval.pick_errors(r, lone_torus_640)
+    assert e["target_part"] == 1 and e["target_purity_pct"] > 90
+    assert r.target["euler_number"] == 0
+    assert e["attitude_deg"] < 8
+    assert e["position_mm"] < 2
+    assert e["grasp_off_tube_mm"] < 2  # the fingers close across the tube, not beside it
+    g = r.grasp
+    assert g["clearance_mm"] > 0 and g["opening_mm"] < 50
+    assert np.dot(g["approach"], [0, 0, -1]) > 0.5
+
+
+def test_result_is_json_with_a_schema_version_and_stage_times(lone_result):
+    d = json.loads(lone_result.to_json())
+    assert d["schema_version"] == bp.pipeline.RESULT_SCHEMA_VERSION
+    for stage in ("photometric", "stereo", "segmentation", "egi", "grasp", "latency"):
+        assert d["timings"][stage] >= 0
+    assert "intermediates" not in d
+
+
+def test_sequential_and_concurrent_branches_agree(lone_torus_640, lone_result):
+    seq = bp.pipeline.run(lone_torus_640, Config(concurrent=False))
+    np.testing.assert_allclose(seq.grasp["position_mm"], lone_result.grasp["position_mm"])
+
+
+def test_nothing_to_pick_is_a_normal_result(lone_torus_scene):
+    # the photometric images show only the calibration sphere: no region looks like a doughnut
+    src = lone_torus_scene
+    sc = bp.io.Scene(cameras=src.cameras, calibration=src.calibration, parts=src.parts)
+    for role, im in src.images.items():
+        if role.startswith("photometric/"):
+            im = src.images["calibration/" + role]
+        sc.add_image(role, im, src.image_cameras[role])
+    r = bp.pipeline.run(sc)
+    assert not r and r.reason.startswith("no target region"), r.reason
+    assert json.loads(r.to_json())["ok"] is False
+
+
+def test_a_missing_role_is_named(lone_torus_scene):
+    sc = bp.io.Scene(cameras=lone_torus_scene.cameras)
+    for role, im in lone_torus_scene.images.items():
+        if role != "stereo/right":
+            sc.add_image(role, im, lone_torus_scene.image_cameras[role])
+    with pytest.raises(BundleError, match="no 'stereo/right' image"):
+        bp.pipeline.run(sc)
+
+
+def test_no_calibration_is_named(lone_torus_scene):
+    sc = bp.io.Scene(cameras=lone_torus_scene.cameras)
+    for role in ("photometric/0", "photometric/1", "photometric/2", "stereo/left", "stereo/right"):
+        sc.add_image(role, lone_torus_scene.images[role], lone_torus_scene.image_cameras[role])
+    with pytest.raises(BundleError, match="no photometric calibration images"):
+        bp.pipeline.run(sc)
+
+
+def test_config_toml_round_trip_and_errors(tmp_path):
+    cfg = Config().replace(**{"grasp.strategy": "ring2d", "stereo.grid_step": 1.5})
+    p = tmp_path / "c.toml"
+    p.write_text(cfg.to_toml())
+    assert load_config(p) == cfg
+    p.write_text("[grasp]\nstrategy = 'grab'\n")
+    with pytest.raises(InputError, match=r"grasp\.strategy must be one of"):
+        load_config(p)
+    p.write_text("[grasp]\nfingers = 3\n")
+    with pytest.raises(InputError, match="unknown option 'fingers'"):
+        load_config(p)
+    with pytest.raises(InputError, match="does not exist"):
+        load_config(tmp_path / "none.toml")
