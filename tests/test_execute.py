@@ -143,7 +143,7 @@ def test_remove_part_and_pile_from_scene():
     pile = flat_tori((0.0, 0.0), (90.0, 0.0), (-90.0, 0.0))
     left = bp.sim.remove_part(pile, 2)
     assert [p.pose.translation[0] for p in left.parts] == [0.0, -90.0]
-    with pytest.raises(InputError, match="numbered 1 to 3"):
+    with pytest.raises(InputError, match="does not exist"):
         bp.sim.remove_part(pile, 4)
     scene = bp.io.Scene(
         parts=[{"id": k + 1, "model": pile.models[0].spec(), "pose": q.pose.to_dict()}
@@ -153,6 +153,10 @@ def test_remove_part_and_pile_from_scene():
     back = bp.sim.pile_from_scene(scene)
     for a, b in zip(back.parts, pile.parts, strict=True):
         np.testing.assert_array_equal(a.pose.matrix(), b.pose.matrix())
+    scene.parts = scene.parts[1:]  # ids 2 and 3 left: a scene's ids are its own
+    assert [p.pose.translation[0] for p in bp.sim.remove_part(scene, 3).parts] == [90.0]
+    with pytest.raises(InputError, match="does not exist"):
+        bp.sim.remove_part(scene, 1)
 
 
 def test_remove_part_after_a_pick_keeps_where_the_others_ended():

@@ -239,37 +239,42 @@ def pile_from_scene(scene: Scene) -> Pile:
     return Pile(p.bin, p.models, parts, int(scene.meta.get("pile_seed", scene.meta.get("seed", 0))), rep)
 
 
-def remove_part(pile: Pile, part_id: int, *, outcome: PickOutcome | None = None) -> Pile:
+def remove_part(scene_or_pile: Scene | Pile, part_id: int, *, outcome: PickOutcome | None = None) -> Pile:
     """The pile without one part: what is left after a pick (issue 9, bin clearing).
 
     Parameters
     ----------
-    pile : Pile
+    scene_or_pile : Scene or Pile
+        A scene is first turned into its pile (:func:`pile_from_scene`).
     part_id : int
-        1-based id of the part to take out.
+        Id of the part to take out: the scene's part ``id``, or ``k + 1`` for a pile's k-th part.
     outcome : PickOutcome, optional
         The pick that took it; the other parts are then placed where the pick left them.
 
     Returns
     -------
     Pile
-        The remaining parts, renumbered 1, 2, ... in their old order. Not settled again: the next
-        :func:`execute` settles the pile before the hand moves, and ``settle`` is the old report.
+        The remaining parts, in their old order and so renumbered 1, 2, ... Not settled again: the
+        next :func:`execute` settles the pile before the hand moves, and ``settle`` is the old report.
+        Render it again with :func:`binpick.sim.render_pile` for the next view of the bin.
 
     Raises
     ------
     InputError
         No part has that id.
     """
-    n = len(pile.parts)
-    if not isinstance(part_id, (int, np.integer)) or not 1 <= int(part_id) <= n:
-        msg = f"part id {part_id!r} does not exist; the pile's parts are numbered 1 to {n}"
+    parts = _parts_of(scene_or_pile)
+    pile = scene_or_pile if isinstance(scene_or_pile, Pile) else pile_from_scene(scene_or_pile)
+    if not isinstance(part_id, (int, np.integer)) or int(part_id) not in parts.ids:
+        msg = f"part id {part_id!r} does not exist; the parts' ids are {list(parts.ids)}"
         raise InputError(msg)
     moved = outcome.part_poses if outcome is not None else {}
-    parts = tuple(
-        PlacedPart(p.model, moved.get(k + 1, p.pose)) for k, p in enumerate(pile.parts) if k + 1 != int(part_id)
+    kept = tuple(
+        PlacedPart(p.model, moved.get(pid, p.pose))
+        for pid, p in zip(parts.ids, pile.parts, strict=True)
+        if pid != int(part_id)
     )
-    return Pile(pile.bin, pile.models, parts, pile.seed, pile.settle)
+    return Pile(pile.bin, pile.models, kept, pile.seed, pile.settle)
 
 
 def _unit(v: ArrayLike, name: str) -> NDArray[np.float64]:
@@ -576,7 +581,10 @@ def execute(
     finger would touch a round tube with its very edge. The hand goes ``depth`` mm further so that the
     contacts fall on the finger faces, but never further than the finger clearance the planner found.
     The fingers open to ``opening + 2 * clearance_margin`` (the planner's finger placement), clipped
-    to the gripper's range. The hand is a gravity-compensated free body welded to a mocap wrist, so a
+    to the gripper's range. Unlike the planner's footprint test, which checks the fingers only, the
+    simulated hand has a palm (``max_opening + 2 * finger_thickness`` long, 20 mm high) above the
+    fingers, so a grasp close to a wall or a tall neighbour can collide here although it was planned
+    collision-free. The hand is a gravity-compensated free body welded to a mocap wrist, so a
     hand that strikes something is held back by the contact rather than driven through it.
     """
     grasp, gripper = _check_grasp(grasp, gripper)
