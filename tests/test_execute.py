@@ -58,7 +58,8 @@ def test_scene_and_pile_give_the_same_pick(lone_pick):
         parts=[{"id": 1, "model": pile.models[0].spec(), "pose": pile.parts[0].pose.to_dict()}],
         meta={"bin": pile.bin.to_dict()},
     )
-    o = bp.sim.execute(scene, rim_grasp(R_MAJOR))  # target found as the part nearest the grasp
+    # a pipeline result's grasp is Grasp.to_dict(); the target is the part nearest the grasp
+    o = bp.sim.execute(scene, rim_grasp(R_MAJOR).to_dict())
     assert o.target_id == 1 and o.lifted
     np.testing.assert_array_equal(o.final_pose.matrix(), lone_pick.final_pose.matrix())
 
@@ -132,6 +133,8 @@ def test_bad_target_and_options_are_refused():
         bp.sim.execute(pile, rim_grasp(R_MAJOR), target_id=5)
     with pytest.raises(InputError, match="lift must be positive"):
         bp.sim.execute(pile, rim_grasp(R_MAJOR), lift=0.0)
+    with pytest.raises(InputError, match="position_mm"):
+        bp.sim.execute(pile, {"approach": [0.0, 0.0, -1.0]})
     with pytest.raises(InputError, match="Scene or a Pile"):
         bp.sim.execute("bin.json", rim_grasp(R_MAJOR))
     empty = bp.grasp.GraspPlan(None, None, "all 72 configurations collide")  # type: ignore[arg-type]

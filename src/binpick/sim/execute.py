@@ -289,7 +289,25 @@ def _unit(v: ArrayLike, name: str) -> NDArray[np.float64]:
     return a
 
 
-def _check_grasp(grasp: Grasp | GraspPlan, gripper: Gripper | None) -> tuple[Grasp, Gripper]:
+def _grasp_from_dict(d: dict) -> Grasp:
+    """A :class:`Grasp` from its :meth:`Grasp.to_dict` (what ``PickResult.grasp`` holds)."""
+    try:
+        return Grasp(
+            np.asarray(d["position_mm"], dtype=np.float64), np.asarray(d["approach"], dtype=np.float64),
+            np.asarray(d["closing"], dtype=np.float64), float(d["opening_mm"]),
+            float(d.get("clearance_mm", np.inf)), str(d.get("strategy", "")), dict(d.get("params", {})),
+        )
+    except (KeyError, TypeError, ValueError) as e:
+        msg = (
+            f"grasp dict lacks a usable {e}; it needs 'position_mm', 'approach', 'closing' and 'opening_mm' "
+            "as Grasp.to_dict() writes them"
+        )
+        raise InputError(msg) from e
+
+
+def _check_grasp(grasp: Grasp | GraspPlan | dict, gripper: Gripper | None) -> tuple[Grasp, Gripper]:
+    if isinstance(grasp, dict):
+        grasp = _grasp_from_dict(grasp)
     if isinstance(grasp, GraspPlan):
         if grasp.best is None:
             msg = f"the grasp plan holds no grasp ({grasp.reason or 'no reason given'}); there is nothing to execute"
@@ -297,7 +315,7 @@ def _check_grasp(grasp: Grasp | GraspPlan, gripper: Gripper | None) -> tuple[Gra
         gripper = gripper or grasp.gripper
         grasp = grasp.best
     if not isinstance(grasp, Grasp):
-        msg = f"grasp must be a binpick.grasp.Grasp or GraspPlan, got {type(grasp).__name__}"
+        msg = f"grasp must be a binpick.grasp.Grasp, a GraspPlan or Grasp.to_dict(), got {type(grasp).__name__}"
         raise InputError(msg)
     gripper = Gripper() if gripper is None else gripper
     if not isinstance(gripper, Gripper):
@@ -491,7 +509,7 @@ class _Run:
 
 def execute(
     scene_or_pile: Scene | Pile,
-    grasp: Grasp | GraspPlan,
+    grasp: Grasp | GraspPlan | dict,
     *,
     target_id: int | None = None,
     gripper: Gripper | None = None,
@@ -522,8 +540,9 @@ def execute(
     scene_or_pile : Scene or Pile
         A scene with ground-truth ``parts`` and ``meta['bin']``, or a pile. Poses are object-to-world,
         mm.
-    grasp : Grasp or GraspPlan
-        World frame, mm; a plan's ``best`` grasp (and its gripper, when ``gripper`` is not given).
+    grasp : Grasp, GraspPlan or dict
+        World frame, mm; a plan's ``best`` grasp (and its gripper, when ``gripper`` is not given), or
+        :meth:`Grasp.to_dict` as a pipeline result's ``grasp`` holds it.
     target_id : int, optional
         The part being picked, 1-based (the scene's part ``id``, or ``k + 1`` for a pile's k-th part).
         Default: the part whose surface is nearest ``grasp.position``.
