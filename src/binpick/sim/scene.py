@@ -59,6 +59,8 @@ def render_pile(
     *,
     seed: int = 0,
     progress: Progress | None = None,
+    calibration: bool = True,
+    interreflection: bool = True,
 ) -> Scene:
     """Render a settled pile into a complete scene bundle.
 
@@ -74,6 +76,12 @@ def render_pile(
         Seeds the path tracer, the sensor noise, the albedos and the projector texture.
     progress : callable, optional
         Called with a short label after each image.
+    calibration : bool
+        Also render the calibration sets (off when a bin is re-imaged after a pick: the rig and its
+        calibration have not changed).
+    interreflection : bool
+        Also render the direct-only images behind the interreflection truth (off for evaluation runs
+        that do not score it).
 
     Returns
     -------
@@ -130,50 +138,58 @@ def render_pile(
             tick(f"photometric/{k}")
             # same seed and spp: the camera rays and the direct-light samples are then the very ones of
             # the full render, so the difference is the interreflected light alone
-            direct = render(cam_p, surfaces, lights=L[None], spp=s.spp, max_depth=2, seed=seed * 101 + k)
-            tick(f"photometric/{k} direct")
+            if interreflection:
+                direct = render(cam_p, surfaces, lights=L[None], spp=s.spp, max_depth=2, seed=seed * 101 + k)
+                tick(f"photometric/{k} direct")
             scene.add_image(f"photometric/{k}", dig(full, 1.0), "photometric")
             sh = np.zeros(len(pts), dtype=bool)
             lit = hit & (nw @ L > 0)
             sh[hit] = True
             sh[lit] = world.occluded(pts[lit], np.broadcast_to(L, (int(lit.sum()), 3)), normals=nw[lit])
             shadows.append(sh.reshape(cam_p.height, cam_p.width))
-            ind = _indirect(full, direct)
-            inter.append(ind > INTERREFLECTION_THRESHOLD * np.maximum(direct, 1e-3))
-            frac.append((ind / np.maximum(full, 1e-3)).astype(np.float16))
+            if interreflection:
+                ind = _indirect(full, direct)
+                inter.append(ind > INTERREFLECTION_THRESHOLD * np.maximum(direct, 1e-3))
+                frac.append((ind / np.maximum(full, 1e-3)).astype(np.float16))
         truth = {f"photometric/{k}": v for k, v in tv.items()}
         truth["photometric/shadow"] = np.stack(shadows)
-        truth["photometric/interreflection"] = np.stack(inter)
-        truth["photometric/indirect_fraction"] = np.stack(frac)
+        if interreflection:
+            truth["photometric/interreflection"] = np.stack(inter)
+            truth["photometric/indirect_fraction"] = np.stack(frac)
         scene.lights = [
             {"direction": (cam_p.pose.rotation @ L).tolist(), "direction_world": L.tolist(), "irradiance": float(np.pi)}
             for L in lights_w
         ]
 
-        # photometric calibration: a sphere of the parts' material in the empty bin
-        rc = s.calibration_sphere_radius
-        from binpick.objects import sphere as sphere_model
+        if calibration:
+            # photometric calibration: a sphere of the parts' material in the empty bin
+            rc = s.calibration_sphere_radius
+            from binpick.objects import sphere as sphere_model
 
-        sph = sphere_model(rc)
-        to_w = np.eye(4)
-        to_w[:3, 3] = (0.0, 0.0, rc)
-        cal_surf = [x for x in surfaces[: len(bin_meshes(pile.bin))]]
-        cal_surf.append(Surface(plys.get(sph.mesh, smooth=True), to_w, s.albedo, s.material == "glossy", s.roughness))
-        for k, L in enumerate(lights_w):
-            img = render(cam_p, cal_surf, lights=L[None], spp=s.spp, max_depth=s.max_depth, seed=seed * 103 + k)
-            scene.add_image(f"calibration/photometric/{k}", dig(img, 1.0), "photometric")
-            tick(f"calibration/photometric/{k}")
-        cal_geo = WorldGeometry([*((m, 0, False) for m in bin_meshes(pile.bin)), (_placed(sph.mesh, to_w), 1, True)])
-        cv = cal_geo.camera_view(cam_p)
-        truth["calibration/photometric/normals"] = cv["normals"]
-        truth["calibration/photometric/mask"] = cv["instances"] == 1
-        scene.calibration["photometric"] = {
-            "object": "sphere",
-            "center": [0.0, 0.0, rc],
-            "radius": rc,
-            "albedo": s.albedo,
-            "material": s.material,
-        }
+            sph = sphere_model(rc)
+            to_w = np.eye(4)
+            to_w[:3, 3] = (0.0, 0.0, rc)
+            cal_surf = [x for x in surfaces[: len(bin_meshes(pile.bin))]]
+            cal_surf.append(
+                Surface(plys.get(sph.mesh, smooth=True), to_w, s.albedo, s.material == "glossy", s.roughness)
+            )
+            for k, L in enumerate(lights_w):
+                img = render(cam_p, cal_surf, lights=L[None], spp=s.spp, max_depth=s.max_depth, seed=seed * 103 + k)
+                scene.add_image(f"calibration/photometric/{k}", dig(img, 1.0), "photometric")
+                tick(f"calibration/photometric/{k}")
+            cal_geo = WorldGeometry(
+                [*((m, 0, False) for m in bin_meshes(pile.bin)), (_placed(sph.mesh, to_w), 1, True)]
+            )
+            cv = cal_geo.camera_view(cam_p)
+            truth["calibration/photometric/normals"] = cv["normals"]
+            truth["calibration/photometric/mask"] = cv["instances"] == 1
+            scene.calibration["photometric"] = {
+                "object": "sphere",
+                "center": [0.0, 0.0, rc],
+                "radius": rc,
+                "albedo": s.albedo,
+                "material": s.material,
+            }
 
         # stereo pair under the projector
         eye, target, pfov = projector_pose(s)
@@ -196,18 +212,21 @@ def render_pile(
             "texture_seed": [int(seed), 7],
         }
 
-        # stereo calibration: a flat plate at known heights, alone under the projector
-        plate = _plate_mesh()
-        heights = [float(h) for h in s.plate_heights]
-        for k, hgt in enumerate(heights):
-            to_w = np.eye(4)
-            to_w[2, 3] = hgt
-            ps = [Surface(plys.get(plate, smooth=False), to_w, s.albedo, False, s.roughness, False)]
-            for name, cam in (("left", left), ("right", right)):
-                img = _render_camera(cam, ps, projector=proj, spp=max(8, s.spp // 4), max_depth=2, seed=seed * 109 + k)
-                scene.add_image(f"calibration/stereo/{k}/{name}", dig(img, white_s), f"stereo/{name}")
-                tick(f"calibration/stereo/{k}/{name}")
-        scene.calibration["stereo"] = {"object": "plate", "heights": heights}
+        if calibration:
+            # stereo calibration: a flat plate at known heights, alone under the projector
+            plate = _plate_mesh()
+            heights = [float(h) for h in s.plate_heights]
+            for k, hgt in enumerate(heights):
+                to_w = np.eye(4)
+                to_w[2, 3] = hgt
+                ps = [Surface(plys.get(plate, smooth=False), to_w, s.albedo, False, s.roughness, False)]
+                for name, cam in (("left", left), ("right", right)):
+                    img = _render_camera(
+                        cam, ps, projector=proj, spp=max(8, s.spp // 4), max_depth=2, seed=seed * 109 + k
+                    )
+                    scene.add_image(f"calibration/stereo/{k}/{name}", dig(img, white_s), f"stereo/{name}")
+                    tick(f"calibration/stereo/{k}/{name}")
+            scene.calibration["stereo"] = {"object": "plate", "heights": heights}
     finally:
         plys.close()
 
