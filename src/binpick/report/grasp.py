@@ -82,6 +82,17 @@ def clearance_map(plan: GraspPlan) -> Figure:
     return fig
 
 
+def _shown_index(plan: GraspPlan) -> int:
+    """The scored configuration that is ``plan.best`` (ties in clearance are broken by the planner), else the
+    one with the greatest clearance."""
+    conf = plan.scored.configurations
+    if plan.best is None:
+        return int(np.argmax(plan.scored.clearance))
+    d = np.linalg.norm(conf.position - plan.best.position, axis=1) + np.linalg.norm(conf.closing - plan.best.closing,
+                                                                                    axis=1)
+    return int(np.argmin(d))
+
+
 def footprints_on_elevation(plan: GraspPlan, elevation: ElevationMap, *, margin: float = 60.0) -> Figure:
     """Figs. 21, 27: the chosen configuration's finger footprints and centre on the elevation map.
 
@@ -98,7 +109,7 @@ def footprints_on_elevation(plan: GraspPlan, elevation: ElevationMap, *, margin:
     im = ax.imshow(elevation.grid, origin="lower", extent=(x0 - h, x1 + h, y0 - h, y1 + h), cmap="viridis")
     fig.colorbar(im, ax=ax, label="height (mm)")
     if len(plan.scored):
-        i = int(np.argmax(plan.scored.clearance))
+        i = _shown_index(plan)
         conf = plan.scored.configurations.subset(np.array([i]))
         corners = finger_footprints(conf, plan.gripper)[0]
         style = {"fill": False, "lw": 2, "ec": "w" if plan else "r", "ls": "-" if plan else "--"}
@@ -109,6 +120,12 @@ def footprints_on_elevation(plan: GraspPlan, elevation: ElevationMap, *, margin:
         ax.plot(*conf.contacts[0, :, :2].T, ".", color="orange", ms=8)
         ax.set_xlim(c[0] - margin, c[0] + margin)
         ax.set_ylim(c[1] - margin, c[1] + margin)
+        # colour by the heights in view, so the bin's walls far away do not flatten the scale
+        i0, j0 = elevation.cell_of(c[:2] - margin)
+        i1, j1 = elevation.cell_of(c[:2] + margin)
+        window = elevation.grid[max(i0, 0) : max(i1 + 1, 0), max(j0, 0) : max(j1 + 1, 0)]
+        if np.isfinite(window).any():
+            im.set_clim(*np.nanpercentile(window, [1, 99]))
     ax.set_xlabel("x (mm)")
     ax.set_ylabel("y (mm)")
     title = "Chosen grasp: finger footprints" if plan else f"No collision-free grasp: {plan.reason[:50]}"
