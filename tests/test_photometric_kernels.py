@@ -37,7 +37,8 @@ def test_numba_matches_numpy_on_random_input(albedo_free: bool, with_mask: bool)
     lo = np.full(c, 0.05 if not albedo_free else 0.1)
     inv_step = bins / (1.0 - lo) if not albedo_free else bins / 0.5
     mask = rng.uniform(size=(37, 53)) < 0.8 if with_mask else np.zeros((0, 0), bool)
-    args = (images, mask, index, normals, magnitude, lo, inv_step, bins,
+    cells = np.concatenate([normals, magnitude[:, None]], 1)
+    args = (images, mask, index, cells, lo, inv_step, bins,
             np.full(3, 0.05, np.float32), np.full(3, 1.0, np.float32), albedo_free)
     ref, fast = lookup_numpy(*args), lookup_numba(*args)
     _same(ref, fast)
@@ -49,7 +50,7 @@ def test_numba_matches_numpy_on_random_input(albedo_free: bool, with_mask: bool)
 def test_numba_matches_numpy_on_a_real_table(mode: str) -> None:
     table = pm.calibrate_sphere(syn.sphere(noise=0.003, seed=1).images, mode=mode, bins=40)
     images = syn.torus_on_floor(noise=0.003, seed=3).images
-    args = (images, np.zeros((0, 0), bool), table.index.reshape(-1), table.normals, table.magnitude, table.lo,
-            1.0 / table.step, np.asarray(table.index.shape, dtype=np.int64), table.dark, table.saturation,
-            mode == "albedo_free")
+    cells = np.concatenate([table.normals, table.magnitude[:, None]], 1)
+    args = (images, np.zeros((0, 0), bool), table.index.reshape(-1), cells, table.lo, 1.0 / table.step,
+            np.asarray(table.index.shape, dtype=np.int64), table.dark, table.saturation, mode == "albedo_free")
     _same(lookup_numpy(*args), lookup_numba(*args))

@@ -11,10 +11,9 @@ images : (3, H, W) float32 ndarray
 mask : (H, W) bool ndarray, or (0, 0) when every pixel is wanted
 index : (B0 * B1 * B2,) or (B0 * B1,) int32 ndarray
     The table, flattened C-order: a row of ``normals`` per cell, -1 for an impossible cell.
-normals : (P, 3) float32 ndarray
-    Unit normals of the filled cells.
-magnitude : (P,) float32 ndarray
-    The calibration object's brightness at each filled cell (|triple| or the triple's sum).
+cells : (P, 4) float32 ndarray
+    Per filled cell, its unit normal and the calibration object's brightness there (|triple| or
+    the triple's sum), side by side so that one cache line serves a pixel.
 lo, inv_step : (C,) float64 ndarray
     Grid origin and reciprocal cell size per index coordinate (C = 3 or 2).
 bins : (C,) int64 ndarray
@@ -64,8 +63,7 @@ def lookup_numpy(
     images: NDArray[np.float32],
     mask: NDArray[np.bool_],
     index: NDArray[np.int32],
-    normals: NDArray[np.float32],
-    magnitude: NDArray[np.float32],
+    cells: NDArray[np.float32],
     lo: NDArray[np.float64],
     inv_step: NDArray[np.float64],
     bins: NDArray[np.int64],
@@ -93,15 +91,15 @@ def lookup_numpy(
     valid = reason == _OK
     out_n = np.full((h, w, 3), np.nan, dtype=np.float32)
     out_a = np.full((h, w), np.nan, dtype=np.float32)
-    out_n[valid] = normals[cell[valid]]
-    out_a[valid] = (mag[valid] / magnitude[cell[valid]]).astype(np.float32)
+    out_n[valid] = cells[cell[valid], :3]
+    out_a[valid] = (mag[valid] / cells[cell[valid], 3]).astype(np.float32)
     return out_n, valid, out_a, reason
 
 
-@numba.njit(cache=True, nogil=True)
+# error_model="numpy": no zero-division check per pixel (a filled cell's magnitude is positive)
+@numba.njit(cache=True, nogil=True, error_model="numpy")
 def _lookup_kernel(
-    images, mask, index, normals, magnitude, lo, inv_step, bins, dark, saturation, albedo_free,
-    out_n, out_v, out_a, out_r,
+    images, mask, index, cells, lo, inv_step, bins, dark, saturation, albedo_free, out_n, out_v, out_a, out_r,
 ):  # pragma: no cover - compiled; agreement with lookup_numpy is tested
     _, h, w = images.shape
     use_mask = mask.shape[0] > 0
@@ -138,10 +136,10 @@ def _lookup_kernel(
                     if cell < 0:
                         r = _IMPOSSIBLE
                     else:
-                        out_n[i, j, 0] = normals[cell, 0]
-                        out_n[i, j, 1] = normals[cell, 1]
-                        out_n[i, j, 2] = normals[cell, 2]
-                        out_a[i, j] = m / magnitude[cell]
+                        out_n[i, j, 0] = cells[cell, 0]
+                        out_n[i, j, 1] = cells[cell, 1]
+                        out_n[i, j, 2] = cells[cell, 2]
+                        out_a[i, j] = m / cells[cell, 3]
                         out_v[i, j] = True
                         out_r[i, j] = _OK
                         continue
@@ -157,8 +155,7 @@ def lookup_numba(
     images: NDArray[np.float32],
     mask: NDArray[np.bool_],
     index: NDArray[np.int32],
-    normals: NDArray[np.float32],
-    magnitude: NDArray[np.float32],
+    cells: NDArray[np.float32],
     lo: NDArray[np.float64],
     inv_step: NDArray[np.float64],
     bins: NDArray[np.int64],
@@ -173,7 +170,6 @@ def lookup_numba(
     out_a = np.empty((h, w), dtype=np.float32)
     out_r = np.empty((h, w), dtype=np.uint8)
     _lookup_kernel(
-        images, mask, index, normals, magnitude, lo, inv_step, bins, dark, saturation, bool(albedo_free),
-        out_n, out_v, out_a, out_r,
+        images, mask, index, cells, lo, inv_step, bins, dark, saturation, bool(albedo_free), out_n, out_v, out_a, out_r,
     )
     return out_n, out_v, out_a, out_r

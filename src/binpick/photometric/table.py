@@ -49,7 +49,7 @@ _MIN_SAMPLES = 50
 _NOISE_SIGMAS = 2.5
 _NEIGHBOURS = 8
 _BANDWIDTH_SIGMAS = 1.0
-_CELLS_PER_TOLERANCE = 1.0
+_CELLS_PER_TOLERANCE = 1.0  # default cell edge = the tolerance; the fine table's is a third
 _CHUNK = 200_000
 
 
@@ -101,6 +101,12 @@ class LookupTable:
     samples: NDArray[np.float32]
     sample_normals: NDArray[np.float32]
     provenance: dict = field(default_factory=dict)
+    _cells: NDArray[np.float32] = field(init=False, repr=False)
+
+    def __post_init__(self) -> None:
+        # Normal and magnitude side by side: the lookup then reads one cache line per pixel, not two.
+        cells = np.concatenate([self.normals, self.magnitude[:, None]], axis=1).astype(np.float32)
+        object.__setattr__(self, "_cells", np.ascontiguousarray(cells))
 
     @property
     def bins(self) -> tuple[int, ...]:
@@ -152,9 +158,8 @@ class LookupTable:
             raise InputError(msg)
         m = np.zeros((0, 0), dtype=bool) if mask is None else _as_mask(mask, (h, w), name="mask")
         n, v, a, r = lookup_numba(
-            np.ascontiguousarray(imgs), m, self.index.reshape(-1), self.normals, self.magnitude,
-            self.lo, 1.0 / self.step, np.asarray(self.index.shape, dtype=np.int64), self.dark, self.saturation,
-            self.mode == "albedo_free",
+            np.ascontiguousarray(imgs), m, self.index.reshape(-1), self._cells, self.lo, 1.0 / self.step,
+            np.asarray(self.index.shape, dtype=np.int64), self.dark, self.saturation, self.mode == "albedo_free",
         )
         if not v.any():
             # Only when nothing was found is it worth the pass that tells a black image apart.
@@ -182,7 +187,7 @@ class LookupTable:
         region : (H, W) array_like of bool
             The target region.
         bins : int, optional
-            Cells per index coordinate; by default the most that fit in ``max_bytes``.
+            Cells per index coordinate; by default cells a third of the tolerance wide, within ``max_bytes``.
         max_bytes : int
             Memory budget of the new table, bytes.
 
@@ -295,7 +300,9 @@ def calibrate(
     mode : {'brightness', 'albedo_free'}
         Index by the triple (same albedo as the calibration object) or by the normalised triple.
     bins : int, optional
-        Cells per index coordinate; by default the most that fit in ``max_bytes``.
+        Cells per index coordinate; by default cells as wide as the tolerance (cells finer than the noise
+        buy no accuracy but cost speed: see :meth:`LookupTable.refine` for the fine pass), and no
+        more than fit in ``max_bytes``.
     dark : float or (3,) array_like, optional
         Shadow level per channel. By default the calibration object's darkest level (its attached
         shadows) plus three times its noise, or 2 % of its range if that is larger.
