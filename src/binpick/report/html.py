@@ -451,10 +451,11 @@ def _image_row(stack: np.ndarray, titles: list[str]) -> Figure:
 
 
 def _needle_diagram(needle: Any, grey: np.ndarray | None) -> Figure:
+    """The needles over the photograph, so that the parts they stand on can be told apart."""
     from binpick.report.needles import needle_diagram
 
     h, w = needle.shape
-    step = max(3, round(max(h, w) / 48))
+    step = max(3, round(max(h, w) / 56))
     return needle_diagram(needle.normals, needle.valid, step=step, length=1.4 * step, image=grey,
                           dpi=_fit_dpi(1.5 * max(h, w)))
 
@@ -612,6 +613,9 @@ def _page(result: Any, sections: list[_Section], scene: Any, summary: list[tuple
                 cells.insert(half[-1] + 1, f"<div class='cell'>{tables}</div>")
                 tables = ""
             parts.append("<div class='grid'>" + "".join(cells) + "</div>")
+        elif len(s.tables) > 1:  # tables alone sit side by side
+            cells = [f"<div class='cell'>{_table_html(t, r)}</div>" for t, r in s.tables]
+            tables = "<div class='grid'>" + "".join(cells) + "</div>"
         parts.append(tables)
     parts.append("<footer>Every figure is also written as a PNG in figures/. Units: mm and degrees; world frame with "
                  "the bin floor at z = 0, z up.</footer>")
