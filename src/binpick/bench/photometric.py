@@ -10,7 +10,15 @@ Cases
 ``speed/640x480``, ``speed/2048x1536``
     ``mpx_per_s`` of ``table.apply`` and of ``least_squares``, best of several runs, one core.
 ``sim/matte``, ``sim/glossy``
-    :func:`sim_records`, given a rendered scene (the simulator wires it).
+    :func:`scene_records` on the first rendered pile of each material (:mod:`binpick.bench.scenes`):
+    :func:`sim_records` with the table in the pipeline's mode (``Config().photometric.mode``) against
+    least squares with the scene's true light directions, scored over the parts' pixels. "Bad" pixels,
+    left out of the angular errors and the truth of the detection figures, are those in a true shadow
+    under any light or in the simulator's interreflection mask (interreflected light at least 2 % of
+    the direct light under any light) -- which, in a bin, covers most of the parts.
+``sim/matte/interreflection10``, ``sim/glossy/interreflection10``
+    The same scene with the looser mask: a true shadow, or interreflected light more than 10 % of the
+    pixel's brightness (``truth['photometric/indirect_fraction'] > 0.1``) under any light.
 """
 
 from __future__ import annotations
@@ -26,6 +34,7 @@ from numpy.typing import ArrayLike, NDArray
 
 from binpick.bench import record
 from binpick.geometry import Camera
+from binpick.io.scene import PHOTOMETRIC_ROLES, Scene
 from binpick.photometric import (
     NeedleMap,
     Reason,
@@ -36,7 +45,7 @@ from binpick.photometric import (
     least_squares,
 )
 
-__all__ = ["diligent_folder", "records", "sim_records"]
+__all__ = ["diligent_folder", "records", "scene_records", "sim_records"]
 
 BENCH = "photometric"
 SPEED_SIZES = ((640, 480), (2048, 1536))
@@ -53,6 +62,13 @@ def records(*, quick: bool = False) -> Iterator[dict]:
         yield from _diligent(root)
     for w, h in SPEED_SIZES:
         yield from _speed(w, h, repeats=3 if quick else 10)
+    from binpick.bench.scenes import scenes
+
+    done: set[str] = set()
+    for spec, scene in scenes(quick=quick, kind="pile"):
+        if spec.material not in done:
+            done.add(spec.material)
+            yield from scene_records(scene, f"sim/{spec.material}")
 
 
 def diligent_folder() -> Path | None:
@@ -77,6 +93,7 @@ def sim_records(
     mask: ArrayLike | None = None,
     camera: Camera | None = None,
     lights: ArrayLike | None = None,
+    mode: str = "brightness",
 ) -> list[dict]:
     """Figures of one simulated scene: the table against least squares, and impossible-triple detection.
 
@@ -100,6 +117,8 @@ def sim_records(
         For the perspective-correct calibration sphere.
     lights : (3, 3) array_like, optional
         Light vectors for least squares; by default estimated from the sphere.
+    mode : {'brightness', 'albedo_free'}
+        The table's kind (:func:`~binpick.photometric.calibrate_sphere`).
 
     Returns
     -------
@@ -112,7 +131,7 @@ def sim_records(
     where = np.isfinite(truth).all(-1) if mask is None else np.asarray(mask, dtype=bool)
     sh = np.asarray(shadow, dtype=bool)
     bad = (sh.any(0) if sh.ndim == 3 else sh) | np.asarray(interreflection, dtype=bool)
-    table = calibrate_sphere(sphere_images, camera=camera)
+    table = calibrate_sphere(sphere_images, camera=camera, mode=mode)  # type: ignore[arg-type]
     lv = estimate_lights(sphere_images, camera=camera).vectors if lights is None else lights
     maps = {"table": table.apply(images), "least_squares": least_squares(images, lv, dark=table.dark)}
     out = _error_records(case, maps, truth, where & ~bad)
@@ -125,6 +144,43 @@ def sim_records(
         scores = (("precision", precision), ("recall", recall), ("f1", f1))
         out += [record(BENCH, case, method, m, v) for m, v in scores]
     return out
+
+
+def scene_records(scene: Scene, case: str) -> list[dict]:
+    """:func:`sim_records` of a rendered scene, under the simulator's 2 % interreflection mask (``case``) and
+    under interreflection above 10 % of the brightness (``case + '/interreflection10'``).
+
+    Parameters
+    ----------
+    scene : Scene
+        From :func:`binpick.sim.make_scene`: photometric images, the calibration sphere, and truth.
+    case : str
+        E.g. ``'sim/matte'``.
+
+    Returns
+    -------
+    list of dict
+        Both cases' figures (see :func:`sim_records`), scored over the parts' pixels.
+    """
+    from binpick.pipeline import Config
+
+    t = scene.truth
+    common = {
+        "images": scene.stack(PHOTOMETRIC_ROLES),
+        "sphere_images": scene.stack(f"calibration/photometric/{k}" for k in range(3)),
+        "normals": t["photometric/normals"],
+        "shadow": t["photometric/shadow"],
+        "mask": t["photometric/instances"] > 0,
+        "camera": scene.cameras["photometric"],
+        "lights": np.array([light["direction"] for light in scene.lights], dtype=np.float64),
+        "mode": Config().photometric.mode,
+    }
+    inter2 = np.asarray(t["photometric/interreflection"], dtype=bool).any(0)
+    inter10 = (np.asarray(t["photometric/indirect_fraction"], dtype=np.float32) > 0.1).any(0)
+    return [
+        *sim_records(case, interreflection=inter2, **common),
+        *sim_records(f"{case}/interreflection10", interreflection=inter10, **common),
+    ]
 
 
 def _error_records(case: str, maps: dict[str, NeedleMap], truth: NDArray, where: NDArray[np.bool_]) -> list[dict]:
