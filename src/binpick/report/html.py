@@ -364,7 +364,7 @@ def _build_sections(result: Any, figs: _Figures, scene: Any, errors: dict) -> li
                 "volumes rising against the approach direction (arrow), the grasp points in orange, the target "
                 "region in cyan." + ("" if plan else " No configuration is collision-free: the least colliding "
                                      "one is drawn dashed in red."),
-                lambda: grasp_on_image(images, camera, shown, plan.gripper, target_mask=mask, zoom=45.0), wide=True))
+                lambda: grasp_on_image(images, camera, shown, plan.gripper, target_mask=mask), wide=True))
         s.tables.append(("The chosen grasp configuration", _grasp_rows(result, plan)))
         if not plan:
             s.note = f"No collision-free grasp: {plan.reason}"

@@ -94,7 +94,7 @@ def grasp_on_image(
     gripper: Gripper,
     *,
     target_mask: ArrayLike | None = None,
-    zoom: float | None = 60.0,
+    zoom: float | None = None,
     title: str | None = None,
 ) -> Figure:
     """The grasp's two finger volumes, contacts and approach projected onto the photometric image.
@@ -111,8 +111,9 @@ def grasp_on_image(
         Finger sizes.
     target_mask : (H, W) bool array_like, optional
         The target region, outlined in cyan.
-    zoom : float or None
-        Half-size in pixels of a second, magnified panel about the grasp; None for the whole image only.
+    zoom : float, optional
+        Half-size in pixels of a second, magnified panel about the grasp (kept inside the image); by default
+        a seventh of the image's larger side; 0 for the whole image only.
     title : str, optional
 
     Returns
@@ -139,6 +140,10 @@ def grasp_on_image(
     n = vols.reshape(-1, 3).shape[0]
     uv_f, uv_c, uv_p, uv_h = uv[:n].reshape(2, 2, 4, 2), uv[n : n + 2], uv[n + 2], uv[n + 3]
     colour, dashed = ("yellow", False) if grasp.collision_free else ("red", True)
+    zoom = max(h, w) / 7 if zoom is None else float(zoom)
+    zoom = min(zoom, w / 2, h / 2)
+    cu = float(np.clip(uv_p[0], zoom - 0.5, w - 0.5 - zoom))
+    cv = float(np.clip(uv_p[1], zoom - 0.5, h - 0.5 - zoom))
 
     panels = 2 if zoom else 1
     fig = Figure(figsize=(5.2 * panels, 5.2 * h / w + 0.6))
@@ -151,12 +156,10 @@ def grasp_on_image(
         ax.set_xlim(-0.5, w - 0.5)
         ax.set_ylim(h - 0.5, -0.5)
         if k == 1:
-            cu, cv = uv_p
             ax.set_xlim(cu - zoom, cu + zoom)
             ax.set_ylim(cv + zoom, cv - zoom)
             ax.set_title(f"magnified, {2 * zoom:.0f} px across", fontsize=9)
         elif zoom:
-            cu, cv = uv_p
             ax.add_patch(Rectangle((cu - zoom, cv - zoom), 2 * zoom, 2 * zoom, fill=False, ec="w", lw=0.8, ls=":"))
         ax.set_xlabel("u (px)")
         ax.set_ylabel("v (px)")
