@@ -10,7 +10,12 @@ Cases
     Seconds (best of three) for a dense 640 × 480 pair with 128 disparities, a random texture warped
     by a smooth disparity field.
 ``sim/pile``
-    :func:`pile_records`, for rendered piles with ground truth (wired by the simulator's benchmark).
+    :func:`scene_records` on the rendered piles of :mod:`binpick.bench.scenes` (the first matte pile
+    is ``sim/pile``, every other pile ``sim/pile/<material>/seed<k>``): :func:`pile_records` with PRISM
+    on the raw pair (vertical search 1 px, its height tables from the scene's calibration plates, the
+    pipeline's disparity range) and the peers on the pair rectified from the true camera models
+    (:class:`Rectification`), their disparities mapped back to the raw left image. Truth: the true
+    disparity and world height of every left pixel whose surface point the right camera sees.
 
 Methods: ``prism`` (``binpick.prism.match`` defaults, ``vertical_range=0`` on rectified pairs like the
 peers), ``prism_filled`` (the same with ``fill=True``: every pixel gets a disparity), ``opencv_bm``
@@ -30,9 +35,11 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from binpick.bench import record
+from binpick.geometry import Camera
+from binpick.io.scene import Scene
 from binpick.prism import HeightTable, match
 
-__all__ = ["bad2_pct", "opencv_bm", "opencv_sgbm", "pile_records", "records"]
+__all__ = ["Rectification", "bad2_pct", "opencv_bm", "opencv_sgbm", "pile_records", "records", "scene_records"]
 
 BENCH = "stereo"
 MIDDLEBURY = Path(__file__).resolve().parents[4] / "shared" / "data" / "middlebury2001"
@@ -165,6 +172,116 @@ def records(*, quick: bool = False) -> Iterator[dict]:
     for mname, fn in speed.items():
         _, sec = _timed(fn, repeats, left, right, min_disparity=0, max_disparity=nd)
         yield record(BENCH, case, mname, "seconds", sec)
+    from binpick.bench.scenes import scenes
+
+    for k, (spec, scene) in enumerate(scenes(quick=quick, kind="pile")):
+        yield from scene_records(scene, "sim/pile" if k == 0 else f"sim/pile/{spec.material}/seed{spec.seed}")
+
+
+class Rectification:
+    """Rectification of a raw stereo pair from its two camera models (``cv2.stereoRectify``), for the peers.
+
+    Parameters
+    ----------
+    left, right : Camera
+        Intrinsics, distortion and world-to-camera poses of the pair; ``left`` is the reference.
+    alpha : float
+        ``cv2.stereoRectify``'s free scaling: 1 keeps every raw pixel inside the rectified images.
+
+    Notes
+    -----
+    The peers' disparities are compared with the truth in the raw left image: each raw left pixel is
+    carried into the rectified left image (undistorted and rotated), the disparity found there (nearest
+    pixel) is triangulated with ``Q`` into a world point, and that point gives the pixel's world height
+    and, projected into the raw right camera, its raw horizontal disparity. The peers thus get the exact
+    camera models, where PRISM gets only its height tables from the calibration plates.
+    """
+
+    def __init__(self, left: Camera, right: Camera, *, alpha: float = 1.0) -> None:
+        r = right.pose.rotation @ left.pose.rotation.T
+        t = right.pose.translation - r @ left.pose.translation
+        size = (left.width, left.height)
+        r1, r2, p1, p2, q, _, _ = cv2.stereoRectify(
+            left.K, left.distortion.reshape(1, 5), right.K, right.distortion.reshape(1, 5), size, r,
+            t.reshape(3, 1), flags=0, alpha=alpha,
+        )
+        self.left, self.right = left, right
+        self.r1, self.p1, self.p2, self.q = r1, p1, p2, q
+        self.maps = [
+            cv2.initUndistortRectifyMap(cam.K, cam.distortion, rr, pp, size, cv2.CV_32FC1)
+            for cam, rr, pp in ((left, r1, p1), (right, r2, p2))
+        ]
+        raw = left.pixel_grid().reshape(-1, 1, 2)
+        rect_uv = cv2.undistortPoints(raw, left.K, left.distortion.reshape(1, 5), R=r1, P=p1)
+        self._rect_uv = rect_uv.reshape(left.height, left.width, 2)
+
+    def images(self, left: ArrayLike, right: ArrayLike) -> tuple[NDArray[np.float32], NDArray[np.float32]]:
+        """The raw pair, rectified (bilinear, black outside)."""
+        return tuple(  # type: ignore[return-value]
+            cv2.remap(np.asarray(im, dtype=np.float32), mx, my, cv2.INTER_LINEAR, borderValue=0)
+            for im, (mx, my) in zip((left, right), self.maps, strict=True)
+        )
+
+    def disparity_range(self, heights: ArrayLike) -> tuple[float, float]:
+        """Rectified disparities of horizontal planes at ``heights`` (world z, mm) over the left image."""
+        cam = self.left
+        uv = np.array([[u, v] for u in (0, cam.width / 2, cam.width - 1) for v in (0, cam.height / 2, cam.height - 1)])
+        rays = cam.pixel_rays(uv) @ cam.pose.rotation  # world directions
+        ds = []
+        for h in np.asarray(heights, dtype=np.float64).ravel():
+            pts = cam.center + ((h - cam.center[2]) / rays[:, 2])[:, None] * rays
+            x = (self.r1 @ cam.world_to_camera(pts).T).T
+            xh = np.c_[x, np.ones(len(x))]
+            ul, ur = (xh @ self.p1.T), (xh @ self.p2.T)
+            ds.append(ul[:, 0] / ul[:, 2] - ur[:, 0] / ur[:, 2])
+        d = np.concatenate(ds)
+        return float(d.min()), float(d.max())
+
+    def to_raw(self, disparity: ArrayLike) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+        """A rectified-left disparity map as raw left-image disparity and world height (mm), NaN where none."""
+        d = np.asarray(disparity, dtype=np.float64)
+        h, w = d.shape
+        uv = self._rect_uv
+        ui, vi = np.rint(uv[..., 0]).astype(np.int64), np.rint(uv[..., 1]).astype(np.int64)
+        inside = (ui >= 0) & (ui < w) & (vi >= 0) & (vi < h)
+        dd = np.full(uv.shape[:2], np.nan)
+        dd[inside] = d[vi[inside], ui[inside]]
+        x = np.stack([uv[..., 0], uv[..., 1], dd, np.ones_like(dd)], -1) @ self.q.T
+        with np.errstate(divide="ignore", invalid="ignore"):
+            rect = x[..., :3] / x[..., 3:]
+        world = self.left.camera_to_world(rect @ self.r1)  # R1ᵀ x, row-wise
+        ur = self.right.project(world)[..., 0]
+        return self.left.pixel_grid()[..., 0] - ur, world[..., 2]
+
+
+def scene_records(scene: Scene, case: str = "sim/pile", *, repeats: int = 1) -> Iterator[dict]:
+    """:func:`pile_records` of a rendered scene (see the module docstring).
+
+    Parameters
+    ----------
+    scene : Scene
+        From :func:`binpick.sim.make_scene`, with its stereo calibration plates and truth.
+    case : str
+    repeats : int
+        Timed calls per method, after one that warms caches.
+
+    Yields
+    ------
+    dict
+    """
+    from binpick.pipeline import calibrate_stereo
+
+    table = calibrate_stereo(scene)
+    t = scene.truth
+    seen = np.asarray(t["stereo/visible_right"], dtype=bool)
+    td = np.where(seen, t["stereo/disparity"], np.nan)
+    th = np.where(seen, np.asarray(t["stereo/left/points"])[..., 2], np.nan)
+    lo, hi = table.disparity_range
+    yield from pile_records(
+        scene.images["stereo/left"], scene.images["stereo/right"], td, th, table,
+        min_disparity=int(np.floor(lo)) - 4, max_disparity=int(np.ceil(hi)) + 8, case=case, repeats=repeats,
+        cameras=(scene.cameras["stereo/left"], scene.cameras["stereo/right"]),
+    )
 
 
 def pile_records(
@@ -179,6 +296,7 @@ def pile_records(
     vertical_range: int = 1,
     case: str = "sim/pile",
     repeats: int = 1,
+    cameras: tuple[Camera, Camera] | None = None,
 ) -> Iterator[dict]:
     """Figures for one simulated pile with ground truth.
 
@@ -193,15 +311,23 @@ def pile_records(
     table : HeightTable
         The stereo calibration of this pair of cameras.
     min_disparity, max_disparity, vertical_range : int
-        The search PRISM uses; the peers search the same horizontal range.
+        The search PRISM uses; the peers search the same horizontal range (without ``cameras``).
+    case : str
+    repeats : int
+        Timed calls per method, after one that warms caches.
+    cameras : (Camera, Camera), optional
+        The pair's camera models. Given, the peers run on the rectified pair (:class:`Rectification`,
+        the remap included in their seconds), over the rectified disparities of the table's plate
+        heights widened as PRISM's range is (-4, +8 px), and their figures are taken in the raw left
+        image, heights by triangulation.
 
     Yields
     ------
     dict
         ``bad2_pct`` and ``seconds`` for every method; ``height_median_mm`` and ``height_p95_mm`` (absolute
         error of the heights through ``table``, over pixels where both are known) for every method.
-        PRISM runs on the raw pair with its vertical search and its tables; the peers assume rectified
-        input, so they see the same raw pair as it is.
+        PRISM runs on the raw pair with its vertical search and its tables; without ``cameras`` the peers,
+        which assume rectified input, see the same raw pair as it is.
     """
     td = np.asarray(true_disparity, dtype=np.float64)
     th = np.asarray(true_height, dtype=np.float64)
@@ -210,12 +336,30 @@ def pile_records(
         "prism": _prism(False, vertical_range, table), "prism_filled": _prism(True, vertical_range, table),
         "opencv_bm": opencv_bm, "opencv_sgbm": opencv_sgbm,
     }
+    rect = Rectification(*cameras) if cameras is not None else None
     for mname, fn in methods.items():
-        d, sec = _timed(fn, repeats, left, right, min_disparity=min_disparity, max_disparity=max_disparity)
+        if rect is not None and mname.startswith("opencv"):
+            lo, hi = rect.disparity_range(table.plate_heights)
+            peer = _rectified(fn, rect)
+            dr, sec = _timed(peer, repeats, left, right, min_disparity=int(np.floor(lo)) - 4,
+                             max_disparity=int(np.ceil(hi)) + 8)
+            d, height = rect.to_raw(dr)
+        else:
+            d, sec = _timed(fn, repeats, left, right, min_disparity=min_disparity, max_disparity=max_disparity)
+            height = table.height(d)
         yield record(BENCH, case, mname, "bad2_pct", bad2_pct(d, td, known))
         yield record(BENCH, case, mname, "seconds", sec)
-        err = np.abs(table.height(d) - th)
+        err = np.abs(height - th)
         ok = np.isfinite(err)
         if ok.any():
             yield record(BENCH, case, mname, "height_median_mm", float(np.median(err[ok])))
             yield record(BENCH, case, mname, "height_p95_mm", float(np.percentile(err[ok], 95)))
+
+
+def _rectified(fn: Callable[..., NDArray[np.float32]], rect: Rectification) -> Callable[..., NDArray[np.float32]]:
+    """``fn`` run on the rectified pair: the disparity of the rectified left image."""
+
+    def run(left: ArrayLike, right: ArrayLike, *, min_disparity: int, max_disparity: int) -> NDArray[np.float32]:
+        return fn(*rect.images(left, right), min_disparity=min_disparity, max_disparity=max_disparity)
+
+    return run
