@@ -44,26 +44,34 @@ def result(scene):
     return bp.pipeline.run(scene)
 
 
-def _with_grasp(result):
-    """The same result as if the least colliding configuration had been chosen: the page of a pick."""
+def _both_outcomes(result):
+    """The run as a pick and as "nothing to pick", whichever it was: the grasp kept or dropped from the plan."""
     from binpick.grasp import GraspPlan
 
     plan = result.intermediates["plan"]
-    best = plan.best or plan.scored.grasp(int(np.argmax(plan.scored.clearance)))
+    if result.ok:
+        reason = "all configurations collide (made for the test)"
+        dropped = GraspPlan(None, plan.scored, reason, plan.pose, plan.gripper)
+        nothing = dataclasses.replace(result, ok=False, reason=f"no collision-free grasp: {reason}", grasp=None,
+                                      intermediates={**result.intermediates, "plan": dropped})
+        return result, nothing
+    best = plan.scored.grasp(int(np.argmax(plan.scored.clearance)))
     best = dataclasses.replace(best, clearance=abs(best.clearance) + 1.0)
     chosen = GraspPlan(best, plan.scored, "", plan.pose, plan.gripper)
-    return dataclasses.replace(result, ok=True, reason="", grasp=best.to_dict(),
+    pick = dataclasses.replace(result, ok=True, reason="", grasp=best.to_dict(),
                                intermediates={**result.intermediates, "plan": chosen})
+    return pick, result
 
 
 @pytest.fixture(scope="module")
 def reports(result, scene, tmp_path_factory):
-    """The report of the real run and of the same run with a grasp, written once."""
+    """The report of the run as a pick and as "nothing to pick" (one of them is the real run), written once."""
     from binpick.io.results import write_ply, write_result_json
     from binpick.report.html import write_report
 
     out = {}
-    for name, res in (("run", result), ("pick", _with_grasp(result))):
+    pick, nothing = _both_outcomes(result)
+    for name, res in (("nothing", nothing), ("pick", pick)):
         folder = tmp_path_factory.mktemp(f"report-{name}")
         write_result_json(res, folder / "result.json")
         write_ply(res.intermediates["elevation"], folder / "elevation.ply")
@@ -78,7 +86,7 @@ def _decoded_pngs(page: str) -> list[bytes]:
     return [base64.b64decode(b64, validate=True) for b64 in DATA_URI.findall(page)]
 
 
-@pytest.mark.parametrize("name", ["run", "pick"])
+@pytest.mark.parametrize("name", ["nothing", "pick"])
 def test_report_has_every_section_and_figure(reports, result, name):
     from PIL import Image
 
@@ -107,11 +115,10 @@ def test_report_has_every_section_and_figure(reports, result, name):
     assert {f.read_bytes() for f in files} == set(pngs)
 
 
-def test_report_says_why_nothing_was_picked(reports, result):
-    page = (reports["run"] / "report.html").read_text(encoding="utf-8")
-    assert not result.ok
-    assert "Nothing to pick" in page
-    assert "No collision-free grasp" in page or "No target region" in page
+def test_report_says_why_nothing_was_picked(reports):
+    page = (reports["nothing"] / "report.html").read_text(encoding="utf-8")
+    assert "Nothing to pick — no collision-free grasp" in page
+    assert "No collision-free grasp" in page
     assert "least colliding" in page
     pick = (reports["pick"] / "report.html").read_text(encoding="utf-8")
     assert "Pick: a collision-free grasp" in pick and "The chosen grasp configuration" in pick
@@ -169,7 +176,7 @@ def test_result_json_round_trip(result, tmp_path):
 
     d = json.loads(write_result_json(result, tmp_path / "r.json").read_text())
     assert d == json.loads(result.to_json())
-    assert d["ok"] is False and d["reason"] and "schema_version" in d
+    assert d["ok"] is result.ok and "schema_version" in d
 
 
 def test_grasp_on_image_checks_the_camera(result):
@@ -296,7 +303,7 @@ def test_report_in_headless_chromium(reports, tmp_path):
         pytest.skip("no Chromium on PATH (Debian: apt-get install chromium); report browser check skipped")
     from PIL import Image
 
-    pages = [reports["run"] / "report.html", reports["pick"] / "report.html"]
+    pages = [reports["nothing"] / "report.html", reports["pick"] / "report.html"]
     # a control, to show that the check sees what it looks for: one image broken, one console error
     page = pages[0].read_text(encoding="utf-8")
     spoilt = DATA_URI.sub(lambda m: "src='data:image/png;base64,AAAA'", page, count=1)
