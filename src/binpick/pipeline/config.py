@@ -56,6 +56,8 @@ class SegmentConfig:
     """Smallest region kept, pixels."""
     floor_height: float = 4.0
     """Pixels that stereo puts lower than this above the bin floor are background, mm."""
+    max_height_step: float = 4.0
+    """A boundary where the stereo height jumps more than this between neighbouring pixels, mm."""
 
 
 @dataclass(frozen=True)

@@ -24,7 +24,7 @@ from binpick.pipeline.config import Config
 from binpick.pipeline.result import PickResult
 from binpick.prism import ElevationMap
 
-__all__ = ["max_part_area", "pixel_heights", "resolve_model", "run"]
+__all__ = ["height_steps", "max_part_area", "pixel_heights", "resolve_model", "run"]
 
 Progress = Callable[[str], None]
 
@@ -53,6 +53,25 @@ def pixel_heights(camera: Camera, elevation: ElevationMap, *, iterations: int = 
         h = elevation.sample(xy)
         z = np.where(np.isfinite(h), h, z)
     return np.where(np.isfinite(h), z, np.nan).astype(np.float32)
+
+
+def height_steps(heights: np.ndarray, max_step: float) -> np.ndarray:
+    """Pixels beside a jump in height of more than ``max_step`` mm to a 4-neighbour (NaN never jumps)."""
+    h = np.nan_to_num(heights, nan=-1e9)
+    known = np.isfinite(heights)
+    step = np.zeros(heights.shape, dtype=bool)
+    for axis in (0, 1):
+        d = np.abs(np.diff(h, axis=axis)) > max_step
+        both = np.logical_and(
+            np.take(known, range(1, h.shape[axis]), axis), np.take(known, range(h.shape[axis] - 1), axis)
+        )
+        d &= both
+        pad = [(0, 0), (0, 0)]
+        pad[axis] = (1, 0)
+        step |= np.pad(d, pad)
+        pad[axis] = (0, 1)
+        step |= np.pad(d, pad)
+    return step
 
 
 def max_part_area(model: PartModel, camera: Camera, elevation: ElevationMap) -> int:
@@ -190,8 +209,9 @@ def run(
     say("segmentation")
     t0 = time.perf_counter()
     heights_px = pixel_heights(cam_p, elev)
-    # the hybrid use of the two sensors: what stereo puts on the bin floor is background, not a part
-    floor = heights_px < cfg.segment.floor_height
+    # the hybrid use of the two sensors: what stereo puts on the bin floor is background, not a part,
+    # and where the measured height jumps, one part lies over another even if their normals agree
+    floor = (heights_px < cfg.segment.floor_height) | height_steps(heights_px, cfg.segment.max_height_step)
     seen = NeedleMap(
         np.where(floor[..., None], np.nan, needle.normals).astype(np.float32),
         needle.valid & ~floor,

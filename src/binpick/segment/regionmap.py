@@ -100,6 +100,7 @@ def segment(
     min_hole_area: int = 16,
     rim_cos: float = 0.3,
     max_grow: int = 8,
+    neck: int = 2,
 ) -> Regions:
     """Cut a needle map into isolated regions of continuous smooth surface.
 
@@ -125,6 +126,9 @@ def segment(
         boundary pixels (0 turns this off).
     max_grow : int
         Rings of boundary pixels handed back to the regions.
+    neck : int
+        Regions joined only through a bridge narrower than ``2 * neck + 1`` pixels are cut apart there
+        (two parts that touch where their normals happen to agree); 0 keeps them joined.
 
     Returns
     -------
@@ -176,6 +180,8 @@ def segment(
         boundary |= valid & ~(np.abs(needle.normals[..., 2]) >= rim_cos)
     core = valid & ~boundary
     comp = _components(core, right, down)
+    if neck > 0:
+        comp = _split_necks(comp, core, right, down, neck, max(1, min_area // 2))
     comp = _grow(comp, valid, right, down, max_grow)
     rest = _components(valid & (comp < 0), right, down)
     comp = np.where(rest >= 0, rest + comp.max() + 1, comp).ravel()
@@ -188,6 +194,40 @@ def segment(
     labels = lut[comp + 1].reshape(h, w)
     regions = tuple(_region(labels, k, min_hole_area) for k in range(1, len(kept) + 1))
     return Regions(labels, regions)
+
+
+def _split_necks(
+    comp: NDArray[np.int64], core: NDArray[np.bool_], right: NDArray[np.bool_], down: NDArray[np.bool_],
+    neck: int, min_seed: int,
+) -> NDArray[np.int64]:
+    """Cut regions joined only by a bridge narrower than ``2 * neck + 1`` pixels.
+
+    Two parts that touch where their normals happen to agree join through a thin neck of smooth
+    surface. Eroding the region by ``neck`` pixels separates them; every pixel then goes to the nearest
+    eroded piece of its own region. A region that erosion does not split is left as it was.
+    """
+    from scipy.ndimage import binary_erosion, distance_transform_edt, find_objects
+
+    seeds = _components(binary_erosion(core, iterations=neck), right, down)
+    out = comp.copy()
+    nxt = int(comp.max()) + 1
+    boxes = find_objects(comp + 1)
+    for k, box in enumerate(boxes):
+        if box is None:
+            continue
+        inside = comp[box] == k
+        sd = np.where(inside, seeds[box], -1)
+        ids, counts = np.unique(sd[sd >= 0], return_counts=True)
+        ids = ids[counts >= min_seed]
+        if len(ids) < 2:
+            continue
+        is_seed = np.isin(sd, ids)
+        _, (iv, iu) = distance_transform_edt(~is_seed, return_indices=True)
+        piece = np.searchsorted(ids, sd[iv, iu])
+        sub = out[box]
+        sub[inside] = nxt + piece[inside]
+        nxt += len(ids)
+    return out
 
 
 def _components(mask: NDArray[np.bool_], right: NDArray[np.bool_], down: NDArray[np.bool_]) -> NDArray[np.int64]:

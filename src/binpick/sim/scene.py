@@ -306,6 +306,8 @@ def make_scene(
     *,
     settings: RigSettings | None = None,
     progress: Progress | None = None,
+    calibration: bool = True,
+    interreflection: bool = True,
     **rig: object,
 ) -> Scene:
     """A pile of ``n_objects`` parts, settled in MuJoCo and rendered with Mitsuba 3, with ground truth.
@@ -319,6 +321,8 @@ def make_scene(
         ``'torus'`` (default, the paper's doughnut), ``'cylinder'``, ``'box'``, a mesh path, or a mix.
     settings : RigSettings, optional
     progress : callable, optional
+    calibration, interreflection : bool
+        As in :func:`render_pile`.
     **rig
         Overrides of :class:`RigSettings` fields (``width=160, height=120, spp=8``).
 
@@ -338,4 +342,4 @@ def make_scene(
         d.update(rig)
         s = RigSettings.from_dict(d)
     pile = make_pile(n_objects, model, seed=seed)
-    return render_pile(pile, s, seed=seed, progress=progress)
+    return render_pile(pile, s, seed=seed, progress=progress, calibration=calibration, interreflection=interreflection)

@@ -1,0 +1,144 @@
+"""Evaluation at scale: scenes as tasks on Dask distributed, rows appended as tasks finish, resumable."""
+
+from __future__ import annotations
+
+import csv
+import logging
+import os
+from collections.abc import Callable, Iterable
+from dataclasses import asdict
+from pathlib import Path
+
+from binpick.errors import InputError
+from binpick.eval.scenario import EvalSpec, evaluate_scene
+
+__all__ = ["RESULTS_FILE", "done_tasks", "read_rows", "run_eval"]
+
+log = logging.getLogger(__name__)
+
+RESULTS_FILE = "results.csv"
+
+
+def read_rows(path: Path) -> list[dict]:
+    """The rows of a results file (values as strings; see :func:`binpick.eval.summary.load`)."""
+    if not path.is_file():
+        return []
+    with open(path, newline="") as fh:
+        return list(csv.DictReader(fh))
+
+
+def done_tasks(path: Path) -> set[tuple[int, int]]:
+    """``(seed, objects)`` of every scene whose rows are in the results file: these are not redone."""
+    return {(int(r["seed"]), int(r["objects"])) for r in read_rows(path)}
+
+
+def _append(path: Path, rows: list[dict]) -> None:
+    """Append rows; the header is the union of all columns so far (rewritten if new columns appear)."""
+    old = read_rows(path)
+    cols = list(dict.fromkeys([*(old[0].keys() if old else []), *(k for r in rows for k in r)]))
+    if old and list(old[0].keys()) != cols:
+        tmp = path.with_suffix(".tmp")
+        with open(tmp, "w", newline="") as fh:
+            w = csv.DictWriter(fh, fieldnames=cols, restval="")
+            w.writeheader()
+            w.writerows(old + rows)
+        os.replace(tmp, path)
+        return
+    new = not path.exists()
+    with open(path, "a", newline="") as fh:
+        w = csv.DictWriter(fh, fieldnames=cols, restval="")
+        if new:
+            w.writeheader()
+        w.writerows(rows)
+        fh.flush()
+        os.fsync(fh.fileno())
+
+
+def _task(seed: int, objects: int, spec_dict: dict) -> list[dict]:
+    spec = EvalSpec(**{**spec_dict, "strategies": tuple(spec_dict["strategies"])})
+    try:
+        return evaluate_scene(seed, objects, spec)
+    except Exception as e:
+        return [
+            {"seed": seed, "objects": objects, "strategy": s, "model": spec.model, "error": f"{type(e).__name__}: {e}"}
+            for s in spec.strategies
+        ]
+
+
+def run_eval(
+    scenes: int,
+    objects: Iterable[int],
+    out: str | Path,
+    spec: EvalSpec | None = None,
+    *,
+    scheduler: str | None = None,
+    workers: int | None = None,
+    first_seed: int = 0,
+    progress: Callable[[int, int], None] | None = None,
+) -> Path:
+    """Evaluate ``scenes`` piles for each pile size in ``objects``, every strategy of ``spec`` on each.
+
+    Each scene is one Dask task (render, calibrate, plan with every strategy, execute every plan);
+    its rows are appended to ``out/results.csv`` as soon as it finishes, so an interrupted run loses
+    only the scenes in flight, and running the same command again does only the scenes missing.
+
+    Parameters
+    ----------
+    scenes : int
+        Scenes per pile size (seeds ``first_seed .. first_seed + scenes - 1``).
+    objects : iterable of int
+        Pile sizes.
+    out : path
+        Output folder.
+    spec : EvalSpec, optional
+    scheduler : str, optional
+        Address of a running Dask scheduler (``tcp://host:8786``); default a LocalCluster sized to
+        this machine (one single-threaded worker per core).
+    workers : int, optional
+        Workers of the LocalCluster.
+    progress : callable, optional
+        Called with ``(done, total)`` as scenes finish.
+
+    Returns
+    -------
+    Path
+        The results file.
+    """
+    from dask.distributed import Client, LocalCluster, as_completed
+
+    spec = spec or EvalSpec()
+    sizes = [int(n) for n in objects]
+    if scenes < 1 or not sizes or min(sizes) < 1:
+        msg = f"need at least one scene and positive pile sizes, got scenes={scenes}, objects={sizes}"
+        raise InputError(msg)
+    outdir = Path(out)
+    outdir.mkdir(parents=True, exist_ok=True)
+    results = outdir / RESULTS_FILE
+    done = done_tasks(results)
+    todo = [(s, n) for n in sizes for s in range(first_seed, first_seed + scenes) if (s, n) not in done]
+    total = len(todo) + len([d for d in done if d[1] in sizes])
+    finished = total - len(todo)
+    if progress:
+        progress(finished, total)
+    if not todo:
+        return results
+    cluster = None
+    if scheduler:
+        client = Client(scheduler)
+    else:
+        n = workers or os.cpu_count() or 1
+        cluster = LocalCluster(n_workers=n, threads_per_worker=1, processes=True, dashboard_address=None)
+        client = Client(cluster)
+    try:
+        spec_dict = asdict(spec)
+        futures = [client.submit(_task, s, n, spec_dict, key=f"binpick-eval-{s}-{n}", pure=False) for s, n in todo]
+        for fut in as_completed(futures):
+            _append(results, fut.result())
+            finished += 1
+            if progress:
+                progress(finished, total)
+    finally:
+        client.close()
+        if cluster is not None:
+            cluster.close()
+    return results

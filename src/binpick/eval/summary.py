@@ -1,0 +1,140 @@
+"""Summaries of an evaluation: the table by strategy and pile size, and its plots."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+
+__all__ = ["load", "summarise", "summary_markdown", "write_plots"]
+
+
+def load(path: str | Path):
+    """The results file as a DataFrame with numeric columns parsed."""
+    import pandas as pd
+
+    df = pd.read_csv(path)
+    for c in ("target_found", "grasp_found", "lifted", "collided"):
+        if c in df:
+            df[c] = df[c].astype(str).str.lower().eq("true")
+    return df
+
+
+def summarise(df) -> list[dict]:
+    """Per strategy (and pile size): pick success, collision, no-target, errors and times."""
+    rows = []
+    for (strategy, objects), g in df.groupby(["strategy", "objects"], sort=True):
+        ok = g[~g.get("error", np.nan).notna()] if "error" in g else g
+        rows.append(
+            {
+                "strategy": strategy,
+                "objects": int(objects),
+                "scenes": len(g),
+                "success_pct": 100 * ok["lifted"].mean(),
+                "collision_pct": 100 * ok["collided"].mean(),
+                "no_target_pct": 100 * (~ok["target_found"]).mean(),
+                "no_grasp_pct": 100 * (ok["target_found"] & ~ok["grasp_found"]).mean(),
+                "attitude_median_deg": float(np.nanmedian(ok.get("err_attitude_deg", np.nan))),
+                "centre_height_median_mm": float(np.nanmedian(np.abs(ok.get("err_centre_height_mm", np.nan)))),
+                "position_median_mm": float(np.nanmedian(ok.get("err_position_mm", np.nan))),
+                "latency_median_s": float(np.nanmedian(ok.get("t_latency", np.nan))),
+                "errors": int(g["error"].notna().sum()) if "error" in g else 0,
+            }
+        )
+    return rows
+
+
+def summary_markdown(rows: list[dict]) -> str:
+    """The summary as a Markdown table."""
+    head = [
+        "strategy",
+        "parts",
+        "scenes",
+        "success %",
+        "collision %",
+        "no target %",
+        "no grasp %",
+        "attitude (deg, median)",
+        "centre height (mm, median)",
+        "latency (s, median)",
+    ]
+    keys = [
+        "strategy",
+        "objects",
+        "scenes",
+        "success_pct",
+        "collision_pct",
+        "no_target_pct",
+        "no_grasp_pct",
+        "attitude_median_deg",
+        "centre_height_median_mm",
+        "latency_median_s",
+    ]
+    fmt = lambda v: f"{v:.1f}" if isinstance(v, float) else str(v)  # noqa: E731
+    lines = ["| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
+    lines += ["| " + " | ".join(fmt(r[k]) for k in keys) + " |" for r in rows]
+    return "\n".join(lines)
+
+
+def write_plots(df, out: str | Path) -> list[Path]:
+    """Success by strategy and pile size, error histograms, stage times: PNGs in ``out``."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    out = Path(out)
+    paths = []
+    fig, ax = plt.subplots(figsize=(6, 3.5))
+    for strategy, g in df.groupby("strategy"):
+        s = g.groupby("objects")["lifted"].mean() * 100
+        ax.plot(s.index, s.values, marker="o", label=strategy)
+    ax.set_xlabel("parts in the pile")
+    ax.set_ylabel("picks that lifted the part (%)")
+    ax.set_ylim(0, 100)
+    ax.legend()
+    ax.set_title("Pick success by strategy and pile density")
+    fig.tight_layout()
+    paths.append(out / "success.png")
+    fig.savefig(paths[-1], dpi=120)
+    plt.close(fig)
+
+    fig, axes = plt.subplots(1, 2, figsize=(9, 3.2))
+    for ax, col, label in (
+        (axes[0], "err_attitude_deg", "attitude error (deg)"),
+        (axes[1], "err_centre_height_mm", "height error of the part centre (mm)"),
+    ):
+        if col in df:
+            v = df.drop_duplicates(["seed", "objects"])[col].dropna()
+            ax.hist(np.abs(v), bins=30, color="#4477aa")
+        ax.set_xlabel(label)
+        ax.set_ylabel("scenes")
+    fig.tight_layout()
+    paths.append(out / "errors.png")
+    fig.savefig(paths[-1], dpi=120)
+    plt.close(fig)
+
+    stages = [
+        c
+        for c in (
+            "t_photometric",
+            "t_stereo",
+            "t_elevation",
+            "t_segmentation",
+            "t_detailed_needle_map",
+            "t_egi",
+            "t_grasp",
+        )
+        if c in df
+    ]
+    if stages:
+        fig, ax = plt.subplots(figsize=(7, 3.2))
+        ax.boxplot([df[c].dropna() * 1000 for c in stages], labels=[c[2:] for c in stages], showfliers=False)
+        ax.set_ylabel("ms")
+        ax.set_title("Stage times")
+        plt.setp(ax.get_xticklabels(), rotation=20)
+        fig.tight_layout()
+        paths.append(out / "stage_times.png")
+        fig.savefig(paths[-1], dpi=120)
+        plt.close(fig)
+    return paths
