@@ -5,6 +5,15 @@ Cases: ``sim/single`` (one torus at a random attitude; ``sim/single/box``, ``sim
 the other parts), ``sim/pile/raycast`` (ten tori dropped at random, no physics), ``sim/catalogue``
 (torus, cylinder and box mixed). The normal maps are ray cast (:mod:`binpick.egi._raycast`), i.e. ideal
 ground-truth normals; :func:`pile_records` takes any arrays, e.g. the simulator's, for ``sim/pile``.
+
+On the rendered scenes of :mod:`binpick.bench.scenes` (:func:`scene_records`):
+
+``sim/pile``, ``sim/single/needle``
+    The photometric needle map (lookup table from the scene's calibration sphere, the pipeline's mode)
+    of every rendered pile, or single torus; the bin floor is masked and the topmost tie-breaker fed by
+    PRISM, as the pipeline does (heights from the scene's own stereo pair and height tables).
+``sim/pile/truth_normals``, ``sim/single/truth_normals``
+    The same scenes' ray-cast true normals, with the parts' true pixels and true heights.
 """
 
 from __future__ import annotations
@@ -20,10 +29,11 @@ from binpick import segment as seg
 from binpick.bench import record
 from binpick.egi._raycast import render_normals
 from binpick.geometry import Camera, RigidTransform, random_rotation
+from binpick.io.scene import PHOTOMETRIC_ROLES, Scene
 from binpick.objects import PartModel, box, cylinder, torus
 from binpick.photometric import NeedleMap
 
-__all__ = ["pile_records", "records"]
+__all__ = ["pile_records", "records", "scene_inputs", "scene_records"]
 
 BENCH = "egi"
 _SMALL = Camera(160, 120, 220.0, 220.0, 79.5, 59.5)
@@ -72,6 +82,7 @@ def pile_records(
     heights: Iterable[NDArray | None] | None = None,
     min_purity: float = 0.95,
     min_coverage: float = 0.8,
+    max_areas: Iterable[int | None] | None = None,
 ) -> Iterator[dict]:
     """Target selection and attitude figures over piles given as arrays.
 
@@ -93,6 +104,8 @@ def pile_records(
     min_purity, min_coverage : float
         A target is right (``target_ok_pct``) when at least ``min_purity`` of its pixels belong to one
         part and it holds at least ``min_coverage`` of that part's visible pixels.
+    max_areas : iterable of int or None, optional
+        Per-scene largest target area, pixels (the pipeline's bound on one part's image).
 
     Yields
     ------
@@ -102,14 +115,16 @@ def pile_records(
     """
     table = egi_mod.prototypes(model)
     hs = iter(heights) if heights is not None else None
+    areas = iter(max_areas) if max_areas is not None else None
     n_scenes = n_found = n_ok = 0
     errors: dict[str, list[float]] = {m: [] for m in _METHODS}
     seconds: dict[str, list[float]] = {m: [] for m in _METHODS}
     for normals, ids, rotations in scenes:
         h = next(hs) if hs is not None else None
+        max_area = next(areas) if areas is not None else None
         n_scenes += 1
         needle = NeedleMap.from_normals(normals)
-        target = seg.select_target(seg.segment(needle), model, heights=h)
+        target = seg.select_target(seg.segment(needle), model, heights=h, max_area=max_area)
         if not target:
             continue
         n_found += 1
@@ -170,3 +185,74 @@ def records(*, quick: bool = False) -> Iterator[dict]:
         _raycast_piles(torus(), 3 if quick else 12, 10, 3), torus(), case="sim/pile/raycast", camera=_PILE
     )
     yield from _catalogue(3 if quick else 10, 4)
+    from binpick.bench.scenes import scenes
+
+    for kind, case in (("pile", "sim/pile"), ("single", "sim/single")):
+        rendered = [sc for _, sc in scenes(quick=quick, kind=kind)]
+        if rendered:
+            yield from scene_records(rendered, case if kind == "pile" else f"{case}/needle", source="needle")
+            yield from scene_records(rendered, f"{case}/truth_normals", source="truth")
+
+
+def scene_inputs(
+    scene: Scene, *, source: str = "needle"
+) -> tuple[NDArray, NDArray, dict[int, NDArray], NDArray, int | None]:
+    """One rendered scene as :func:`pile_records` takes it.
+
+    Parameters
+    ----------
+    scene : Scene
+        From :func:`binpick.sim.make_scene`.
+    source : {'needle', 'truth'}
+        ``'needle'``: the photometric needle map, the floor masked where PRISM's heights are below the
+        pipeline's ``floor_height``, PRISM's heights as the tie-breaker and the pipeline's bound on a
+        part's area. ``'truth'``: the true normals of the parts' pixels and their true heights.
+
+    Returns
+    -------
+    normals : (H, W, 3) ndarray
+    ids : (H, W) ndarray of int
+        True part id per pixel, 0 for the bin or nothing.
+    rotations : dict of int to (3, 3) ndarray
+        Each part's true object-to-camera rotation.
+    heights : (H, W) ndarray
+    max_area : int or None
+        Largest area a target may have, pixels (None: no bound).
+    """
+    from binpick import prism
+    from binpick.pipeline import Config, calibrate_photometric, calibrate_stereo, pixel_heights, resolve_model
+    from binpick.pipeline.run import max_part_area
+
+    cam = scene.cameras["photometric"]
+    ids = np.maximum(np.asarray(scene.truth["photometric/instances"]), 0)
+    rotations = {int(p["id"]): cam.pose.rotation @ RigidTransform.from_dict(p["pose"]).rotation for p in scene.parts}
+    if source == "truth":
+        normals = np.where((ids > 0)[..., None], scene.truth["photometric/normals"], np.nan)
+        return normals, ids, rotations, np.asarray(scene.truth["photometric/points"])[..., 2], None
+    if source != "needle":
+        msg = f"source must be 'needle' or 'truth', got {source!r}"
+        raise ValueError(msg)
+    cfg = Config()
+    needle = calibrate_photometric(scene, cfg).apply(scene.stack(PHOTOMETRIC_ROLES))
+    table = calibrate_stereo(scene)
+    lo, hi = table.disparity_range
+    disp = prism.match(scene.images["stereo/left"], scene.images["stereo/right"], min_disparity=int(np.floor(lo)) - 4,
+                       max_disparity=int(np.ceil(hi)) + 8, heights=table)
+    elev = table.elevation(disp, grid_step=cfg.stereo.grid_step, camera=scene.cameras["stereo/left"])
+    heights = pixel_heights(cam, elev)
+    keep = needle.valid & ~(heights < cfg.segment.floor_height)
+    max_area = max_part_area(resolve_model(cfg, scene), cam, elev)
+    return np.where(keep[..., None], needle.normals, np.nan), ids, rotations, heights, max_area
+
+
+def scene_records(rendered: Sequence[Scene], case: str, *, source: str = "needle") -> Iterator[dict]:
+    """:func:`pile_records` over rendered scenes of one part model (see :func:`scene_inputs` for ``source``)."""
+    if not rendered:
+        return
+    from binpick.objects import from_spec
+
+    inputs = [scene_inputs(sc, source=source) for sc in rendered]
+    yield from pile_records(
+        ((n, i, r) for n, i, r, _, _ in inputs), from_spec(rendered[0].parts[0]["model"]), case=case,
+        camera=rendered[0].cameras["photometric"], heights=[x[3] for x in inputs], max_areas=[x[4] for x in inputs],
+    )

@@ -15,6 +15,16 @@ Cases
     ``collision_free_pct`` is the share of visible targets whose chosen grasp is collision-free on
     the truth, ``clearance_mm`` the mean true finger clearance of the grasps chosen, ``found_pct``
     the share of targets given a grasp at all.
+
+    Until the rendered piles were wired in, this case was named ``sim/pile``; it is now
+    ``sim/pile/constructed``.
+``sim/pile``
+    :func:`scene_records` on the rendered piles of :mod:`binpick.bench.scenes`: the pipeline
+    (:func:`binpick.pipeline.run`, default configuration) gives the target, its estimated pose and the
+    PRISM elevation map; each strategy plans on that map with that pose and its chosen grasp is checked
+    against the TRUE world height grid of the scene (:func:`true_height_grid`: the parts and the bin ray
+    cast straight down every 1 mm). One target per pile, counted only when the pipeline's target region
+    is one real part (at least 95 % of its pixels) and it has a pose; ``targets`` is how many were counted.
 """
 
 from __future__ import annotations
@@ -40,10 +50,11 @@ from binpick.grasp.gripper import Gripper
 from binpick.grasp.placement import exclude_target
 from binpick.grasp.plan import plan
 from binpick.grasp.synthetic import drop_pile
+from binpick.io.scene import Scene
 from binpick.objects import PartModel, torus
 from binpick.prism.maps import ElevationMap
 
-__all__ = ["TargetOutcome", "estimate_elevation", "evaluate_target", "records"]
+__all__ = ["TargetOutcome", "estimate_elevation", "evaluate_target", "records", "scene_records", "true_height_grid"]
 
 BENCH = "grasp"
 SIZE = 260.0  # mm, the bin floor
@@ -201,17 +212,110 @@ def _pile_records(quick: bool) -> Iterator[dict]:
             for s in strategies:
                 outcomes[s].append(evaluate_target(truth, pile.elevation.origin, pile.elevation.step, est, pose,
                                                    model, gripper, s, planning_pose=guess))
-    for s in strategies:
-        o = outcomes[s]
+    yield from _outcome_records("sim/pile/constructed", outcomes)
+
+
+def _outcome_records(case: str, outcomes: dict[str, list[TargetOutcome]]) -> Iterator[dict]:
+    for s, o in outcomes.items():
         n = max(len(o), 1)
         found = [x for x in o if x.found]
-        yield record(BENCH, "sim/pile", s, "collision_free_pct", 100.0 * sum(x.collision_free for x in o) / n)
-        yield record(BENCH, "sim/pile", s, "found_pct", 100.0 * len(found) / n)
-        yield record(BENCH, "sim/pile", s, "clearance_mm",
+        yield record(BENCH, case, s, "collision_free_pct", 100.0 * sum(x.collision_free for x in o) / n)
+        yield record(BENCH, case, s, "found_pct", 100.0 * len(found) / n)
+        yield record(BENCH, case, s, "clearance_mm",
                      float(np.mean([x.clearance for x in found])) if found else float("nan"))
+
+
+def true_height_grid(scene: Scene, *, step: float = 1.0) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+    """The TRUE world height grid of a simulated scene: its parts and bin ray cast straight down.
+
+    Parameters
+    ----------
+    scene : Scene
+        With ground-truth ``parts`` and ``meta['bin']``.
+    step : float
+        Cell size, mm.
+
+    Returns
+    -------
+    heights : (Ny, Nx) ndarray
+        Highest surface z in each cell centre's vertical line, mm, over the bin and its walls (finite).
+    origin : (2,) ndarray
+        World ``(x, y)`` of cell ``(0, 0)``, mm (rows run along y).
+    """
+    from binpick.objects import from_spec
+    from binpick.sim import Bin
+    from binpick.sim.world import WorldGeometry, bin_meshes
+
+    b = Bin.from_dict(scene.meta["bin"])
+    geo = [(m, 0, False) for m in bin_meshes(b)]
+    for p in scene.parts:
+        mesh = from_spec(p["model"]).mesh.copy()
+        mesh.apply_transform(RigidTransform.from_dict(p["pose"]).matrix())
+        geo.append((mesh, int(p["id"]), False))
+    world = WorldGeometry(geo)
+    lx, ly, h = b.size
+    half = np.array([lx / 2 + b.wall, ly / 2 + b.wall])
+    xs = np.arange(-half[0], half[0] + 1e-9, step)
+    ys = np.arange(-half[1], half[1] + 1e-9, step)
+    gx, gy = np.meshgrid(xs, ys)
+    origins = np.stack([gx.ravel(), gy.ravel(), np.full(gx.size, h + 1000.0)], 1)  # far above walls and parts
+    hits = world.cast(origins, np.broadcast_to([0.0, 0.0, -1.0], origins.shape).copy())
+    z = np.where(hits.hit, hits.point[:, 2], 0.0).reshape(gx.shape)
+    return z, np.array([xs[0], ys[0]])
+
+
+def scene_records(
+    rendered: list[Scene],
+    *,
+    case: str = "sim/pile",
+    strategies: tuple[str, ...] = ("simple", "ring2d", "ring3d"),
+) -> Iterator[dict]:
+    """Per strategy, the grasp chosen on the pipeline's estimate, checked on the true height grid.
+
+    Parameters
+    ----------
+    rendered : list of Scene
+        Rendered piles with ground truth (:func:`binpick.sim.make_scene`).
+    case : str
+    strategies : tuple of str
+
+    Yields
+    ------
+    dict
+        ``collision_free_pct``, ``found_pct`` and ``clearance_mm`` per strategy (see
+        :func:`evaluate_target`), and ``targets`` (method ``binpick``): how many targets were scored.
+    """
+    from binpick.eval import pick_errors
+    from binpick.objects import from_spec
+    from binpick.pipeline import Config
+    from binpick.pipeline import run as run_pipeline
+
+    cfg = Config()
+    gripper = Gripper(cfg.grasp.finger_width, cfg.grasp.finger_thickness, cfg.grasp.finger_length,
+                      cfg.grasp.min_opening, cfg.grasp.max_opening, cfg.grasp.clearance_margin)
+    outcomes: dict[str, list[TargetOutcome]] = {s: [] for s in strategies}
+    for scene in rendered:
+        result = run_pipeline(scene, cfg)
+        errors = pick_errors(result, scene)
+        k = int(errors.get("target_part", 0))
+        if k <= 0 or errors.get("target_purity_pct", 0.0) < 95.0 or result.pose is None:
+            continue
+        part = next(p for p in scene.parts if int(p["id"]) == k)
+        model = from_spec(part["model"])
+        true_pose = RigidTransform.from_dict(part["pose"])
+        guess = RigidTransform.from_dict(result.pose)
+        heights, origin = true_height_grid(scene)
+        for s in strategies:
+            outcomes[s].append(evaluate_target(heights, origin, 1.0, result.intermediates["elevation"], true_pose,
+                                               model, gripper, s, planning_pose=guess))
+    yield record(BENCH, case, "binpick", "targets", len(next(iter(outcomes.values()))))
+    yield from _outcome_records(case, outcomes)
 
 
 def records(*, quick: bool = False) -> Iterator[dict]:
     """The grasp benchmark's figures (see the module docstring)."""
+    from binpick.bench.scenes import scenes
+
     yield from _speed_records(quick)
     yield from _pile_records(quick)
+    yield from scene_records([sc for _, sc in scenes(quick=quick, kind="pile")])

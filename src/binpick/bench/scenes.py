@@ -88,8 +88,8 @@ def bench_specs(*, quick: bool = False) -> list[SceneSpec]:
     """The benchmark scenes: see the module docstring."""
     if quick:
         small = {"width": 320, "height": 240, "spp": 8}
-        return [SceneSpec("pile", "matte", 0, **small), SceneSpec("pile", "glossy", 0, **small)]
-    piles = [SceneSpec("pile", "matte", s) for s in (0, 1, 2)] + [SceneSpec("pile", "glossy", s) for s in (0, 1)]
+        return [SceneSpec("pile", "matte", 0, **small), SceneSpec("pile", "glossy", 1, **small)]
+    piles = [SceneSpec("pile", "matte", s) for s in (0, 1, 2)] + [SceneSpec("pile", "glossy", s) for s in (3, 4)]
     singles = [SceneSpec("single", "matte", s, n_objects=1) for s in (0, 1)]
     return piles + singles
 
