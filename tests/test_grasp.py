@@ -345,9 +345,13 @@ def test_locate_from_region_attitude_and_elevation():
     mask[cuv[:, 1], cuv[:, 0]] = True
     region = bp.segment.regions.Region(1, mask, int(mask.sum()), 0, uv.mean(axis=0), np.array([0, 0, 319, 239]))
     att = bp.egi.attitude.Attitude(cam.pose.rotation @ tilt.rotation, 1.0)
+    kept = bp.grasp.locate(region, att, elevation(grid), TORUS, cam, refine=False)
+    assert np.allclose(kept.rotation, tilt.rotation, atol=1e-9)
+    assert np.linalg.norm(kept.translation - tilt.translation) < 1.5
+    # the fit to the elevation points may tilt the axis a little, and places the centre better
     located = bp.grasp.locate(region, att, elevation(grid), TORUS, cam)
-    assert np.allclose(located.rotation, tilt.rotation, atol=1e-9)
-    assert np.linalg.norm(located.translation - tilt.translation) < 1.5
+    assert bp.geometry.rotation_angle(located.rotation.T @ tilt.rotation) < np.radians(1.0)
+    assert np.linalg.norm(located.translation - tilt.translation) < 0.5
     p = plan(region, att, elevation(grid), TORUS, strategy="ring2d", camera=cam)
     assert p and np.linalg.norm(p.pose.translation - tilt.translation) < 1.5
 

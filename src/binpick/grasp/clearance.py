@@ -28,6 +28,7 @@ __all__ = [
     "fill_unknown",
     "finger_clearance",
     "finger_footprints",
+    "hand_clearance",
     "highest_obstacle",
     "highest_obstacle_numpy",
 ]
@@ -365,3 +366,63 @@ def finger_footprints(configs: Configurations, gripper: Gripper) -> NDArray[np.f
             off = side * (configs.opening / 2 + c)
             out[:, f, k] = configs.position + off[:, None] * configs.closing + w * wd
     return out
+
+
+def hand_clearance(
+    configs: Configurations,
+    heights: NDArray[np.float64],
+    origin: NDArray[np.float64],
+    step: float,
+    gripper: Gripper,
+    *,
+    sweep: float = 100.0,
+    palm_height: float = 20.0,
+    samples: tuple[int, int, int] = (9, 3, 16),
+) -> NDArray[np.float64]:
+    """Smallest height gap between the hand above the fingers and the elevation map along its approach.
+
+    The paper checks the fingers' footprints; a real hand also has a palm and comes in from afar. The
+    palm is a box over both fingers (across the widest opening, a little wider than a finger), from
+    ``finger_length`` above the work plane up ``palm_height``, swept back ``sweep`` mm along the
+    approach: the path from where the motion starts. A tilted approach near a bin wall meets the wall
+    with the palm long before the fingers do.
+
+    Parameters
+    ----------
+    configs : Configurations
+        World frame, approaching from above.
+    heights : (Ny, Nx) ndarray
+        World heights, every cell finite (:func:`fill_unknown`).
+    origin, step
+        Of the height grid, mm.
+    gripper : Gripper
+    sweep : float
+        Distance the hand travels along the approach before the fingertips reach the grasp, mm.
+    palm_height : float
+        Palm size along the approach, mm.
+    samples : (int, int, int)
+        Sample counts across the closing direction, across the width, and along the approach.
+
+    Returns
+    -------
+    (M,) float64 ndarray
+        mm; negative where some part of the swept hand lies below the elevation surface.
+    """
+    if len(configs) == 0:
+        return np.zeros(0)
+    ny, nx = heights.shape
+    nu, nv, nt = samples
+    # the palm spans the fully opened jaws whatever the grasp's opening
+    half_c = np.full((len(configs), 1), gripper.max_opening / 2 + gripper.finger_thickness)
+    u = np.linspace(-1, 1, nu)[None, :] * half_c  # (M, nu)
+    v = np.linspace(-1, 1, nv) * (gripper.finger_width / 2 + 2.0)
+    t = np.linspace(gripper.finger_length, gripper.finger_length + palm_height + sweep, nt)
+    n = -configs.approach
+    wd = configs.width_direction
+    p = (configs.position[:, None, None, None, :] + u[:, :, None, None, None] * configs.closing[:, None, None, None, :]
+         + v[None, None, :, None, None] * wd[:, None, None, None, :]
+         + t[None, None, None, :, None] * n[:, None, None, None, :])  # (M, nu, nv, nt, 3)
+    j = np.clip(np.rint((p[..., 0] - origin[0]) / step), 0, nx - 1).astype(np.int64)
+    i = np.clip(np.rint((p[..., 1] - origin[1]) / step), 0, ny - 1).astype(np.int64)
+    gap = p[..., 2] - heights[i, j]
+    return gap.reshape(len(configs), -1).min(axis=1)

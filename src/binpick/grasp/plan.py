@@ -12,7 +12,7 @@ from binpick.egi.attitude import Attitude
 from binpick.errors import InputError
 from binpick.geometry.camera import Camera
 from binpick.geometry.transforms import RigidTransform
-from binpick.grasp.clearance import fill_unknown, finger_clearance
+from binpick.grasp.clearance import fill_unknown, finger_clearance, hand_clearance
 from binpick.grasp.configurations import (
     Configurations,
     fingers_enter_part,
@@ -207,6 +207,8 @@ def plan(
     seed: int = 0,
     backend: str = "numba",
     exclude_own: bool = True,
+    hand_sweep: float = 100.0,
+    palm_height: float = 20.0,
 ) -> GraspPlan:
     """A collision-free grasp of the target with the greatest finger clearance.
 
@@ -248,6 +250,10 @@ def plan(
         Let the fingers pass beside and under the target where its placed model explains the
         elevation map (:func:`binpick.grasp.exclude_target`), instead of taking the height field
         below its surface as solid.
+    hand_sweep, palm_height : float
+        The hand above the fingers, swept back along the approach this far, must stay above the
+        elevation map too (:func:`binpick.grasp.hand_clearance`), mm; ``hand_sweep=0`` checks the
+        fingers alone, as the paper did.
 
     Returns
     -------
@@ -313,6 +319,11 @@ def plan(
         z = np.round(world.position[:, 2], 9)
         world = world.subset(np.array([int(np.argmax(z))]))
     clearance = finger_clearance(world, elevation, gripper, backend=backend, filled=filled)
+    if hand_sweep > 0:
+        hand = hand_clearance(world, filled, elevation.origin, elevation.step, gripper, sweep=hand_sweep,
+                              palm_height=palm_height)
+        # a hand that would hit something on its way in collides, however free its fingertips are
+        clearance = np.where(hand < 0, np.minimum(clearance, hand), clearance)
     scored = Scored(world, clearance, strategy)
     i = _best_index(clearance, world.approach)
     if clearance[i] <= 0:

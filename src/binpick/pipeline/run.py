@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 import os
 import time
 from collections.abc import Callable
@@ -24,7 +25,7 @@ from binpick.pipeline.config import Config
 from binpick.pipeline.result import PickResult
 from binpick.prism import ElevationMap
 
-__all__ = ["height_steps", "max_part_area", "pixel_heights", "resolve_model", "run"]
+__all__ = ["height_steps", "max_part_area", "pixel_heights", "resolve_model", "run", "with_bin_walls"]
 
 Progress = Callable[[str], None]
 
@@ -53,6 +54,24 @@ def pixel_heights(camera: Camera, elevation: ElevationMap, *, iterations: int = 
         h = elevation.sample(xy)
         z = np.where(np.isfinite(h), h, z)
     return np.where(np.isfinite(h), z, np.nan).astype(np.float32)
+
+
+def with_bin_walls(elevation: ElevationMap, bin_spec: dict | None) -> ElevationMap:
+    """The elevation map with the bin's walls, when the bundle knows the bin (``meta['bin']``).
+
+    Stereo rarely measures a wall's thin top, and an unknown cell takes the height of its known
+    neighbours, here the floor; a hand coming in at a tilt would then be planned through the wall.
+    Every cell outside the bin's inner floor is raised to the wall height.
+    """
+    if not bin_spec:
+        return elevation
+    lx, ly, h = (float(v) for v in bin_spec["size"])
+    ny, nx = elevation.grid.shape
+    x = elevation.origin[0] + np.arange(nx) * elevation.step
+    y = elevation.origin[1] + np.arange(ny) * elevation.step
+    outside = (np.abs(x)[None, :] > lx / 2) | (np.abs(y)[:, None] > ly / 2)
+    grid = np.where(outside, np.fmax(elevation.grid, h), elevation.grid).astype(np.float32)
+    return dataclasses.replace(elevation, grid=grid)
 
 
 def height_steps(heights: np.ndarray, max_step: float) -> np.ndarray:
@@ -266,7 +285,7 @@ def run(
     gp = grasp_mod.plan(
         target,
         attitude,
-        elev,
+        with_bin_walls(elev, scene.meta.get("bin")),
         model,
         _gripper(cfg),
         strategy=_strategy(cfg, model),
