@@ -10,13 +10,14 @@ from dataclasses import asdict
 from pathlib import Path
 
 from binpick.errors import InputError
-from binpick.eval.scenario import EvalSpec, evaluate_scene
+from binpick.eval.scenario import EvalSpec, clear_bin, evaluate_scene
 
-__all__ = ["RESULTS_FILE", "done_tasks", "read_rows", "run_eval"]
+__all__ = ["CLEARING_FILE", "RESULTS_FILE", "done_tasks", "read_rows", "run_eval"]
 
 log = logging.getLogger(__name__)
 
 RESULTS_FILE = "results.csv"
+CLEARING_FILE = "clearing.csv"
 
 
 def read_rows(path: Path) -> list[dict]:
@@ -54,9 +55,13 @@ def _append(path: Path, rows: list[dict]) -> None:
         os.fsync(fh.fileno())
 
 
-def _task(seed: int, objects: int, spec_dict: dict) -> list[dict]:
+def _task(seed: int, objects: int, spec_dict: dict, clearing: bool = False) -> list[dict]:
     spec = EvalSpec(**{**spec_dict, "strategies": tuple(spec_dict["strategies"])})
     try:
+        if clearing:
+            r = clear_bin(seed, objects, spec, strategy=spec.strategies[0])
+            r.pop("log")
+            return [r]
         return evaluate_scene(seed, objects, spec)
     except Exception as e:
         return [
@@ -75,6 +80,7 @@ def run_eval(
     workers: int | None = None,
     first_seed: int = 0,
     progress: Callable[[int, int], None] | None = None,
+    clearing: bool = False,
 ) -> Path:
     """Evaluate ``scenes`` piles for each pile size in ``objects``, every strategy of ``spec`` on each.
 
@@ -98,6 +104,9 @@ def run_eval(
         Workers of the LocalCluster.
     progress : callable, optional
         Called with ``(done, total)`` as scenes finish.
+    clearing : bool
+        Clear each bin instead (pick, remove, re-image, replan until empty or three failures in a
+        row, with the first strategy); one row per scene in ``out/clearing.csv``.
 
     Returns
     -------
@@ -113,7 +122,7 @@ def run_eval(
         raise InputError(msg)
     outdir = Path(out)
     outdir.mkdir(parents=True, exist_ok=True)
-    results = outdir / RESULTS_FILE
+    results = outdir / (CLEARING_FILE if clearing else RESULTS_FILE)
     done = done_tasks(results)
     todo = [(s, n) for n in sizes for s in range(first_seed, first_seed + scenes) if (s, n) not in done]
     total = len(todo) + len([d for d in done if d[1] in sizes])
@@ -131,7 +140,10 @@ def run_eval(
         client = Client(cluster)
     try:
         spec_dict = asdict(spec)
-        futures = [client.submit(_task, s, n, spec_dict, key=f"binpick-eval-{s}-{n}", pure=False) for s, n in todo]
+        kind = "clear" if clearing else "eval"
+        futures = [
+            client.submit(_task, s, n, spec_dict, clearing, key=f"binpick-{kind}-{s}-{n}", pure=False) for s, n in todo
+        ]
         for fut in as_completed(futures):
             _append(results, fut.result())
             finished += 1

@@ -22,6 +22,9 @@ def load(path: str | Path):
 
 def summarise(df) -> list[dict]:
     """Per strategy (and pile size): pick success, collision, no-target, errors and times."""
+    import warnings
+
+    warnings.filterwarnings("ignore", "All-NaN slice", RuntimeWarning)
     rows = []
     for (strategy, objects), g in df.groupby(["strategy", "objects"], sort=True):
         ok = g[~g.get("error", np.nan).notna()] if "error" in g else g
@@ -129,7 +132,7 @@ def write_plots(df, out: str | Path) -> list[Path]:
     ]
     if stages:
         fig, ax = plt.subplots(figsize=(7, 3.2))
-        ax.boxplot([df[c].dropna() * 1000 for c in stages], labels=[c[2:] for c in stages], showfliers=False)
+        ax.boxplot([df[c].dropna() * 1000 for c in stages], tick_labels=[c[2:] for c in stages], showfliers=False)
         ax.set_ylabel("ms")
         ax.set_title("Stage times")
         plt.setp(ax.get_xticklabels(), rotation=20)

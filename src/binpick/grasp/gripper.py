@@ -38,7 +38,7 @@ class Gripper:
     Notes
     -----
     The defaults fit the paper's doughnut (R = 30, r = 10 mm): the class 2 grasp across the 20 mm tube
-    needs 24 mm of opening, within ``max_opening`` = 50 mm; the class 1 grasp across the 80 mm outer
+    needs 28 mm of opening, within ``max_opening`` = 50 mm; the class 1 grasp across the 80 mm outer
     diameter does not fit. The fingers are narrow enough (10 mm) that the inner one fits, with its
     margin, inside the 40 mm hole.
 
@@ -54,7 +54,7 @@ class Gripper:
     finger_length: float = 40.0
     min_opening: float = 2.0
     max_opening: float = 50.0
-    clearance_margin: float = 2.0
+    clearance_margin: float = 4.0
 
     def __post_init__(self) -> None:
         for name in ("finger_width", "finger_thickness", "finger_length", "max_opening"):

@@ -76,8 +76,9 @@ class GraspConfig:
     """Narrowest grasp, mm."""
     max_opening: float = 50.0
     """Widest the jaws open, mm."""
-    clearance_margin: float = 2.0
-    """Gap between each finger and its contact during the approach, mm."""
+    clearance_margin: float = 4.0
+    """Gap between each finger and its contact during the approach, mm. Stereo blurs a part's edge
+    over a millimetre or two; fingers that come down closer would collide with the blur."""
     friction: float = 0.0
     """Coefficient of friction at the contacts; 0 demands exactly collinear normals (sec. 3.1)."""
 

@@ -1,7 +1,8 @@
 """Mitsuba 3 scenes of the bin, its parts, the lights and the projector, and their rendering.
 
-On the CPU (``llvm_ad_rgb`` where LLVM 19 is installed, else ``scalar_rgb``); the path tracer (``max_depth`` ≥ 3) gives cast shadows and
-mutual illumination between parts, which photometric stereo must flag as impossible triples.
+On the CPU (``llvm_ad_rgb`` where LLVM 19 is installed, else ``scalar_rgb``); the path tracer
+(``max_depth`` ≥ 3) gives cast shadows and mutual illumination between parts, which photometric
+stereo must flag as impossible triples.
 """
 
 from __future__ import annotations
@@ -39,7 +40,7 @@ def choose_variant() -> str:
     return "scalar_rgb"
 
 
-def _mi():  # noqa: ANN202 - the mitsuba module
+def _mi():  # the mitsuba module, its variant set once
     import mitsuba as mi
 
     if mi.variant() is None:

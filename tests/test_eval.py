@@ -1,0 +1,50 @@
+"""Evaluation at scale (issue 9): resumable results, a Dask scheduler on loopback, bin clearing."""
+
+import pytest
+
+import binpick as bp
+from binpick.eval import EvalSpec, done_tasks, read_rows, run_eval
+
+TINY = EvalSpec(strategies=("ring3d",), width=96, height=72, spp=2)
+
+
+def test_an_interrupted_eval_resumes_without_redoing_or_losing_scenes(tmp_path):
+    out = tmp_path / "ev"
+    run_eval(1, [2], out, TINY, workers=1)
+    first = read_rows(out / "results.csv")
+    assert done_tasks(out / "results.csv") == {(0, 2)}
+    # the second call is the same command with more scenes: it only does the missing one
+    run_eval(2, [2], out, TINY, workers=1)
+    rows = read_rows(out / "results.csv")
+    assert done_tasks(out / "results.csv") == {(0, 2), (1, 2)}
+    assert len(rows) == 2
+    assert rows[0] == first[0]  # the finished scene was neither redone nor rewritten
+    run_eval(2, [2], out, TINY, workers=1)
+    assert len(read_rows(out / "results.csv")) == 2
+
+
+def test_tasks_run_on_a_given_scheduler(tmp_path):
+    distributed = pytest.importorskip("distributed")
+    with distributed.LocalCluster(n_workers=1, threads_per_worker=1, host="127.0.0.1", dashboard_address=None,
+                                  processes=True) as cluster:
+        assert cluster.scheduler_address.startswith("tcp://127.0.0.1")
+        run_eval(1, [1], tmp_path / "ev", TINY, scheduler=cluster.scheduler_address)
+        assert "binpick-eval" in cluster.scheduler.task_prefixes
+    assert done_tasks(tmp_path / "ev" / "results.csv") == {(0, 1)}
+
+
+def test_bad_eval_arguments(tmp_path):
+    with pytest.raises(bp.errors.InputError, match="at least one scene"):
+        run_eval(0, [10], tmp_path / "x", TINY)
+
+
+def test_summary_of_rows(tmp_path):
+    from binpick.eval.summary import load, summarise, summary_markdown, write_plots
+
+    out = tmp_path / "ev"
+    run_eval(1, [2], out, TINY, workers=1)
+    df = load(out / "results.csv")
+    rows = summarise(df)
+    assert rows[0]["strategy"] == "ring3d" and rows[0]["scenes"] == 1
+    assert "| ring3d |" in summary_markdown(rows)
+    assert all(p.is_file() for p in write_plots(df, out))
