@@ -324,7 +324,8 @@ def pile_records(
     Yields
     ------
     dict
-        ``bad2_pct`` and ``seconds`` for every method; ``height_median_mm`` and ``height_p95_mm`` (absolute
+        ``bad2_pct``, ``valid_pct`` (share of the pixels with a true disparity that get an estimate) and
+        ``seconds`` for every method; ``height_median_mm`` and ``height_p95_mm`` (absolute
         error of the heights through ``table``, over pixels where both are known) for every method.
         PRISM runs on the raw pair with its vertical search and its tables; without ``cameras`` the peers,
         which assume rectified input, see the same raw pair as it is.
@@ -348,6 +349,8 @@ def pile_records(
             d, sec = _timed(fn, repeats, left, right, min_disparity=min_disparity, max_disparity=max_disparity)
             height = table.height(d)
         yield record(BENCH, case, mname, "bad2_pct", bad2_pct(d, td, known))
+        valid = 100.0 * float(np.isfinite(d[known]).mean()) if known.any() else 0.0
+        yield record(BENCH, case, mname, "valid_pct", valid)
         yield record(BENCH, case, mname, "seconds", sec)
         err = np.abs(height - th)
         ok = np.isfinite(err)
