@@ -82,8 +82,10 @@ def test_grasp_clear_of_the_neighbour_is_no_collision():
 
 
 def test_closing_on_empty_space_beside_the_torus_fails():
-    # fingers at x = 42..48 and 72..78: outside the torus (outer radius 40), nothing between them
-    o = bp.sim.execute(flat_tori((0.0, 0.0)), rim_grasp(60.0), target_id=1)
+    # with the default 4 mm margin the fingers come down at x = 44..50 and 70..76: outside the torus
+    # (outer radius 40), nothing between them
+    assert bp.grasp.Gripper().clearance_margin == 4.0
+    o = bp.sim.execute(flat_tori((0.0, 0.0)), rim_grasp(64.0), target_id=1)
     assert not o.lifted and not bool(o)
     assert "closed on nothing" in o.reason
     assert abs(o.lift_height_mm) < 1.0
