@@ -10,7 +10,7 @@ import numpy as np
 
 from binpick.errors import BundleError
 
-__all__ = ["summary", "write_outputs"]
+__all__ = ["execute_if_simulated", "summary", "write_outputs"]
 
 
 def _v(x: object, fmt: str = "{:.1f}") -> str:
@@ -18,7 +18,16 @@ def _v(x: object, fmt: str = "{:.1f}") -> str:
     return "(" + ", ".join(fmt.format(t) for t in a) + ")" if a.ndim else fmt.format(float(a))
 
 
-def summary(result, errors: dict | None = None) -> str:
+def execute_if_simulated(result, scene):
+    """Carry the grasp out in MuJoCo when the bundle came from the simulator (it knows the parts)."""
+    if not result.ok or not scene.parts or "bin" not in scene.meta:
+        return None
+    from binpick.sim import execute
+
+    return execute(scene, result.intermediates["plan"], render=True)
+
+
+def summary(result, errors: dict | None = None, outcome=None) -> str:
     """The pick as a small table a person reads in the terminal."""
     rows: list[tuple[str, str]] = []
     if result.target:
@@ -56,6 +65,15 @@ def summary(result, errors: dict | None = None) -> str:
         rows.append(("finger clearance", f"{g['clearance_mm']:.1f} mm"))
     else:
         rows.append(("nothing to pick", result.reason))
+    if outcome is not None:
+        what = (
+            f"lifted part {outcome.target_id} by {outcome.lift_height_mm:.0f} mm"
+            if outcome.lifted
+            else f"failed: {outcome.reason}"
+        )
+        rows.append(
+            ("executed (MuJoCo)", what + (", touched a neighbour first" if outcome.collided_before_close else ""))
+        )
     stages = ["photometric", "stereo", "elevation", "segmentation", "detailed_needle_map", "egi", "grasp"]
     times = ", ".join(f"{s} {1000 * result.timings[s]:.0f}" for s in stages if s in result.timings)
     rows.append(("stage times (ms)", times))
@@ -97,7 +115,9 @@ def summary(result, errors: dict | None = None) -> str:
     return "\n".join(f"  {k.ljust(w)}  {v}" for k, v in rows)
 
 
-def write_outputs(result, out: Path, *, scene=None, errors: dict | None = None, force: bool = True) -> Path:
+def write_outputs(
+    result, out: Path, *, scene=None, errors: dict | None = None, force: bool = True, outcome=None
+) -> Path:
     """``report.html``, ``result.json``, ``elevation.ply`` and ``figures/`` in ``out``, written whole or not at all."""
     from binpick.io.results import write_ply, write_result_json
     from binpick.report.html import write_report
@@ -112,7 +132,9 @@ def write_outputs(result, out: Path, *, scene=None, errors: dict | None = None, 
         elev = result.intermediates.get("elevation")
         if elev is not None:
             write_ply(elev, tmp / "elevation.ply")
-        write_report(result, tmp, scene=scene, errors=errors)
+        if outcome is not None:
+            (tmp / "pick.json").write_text(__import__("json").dumps(outcome.to_dict(), indent=1))
+        write_report(result, tmp, scene=scene, errors=errors, outcome=outcome)
         if out.exists():
             shutil.rmtree(out)
         tmp.rename(out)

@@ -60,7 +60,7 @@ def cached_scene(args: argparse.Namespace, say) -> Path:
 
 
 def run(args: argparse.Namespace) -> int:
-    from binpick.cli._output import summary, write_outputs
+    from binpick.cli._output import execute_if_simulated, summary, write_outputs
     from binpick.eval import pick_errors
     from binpick.io import load_bundle
     from binpick.pipeline import calibrate_photometric, calibrate_stereo, load_tables, table_paths
@@ -85,12 +85,16 @@ def run(args: argparse.Namespace) -> int:
     result = run_pipeline(scene, cfg, tables=tables, progress=lambda stage: say(f"  {stage}"))
     errors = pick_errors(result, scene)
     result.errors = errors
+    outcome = None
+    if result.ok:
+        say("executing the grasp in MuJoCo")
+        outcome = execute_if_simulated(result, scene)
     say(f"writing {args.out}/")
-    write_outputs(result, args.out, scene=scene, errors=errors)
+    write_outputs(result, args.out, scene=scene, errors=errors, outcome=outcome)
     print(
         f"binpick demo: {len(scene.parts)} {'+'.join(models(args))} parts in a bin, "
         f"{scene.cameras['photometric'].width}x{scene.cameras['photometric'].height}, seed {args.seed}"
     )
-    print(summary(result, errors))
+    print(summary(result, errors, outcome))
     print(f"report: {args.out / 'report.html'}   ({time.perf_counter() - t0:.1f} s in all)")
     return 0 if result.ok else 1

@@ -23,12 +23,13 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
     p.add_argument("bundle", type=Path, help="bundle folder (scene.json, images, optional truth.npz)")
     p.add_argument("--out", type=Path, help="output folder (default: <bundle>-pick)")
     p.add_argument("--json", action="store_true", help="print result.json to stdout instead of the summary")
+    p.add_argument("--no-execute", action="store_true", help="do not carry a simulated bundle's grasp out in MuJoCo")
     add_config_arguments(p)
     p.set_defaults(func=run)
 
 
 def run(args: argparse.Namespace) -> int:
-    from binpick.cli._output import summary, write_outputs
+    from binpick.cli._output import execute_if_simulated, summary, write_outputs
     from binpick.eval import pick_errors
     from binpick.io import load_bundle
     from binpick.pipeline import load_tables
@@ -41,10 +42,11 @@ def run(args: argparse.Namespace) -> int:
     errors = pick_errors(result, scene) if scene.truth else {}
     result.errors = errors
     out = args.out or args.bundle.with_name(args.bundle.name + "-pick")
-    write_outputs(result, out, scene=scene, errors=errors)
+    outcome = None if args.no_execute else execute_if_simulated(result, scene)
+    write_outputs(result, out, scene=scene, errors=errors, outcome=outcome)
     if args.json:
         print(result.to_json())
     else:
-        print(summary(result, errors))
+        print(summary(result, errors, outcome))
         print(f"wrote {out}/report.html, result.json, elevation.ply", file=sys.stderr)
     return 0 if result.ok else 1

@@ -623,8 +623,29 @@ def _page(result: Any, sections: list[_Section], scene: Any, summary: list[tuple
     return "\n".join(parts) + "\n"
 
 
+def _pick_section(outcome: Any, figs: _Figures, result: Any) -> _Section:
+    from binpick.report.pick_strip import pick_strip_figure
+
+    s = _Section("pick", "8. The pick, executed in simulation",
+                 "The chosen grasp carried out by a parallel-jaw hand in MuJoCo: approach along the planned "
+                 "direction, close, lift 100 mm, hold 1 s — as the PUMA arm did in the paper.")
+    plan = result.intermediates.get("plan")
+    s.figures.append(figs.draw(
+        "pick", "Pickup motion (Fig. 16)",
+        "“Pickup motion by the PUMA arm” (Fig. 16), here the simulated hand at the end of each phase.",
+        lambda: pick_strip_figure(outcome, gripper=getattr(plan, "gripper", None)), wide=True))
+    s.tables.append(("Outcome", [
+        ("lifted", "yes" if outcome.lifted else f"no — {outcome.reason}"),
+        ("collided before closing", "yes" if outcome.collided_before_close else "no"),
+        ("part picked", str(outcome.target_id)),
+        ("lift of the part", _f(outcome.lift_height_mm, 1, " mm")),
+        ("other parts lifted", ", ".join(map(str, outcome.others_lifted)) or "none"),
+    ]))
+    return s
+
+
 def write_report(
-    result: Any, out_dir: str | os.PathLike, *, scene: Any = None, errors: dict | None = None
+    result: Any, out_dir: str | os.PathLike, *, scene: Any = None, errors: dict | None = None, outcome: Any = None
 ) -> Path:
     """Write the report of one pick: ``out_dir/report.html`` and its figures in ``out_dir/figures/``.
 
@@ -648,6 +669,9 @@ def write_report(
     errors : dict, optional
         Errors against ground truth to show (as from :func:`binpick.eval.pick_errors`); defaults to
         ``result.errors``, else computed from ``scene``.
+    outcome : PickOutcome, optional
+        The grasp executed in the simulator (:func:`binpick.sim.execute`): adds the pick, phase by
+        phase, as the paper's Fig. 16.
 
     Returns
     -------
@@ -673,7 +697,10 @@ def write_report(
             from binpick.eval import pick_errors
 
             errors = pick_errors(result, scene)
-    sections = _build_sections(result, _Figures(folder), scene, errors)
+    figs = _Figures(folder)
+    sections = _build_sections(result, figs, scene, errors)
+    if outcome is not None:
+        sections.append(_pick_section(outcome, figs, result))
     files = [n for n in ("result.json", "elevation.ply") if (out / n).exists()]
     page = _page(result, sections, scene, _summary_rows(result, result.intermediates), files)
     path = out / REPORT_NAME
