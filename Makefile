@@ -4,7 +4,7 @@ PYTHON ?= python3.11
 VENV := .venv
 STAMP := $(VENV)/.installed
 
-.PHONY: demo test lint venv clean sysdeps
+.PHONY: demo test lint venv clean sysdeps figures evaluation
 
 # System packages: Debian's LLVM 19 lets Mitsuba use its faster llvm variant (binpick falls back to
 # scalar_rgb without it); Chromium checks the HTML report in a headless browser.
@@ -36,8 +36,19 @@ test: $(STAMP)
 	$(VENV)/bin/ruff check src tests
 	$(VENV)/bin/python -m pytest -n 2 -q
 
+# The README's pictures, from a demo run.
+figures: demo
+	$(VENV)/bin/python docs/make_figures.py
+
+# docs/EVALUATION.md: strategies compared over simulated piles, picks executed in MuJoCo (Dask).
+EVAL_SCENES ?= 30
+evaluation: $(STAMP)
+	$(VENV)/bin/binpick eval --scenes $(EVAL_SCENES) --objects 10 --strategy simple,ring2d,ring3d --out eval/piles10
+	$(VENV)/bin/binpick eval --clear --scenes 5 --objects 10 --strategy ring3d --out eval/clearing10
+	$(VENV)/bin/python docs/make_evaluation.py eval/piles10 eval/clearing10 > docs/EVALUATION.md
+
 lint: $(STAMP)
 	$(VENV)/bin/ruff check src tests
 
 clean:
-	rm -rf $(VENV) build src/*.egg-info .pytest_cache
+	rm -rf $(VENV) build src/*.egg-info .pytest_cache binpick-demo

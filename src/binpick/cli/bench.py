@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import math
 import sys
 
 from binpick import bench
@@ -27,7 +28,9 @@ def run(args: argparse.Namespace) -> int:
     rows = []
     for r in bench.run(args.name, quick=args.quick):
         if args.json:
-            print(json.dumps(r), flush=True)
+            # a method that measured nothing has no figure: JSON null, not the non-standard NaN
+            value = r["value"] if math.isfinite(r["value"]) else None
+            print(json.dumps({**r, "value": value}), flush=True)
         rows.append(r)
     if not args.json:
         print(bench.format_table(rows))

@@ -139,8 +139,9 @@ def _region_cells(region: Region, elevation: ElevationMap, camera: Camera) -> tu
                            g[ii, jj]])
     uv = camera.project(pts)
     ok = np.all(np.isfinite(uv), axis=1)
-    u = np.rint(uv[:, 0]).astype(np.int64, copy=False) if ok.any() else np.zeros(len(pts), dtype=np.int64)
-    v = np.rint(uv[:, 1]).astype(np.int64, copy=False) if ok.any() else np.zeros(len(pts), dtype=np.int64)
+    safe = np.where(ok[:, None], uv, -1.0)  # points behind the camera fall outside the image, not into a cast
+    u = np.rint(safe[:, 0]).astype(np.int64)
+    v = np.rint(safe[:, 1]).astype(np.int64)
     h, w = region.mask.shape
     ok &= (u >= 0) & (u < w) & (v >= 0) & (v < h)
     inside = np.zeros(len(pts), dtype=bool)
