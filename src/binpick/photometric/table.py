@@ -50,6 +50,9 @@ _NOISE_SIGMAS = 2.5
 _NEIGHBOURS = 8
 _BANDWIDTH_SIGMAS = 1.0
 _CELLS_PER_TOLERANCE = 1.0  # default cell edge = the tolerance; the fine table's is a third
+# The 2-D albedo-free table is small, so its cells can be finer than the tolerance: a quarter of it
+# takes the quantisation error below the noise (rendered matte pile: median 1.70 deg -> 1.12 deg).
+_CELLS_PER_TOLERANCE_SIMPLEX = 4.0
 _CHUNK = 200_000
 
 
@@ -187,7 +190,7 @@ class LookupTable:
         region : (H, W) array_like of bool
             The target region.
         bins : int, optional
-            Cells per index coordinate; by default cells a third of the tolerance wide, within ``max_bytes``.
+            Cells per index coordinate; by default three times finer than this table's default, within ``max_bytes``.
         max_bytes : int
             Memory budget of the new table, bytes.
 
@@ -213,7 +216,7 @@ class LookupTable:
             msg = "the region's brightness lies outside this table's range: nothing to refine"
             raise InputError(msg)
         nb = bins if bins is not None else _default_bins(
-            hi - lo, self.tolerance, max_bytes, per_tolerance=3 * _CELLS_PER_TOLERANCE
+            hi - lo, self.tolerance, max_bytes, per_tolerance=3 * _cells_per_tolerance(self.mode)
         )
         fine = _build(
             _index_coordinates(self.samples.astype(np.float64), self.mode),
@@ -300,9 +303,10 @@ def calibrate(
     mode : {'brightness', 'albedo_free'}
         Index by the triple (same albedo as the calibration object) or by the normalised triple.
     bins : int, optional
-        Cells per index coordinate; by default cells as wide as the tolerance (cells finer than the noise
-        buy no accuracy but cost speed: see :meth:`LookupTable.refine` for the fine pass), and no
-        more than fit in ``max_bytes``.
+        Cells per index coordinate; by default cells as wide as the tolerance in ``'brightness'`` mode
+        (finer 3-D cells cost memory and speed: see :meth:`LookupTable.refine` for the fine pass) and
+        a quarter of it in ``'albedo_free'`` mode (the 2-D table stays small, and the finer cells take
+        the quantisation error below the noise's), and no more than fit in ``max_bytes``.
     dark : float or (3,) array_like, optional
         Shadow level per channel. By default the calibration object's darkest level (its attached
         shadows) plus three times its noise, or 2 % of its range if that is larger.
@@ -421,7 +425,9 @@ def _calibrate_samples(
     else:
         lo = np.maximum(coords.min(0) - tol, 0.0)
         hi = np.minimum(coords.max(0) + tol, 1.0) + 1e-9
-    nb = bins if bins is not None else _default_bins(hi - lo, tol, max_bytes, per_tolerance=_CELLS_PER_TOLERANCE)
+    nb = bins if bins is not None else _default_bins(
+        hi - lo, tol, max_bytes, per_tolerance=_cells_per_tolerance(mode)
+    )
     nb = _check_bins(nb, c, max_bytes)
     index, pal_n, pal_m, step = _build(coords, nrm, _magnitude(tri, mode), lo, hi, nb, tol, _bandwidth(noise))
     h, w = imgs.shape[1:]
@@ -512,6 +518,11 @@ def _build(
     mag = wm[filled] / wc[filled]
     index.reshape(-1)[cand[filled]] = np.arange(int(filled.sum()), dtype=np.int32)
     return index, n.astype(np.float32), mag.astype(np.float32), step
+
+
+def _cells_per_tolerance(mode: str) -> float:
+    """Default cells across the tolerance: one in the 3-D table, more in the small 2-D one."""
+    return _CELLS_PER_TOLERANCE if mode == "brightness" else _CELLS_PER_TOLERANCE_SIMPLEX
 
 
 def _bandwidth(noise: NDArray[np.float64]) -> float:
