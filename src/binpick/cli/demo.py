@@ -80,9 +80,10 @@ def run(args: argparse.Namespace) -> int:
         pp.parent.mkdir(exist_ok=True)
         calibrate_photometric(scene, cfg).save(pp)
         calibrate_stereo(scene).save(sp)
-    tables, _ = load_tables(bundle, scene, cfg)
+    tables, source = load_tables(bundle, scene, cfg)
     say("running the pipeline")
     result = run_pipeline(scene, cfg, tables=tables, progress=lambda stage: say(f"  {stage}"))
+    result.calibration = source
     errors = pick_errors(result, scene)
     result.errors = errors
     outcome = None

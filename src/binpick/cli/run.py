@@ -37,8 +37,9 @@ def run(args: argparse.Namespace) -> int:
 
     cfg = config_from_args(args)
     scene = load_bundle(args.bundle)
-    tables, _ = load_tables(args.bundle, scene, cfg)
+    tables, source = load_tables(args.bundle, scene, cfg)
     result = run_pipeline(scene, cfg, tables=tables)
+    result.calibration = source
     errors = pick_errors(result, scene) if scene.truth else {}
     result.errors = errors
     out = args.out or args.bundle.with_name(args.bundle.name + "-pick")
