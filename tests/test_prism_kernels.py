@@ -65,3 +65,18 @@ def test_laplacian_of_gaussian_zero_on_constant_and_sign_of_a_dot() -> None:
         laplacian_of_gaussian(flat, 0.0)
     with pytest.raises(InputError):
         pack_signs(flat > 0, patch=12)
+
+
+@pytest.mark.parametrize("distortion", [(0.0, 0.0, 0.0, 0.0, 0.0), (-0.05, 0.01, 0.002, -0.001, 0.003)])
+def test_plane_points_numba_matches_numpy(distortion: tuple[float, ...]) -> None:
+    from binpick.geometry import Camera
+
+    cam = Camera.looking_at((40.0, -30.0, 600.0), (0.0, 0.0, 0.0), width=48, height=36, fov_x_deg=50.0,
+                            distortion=distortion)
+    rng = np.random.default_rng(3)
+    height = rng.uniform(0.0, 150.0, (36, 48)).astype(np.float32)
+    height[rng.random((36, 48)) < 0.2] = np.nan
+    a, b = K.plane_points_numba(cam, height), K.plane_points_numpy(cam, height)
+    np.testing.assert_array_equal(np.isnan(a), np.isnan(b))
+    np.testing.assert_allclose(a, b, rtol=0, atol=1e-9)
+    np.testing.assert_allclose(a[..., 2], np.where(np.isnan(height), np.nan, height), atol=1e-9)

@@ -21,6 +21,7 @@ from numpy.typing import ArrayLike, NDArray
 from binpick._validate import as_image
 from binpick.errors import CalibrationError, InputError
 from binpick.geometry import Camera
+from binpick.prism._kernels import plane_points
 from binpick.prism.maps import DisparityMap, ElevationMap
 from binpick.prism.matching import match
 
@@ -85,12 +86,24 @@ class HeightTable:
     # -- evaluation ------------------------------------------------------------------------------
 
     def _basis(self, u: NDArray, v: NDArray) -> NDArray[np.float64]:
+        x, y = self._normalised(u, v)
+        return np.stack([x**i * y**k for i, k in _monomials(self.spatial_degree)], axis=-1)
+
+    def _normalised(self, u: ArrayLike, v: ArrayLike) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
         h, w = self.image_shape
         x = (np.asarray(u, dtype=np.float64) - (w - 1) / 2) / (w / 2)
         y = (np.asarray(v, dtype=np.float64) - (h - 1) / 2) / (h / 2)
-        return np.stack([x**i * y**k for i, k in _monomials(self.spatial_degree)], axis=-1)
+        return x, y
 
-    def _uv(self, shape: tuple[int, ...], u: ArrayLike | None, v: ArrayLike | None) -> tuple[NDArray, NDArray]:
+    def _spatial(
+        self, coef: NDArray[np.float64], shape: tuple[int, ...], u: ArrayLike | None, v: ArrayLike | None
+    ) -> NDArray[np.float64]:
+        """The 2-D polynomials ``coef`` ``(R, P)`` at the pixels ``(u, v)`` of a ``shape`` array: ``(R, *shape)``.
+
+        Positions on a grid — none given (every pixel of the calibrated image), or a row of ``u`` and a
+        column of ``v`` — are evaluated separably, ``V_y C V_x^T``, without the per-pixel monomials.
+        """
+        coef = np.asarray(coef, dtype=np.float64).reshape(-1, len(_monomials(self.spatial_degree)))
         if u is None or v is None:
             if tuple(shape) != tuple(self.image_shape):
                 msg = (
@@ -98,22 +111,35 @@ class HeightTable:
                     f"image shape {tuple(self.image_shape)}"
                 )
                 raise InputError(msg)
-            vv, uu = np.mgrid[0 : shape[0], 0 : shape[1]]
-            return uu, vv
-        return np.broadcast_to(np.asarray(u, np.float64), shape), np.broadcast_to(np.asarray(v, np.float64), shape)
+            grid = (np.arange(shape[1], dtype=np.float64), np.arange(shape[0], dtype=np.float64))
+        else:
+            grid = _grid_axes(shape, u, v)
+        if grid is not None:
+            x, y = self._normalised(*grid)
+            powers = np.arange(self.spatial_degree + 1)
+            vx, vy = x[:, None] ** powers, y[:, None] ** powers
+            c = np.zeros((coef.shape[0], powers.size, powers.size))
+            for m, (i, k) in enumerate(_monomials(self.spatial_degree)):
+                c[:, k, i] = coef[:, m]
+            # einsum's own loops: OpenBLAS threads crawl on a loaded machine for products this thin
+            return np.einsum("hk,rkw->rhw", vy, np.einsum("rki,wi->rkw", c, vx))
+        uu = np.broadcast_to(np.asarray(u, np.float64), shape)
+        vv = np.broadcast_to(np.asarray(v, np.float64), shape)
+        return np.moveaxis(self._basis(uu, vv) @ coef.T, -1, 0)
 
     def height(
         self, disparity: ArrayLike, u: ArrayLike | None = None, v: ArrayLike | None = None
     ) -> NDArray[np.float64]:
         """Height (world z, mm) of disparity ``d`` seen at left pixels ``(u, v)`` (default: every pixel)."""
         d = np.asarray(disparity, dtype=np.float64)
-        uu, vv = self._uv(d.shape, u, v)
-        b = self._basis(uu, vv)
+        num_c = self._spatial(self.height_coef, d.shape, u, v)
+        den_c = self._spatial(self.denom_coef, d.shape, u, v)[0]
         t = (d - self.d_center) / self.d_scale
         num = np.zeros(d.shape)
-        for j in range(self.height_coef.shape[0] - 1, -1, -1):
-            num = num * t + b @ self.height_coef[j]
-        den = 1.0 + t * (b @ self.denom_coef)
+        for j in range(num_c.shape[0] - 1, -1, -1):
+            num *= t
+            num += num_c[j]
+        den = 1.0 + t * den_c
         with np.errstate(divide="ignore", invalid="ignore"):
             return num / den
 
@@ -122,12 +148,12 @@ class HeightTable:
     ) -> NDArray[np.float64]:
         """Predicted vertical disparity (pixels) of disparity ``d`` at left pixels ``(u, v)``."""
         d = np.asarray(disparity, dtype=np.float64)
-        uu, vv = self._uv(d.shape, u, v)
-        b = self._basis(uu, vv)
+        coef = self._spatial(self.vertical_coef, d.shape, u, v)
         t = np.nan_to_num((d - self.d_center) / self.d_scale)
         out = np.zeros(d.shape)
-        for j in range(self.vertical_coef.shape[0] - 1, -1, -1):
-            out = out * t + b @ self.vertical_coef[j]
+        for j in range(coef.shape[0] - 1, -1, -1):
+            out *= t
+            out += coef[j]
         return out
 
     def elevation(
@@ -177,7 +203,7 @@ class HeightTable:
             return ElevationMap(height.copy(), np.zeros(2), 1.0, height, None, frame="pixel")
         if (cam.height, cam.width) != tuple(self.image_shape):
             cam = cam.with_size(self.image_shape[1], self.image_shape[0])
-        points = _plane_points(cam, height)
+        points = plane_points(cam, height)
         return ElevationMap(*_rasterise(points, grid_step, bounds), height, points.astype(np.float32))
 
     # -- files -----------------------------------------------------------------------------------
@@ -219,14 +245,17 @@ def load_heights(path: str | os.PathLike) -> HeightTable:
     return HeightTable.load(path)
 
 
-def _plane_points(cam: Camera, height: NDArray[np.float32]) -> NDArray[np.float64]:
-    """World points where the left pixels' rays meet the planes ``z = height`` (NaN where unknown)."""
-    rays = cam.pixel_rays(cam.pixel_grid())  # camera frame, z = 1, undistorted
-    world_dirs = rays @ cam.pose.rotation  # R^T r
-    c = cam.center
-    with np.errstate(divide="ignore", invalid="ignore"):
-        t = (height.astype(np.float64) - c[2]) / world_dirs[..., 2]
-    return c + t[..., None] * world_dirs
+def _grid_axes(
+    shape: tuple[int, ...], u: ArrayLike | None, v: ArrayLike | None
+) -> tuple[NDArray[np.float64], NDArray[np.float64]] | None:
+    """``(u, v)`` as the axes of a grid, when ``u`` is a row ``(W,)``/``(1, W)`` and ``v`` a column ``(H, 1)``."""
+    if u is None or v is None or len(shape) != 2:
+        return None
+    ua, va = np.asarray(u), np.asarray(v)
+    h, w = shape
+    if ua.shape in ((w,), (1, w)) and va.shape == (h, 1):
+        return ua.astype(np.float64).ravel(), va.astype(np.float64).ravel()
+    return None
 
 
 def _rasterise(

@@ -546,8 +546,8 @@ class _VerticalGuide:
     def predict(self, disparity: NDArray, factor: int) -> NDArray[np.float32]:
         """Full-resolution vertical offset at each pixel of a level reduced by ``factor``."""
         h, w = disparity.shape
-        vv, uu = np.mgrid[0:h, 0:w].astype(np.float64)
-        u, v = (uu + 0.5) * factor - 0.5, (vv + 0.5) * factor - 0.5
+        u = (np.arange(w, dtype=np.float64) + 0.5) * factor - 0.5  # a row and a column: a grid
+        v = (np.arange(h, dtype=np.float64)[:, None] + 0.5) * factor - 0.5
         return self.table.vertical(disparity, u, v).astype(np.float32)
 
 
