@@ -9,6 +9,7 @@ from pathlib import Path
 
 from binpick.cli._options import add_config_arguments, config_from_args
 from binpick.cli.sim import add_rig_arguments, models, n_images, rig_kwargs
+from binpick.errors import BinpickError
 
 SCENE_VERSION = 1  # bump when the simulator's output changes, so cached demo scenes are rebuilt
 
@@ -75,12 +76,18 @@ def run(args: argparse.Namespace) -> int:
     bundle = cached_scene(args, say)
     scene = load_bundle(bundle)
     pp, sp = table_paths(bundle)
-    if not (pp.is_file() and sp.is_file()):
+    tables = None
+    if pp.is_file() and sp.is_file():
+        try:
+            tables, source = load_tables(bundle, scene, cfg)
+        except BinpickError as e:  # tables cached by another binpick version: make them again
+            say(f"the cached calibration cannot be used ({e})")
+    if tables is None or tables.photometric.mode != cfg.photometric.mode:
         say("calibrating: the photometric lookup table from the sphere, the height tables from the plates")
         pp.parent.mkdir(exist_ok=True)
         calibrate_photometric(scene, cfg).save(pp)
         calibrate_stereo(scene).save(sp)
-    tables, source = load_tables(bundle, scene, cfg)
+        tables, source = load_tables(bundle, scene, cfg)
     say("running the pipeline")
     result = run_pipeline(scene, cfg, tables=tables, progress=lambda stage: say(f"  {stage}"))
     result.calibration = source
