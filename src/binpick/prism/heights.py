@@ -66,7 +66,7 @@ class HeightTable:
     plate_heights : (K,) ndarray
         Heights of the calibration plates, mm.
     disparity_range : (float, float)
-        Disparities seen on the plates; outside it the tables extrapolate.
+        Disparities seen on the plates (of the matches the fit kept); outside it the tables extrapolate.
     residuals : dict
         Fit statistics per plate: ``'median_mm'``, ``'p95_mm'``, ``'valid_pct'`` lists.
     """
@@ -406,6 +406,10 @@ def calibrate_heights(
         (float(d.min()), float(d.max())),
     )
     res = table.height(d, u, v) - h
+    # The range of the plates' disparities, without the few mismatches that the fit rejects: it bounds the
+    # search of every later match, so one stray plate match must not widen it.
+    fits = np.abs(res) <= max(4.0 * 1.4826 * float(np.median(np.abs(res))), 1.0)
+    seen = (float(d[fits].min()), float(d[fits].max())) if fits.any() else (float(d.min()), float(d.max()))
     med, p95 = [], []
     for k in range(len(pairs)):
         r = res[h == heights[k]]
@@ -413,7 +417,7 @@ def calibrate_heights(
         p95.append(float(np.percentile(np.abs(r), 95)))
     return HeightTable(
         shape, d_center, d_scale, hc, dc, vc, int(spatial_degree), camera, heights,
-        (float(d.min()), float(d.max())), {"median_mm": med, "p95_mm": p95, "valid_pct": valid_pct},
+        seen, {"median_mm": med, "p95_mm": p95, "valid_pct": valid_pct},
     )
 
 
