@@ -53,6 +53,9 @@ _CELLS_PER_TOLERANCE = 1.0  # default cell edge = the tolerance; the fine table'
 # The 2-D albedo-free table is small, so its cells can be finer than the tolerance: a quarter of it
 # takes the quantisation error below the noise (rendered matte pile: median 1.70 deg -> 1.12 deg).
 _CELLS_PER_TOLERANCE_SIMPLEX = 4.0
+# The fine tables of refine: three times finer in 3-D; in 2-D half as fine again as the (already fine)
+# default, since cells below about a sixth of the tolerance gain nothing and slow the build.
+_FINE_CELLS_PER_TOLERANCE = {"brightness": 3.0, "albedo_free": 6.0}
 _CHUNK = 200_000
 
 
@@ -190,7 +193,9 @@ class LookupTable:
         region : (H, W) array_like of bool
             The target region.
         bins : int, optional
-            Cells per index coordinate; by default three times finer than this table's default, within ``max_bytes``.
+            Cells per index coordinate; by default three times finer than the default of
+            :func:`calibrate` (1.5 times in ``'albedo_free'`` mode, whose default is already fine), within
+            ``max_bytes``.
         max_bytes : int
             Memory budget of the new table, bytes.
 
@@ -216,7 +221,7 @@ class LookupTable:
             msg = "the region's brightness lies outside this table's range: nothing to refine"
             raise InputError(msg)
         nb = bins if bins is not None else _default_bins(
-            hi - lo, self.tolerance, max_bytes, per_tolerance=3 * _cells_per_tolerance(self.mode)
+            hi - lo, self.tolerance, max_bytes, per_tolerance=_FINE_CELLS_PER_TOLERANCE[self.mode]
         )
         fine = _build(
             _index_coordinates(self.samples.astype(np.float64), self.mode),
