@@ -144,6 +144,22 @@ def test_albedo_free_same_normals_at_two_albedos() -> None:
     assert np.median(b.albedo[both]) == pytest.approx(1.0, rel=0.02)
 
 
+def test_albedo_free_cells_finer_than_the_tolerance(matte_torus: syn.Scene) -> None:
+    coarse = pm.calibrate_sphere(syn.sphere(noise=NOISE, seed=1).images, mode="albedo_free")
+    assert np.all(coarse.step <= coarse.tolerance / 3.5)  # a quarter of it by default
+    lit = _lit(matte_torus)
+    one_cell = pm.calibrate_sphere(
+        syn.sphere(noise=NOISE, seed=1).images, mode="albedo_free",
+        bins=int(np.ceil(np.max(coarse.step * np.asarray(coarse.bins)) / coarse.tolerance)),
+    )
+    errors = []
+    for table in (coarse, one_cell):
+        nm = table.apply(matte_torus.images)
+        errors.append(np.median(syn.errors_deg(nm.normals, matte_torus.normals, lit & nm.valid)))
+    assert errors[0] < errors[1]  # the quantisation error falls with the cell size
+    assert errors[0] < 1.0  # degrees
+
+
 def test_brightness_table_refuses_another_albedo(matte_table: LookupTable) -> None:
     dim = syn.torus_on_floor(albedo=0.5, seed=3)
     nm = matte_table.apply(dim.images)
