@@ -12,7 +12,7 @@ from binpick.errors import InputError
 from binpick.geometry import RigidTransform
 from binpick.grasp.plan import Grasp
 from binpick.sim import Bin, Pile, PlacedPart, SettleReport
-from binpick.sim.execute import PHASES
+from binpick.sim.pick import PHASES
 
 DOWN = np.array([0.0, 0.0, -1.0])
 RADIAL = np.array([1.0, 0.0, 0.0])

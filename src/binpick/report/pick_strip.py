@@ -17,7 +17,7 @@ from mpl_toolkits.mplot3d.axes3d import Axes3D
 
 from binpick.errors import InputError
 from binpick.grasp.gripper import Gripper
-from binpick.sim.execute import PickOutcome, Snapshot
+from binpick.sim.pick import PickOutcome, Snapshot
 
 __all__ = ["pick_strip", "pick_strip_figure"]
 
