@@ -80,3 +80,17 @@ def test_plane_points_numba_matches_numpy(distortion: tuple[float, ...]) -> None
     np.testing.assert_array_equal(np.isnan(a), np.isnan(b))
     np.testing.assert_allclose(a, b, rtol=0, atol=1e-9)
     np.testing.assert_allclose(a[..., 2], np.where(np.isnan(height), np.nan, height), atol=1e-9)
+
+
+@pytest.mark.parametrize("nearest", [True, False])
+def test_fill_rows_numba_matches_numpy(nearest: bool) -> None:
+    rng = np.random.default_rng(5)
+    field = rng.normal(size=(23, 31)).astype(np.float32)
+    valid = rng.random((23, 31)) < 0.3
+    valid[4] = False  # a row without any valid entry
+    valid[7, :] = True
+    a, ok_a = K.fill_rows_numba(field, valid, nearest)
+    b, ok_b = K.fill_rows_numpy(field, valid, nearest)
+    np.testing.assert_array_equal(a, b)
+    np.testing.assert_array_equal(ok_a, ok_b)
+    assert not ok_a[4] and ok_a[7]

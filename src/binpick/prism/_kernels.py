@@ -7,6 +7,7 @@ the tests check that they agree on random input.
 * :func:`band_peaks` — the correlation peak of each pixel over its own band, its sub-pixel position,
   agreement and distinctiveness, without storing the volume (what matching uses).
 * :func:`pack_rows` — the packed sign descriptors themselves.
+* :func:`fill_rows` — invalid entries of a field from the nearest valid ones on their row.
 * :func:`plane_points` — where the left camera's pixel rays meet the planes of their heights (elevation).
 """
 
@@ -28,6 +29,9 @@ __all__ = [
     "correlate",
     "correlate_numba",
     "correlate_numpy",
+    "fill_rows",
+    "fill_rows_numba",
+    "fill_rows_numpy",
     "pack_rows",
     "pack_rows_numba",
     "pack_rows_numpy",
@@ -505,3 +509,91 @@ def plane_points_numba(camera: Camera, height: NDArray[np.float32]) -> NDArray[n
 
 
 plane_points = plane_points_numba
+
+
+# --- filling a field along its rows ----------------------------------------------------------------
+
+
+def fill_rows_numpy(
+    field: NDArray[np.float32], valid: NDArray[np.bool_], nearest: bool
+) -> tuple[NDArray[np.float32], NDArray[np.bool_]]:
+    """Invalid entries of each row from the nearest valid entries to their left and right.
+
+    Parameters
+    ----------
+    field : (H, W) float32 ndarray
+    valid : (H, W) bool ndarray
+    nearest : bool
+        True: the nearer of the two (the left one on a tie). False: the smaller of the two (a farther
+        surface, as an occluded pixel sees). Where only one side has a valid entry, that one.
+
+    Returns
+    -------
+    filled : (H, W) float32 ndarray
+        Valid entries unchanged; invalid ones filled; rows without a valid entry take the field's value
+        at their last column (they are to be filled otherwise).
+    row_ok : (H,) bool ndarray
+        Rows with at least one valid entry.
+    """
+    h, w = field.shape
+    cols = np.arange(w)
+    left = np.maximum.accumulate(np.where(valid, cols, -1), axis=1)
+    right = np.minimum.accumulate(np.where(valid, cols, w)[:, ::-1], axis=1)[:, ::-1]
+    rows = np.arange(h)[:, None]
+    has_l, has_r = left >= 0, right < w
+    fl = field[rows, np.clip(left, 0, w - 1)]
+    fr = field[rows, np.clip(right, 0, w - 1)]
+    if nearest:
+        pick = np.where(has_l & (~has_r | (cols - left <= right - cols)), fl, fr)
+    else:
+        pick = np.where(has_l & has_r, np.minimum(fl, fr), np.where(has_l, fl, fr))
+    out = np.where(valid, field, pick).astype(np.float32)
+    return out, valid.any(axis=1)
+
+
+@njit(cache=True, nogil=True)
+def _fill_rows_numba(field, valid, nearest, out, row_ok):  # pragma: no cover - compiled
+    h, w = field.shape
+    right = np.empty(w, dtype=np.int64)
+    for y in range(h):
+        nxt = w
+        for x in range(w - 1, -1, -1):
+            if valid[y, x]:
+                nxt = x
+            right[x] = nxt
+        prev = -1
+        for x in range(w):
+            if valid[y, x]:
+                prev = x
+                out[y, x] = field[y, x]
+                continue
+            r = right[x]
+            fl = field[y, max(prev, 0)]
+            fr = field[y, min(r, w - 1)]
+            if prev >= 0 and r < w:
+                if nearest:
+                    out[y, x] = fl if x - prev <= r - x else fr
+                else:
+                    out[y, x] = min(fl, fr)
+            elif prev >= 0:
+                out[y, x] = fl
+            else:
+                out[y, x] = fr
+        row_ok[y] = right[0] < w
+
+
+def fill_rows_numba(
+    field: NDArray[np.float32], valid: NDArray[np.bool_], nearest: bool
+) -> tuple[NDArray[np.float32], NDArray[np.bool_]]:
+    """The compiled twin of :func:`fill_rows_numpy` (same signature, same result)."""
+    h, w = field.shape
+    out = np.empty((h, w), dtype=np.float32)
+    row_ok = np.empty(h, dtype=np.bool_)
+    _fill_rows_numba(
+        np.ascontiguousarray(field, dtype=np.float32), np.ascontiguousarray(valid, dtype=np.bool_), bool(nearest),
+        out, row_ok,
+    )
+    return out, row_ok
+
+
+fill_rows = fill_rows_numba

@@ -17,7 +17,7 @@ from numpy.typing import ArrayLike, NDArray
 
 from binpick._validate import as_image
 from binpick.errors import InputError
-from binpick.prism._kernels import EQUIANGULAR, PARABOLA, band_peaks
+from binpick.prism._kernels import EQUIANGULAR, PARABOLA, band_peaks, fill_rows
 from binpick.prism.filters import laplacian_of_gaussian, pack_signs, sigma_of_width
 from binpick.prism.maps import DisparityMap
 
@@ -255,37 +255,18 @@ def _fill(field: NDArray[np.float32], valid: NDArray[np.bool_]) -> NDArray[np.fl
         return field
     if not valid.any():
         return np.zeros_like(field)
-    out, row_ok = _fill_rows(field, valid, nearest=True)
+    out, row_ok = fill_rows(field, valid, True)
     if not row_ok.all():
-        out = _fill_rows(out.T, np.broadcast_to(row_ok[:, None], out.shape).T, nearest=True)[0].T
+        out = fill_rows(out.T, np.broadcast_to(row_ok[:, None], out.shape).T, True)[0].T
     return np.ascontiguousarray(out)
 
 
 def _fill_background(field: NDArray[np.float32], valid: NDArray[np.bool_]) -> NDArray[np.float32]:
     """Invalid entries take the smaller of the nearest valid values left and right on their row."""
-    out, row_ok = _fill_rows(field, valid, nearest=False)
+    out, row_ok = fill_rows(field, valid, False)
     if not row_ok.all():
-        out = _fill_rows(out.T, np.broadcast_to(row_ok[:, None], out.shape).T, nearest=True)[0].T
+        out = fill_rows(out.T, np.broadcast_to(row_ok[:, None], out.shape).T, True)[0].T
     return np.ascontiguousarray(out, dtype=np.float32)
-
-
-def _fill_rows(
-    field: NDArray[np.float32], valid: NDArray[np.bool_], *, nearest: bool
-) -> tuple[NDArray[np.float32], NDArray[np.bool_]]:
-    h, w = field.shape
-    cols = np.arange(w)
-    left = np.maximum.accumulate(np.where(valid, cols, -1), axis=1)
-    right = np.minimum.accumulate(np.where(valid, cols, w)[:, ::-1], axis=1)[:, ::-1]
-    rows = np.arange(h)[:, None]
-    has_l, has_r = left >= 0, right < w
-    fl = field[rows, np.clip(left, 0, w - 1)]
-    fr = field[rows, np.clip(right, 0, w - 1)]
-    if nearest:
-        pick = np.where(has_l & (~has_r | (cols - left <= right - cols)), fl, fr)
-    else:
-        pick = np.where(has_l & has_r, np.minimum(fl, fr), np.where(has_l, fl, fr))
-    out = np.where(valid, field, pick).astype(np.float32)
-    return out, valid.any(axis=1)
 
 
 def _match_levels(
