@@ -27,6 +27,7 @@ if TYPE_CHECKING:
 __all__ = ["match"]
 
 Subpixel = Literal["parabola", "equiangular"]
+_REWARPS = 1
 
 
 @dataclass(frozen=True)
@@ -41,6 +42,7 @@ class _Level:
     dense_d: NDArray[np.float32] | None = None  # the disparity everywhere, invalid pixels filled
     dense_e: NDArray[np.float32] | None = None
     descriptors: tuple[NDArray[np.uint64], NDArray[np.uint64]] | None = None  # full resolution, if made
+    consistent: NDArray[np.bool_] | None = None  # the left-right check, where the level made it itself
 
 
 def match(
@@ -59,6 +61,7 @@ def match(
     refine: int = 2,
     left_right_check: bool = True,
     left_right_tolerance: float = 1.0,
+    speckle_size: int = 100,
     fill: bool = False,
     heights: HeightTable | None = None,
     grid_shape: tuple[int, int] = (36, 26),
@@ -94,6 +97,9 @@ def match(
         Also match right to left and keep only matches that agree within ``left_right_tolerance`` px.
     left_right_tolerance : float
         Pixels.
+    speckle_size : int
+        Drop islands of matches smaller than this many pixels (4-connected, neighbours within 1 px of
+        disparity): isolated mismatches. 0 keeps them.
     fill : bool
         Give every pixel a disparity: an unmatched pixel takes the smaller (farther) of the nearest
         matched disparities to its left and right on its row, as an occluded pixel would. Filled pixels
@@ -131,6 +137,12 @@ def match(
     paper, which used the signs only — bringing random-dot pairs to a few hundredths of a pixel. The
     left-right check matches the right image back at full resolution around the left answer only.
 
+    Also a departure: square patches lose surfaces slanted in depth (the bin's walls, the sides of the
+    parts), whose patches shear and stretch between the views. So the finest scale is matched once more
+    on the right image warped by the smoothed first answer, over a narrow band of residual disparity,
+    and the left-right check is made in that warped frame. Islands of fewer than ``speckle_size``
+    matches are then dropped as mismatches.
+
     Examples
     --------
     >>> import numpy as np, binpick as bp
@@ -167,7 +179,7 @@ def match(
     opts = dict(
         widths=widths, factors=factors, patch=patch, band=band, vertical_range=int(vertical_range),
         min_agreement=min_agreement, min_distinctiveness=min_distinctiveness, subpixel=subpixel,
-        refine=int(refine),
+        refine=int(refine), lr_tolerance=float(left_right_tolerance),
     )
     vguide = _vertical_guide(heights, (h, w)) if heights is not None else None
     lv = _match_levels(lf, rf, dmin, dmax, vguide=vguide, **opts)
@@ -175,9 +187,13 @@ def match(
         reason = "no scale found a distinct correlation peak (no usable texture?)"
         return _all_invalid((h, w), reason, grid_shape)
     valid = lv.valid.copy()
-    if left_right_check:
+    if left_right_check and lv.consistent is not None:
+        valid &= lv.consistent
+    elif left_right_check:
         back = _match_back(lf, rf, lv, dmin, dmax, widths[-1], patch, band, int(vertical_range) > 0)
         valid &= _consistent(lv, back, left_right_tolerance)
+    if speckle_size > 0:
+        valid &= ~_speckles(lv.disparity, valid, int(speckle_size))
     disparity = np.where(valid, lv.disparity, np.nan).astype(np.float32)
     vertical = np.where(valid, lv.vertical, np.nan).astype(np.float32)
     quality = np.where(valid, np.clip(2.0 * lv.agreement - 1.0, 0.0, 1.0), 0.0).astype(np.float32)
@@ -284,6 +300,7 @@ def _match_levels(
     min_distinctiveness: float,
     subpixel: Subpixel,
     refine: int,
+    lr_tolerance: float,
     vguide: _VerticalGuide | None,
 ) -> _Level | None:
     """Coarse-guides-fine over all scales; the finest level's result, in full-resolution pixels."""
@@ -339,12 +356,78 @@ def _match_levels(
         result = _upsample_level(result, left.shape, prev_factor)
     else:
         result = replace(result, descriptors=(dl, dr))
+        for _ in range(_REWARPS):
+            result = _rewarp(
+                right, result, sigma=sigma, patch=patch, band=band + 2, kind=kind,
+                vertical=vertical_range > 0 or vguide is not None, min_agreement=min_agreement,
+                min_distinctiveness=min_distinctiveness, d_range=(lo_all + 1, hi_all - 1), tolerance=lr_tolerance,
+            )
     if refine > 0:
         result = _refine(
             left, right, result, sigma=sigma_of_width(widths[-1]) / 2.0, window=3.0 * patch / 16.0,
             iterations=refine, vertical=vertical_range > 0 or vguide is not None,
         )
     return result
+
+
+def _rewarp(
+    right: NDArray[np.float32],
+    lev: _Level,
+    *,
+    sigma: float,
+    patch: int,
+    band: int,
+    kind: int,
+    vertical: bool,
+    min_agreement: float,
+    min_distinctiveness: float,
+    d_range: tuple[int, int],
+    tolerance: float,
+) -> _Level:
+    """The finest match again, on the right image warped by the smoothed match: slanted surfaces.
+
+    A patch on a surface slanted in depth is sheared and stretched between the views, and sign
+    correlation of square patches loses it. Warping the right image by the smooth disparity field of
+    the first match (``right(u - g, v + g_e)``) undoes most of that distortion, so each pixel is matched
+    again over a band of ``±band`` px of *residual* disparity around the field, and the disparity is the
+    residual plus the field where the right pixel lands.
+    """
+    assert lev.descriptors is not None
+    dl = lev.descriptors[0]
+    h, w = right.shape
+    gd = _smooth_field(_fill(np.nan_to_num(lev.disparity), lev.valid))
+    ge = _smooth_field(_fill(np.nan_to_num(lev.vertical), lev.valid)) if vertical else np.zeros_like(gd)
+    uu = np.broadcast_to(np.arange(w, dtype=np.float32), (h, w))
+    vv = np.broadcast_to(np.arange(h, dtype=np.float32)[:, None], (h, w))
+    warped = cv2.remap(right, uu - gd, vv + ge, cv2.INTER_LINEAR, borderMode=cv2.BORDER_REFLECT_101)
+    drw = pack_signs(laplacian_of_gaussian(warped, sigma) > 0, patch=patch)
+    d_lo = np.full((h, w), -band, np.int32)
+    d_n = np.full((h, w), 2 * band + 1, np.int32)
+    n_e = 3 if vertical else 1
+    e_lo = np.full((h, w), -1 if vertical else 0, np.int32)
+    r, er, agreement, distinct, interior = band_peaks(dl, drw, d_lo, d_n, e_lo, n_e, -band + 1, band - 1, kind)
+    mx, my = uu - np.nan_to_num(r), vv + np.nan_to_num(er)
+    d = r + cv2.remap(gd, mx, my, cv2.INTER_LINEAR, borderMode=cv2.BORDER_REPLICATE)
+    e = er + cv2.remap(ge, mx, my, cv2.INTER_LINEAR, borderMode=cv2.BORDER_REPLICATE)
+    ok = interior & (agreement >= min_agreement) & (distinct >= min_distinctiveness)
+    ok &= (d >= d_range[0]) & (d <= d_range[1])
+    # The left-right check in the warped frame: the warped right pixel matches back to the left one.
+    e_back = np.full((h, w), -1 if vertical else 0, np.int32)
+    rb, _, _, _, in_b = band_peaks(drw, dl, d_lo, d_n, e_back, n_e, -band + 1, band - 1, PARABOLA)
+    rb = np.where(in_b, rb, np.nan).astype(np.float32)
+    ur = np.clip(np.rint(uu - np.nan_to_num(r)), 0, w - 1).astype(np.intp)
+    vr = np.clip(np.rint(vv + np.nan_to_num(er)), 0, h - 1).astype(np.intp)
+    consistent = np.abs(rb[vr, ur] + r) <= tolerance
+    return _Level(
+        np.where(ok, d, np.nan).astype(np.float32), np.where(ok, e, np.nan).astype(np.float32),
+        agreement, distinct, ok, descriptors=lev.descriptors, consistent=consistent,
+    )
+
+
+def _smooth_field(f: NDArray[np.float32]) -> NDArray[np.float32]:
+    """A 5 × 5 median, then a Gaussian (σ 2 px): the smooth field a warp can follow."""
+    med = cv2.medianBlur(np.ascontiguousarray(f, dtype=np.float32), 5)
+    return cv2.GaussianBlur(med, (0, 0), 2.0, borderType=cv2.BORDER_REFLECT_101)
 
 
 def _refine(
@@ -406,7 +489,7 @@ def _refine(
     return _Level(
         np.where(valid, d, np.nan).astype(np.float32), np.where(valid, e_out, np.nan).astype(np.float32),
         lev.agreement, lev.distinctiveness, valid, d.astype(np.float32), e_out.astype(np.float32),
-        lev.descriptors,
+        lev.descriptors, lev.consistent,
     )
 
 
@@ -481,6 +564,14 @@ def _match_back(
         e_lo, n_e = np.zeros((h, w), np.int32), 1
     d, _, _, _, interior = band_peaks(dr, dl, d_lo, d_n, e_lo, n_e, -hi_all + 1, -lo_all - 1, PARABOLA)
     return np.where(interior, -d, np.nan).astype(np.float32)
+
+
+def _speckles(disparity: NDArray[np.float32], valid: NDArray[np.bool_], size: int) -> NDArray[np.bool_]:
+    """Valid pixels in 4-connected islands (steps of at most 1 px) of fewer than ``size`` pixels."""
+    none = np.iinfo(np.int16).min
+    fixed = np.where(valid, np.rint(np.clip(np.nan_to_num(disparity) * 16, -32000, 32000)), none).astype(np.int16)
+    cv2.filterSpeckles(fixed, none, size, 16)
+    return valid & (fixed == none)
 
 
 def _consistent(lv: _Level, back: NDArray[np.float32], tol: float) -> NDArray[np.bool_]:
