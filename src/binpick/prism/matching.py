@@ -27,7 +27,6 @@ if TYPE_CHECKING:
 __all__ = ["match"]
 
 Subpixel = Literal["parabola", "equiangular"]
-_REWARPS = 1
 
 
 @dataclass(frozen=True)
@@ -329,7 +328,11 @@ def _match_levels(
             gd = _resize(guide_d, shape) * ratio
             ge = _resize(guide_e, shape) * ratio
             d_lo, d_n = _band(gd, band, patch, lo_all, hi_all)
-            if vguide is not None:
+            if vguide is not None and factor == 1:
+                ge = vguide.predict(gd * factor, factor) / factor
+                e_lo = np.rint(ge).astype(np.int32)
+                n_e = 1
+            elif vguide is not None:
                 ge = vguide.predict(gd * factor, factor) / factor
                 e_lo = (np.rint(ge) - ev).astype(np.int32)
                 n_e = 2 * ev + 1
@@ -342,6 +345,8 @@ def _match_levels(
         d, e, agreement, distinct, interior = band_peaks(
             dl, dr, d_lo, d_n, e_lo, n_e, lo_all + 1, hi_all - 1, kind
         )
+        if vguide is not None and guide_d is not None and factor == 1:
+            e = ge.astype(np.float32)  # the table's vertical offset, matched at the nearest whole pixel
         ok = interior & (agreement >= min_agreement) & (distinct >= min_distinctiveness)
         lev = _Level(np.where(ok, d, np.nan), np.where(ok, e, np.nan), agreement, distinct, ok)
         if not lev.valid.any():
@@ -356,12 +361,11 @@ def _match_levels(
         result = _upsample_level(result, left.shape, prev_factor)
     else:
         result = replace(result, descriptors=(dl, dr))
-        for _ in range(_REWARPS):
-            result = _rewarp(
-                right, result, sigma=sigma, patch=patch, band=band + 2, kind=kind,
-                vertical=vertical_range > 0 or vguide is not None, min_agreement=min_agreement,
-                min_distinctiveness=min_distinctiveness, d_range=(lo_all + 1, hi_all - 1), tolerance=lr_tolerance,
-            )
+        result = _rewarp(
+            right, result, sigma=sigma, patch=patch, band=band + 2, kind=kind,
+            vertical=vertical_range > 0 or vguide is not None, min_agreement=min_agreement,
+            min_distinctiveness=min_distinctiveness, d_range=(lo_all + 1, hi_all - 1), tolerance=lr_tolerance,
+        )
     if refine > 0:
         result = _refine(
             left, right, result, sigma=sigma_of_width(widths[-1]) / 2.0, window=3.0 * patch / 16.0,
@@ -390,7 +394,8 @@ def _rewarp(
     correlation of square patches loses it. Warping the right image by the smooth disparity field of
     the first match (``right(u - g, v + g_e)``) undoes most of that distortion, so each pixel is matched
     again over a band of ``±band`` px of *residual* disparity around the field, and the disparity is the
-    residual plus the field where the right pixel lands.
+    residual plus the field where the right pixel lands. The warp carries the vertical offset (no
+    residual vertical search; refinement polishes it).
     """
     assert lev.descriptors is not None
     dl = lev.descriptors[0]
@@ -403,21 +408,18 @@ def _rewarp(
     drw = pack_signs(laplacian_of_gaussian(warped, sigma) > 0, patch=patch)
     d_lo = np.full((h, w), -band, np.int32)
     d_n = np.full((h, w), 2 * band + 1, np.int32)
-    n_e = 3 if vertical else 1
-    e_lo = np.full((h, w), -1 if vertical else 0, np.int32)
-    r, er, agreement, distinct, interior = band_peaks(dl, drw, d_lo, d_n, e_lo, n_e, -band + 1, band - 1, kind)
-    mx, my = uu - np.nan_to_num(r), vv + np.nan_to_num(er)
-    d = r + cv2.remap(gd, mx, my, cv2.INTER_LINEAR, borderMode=cv2.BORDER_REPLICATE)
-    e = er + cv2.remap(ge, mx, my, cv2.INTER_LINEAR, borderMode=cv2.BORDER_REPLICATE)
+    e_lo = np.zeros((h, w), np.int32)
+    r, _, agreement, distinct, interior = band_peaks(dl, drw, d_lo, d_n, e_lo, 1, -band + 1, band - 1, kind)
+    mx = uu - np.nan_to_num(r)
+    d = r + cv2.remap(gd, mx, vv, cv2.INTER_LINEAR, borderMode=cv2.BORDER_REPLICATE)
+    e = cv2.remap(ge, mx, vv, cv2.INTER_LINEAR, borderMode=cv2.BORDER_REPLICATE)
     ok = interior & (agreement >= min_agreement) & (distinct >= min_distinctiveness)
     ok &= (d >= d_range[0]) & (d <= d_range[1])
     # The left-right check in the warped frame: the warped right pixel matches back to the left one.
-    e_back = np.full((h, w), -1 if vertical else 0, np.int32)
-    rb, _, _, _, in_b = band_peaks(drw, dl, d_lo, d_n, e_back, n_e, -band + 1, band - 1, PARABOLA)
+    rb, _, _, _, in_b = band_peaks(drw, dl, d_lo, d_n, e_lo, 1, -band + 1, band - 1, PARABOLA)
     rb = np.where(in_b, rb, np.nan).astype(np.float32)
     ur = np.clip(np.rint(uu - np.nan_to_num(r)), 0, w - 1).astype(np.intp)
-    vr = np.clip(np.rint(vv + np.nan_to_num(er)), 0, h - 1).astype(np.intp)
-    consistent = np.abs(rb[vr, ur] + r) <= tolerance
+    consistent = np.abs(rb[np.arange(h)[:, None], ur] + r) <= tolerance
     return _Level(
         np.where(ok, d, np.nan).astype(np.float32), np.where(ok, e, np.nan).astype(np.float32),
         agreement, distinct, ok, descriptors=lev.descriptors, consistent=consistent,
