@@ -453,9 +453,10 @@ def _refine(
     lg = laplacian_of_gaussian(left, sigma)
     rg = laplacian_of_gaussian(right, sigma)
     gx = cv2.Sobel(rg, cv2.CV_32F, 1, 0, ksize=1, scale=0.5)
-    gy = cv2.Sobel(rg, cv2.CV_32F, 0, 1, ksize=1, scale=0.5)
+    gy = cv2.Sobel(rg, cv2.CV_32F, 0, 1, ksize=1, scale=0.5) if vertical else gx
     h, w = left.shape
-    vv, uu = np.mgrid[0:h, 0:w].astype(np.float32)
+    uu = np.arange(w, dtype=np.float32)[None, :]
+    vv = np.arange(h, dtype=np.float32)[:, None]
     blur = lambda a, s: cv2.GaussianBlur(a, (0, 0), s, borderType=cv2.BORDER_REFLECT_101)  # noqa: E731
     d0 = _fill(np.nan_to_num(lev.disparity), lev.valid)
     e0 = _fill(np.nan_to_num(lev.vertical), lev.valid) if vertical else np.zeros_like(d0)
