@@ -66,7 +66,8 @@ class HeightTable:
     plate_heights : (K,) ndarray
         Heights of the calibration plates, mm.
     disparity_range : (float, float)
-        Disparities seen on the plates (of the matches the fit kept); outside it the tables extrapolate.
+        Disparities seen on the plates (0.5 to 99.5 percentiles of each plate's matches that the fit kept);
+        outside it the tables extrapolate.
     residuals : dict
         Fit statistics per plate: ``'median_mm'``, ``'p95_mm'``, ``'valid_pct'`` lists.
     """
@@ -408,8 +409,13 @@ def calibrate_heights(
     res = table.height(d, u, v) - h
     # The range of the plates' disparities, without the few mismatches that the fit rejects: it bounds the
     # search of every later match, so one stray plate match must not widen it.
+    # A far mismatch can land on a plate's height by the rational function's other branch, so the range
+    # is each plate's 0.5 to 99.5 percentiles of the matches that fit, over all plates.
     fits = np.abs(res) <= max(4.0 * 1.4826 * float(np.median(np.abs(res))), 1.0)
-    seen = (float(d[fits].min()), float(d[fits].max())) if fits.any() else (float(d.min()), float(d.max()))
+    ends = [np.percentile(d[fits & (h == z)], [0.5, 99.5]) for z in heights if (fits & (h == z)).any()]
+    seen = (float(d.min()), float(d.max()))
+    if ends:
+        seen = (float(min(e[0] for e in ends)), float(max(e[1] for e in ends)))
     med, p95 = [], []
     for k in range(len(pairs)):
         r = res[h == heights[k]]
