@@ -10,6 +10,7 @@
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from dataclasses import dataclass
 
 import numpy as np
@@ -38,10 +39,20 @@ def disparity_field(shape: tuple[int, int]) -> tuple[np.ndarray, np.ndarray]:
     return d, e
 
 
+def slanted_field(shape: tuple[int, int]) -> tuple[np.ndarray, np.ndarray]:
+    """A plane steeply slanted in depth, like a bin wall seen from above: disparity rising 0.45 px per
+    pixel down the image (a 16-pixel patch spans 7 px of disparity), and no vertical offset."""
+    h, w = shape
+    v, u = np.mgrid[0:h, 0:w].astype(np.float64)
+    return 4.0 + 0.45 * v + 0.02 * u, np.zeros(shape)
+
+
 def random_dot_pair(
-    shape: tuple[int, int] = (120, 160), *, seed: int = 0, noise: float = 0.01, vertical: bool = True
+    shape: tuple[int, int] = (120, 160), *, seed: int = 0, noise: float = 0.01, vertical: bool = True,
+    field: Callable[[tuple[int, int]], tuple[np.ndarray, np.ndarray]] | None = None,
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
-    """A random-dot pair and its true left disparity and vertical offset.
+    """A random-dot pair and its true left disparity and vertical offset (by default
+    :func:`disparity_field`, or ``field(shape)``).
 
     Left ``(u, v)`` shows texture point ``(u, v)``; right ``(u', v')`` shows the texture point ``(u, v)``
     with ``u' = u - d(u, v)``, ``v' = v + e(u, v)``, found by fixed-point iteration.
@@ -54,20 +65,22 @@ def random_dot_pair(
     rng = np.random.default_rng(seed)
     h, w = shape
     tex = _texture(rng, (h // 2 + 64, w // 2 + 64), 0.7)
-    field = lambda uu, vv: tuple(  # noqa: E731
-        ndimage.map_coordinates(f, [vv, uu], order=1, mode="nearest") for f in disparity_field(shape)
+    make = field if field is not None else disparity_field
+    true_d, true_e = make(shape)
+    at = lambda uu, vv: tuple(  # noqa: E731
+        ndimage.map_coordinates(f, [vv, uu], order=1, mode="nearest") for f in (true_d, true_e)
     )
     v, u = np.mgrid[0:h, 0:w].astype(np.float64)
     left = _sample(tex, u, v, 0.5)
     # For every right pixel find the left pixel (u, v) that lands on it.
     ul, vl = u.copy(), v.copy()
     for _ in range(30):
-        d, e = field(ul, vl)
+        d, e = at(ul, vl)
         if not vertical:
             e = np.zeros_like(e)
         ul, vl = u + d, v - e
     right = _sample(tex, ul, vl, 0.5)
-    d, e = disparity_field(shape)
+    d, e = true_d, true_e
     if not vertical:
         e = np.zeros_like(e)
     left = left + noise * rng.standard_normal(left.shape)

@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 
 import binpick as bp
-from _synthetic_stereo import random_dot_pair
+from _synthetic_stereo import random_dot_pair, slanted_field
 from binpick.errors import InputError
 
 MIDDLEBURY = Path(__file__).resolve().parents[2] / "shared" / "data" / "middlebury2001"
@@ -65,6 +65,17 @@ def test_rectified_pair_without_vertical_search() -> None:
     assert good.sum() > 0.9 * _interior(d.shape).sum()
     assert np.mean(np.abs(dm.disparity[good] - d[good]) <= 0.25) >= 0.99
     assert np.all(dm.vertical[dm.valid] == 0)
+
+
+@pytest.mark.parametrize("seed", [0, 1])
+def test_a_surface_steeply_slanted_in_depth_is_matched(seed: int) -> None:
+    left, right, d, _ = random_dot_pair((120, 160), seed=seed, vertical=False, field=slanted_field)
+    dm = bp.prism.match(left, right, min_disparity=0, max_disparity=80, vertical_range=0)
+    m = np.zeros(d.shape, bool)
+    m[12:-12, 80:-12] = True  # right of the largest disparity, so the right image sees every pixel
+    assert dm.valid[m].mean() > 0.9
+    good = m & dm.valid
+    assert np.mean(np.abs(dm.disparity[good] - d[good]) <= 0.5) >= 0.95
 
 
 def test_swapping_the_pair_negates_disparity(dots) -> None:
