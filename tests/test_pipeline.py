@@ -51,7 +51,8 @@ def test_nothing_to_pick_is_a_normal_result(lone_torus_scene):
             im = src.images["calibration/" + role]
         sc.add_image(role, im, src.image_cameras[role])
     r = bp.pipeline.run(sc)
-    assert not r and r.reason.startswith("no target region"), r.reason
+    assert not r and r.grasp is None
+    assert r.reason.startswith("no target region") or "does not look like the part" in r.reason, r.reason
     assert json.loads(r.to_json())["ok"] is False
 
 

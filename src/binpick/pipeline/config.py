@@ -58,6 +58,13 @@ class SegmentConfig:
     """Pixels that stereo puts lower than this above the bin floor are background, mm."""
     max_height_step: float = 4.0
     """A boundary where the stereo height jumps more than this between neighbouring pixels, mm."""
+    max_targets: int = 4
+    """Target regions tried in turn when the first has no collision-free grasp (1: the paper's one target)."""
+    min_score: float = 0.8
+    """A target whose EGI matches the part's prototypes worse than this is not taken for the part."""
+    fallback_area: float = 0.25
+    """After the regions with the part's Euler number, try others at least this share of a part's largest
+    image area (a doughnut whose hole is covered has Euler number 1)."""
 
 
 @dataclass(frozen=True)

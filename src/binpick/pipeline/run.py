@@ -238,70 +238,109 @@ def run(
         np.where(floor & needle.valid, Reason.MASKED, needle.reason).astype(np.uint8),
     )
     regions = segment.segment(seen, max_turn_deg=cfg.segment.max_turn_deg, min_area=cfg.segment.min_area)
-    target = segment.select_target(regions, model, heights=heights_px, max_area=max_part_area(model, cam_p, elev))
+    area_cap = max_part_area(model, cam_p, elev)
+    target = segment.select_target(regions, model, heights=heights_px, max_area=area_cap)
+    candidates = segment.rank_targets(
+        regions, model, heights=heights_px, max_area=area_cap, fallback_area=int(cfg.segment.fallback_area * area_cap)
+    )
     timings["segmentation"] = time.perf_counter() - t0
     inter.update(regions=regions, target=target, pixel_heights=heights_px)
-    if not target:
-        result.reason = f"no target region: {target.reason}"
+    if not candidates:
+        why = target.reason if not target else "the regions that qualify are longer than the part"
+        result.reason = f"no target region: {why}"
         timings["latency"] = time.perf_counter() - t_start
         return result
+
+    elev_bin = with_bin_walls(elev, scene.meta.get("bin"))
+    protos = egi_mod.prototypes(model)
+    tried: list[dict] = []
+    for k, cand in enumerate(candidates[: max(1, cfg.segment.max_targets)]):
+        attempt = _attempt(cand, needle, images, tables, cam_p, elev_bin, model, protos, cfg, timings, say)
+        tried.append(attempt)
+        if attempt["plan"] is not None and attempt["plan"]:
+            break
+        say(f"target {k + 1}: {attempt['reason']}; trying the next region")
+    chosen = next((a for a in tried if a["plan"] is not None and a["plan"]), tried[0])
+    timings["latency"] = time.perf_counter() - t_start
+    target = chosen["target"]
+    inter.update(
+        target=target,
+        needle_target=chosen["needle"],
+        egi=chosen["egi"],
+        attitude=chosen["attitude"],
+        plan=chosen["plan"],
+        targets_tried=[a["target"].label for a in tried],
+    )
     result.target = {
         "label": target.label,
         "area_px": target.area,
         "euler_number": target.euler_number,
         "centroid_uv": target.centroid,
         "bbox": target.bbox,
+        "rank": tried.index(chosen) + 1,
+        "tried": len(tried),
     }
-
-    say("detailed needle map")
-    t0 = time.perf_counter()
-    needle_t = needle
-    if cfg.photometric.refine:
-        needle_t = tables.photometric.refine(images, target.mask).apply(images, mask=target.mask)
-    timings["detailed_needle_map"] = time.perf_counter() - t0
-    inter["needle_target"] = needle_t
-
-    say("EGI matching")
-    t0 = time.perf_counter()
-    egi = egi_mod.histogram(needle_t, target.mask, camera=cam_p)
-    protos = egi_mod.prototypes(model)
-    attitude = egi_mod.match(egi, protos)
-    timings["egi"] = time.perf_counter() - t0
-    inter.update(egi=egi, attitude=attitude)
-    if not attitude:
-        result.reason = f"no attitude: {attitude.reason}"
-        timings["latency"] = time.perf_counter() - t_start
-        return result
-    r_world = cam_p.pose.rotation.T @ attitude.rotation
-    result.attitude = {
-        "rotation_camera": attitude.rotation,
-        "rotation_world": r_world,
-        "axis_world": r_world[:, 2],
-        "score": attitude.score,
-    }
-
-    say("grasp planning")
-    t0 = time.perf_counter()
-    gp = grasp_mod.plan(
-        target,
-        attitude,
-        with_bin_walls(elev, scene.meta.get("bin")),
-        model,
-        _gripper(cfg),
-        strategy=_strategy(cfg, model),
-        camera=cam_p,
-        friction=cfg.grasp.friction,
-    )
-    timings["grasp"] = time.perf_counter() - t0
-    timings["latency"] = time.perf_counter() - t_start
-    inter["plan"] = gp
-    if gp.pose is not None:
-        result.pose = gp.pose.to_dict()
-    clear = np.asarray(gp.scored.clearance) if gp.scored is not None else np.zeros(0)
-    result.candidates = {"scored": int(clear.size), "collision_free": int(np.sum(clear > 0))}
-    if not gp:
-        result.reason = f"no collision-free grasp: {gp.reason}"
+    attitude = chosen["attitude"]
+    if attitude is not None and attitude:
+        r_world = cam_p.pose.rotation.T @ attitude.rotation
+        result.attitude = {
+            "rotation_camera": attitude.rotation,
+            "rotation_world": r_world,
+            "axis_world": r_world[:, 2],
+            "score": attitude.score,
+        }
+    gp = chosen["plan"]
+    if gp is not None:
+        if gp.pose is not None:
+            result.pose = gp.pose.to_dict()
+        clear = np.asarray(gp.scored.clearance) if gp.scored is not None else np.zeros(0)
+        result.candidates = {"scored": int(clear.size), "collision_free": int(np.sum(clear > 0))}
+    if gp is None or not gp:
+        result.reason = chosen["reason"] + (f" (and on {len(tried) - 1} more target regions)" if len(tried) > 1 else "")
         return result
     result.ok = True
     result.grasp = gp.best.to_dict()
     return result
+
+
+def _attempt(target, needle, images, tables, camera, elevation, model, protos, cfg, timings, say) -> dict:
+    """The detailed needle map, the attitude and the grasp plan for one candidate target region."""
+
+    def add(stage: str, t0: float) -> None:
+        timings[stage] = timings.get(stage, 0.0) + time.perf_counter() - t0
+
+    out: dict = {"target": target, "needle": needle, "egi": None, "attitude": None, "plan": None, "reason": ""}
+    say("detailed needle map")
+    t0 = time.perf_counter()
+    if cfg.photometric.refine:
+        out["needle"] = tables.photometric.refine(images, target.mask).apply(images, mask=target.mask)
+    add("detailed_needle_map", t0)
+    say("EGI matching")
+    t0 = time.perf_counter()
+    out["egi"] = egi_mod.histogram(out["needle"], target.mask, camera=camera)
+    attitude = out["attitude"] = egi_mod.match(out["egi"], protos)
+    add("egi", t0)
+    if not attitude:
+        out["reason"] = f"no attitude: {attitude.reason}"
+        return out
+    if attitude.score < cfg.segment.min_score:
+        out["reason"] = (
+            f"the region does not look like the part: EGI match score {attitude.score:.2f} < {cfg.segment.min_score}"
+        )
+        return out
+    say("grasp planning")
+    t0 = time.perf_counter()
+    gp = out["plan"] = grasp_mod.plan(
+        target,
+        attitude,
+        elevation,
+        model,
+        _gripper(cfg),
+        strategy=_strategy(cfg, model),
+        camera=camera,
+        friction=cfg.grasp.friction,
+    )
+    add("grasp", t0)
+    if not gp:
+        out["reason"] = f"no collision-free grasp: {gp.reason}"
+    return out

@@ -197,8 +197,12 @@ def segment(
 
 
 def _split_necks(
-    comp: NDArray[np.int64], core: NDArray[np.bool_], right: NDArray[np.bool_], down: NDArray[np.bool_],
-    neck: int, min_seed: int,
+    comp: NDArray[np.int64],
+    core: NDArray[np.bool_],
+    right: NDArray[np.bool_],
+    down: NDArray[np.bool_],
+    neck: int,
+    min_seed: int,
 ) -> NDArray[np.int64]:
     """Cut regions joined only by a bridge narrower than ``2 * neck + 1`` pixels.
 
@@ -352,10 +356,69 @@ def select_target(
             f"(Euler numbers found: {found}, largest area {max(r.area for r in regions)} px)"
         )
         return Region.none(shape, msg)
-    largest = max(r.area for r in fits)
-    ties = [r for r in fits if r.area >= (1 - area_tie) * largest]
-    if h is None or len(ties) == 1:
-        return max(ties, key=lambda r: r.area)
-    with np.errstate(all="ignore"):
-        tops = [np.nanmedian(np.where(r.mask, h, np.nan)) if np.isfinite(h[r.mask]).any() else -np.inf for r in ties]
-    return ties[int(np.argmax(tops))]
+    return _ranked(fits, h, area_tie)[0]
+
+
+def _ranked(fits: list[Region], h: NDArray[np.float64] | None, area_tie: float) -> list[Region]:
+    """Largest first; among areas within ``area_tie`` of the largest left, the topmost first."""
+    left, out = list(fits), []
+    while left:
+        largest = max(r.area for r in left)
+        ties = [r for r in left if r.area >= (1 - area_tie) * largest]
+        if h is None or len(ties) == 1:
+            pick = max(ties, key=lambda r: r.area)
+        else:
+            with np.errstate(all="ignore"):
+                tops = [
+                    np.nanmedian(np.where(r.mask, h, np.nan)) if np.isfinite(h[r.mask]).any() else -np.inf for r in ties
+                ]
+            pick = ties[int(np.argmax(tops))]
+        out.append(pick)
+        left = [r for r in left if r is not pick]
+    return out
+
+
+def rank_targets(
+    regions: Regions,
+    model: PartModel | None = None,
+    *,
+    euler_number: int | None = None,
+    heights: ArrayLike | None = None,
+    min_area: int = 0,
+    max_area: int | None = None,
+    area_tie: float = 0.1,
+    fallback_area: int | None = None,
+) -> list[Region]:
+    """Every candidate target, best first: :func:`select_target`'s order, then the fallbacks.
+
+    The regions with the part's Euler number come first, in the order :func:`select_target` would
+    choose them one after another. With ``fallback_area``, regions of another Euler number at least
+    that large follow, largest first: a doughnut whose hole a neighbour covers has Euler number 1, and
+    a planner that finds no grasp on the first target tries the next.
+
+    Returns
+    -------
+    list of Region
+        Empty when nothing qualifies (:func:`select_target` says why).
+    """
+    first = select_target(
+        regions,
+        model,
+        euler_number=euler_number,
+        heights=heights,
+        min_area=min_area,
+        max_area=max_area,
+        area_tie=area_tie,
+    )
+    if not first and fallback_area is None:
+        return []
+    h = None if heights is None else np.asarray(heights, dtype=np.float64)
+    want = euler_number if euler_number is not None else (model.euler_number if model is not None else None)
+    top = max_area if max_area is not None else np.inf
+    fits = [r for r in regions if (want is None or r.euler_number == want) and min_area <= r.area <= top]
+    out = _ranked(fits, h, area_tie) if first else []
+    if fallback_area is not None:
+        taken = {r.label for r in out}
+        rest = [r for r in regions if r.label not in taken and max(min_area, fallback_area) <= r.area <= top]
+        out += sorted(rest, key=lambda r: -r.area)
+    return out
