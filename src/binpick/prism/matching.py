@@ -133,14 +133,13 @@ def match(
 
     Sign correlation alone locates a 16-pixel patch to about 0.1 px. With ``refine > 0`` the match is
     then polished by gradient (Lucas-Kanade) steps on the finest ∇²G *values* — a departure from the
-    paper, which used the signs only — bringing random-dot pairs to a few hundredths of a pixel. The
-    left-right check matches the right image back at full resolution around the left answer only.
+    paper, which used the signs only — bringing random-dot pairs to a few hundredths of a pixel.
 
     Also a departure: square patches lose surfaces slanted in depth (the bin's walls, the sides of the
     parts), whose patches shear and stretch between the views. So the finest scale is matched once more
     on the right image warped by the smoothed first answer, over a narrow band of residual disparity,
-    and the left-right check is made in that warped frame. Islands of fewer than ``speckle_size``
-    matches are then dropped as mismatches.
+    and the left-right check matches the warped right image back to the left one over that band.
+    Islands of fewer than ``speckle_size`` matches are then dropped as mismatches.
 
     Examples
     --------
