@@ -27,6 +27,7 @@ if TYPE_CHECKING:
 __all__ = ["match"]
 
 Subpixel = Literal["parabola", "equiangular"]
+_WARPED_AGREEMENT = 0.15  # more agreement asked of the match on the warped pair than min_agreement
 
 
 @dataclass(frozen=True)
@@ -85,7 +86,8 @@ def match(
     band : int
         Half width, in pixels of the finer scale, of the disparity band searched around the coarser answer.
     min_agreement : float
-        Least fraction of agreeing signs at the peak (0.5 is chance) for a valid match.
+        Least fraction of agreeing signs at the peak (0.5 is chance) for a valid match; the final match
+        on the warped pair (see Notes) asks for 0.15 more.
     min_distinctiveness : float
         Least margin of the peak's agreement over the best other peak.
     subpixel : {'equiangular', 'parabola'}
@@ -412,7 +414,8 @@ def _rewarp(
     mx = uu - np.nan_to_num(r)
     d = r + cv2.remap(gd, mx, vv, cv2.INTER_LINEAR, borderMode=cv2.BORDER_REPLICATE)
     e = cv2.remap(ge, mx, vv, cv2.INTER_LINEAR, borderMode=cv2.BORDER_REPLICATE)
-    ok = interior & (agreement >= min_agreement) & (distinct >= min_distinctiveness)
+    # Aligned patches of a true match agree better than the first pass's: ask for more.
+    ok = interior & (agreement >= min_agreement + _WARPED_AGREEMENT) & (distinct >= min_distinctiveness)
     ok &= (d >= d_range[0]) & (d <= d_range[1])
     # The left-right check in the warped frame: the warped right pixel matches back to the left one.
     rb, _, _, _, in_b = band_peaks(drw, dl, d_lo, d_n, e_lo, 1, -band + 1, band - 1, PARABOLA)
