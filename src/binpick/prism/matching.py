@@ -39,10 +39,8 @@ class _Level:
     agreement: NDArray[np.float32]  # peak agreement fraction, 0.5 = chance
     distinctiveness: NDArray[np.float32]
     valid: NDArray[np.bool_]
-    dense_d: NDArray[np.float32] | None = None  # the disparity everywhere, invalid pixels filled
-    dense_e: NDArray[np.float32] | None = None
     descriptors: tuple[NDArray[np.uint64], NDArray[np.uint64]] | None = None  # full resolution, if made
-    consistent: NDArray[np.bool_] | None = None  # the left-right check, where the level made it itself
+    consistent: NDArray[np.bool_] | None = None  # the left-right check, once made
 
 
 def match(
@@ -187,11 +185,8 @@ def match(
         reason = "no scale found a distinct correlation peak (no usable texture?)"
         return _all_invalid((h, w), reason, grid_shape)
     valid = lv.valid.copy()
-    if left_right_check and lv.consistent is not None:
+    if left_right_check and lv.consistent is not None:  # made by the match on the warped pair
         valid &= lv.consistent
-    elif left_right_check:
-        back = _match_back(lf, rf, lv, dmin, dmax, widths[-1], patch, band, int(vertical_range) > 0)
-        valid &= _consistent(lv, back, left_right_tolerance)
     if speckle_size > 0:
         valid &= ~_speckles(lv.disparity, valid, int(speckle_size))
     disparity = np.where(valid, lv.disparity, np.nan).astype(np.float32)
@@ -358,15 +353,12 @@ def _match_levels(
         prev_factor = factor
         result = lev
     assert result is not None
-    if prev_factor != 1:
-        result = _upsample_level(result, left.shape, prev_factor)
-    else:
-        result = replace(result, descriptors=(dl, dr))
-        result = _rewarp(
-            right, result, sigma=sigma, patch=patch, band=band + 2, kind=kind,
-            vertical=vertical_range > 0 or vguide is not None, min_agreement=min_agreement,
-            min_distinctiveness=min_distinctiveness, d_range=(lo_all + 1, hi_all - 1), tolerance=lr_tolerance,
-        )
+    # The finest scale is matched at full resolution (its reduction factor is 1).
+    result = _rewarp(
+        right, replace(result, descriptors=(dl, dr)), sigma=sigma, patch=patch, band=band + 2, kind=kind,
+        vertical=vertical_range > 0 or vguide is not None, min_agreement=min_agreement,
+        min_distinctiveness=min_distinctiveness, d_range=(lo_all + 1, hi_all - 1), tolerance=lr_tolerance,
+    )
     if refine > 0:
         result = _refine(
             left, right, result, sigma=sigma_of_width(widths[-1]) / 2.0, window=3.0 * patch / 16.0,
@@ -493,17 +485,7 @@ def _refine(
     e_out = e if vertical else np.nan_to_num(lev.vertical)
     return _Level(
         np.where(valid, d, np.nan).astype(np.float32), np.where(valid, e_out, np.nan).astype(np.float32),
-        lev.agreement, lev.distinctiveness, valid, d.astype(np.float32), e_out.astype(np.float32),
-        lev.descriptors, lev.consistent,
-    )
-
-
-def _upsample_level(lev: _Level, shape: tuple[int, int], factor: int) -> _Level:
-    valid = _resize(lev.valid.astype(np.float32), shape) > 0.5
-    return _Level(
-        _resize(np.nan_to_num(lev.disparity), shape) * factor,
-        _resize(np.nan_to_num(lev.vertical), shape) * factor,
-        _resize(lev.agreement, shape), _resize(np.nan_to_num(lev.distinctiveness), shape), valid,
+        lev.agreement, lev.distinctiveness, valid, lev.descriptors, lev.consistent,
     )
 
 
@@ -530,63 +512,12 @@ def _band(
     return lo.astype(np.int32), np.maximum(hi - lo + 1, 1).astype(np.int32)
 
 
-def _match_back(
-    left: NDArray[np.float32],
-    right: NDArray[np.float32],
-    lv: _Level,
-    dmin: int,
-    dmax: int,
-    width: float,
-    patch: int,
-    band: int,
-    vertical: bool,
-) -> NDArray[np.float32]:
-    """Right-to-left disparity at full resolution, searched around the left answer mapped to the right."""
-    if lv.descriptors is not None:
-        dl, dr = lv.descriptors
-    else:
-        sigma = sigma_of_width(width)
-        dl = pack_signs(laplacian_of_gaussian(left, sigma) > 0, patch=patch)
-        dr = pack_signs(laplacian_of_gaussian(right, sigma) > 0, patch=patch)
-    h, w = left.shape
-    vv, uu = np.mgrid[0:h, 0:w].astype(np.float32)
-    if lv.dense_d is not None and lv.dense_e is not None:
-        dfill, efill = lv.dense_d, lv.dense_e
-    else:
-        dfill = _fill(np.nan_to_num(lv.disparity), lv.valid)
-        efill = _fill(np.nan_to_num(lv.vertical), lv.valid)
-    if not vertical:
-        efill = np.zeros_like(dfill)
-    g = dfill
-    for _ in range(2):  # right pixel u_r sees left u_r + d(u_r + d): a fixed point
-        g = cv2.remap(dfill, uu + g, vv, cv2.INTER_NEAREST, borderMode=cv2.BORDER_REPLICATE)
-    ge = cv2.remap(efill, uu + g, vv, cv2.INTER_NEAREST, borderMode=cv2.BORDER_REPLICATE)
-    lo_all, hi_all = dmin - 1, dmax + 1
-    d_lo, d_n = _band(-g, band, patch, -hi_all, -lo_all)
-    if vertical:
-        e_lo, n_e = (np.rint(-ge) - 1).astype(np.int32), 3
-    else:
-        e_lo, n_e = np.zeros((h, w), np.int32), 1
-    d, _, _, _, interior = band_peaks(dr, dl, d_lo, d_n, e_lo, n_e, -hi_all + 1, -lo_all - 1, PARABOLA)
-    return np.where(interior, -d, np.nan).astype(np.float32)
-
-
 def _speckles(disparity: NDArray[np.float32], valid: NDArray[np.bool_], size: int) -> NDArray[np.bool_]:
     """Valid pixels in 4-connected islands (steps of at most 1 px) of fewer than ``size`` pixels."""
     none = np.iinfo(np.int16).min
     fixed = np.where(valid, np.rint(np.clip(np.nan_to_num(disparity) * 16, -32000, 32000)), none).astype(np.int16)
     cv2.filterSpeckles(fixed, none, size, 16)
     return valid & (fixed == none)
-
-
-def _consistent(lv: _Level, back: NDArray[np.float32], tol: float) -> NDArray[np.bool_]:
-    """Left matches whose right pixel matches back within ``tol`` pixels (``back``: right-view disparity)."""
-    h, w = back.shape
-    vv, uu = np.mgrid[0:h, 0:w]
-    d = np.nan_to_num(lv.disparity)
-    ur = np.clip(np.rint(uu - d).astype(np.int64), 0, w - 1)
-    vr = np.clip(np.rint(vv + np.nan_to_num(lv.vertical)).astype(np.int64), 0, h - 1)
-    return np.abs(back[vr, ur] - d) <= tol
 
 
 def _grid(
