@@ -5,7 +5,7 @@ import pytest
 import binpick as bp
 from binpick.eval import EvalSpec, done_tasks, read_rows, run_eval
 
-TINY = EvalSpec(strategies=("ring3d",), width=96, height=72, spp=2)
+TINY = EvalSpec(strategies=("ring3d",), width=160, height=120, spp=2)
 
 
 def test_an_interrupted_eval_resumes_without_redoing_or_losing_scenes(tmp_path):
@@ -45,6 +45,18 @@ def test_summary_of_rows(tmp_path):
     run_eval(1, [2], out, TINY, workers=1)
     df = load(out / "results.csv")
     rows = summarise(df)
-    assert rows[0]["strategy"] == "ring3d" and rows[0]["scenes"] == 1
+    assert rows[0]["strategy"] == "ring3d" and rows[0]["scenes"] == 1 and rows[0]["errors"] == 0
     assert "| ring3d |" in summary_markdown(rows)
     assert all(p.is_file() for p in write_plots(df, out))
+
+
+def test_a_scene_that_fails_is_recorded_and_summarised(tmp_path):
+    from binpick.eval.summary import load, summarise
+
+    out = tmp_path / "ev"
+    # 48 x 36 pixels: the stereo calibration cannot match the plates; the run goes on and says so
+    run_eval(1, [2], out, EvalSpec(strategies=("ring3d",), width=48, height=36, spp=1), workers=1)
+    rows = read_rows(out / "results.csv")
+    assert len(rows) == 1 and rows[0]["error"]
+    s = summarise(load(out / "results.csv"))
+    assert s[0]["errors"] == 1 and s[0]["success_pct"] == 0

@@ -15,8 +15,8 @@ def load(path: str | Path):
 
     df = pd.read_csv(path)
     for c in ("target_found", "grasp_found", "lifted", "collided"):
-        if c in df:
-            df[c] = df[c].astype(str).str.lower().eq("true")
+        # a scene that raised has only its error: it counts as no pick
+        df[c] = df[c].astype(str).str.lower().eq("true") if c in df else False
     return df
 
 
@@ -27,16 +27,17 @@ def summarise(df) -> list[dict]:
     warnings.filterwarnings("ignore", "All-NaN slice", RuntimeWarning)
     rows = []
     for (strategy, objects), g in df.groupby(["strategy", "objects"], sort=True):
-        ok = g[~g.get("error", np.nan).notna()] if "error" in g else g
+        # rates are over every scene, one that raised counting as a failed pick; errors only where measured
+        ok = g[g["error"].isna()] if "error" in g else g
         rows.append(
             {
                 "strategy": strategy,
                 "objects": int(objects),
                 "scenes": len(g),
-                "success_pct": 100 * ok["lifted"].mean(),
-                "collision_pct": 100 * ok["collided"].mean(),
-                "no_target_pct": 100 * (~ok["target_found"]).mean(),
-                "no_grasp_pct": 100 * (ok["target_found"] & ~ok["grasp_found"]).mean(),
+                "success_pct": 100 * g["lifted"].mean(),
+                "collision_pct": 100 * g["collided"].mean(),
+                "no_target_pct": 100 * (~ok["target_found"]).sum() / len(g),
+                "no_grasp_pct": 100 * (ok["target_found"] & ~ok["grasp_found"]).sum() / len(g),
                 "attitude_median_deg": float(np.nanmedian(ok.get("err_attitude_deg", np.nan))),
                 "centre_height_median_mm": float(np.nanmedian(np.abs(ok.get("err_centre_height_mm", np.nan)))),
                 "position_median_mm": float(np.nanmedian(ok.get("err_position_mm", np.nan))),
