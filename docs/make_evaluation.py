@@ -1,6 +1,7 @@
 """Write docs/EVALUATION.md from the outputs of ``binpick eval`` (``make evaluation`` runs all of it).
 
-Usage: ``.venv/bin/python docs/make_evaluation.py EVAL_DIR [CLEARING_DIR] > docs/EVALUATION.md``
+Usage: ``.venv/bin/python docs/make_evaluation.py EVAL_DIR [ONE_TARGET_DIR] [CLEARING_DIR] > docs/EVALUATION.md``
+(a folder with ``clearing.csv`` is the bin-clearing run, one with ``results.csv`` a comparison of strategies).
 """
 
 from __future__ import annotations
@@ -20,42 +21,63 @@ def main(argv: list[str]) -> int:
     if not argv:
         print(__doc__, file=sys.stderr)
         return 2
-    ev = Path(argv[0])
-    df = load(ev / "results.csv")
-    rows = summarise(df)
-    for name in ("success", "errors", "stage_times"):
-        if (ev / f"{name}.png").is_file():
-            shutil.copy(ev / f"{name}.png", IMG / f"eval_{name}.png")
-    scenes = df.drop_duplicates(["seed", "objects"])
+    results = [Path(a) for a in argv if (Path(a) / "results.csv").is_file()]
+    clearing = [Path(a) for a in argv if (Path(a) / "clearing.csv").is_file()]
     out = [
         "# Evaluation",
         "",
-        "Every row below is measured, by the commands shown, on simulated piles: each scene is rendered "
-        "(Mitsuba 3, 640 × 480), the pipeline plans a grasp with each strategy, and the grasp is executed by "
-        "a parallel-jaw hand in MuJoCo (approach, close, lift 100 mm, hold 1 s). A pick succeeds when the "
-        "target stays between the fingers and no other part comes with it. Regenerate with `make evaluation` "
-        "(`EVAL_SCENES=200 make evaluation` for the issue's 200 piles).",
-        "",
-        "```",
-        f"binpick eval --scenes {len(scenes)} --objects {','.join(map(str, sorted(df['objects'].unique())))} "
-        f"--strategy {','.join(sorted(df['strategy'].unique()))} --out {ev}",
-        "```",
-        "",
-        summary_markdown(rows),
-        "",
-        "- success: the part was lifted and held; collision: the hand touched a neighbour or the bin before "
-        "closing; no target: no region passed target selection; no grasp: a target, but every legal "
-        "configuration collides in the elevation map.",
-        "- attitude and centre height errors are those of the part the target region shows (ground truth).",
-        "",
-        "![success by strategy](img/eval_success.png)",
-        "",
-        "![errors](img/eval_errors.png)",
-        "",
-        "![stage times](img/eval_stage_times.png)",
+        "Every figure below is measured, by the commands shown, on simulated piles: each scene is rendered "
+        "(Mitsuba 3, 640 × 480, 16 samples per pixel, sensor noise on), the pipeline plans a grasp with each "
+        "strategy, and the grasp is executed by a parallel-jaw hand in MuJoCo (approach along the planned "
+        "direction from 100 mm back, close, lift 100 mm, hold 1 s). A pick succeeds when the target stays "
+        "between the fingers and no other part comes with it. Regenerate everything with `make evaluation` "
+        "(`EVAL_SCENES=200 make evaluation` for the issue's 200 piles; the runs resume where they stopped).",
     ]
-    if len(argv) > 1 and (Path(argv[1]) / "clearing.csv").is_file():
-        c = pd.read_csv(Path(argv[1]) / "clearing.csv")
+    for k, ev in enumerate(results):
+        df = load(ev / "results.csv")
+        rows = summarise(df)
+        scenes = df.drop_duplicates(["seed", "objects"])
+        opts = sorted({o for o in df.get("options", pd.Series(dtype=str)).fillna("") if o})
+        flags = "".join(f" --set {o}" for o in opts)
+        title = (
+            "One target per scene, as the paper (`segment.max_targets=1`)"
+            if "segment.max_targets=1" in opts
+            else "binpick's defaults: up to four target regions tried in turn"
+        )
+        suffix = f"_{k}" if k else ""
+        for name in ("success", "errors", "stage_times"):
+            if (ev / f"{name}.png").is_file():
+                shutil.copy(ev / f"{name}.png", IMG / f"eval_{name}{suffix}.png")
+        out += [
+            "",
+            f"## {title}",
+            "",
+            "```",
+            f"binpick eval --scenes {len(scenes)} --objects {','.join(map(str, sorted(df['objects'].unique())))} "
+            f"--strategy {','.join(sorted(df['strategy'].unique()))}{flags} --out {ev}",
+            "```",
+            "",
+            summary_markdown(rows),
+            "",
+            f"![success by strategy](img/eval_success{suffix}.png)",
+        ]
+        if not k:
+            out += [
+                "",
+                f"![errors](img/eval_errors{suffix}.png)",
+                "",
+                f"![stage times](img/eval_stage_times{suffix}.png)",
+            ]
+    out += [
+        "",
+        "Columns: success — the part was lifted and held; collision — the hand touched a neighbour or the bin "
+        "before closing; no target — no region passed target selection; no grasp — a target, but every legal "
+        "configuration collides in the elevation map. The attitude and centre-height errors are those of the "
+        "part the chosen target region shows, against ground truth; latency is the pipeline without rendering "
+        "and calibration, on a machine busy with the other worker.",
+    ]
+    for cdir in clearing:
+        c = pd.read_csv(cdir / "clearing.csv")
         c = c[c["picked"].notna()]
         rate = 100 * c["picked"].sum() / max(c["objects"].sum(), 1)
         out += [
@@ -64,7 +86,7 @@ def main(argv: list[str]) -> int:
             "",
             "```",
             f"binpick eval --clear --scenes {len(c)} --objects {int(c['objects'].iloc[0]) if len(c) else 10} "
-            f"--strategy {c['strategy'].iloc[0] if len(c) else 'ring3d'} --out {argv[1]}",
+            f"--strategy {c['strategy'].iloc[0] if len(c) else 'ring3d'} --out {cdir}",
             "```",
             "",
             f"Pick, remove the lifted part, re-render, replan, until the bin is empty or three picks in a row fail: "

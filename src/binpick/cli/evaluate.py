@@ -18,6 +18,28 @@ def _ints(text: str) -> list[int]:
         raise argparse.ArgumentTypeError(msg) from None
 
 
+def _options(pairs: list[str]) -> dict:
+    """``['segment.max_targets=1']`` -> ``{'segment.max_targets': 1}``, values typed as the defaults are."""
+    from binpick.pipeline import Config
+
+    out: dict = {}
+    for pair in pairs:
+        key, sep, text = pair.partition("=")
+        if not sep:
+            msg = f"--set takes OPTION=VALUE, got {pair!r}"
+            raise InputError(msg)
+        node: object = Config()
+        for part in key.split("."):
+            if not hasattr(node, part):
+                msg = f"unknown option {key!r}; see 'binpick config --print'"
+                raise InputError(msg)
+            node = getattr(node, part)
+        kind = type(node) if node is not None else int
+        out[key] = text.lower() in ("1", "true", "yes") if kind is bool else kind(text)
+    Config().replace(**out)  # refuse bad values before any scene is rendered
+    return out
+
+
 def add_parser(sub: argparse._SubParsersAction) -> None:
     p = sub.add_parser(
         "eval",
@@ -38,6 +60,13 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--height", type=int, default=480)
     p.add_argument("--spp", type=int, default=16, help="samples per pixel (default 16)")
     p.add_argument("--first-seed", type=int, default=0)
+    p.add_argument(
+        "--set",
+        action="append",
+        default=[],
+        metavar="OPTION=VALUE",
+        help="a pipeline option for every scene, e.g. --set segment.max_targets=1 (repeatable)",
+    )
     p.add_argument("--scheduler", help="address of a running Dask scheduler (default: a LocalCluster)")
     p.add_argument("--workers", type=int, help="LocalCluster workers (default: one per core)")
     p.add_argument(
@@ -61,7 +90,14 @@ def run(args: argparse.Namespace) -> int:
     if bad or not strategies:
         msg = f"unknown strategy {bad}; choose from {', '.join(STRATEGIES)}"
         raise InputError(msg)
-    spec = EvalSpec(strategies=strategies, model=args.model, width=args.width, height=args.height, spp=args.spp)
+    spec = EvalSpec(
+        strategies=strategies,
+        model=args.model,
+        width=args.width,
+        height=args.height,
+        spp=args.spp,
+        options=_options(args.set),
+    )
     bar = tqdm(desc="scenes", unit="scene", dynamic_ncols=True)
 
     def progress(done: int, total: int) -> None:

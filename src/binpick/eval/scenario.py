@@ -22,6 +22,10 @@ class EvalSpec:
         Part model of the piles.
     width, height, spp : int
         Rendering; the default is the demo's size with fewer samples per pixel.
+    rig : dict
+        Other :class:`~binpick.sim.RigSettings` fields.
+    options : dict
+        Pipeline options by dotted name, applied to every strategy.
     """
 
     strategies: tuple[str, ...] = ("simple", "ring2d", "ring3d")
@@ -30,6 +34,8 @@ class EvalSpec:
     height: int = 480
     spp: int = 16
     rig: dict = field(default_factory=dict)
+    options: dict = field(default_factory=dict)
+    """Pipeline options by dotted name (``{"segment.max_targets": 1}``), as ``binpick run`` flags."""
 
     def rig_kwargs(self) -> dict:
         return {"width": self.width, "height": self.height, "spp": self.spp, **self.rig}
@@ -49,7 +55,7 @@ def evaluate_scene(seed: int, n_objects: int, spec: EvalSpec) -> list[dict]:
     t0 = time.perf_counter()
     scene = make_scene(seed, n_objects, spec.model, interreflection=False, **spec.rig_kwargs())
     render_s = time.perf_counter() - t0
-    cfg0 = Config()
+    cfg0 = Config().replace(**spec.options) if spec.options else Config()
     tables = Tables(calibrate_photometric(scene, cfg0), calibrate_stereo(scene))
     rows = []
     for strategy in spec.strategies:
@@ -65,6 +71,7 @@ def evaluate_scene(seed: int, n_objects: int, spec: EvalSpec) -> list[dict]:
             "grasp_found": bool(result.ok),
             "reason": result.reason,
             "render_s": render_s,
+            "options": ",".join(f"{k}={v}" for k, v in sorted(spec.options.items())),
         }
         row.update({f"err_{k}": float(v) for k, v in errors.items()})
         row.update({f"t_{k}": float(v) for k, v in result.timings.items()})
@@ -103,7 +110,7 @@ def clear_bin(seed: int, n_objects: int, spec: EvalSpec, *, strategy: str = "rin
     pile = make_pile(n_objects, spec.model, seed=seed)
     scene = render_pile(pile, settings, seed=seed, interreflection=False)
     tables = Tables(calibrate_photometric(scene), calibrate_stereo(scene))
-    cfg = Config().replace(**{"grasp.strategy": strategy})
+    cfg = Config().replace(**{**spec.options, "grasp.strategy": strategy})
     attempts, picked, failures, k = [], 0, 0, 0
     while pile.parts and failures < max_failures:
         result = run(scene, cfg, tables=tables)
