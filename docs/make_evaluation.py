@@ -37,7 +37,7 @@ def main(argv: list[str]) -> int:
         df = load(ev / "results.csv")
         rows = summarise(df)
         scenes = df.drop_duplicates(["seed", "objects"])
-        opts = sorted({o for o in df.get("options", pd.Series(dtype=str)).fillna("") if o})
+        opts = sorted({str(o) for o in df.get("options", pd.Series(dtype=str)).dropna() if str(o)})
         flags = "".join(f" --set {o}" for o in opts)
         title = (
             "One target per scene, as the paper (`segment.max_targets=1`)"
