@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import json
 import shutil
 import tempfile
 from pathlib import Path
@@ -133,7 +134,7 @@ def write_outputs(
         if elev is not None:
             write_ply(elev, tmp / "elevation.ply")
         if outcome is not None:
-            (tmp / "pick.json").write_text(__import__("json").dumps(outcome.to_dict(), indent=1))
+            (tmp / "pick.json").write_text(json.dumps(outcome.to_dict(), indent=1))
         write_report(result, tmp, scene=scene, errors=errors, outcome=outcome)
         if out.exists():
             shutil.rmtree(out)

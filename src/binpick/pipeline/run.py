@@ -239,13 +239,15 @@ def run(
     )
     regions = segment.segment(seen, max_turn_deg=cfg.segment.max_turn_deg, min_area=cfg.segment.min_area)
     area_cap = max_part_area(model, cam_p, elev)
-    target = segment.select_target(regions, model, heights=heights_px, max_area=area_cap)
     candidates = segment.rank_targets(
         regions, model, heights=heights_px, max_area=area_cap, fallback_area=int(cfg.segment.fallback_area * area_cap)
     )
     timings["segmentation"] = time.perf_counter() - t0
-    inter.update(regions=regions, target=target, pixel_heights=heights_px)
+    inter.update(regions=regions, pixel_heights=heights_px)
     if not candidates:
+        # only now ask the paper's rule why nothing qualified
+        target = segment.select_target(regions, model, heights=heights_px, max_area=area_cap)
+        inter["target"] = target
         why = target.reason if not target else "the regions that qualify are longer than the part"
         result.reason = f"no target region: {why}"
         timings["latency"] = time.perf_counter() - t_start
