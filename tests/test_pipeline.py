@@ -86,3 +86,33 @@ def test_config_toml_round_trip_and_errors(tmp_path):
         load_config(p)
     with pytest.raises(InputError, match="does not exist"):
         load_config(tmp_path / "none.toml")
+
+
+@pytest.fixture(scope="module")
+def torus_by_the_wall():
+    """A lone torus 40 mm from the far wall: in the wall's shadow under one of the three lights."""
+    from binpick.geometry import RigidTransform
+    from binpick.sim import Bin, Pile, PlacedPart, SettleReport
+
+    pose = RigidTransform(np.eye(3), [0.0, 110.0, 10.0])
+    pile = Pile(Bin(), (bp.objects.torus(),), (PlacedPart(0, pose),), 0, SettleReport(True, 0.0, 0.0, 0.0, 0.0))
+    settings = bp.sim.RigSettings(width=640, height=480, spp=4, noise=False)
+    return bp.sim.render_pile(pile, settings, seed=0, interreflection=False)
+
+
+def test_a_part_in_a_walls_shadow_is_found_through_stereo_normals(torus_by_the_wall):
+    scene = torus_by_the_wall
+    inst = scene.truth["photometric/instances"] == 1
+    in_shadow = scene.truth["photometric/shadow"][:, inst].mean(axis=1)
+    assert in_shadow.max() > 0.9  # the premise: one light does not reach the part
+    alone = bp.pipeline.run(scene, Config().replace(**{"segment.stereo_normals": False}))
+    assert not alone.ok and alone.reason.startswith("no target region"), alone.reason
+    r = bp.pipeline.run(scene)
+    assert r.ok, r.reason
+    assert r.target["needle"] == "photometric+stereo"
+    e = bp.eval.pick_errors(r, scene)
+    assert e["target_part"] == 1 and e["target_purity_pct"] > 75  # stereo's smoothing spills onto the floor
+    assert e["attitude_deg"] < 10 and e["position_mm"] < 3
+    assert r.intermediates["stereo_filled"][inst].mean() > 0.5
+    out = bp.sim.execute(scene, r.intermediates["plan"])
+    assert out.lifted, out.reason

@@ -65,6 +65,10 @@ class SegmentConfig:
     fallback_area: float = 0.25
     """After the regions with the part's Euler number, try others at least this share of a part's largest
     image area (a doughnut whose hole is covered has Euler number 1)."""
+    stereo_normals: bool = True
+    """When the needle map yields no pickable target, complete it with normals of the stereo surface where
+    photometric stereo has none (shadows: a part along a bin wall is in the wall's shadow under one light)
+    and try again."""
 
 
 @dataclass(frozen=True)

@@ -19,9 +19,10 @@ from binpick.geometry.camera import Camera
 from binpick.io.bundle import load_bundle
 from binpick.io.scene import PHOTOMETRIC_ROLES, STEREO_ROLES, Scene
 from binpick.objects import PartModel
-from binpick.photometric import NeedleMap, Reason
+from binpick.photometric import NeedleMap
 from binpick.pipeline.calibration import Tables, calibrate_photometric, calibrate_stereo, load_tables
 from binpick.pipeline.config import Config
+from binpick.pipeline.hybrid import complete_needle_map, mask_background
 from binpick.pipeline.result import PickResult
 from binpick.prism import ElevationMap
 
@@ -230,20 +231,29 @@ def run(
     heights_px = pixel_heights(cam_p, elev)
     # the hybrid use of the two sensors: what stereo puts on the bin floor is background, not a part,
     # and where the measured height jumps, one part lies over another even if their normals agree
-    floor = (heights_px < cfg.segment.floor_height) | height_steps(heights_px, cfg.segment.max_height_step)
-    seen = NeedleMap(
-        np.where(floor[..., None], np.nan, needle.normals).astype(np.float32),
-        needle.valid & ~floor,
-        needle.albedo,
-        np.where(floor & needle.valid, Reason.MASKED, needle.reason).astype(np.uint8),
-    )
-    regions = segment.segment(seen, max_turn_deg=cfg.segment.max_turn_deg, min_area=cfg.segment.min_area)
+    background = (heights_px < cfg.segment.floor_height) | height_steps(heights_px, cfg.segment.max_height_step)
     area_cap = max_part_area(model, cam_p, elev)
-    candidates = segment.rank_targets(
-        regions, model, heights=heights_px, max_area=area_cap, fallback_area=int(cfg.segment.fallback_area * area_cap)
-    )
+    regions, candidates = _targets(mask_background(needle, background), model, heights_px, area_cap, cfg)
     timings["segmentation"] = time.perf_counter() - t0
-    inter.update(regions=regions, pixel_heights=heights_px)
+    inter.update(regions=regions, pixel_heights=heights_px, needle_source="photometric")
+
+    elev_bin = with_bin_walls(elev, scene.meta.get("bin"))
+    protos = egi_mod.prototypes(model)
+    context = (images, tables, cam_p, elev_bin, model, protos, cfg, timings, say)
+    tried = _try_targets(candidates, needle, None, context)
+    if not any(a["plan"] for a in tried) and cfg.segment.stereo_normals:
+        # parts along a wall lie in its shadow under one light: let stereo's surface stand in there
+        say("needle map completed by stereo")
+        t0 = time.perf_counter()
+        completed, filled = complete_needle_map(needle, prism.surface_normals(elev, cam_p))
+        regions2, candidates2 = _targets(mask_background(completed, background), model, heights_px, area_cap, cfg)
+        timings["stereo_normals"] = time.perf_counter() - t0
+        tried2 = _try_targets(candidates2, completed, completed, context)
+        if any(a["plan"] for a in tried2) or not tried:
+            regions, candidates, tried = regions2, candidates2, tried2
+            inter.update(
+                regions=regions, needle_completed=completed, stereo_filled=filled, needle_source="photometric+stereo"
+            )
     if not candidates:
         # only now ask the paper's rule why nothing qualified
         target = segment.select_target(regions, model, heights=heights_px, max_area=area_cap)
@@ -252,17 +262,7 @@ def run(
         result.reason = f"no target region: {why}"
         timings["latency"] = time.perf_counter() - t_start
         return result
-
-    elev_bin = with_bin_walls(elev, scene.meta.get("bin"))
-    protos = egi_mod.prototypes(model)
-    tried: list[dict] = []
-    for k, cand in enumerate(candidates[: max(1, cfg.segment.max_targets)]):
-        attempt = _attempt(cand, needle, images, tables, cam_p, elev_bin, model, protos, cfg, timings, say)
-        tried.append(attempt)
-        if attempt["plan"] is not None and attempt["plan"]:
-            break
-        say(f"target {k + 1}: {attempt['reason']}; trying the next region")
-    chosen = next((a for a in tried if a["plan"] is not None and a["plan"]), tried[0])
+    chosen = next((a for a in tried if a["plan"]), tried[0])
     timings["latency"] = time.perf_counter() - t_start
     target = chosen["target"]
     inter.update(
@@ -281,6 +281,7 @@ def run(
         "bbox": target.bbox,
         "rank": tried.index(chosen) + 1,
         "tried": len(tried),
+        "needle": inter["needle_source"],
     }
     attitude = chosen["attitude"]
     if attitude is not None and attitude:
@@ -305,8 +306,36 @@ def run(
     return result
 
 
-def _attempt(target, needle, images, tables, camera, elevation, model, protos, cfg, timings, say) -> dict:
-    """The detailed needle map, the attitude and the grasp plan for one candidate target region."""
+def _targets(
+    needle: NeedleMap, model: PartModel, heights_px: np.ndarray, area_cap: int, cfg: Config
+) -> tuple[segment.Regions, list]:
+    """The needle map's regions and the target candidates among them, best first."""
+    regions = segment.segment(needle, max_turn_deg=cfg.segment.max_turn_deg, min_area=cfg.segment.min_area)
+    candidates = segment.rank_targets(
+        regions, model, heights=heights_px, max_area=area_cap, fallback_area=int(cfg.segment.fallback_area * area_cap)
+    )
+    return regions, candidates
+
+
+def _try_targets(candidates: list, needle: NeedleMap, completion: NeedleMap | None, context: tuple) -> list[dict]:
+    """Attempt the candidates in turn, up to ``segment.max_targets``, until one has a grasp plan."""
+    cfg, say = context[6], context[8]
+    tried: list[dict] = []
+    for k, cand in enumerate(candidates[: max(1, cfg.segment.max_targets)]):
+        attempt = _attempt(cand, needle, completion, *context)
+        tried.append(attempt)
+        if attempt["plan"]:
+            break
+        say(f"target {k + 1}: {attempt['reason']}; trying the next region")
+    return tried
+
+
+def _attempt(target, needle, completion, images, tables, camera, elevation, model, protos, cfg, timings, say) -> dict:
+    """The detailed needle map, the attitude and the grasp plan for one candidate target region.
+
+    With a ``completion`` (the needle map completed by stereo), pixels of the target that the detailed
+    pass leaves unsolved keep the completion's normals.
+    """
 
     def add(stage: str, t0: float) -> None:
         timings[stage] = timings.get(stage, 0.0) + time.perf_counter() - t0
@@ -316,6 +345,11 @@ def _attempt(target, needle, images, tables, camera, elevation, model, protos, c
     t0 = time.perf_counter()
     if cfg.photometric.refine:
         out["needle"] = tables.photometric.refine(images, target.mask).apply(images, mask=target.mask)
+        if completion is not None:
+            fill = target.mask & ~out["needle"].valid & completion.valid
+            out["needle"] = complete_needle_map(
+                out["needle"], np.where(fill[..., None], completion.normals, np.nan).astype(np.float32)
+            )[0]
     add("detailed_needle_map", t0)
     say("EGI matching")
     t0 = time.perf_counter()

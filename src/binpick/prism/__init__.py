@@ -9,6 +9,7 @@ from binpick.prism.filters import laplacian_of_gaussian, pack_signs
 from binpick.prism.heights import DEFAULT_PLATE_HEIGHTS, HeightTable, calibrate_heights, load_heights
 from binpick.prism.maps import DisparityMap, ElevationMap
 from binpick.prism.matching import match
+from binpick.prism.normals import surface_normals
 
 __all__ = [
     "DEFAULT_PLATE_HEIGHTS",
@@ -20,4 +21,5 @@ __all__ = [
     "load_heights",
     "match",
     "pack_signs",
+    "surface_normals",
 ]

@@ -291,6 +291,11 @@ def _build_sections(result: Any, figs: _Figures, scene: Any, errors: dict) -> li
         s.note = f"No target region: {target.reason}"
     elif regions is None:
         s.note = "Not reached."
+    elif inter.get("stereo_filled") is not None:
+        n = int(inter["stereo_filled"].sum())
+        s.note = (f"The needle map alone gave no pickable target, so its {n} unsolved pixels (shadows, saturated "
+                  "or impossible triples) took the normals of the stereo surface, and the regions here are those "
+                  "of the completed map.")
     sections.append(s)
 
     s = _Section("egi", "4. EGI and attitude",
