@@ -30,14 +30,14 @@ def test_numba_matches_numpy_on_random_input(albedo_free: bool, with_mask: bool)
     index = np.where(rng.uniform(size=cells) < 0.3, -1, rng.integers(0, p, cells)).astype(np.int32)
     normals = rng.normal(size=(p, 3)).astype(np.float32)
     normals /= np.linalg.norm(normals, axis=1, keepdims=True)
-    magnitude = rng.uniform(0.5, 2, p).astype(np.float32)
+    reciprocal = rng.uniform(0.5, 2, p).astype(np.float32)  # of the calibration brightness
     images = rng.uniform(-0.1, 1.2, (3, 37, 53)).astype(np.float32)
     images[:, 0, :5] = np.float32(1.0)  # on the saturation level exactly
     images[:, 1, :5] = np.float32(0.05)  # on the dark level exactly
     lo = np.full(c, 0.05 if not albedo_free else 0.1)
     inv_step = bins / (1.0 - lo) if not albedo_free else bins / 0.5
     mask = rng.uniform(size=(37, 53)) < 0.8 if with_mask else np.zeros((0, 0), bool)
-    cells = np.concatenate([normals, magnitude[:, None]], 1)
+    cells = np.concatenate([normals, reciprocal[:, None]], 1)
     args = (images, mask, index, cells, lo, inv_step, bins,
             np.full(3, 0.05, np.float32), np.full(3, 1.0, np.float32), albedo_free)
     ref, fast = lookup_numpy(*args), lookup_numba(*args)
@@ -50,7 +50,6 @@ def test_numba_matches_numpy_on_random_input(albedo_free: bool, with_mask: bool)
 def test_numba_matches_numpy_on_a_real_table(mode: str) -> None:
     table = pm.calibrate_sphere(syn.sphere(noise=0.003, seed=1).images, mode=mode, bins=40)
     images = syn.torus_on_floor(noise=0.003, seed=3).images
-    cells = np.concatenate([table.normals, table.magnitude[:, None]], 1)
-    args = (images, np.zeros((0, 0), bool), table.index.reshape(-1), cells, table.lo, 1.0 / table.step,
+    args = (images, np.zeros((0, 0), bool), table.index.reshape(-1), table._cells, table._lo32, table._inv_step32,
             np.asarray(table.index.shape, dtype=np.int64), table.dark, table.saturation, mode == "albedo_free")
     _same(lookup_numpy(*args), lookup_numba(*args))

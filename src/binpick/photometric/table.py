@@ -108,11 +108,18 @@ class LookupTable:
     sample_normals: NDArray[np.float32]
     provenance: dict = field(default_factory=dict)
     _cells: NDArray[np.float32] = field(init=False, repr=False)
+    _lo32: NDArray[np.float32] = field(init=False, repr=False)
+    _inv_step32: NDArray[np.float32] = field(init=False, repr=False)
 
     def __post_init__(self) -> None:
-        # Normal and magnitude side by side: the lookup then reads one cache line per pixel, not two.
-        cells = np.concatenate([self.normals, self.magnitude[:, None]], axis=1).astype(np.float32)
+        # Normal and reciprocal magnitude side by side: the lookup then reads one cache line per pixel,
+        # not two, and multiplies instead of dividing.
+        with np.errstate(divide="ignore"):
+            rcp = 1.0 / self.magnitude.astype(np.float64)
+        cells = np.concatenate([self.normals, rcp[:, None]], axis=1).astype(np.float32)
         object.__setattr__(self, "_cells", np.ascontiguousarray(cells))
+        object.__setattr__(self, "_lo32", self.lo.astype(np.float32))
+        object.__setattr__(self, "_inv_step32", (1.0 / self.step).astype(np.float32))
 
     @property
     def bins(self) -> tuple[int, ...]:
@@ -164,7 +171,7 @@ class LookupTable:
             raise InputError(msg)
         m = np.zeros((0, 0), dtype=bool) if mask is None else _as_mask(mask, (h, w), name="mask")
         n, v, a, r = lookup_numba(
-            np.ascontiguousarray(imgs), m, self.index.reshape(-1), self._cells, self.lo, 1.0 / self.step,
+            np.ascontiguousarray(imgs), m, self.index.reshape(-1), self._cells, self._lo32, self._inv_step32,
             np.asarray(self.index.shape, dtype=np.int64), self.dark, self.saturation, self.mode == "albedo_free",
         )
         if not v.any():
