@@ -1,5 +1,6 @@
 """The whole pipeline on simulated bundles (issue 8)."""
 
+import dataclasses
 import json
 
 import numpy as np
@@ -116,3 +117,16 @@ def test_a_part_in_a_walls_shadow_is_found_through_stereo_normals(torus_by_the_w
     assert r.intermediates["stereo_filled"][inst].mean() > 0.5
     out = bp.sim.execute(scene, r.intermediates["plan"])
     assert out.lifted, out.reason
+
+
+def test_a_part_seen_by_stereo_alone_is_still_planned(torus_by_the_wall):
+    # one light all but off: photometric stereo solves no pixel, and the target region holds none lit
+    scene = dataclasses.replace(torus_by_the_wall, images=dict(torus_by_the_wall.images))
+    dim = scene.images["photometric/0"]
+    scene.images["photometric/0"] = (dim // 50).astype(dim.dtype)
+    r = bp.pipeline.run(scene)
+    assert not r.intermediates["needle"].valid[scene.truth["photometric/instances"] == 1].any()
+    assert r.ok, r.reason
+    assert r.target["needle"] == "photometric+stereo"
+    e = bp.eval.pick_errors(r, scene)
+    assert e["target_part"] == 1 and e["attitude_deg"] < 10

@@ -248,7 +248,7 @@ def run(
         completed, filled = complete_needle_map(needle, prism.surface_normals(elev, cam_p))
         regions2, candidates2 = _targets(mask_background(completed, background), model, heights_px, area_cap, cfg)
         timings["stereo_normals"] = time.perf_counter() - t0
-        tried2 = _try_targets(candidates2, completed, completed, context)
+        tried2 = _try_targets(candidates2, needle, completed, context)
         if any(a["plan"] for a in tried2) or not tried:
             regions, candidates, tried = regions2, candidates2, tried2
             inter.update(
@@ -333,17 +333,19 @@ def _try_targets(candidates: list, needle: NeedleMap, completion: NeedleMap | No
 def _attempt(target, needle, completion, images, tables, camera, elevation, model, protos, cfg, timings, say) -> dict:
     """The detailed needle map, the attitude and the grasp plan for one candidate target region.
 
-    With a ``completion`` (the needle map completed by stereo), pixels of the target that the detailed
-    pass leaves unsolved keep the completion's normals.
+    ``needle`` is photometric stereo's map. With a ``completion`` (the map completed by stereo), the
+    target's pixels that the detailed pass leaves unsolved keep the completion's normals.
     """
 
     def add(stage: str, t0: float) -> None:
         timings[stage] = timings.get(stage, 0.0) + time.perf_counter() - t0
 
-    out: dict = {"target": target, "needle": needle, "egi": None, "attitude": None, "plan": None, "reason": ""}
+    base = completion if completion is not None else needle
+    out: dict = {"target": target, "needle": base, "egi": None, "attitude": None, "plan": None, "reason": ""}
     say("detailed needle map")
     t0 = time.perf_counter()
-    if cfg.photometric.refine:
+    # a region that stereo alone found may hold no pixel lit by all three lights: nothing to refine
+    if cfg.photometric.refine and (target.mask & needle.valid).any():
         out["needle"] = tables.photometric.refine(images, target.mask).apply(images, mask=target.mask)
         if completion is not None:
             fill = target.mask & ~out["needle"].valid & completion.valid
