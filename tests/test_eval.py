@@ -60,3 +60,16 @@ def test_a_scene_that_fails_is_recorded_and_summarised(tmp_path):
     assert len(rows) == 1 and rows[0]["error"]
     s = summarise(load(out / "results.csv"))
     assert s[0]["errors"] == 1 and s[0]["success_pct"] == 0
+    # the same command again tries the failed scene again, and keeps one row for it
+    run_eval(1, [2], out, EvalSpec(strategies=("ring3d",), width=48, height=36, spp=1), workers=1)
+    assert len(read_rows(out / "results.csv")) == 1
+
+
+def test_a_folder_of_other_options_is_not_resumed(tmp_path):
+    out = tmp_path / "ev"
+    out.mkdir()
+    (out / "results.csv").write_text("seed,objects,strategy,model,options,lifted\n0,2,ring3d,torus,,True\n")
+    other = EvalSpec(strategies=("ring3d",), width=160, height=120, spp=2, options={"segment.max_targets": 1})
+    with pytest.raises(bp.errors.InputError, match="another --out folder"):
+        run_eval(2, [2], out, other, workers=1)
+    assert len(read_rows(out / "results.csv")) == 1

@@ -10,7 +10,7 @@ from dataclasses import asdict
 from pathlib import Path
 
 from binpick.errors import InputError
-from binpick.eval.scenario import EvalSpec, clear_bin, evaluate_scene
+from binpick.eval.scenario import EvalSpec, clear_bin, evaluate_scene, options_text
 
 __all__ = ["CLEARING_FILE", "RESULTS_FILE", "done_tasks", "read_rows", "run_eval"]
 
@@ -29,8 +29,35 @@ def read_rows(path: Path) -> list[dict]:
 
 
 def done_tasks(path: Path) -> set[tuple[int, int]]:
-    """``(seed, objects)`` of every scene whose rows are in the results file: these are not redone."""
-    return {(int(r["seed"]), int(r["objects"])) for r in read_rows(path)}
+    """``(seed, objects)`` of every scene whose rows are in the results file: these are not redone.
+
+    Rows that record an error do not count: the scene is tried again.
+    """
+    return {(int(r["seed"]), int(r["objects"])) for r in read_rows(path) if not r.get("error")}
+
+
+def _prepare(path: Path, spec: EvalSpec) -> None:
+    """Refuse to resume a results file made with another model or other pipeline options, and drop
+    its error rows (their scenes are run again)."""
+    rows = read_rows(path)
+    want = options_text(spec.options)
+    for r in rows:
+        if r.get("error"):
+            continue
+        if r.get("model", spec.model) not in ("", spec.model) or r.get("options", want) != want:
+            msg = (
+                f"{path} holds results of model {r.get('model')!r} with options {r.get('options', '')!r}, not "
+                f"{spec.model!r} with {want!r}; give another --out folder, or the same --model and --set options"
+            )
+            raise InputError(msg)
+    kept = [r for r in rows if not r.get("error")]
+    if len(kept) < len(rows):
+        tmp = path.with_suffix(".tmp")
+        with open(tmp, "w", newline="") as fh:
+            w = csv.DictWriter(fh, fieldnames=list(rows[0].keys()), restval="")
+            w.writeheader()
+            w.writerows(kept)
+        os.replace(tmp, path)
 
 
 def _append(path: Path, rows: list[dict]) -> None:
@@ -123,6 +150,7 @@ def run_eval(
     outdir = Path(out)
     outdir.mkdir(parents=True, exist_ok=True)
     results = outdir / (CLEARING_FILE if clearing else RESULTS_FILE)
+    _prepare(results, spec)
     done = done_tasks(results)
     todo = [(s, n) for n in sizes for s in range(first_seed, first_seed + scenes) if (s, n) not in done]
     total = len(todo) + len([d for d in done if d[1] in sizes])

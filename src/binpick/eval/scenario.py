@@ -7,7 +7,12 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-__all__ = ["EvalSpec", "clear_bin", "evaluate_scene"]
+__all__ = ["EvalSpec", "clear_bin", "evaluate_scene", "options_text"]
+
+
+def options_text(options: dict) -> str:
+    """Pipeline options as one sorted ``key=value,...`` string, as the results files record them."""
+    return ",".join(f"{k}={v}" for k, v in sorted(options.items()))
 
 
 @dataclass(frozen=True)
@@ -71,7 +76,7 @@ def evaluate_scene(seed: int, n_objects: int, spec: EvalSpec) -> list[dict]:
             "grasp_found": bool(result.ok),
             "reason": result.reason,
             "render_s": render_s,
-            "options": ",".join(f"{k}={v}" for k, v in sorted(spec.options.items())),
+            "options": options_text(spec.options),
         }
         row.update({f"err_{k}": float(v) for k, v in errors.items()})
         row.update({f"t_{k}": float(v) for k, v in result.timings.items()})
@@ -131,6 +136,8 @@ def clear_bin(seed: int, n_objects: int, spec: EvalSpec, *, strategy: str = "rin
         "seed": seed,
         "objects": n_objects,
         "strategy": strategy,
+        "model": spec.model,
+        "options": options_text(spec.options),
         "picked": picked,
         "attempts": len(attempts),
         "clearing_pct": 100.0 * picked / n_objects,
