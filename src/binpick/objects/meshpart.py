@@ -10,7 +10,7 @@ import trimesh
 
 from binpick._cache import cache_dir
 from binpick.errors import MeshError
-from binpick.objects.model import CollisionGeom, PartModel
+from binpick.objects.model import CollisionGeom, PartModel, mesh_hash
 from binpick.objects.symmetry import Symmetry
 
 __all__ = ["check_mesh", "convex_decomposition", "from_file", "from_mesh"]
@@ -64,12 +64,9 @@ def convex_decomposition(mesh: trimesh.Trimesh, *, threshold: float = 0.05, seed
     list of (V, 3) ndarray
         Vertices of each convex piece, object frame, mm.
     """
-    import hashlib
-
     import coacd  # deferred: only meshes of arbitrary shape need it
 
-    h = hashlib.sha256(np.ascontiguousarray(mesh.vertices).tobytes() + np.ascontiguousarray(mesh.faces).tobytes())
-    path = cache_dir("coacd") / f"{h.hexdigest()[:16]}_{threshold:g}_{seed}.npz"
+    path = cache_dir("coacd") / f"{mesh_hash(mesh)}_{threshold:g}_{seed}.npz"
     if path.exists():
         with np.load(path) as z:
             return [z[k] for k in sorted(z.files, key=lambda s: int(s[1:]))]

@@ -13,9 +13,17 @@ from numpy.typing import NDArray
 
 from binpick.objects.symmetry import Symmetry
 
-__all__ = ["CollisionGeom", "PartModel"]
+__all__ = ["CollisionGeom", "PartModel", "mesh_hash"]
 
 GeomKind = Literal["capsule", "cylinder", "box", "sphere", "mesh"]
+
+
+def mesh_hash(mesh: trimesh.Trimesh) -> str:
+    """First 16 hex digits of the SHA-256 of a mesh's vertices (float64) and faces (int64)."""
+    h = hashlib.sha256()
+    h.update(np.ascontiguousarray(mesh.vertices, dtype=np.float64).tobytes())
+    h.update(np.ascontiguousarray(mesh.faces, dtype=np.int64).tobytes())
+    return h.hexdigest()[:16]
 
 
 @dataclass(frozen=True)
@@ -75,10 +83,7 @@ class PartModel:
     @cached_property
     def mesh_hash(self) -> str:
         """SHA-256 of the mesh's vertices and faces: the key of everything cached about this part."""
-        h = hashlib.sha256()
-        h.update(np.ascontiguousarray(self.mesh.vertices, dtype=np.float64).tobytes())
-        h.update(np.ascontiguousarray(self.mesh.faces, dtype=np.int64).tobytes())
-        return h.hexdigest()[:16]
+        return mesh_hash(self.mesh)
 
     @property
     def bounding_radius(self) -> float:
