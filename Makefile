@@ -44,9 +44,9 @@ figures: demo
 EVAL_SCENES ?= 30
 evaluation: $(STAMP)
 	$(VENV)/bin/binpick eval --scenes $(EVAL_SCENES) --objects 10 --strategy simple,ring2d,ring3d --out eval/piles10
-	$(VENV)/bin/binpick eval --scenes $(EVAL_SCENES) --objects 10 --strategy simple,ring2d,ring3d --set segment.max_targets=1 --out eval/piles10-one-target
-	$(VENV)/bin/binpick eval --clear --scenes 5 --objects 10 --strategy ring3d --out eval/clearing10
-	$(VENV)/bin/python docs/make_evaluation.py eval/piles10 eval/piles10-one-target eval/clearing10 > docs/EVALUATION.md
+	$(VENV)/bin/binpick eval --scenes $(EVAL_SCENES) --objects 10 --strategy simple,ring2d,ring3d --set segment.max_targets=1 --set segment.stereo_normals=false --out eval/piles10-paper
+	$(VENV)/bin/binpick eval --clear --scenes 10 --objects 10 --strategy ring3d --out eval/clearing10
+	$(VENV)/bin/python docs/make_evaluation.py eval/piles10 eval/piles10-paper eval/clearing10 > docs/EVALUATION.md
 
 lint: $(STAMP)
 	$(VENV)/bin/ruff check src tests

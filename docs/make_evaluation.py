@@ -1,7 +1,8 @@
 """Write docs/EVALUATION.md from the outputs of ``binpick eval`` (``make evaluation`` runs all of it).
 
 Usage: ``.venv/bin/python docs/make_evaluation.py EVAL_DIR [ONE_TARGET_DIR] [CLEARING_DIR] > docs/EVALUATION.md``
-(a folder with ``clearing.csv`` is the bin-clearing run, one with ``results.csv`` a comparison of strategies).
+(a folder with ``clearing.csv`` is the bin-clearing run, one with ``results.csv`` a comparison of strategies;
+a ``NOTE.md`` in a folder is printed under its section).
 """
 
 from __future__ import annotations
@@ -39,11 +40,13 @@ def main(argv: list[str]) -> int:
         scenes = df.drop_duplicates(["seed", "objects"])
         opts = sorted({str(o) for o in df.get("options", pd.Series(dtype=str)).dropna() if str(o)})
         flags = "".join(f" --set {o}" for o in opts)
-        title = (
-            "One target per scene, as the paper (`segment.max_targets=1`)"
-            if "segment.max_targets=1" in opts
-            else "binpick's defaults: up to four target regions tried in turn"
-        )
+        joined = ",".join(opts)
+        if "segment.max_targets=1" in joined and "segment.stereo_normals=False" in joined:
+            title = "One target per scene from photometric stereo alone, as the paper"
+        elif "segment.max_targets=1" in joined:
+            title = "One target per scene, as the paper (`segment.max_targets=1`)"
+        else:
+            title = "binpick's defaults: up to four target regions tried in turn, stereo normals in shadow"
         suffix = f"_{k}" if k else ""
         for name in ("success", "errors", "stage_times"):
             if (ev / f"{name}.png").is_file():
@@ -61,6 +64,8 @@ def main(argv: list[str]) -> int:
             "",
             f"![success by strategy](img/eval_success{suffix}.png)",
         ]
+        if (ev / "NOTE.md").is_file():  # provenance of a run made by another version
+            out += ["", (ev / "NOTE.md").read_text().strip()]
         if not k:
             out += [
                 "",
@@ -93,6 +98,8 @@ def main(argv: list[str]) -> int:
             f"**{int(c['picked'].sum())} of {int(c['objects'].sum())} parts** cleared over {len(c)} bins "
             f"({rate:.1f} %), in {int(c['attempts'].sum())} attempts.",
         ]
+        if (cdir / "NOTE.md").is_file():
+            out += ["", (cdir / "NOTE.md").read_text().strip()]
     print("\n".join(out))
     return 0
 
