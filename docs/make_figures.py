@@ -47,8 +47,49 @@ def main() -> int:
         scene = bp.io.load_bundle(bundles[0])
         rgb = normal_map_rgb(scene.truth["photometric/normals"])
         iio.imwrite(OUT / "truth_normals.png", rgb[::2, ::2])
+    wall_shadow_figure(OUT / "wall_shadow.png")
     print(f"wrote {len(list(OUT.glob('*.png')))} pictures in {OUT}")
     return 0
+
+
+def wall_shadow_figure(path: Path) -> None:
+    """A torus along the far wall, in its shadow under light 1: photometric stereo alone, and completed by stereo."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+    import numpy as np
+
+    import binpick as bp
+    from binpick.geometry import RigidTransform
+    from binpick.report.needles import normal_map_rgb
+    from binpick.sim import Bin, Pile, PlacedPart, SettleReport
+
+    pose = RigidTransform(np.eye(3), [0.0, 110.0, 10.0])
+    pile = Pile(Bin(), (bp.objects.torus(),), (PlacedPart(0, pose),), 0, SettleReport(True, 0.0, 0.0, 0.0, 0.0))
+    scene = bp.sim.render_pile(pile, bp.sim.RigSettings(spp=16), seed=0, interreflection=False)
+    r = bp.pipeline.run(scene)
+    alone = bp.pipeline.run(scene, bp.pipeline.Config().replace(**{"segment.stereo_normals": False}))
+    inst = scene.truth["photometric/instances"] == 1
+    vv, uu = np.nonzero(inst)
+    box = (slice(max(vv.min() - 40, 0), vv.max() + 40), slice(max(uu.min() - 60, 0), uu.max() + 60))
+    fig, ax = plt.subplots(1, 4, figsize=(13, 3.4))
+    lit = scene.images["photometric/0"]
+    ax[0].imshow(lit[box], cmap="gray", vmax=float(np.percentile(lit, 99.5)))
+    ax[0].set_title("light 1: the wall's shadow")
+    ax[1].imshow(normal_map_rgb(alone.intermediates["needle"].normals)[box])
+    ax[1].set_title(f"photometric stereo: {alone.reason.split(':')[0]}", fontsize=9)
+    ax[2].imshow(normal_map_rgb(r.intermediates["needle_completed"].normals)[box])
+    ax[2].contour(r.intermediates["target"].mask[box], levels=[0.5], colors="r", linewidths=1)
+    ax[2].set_title("completed by stereo normals; target", fontsize=9)
+    e = bp.eval.pick_errors(r, scene)
+    ax[3].imshow(r.intermediates["stereo_filled"][box], cmap="gray")
+    ax[3].set_title(f"pixels from stereo (attitude error {e['attitude_deg']:.1f}°)", fontsize=9)
+    for a in ax:
+        a.axis("off")
+    fig.tight_layout()
+    fig.savefig(path, dpi=80)
+    plt.close(fig)
 
 
 if __name__ == "__main__":
