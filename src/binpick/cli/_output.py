@@ -37,7 +37,8 @@ def summary(result, errors: dict | None = None, outcome=None) -> str:
             (
                 "target",
                 f"region {t['label']}: {t['area_px']} px, Euler number {t['euler_number']}, "
-                f"centroid {_v(t['centroid_uv'], '{:.0f}')} px",
+                f"centroid {_v(t['centroid_uv'], '{:.0f}')} px"
+                + (", found with stereo normals in shadow" if t.get("needle") == "photometric+stereo" else ""),
             )
         )
     if result.attitude:
