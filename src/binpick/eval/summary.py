@@ -90,14 +90,23 @@ def write_plots(df, out: str | Path) -> list[Path]:
     out = Path(out)
     paths = []
     fig, ax = plt.subplots(figsize=(6, 3.5))
-    for strategy, g in df.groupby("strategy"):
-        s = g.groupby("objects")["lifted"].mean() * 100
-        ax.plot(s.index, s.values, marker="o", label=strategy)
-    ax.set_xlabel("parts in the pile")
+    lifted = df.assign(lifted=df["lifted"].astype(str).str.lower().isin(["true", "1"]))
+    sizes = sorted(lifted["objects"].unique())
+    if len(sizes) == 1:  # one pile density: a bar per strategy, its rate written on it
+        rate = lifted.groupby("strategy")["lifted"].mean() * 100
+        bars = ax.bar(rate.index, rate.values, color="#4477aa")
+        ax.bar_label(bars, labels=[f"{v:.1f} %" for v in rate.values])
+        ax.set_xlabel(f"strategy ({sizes[0]} parts per pile, {lifted.drop_duplicates(['seed']).shape[0]} piles)")
+        ax.set_title("Pick success by strategy")
+    else:
+        for strategy, g in lifted.groupby("strategy"):
+            s = g.groupby("objects")["lifted"].mean() * 100
+            ax.plot(s.index, s.values, marker="o", label=strategy)
+        ax.set_xlabel("parts in the pile")
+        ax.legend()
+        ax.set_title("Pick success by strategy and pile density")
     ax.set_ylabel("picks that lifted the part (%)")
-    ax.set_ylim(0, 100)
-    ax.legend()
-    ax.set_title("Pick success by strategy and pile density")
+    ax.set_ylim(0, 105)
     fig.tight_layout()
     paths.append(out / "success.png")
     fig.savefig(paths[-1], dpi=120)
