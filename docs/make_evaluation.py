@@ -38,7 +38,8 @@ def main(argv: list[str]) -> int:
         df = load(ev / "results.csv")
         rows = summarise(df)
         scenes = df.drop_duplicates(["seed", "objects"])
-        opts = sorted({str(o) for o in df.get("options", pd.Series(dtype=str)).dropna() if str(o)})
+        recorded = df.get("options", pd.Series(dtype=str)).dropna()
+        opts = sorted({o for text in recorded for o in str(text).split(",") if o})
         flags = "".join(f" --set {o}" for o in opts)
         joined = ",".join(opts)
         if "segment.max_targets=1" in joined and "segment.stereo_normals=False" in joined:
