@@ -128,4 +128,3 @@ def test_load_refuses_other_files(tmp_path) -> None:
         bp.prism.load_heights(p)
     with pytest.raises(CalibrationError, match="cannot read"):
         bp.prism.load_heights(tmp_path / "missing.npz")
-
