@@ -63,10 +63,8 @@ def wall_shadow_figure(path: Path) -> None:
     import binpick as bp
     from binpick.geometry import RigidTransform
     from binpick.report.needles import normal_map_rgb
-    from binpick.sim import Bin, Pile, PlacedPart, SettleReport
 
-    pose = RigidTransform(np.eye(3), [0.0, 110.0, 10.0])
-    pile = Pile(Bin(), (bp.objects.torus(),), (PlacedPart(0, pose),), 0, SettleReport(True, 0.0, 0.0, 0.0, 0.0))
+    pile = bp.sim.Pile.placed(bp.objects.torus(), [RigidTransform(np.eye(3), [0.0, 110.0, 10.0])])
     scene = bp.sim.render_pile(pile, bp.sim.RigSettings(spp=16), seed=0, interreflection=False)
     r = bp.pipeline.run(scene)
     alone = bp.pipeline.run(scene, bp.pipeline.Config().replace(**{"segment.stereo_normals": False}))

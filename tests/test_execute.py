@@ -11,7 +11,7 @@ import binpick as bp
 from binpick.errors import InputError
 from binpick.geometry import RigidTransform
 from binpick.grasp.plan import Grasp
-from binpick.sim import Bin, Pile, PlacedPart, SettleReport
+from binpick.sim import Bin, Pile
 from binpick.sim.pick import PHASES
 
 DOWN = np.array([0.0, 0.0, -1.0])
@@ -21,8 +21,7 @@ R_MAJOR, R_MINOR = 30.0, 10.0  # the default torus
 
 def flat_tori(*xy: tuple[float, float]) -> Pile:
     """Default tori lying flat on the bin floor (axis up, tube centre at z = r) at the given centres, mm."""
-    parts = tuple(PlacedPart(0, RigidTransform(np.eye(3), [x, y, R_MINOR])) for x, y in xy)
-    return Pile(Bin(), (bp.objects.torus(),), parts, 0, SettleReport(True, 0.0, 0.0, 0.0, 0.0))
+    return Pile.placed(bp.objects.torus(), [RigidTransform(np.eye(3), [x, y, R_MINOR]) for x, y in xy])
 
 
 def rim_grasp(x: float, *, opening: float = 2 * R_MINOR, approach: np.ndarray = DOWN,
@@ -107,8 +106,7 @@ def test_planned_grasp_on_a_lone_torus_lifts_it():
 
     pose = torus_pose(0.0)  # flat at (100, 100) on the floor; the map spans 0..200 mm
     plan = bp.grasp.plan(None, None, elevation(torus_grid(pose)), bp.objects.torus(), pose=pose, strategy="ring3d")
-    pile = Pile(Bin((500.0, 500.0, 150.0)), (bp.objects.torus(),), (PlacedPart(0, pose),), 0,
-                SettleReport(True, 0.0, 0.0, 0.0, 0.0))
+    pile = Pile.placed(bp.objects.torus(), [pose], bin=Bin((500.0, 500.0, 150.0)))
     o = bp.sim.execute(pile, plan)
     assert o.lifted and not o.collided_before_close
 

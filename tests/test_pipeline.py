@@ -93,10 +93,8 @@ def test_config_toml_round_trip_and_errors(tmp_path):
 def torus_by_the_wall():
     """A lone torus 40 mm from the far wall: in the wall's shadow under one of the three lights."""
     from binpick.geometry import RigidTransform
-    from binpick.sim import Bin, Pile, PlacedPart, SettleReport
 
-    pose = RigidTransform(np.eye(3), [0.0, 110.0, 10.0])
-    pile = Pile(Bin(), (bp.objects.torus(),), (PlacedPart(0, pose),), 0, SettleReport(True, 0.0, 0.0, 0.0, 0.0))
+    pile = bp.sim.Pile.placed(bp.objects.torus(), [RigidTransform(np.eye(3), [0.0, 110.0, 10.0])])
     settings = bp.sim.RigSettings(width=640, height=480, spp=4, noise=False)
     return bp.sim.render_pile(pile, settings, seed=0, interreflection=False)
 

@@ -81,7 +81,9 @@ def summary_markdown(rows: list[dict]) -> str:
 
 
 def write_plots(df, out: str | Path) -> list[Path]:
-    """Success by strategy and pile size, error histograms, stage times: PNGs in ``out``."""
+    """Success by strategy and pile size, error histograms, stage times: PNGs in ``out``.
+
+    ``df`` is a results table read by :func:`load`."""
     import matplotlib
 
     matplotlib.use("Agg")
@@ -90,16 +92,15 @@ def write_plots(df, out: str | Path) -> list[Path]:
     out = Path(out)
     paths = []
     fig, ax = plt.subplots(figsize=(6, 3.5))
-    lifted = df.assign(lifted=df["lifted"].astype(str).str.lower().isin(["true", "1"]))
-    sizes = sorted(lifted["objects"].unique())
+    sizes = sorted(df["objects"].unique())
     if len(sizes) == 1:  # one pile density: a bar per strategy, its rate written on it
-        rate = lifted.groupby("strategy")["lifted"].mean() * 100
+        rate = df.groupby("strategy")["lifted"].mean() * 100
         bars = ax.bar(rate.index, rate.values, color="#4477aa")
         ax.bar_label(bars, labels=[f"{v:.1f} %" for v in rate.values])
-        ax.set_xlabel(f"strategy ({sizes[0]} parts per pile, {lifted.drop_duplicates(['seed']).shape[0]} piles)")
+        ax.set_xlabel(f"strategy ({sizes[0]} parts per pile, {df.drop_duplicates(['seed']).shape[0]} piles)")
         ax.set_title("Pick success by strategy")
     else:
-        for strategy, g in lifted.groupby("strategy"):
+        for strategy, g in df.groupby("strategy"):
             s = g.groupby("objects")["lifted"].mean() * 100
             ax.plot(s.index, s.values, marker="o", label=strategy)
         ax.set_xlabel("parts in the pile")

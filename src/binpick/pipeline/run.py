@@ -239,7 +239,7 @@ def run(
 
     elev_bin = with_bin_walls(elev, scene.meta.get("bin"))
     protos = egi_mod.prototypes(model)
-    context = (images, tables, cam_p, elev_bin, model, protos, cfg, timings, say)
+    context = _Context(images, tables, cam_p, elev_bin, model, protos, cfg, timings, say)
     tried = _try_targets(candidates, needle, None, context)
     if not any(a["plan"] for a in tried) and cfg.segment.stereo_normals:
         # parts along a wall lie in its shadow under one light: let stereo's surface stand in there
@@ -317,28 +317,44 @@ def _targets(
     return regions, candidates
 
 
-def _try_targets(candidates: list, needle: NeedleMap, completion: NeedleMap | None, context: tuple) -> list[dict]:
+@dataclasses.dataclass(frozen=True)
+class _Context:
+    """What every attempt on a target region shares."""
+
+    images: np.ndarray
+    tables: Tables
+    camera: Camera
+    elevation: ElevationMap
+    model: PartModel
+    protos: egi_mod.PrototypeTable
+    cfg: Config
+    timings: dict[str, float]
+    say: Progress
+
+
+def _try_targets(candidates: list, needle: NeedleMap, completion: NeedleMap | None, ctx: _Context) -> list[dict]:
     """Attempt the candidates in turn, up to ``segment.max_targets``, until one has a grasp plan."""
-    cfg, say = context[6], context[8]
     tried: list[dict] = []
-    for k, cand in enumerate(candidates[: max(1, cfg.segment.max_targets)]):
-        attempt = _attempt(cand, needle, completion, *context)
+    for k, cand in enumerate(candidates[: max(1, ctx.cfg.segment.max_targets)]):
+        attempt = _attempt(cand, needle, completion, ctx)
         tried.append(attempt)
         if attempt["plan"]:
             break
-        say(f"target {k + 1}: {attempt['reason']}; trying the next region")
+        ctx.say(f"target {k + 1}: {attempt['reason']}; trying the next region")
     return tried
 
 
-def _attempt(target, needle, completion, images, tables, camera, elevation, model, protos, cfg, timings, say) -> dict:
+def _attempt(target, needle: NeedleMap, completion: NeedleMap | None, ctx: _Context) -> dict:
     """The detailed needle map, the attitude and the grasp plan for one candidate target region.
 
     ``needle`` is photometric stereo's map. With a ``completion`` (the map completed by stereo), the
     target's pixels that the detailed pass leaves unsolved keep the completion's normals.
     """
 
+    images, cfg, say, camera, model = ctx.images, ctx.cfg, ctx.say, ctx.camera, ctx.model
+
     def add(stage: str, t0: float) -> None:
-        timings[stage] = timings.get(stage, 0.0) + time.perf_counter() - t0
+        ctx.timings[stage] = ctx.timings.get(stage, 0.0) + time.perf_counter() - t0
 
     base = completion if completion is not None else needle
     out: dict = {"target": target, "needle": base, "egi": None, "attitude": None, "plan": None, "reason": ""}
@@ -346,17 +362,14 @@ def _attempt(target, needle, completion, images, tables, camera, elevation, mode
     t0 = time.perf_counter()
     # a region that stereo alone found may hold no pixel lit by all three lights: nothing to refine
     if cfg.photometric.refine and (target.mask & needle.valid).any():
-        out["needle"] = tables.photometric.refine(images, target.mask).apply(images, mask=target.mask)
-        if completion is not None:
-            fill = target.mask & ~out["needle"].valid & completion.valid
-            out["needle"] = complete_needle_map(
-                out["needle"], np.where(fill[..., None], completion.normals, np.nan).astype(np.float32)
-            )[0]
+        out["needle"] = ctx.tables.photometric.refine(images, target.mask).apply(images, mask=target.mask)
+        if completion is not None:  # the detailed map masks all but the target: only its pixels are filled
+            out["needle"] = complete_needle_map(out["needle"], completion.normals)[0]
     add("detailed_needle_map", t0)
     say("EGI matching")
     t0 = time.perf_counter()
     out["egi"] = egi_mod.histogram(out["needle"], target.mask, camera=camera)
-    attitude = out["attitude"] = egi_mod.match(out["egi"], protos)
+    attitude = out["attitude"] = egi_mod.match(out["egi"], ctx.protos)
     add("egi", t0)
     if not attitude:
         out["reason"] = f"no attitude: {attitude.reason}"
@@ -371,7 +384,7 @@ def _attempt(target, needle, completion, images, tables, camera, elevation, mode
     gp = out["plan"] = grasp_mod.plan(
         target,
         attitude,
-        elevation,
+        ctx.elevation,
         model,
         _gripper(cfg),
         strategy=_strategy(cfg, model),

@@ -85,6 +85,15 @@ class Pile:
     def model_of(self, k: int) -> PartModel:
         return self.models[self.parts[k].model]
 
+    @classmethod
+    def placed(
+        cls, model: PartModel, poses: Sequence[RigidTransform], *, bin: Bin | None = None, seed: int = 0
+    ) -> Pile:
+        """Parts of one model placed by hand at ``poses`` (object-to-world, mm), not dropped: a scene
+        built for a test or a figure. The settle report is that of parts exactly at rest."""
+        parts = tuple(PlacedPart(0, pose) for pose in poses)
+        return cls(bin or Bin(), (model,), parts, seed, SettleReport(True, 0.0, 0.0, 0.0, 0.0))
+
 
 def build_model_xml(
     b: Bin,
