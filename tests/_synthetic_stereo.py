@@ -47,6 +47,15 @@ def slanted_field(shape: tuple[int, int]) -> tuple[np.ndarray, np.ndarray]:
     return 4.0 + 0.45 * v + 0.02 * u, np.zeros(shape)
 
 
+def wall_field(shape: tuple[int, int]) -> tuple[np.ndarray, np.ndarray]:
+    """A floor, a wall steeply slanted in depth, and its rim, like a bin's side wall seen at a grazing
+    angle: disparity 30 px left of u = 70, falling 0.8 px per pixel to 6 px at u = 100 (the right image
+    shows the wall 1.8 times as wide), then 6 px; no vertical offset."""
+    h, w = shape
+    u = np.broadcast_to(np.arange(w, dtype=np.float64), (h, w))
+    return np.interp(u, [0, 70, 100, w], [30.0, 30.0, 6.0, 6.0]), np.zeros(shape)
+
+
 def random_dot_pair(
     shape: tuple[int, int] = (120, 160), *, seed: int = 0, noise: float = 0.01, vertical: bool = True,
     field: Callable[[tuple[int, int]], tuple[np.ndarray, np.ndarray]] | None = None,

@@ -44,12 +44,17 @@ def test_band_peaks_numba_matches_numpy(kind: int) -> None:
     left = K.pack_rows_numpy(base, 16)
     right = K.pack_rows_numpy(np.roll(base, -4, axis=1) ^ (rng.random((30, 60)) > 0.9), 16)
     d_lo = rng.integers(-2, 6, (30, 60)).astype(np.int32)
-    d_n = rng.integers(1, 9, (30, 60)).astype(np.int32)
+    d_n = rng.integers(0, 9, (30, 60)).astype(np.int32)  # 0: a pixel not searched
     e_lo = rng.integers(-2, 1, (30, 60)).astype(np.int32)
     a = K.band_peaks_numba(left, right, d_lo, d_n, e_lo, 3, 0, 10, kind)
     b = K.band_peaks_numpy(left, right, d_lo, d_n, e_lo, 3, 0, 10, kind)
     for x, y in zip(a, b, strict=True):
         assert x.shape == y.shape and x.dtype == y.dtype
+        np.testing.assert_allclose(x, y, atol=1e-6, equal_nan=True)
+    assert np.isnan(a[0][d_n == 0]).all() and not a[4][d_n == 0].any()
+    none = np.zeros_like(d_n)
+    for x, y in zip(K.band_peaks_numba(left, right, d_lo, none, e_lo, 3, 0, 10, kind),
+                    K.band_peaks_numpy(left, right, d_lo, none, e_lo, 3, 0, 10, kind), strict=True):
         np.testing.assert_allclose(x, y, atol=1e-6, equal_nan=True)
 
 

@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 
 import binpick as bp
-from _synthetic_stereo import random_dot_pair, slanted_field
+from _synthetic_stereo import random_dot_pair, slanted_field, wall_field
 from binpick.errors import InputError
 
 MIDDLEBURY = Path(__file__).resolve().parents[2] / "shared" / "data" / "middlebury2001"
@@ -76,6 +76,21 @@ def test_a_surface_steeply_slanted_in_depth_is_matched(seed: int) -> None:
     assert dm.valid[m].mean() > 0.9
     good = m & dm.valid
     assert np.mean(np.abs(dm.disparity[good] - d[good]) <= 0.5) >= 0.95
+
+
+@pytest.mark.parametrize("seed", [0, 2])
+def test_matches_grow_into_a_wall_slanted_in_depth(seed: int) -> None:
+    left, right, d, _ = random_dot_pair((120, 160), seed=seed, vertical=False, field=wall_field)
+    wall = np.zeros(d.shape, bool)
+    wall[12:-12, 72:98] = True
+
+    def within_1px(rounds: int) -> float:
+        dm = bp.prism.match(left, right, min_disparity=0, max_disparity=40, vertical_range=0, rounds=rounds)
+        return float((dm.valid & (np.abs(dm.disparity - d) <= 1.0))[wall].mean())
+
+    once, grown = within_1px(1), within_1px(8)
+    assert grown >= 0.95, f"{100 * grown:.1f} % of the wall within 1 px"
+    assert grown > once + 0.1, f"one round {100 * once:.1f} %, eight {100 * grown:.1f} %"
 
 
 def test_swapping_the_pair_negates_disparity(dots) -> None:

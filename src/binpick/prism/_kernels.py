@@ -171,7 +171,8 @@ def band_peaks_numpy(
     left, right : (H, W, K) uint64 ndarray
         Packed sign descriptors.
     d_lo, d_n : (H, W) int32 ndarray
-        Each pixel's candidate disparities ``d_lo .. d_lo + d_n - 1`` (``d_n >= 1``).
+        Each pixel's candidate disparities ``d_lo .. d_lo + d_n - 1``; a pixel with ``d_n = 0`` is not
+        searched (no candidate: NaN, not interior).
     e_lo : (H, W) int32 ndarray
         Each pixel's first candidate vertical offset.
     n_e : int
@@ -195,7 +196,7 @@ def band_peaks_numpy(
     """
     h, w, k = left.shape
     nbits = 64 * k
-    n_d = int(d_n.max())
+    n_d = max(1, int(d_n.max()))
     c = correlate_numpy(left, right, d_lo, n_d, e_lo, n_e).astype(np.float64)
     inband = np.arange(n_d)[None, None, :] < d_n[:, :, None]
     c[~np.broadcast_to(inband[:, :, None, :], c.shape)] = -1

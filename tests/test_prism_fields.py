@@ -1,0 +1,65 @@
+"""Filling disparity fields: valid entries kept, planes and membranes recovered in holes."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from binpick.prism.fields import fill_background, fill_membrane, fill_nearest, fill_planes, smooth_field
+
+
+def _plane(shape: tuple[int, int]) -> np.ndarray:
+    v, u = np.mgrid[0 : shape[0], 0 : shape[1]].astype(np.float32)
+    return (5.0 + 0.8 * u - 0.3 * v).astype(np.float32)
+
+
+def test_planes_carry_the_slope_into_a_hole() -> None:
+    f = _plane((120, 160))
+    valid = np.ones(f.shape, bool)
+    valid[40:70, 60:90] = False  # a 30 px hole, within the fit's window from its edges
+    out = fill_planes(np.where(valid, f, np.nan).astype(np.float32), valid, radius=20)
+    assert np.array_equal(out[valid], f[valid])
+    assert np.abs(out - f).max() < 1e-2
+    # The nearest-entry fill cannot: it is flat along each row of the hole.
+    near = fill_nearest(np.where(valid, f, 0).astype(np.float32), valid)
+    assert np.abs(near - f).max() > 5
+
+
+def test_membrane_is_linear_across_a_band_between_two_levels() -> None:
+    h, w = 40, 120
+    f = np.zeros((h, w), np.float32)
+    f[:, 80:] = 30.0
+    valid = np.ones((h, w), bool)
+    valid[:, 40:80] = False
+    out = fill_membrane(f, valid, iterations=400)
+    # Laplace's equation with these boundaries: a straight ramp from column 39 (0) to column 80 (30).
+    expect = np.interp(np.arange(w), [39, 80], [0.0, 30.0])
+    assert np.abs(out[h // 2] - expect).max() < 0.5
+    assert np.array_equal(out[valid], f[valid])
+
+
+def test_planes_fall_back_to_the_membrane_far_from_support() -> None:
+    f = np.full((60, 200), 7.0, np.float32)
+    valid = np.zeros(f.shape, bool)
+    valid[:, :10] = True
+    out = fill_planes(f, valid, radius=5)
+    assert np.isfinite(out).all()
+    assert np.abs(out - 7.0).max() < 1e-4
+
+
+def test_background_fill_takes_the_farther_side() -> None:
+    f = np.array([[10.0, 0, 0, 3.0]], np.float32)
+    valid = np.array([[True, False, False, True]])
+    assert fill_background(f, valid).tolist() == [[10.0, 3.0, 3.0, 3.0]]
+    assert fill_nearest(f, valid).tolist() == [[10.0, 10.0, 3.0, 3.0]]
+
+
+@pytest.mark.parametrize("fill", [fill_nearest, fill_membrane, fill_planes])
+def test_an_all_invalid_field_fills_with_zeros(fill) -> None:
+    out = fill(np.full((20, 30), np.nan, np.float32), np.zeros((20, 30), bool))
+    assert out.shape == (20, 30) and not out.any()
+
+
+def test_smoothing_keeps_a_plane() -> None:
+    f = _plane((60, 80))
+    assert np.abs(smooth_field(f) - f)[8:-8, 8:-8].max() < 1e-3
