@@ -47,9 +47,53 @@ def main() -> int:
         scene = bp.io.load_bundle(bundles[0])
         rgb = normal_map_rgb(scene.truth["photometric/normals"])
         iio.imwrite(OUT / "truth_normals.png", rgb[::2, ::2])
+        stereo_errors_figure(scene, OUT / "stereo_errors.png")
     wall_shadow_figure(OUT / "wall_shadow.png")
     print(f"wrote {len(list(OUT.glob('*.png')))} pictures in {OUT}")
     return 0
+
+
+def stereo_errors_figure(scene: object, path: Path) -> None:
+    """Where each matcher is off by more than 2 px on the demo pile: PRISM with one round of the warped
+    match, PRISM's default rounds, and SGBM on the pair rectified from the true cameras."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+    import numpy as np
+
+    import binpick as bp
+    from binpick.bench.stereo import Rectification, _rectified, bad2_pct, opencv_sgbm
+
+    table = bp.pipeline.calibrate_stereo(scene)
+    t = scene.truth
+    td = np.where(np.asarray(t["stereo/visible_right"], bool), t["stereo/disparity"], np.nan)
+    left, right = scene.images["stereo/left"], scene.images["stereo/right"]
+    lo, hi = table.disparity_range
+    rng = dict(min_disparity=int(np.floor(lo)) - 4, max_disparity=int(np.ceil(hi)) + 8)
+    maps = {}
+    for name, rounds in (("PRISM, one round", 1), ("PRISM (default: rounds grow matches)", 8)):
+        dm = bp.prism.match(left, right, vertical_range=1, heights=table, rounds=rounds, **rng)
+        maps[name] = np.where(dm.valid, dm.disparity, np.nan)
+    rect = Rectification(scene.cameras["stereo/left"], scene.cameras["stereo/right"])
+    rlo, rhi = rect.disparity_range(table.plate_heights)
+    dr = _rectified(opencv_sgbm, rect)(left, right, min_disparity=int(np.floor(rlo)) - 4,
+                                       max_disparity=int(np.ceil(rhi)) + 8)
+    maps["OpenCV SGBM (rectified)"] = rect.to_raw(dr)[0]
+    known = np.isfinite(td)
+    fig, ax = plt.subplots(1, 3, figsize=(13, 3.6))
+    for a, (name, d) in zip(ax, maps.items(), strict=True):
+        img = np.zeros((*td.shape, 3))
+        img[known] = (0.55, 0.75, 0.55)
+        img[known & ~np.isfinite(d)] = (0.85, 0.1, 0.1)
+        img[known & np.isfinite(d) & (np.abs(d - td) > 2)] = (0.8, 0.2, 0.8)
+        a.imshow(img)
+        a.set_title(f"{name}: bad-2 {bad2_pct(d, td, known):.1f} %", fontsize=9)
+        a.axis("off")
+    fig.suptitle("green: within 2 px of the true disparity; red: no estimate; magenta: off by more", fontsize=9)
+    fig.tight_layout()
+    fig.savefig(path, dpi=80)
+    plt.close(fig)
 
 
 def wall_shadow_figure(path: Path) -> None:

@@ -131,6 +131,7 @@ def test_fill_gives_every_pixel(dots) -> None:
         ({"widths": (8.0, 16.0)}, "coarse to fine"),
         ({"subpixel": "cubic"}, "subpixel"),
         ({"patch": 12}, "patch"),
+        ({"rounds": 0}, "rounds"),
     ],
 )
 def test_bad_options(dots, kwargs: dict, words: str) -> None:

@@ -4,7 +4,8 @@ Run: ``.venv/bin/python docs/experiments/stereo_errors.py`` (the first matte ben
 ``binpick.bench.scenes``, rendered first if not cached). For each class of left-image pixel with a true
 disparity it prints the class's share of the pixels, the points of bad-2 it contributes as no estimate
 ("invalid") and as an estimate off by more than 2 px ("wrong"), and the bad rate within the class. PRISM runs
-on the raw pair with its height tables, SGBM on the pair rectified from the true cameras, mapped back.
+on the raw pair with its height tables, once with a single round of the warped match (``rounds=1``) and once
+with its defaults; SGBM on the pair rectified from the true cameras, mapped back.
 """
 
 from __future__ import annotations
@@ -49,9 +50,10 @@ def main() -> None:
         "near a depth edge": near_edge, "steep (|n_z| < 0.5)": np.abs(nz) < 0.5,
     }
     lo, hi = table.disparity_range
-    dm = match(sc.images["stereo/left"], sc.images["stereo/right"], min_disparity=int(np.floor(lo)) - 4,
-               max_disparity=int(np.ceil(hi)) + 8, vertical_range=1, heights=table)
-    _report("PRISM", np.where(dm.valid, dm.disparity, np.nan), td, classes)
+    for name, rounds in (("PRISM, one round of the warped match", 1), ("PRISM (default rounds)", 8)):
+        dm = match(sc.images["stereo/left"], sc.images["stereo/right"], min_disparity=int(np.floor(lo)) - 4,
+                   max_disparity=int(np.ceil(hi)) + 8, vertical_range=1, heights=table, rounds=rounds)
+        _report(name, np.where(dm.valid, dm.disparity, np.nan), td, classes)
     rect = Rectification(sc.cameras["stereo/left"], sc.cameras["stereo/right"])
     rlo, rhi = rect.disparity_range(table.plate_heights)
     dr = _rectified(opencv_sgbm, rect)(sc.images["stereo/left"], sc.images["stereo/right"],

@@ -18,7 +18,9 @@ Cases
     disparity and world height of every left pixel whose surface point the right camera sees.
 
 Methods: ``prism`` (``binpick.prism.match`` defaults, ``vertical_range=0`` on rectified pairs like the
-peers), ``prism_filled`` (the same with ``fill=True``: every pixel gets a disparity), ``opencv_bm``
+peers), ``prism_filled`` (the same with ``fill=True``: every pixel gets a disparity), ``prism_rounds1``
+(one round of the warped match, ``rounds=1``: what growing matches into slanted surfaces costs and gives;
+speed and ``sim/...`` cases), ``prism_vertical1`` (speed only: a vertical search of 1 px), ``opencv_bm``
 (block 15) and ``opencv_sgbm`` (block 5, P1 = 8·25, P2 = 32·25, uniqueness 10, speckle 100/2, LR 1).
 All methods run on the same 8-bit images; times include everything each method does.
 """
@@ -86,11 +88,13 @@ def opencv_sgbm(
     return d
 
 
-def _prism(fill: bool, vertical_range: int, table: HeightTable | None = None) -> Callable[..., NDArray[np.float32]]:
+def _prism(
+    fill: bool, vertical_range: int, table: HeightTable | None = None, **options: int
+) -> Callable[..., NDArray[np.float32]]:
     def run(left: ArrayLike, right: ArrayLike, *, min_disparity: int, max_disparity: int) -> NDArray[np.float32]:
         dm = match(
             left, right, min_disparity=min_disparity, max_disparity=max_disparity,
-            vertical_range=vertical_range, fill=fill, heights=table,
+            vertical_range=vertical_range, fill=fill, heights=table, **options,
         )
         return np.where(dm.valid, dm.disparity, np.nan).astype(np.float32)
 
@@ -169,6 +173,7 @@ def records(*, quick: bool = False) -> Iterator[dict]:
     case = f"speed/{w}x{h}/d{nd}"
     speed = dict(methods)
     speed["prism_vertical1"] = _prism(False, 1)
+    speed["prism_rounds1"] = _prism(False, 0, rounds=1)
     for mname, fn in speed.items():
         _, sec = _timed(fn, repeats, left, right, min_disparity=0, max_disparity=nd)
         yield record(BENCH, case, mname, "seconds", sec)
@@ -335,6 +340,7 @@ def pile_records(
     known = np.isfinite(td)
     methods: dict[str, Callable[..., NDArray[np.float32]]] = {
         "prism": _prism(False, vertical_range, table), "prism_filled": _prism(True, vertical_range, table),
+        "prism_rounds1": _prism(False, vertical_range, table, rounds=1),
         "opencv_bm": opencv_bm, "opencv_sgbm": opencv_sgbm,
     }
     rect = Rectification(*cameras) if cameras is not None else None

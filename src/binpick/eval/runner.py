@@ -164,8 +164,10 @@ def run_eval(
         client = Client(scheduler)
     else:
         n = workers or os.cpu_count() or 1
+        # One worker per core: the compiled kernels' own threads (numba, OpenCV) would only contend.
         cluster = LocalCluster(
-            n_workers=n, threads_per_worker=1, processes=True, dashboard_address=None, silence_logs=logging.ERROR
+            n_workers=n, threads_per_worker=1, processes=True, dashboard_address=None, silence_logs=logging.ERROR,
+            env={"NUMBA_NUM_THREADS": "1", "OPENCV_FOR_THREADS_NUM": "1"},
         )
         client = Client(cluster)
     try:

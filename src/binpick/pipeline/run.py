@@ -200,6 +200,7 @@ def run(
             min_disparity=dmin,
             max_disparity=dmax,
             heights=tables.heights,
+            rounds=cfg.stereo.rounds,
         )
         t1 = time.perf_counter()
         elev = tables.heights.elevation(disp, grid_step=cfg.stereo.grid_step, camera=left)

@@ -14,7 +14,7 @@ the tests check that they agree on random input.
 from __future__ import annotations
 
 import numpy as np
-from numba import njit, types
+from numba import njit, prange, types
 from numba.extending import intrinsic
 from numpy.typing import NDArray
 
@@ -254,13 +254,13 @@ def _subpixel_one(cm, c0, cp, kind):  # pragma: no cover - compiled
     return min(0.5, max(-0.5, off))
 
 
-@njit(cache=True, nogil=True)
+@njit(cache=True, nogil=True, parallel=True)
 def _band_peaks_numba(
     left, right, d_lo, d_n, e_lo, n_e, d_first, d_last, kind, n_max, o_d, o_e, o_a, o_s, o_in
 ):  # pragma: no cover - compiled
     h, w, k = left.shape
     nbits = 64 * k
-    for v in range(h):
+    for v in prange(h):  # rows are independent
         cost = np.empty((n_e, n_max), dtype=np.int32)
         curve = np.empty(n_max, dtype=np.int32)
         for u in range(w):
@@ -390,7 +390,7 @@ def pack_rows_numpy(signs: NDArray[np.bool_], patch: int) -> NDArray[np.uint64]:
     return out
 
 
-@njit(cache=True, nogil=True)
+@njit(cache=True, nogil=True, parallel=True)
 def _pack_rows_numba(signs, patch, out):  # pragma: no cover - compiled
     h, w = signs.shape
     half = patch // 2
@@ -399,7 +399,7 @@ def _pack_rows_numba(signs, patch, out):  # pragma: no cover - compiled
     top = np.uint64(patch - 1)
     one = np.uint64(1)
     rows = np.zeros((h + 2 * patch, w), dtype=np.uint64)
-    for y in range(h):
+    for y in prange(h):
         # Bit j of a row word is the sign at column x + j - half; slide it along the row.
         acc = np.uint64(0)
         for j in range(patch):
@@ -413,7 +413,7 @@ def _pack_rows_numba(signs, patch, out):  # pragma: no cover - compiled
             if xx < w and signs[y, xx]:
                 acc |= one << top
             rows[y + patch, x] = acc
-    for y in range(h):
+    for y in prange(h):
         for q in range(words):
             base = y + q * per_word - half + patch
             for x in range(w):

@@ -172,6 +172,9 @@ def match(
         msg = f"images of {lf.shape} are too small to match; give at least 16 × 16 pixels"
         raise InputError(msg)
     _check_options(min_disparity, max_disparity, vertical_range, widths, w, band, subpixel)
+    if not float(rounds).is_integer() or rounds < 1:
+        msg = f"rounds must be a whole number >= 1, got {rounds}"
+        raise InputError(msg)
     dmin, dmax = int(min_disparity), int(max_disparity)
     widths = tuple(float(x) for x in widths)
     factors = [max(1, round(x / widths[-1])) for x in widths]
@@ -402,7 +405,7 @@ def _propagate(
     done = np.zeros((h, w), bool)
     found = lev.valid
     gd_prev = ge_prev = np.full((h, w), np.inf, np.float32)
-    for _ in range(max(1, rounds)):
+    for _ in range(rounds):
         gd = smooth_field(_filled(disparity, found))
         ge = smooth_field(fill_nearest(np.nan_to_num(vertical_out), found)) if vertical else np.zeros_like(gd)
         warped = cv2.remap(right, uu - gd, vv + ge, cv2.INTER_LINEAR, borderMode=cv2.BORDER_REFLECT_101)
