@@ -39,7 +39,7 @@ def test_pile_records_on_a_synthetic_plate() -> None:
     recs = list(pile_records(left, right, td, np.full(td.shape, z), table, min_disparity=-40,
                              max_disparity=40, vertical_range=4))
     got = {(r["method"], r["metric"]): r["value"] for r in recs}
-    assert {m for m, _ in got} == {"prism", "prism_filled", "opencv_bm", "opencv_sgbm"}
+    assert {m for m, _ in got} == {"prism", "prism_filled", "prism_rounds1", "opencv_bm", "opencv_sgbm"}
     assert all(r["bench"] == "stereo" and r["case"] == "sim/pile" for r in recs)
     assert got[("prism", "height_median_mm")] < 1.0
     assert got[("prism_filled", "bad2_pct")] < 15.0
