@@ -149,7 +149,7 @@ def match(
     and the left-right check matches the warped right image back to the left one over that band. This
     is done in ``rounds``: the holes of each round's field are filled from planes fitted to the matches
     around them, so the next warp follows a slanted surface a little further in from its matched edge
-    (on the simulator's piles, bad-2 on the bin's walls falls from about 64 % to 19 % in six rounds).
+    (on the first simulated bench pile, bad-2 on the bin's walls falls from 58 % to 13 %).
     Islands of fewer than ``speckle_size`` matches are then dropped as mismatches.
 
     Examples
@@ -388,9 +388,9 @@ def _propagate(
 
     The field is the consistent matches so far, their holes filled by :func:`fill_planes` — a plane
     fitted to the matches around a hole carries the surface's slope into it — then smoothed. Each round
-    matches the pixels not yet consistently matched on the right image warped by the field of the
-    round before, so matches grow into a slanted surface from its matched edge, a band of pixels a
-    round. It stops after ``rounds`` rounds, or when a round adds fewer than 0.25 % of the pixels.
+    matches, on the right image warped by that field, the pixels not yet consistently matched and those
+    under whose patch the warp moved, so matches grow into a slanted surface from its matched edge, a
+    band of pixels a round. It stops after ``rounds`` rounds, or when a round adds fewer than 0.25 % of the pixels.
     """
     assert lev.descriptors is not None
     dl = lev.descriptors[0]
@@ -416,7 +416,7 @@ def _propagate(
             moved |= np.abs(ge - ge_prev) > _WARP_CHANGE
         active = ~done | (cv2.dilate(moved.astype(np.uint8), np.ones((patch + 1, patch + 1), np.uint8)) > 0)
         gd_prev, ge_prev = gd, ge
-        # Only pixels not yet matched are searched (a band of no candidates costs nothing).
+        # Only active pixels are searched (a band of no candidates costs nothing).
         d_n = np.where(active, 2 * band + 1, 0).astype(np.int32)
         r, _, agr, dst, interior = band_peaks(dl, drw, d_lo0, d_n, e_lo, 1, -band + 1, band - 1, kind)
         mx = uu - np.nan_to_num(r)
