@@ -131,3 +131,21 @@ def test_a_part_seen_by_stereo_alone_is_still_planned(torus_by_the_wall):
     assert r.target["needle"] == "photometric+stereo"
     e = bp.eval.pick_errors(r, scene)
     assert e["target_part"] == 1 and e["attitude_deg"] < 10
+
+
+def test_bin_walls_cover_every_cell_that_reaches_past_the_inner_face():
+    from binpick.pipeline.run import with_bin_walls
+    from binpick.prism import ElevationMap
+
+    # Cell centres at y = ..., -151.97, -149.97, -147.97, ...: the one at -149.97 is on the floor by
+    # 0.03 mm but spans to -150.97, into the wall (the inner face of a 300 mm bin is at y = -150).
+    origin = np.array([-215.0, -171.97])
+    elev = ElevationMap.from_grid(np.zeros((170, 216), np.float32), origin, 2.0)
+    walled = with_bin_walls(elev, {"size": [400.0, 300.0, 150.0], "wall": 10.0})
+    y = origin[1] + 2.0 * np.arange(170)
+    row = lambda yc: int(np.argmin(np.abs(y - yc)))  # noqa: E731
+    col = int(np.argmin(np.abs(origin[0] + 2.0 * np.arange(216))))  # x = 0
+    assert walled.grid[row(-149.97), col] == 150.0
+    assert walled.grid[row(-147.97), col] == 0.0
+    assert walled.grid[row(0.03), col] == 0.0
+    assert with_bin_walls(elev, None) is elev

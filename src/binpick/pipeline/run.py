@@ -62,15 +62,18 @@ def with_bin_walls(elevation: ElevationMap, bin_spec: dict | None) -> ElevationM
 
     Stereo rarely measures a wall's thin top, and an unknown cell takes the height of its known
     neighbours, here the floor; a hand coming in at a tilt would then be planned through the wall.
-    Every cell outside the bin's inner floor is raised to the wall height.
+    Every cell that reaches past the bin's inner floor is raised to the wall height: a cell is looked
+    up for any point within half a step of its centre, so a cell whose centre is on the floor but whose
+    extent crosses a wall's inner face is wall too (else a palm may be planned up to a step into it).
     """
     if not bin_spec:
         return elevation
     lx, ly, h = (float(v) for v in bin_spec["size"])
     ny, nx = elevation.grid.shape
+    half = 0.5 * elevation.step
     x = elevation.origin[0] + np.arange(nx) * elevation.step
     y = elevation.origin[1] + np.arange(ny) * elevation.step
-    outside = (np.abs(x)[None, :] > lx / 2) | (np.abs(y)[:, None] > ly / 2)
+    outside = (np.abs(x)[None, :] + half > lx / 2) | (np.abs(y)[:, None] + half > ly / 2)
     grid = np.where(outside, np.fmax(elevation.grid, h), elevation.grid).astype(np.float32)
     return dataclasses.replace(elevation, grid=grid)
 
