@@ -69,16 +69,15 @@ def stereo_errors_figure(scene: object, path: Path) -> None:
     t = scene.truth
     td = np.where(np.asarray(t["stereo/visible_right"], bool), t["stereo/disparity"], np.nan)
     left, right = scene.images["stereo/left"], scene.images["stereo/right"]
-    lo, hi = table.disparity_range
-    rng = dict(min_disparity=int(np.floor(lo)) - 4, max_disparity=int(np.ceil(hi)) + 8)
+    lo, hi = table.search_range
+    rng = dict(min_disparity=lo, max_disparity=hi)
     maps = {}
     for name, rounds in (("PRISM, one round", 1), ("PRISM (default: rounds grow matches)", 8)):
         dm = bp.prism.match(left, right, vertical_range=1, heights=table, rounds=rounds, **rng)
         maps[name] = np.where(dm.valid, dm.disparity, np.nan)
     rect = Rectification(scene.cameras["stereo/left"], scene.cameras["stereo/right"])
-    rlo, rhi = rect.disparity_range(table.plate_heights)
-    dr = _rectified(opencv_sgbm, rect)(left, right, min_disparity=int(np.floor(rlo)) - 4,
-                                       max_disparity=int(np.ceil(rhi)) + 8)
+    rlo, rhi = bp.prism.search_range(*rect.disparity_range(table.plate_heights))
+    dr = _rectified(opencv_sgbm, rect)(left, right, min_disparity=rlo, max_disparity=rhi)
     maps["OpenCV SGBM (rectified)"] = rect.to_raw(dr)[0]
     known = np.isfinite(td)
     fig, ax = plt.subplots(1, 3, figsize=(13, 3.6))

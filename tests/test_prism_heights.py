@@ -128,3 +128,8 @@ def test_load_refuses_other_files(tmp_path) -> None:
         bp.prism.load_heights(p)
     with pytest.raises(CalibrationError, match="cannot read"):
         bp.prism.load_heights(tmp_path / "missing.npz")
+
+
+def test_search_range_widens_the_calibrated_range_to_whole_pixels() -> None:
+    assert bp.prism.search_range(4.4, 44.6) == (0, 53)
+    assert bp.prism.search_range(-2.0, 3.0) == (-6, 11)

@@ -16,7 +16,7 @@ import numpy as np
 from binpick.bench.scenes import bench_specs, load
 from binpick.bench.stereo import Rectification, _rectified, opencv_sgbm
 from binpick.pipeline import calibrate_stereo
-from binpick.prism import match
+from binpick.prism import match, search_range
 
 
 def _report(name: str, d: np.ndarray, td: np.ndarray, classes: dict[str, np.ndarray]) -> None:
@@ -49,15 +49,15 @@ def main() -> None:
         "floor": floor, "bin walls": (inst == 0) & ~floor, "parts": inst > 0,
         "near a depth edge": near_edge, "steep (|n_z| < 0.5)": np.abs(nz) < 0.5,
     }
-    lo, hi = table.disparity_range
+    lo, hi = table.search_range
     for name, rounds in (("PRISM, one round of the warped match", 1), ("PRISM (default rounds)", 8)):
-        dm = match(sc.images["stereo/left"], sc.images["stereo/right"], min_disparity=int(np.floor(lo)) - 4,
-                   max_disparity=int(np.ceil(hi)) + 8, vertical_range=1, heights=table, rounds=rounds)
+        dm = match(sc.images["stereo/left"], sc.images["stereo/right"], min_disparity=lo,
+                   max_disparity=hi, vertical_range=1, heights=table, rounds=rounds)
         _report(name, np.where(dm.valid, dm.disparity, np.nan), td, classes)
     rect = Rectification(sc.cameras["stereo/left"], sc.cameras["stereo/right"])
-    rlo, rhi = rect.disparity_range(table.plate_heights)
+    rlo, rhi = search_range(*rect.disparity_range(table.plate_heights))
     dr = _rectified(opencv_sgbm, rect)(sc.images["stereo/left"], sc.images["stereo/right"],
-                                       min_disparity=int(np.floor(rlo)) - 4, max_disparity=int(np.ceil(rhi)) + 8)
+                                       min_disparity=rlo, max_disparity=rhi)
     _report("OpenCV SGBM", rect.to_raw(dr)[0], td, classes)
 
 

@@ -235,9 +235,9 @@ def scene_inputs(
     cfg = Config()
     needle = calibrate_photometric(scene, cfg).apply(scene.stack(PHOTOMETRIC_ROLES))
     table = calibrate_stereo(scene)
-    lo, hi = table.disparity_range
-    disp = prism.match(scene.images["stereo/left"], scene.images["stereo/right"], min_disparity=int(np.floor(lo)) - 4,
-                       max_disparity=int(np.ceil(hi)) + 8, heights=table)
+    lo, hi = table.search_range
+    disp = prism.match(scene.images["stereo/left"], scene.images["stereo/right"], min_disparity=lo,
+                       max_disparity=hi, heights=table)
     elev = table.elevation(disp, grid_step=cfg.stereo.grid_step, camera=scene.cameras["stereo/left"])
     heights = pixel_heights(cam, elev)
     keep = needle.valid & ~(heights < cfg.segment.floor_height)

@@ -39,7 +39,7 @@ from numpy.typing import ArrayLike, NDArray
 from binpick.bench import record
 from binpick.geometry import Camera
 from binpick.io.scene import Scene
-from binpick.prism import HeightTable, match
+from binpick.prism import HeightTable, match, search_range
 
 __all__ = ["Rectification", "bad2_pct", "opencv_bm", "opencv_sgbm", "pile_records", "records", "scene_records"]
 
@@ -281,10 +281,10 @@ def scene_records(scene: Scene, case: str = "sim/pile", *, repeats: int = 1) -> 
     seen = np.asarray(t["stereo/visible_right"], dtype=bool)
     td = np.where(seen, t["stereo/disparity"], np.nan)
     th = np.where(seen, np.asarray(t["stereo/left/points"])[..., 2], np.nan)
-    lo, hi = table.disparity_range
+    lo, hi = table.search_range
     yield from pile_records(
         scene.images["stereo/left"], scene.images["stereo/right"], td, th, table,
-        min_disparity=int(np.floor(lo)) - 4, max_disparity=int(np.ceil(hi)) + 8, case=case, repeats=repeats,
+        min_disparity=lo, max_disparity=hi, case=case, repeats=repeats,
         cameras=(scene.cameras["stereo/left"], scene.cameras["stereo/right"]),
     )
 
@@ -346,10 +346,9 @@ def pile_records(
     rect = Rectification(*cameras) if cameras is not None else None
     for mname, fn in methods.items():
         if rect is not None and mname.startswith("opencv"):
-            lo, hi = rect.disparity_range(table.plate_heights)
+            lo, hi = search_range(*rect.disparity_range(table.plate_heights))
             peer = _rectified(fn, rect)
-            dr, sec = _timed(peer, repeats, left, right, min_disparity=int(np.floor(lo)) - 4,
-                             max_disparity=int(np.ceil(hi)) + 8)
+            dr, sec = _timed(peer, repeats, left, right, min_disparity=lo, max_disparity=hi)
             d, height = rect.to_raw(dr)
         else:
             d, sec = _timed(fn, repeats, left, right, min_disparity=min_disparity, max_disparity=max_disparity)

@@ -194,9 +194,9 @@ def run(
 
     def stereo_branch() -> tuple:
         t0 = time.perf_counter()
-        lo, hi = tables.heights.disparity_range
-        dmin = cfg.stereo.min_disparity if cfg.stereo.min_disparity is not None else int(np.floor(lo)) - 4
-        dmax = cfg.stereo.max_disparity if cfg.stereo.max_disparity is not None else int(np.ceil(hi)) + 8
+        lo, hi = tables.heights.search_range
+        dmin = cfg.stereo.min_disparity if cfg.stereo.min_disparity is not None else lo
+        dmax = cfg.stereo.max_disparity if cfg.stereo.max_disparity is not None else hi
         disp = prism.match(
             scene.images["stereo/left"],
             scene.images["stereo/right"],

@@ -6,7 +6,7 @@ a flat plate at known heights; ``HeightTable.elevation`` makes the elevation map
 """
 
 from binpick.prism.filters import laplacian_of_gaussian, pack_signs
-from binpick.prism.heights import DEFAULT_PLATE_HEIGHTS, HeightTable, calibrate_heights, load_heights
+from binpick.prism.heights import DEFAULT_PLATE_HEIGHTS, HeightTable, calibrate_heights, load_heights, search_range
 from binpick.prism.maps import DisparityMap, ElevationMap
 from binpick.prism.matching import match
 from binpick.prism.normals import surface_normals
@@ -21,5 +21,6 @@ __all__ = [
     "load_heights",
     "match",
     "pack_signs",
+    "search_range",
     "surface_normals",
 ]

@@ -25,9 +25,16 @@ from binpick.prism._kernels import plane_points
 from binpick.prism.maps import DisparityMap, ElevationMap
 from binpick.prism.matching import match
 
-__all__ = ["DEFAULT_PLATE_HEIGHTS", "HeightTable", "calibrate_heights", "load_heights"]
+__all__ = ["DEFAULT_PLATE_HEIGHTS", "HeightTable", "calibrate_heights", "load_heights", "search_range"]
 
 DEFAULT_PLATE_HEIGHTS = (0.0, 30.0, 60.0, 90.0, 120.0, 150.0)
+
+
+def search_range(lo: float, hi: float) -> tuple[int, int]:
+    """The whole-pixel disparity range to search around a calibrated one ``lo .. hi`` (px): 4 px below
+    it (a surface a little under the lowest plate) and 8 above (parts standing above the highest)."""
+    return int(np.floor(lo)) - 4, int(np.ceil(hi)) + 8
+
 _FORMAT = 1
 
 
@@ -83,6 +90,12 @@ class HeightTable:
     plate_heights: NDArray[np.float64] = field(default_factory=lambda: np.zeros(0))
     disparity_range: tuple[float, float] = (0.0, 0.0)
     residuals: dict = field(default_factory=dict)
+
+    @property
+    def search_range(self) -> tuple[int, int]:
+        """``(min_disparity, max_disparity)`` for :func:`binpick.prism.match`: :func:`search_range` of the
+        plates' disparity range."""
+        return search_range(*self.disparity_range)
 
     # -- evaluation ------------------------------------------------------------------------------
 
