@@ -99,3 +99,16 @@ def test_fill_rows_numba_matches_numpy(nearest: bool) -> None:
     np.testing.assert_array_equal(a, b)
     np.testing.assert_array_equal(ok_a, ok_b)
     assert not ok_a[4] and ok_a[7]
+
+
+def test_relax_numba_matches_numpy() -> None:
+    rng = np.random.default_rng(8)
+    start = rng.normal(size=(19, 27)).astype(np.float32)
+    known = rng.random((19, 27)) < 0.3
+    before = start.copy()
+    a = K.relax_numba(start, known, 9)
+    b = K.relax_numpy(start, known, 9)
+    np.testing.assert_array_equal(start, before)  # the start is not written to
+    np.testing.assert_array_equal(a, b)
+    np.testing.assert_array_equal(a[known], start[known])
+    assert not np.array_equal(a[~known], start[~known])

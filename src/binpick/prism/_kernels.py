@@ -8,6 +8,7 @@ the tests check that they agree on random input.
   agreement and distinctiveness, without storing the volume (what matching uses).
 * :func:`pack_rows` — the packed sign descriptors themselves.
 * :func:`fill_rows` — invalid entries of a field from the nearest valid ones on their row.
+* :func:`relax` — Jacobi sweeps of a membrane over the unknown entries of a field.
 * :func:`plane_points` — where the left camera's pixel rays meet the planes of their heights (elevation).
 """
 
@@ -38,6 +39,9 @@ __all__ = [
     "plane_points",
     "plane_points_numba",
     "plane_points_numpy",
+    "relax",
+    "relax_numba",
+    "relax_numpy",
 ]
 
 EQUIANGULAR = 0
@@ -254,78 +258,113 @@ def _subpixel_one(cm, c0, cp, kind):  # pragma: no cover - compiled
     return min(0.5, max(-0.5, off))
 
 
+@njit(cache=True, nogil=True, inline="always")
+def _agreeing(left, v, u, rr, ur, k):  # pragma: no cover - compiled
+    """Disagreeing sign bits of left pixel ``(v, u)`` and pixel ``ur`` of the right row ``rr``."""
+    if k == 4:  # the default 16-pixel patch, unrolled: a third faster than the loop
+        return (
+            _popcount(left[v, u, 0] ^ rr[ur, 0]) + _popcount(left[v, u, 1] ^ rr[ur, 1])
+            + _popcount(left[v, u, 2] ^ rr[ur, 2]) + _popcount(left[v, u, 3] ^ rr[ur, 3])
+        )
+    pc = np.uint64(0)
+    for q in range(k):
+        pc += _popcount(left[v, u, q] ^ rr[ur, q])
+    return pc
+
+
+@njit(cache=True, nogil=True)
+def _band_peaks_row(
+    left, right, v, d_lo, d_n, e_lo, n_e, d_first, d_last, kind, cost, curve, o_d, o_e, o_a, o_s, o_in
+):  # pragma: no cover - compiled
+    """Row ``v`` of :func:`band_peaks`; ``cost`` holds ``n_e × max(d_n)`` and ``curve`` ``max(d_n)`` entries.
+
+    A function of its own, not the body of the ``prange`` loop: numba optimises it as well as serial code
+    (the loop body inlined into the parallel region ran a quarter slower).
+    """
+    h, w, k = left.shape
+    nbits = 64 * k
+    for u in range(w):
+        nd = d_n[v, u]
+        dl = d_lo[v, u]
+        el = e_lo[v, u]
+        # Candidates whose right pixel u - dl - i lies in the image.
+        i0 = min(nd, max(0, u - dl - w + 1))
+        i1 = max(i0, min(nd, u - dl + 1))
+        best = -1
+        bi = 0
+        bj = 0
+        for j in range(n_e):
+            vr = v + el + j
+            row = j * nd
+            if vr < 0 or vr >= h:
+                for i in range(nd):
+                    cost[row + i] = -1
+                continue
+            for i in range(i0):
+                cost[row + i] = -1
+            for i in range(i1, nd):
+                cost[row + i] = -1
+            rr = right[vr]
+            for i in range(i0, i1):
+                c = nbits - np.int32(_agreeing(left, v, u, rr, u - dl - i, k))
+                cost[row + i] = c
+                if c > best:
+                    best = c
+                    bi = i
+                    bj = j
+        if best < 0:
+            o_d[v, u] = np.nan
+            o_e[v, u] = np.nan
+            o_a[v, u] = 0.0
+            o_s[v, u] = 0.0
+            o_in[v, u] = False
+            continue
+        at = bj * nd + bi
+        cm = cost[at - 1] if bi > 0 else -1
+        cp = cost[at + 1] if bi < nd - 1 else -1
+        dint = dl + bi
+        inside = cm >= 0 and cp >= 0 and dint >= d_first and dint <= d_last
+        dd = _subpixel_one(float(cm), float(best), float(cp), kind) if inside else 0.0
+        em = cost[at - nd] if bj > 0 else -1
+        ep = cost[at + nd] if bj < n_e - 1 else -1
+        de = _subpixel_one(float(em), float(best), float(ep), 1) if (em >= 0 and ep >= 0) else 0.0
+        for i in range(nd):
+            m = cost[i]
+            for j in range(1, n_e):
+                m = max(m, cost[j * nd + i])
+            curve[i] = m
+        other = -1
+        lowest = nbits + 1
+        for i in range(nd):
+            ci = curve[i]
+            if ci < 0:
+                continue
+            if ci < lowest:
+                lowest = ci
+            if abs(i - bi) <= 1:
+                continue
+            lft = curve[i - 1] if i > 0 else -1
+            rgt = curve[i + 1] if i < nd - 1 else -1
+            if ci >= lft and ci >= rgt and ci > other:
+                other = ci
+        second = other if other >= 0 else lowest
+        o_d[v, u] = dint + dd
+        o_e[v, u] = el + bj + de
+        o_a[v, u] = best / nbits
+        o_s[v, u] = (best - second) / nbits
+        o_in[v, u] = inside
+
+
 @njit(cache=True, nogil=True, parallel=True)
 def _band_peaks_numba(
     left, right, d_lo, d_n, e_lo, n_e, d_first, d_last, kind, n_max, o_d, o_e, o_a, o_s, o_in
 ):  # pragma: no cover - compiled
-    h, w, k = left.shape
-    nbits = 64 * k
-    for v in prange(h):  # rows are independent
-        cost = np.empty((n_e, n_max), dtype=np.int32)
+    for v in prange(left.shape[0]):  # rows are independent
+        cost = np.empty(n_e * n_max, dtype=np.int32)  # cost[j * nd + i]: offset e_lo + j, disparity d_lo + i
         curve = np.empty(n_max, dtype=np.int32)
-        for u in range(w):
-            nd = d_n[v, u]
-            dl = d_lo[v, u]
-            el = e_lo[v, u]
-            best = -1
-            bi = 0
-            bj = 0
-            for j in range(n_e):
-                vr = v + el + j
-                for i in range(nd):
-                    ur = u - (dl + i)
-                    c = -1
-                    if vr >= 0 and vr < h and ur >= 0 and ur < w:
-                        pc = 0
-                        for q in range(k):
-                            pc += _popcount(left[v, u, q] ^ right[vr, ur, q])
-                        c = nbits - pc
-                    cost[j, i] = c
-                    if c > best:
-                        best = c
-                        bi = i
-                        bj = j
-            if best < 0:
-                o_d[v, u] = np.nan
-                o_e[v, u] = np.nan
-                o_a[v, u] = 0.0
-                o_s[v, u] = 0.0
-                o_in[v, u] = False
-                continue
-            cm = cost[bj, bi - 1] if bi > 0 else -1
-            cp = cost[bj, bi + 1] if bi < nd - 1 else -1
-            dint = dl + bi
-            inside = cm >= 0 and cp >= 0 and dint >= d_first and dint <= d_last
-            dd = _subpixel_one(float(cm), float(best), float(cp), kind) if inside else 0.0
-            em = cost[bj - 1, bi] if bj > 0 else -1
-            ep = cost[bj + 1, bi] if bj < n_e - 1 else -1
-            de = _subpixel_one(float(em), float(best), float(ep), 1) if (em >= 0 and ep >= 0) else 0.0
-            for i in range(nd):
-                m = -1
-                for j in range(n_e):
-                    if cost[j, i] > m:
-                        m = cost[j, i]
-                curve[i] = m
-            other = -1
-            lowest = nbits + 1
-            for i in range(nd):
-                ci = curve[i]
-                if ci < 0:
-                    continue
-                if ci < lowest:
-                    lowest = ci
-                if abs(i - bi) <= 1:
-                    continue
-                lft = curve[i - 1] if i > 0 else -1
-                rgt = curve[i + 1] if i < nd - 1 else -1
-                if ci >= lft and ci >= rgt and ci > other:
-                    other = ci
-            second = other if other >= 0 else lowest
-            o_d[v, u] = dint + dd
-            o_e[v, u] = el + bj + de
-            o_a[v, u] = best / nbits
-            o_s[v, u] = (best - second) / nbits
-            o_in[v, u] = inside
+        _band_peaks_row(
+            left, right, v, d_lo, d_n, e_lo, n_e, d_first, d_last, kind, cost, curve, o_d, o_e, o_a, o_s, o_in
+        )
 
 
 def band_peaks_numba(
@@ -413,14 +452,21 @@ def _pack_rows_numba(signs, patch, out):  # pragma: no cover - compiled
             if xx < w and signs[y, xx]:
                 acc |= one << top
             rows[y + patch, x] = acc
+    # A descriptor word is per_word consecutive row words; every word of every pixel is one of these
+    # stacks, so each is made once and copied (word q of row y is the stack starting at y + q per_word - half).
+    n_stacks = h + 2 * patch - per_word + 1
+    stacks = np.empty((n_stacks, w), dtype=np.uint64)
+    for y in prange(n_stacks):
+        for x in range(w):
+            acc = rows[y, x]
+            for r in range(1, per_word):
+                acc |= rows[y + r, x] << np.uint64(r * patch)
+            stacks[y, x] = acc
     for y in prange(h):
         for q in range(words):
-            base = y + q * per_word - half + patch
+            src = y + q * per_word - half + patch
             for x in range(w):
-                acc = np.uint64(0)
-                for r in range(per_word):
-                    acc |= rows[base + r, x] << np.uint64(r * patch)
-                out[y, x, q] = acc
+                out[y, x, q] = stacks[src, x]
 
 
 def pack_rows_numba(signs: NDArray[np.bool_], patch: int) -> NDArray[np.uint64]:
@@ -598,3 +644,60 @@ def fill_rows_numba(
 
 
 fill_rows = fill_rows_numba
+
+
+# --- relaxing a membrane ---------------------------------------------------------------------------
+
+
+def relax_numpy(
+    start: NDArray[np.float32], known: NDArray[np.bool_], iterations: int
+) -> NDArray[np.float32]:
+    """Jacobi sweeps of the membrane (Laplace) equation over the unknown entries of a field.
+
+    Parameters
+    ----------
+    start : (H, W) float32 ndarray
+        The field to start from; its ``known`` entries stay as they are.
+    known : (H, W) bool ndarray
+    iterations : int
+        Sweeps; each sets every unknown entry to the mean of its four neighbours of the sweep before
+        (the border replicated).
+
+    Returns
+    -------
+    (H, W) float32 ndarray
+    """
+    x = np.ascontiguousarray(start, dtype=np.float32)
+    for _ in range(iterations):
+        p = np.pad(x, 1, mode="edge")
+        mean = np.float32(0.25) * ((p[:-2, 1:-1] + p[2:, 1:-1]) + (p[1:-1, :-2] + p[1:-1, 2:]))
+        x = np.where(known, x, mean).astype(np.float32)
+    return x
+
+
+@njit(cache=True, nogil=True)
+def _relax_numba(x, known, iterations, y):  # pragma: no cover - compiled
+    h, w = x.shape
+    q = np.float32(0.25)
+    for _ in range(iterations):
+        for v in range(h):
+            vm = max(v - 1, 0)
+            vp = min(v + 1, h - 1)
+            for u in range(w):
+                if known[v, u]:
+                    y[v, u] = x[v, u]
+                    continue
+                um = max(u - 1, 0)
+                up = min(u + 1, w - 1)
+                y[v, u] = q * ((x[vm, u] + x[vp, u]) + (x[v, um] + x[v, up]))
+        x, y = y, x
+    return x
+
+
+def relax_numba(start: NDArray[np.float32], known: NDArray[np.bool_], iterations: int) -> NDArray[np.float32]:
+    """The compiled twin of :func:`relax_numpy` (same signature, same result)."""
+    x = np.array(start, dtype=np.float32, order="C")
+    return _relax_numba(x, np.ascontiguousarray(known, dtype=np.bool_), int(iterations), np.empty_like(x))
+
+
+relax = relax_numba

@@ -7,6 +7,7 @@
 * :func:`fill_planes` — each hole near valid entries from the plane fitted to them, the membrane
   elsewhere: it carries a slope into the hole, which a surface slanted in depth needs.
 * :func:`smooth_field` — a median, then a Gaussian.
+* :func:`block_sums` — sums over 2 × 2 blocks, a pyramid's step down.
 
 All take and return ``(H, W)`` float32 fields with a boolean ``(H, W)`` mask of valid entries; valid
 entries come back unchanged.
@@ -18,12 +19,11 @@ import cv2
 import numpy as np
 from numpy.typing import NDArray
 
-from binpick.prism._kernels import fill_rows
+from binpick.prism._kernels import fill_rows, relax
 
-__all__ = ["fill_background", "fill_membrane", "fill_nearest", "fill_planes", "smooth_field"]
+__all__ = ["block_sums", "fill_background", "fill_membrane", "fill_nearest", "fill_planes", "smooth_field"]
 
 _F32 = NDArray[np.float32]
-_CROSS = np.array([[0, 0.25, 0], [0.25, 0, 0.25], [0, 0.25, 0]], np.float32)
 
 
 def fill_nearest(field: _F32, valid: NDArray[np.bool_]) -> _F32:
@@ -82,8 +82,7 @@ def fill_membrane(field: _F32, valid: NDArray[np.bool_], *, iterations: int = 16
         h, w = s.shape
         h2, w2 = (h + 1) // 2, (w + 1) // 2
         pad = ((0, 2 * h2 - h), (0, 2 * w2 - w))
-        s = np.pad(s, pad).reshape(h2, 2, w2, 2).sum(axis=(1, 3))
-        n = np.pad(n, pad).reshape(h2, 2, w2, 2).sum(axis=(1, 3))
+        s, n = block_sums(np.pad(s, pad)), block_sums(np.pad(n, pad))
         levels.append((s, n))
     x: _F32 | None = None
     for s, n in reversed(levels):
@@ -93,9 +92,7 @@ def fill_membrane(field: _F32, valid: NDArray[np.bool_], *, iterations: int = 16
             start = np.full_like(value, value[known].mean() if known.any() else 0.0)
         else:
             start = np.repeat(np.repeat(x, 2, axis=0), 2, axis=1)[: s.shape[0], : s.shape[1]]
-        x = np.where(known, value, start).astype(np.float32)
-        for _ in range(iterations):
-            x = np.where(known, value, cv2.filter2D(x, -1, _CROSS, borderType=cv2.BORDER_REPLICATE))
+        x = relax(np.where(known, value, start).astype(np.float32), known, iterations)
     assert x is not None
     return np.where(valid, field, x).astype(np.float32)
 
@@ -105,7 +102,8 @@ def fill_planes(field: _F32, valid: NDArray[np.bool_], *, radius: int = 12, min_
 
     Each invalid entry with valid entries on at least ``min_support`` of its ``(2 radius + 1)²`` window
     takes the value at its own position of the least-squares plane ``a + b u + c v`` through them (all
-    windows at once, by box filters of the moments); the others take :func:`fill_membrane`'s value.
+    windows at once, by separable filters of the moments about each pixel); the others take
+    :func:`fill_membrane`'s value.
     Unlike a nearest or membrane fill, this carries the slope of a surface slanted in depth into a
     hole on it, so a warp by the filled field stretches or shears the image as the surface does.
 
@@ -122,40 +120,30 @@ def fill_planes(field: _F32, valid: NDArray[np.bool_], *, radius: int = 12, min_
     -------
     (H, W) float32 ndarray
     """
-    base = fill_membrane(field, valid)
     if valid.all() or not valid.any():
-        return base
-    h, w = field.shape
-    size = (2 * radius + 1, 2 * radius + 1)
-    m = valid.astype(np.float64)
+        return fill_membrane(field, valid)
+    size = 2 * radius + 1
+    one = np.ones(size, np.float32)
+    dx = np.arange(-radius, radius + 1, dtype=np.float32)
+    dxx = dx * dx
 
-    def box(a: NDArray[np.float64]) -> NDArray[np.float64]:
-        return cv2.boxFilter(a, cv2.CV_64F, size, normalize=True, borderType=cv2.BORDER_CONSTANT)
+    def moment(a: NDArray[np.float32], kx: NDArray[np.float32], ky: NDArray[np.float32]) -> NDArray[np.float64]:
+        # Σ a(u + x, v + y) kx(x) ky(y) over the window: moments about each pixel itself, so the sums stay
+        # small (integers below 2**24 where a is the mask) and float32 filters lose nothing to cancellation.
+        out = cv2.sepFilter2D(a, cv2.CV_32F, kx, ky, borderType=cv2.BORDER_CONSTANT)
+        return out.astype(np.float64)
 
-    n = box(m)
-    use = ~valid & (n >= min_support)
+    m = valid.astype(np.float32)
+    s0 = moment(m, one, one)
+    use = ~valid & (s0 >= min_support * size * size)
     if not use.any():
-        return base
-    # Coordinates from the image centre, in float64: the moments about each pixel are differences of
-    # raw moments, which float32 would cancel away.
-    u = np.broadcast_to(np.arange(w, dtype=np.float64) - 0.5 * w, (h, w))
-    v = np.broadcast_to(np.arange(h, dtype=np.float64)[:, None] - 0.5 * h, (h, w))
-    f = np.where(valid, field, 0).astype(np.float64)
-    mu, mv = m * u, m * v
-    raw = {
-        "u": box(mu), "v": box(mv), "uu": box(mu * u), "vv": box(mv * v), "uv": box(mu * v),
-        "f": box(f), "fu": box(f * u), "fv": box(f * v),
-    }
-    r = {k: a[use] for k, a in raw.items()}
-    s0, uc, vc = n[use], u[use], v[use]
-    # Moments about the pixel itself (x = u' - u, y = v' - v).
-    sx = r["u"] - uc * s0
-    sy = r["v"] - vc * s0
-    sxx = r["uu"] - 2 * uc * r["u"] + uc * uc * s0
-    syy = r["vv"] - 2 * vc * r["v"] + vc * vc * s0
-    sxy = r["uv"] - uc * r["v"] - vc * r["u"] + uc * vc * s0
-    fx = r["fu"] - uc * r["f"]
-    fy = r["fv"] - vc * r["f"]
+        return fill_membrane(field, valid)
+    lo, hi = float(field[valid].min()), float(field[valid].max())
+    mid = 0.5 * (lo + hi)
+    f = np.where(valid, field - mid, 0).astype(np.float32)
+    sx, sy = moment(m, dx, one), moment(m, one, dx)
+    sxx, syy, sxy = moment(m, dxx, one), moment(m, one, dxx), moment(m, dx, dx)
+    f0, fx, fy = moment(f, one, one), moment(f, dx, one), moment(f, one, dx)
     # The plane's value at the pixel is the first unknown of [[s0 sx sy] [sx sxx sxy] [sy sxy syy]] p = [f fx fy]:
     # Cramer's rule with the first column's cofactors.
     c0 = sxx * syy - sxy * sxy
@@ -164,12 +152,23 @@ def fill_planes(field: _F32, valid: NDArray[np.bool_], *, radius: int = 12, min_
     det = s0 * c0 + sx * c1 + sy * c2
     # A degenerate window (valid entries on a line) gets the weighted mean instead of a plane.
     ok = np.abs(det) > 1e-6 * s0 * np.abs(sxx * syy) + 1e-300
-    value = np.where(ok, (r["f"] * c0 + fx * c1 + fy * c2) / np.where(ok, det, 1.0), r["f"] / s0)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        plane = (f0 * c0 + fx * c1 + fy * c2) / np.where(ok, det, 1.0)
+        value = np.where(ok, plane, f0 / np.maximum(s0, 1.0)) + mid
     # A plane carried across a wide hole may run off; keep it within what the valid entries span.
-    lo, hi = float(field[valid].min()), float(field[valid].max())
-    out = base.copy()
-    out[use] = np.clip(value, lo, hi)
-    return out
+    rest = fill_membrane(field, valid) if (~valid & ~use).any() else field
+    return np.where(use, np.clip(value, lo, hi), rest).astype(np.float32)
+
+
+def block_sums(a: NDArray) -> NDArray:
+    """Sums of the 2 × 2 blocks of an ``(H, W)`` array: ``(H // 2, W // 2)``, a last odd row or column dropped.
+
+    Booleans are counted (uint8). Four strided adds: numpy's ``reshape(h, 2, w, 2).sum((1, 3))`` takes
+    ten times as long.
+    """
+    a = a.astype(np.uint8) if a.dtype == np.bool_ else a
+    h, w = a.shape[0] // 2 * 2, a.shape[1] // 2 * 2
+    return (a[0:h:2, 0:w:2] + a[1:h:2, 0:w:2]) + (a[0:h:2, 1:w:2] + a[1:h:2, 1:w:2])
 
 
 def smooth_field(field: _F32, *, median: int = 5, sigma: float = 2.0) -> _F32:

@@ -18,7 +18,7 @@ from numpy.typing import ArrayLike, NDArray
 from binpick._validate import as_image
 from binpick.errors import InputError
 from binpick.prism._kernels import EQUIANGULAR, PARABOLA, band_peaks
-from binpick.prism.fields import fill_background, fill_nearest, fill_planes, smooth_field
+from binpick.prism.fields import block_sums, fill_background, fill_nearest, fill_planes, smooth_field
 from binpick.prism.filters import laplacian_of_gaussian, pack_signs, sigma_of_width
 from binpick.prism.maps import DisparityMap
 
@@ -30,7 +30,7 @@ __all__ = ["match"]
 Subpixel = Literal["parabola", "equiangular"]
 _WARPED_AGREEMENT = 0.15  # more agreement asked of the match on the warped pair than min_agreement
 _PLANE_RADIUS = 20  # px: the window of the plane fits that fill a warp's holes
-_WARP_CHANGE = 0.25  # px: a warp that moved less leaves a pixel's match as it was
+_WARP_CHANGE = 0.1  # px: a warp that moved less on average under a pixel's patch leaves its match as it was
 _MIN_GAIN = 2.5e-3  # fraction of the pixels: a round of propagation that adds fewer is the last
 
 
@@ -389,15 +389,15 @@ def _propagate(
     The field is the consistent matches so far, their holes filled by :func:`fill_planes` — a plane
     fitted to the matches around a hole carries the surface's slope into it — then smoothed. Each round
     matches, on the right image warped by that field, the pixels not yet consistently matched and those
-    under whose patch the warp moved, so matches grow into a slanted surface from its matched edge, a
-    band of pixels a round. It stops after ``rounds`` rounds, or when a round adds fewer than 0.25 % of the pixels.
+    under whose patch the warp moved by more than 0.1 px on average, so matches grow into a slanted
+    surface from its matched edge, a band of pixels a round. It stops after ``rounds`` rounds, or when
+    a round adds fewer than 0.25 % of the pixels.
     """
     assert lev.descriptors is not None
     dl = lev.descriptors[0]
     h, w = right.shape
     uu = np.broadcast_to(np.arange(w, dtype=np.float32), (h, w))
     vv = np.broadcast_to(np.arange(h, dtype=np.float32)[:, None], (h, w))
-    rows = np.arange(h)[:, None]
     d_lo0 = np.full((h, w), -band, np.int32)
     e_lo = np.zeros((h, w), np.int32)
     disparity, vertical_out = lev.disparity, lev.vertical
@@ -410,11 +410,14 @@ def _propagate(
         ge = smooth_field(fill_nearest(np.nan_to_num(vertical_out), found)) if vertical else np.zeros_like(gd)
         warped = cv2.remap(right, uu - gd, vv + ge, cv2.INTER_LINEAR, borderMode=cv2.BORDER_REFLECT_101)
         drw = pack_signs(laplacian_of_gaussian(warped, sigma) > 0, patch=patch)
-        # A pixel is matched again if unmatched, or if the warp changed anywhere under its patch.
-        moved = np.abs(gd - gd_prev) > _WARP_CHANGE
+        # A pixel is matched again if unmatched, or if the warp moved under its patch: by more than
+        # _WARP_CHANGE on average, each pixel's move counted up to 4 px (a few pixels of a filled hole
+        # jumping do not shift the correlation of the whole patch).
+        change = np.minimum(np.abs(gd - gd_prev), 4.0)
         if vertical:
-            moved |= np.abs(ge - ge_prev) > _WARP_CHANGE
-        active = ~done | (cv2.dilate(moved.astype(np.uint8), np.ones((patch + 1, patch + 1), np.uint8)) > 0)
+            change = np.maximum(change, np.minimum(np.abs(ge - ge_prev), 4.0))
+        moved = cv2.boxFilter(change, -1, (patch + 1, patch + 1), borderType=cv2.BORDER_REPLICATE) > _WARP_CHANGE
+        active = ~done | moved
         gd_prev, ge_prev = gd, ge
         # Only active pixels are searched (a band of no candidates costs nothing).
         d_n = np.where(active, 2 * band + 1, 0).astype(np.int32)
@@ -426,13 +429,15 @@ def _propagate(
         ok = active & interior & (agr >= min_agreement + _WARPED_AGREEMENT) & (dst >= min_distinctiveness)
         ok &= (d >= d_range[0]) & (d <= d_range[1])
         # The left-right check in the warped frame: the warped right pixel matches back to the left one,
-        # searched only where a new match lands.
+        # searched only where a new match lands, over ±2 px around the negated residual there (the
+        # residual varies little over the few pixels between a left pixel and where it lands).
         reach = cv2.dilate(ok.astype(np.uint8), np.ones((1, 2 * band + 3), np.uint8)) > 0
-        d_nb = np.where(reach, 2 * band + 1, 0).astype(np.int32)
-        rb, _, _, _, in_b = band_peaks(drw, dl, d_lo0, d_nb, e_lo, 1, -band + 1, band - 1, PARABOLA)
+        d_nb = np.where(reach, 5, 0).astype(np.int32)
+        lo_b = (-np.rint(np.nan_to_num(r)) - 2).astype(np.int32)
+        rb, _, _, _, in_b = band_peaks(drw, dl, lo_b, d_nb, e_lo, 1, -band + 1, band - 1, PARABOLA)
         rb = np.where(in_b, rb, np.nan).astype(np.float32)
-        ur = np.clip(np.rint(mx), 0, w - 1).astype(np.intp)
-        agrees = ok & (np.abs(rb[rows, ur] + r) <= tolerance)
+        rb_at = cv2.remap(rb, mx, vv, cv2.INTER_NEAREST, borderMode=cv2.BORDER_REPLICATE)  # at the nearest pixel
+        agrees = ok & (np.abs(rb_at + r) <= tolerance)
         before = int(done.sum())
         keep = done & ~active
         disparity = np.where(keep, disparity, np.where(ok, d, np.nan)).astype(np.float32)
@@ -458,9 +463,8 @@ def _filled(field: NDArray[np.float32], valid: NDArray[np.bool_]) -> NDArray[np.
     if valid.all() or not valid.any():
         return fill_nearest(np.nan_to_num(field), valid)
     h, w = field.shape
-    h2, w2 = h // 2, w // 2
-    f = np.where(valid, field, 0).astype(np.float32)[: 2 * h2, : 2 * w2].reshape(h2, 2, w2, 2).sum(axis=(1, 3))
-    n = valid[: 2 * h2, : 2 * w2].reshape(h2, 2, w2, 2).sum(axis=(1, 3))
+    f = block_sums(np.where(valid, field, 0).astype(np.float32))
+    n = block_sums(valid)
     half = fill_planes(f / np.maximum(n, 1), n > 0, radius=_PLANE_RADIUS // 2)
     # Half-resolution sample (i, j) sits at full-resolution (2 j + 0.5, 2 i + 0.5).
     up = cv2.resize(half, (w, h), interpolation=cv2.INTER_LINEAR)
