@@ -7,7 +7,7 @@ Cases
     with no estimate counted bad) and seconds. Skipped, with a note on stderr, when the shared data
     folder is absent.
 ``speed/640x480/d128``
-    Seconds (best of three) for a dense 640 × 480 pair with 128 disparities, a random texture warped
+    Seconds (best of five) for a dense 640 × 480 pair with 128 disparities, a random texture warped
     by a smooth disparity field.
 ``sim/pile``
     :func:`scene_records` on the rendered piles of :mod:`binpick.bench.scenes` (the first matte pile
@@ -155,7 +155,7 @@ def _speed_pair(w: int, h: int, ndisp: int, seed: int = 0) -> tuple[NDArray[np.u
 
 def records(*, quick: bool = False) -> Iterator[dict]:
     """All stereo figures; ``quick`` times once at 320 × 240 with 64 disparities."""
-    repeats = 1 if quick else 3
+    repeats = 1 if quick else 5  # the best of five: the shared machine's timings scatter by a third
     methods = _methods()
     if MIDDLEBURY.is_dir():
         for name in ("tsukuba", "venus"):
@@ -180,7 +180,8 @@ def records(*, quick: bool = False) -> Iterator[dict]:
     from binpick.bench.scenes import scenes
 
     for k, (spec, scene) in enumerate(scenes(quick=quick, kind="pile")):
-        yield from scene_records(scene, "sim/pile" if k == 0 else f"sim/pile/{spec.material}/seed{spec.seed}")
+        case = "sim/pile" if k == 0 else f"sim/pile/{spec.material}/seed{spec.seed}"
+        yield from scene_records(scene, case, repeats=repeats)
 
 
 class Rectification:

@@ -32,6 +32,11 @@ _WARPED_AGREEMENT = 0.15  # more agreement asked of the match on the warped pair
 _PLANE_RADIUS = 20  # px: the window of the plane fits that fill a warp's holes
 _WARP_CHANGE = 0.1  # px: a warp that moved less on average under a pixel's patch leaves its match as it was
 _MIN_GAIN = 2.5e-3  # fraction of the pixels: a round of propagation that adds fewer is the last
+# px: half width of the residual disparities searched on the warped pair where there was no match yet
+# (pixels matched so far search band + 2). A plane carried into a hole is off by several pixels a few
+# patches in; ±12 lets a round grow further than ±4 did (three matte bench piles, bad-2 9.9 -> 8.6 %;
+# two glossy, 11.5 -> 8.0 %).
+_RESIDUAL_BAND = 12
 
 
 @dataclass(frozen=True)
@@ -145,8 +150,8 @@ def match(
 
     Also a departure: square patches lose surfaces slanted in depth (the bin's walls, the sides of the
     parts), whose patches shear and stretch between the views. So the finest scale is matched once more
-    on the right image warped by the smoothed first answer, over a narrow band of residual disparity,
-    and the left-right check matches the warped right image back to the left one over that band. This
+    on the right image warped by the smoothed first answer, over ±12 px of residual disparity, and the
+    left-right check matches the warped right image back to the left one around the residual. This
     is done in ``rounds``: the holes of each round's field are filled from planes fitted to the matches
     around them, so the next warp follows a slanted surface a little further in from its matched edge
     (on the first simulated bench pile, bad-2 on the bin's walls falls from 58 % to 13 %).
@@ -349,8 +354,8 @@ def _match_levels(
     assert result is not None
     # The finest scale is matched at full resolution (its reduction factor is 1).
     result = _propagate(
-        right, replace(result, descriptors=(dl, dr)), rounds=rounds, sigma=sigma, patch=patch, band=band + 2,
-        kind=kind,
+        right, replace(result, descriptors=(dl, dr)), rounds=rounds, sigma=sigma, patch=patch,
+        band=max(band + 2, _RESIDUAL_BAND), near=band + 2, kind=kind,
         vertical=vertical_range > 0 or vguide is not None, min_agreement=min_agreement,
         min_distinctiveness=min_distinctiveness, d_range=(lo_all + 1, hi_all - 1), tolerance=lr_tolerance,
     )
@@ -370,6 +375,7 @@ def _propagate(
     sigma: float,
     patch: int,
     band: int,
+    near: int,
     kind: int,
     vertical: bool,
     min_agreement: float,
@@ -383,8 +389,8 @@ def _propagate(
     correlation of square patches loses it (the bin's walls, seen at a grazing angle, shrink to half
     their width in one view). Warping the right image by a smooth disparity field (``right(u - g, v +
     g_e)``) undoes that distortion wherever the field follows the surface, so each pixel is matched
-    again over ``±band`` px of *residual* disparity around the field; the disparity is the residual
-    plus the field where the right pixel lands.
+    again over ``±near`` px (a pixel matched so far) or ``±band`` px (one not yet matched) of *residual*
+    disparity around the field; the disparity is the residual plus the field where the right pixel lands.
 
     The field is the consistent matches so far, their holes filled by :func:`fill_planes` — a plane
     fitted to the matches around a hole carries the surface's slope into it — then smoothed. Each round
@@ -398,7 +404,6 @@ def _propagate(
     h, w = right.shape
     uu = np.broadcast_to(np.arange(w, dtype=np.float32), (h, w))
     vv = np.broadcast_to(np.arange(h, dtype=np.float32)[:, None], (h, w))
-    d_lo0 = np.full((h, w), -band, np.int32)
     e_lo = np.zeros((h, w), np.int32)
     disparity, vertical_out = lev.disparity, lev.vertical
     agreement, distinct = lev.agreement, lev.distinctiveness
@@ -420,8 +425,11 @@ def _propagate(
         active = ~done | moved
         gd_prev, ge_prev = gd, ge
         # Only active pixels are searched (a band of no candidates costs nothing).
-        d_n = np.where(active, 2 * band + 1, 0).astype(np.int32)
-        r, _, agr, dst, interior = band_peaks(dl, drw, d_lo0, d_n, e_lo, 1, -band + 1, band - 1, kind)
+        # Pixels matched so far search ±near around the warp, the others (holes the warp was filled
+        # across, where a plane may be a few pixels off) ±band.
+        d_n = np.where(active, np.where(found, 2 * near + 1, 2 * band + 1), 0).astype(np.int32)
+        d_lo = np.where(found, -near, -band).astype(np.int32)
+        r, _, agr, dst, interior = band_peaks(dl, drw, d_lo, d_n, e_lo, 1, -band + 1, band - 1, kind)
         mx = uu - np.nan_to_num(r)
         d = r + cv2.remap(gd, mx, vv, cv2.INTER_LINEAR, borderMode=cv2.BORDER_REPLICATE)
         e = cv2.remap(ge, mx, vv, cv2.INTER_LINEAR, borderMode=cv2.BORDER_REPLICATE)
