@@ -127,23 +127,27 @@ def fill_planes(field: _F32, valid: NDArray[np.bool_], *, radius: int = 12, min_
     dx = np.arange(-radius, radius + 1, dtype=np.float32)
     dxx = dx * dx
 
-    def moment(a: NDArray[np.float32], kx: NDArray[np.float32], ky: NDArray[np.float32]) -> NDArray[np.float64]:
+    def moment(a: NDArray[np.float32], kx: NDArray[np.float32], ky: NDArray[np.float32]) -> NDArray[np.float32]:
         # Σ a(u + x, v + y) kx(x) ky(y) over the window: moments about each pixel itself, so the sums stay
         # small (integers below 2**24 where a is the mask) and float32 filters lose nothing to cancellation.
-        out = cv2.sepFilter2D(a, cv2.CV_32F, kx, ky, borderType=cv2.BORDER_CONSTANT)
-        return out.astype(np.float64)
+        return cv2.sepFilter2D(a, cv2.CV_32F, kx, ky, borderType=cv2.BORDER_CONSTANT)
 
     m = valid.astype(np.float32)
-    s0 = moment(m, one, one)
-    use = ~valid & (s0 >= min_support * size * size)
+    count = moment(m, one, one)
+    use = ~valid & (count >= min_support * size * size)
     if not use.any():
         return fill_membrane(field, valid)
     lo, hi = float(field[valid].min()), float(field[valid].max())
     mid = 0.5 * (lo + hi)
     f = np.where(valid, field - mid, 0).astype(np.float32)
-    sx, sy = moment(m, dx, one), moment(m, one, dx)
-    sxx, syy, sxy = moment(m, dxx, one), moment(m, one, dxx), moment(m, dx, dx)
-    f0, fx, fy = moment(f, one, one), moment(f, dx, one), moment(f, one, dx)
+    # Solved only where used (the holes with support), in float64 for Cramer's products.
+    s0, sx, sy, sxx, syy, sxy, f0, fx, fy = (
+        moment(a, kx, ky)[use].astype(np.float64)
+        for a, kx, ky in (
+            (m, one, one), (m, dx, one), (m, one, dx), (m, dxx, one), (m, one, dxx), (m, dx, dx),
+            (f, one, one), (f, dx, one), (f, one, dx),
+        )
+    )
     # The plane's value at the pixel is the first unknown of [[s0 sx sy] [sx sxx sxy] [sy sxy syy]] p = [f fx fy]:
     # Cramer's rule with the first column's cofactors.
     c0 = sxx * syy - sxy * sxy
@@ -156,8 +160,9 @@ def fill_planes(field: _F32, valid: NDArray[np.bool_], *, radius: int = 12, min_
         plane = (f0 * c0 + fx * c1 + fy * c2) / np.where(ok, det, 1.0)
         value = np.where(ok, plane, f0 / np.maximum(s0, 1.0)) + mid
     # A plane carried across a wide hole may run off; keep it within what the valid entries span.
-    rest = fill_membrane(field, valid) if (~valid & ~use).any() else field
-    return np.where(use, np.clip(value, lo, hi), rest).astype(np.float32)
+    out = fill_membrane(field, valid) if (~valid & ~use).any() else field.astype(np.float32)
+    out[use] = np.clip(value, lo, hi)
+    return out
 
 
 def block_sums(a: NDArray) -> NDArray:
