@@ -427,10 +427,11 @@ def _propagate(
         # Only active pixels are searched (a band of no candidates costs nothing).
         # Pixels matched so far search ±near around the warp, the others (holes the warp was filled
         # across, where a plane may be a few pixels off) ±band.
-        d_n = np.where(active, np.where(found, 2 * near + 1, 2 * band + 1), 0).astype(np.int32)
-        d_lo = np.where(found, -near, -band).astype(np.int32)
+        d_n = np.where(active, np.where(found, np.int32(2 * near + 1), np.int32(2 * band + 1)), np.int32(0))
+        d_lo = np.where(found, np.int32(-near), np.int32(-band))
         r, _, agr, dst, interior = band_peaks(dl, drw, d_lo, d_n, e_lo, 1, -band + 1, band - 1, kind)
-        mx = uu - np.nan_to_num(r)
+        r0 = np.where(np.isnan(r), np.float32(0), r)
+        mx = uu - r0
         d = r + cv2.remap(gd, mx, vv, cv2.INTER_LINEAR, borderMode=cv2.BORDER_REPLICATE)
         e = cv2.remap(ge, mx, vv, cv2.INTER_LINEAR, borderMode=cv2.BORDER_REPLICATE)
         # Aligned patches of a true match agree better than the first pass's: ask for more.
@@ -440,16 +441,17 @@ def _propagate(
         # searched only where a new match lands, over ±2 px around the negated residual there (the
         # residual varies little over the few pixels between a left pixel and where it lands).
         reach = cv2.dilate(ok.astype(np.uint8), np.ones((1, 2 * band + 3), np.uint8)) > 0
-        d_nb = np.where(reach, 5, 0).astype(np.int32)
-        lo_b = (-np.rint(np.nan_to_num(r)) - 2).astype(np.int32)
+        d_nb = np.where(reach, np.int32(5), np.int32(0))
+        lo_b = (-np.rint(r0) - 2).astype(np.int32)
         rb, _, _, _, in_b = band_peaks(drw, dl, lo_b, d_nb, e_lo, 1, -band + 1, band - 1, PARABOLA)
-        rb = np.where(in_b, rb, np.nan).astype(np.float32)
+        rb = np.where(in_b, rb, np.float32(np.nan))
         rb_at = cv2.remap(rb, mx, vv, cv2.INTER_NEAREST, borderMode=cv2.BORDER_REPLICATE)  # at the nearest pixel
         agrees = ok & (np.abs(rb_at + r) <= tolerance)
         before = int(done.sum())
         keep = done & ~active
-        disparity = np.where(keep, disparity, np.where(ok, d, np.nan)).astype(np.float32)
-        vertical_out = np.where(keep, vertical_out, np.where(ok, e, np.nan)).astype(np.float32)
+        nan = np.float32(np.nan)
+        disparity = np.where(keep, disparity, np.where(ok, d, nan))
+        vertical_out = np.where(keep, vertical_out, np.where(ok, e, nan))
         agreement = np.where(active, agr, agreement)
         distinct = np.where(active, dst, distinct)
         valid_now = keep | ok
