@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from binpick.prism.fields import fill_background, fill_membrane, fill_nearest, fill_planes, smooth_field
+from binpick.prism.fields import block_sums, fill_background, fill_membrane, fill_nearest, fill_planes, smooth_field
 
 
 def _plane(shape: tuple[int, int]) -> np.ndarray:
@@ -63,3 +63,13 @@ def test_an_all_invalid_field_fills_with_zeros(fill) -> None:
 def test_smoothing_keeps_a_plane() -> None:
     f = _plane((60, 80))
     assert np.abs(smooth_field(f) - f)[8:-8, 8:-8].max() < 1e-3
+
+
+def test_block_sums_count_and_drop_the_odd_row_and_column() -> None:
+    rng = np.random.default_rng(3)
+    a = rng.normal(size=(7, 9)).astype(np.float32)
+    want = a[:6, :8].reshape(3, 2, 4, 2).sum(axis=(1, 3))
+    np.testing.assert_allclose(block_sums(a), want, rtol=1e-6)
+    mask = np.ones((5, 4), bool)
+    counts = block_sums(mask)
+    assert counts.shape == (2, 2) and (counts == 4).all()

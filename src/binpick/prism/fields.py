@@ -9,7 +9,7 @@
 * :func:`smooth_field` — a median, then a Gaussian.
 * :func:`block_sums` — sums over 2 × 2 blocks, a pyramid's step down.
 
-All take and return ``(H, W)`` float32 fields with a boolean ``(H, W)`` mask of valid entries; valid
+The fills take and return ``(H, W)`` float32 fields with a boolean ``(H, W)`` mask of valid entries; valid
 entries come back unchanged.
 """
 
