@@ -37,12 +37,14 @@ def test_correlate_numba_matches_numpy() -> None:
     assert (a == -1).any() and a.max() > 128
 
 
-@pytest.mark.parametrize("kind", [K.EQUIANGULAR, K.PARABOLA])
-def test_band_peaks_numba_matches_numpy(kind: int) -> None:
+@pytest.mark.parametrize(
+    ("kind", "patch"), [(K.EQUIANGULAR, 16), (K.PARABOLA, 16), (K.EQUIANGULAR, 8), (K.PARABOLA, 32)]
+)
+def test_band_peaks_numba_matches_numpy(kind: int, patch: int) -> None:
     rng = np.random.default_rng(3 + kind)
     base = rng.random((30, 60)) > 0.5
-    left = K.pack_rows_numpy(base, 16)
-    right = K.pack_rows_numpy(np.roll(base, -4, axis=1) ^ (rng.random((30, 60)) > 0.9), 16)
+    left = K.pack_rows_numpy(base, patch)
+    right = K.pack_rows_numpy(np.roll(base, -4, axis=1) ^ (rng.random((30, 60)) > 0.9), patch)
     d_lo = rng.integers(-2, 6, (30, 60)).astype(np.int32)
     d_n = rng.integers(0, 9, (30, 60)).astype(np.int32)  # 0: a pixel not searched
     e_lo = rng.integers(-2, 1, (30, 60)).astype(np.int32)

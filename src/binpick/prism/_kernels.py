@@ -259,9 +259,9 @@ def _subpixel_one(cm, c0, cp, kind):  # pragma: no cover - compiled
 
 
 @njit(cache=True, nogil=True, inline="always")
-def _agreeing(left, v, u, rr, ur, k):  # pragma: no cover - compiled
+def _disagreeing(left, v, u, rr, ur, k):  # pragma: no cover - compiled
     """Disagreeing sign bits of left pixel ``(v, u)`` and pixel ``ur`` of the right row ``rr``."""
-    if k == 4:  # the default 16-pixel patch, unrolled: a third faster than the loop
+    if k == 4:  # the default 16-pixel patch, unrolled: a fifth faster than the loop
         return (
             _popcount(left[v, u, 0] ^ rr[ur, 0]) + _popcount(left[v, u, 1] ^ rr[ur, 1])
             + _popcount(left[v, u, 2] ^ rr[ur, 2]) + _popcount(left[v, u, 3] ^ rr[ur, 3])
@@ -306,7 +306,7 @@ def _band_peaks_row(
                 cost[row + i] = -1
             rr = right[vr]
             for i in range(i0, i1):
-                c = nbits - np.int32(_agreeing(left, v, u, rr, u - dl - i, k))
+                c = nbits - np.int32(_disagreeing(left, v, u, rr, u - dl - i, k))
                 cost[row + i] = c
                 if c > best:
                     best = c
