@@ -141,10 +141,11 @@ def fill_planes(field: _F32, valid: NDArray[np.bool_], *, radius: int = 12, min_
     mid = 0.5 * (lo + hi)
     f = np.where(valid, field - mid, 0).astype(np.float32)
     # Solved only where used (the holes with support), in float64 for Cramer's products.
-    s0, sx, sy, sxx, syy, sxy, f0, fx, fy = (
+    s0 = count[use].astype(np.float64)
+    sx, sy, sxx, syy, sxy, f0, fx, fy = (
         moment(a, kx, ky)[use].astype(np.float64)
         for a, kx, ky in (
-            (m, one, one), (m, dx, one), (m, one, dx), (m, dxx, one), (m, one, dxx), (m, dx, dx),
+            (m, dx, one), (m, one, dx), (m, dxx, one), (m, one, dxx), (m, dx, dx),
             (f, one, one), (f, dx, one), (f, one, dx),
         )
     )
