@@ -31,6 +31,7 @@ Subpixel = Literal["parabola", "equiangular"]
 _WARPED_AGREEMENT = 0.15  # more agreement asked of the match on the warped pair than min_agreement
 _PLANE_RADIUS = 20  # px: the window of the plane fits that fill a warp's holes
 _WARP_CHANGE = 0.1  # px: a warp that moved less on average under a pixel's patch leaves its match as it was
+_MOVE_CAP = 4.0  # px: a pixel's move counts up to this much in that average
 _MIN_GAIN = 2.5e-3  # fraction of the pixels: a round of propagation that adds fewer is the last
 # px: half width of the residual disparities searched on the warped pair where there was no match yet
 # (pixels matched so far search band + 2). A plane carried into a hole is off by several pixels a few
@@ -416,11 +417,12 @@ def _propagate(
         warped = cv2.remap(right, uu - gd, vv + ge, cv2.INTER_LINEAR, borderMode=cv2.BORDER_REFLECT_101)
         drw = pack_signs(laplacian_of_gaussian(warped, sigma) > 0, patch=patch)
         # A pixel is matched again if unmatched, or if the warp moved under its patch: by more than
-        # _WARP_CHANGE on average, each pixel's move counted up to 4 px (a few pixels of a filled hole
-        # jumping do not shift the correlation of the whole patch).
-        change = np.minimum(np.abs(gd - gd_prev), 4.0)
+        # _WARP_CHANGE on average, each pixel's move counted up to _MOVE_CAP (a few pixels of a filled
+        # hole jumping do not shift the correlation of the whole patch).
+        change = np.abs(gd - gd_prev)
         if vertical:
-            change = np.maximum(change, np.minimum(np.abs(ge - ge_prev), 4.0))
+            change = np.maximum(change, np.abs(ge - ge_prev))
+        change = np.minimum(change, _MOVE_CAP)
         moved = cv2.boxFilter(change, -1, (patch + 1, patch + 1), borderType=cv2.BORDER_REPLICATE) > _WARP_CHANGE
         active = ~done | moved
         gd_prev, ge_prev = gd, ge
