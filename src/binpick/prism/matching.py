@@ -32,7 +32,8 @@ _WARPED_AGREEMENT = 0.15  # more agreement asked of the match on the warped pair
 _PLANE_RADIUS = 20  # px: the window of the plane fits that fill a warp's holes
 _WARP_CHANGE = 0.1  # px: a warp that moved less on average under a pixel's patch leaves its match as it was
 _MOVE_CAP = 4.0  # px: a pixel's move counts up to this much in that average
-_MIN_GAIN = 2.5e-3  # fraction of the pixels: a round of propagation that adds fewer is the last
+_MIN_GAIN = 2.5e-3  # fraction of the pixels: a round of propagation that changes fewer is the last
+_SETTLED = 0.5  # px: a match that a round moves by less has not changed
 # px: half width of the residual disparities searched on the warped pair where there was no match yet
 # (pixels matched so far search band + 2). A plane carried into a hole is off by several pixels a few
 # patches in; ±12 lets a round grow further than ±4 did (three matte bench piles, bad-2 9.9 -> 8.6 %;
@@ -397,8 +398,9 @@ def _propagate(
     fitted to the matches around a hole carries the surface's slope into it — then smoothed. Each round
     matches, on the right image warped by that field, the pixels not yet consistently matched and those
     under whose patch the warp moved by more than 0.1 px on average, so matches grow into a slanted
-    surface from its matched edge, a band of pixels a round. It stops after ``rounds`` rounds, or when
-    a round adds fewer than 0.25 % of the pixels.
+    surface from its matched edge, a band of pixels a round, and settle there as the warp follows the
+    surface more closely. It stops after ``rounds`` rounds, or when a round changes fewer than 0.25 % of
+    the pixels: matches some anew or moves their match by more than half a pixel.
     """
     assert lev.descriptors is not None
     dl = lev.descriptors[0]
@@ -450,6 +452,7 @@ def _propagate(
         rb_at = cv2.remap(rb, mx, vv, cv2.INTER_NEAREST, borderMode=cv2.BORDER_REPLICATE)  # at the nearest pixel
         agrees = ok & (np.abs(rb_at + r) <= tolerance)
         before = int(done.sum())
+        was_done, prev_d = done, disparity
         keep = done & ~active
         nan = np.float32(np.nan)
         disparity = np.where(keep, disparity, np.where(ok, d, nan))
@@ -460,7 +463,10 @@ def _propagate(
         consistent = keep | agrees
         done = valid_now & consistent
         found = done
-        if before and done.sum() - before < _MIN_GAIN * h * w:
+        # A round changed a pixel if it matched it anew or moved its match by more than _SETTLED: the
+        # matches on a slanted wall keep improving after nearly all of it is matched.
+        moved_on = was_done & done & (np.abs(disparity - prev_d) > _SETTLED)
+        if before and done.sum() - before + moved_on.sum() < _MIN_GAIN * h * w:
             break
     return _Level(
         np.where(valid_now, disparity, np.nan).astype(np.float32),
@@ -499,7 +505,7 @@ def _refine(
     changes it by less than half a pixel, so discontinuities stay sharp): a warp by a noisy field
     scrambles the window and cannot be corrected by it. Each iteration warps the right ∇²G image by the
     current ``(d, e)`` and solves, per pixel, the Gaussian-weighted least squares for the correction.
-    Matches that move by a pixel or more from the sign match are dropped.
+    Where the refinement moves a match by a pixel or more from the sign match, the sign match stands.
     """
     lg = laplacian_of_gaussian(left, sigma)
     rg = laplacian_of_gaussian(right, sigma)
@@ -538,11 +544,14 @@ def _refine(
         else:
             dd = np.where(sxx > 1e-30, -sxr / np.maximum(sxx, 1e-30), 0.0)
         d = d + np.clip(dd, -0.5, 0.5)
-    valid = lev.valid & (np.abs(d - d0) < 1.0) & (np.abs(e - e0) < 1.0)
-    e_out = e if vertical else np.nan_to_num(lev.vertical)
+    # Where the refinement ran off, the sign match stands: dropping those matches instead lost good ones,
+    # mostly on the bin's walls (five bench piles, bad-2 8.3 -> 7.0 % by keeping them).
+    off = (np.abs(d - d0) >= 1.0) | (np.abs(e - e0) >= 1.0)
+    d = np.where(off, d0, d)
+    e_out = np.where(off, e0, e) if vertical else np.nan_to_num(lev.vertical)
     return _Level(
-        np.where(valid, d, np.nan).astype(np.float32), np.where(valid, e_out, np.nan).astype(np.float32),
-        lev.agreement, lev.distinctiveness, valid, lev.descriptors, lev.consistent,
+        np.where(lev.valid, d, np.nan).astype(np.float32), np.where(lev.valid, e_out, np.nan).astype(np.float32),
+        lev.agreement, lev.distinctiveness, lev.valid, lev.descriptors, lev.consistent,
     )
 
 
