@@ -414,8 +414,8 @@ def _propagate(
     found = lev.valid
     gd_prev = ge_prev = np.full((h, w), np.inf, np.float32)
     for _ in range(rounds):
-        gd = smooth_field(_filled(disparity, found))
-        ge = smooth_field(fill_nearest(np.nan_to_num(vertical_out), found)) if vertical else np.zeros_like(gd)
+        gd = _warp_field(disparity, found, planes=True)
+        ge = _warp_field(vertical_out, found, planes=False) if vertical else np.zeros_like(gd)
         warped = cv2.remap(right, uu - gd, vv + ge, cv2.INTER_LINEAR, borderMode=cv2.BORDER_REFLECT_101)
         drw = pack_signs(laplacian_of_gaussian(warped, sigma) > 0, patch=patch)
         # A pixel is matched again if unmatched, or if the warp moved under its patch: by more than
@@ -475,18 +475,19 @@ def _propagate(
     )
 
 
-def _filled(field: NDArray[np.float32], valid: NDArray[np.bool_]) -> NDArray[np.float32]:
-    """The field's holes by :func:`fill_planes` on the field halved (a warp's field is smooth, and a
-    quarter of the pixels costs a quarter of the time); its valid entries as they are."""
-    if valid.all() or not valid.any():
-        return fill_nearest(np.nan_to_num(field), valid)
+def _warp_field(field: NDArray[np.float32], valid: NDArray[np.bool_], *, planes: bool) -> NDArray[np.float32]:
+    """A smooth field through the valid entries, for a warp: made on the field halved (2 × 2 block means;
+    a quarter of the pixels costs a quarter of the time), its holes filled by :func:`fill_planes` (or
+    from the nearest entry on their row), smoothed (a 3 × 3 median, a Gaussian of 1 px there), and
+    brought back to full resolution."""
     h, w = field.shape
-    f = block_sums(np.where(valid, field, 0).astype(np.float32))
+    if valid.all() or not valid.any():
+        return smooth_field(fill_nearest(np.nan_to_num(field), valid))
     n = block_sums(valid)
-    half = fill_planes(f / np.maximum(n, 1), n > 0, radius=_PLANE_RADIUS // 2)
+    mean = block_sums(np.where(valid, field, 0).astype(np.float32)) / np.maximum(n, 1)
+    half = fill_planes(mean, n > 0, radius=_PLANE_RADIUS // 2) if planes else fill_nearest(mean, n > 0)
     # Half-resolution sample (i, j) sits at full-resolution (2 j + 0.5, 2 i + 0.5).
-    up = cv2.resize(half, (w, h), interpolation=cv2.INTER_LINEAR)
-    return np.where(valid, field, up).astype(np.float32)
+    return cv2.resize(smooth_field(half, median=3, sigma=1.0), (w, h), interpolation=cv2.INTER_LINEAR)
 
 
 def _refine(
