@@ -506,7 +506,7 @@ def _refine(
     changes it by less than half a pixel, so discontinuities stay sharp): a warp by a noisy field
     scrambles the window and cannot be corrected by it. Each iteration warps the right ∇²G image by the
     current ``(d, e)`` and solves, per pixel, the Gaussian-weighted least squares for the correction.
-    Where the refinement moves a match by a pixel or more from the sign match, the sign match stands.
+    Matches that move by a pixel or more from the sign match are dropped.
     """
     lg = laplacian_of_gaussian(left, sigma)
     rg = laplacian_of_gaussian(right, sigma)
@@ -545,14 +545,15 @@ def _refine(
         else:
             dd = np.where(sxx > 1e-30, -sxr / np.maximum(sxx, 1e-30), 0.0)
         d = d + np.clip(dd, -0.5, 0.5)
-    # Where the refinement ran off, the sign match stands: dropping those matches instead lost good ones,
-    # mostly on the bin's walls (five bench piles, bad-2 8.3 -> 7.0 % by keeping them).
-    off = (np.abs(d - d0) >= 1.0) | (np.abs(e - e0) >= 1.0)
-    d = np.where(off, d0, d)
-    e_out = np.where(off, e0, e) if vertical else np.nan_to_num(lev.vertical)
+    # Matches the refinement moved by a pixel or more are dropped. Keeping their sign match instead gives
+    # more matches but wrong ones: on the five bench piles 1.8 % more of the pixels get a disparity, 29 %
+    # of those off by more than 2 px (the map's other estimates: 3 %), and an elevation map for collision
+    # checks is better off not knowing than wrong.
+    valid = lev.valid & (np.abs(d - d0) < 1.0) & (np.abs(e - e0) < 1.0)
+    e_out = e if vertical else np.nan_to_num(lev.vertical)
     return _Level(
-        np.where(lev.valid, d, np.nan).astype(np.float32), np.where(lev.valid, e_out, np.nan).astype(np.float32),
-        lev.agreement, lev.distinctiveness, lev.valid, lev.descriptors, lev.consistent,
+        np.where(valid, d, np.nan).astype(np.float32), np.where(valid, e_out, np.nan).astype(np.float32),
+        lev.agreement, lev.distinctiveness, valid, lev.descriptors, lev.consistent,
     )
 
 
