@@ -156,7 +156,7 @@ def match(
     left-right check matches the warped right image back to the left one around the residual. This
     is done in ``rounds``: the holes of each round's field are filled from planes fitted to the matches
     around them, so the next warp follows a slanted surface a little further in from its matched edge
-    (on the first simulated bench pile, bad-2 on the bin's walls falls from 54 % to 5 %).
+    (on the first simulated bench pile, bad-2 on the bin's walls falls from 55 % to 8 %).
     Islands of fewer than ``speckle_size`` matches are then dropped as mismatches.
 
     Examples
