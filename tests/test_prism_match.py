@@ -78,17 +78,19 @@ def test_a_surface_steeply_slanted_in_depth_is_matched(seed: int) -> None:
     assert np.mean(np.abs(dm.disparity[good] - d[good]) <= 0.5) >= 0.95
 
 
-@pytest.mark.parametrize("seed", [0, 2])
-def test_matches_grow_into_a_wall_slanted_in_depth(seed: int) -> None:
+def _wall_within_1px(seed: int, rounds: int | None = None) -> float:
+    """Share of the synthetic bin wall (``wall_field``) that ``match`` gets within 1 px."""
     left, right, d, _ = random_dot_pair((120, 160), seed=seed, vertical=False, field=wall_field)
     wall = np.zeros(d.shape, bool)
     wall[12:-12, 72:98] = True
+    extra = {} if rounds is None else {"rounds": rounds}
+    dm = bp.prism.match(left, right, min_disparity=0, max_disparity=40, vertical_range=0, **extra)
+    return float((dm.valid & (np.abs(dm.disparity - d) <= 1.0))[wall].mean())
 
-    def within_1px(rounds: int) -> float:
-        dm = bp.prism.match(left, right, min_disparity=0, max_disparity=40, vertical_range=0, rounds=rounds)
-        return float((dm.valid & (np.abs(dm.disparity - d) <= 1.0))[wall].mean())
 
-    once, grown = within_1px(1), within_1px(8)
+@pytest.mark.parametrize("seed", [0, 2])
+def test_matches_grow_into_a_wall_slanted_in_depth(seed: int) -> None:
+    once, grown = _wall_within_1px(seed, rounds=1), _wall_within_1px(seed, rounds=8)
     assert grown >= 0.95, f"{100 * grown:.1f} % of the wall within 1 px"
     assert grown > once + 0.1, f"one round {100 * once:.1f} %, eight {100 * grown:.1f} %"
 
@@ -97,11 +99,7 @@ def test_matches_grow_into_a_wall_slanted_in_depth(seed: int) -> None:
 def test_wall_matches_settle(seed: int) -> None:
     # On these seeds the wall was all matched after two or three rounds but a sixth of it still 1-2 px
     # off, where the rounds stopped: they counted only new matches, not matches that still moved.
-    left, right, d, _ = random_dot_pair((120, 160), seed=seed, vertical=False, field=wall_field)
-    wall = np.zeros(d.shape, bool)
-    wall[12:-12, 72:98] = True
-    dm = bp.prism.match(left, right, min_disparity=0, max_disparity=40, vertical_range=0)
-    within = (dm.valid & (np.abs(dm.disparity - d) <= 1.0))[wall].mean()
+    within = _wall_within_1px(seed)
     assert within >= 0.95, f"{100 * within:.1f} % of the wall within 1 px"
 
 

@@ -15,6 +15,7 @@ import cv2
 import numpy as np
 
 from binpick.bench.scenes import scenes
+from binpick.bench.stereo import bad2_pct
 from binpick.pipeline import calibrate_stereo
 from binpick.prism import match
 
@@ -38,11 +39,7 @@ def main() -> None:
 
     bad = {}
     for rounds in ROUNDS:
-        rates = []
-        for k, (_, _, td, _) in enumerate(piles):
-            d = run(k, rounds)
-            m = np.isfinite(td)
-            rates.append(100 * (m & ~(np.abs(d - td) <= 2)).sum() / m.sum())
+        rates = [bad2_pct(run(k, rounds), td, np.isfinite(td)) for k, (*_, td, _) in enumerate(piles)]
         bad[rounds] = float(np.mean(rates))
     left, right = (np.asarray(im, np.float32) for im in piles[0][:2])
     lo8, ro8 = (cv2.normalize(im, None, 0, 255, cv2.NORM_MINMAX).astype(np.uint8) for im in (left, right))
