@@ -114,3 +114,54 @@ def test_relax_numba_matches_numpy() -> None:
     np.testing.assert_array_equal(a, b)
     np.testing.assert_array_equal(a[known], start[known])
     assert not np.array_equal(a[~known], start[~known])
+
+
+@pytest.mark.parametrize(
+    ("kind", "patch"), [(K.EQUIANGULAR, 16), (K.PARABOLA, 16), (K.EQUIANGULAR, 8), (K.PARABOLA, 32)]
+)
+def test_residual_peaks_numba_matches_numpy(kind: int, patch: int) -> None:
+    from binpick.prism import _rounds as R
+
+    rng = np.random.default_rng(11 + patch + kind)
+    base = rng.random((50, 70)) > 0.5
+    right = np.roll(base, -3, axis=1) ^ (rng.random((50, 70)) > 0.85)
+    lo = rng.integers(-8, 2, (50, 70)).astype(np.int32)
+    n = rng.integers(0, 13, (50, 70)).astype(np.int32)  # 0: a pixel not searched
+    a = R.residual_peaks_numba(base, right, lo, n, -6, 6, kind, patch, 5)
+    b = R.residual_peaks_numpy(base, right, lo, n, -6, 6, kind, patch, 5)
+    for x, y in zip(a, b, strict=True):
+        assert x.shape == y.shape and x.dtype == y.dtype
+        np.testing.assert_array_equal(x, y)
+    # The texture is shifted by 3 px: where searched over a band holding 3, forward and back find it.
+    hit = (lo <= 2) & (lo + n - 1 >= 4) & (np.abs(a[0] - 3) < 0.5)
+    assert hit.sum() > 0.5 * ((lo <= 2) & (lo + n - 1 >= 4)).sum()
+    assert np.nanmedian(a[4][hit]) == pytest.approx(-3, abs=0.5)
+    assert np.isnan(a[0][n == 0]).all() and not a[3][n == 0].any()
+
+
+def test_merge_round_numba_matches_numpy() -> None:
+    from binpick.prism import _rounds as R
+
+    rng = np.random.default_rng(5)
+    h, w = 40, 60
+    f32 = lambda a: np.asarray(a, np.float32)  # noqa: E731
+    residual = f32(rng.uniform(-5, 5, (h, w)))
+    residual[rng.random((h, w)) < 0.2] = np.nan
+    back = f32(-residual + rng.normal(0, 0.7, (h, w)))
+    back[rng.random((h, w)) < 0.1] = np.nan
+    field = f32(rng.uniform(0, 30, (h, w)))
+    done = rng.random((h, w)) < 0.5
+    disparity = f32(field + rng.normal(0, 1, (h, w)))
+    disparity[~done] = np.nan
+    args = (
+        residual, f32(rng.integers(100, 257, (h, w)) / 256), f32(rng.integers(0, 20, (h, w)) / 256),
+        rng.random((h, w)) < 0.8, back, field, f32(rng.uniform(-1, 1, (h, w))), rng.random((h, w)) < 0.7,
+        done, disparity, f32(rng.random((h, w))), f32(rng.random((h, w))), f32(rng.random((h, w))),
+        (0.75, 0.02, 0, 40, 1.0, 0.5),
+    )
+    a, b = R.merge_round_numba(*args), R.merge_round_numpy(*args)
+    for x, y in zip(a[:7], b[:7], strict=True):
+        assert x.dtype == y.dtype
+        np.testing.assert_array_equal(x, y)
+    assert a[7:] == b[7:]
+    assert 0 < a[7] < h * w and a[6].sum() == a[7]  # some matches pass, some fail

@@ -18,6 +18,7 @@ from numpy.typing import ArrayLike, NDArray
 from binpick._validate import as_image
 from binpick.errors import InputError
 from binpick.prism._kernels import EQUIANGULAR, PARABOLA, band_peaks
+from binpick.prism._rounds import merge_round, residual_peaks
 from binpick.prism.fields import block_sums, fill_background, fill_nearest, fill_planes, smooth_field
 from binpick.prism.filters import laplacian_of_gaussian, pack_signs, sigma_of_width
 from binpick.prism.maps import DisparityMap
@@ -39,6 +40,7 @@ _SETTLED = 0.5  # px: a match that a round moves by less has not changed
 # patches in; ±12 lets a round grow further than ±4 did (three matte bench piles, bad-2 9.9 -> 8.6 %;
 # two glossy, 11.5 -> 8.0 %).
 _RESIDUAL_BAND = 12
+_BACK_CANDIDATES = 5  # disparities of the left-right check's search around the negated residual
 
 
 @dataclass(frozen=True)
@@ -50,7 +52,7 @@ class _Level:
     agreement: NDArray[np.float32]  # peak agreement fraction, 0.5 = chance
     distinctiveness: NDArray[np.float32]
     valid: NDArray[np.bool_]
-    descriptors: tuple[NDArray[np.uint64], NDArray[np.uint64]] | None = None  # full resolution, if made
+    signs: NDArray[np.bool_] | None = None  # the left ∇²G signs at full resolution, if made
     consistent: NDArray[np.bool_] | None = None  # the left-right check, once made
 
 
@@ -307,7 +309,8 @@ def _match_levels(
     for width, factor in zip(widths, factors, strict=True):
         lw, rw = _reduce(left, factor), _reduce(right, factor)
         sigma = math.sqrt(max(sigma_of_width(width) ** 2 - (factor**2 - 1) / 12.0, 0.25)) / factor
-        dl = pack_signs(laplacian_of_gaussian(lw, sigma) > 0, patch=patch)
+        sl = laplacian_of_gaussian(lw, sigma) > 0
+        dl = pack_signs(sl, patch=patch)
         dr = pack_signs(laplacian_of_gaussian(rw, sigma) > 0, patch=patch)
         shape = lw.shape
         lo_all, hi_all = math.floor(dmin / factor) - 1, math.ceil(dmax / factor) + 1
@@ -356,7 +359,7 @@ def _match_levels(
     assert result is not None
     # The finest scale is matched at full resolution (its reduction factor is 1).
     result = _propagate(
-        right, replace(result, descriptors=(dl, dr)), rounds=rounds, sigma=sigma, patch=patch,
+        right, replace(result, signs=sl), rounds=rounds, sigma=sigma, patch=patch,
         band=max(band + 2, _RESIDUAL_BAND), near=band + 2, kind=kind,
         vertical=vertical_range > 0 or vguide is not None, min_agreement=min_agreement,
         min_distinctiveness=min_distinctiveness, d_range=(lo_all + 1, hi_all - 1), tolerance=lr_tolerance,
@@ -402,22 +405,21 @@ def _propagate(
     surface more closely. It stops after ``rounds`` rounds, or when a round changes fewer than 0.25 % of
     the pixels: matches some anew or moves their match by more than half a pixel.
     """
-    assert lev.descriptors is not None
-    dl = lev.descriptors[0]
+    assert lev.signs is not None
     h, w = right.shape
     uu = np.broadcast_to(np.arange(w, dtype=np.float32), (h, w))
     vv = np.broadcast_to(np.arange(h, dtype=np.float32)[:, None], (h, w))
-    e_lo = np.zeros((h, w), np.int32)
     disparity, vertical_out = lev.disparity, lev.vertical
     agreement, distinct = lev.agreement, lev.distinctiveness
     done = np.zeros((h, w), bool)
+    n_done = 0
     found = lev.valid
     gd_prev = ge_prev = np.full((h, w), np.inf, np.float32)
     for _ in range(rounds):
         gd = _warp_field(disparity, found, planes=True)
         ge = _warp_field(vertical_out, found, planes=False) if vertical else np.zeros_like(gd)
         warped = cv2.remap(right, uu - gd, vv + ge, cv2.INTER_LINEAR, borderMode=cv2.BORDER_REFLECT_101)
-        drw = pack_signs(laplacian_of_gaussian(warped, sigma) > 0, patch=patch)
+        srw = laplacian_of_gaussian(warped, sigma) > 0
         # A pixel is matched again if unmatched, or if the warp moved under its patch: by more than
         # _WARP_CHANGE on average, each pixel's move counted up to _MOVE_CAP (a few pixels of a filled
         # hole jumping do not shift the correlation of the whole patch).
@@ -428,50 +430,32 @@ def _propagate(
         moved = cv2.boxFilter(change, -1, (patch + 1, patch + 1), borderType=cv2.BORDER_REPLICATE) > _WARP_CHANGE
         active = ~done | moved
         gd_prev, ge_prev = gd, ge
-        # Only active pixels are searched (a band of no candidates costs nothing).
         # Pixels matched so far search ±near around the warp, the others (holes the warp was filled
-        # across, where a plane may be a few pixels off) ±band.
+        # across, where a plane may be a few pixels off) ±band; inactive pixels are not searched.
+        # The left-right check in the warped frame comes from the same sweep: the warped right pixel
+        # matched back to the left image over ±2 px around the negated residual there (the residual
+        # varies little over the few pixels between a left pixel and where it lands).
         d_n = np.where(active, np.where(found, np.int32(2 * near + 1), np.int32(2 * band + 1)), np.int32(0))
         d_lo = np.where(found, np.int32(-near), np.int32(-band))
-        r, _, agr, dst, interior = band_peaks(dl, drw, d_lo, d_n, e_lo, 1, -band + 1, band - 1, kind)
-        r0 = np.where(np.isnan(r), np.float32(0), r)
-        mx = uu - r0
-        d = r + cv2.remap(gd, mx, vv, cv2.INTER_LINEAR, borderMode=cv2.BORDER_REPLICATE)
-        e = cv2.remap(ge, mx, vv, cv2.INTER_LINEAR, borderMode=cv2.BORDER_REPLICATE)
-        # Aligned patches of a true match agree better than the first pass's: ask for more.
-        ok = active & interior & (agr >= min_agreement + _WARPED_AGREEMENT) & (dst >= min_distinctiveness)
-        ok &= (d >= d_range[0]) & (d <= d_range[1])
-        # The left-right check in the warped frame: the warped right pixel matches back to the left one,
-        # searched only where a new match lands, over ±2 px around the negated residual there (the
-        # residual varies little over the few pixels between a left pixel and where it lands).
-        reach = cv2.dilate(ok.astype(np.uint8), np.ones((1, 2 * band + 3), np.uint8)) > 0
-        d_nb = np.where(reach, np.int32(5), np.int32(0))
-        lo_b = (-np.rint(r0) - 2).astype(np.int32)
-        rb, _, _, _, in_b = band_peaks(drw, dl, lo_b, d_nb, e_lo, 1, -band + 1, band - 1, PARABOLA)
-        rb = np.where(in_b, rb, np.float32(np.nan))
-        rb_at = cv2.remap(rb, mx, vv, cv2.INTER_NEAREST, borderMode=cv2.BORDER_REPLICATE)  # at the nearest pixel
-        agrees = ok & (np.abs(rb_at + r) <= tolerance)
-        before = int(done.sum())
-        was_done, prev_d = done, disparity
-        keep = done & ~active
-        nan = np.float32(np.nan)
-        disparity = np.where(keep, disparity, np.where(ok, d, nan))
-        vertical_out = np.where(keep, vertical_out, np.where(ok, e, nan))
-        agreement = np.where(active, agr, agreement)
-        distinct = np.where(active, dst, distinct)
-        valid_now = keep | ok
-        consistent = keep | agrees
-        done = valid_now & consistent
+        r, agr, dst, interior, rb = residual_peaks(
+            lev.signs, srw, d_lo, d_n, -band + 1, band - 1, kind, patch, _BACK_CANDIDATES
+        )
+        # Merged: the disparity is the residual plus the field where the right pixel lands; a match
+        # asks for more agreement on the aligned patches than the first pass's; a round changed a pixel
+        # if it matched it anew or moved its match by more than _SETTLED (the matches on a slanted wall
+        # keep improving after nearly all of it is matched).
+        before = n_done
+        disparity, vertical_out, agreement, distinct, valid_now, consistent, done, n_done, changed = merge_round(
+            r, agr, dst, interior, rb, gd, ge, active, done, disparity, vertical_out, agreement, distinct,
+            (min_agreement + _WARPED_AGREEMENT, min_distinctiveness, *d_range, tolerance, _SETTLED),
+        )
         found = done
-        # A round changed a pixel if it matched it anew or moved its match by more than _SETTLED: the
-        # matches on a slanted wall keep improving after nearly all of it is matched.
-        moved_on = was_done & done & (np.abs(disparity - prev_d) > _SETTLED)
-        if before and done.sum() - before + moved_on.sum() < _MIN_GAIN * h * w:
+        if before and changed < _MIN_GAIN * h * w:
             break
     return _Level(
         np.where(valid_now, disparity, np.nan).astype(np.float32),
         np.where(valid_now, vertical_out, np.nan).astype(np.float32),
-        agreement, distinct, valid_now, descriptors=lev.descriptors, consistent=consistent,
+        agreement, distinct, valid_now, signs=lev.signs, consistent=consistent,
     )
 
 
@@ -553,7 +537,7 @@ def _refine(
     e_out = e if vertical else np.nan_to_num(lev.vertical)
     return _Level(
         np.where(valid, d, np.nan).astype(np.float32), np.where(valid, e_out, np.nan).astype(np.float32),
-        lev.agreement, lev.distinctiveness, valid, lev.descriptors, lev.consistent,
+        lev.agreement, lev.distinctiveness, valid, lev.signs, lev.consistent,
     )
 
 
