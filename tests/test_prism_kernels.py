@@ -165,3 +165,21 @@ def test_merge_round_numba_matches_numpy() -> None:
         np.testing.assert_array_equal(x, y)
     assert a[7:] == b[7:]
     assert 0 < a[7] < h * w and a[6].sum() == a[7]  # some matches pass, some fail
+
+
+@pytest.mark.parametrize("radius", [3, 10])
+def test_plane_values_numba_matches_numpy(radius: int) -> None:
+    from binpick.prism import _planes
+
+    rng = np.random.default_rng(radius)
+    v, u = np.mgrid[0:45, 0:70]
+    values = (0.3 * u - 0.2 * v + rng.normal(0, 0.05, u.shape)).astype(np.float32)
+    valid = rng.random(u.shape) < 0.3
+    valid[:, 20] = True  # a window holding only this column is degenerate: it takes the mean
+    valid[10:30, 40:60] = False  # a hole wider than the smaller window
+    a, b = (f(values, valid, radius, 4) for f in (_planes.plane_values_numba, _planes.plane_values_numpy))
+    np.testing.assert_array_equal(a[1], b[1])
+    np.testing.assert_allclose(a[0], b[0], rtol=1e-12, atol=1e-12)
+    assert a[1].any() and not a[1][valid].any()
+    # The fitted planes recover the tilted field (the degenerate windows' means aside).
+    assert np.median(np.abs(a[0][a[1]] - (0.3 * u - 0.2 * v)[a[1]])) < 0.05

@@ -20,6 +20,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from binpick.prism._kernels import fill_rows, relax
+from binpick.prism._planes import plane_values
 
 __all__ = ["block_sums", "fill_background", "fill_membrane", "fill_nearest", "fill_planes", "smooth_field"]
 
@@ -102,8 +103,8 @@ def fill_planes(field: _F32, valid: NDArray[np.bool_], *, radius: int = 12, min_
 
     Each invalid entry with valid entries on at least ``min_support`` of its ``(2 radius + 1)²`` window
     takes the value at its own position of the least-squares plane ``a + b u + c v`` through them (all
-    windows at once, by separable filters of the moments about each pixel); the others take
-    :func:`fill_membrane`'s value.
+    windows at once, from summed-area tables of the moments: :func:`binpick.prism._planes.plane_values`);
+    the others take :func:`fill_membrane`'s value.
     Unlike a nearest or membrane fill, this carries the slope of a surface slanted in depth into a
     hole on it, so a warp by the filled field stretches or shears the image as the surface does.
 
@@ -123,46 +124,14 @@ def fill_planes(field: _F32, valid: NDArray[np.bool_], *, radius: int = 12, min_
     if valid.all() or not valid.any():
         return fill_membrane(field, valid)
     size = 2 * radius + 1
-    one = np.ones(size, np.float32)
-    dx = np.arange(-radius, radius + 1, dtype=np.float32)
-    dxx = dx * dx
-
-    def moment(a: NDArray[np.float32], kx: NDArray[np.float32], ky: NDArray[np.float32]) -> NDArray[np.float32]:
-        # Σ a(u + x, v + y) kx(x) ky(y) over the window: moments about each pixel itself, so the sums stay
-        # small (integers below 2**24 where a is the mask) and float32 filters lose nothing to cancellation.
-        return cv2.sepFilter2D(a, cv2.CV_32F, kx, ky, borderType=cv2.BORDER_CONSTANT)
-
-    m = valid.astype(np.float32)
-    count = moment(m, one, one)
-    use = ~valid & (count >= min_support * size * size)
+    lo, hi = float(field[valid].min()), float(field[valid].max())
+    mid = 0.5 * (lo + hi)  # moments of values about their middle stay small
+    plane, use = plane_values((field - np.float32(mid)).astype(np.float32), valid, radius, min_support * size * size)
     if not use.any():
         return fill_membrane(field, valid)
-    lo, hi = float(field[valid].min()), float(field[valid].max())
-    mid = 0.5 * (lo + hi)
-    f = np.where(valid, field - mid, 0).astype(np.float32)
-    # Solved only where used (the holes with support), in float64 for Cramer's products.
-    s0 = count[use].astype(np.float64)
-    sx, sy, sxx, syy, sxy, f0, fx, fy = (
-        moment(a, kx, ky)[use].astype(np.float64)
-        for a, kx, ky in (
-            (m, dx, one), (m, one, dx), (m, dxx, one), (m, one, dxx), (m, dx, dx),
-            (f, one, one), (f, dx, one), (f, one, dx),
-        )
-    )
-    # The plane's value at the pixel is the first unknown of [[s0 sx sy] [sx sxx sxy] [sy sxy syy]] p = [f fx fy]:
-    # Cramer's rule with the first column's cofactors.
-    c0 = sxx * syy - sxy * sxy
-    c1 = sy * sxy - sx * syy
-    c2 = sx * sxy - sy * sxx
-    det = s0 * c0 + sx * c1 + sy * c2
-    # A degenerate window (valid entries on a line) gets the weighted mean instead of a plane.
-    ok = np.abs(det) > 1e-6 * s0 * np.abs(sxx * syy) + 1e-300
-    with np.errstate(divide="ignore", invalid="ignore"):
-        plane = (f0 * c0 + fx * c1 + fy * c2) / np.where(ok, det, 1.0)
-        value = np.where(ok, plane, f0 / np.maximum(s0, 1.0)) + mid
     # A plane carried across a wide hole may run off; keep it within what the valid entries span.
     out = fill_membrane(field, valid) if (~valid & ~use).any() else field.astype(np.float32)
-    out[use] = np.clip(value, lo, hi)
+    out[use] = np.clip(plane[use] + mid, lo, hi)
     return out
 
 
