@@ -183,3 +183,24 @@ def test_plane_values_numba_matches_numpy(radius: int) -> None:
     assert a[1].any() and not a[1][valid].any()
     # The fitted planes recover the tilted field (the degenerate windows' means aside).
     assert np.median(np.abs(a[0][a[1]] - (0.3 * u - 0.2 * v)[a[1]])) < 0.05
+
+
+def test_lk_kernels_numba_match_numpy() -> None:
+    from binpick.prism import _lk
+
+    rng = np.random.default_rng(8)
+    a = [rng.normal(0, 1, (30, 50)).astype(np.float32) for _ in range(4)]
+    for x, y in zip(_lk.lk_products_numba(*a), _lk.lk_products_numpy(*a), strict=True):
+        np.testing.assert_array_equal(x, y)
+    sums = [np.abs(rng.normal(0, 2, (30, 50))).astype(np.float32) for _ in range(2)]
+    sxx, syy = sums
+    sxy = (rng.uniform(-1, 1, (30, 50)) * np.sqrt(sxx * syy)).astype(np.float32)
+    sxy[:5] = np.sqrt(sxx * syy)[:5]  # singular systems: no step
+    d, e, sxr, syr = (rng.normal(0, 1, (30, 50)).astype(np.float32) for _ in range(4))
+    args = (d, e, sxx, sxr, syy, sxy, syr)
+    got, want = _lk.lk_step_numba(*args), _lk.lk_step_numpy(*args)
+    for x, y in zip(got, want, strict=True):
+        assert x.dtype == np.float32
+        np.testing.assert_array_equal(x, y)
+    assert np.abs(got[0] - d).max() <= 0.5 + 1e-6 and (got[0] != d).mean() > 0.5
+    assert (got[0][:5] == d[:5]).all()

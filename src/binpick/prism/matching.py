@@ -18,6 +18,7 @@ from numpy.typing import ArrayLike, NDArray
 from binpick._validate import as_image
 from binpick.errors import InputError
 from binpick.prism._kernels import EQUIANGULAR, PARABOLA, band_peaks
+from binpick.prism._lk import lk_products, lk_step
 from binpick.prism._rounds import merge_round, residual_peaks
 from binpick.prism.fields import block_sums, fill_background, fill_nearest, fill_planes, smooth_field
 from binpick.prism.filters import laplacian_of_gaussian, pack_signs, sigma_of_width
@@ -514,21 +515,14 @@ def _refine(
         mx, my = uu - d, vv + e
         rw = cv2.remap(rg, mx, my, cv2.INTER_CUBIC, borderMode=cv2.BORDER_REFLECT_101)
         ax = cv2.remap(gx, mx, my, cv2.INTER_LINEAR, borderMode=cv2.BORDER_REFLECT_101)
-        r = lg - rw  # r ≈ -ax δd + ay δe
-        sxx, sxr = blur(ax * ax, window), blur(ax * r, window)
         if vertical:
             ay = cv2.remap(gy, mx, my, cv2.INTER_LINEAR, borderMode=cv2.BORDER_REFLECT_101)
-            syy, sxy, syr = blur(ay * ay, window), blur(ax * ay, window), blur(ay * r, window)
-            det = sxx * syy - sxy * sxy
-            ok = det > 1e-6 * (sxx * syy) + 1e-30
-            det = np.where(ok, det, 1.0)
-            # [sxx, -sxy; -sxy, syy] [δd, δe] = [-sxr, syr]
-            dd = np.where(ok, (-sxr * syy + sxy * syr) / det, 0.0)
-            de = np.where(ok, (sxx * syr - sxy * sxr) / det, 0.0)
-            e = e + np.clip(de, -0.5, 0.5)
+            d, e = lk_step(d, e, *(blur(p, window) for p in lk_products(lg, rw, ax, ay)))
         else:
+            r = lg - rw  # r ≈ -ax δd
+            sxx, sxr = blur(ax * ax, window), blur(ax * r, window)
             dd = np.where(sxx > 1e-30, -sxr / np.maximum(sxx, 1e-30), 0.0)
-        d = d + np.clip(dd, -0.5, 0.5)
+            d = d + np.clip(dd, -0.5, 0.5)
     # Matches the refinement moved by a pixel or more are dropped. Keeping their sign match instead gives
     # more matches but wrong ones: on the five bench piles 1.8 % more of the pixels get a disparity, 29 %
     # of those off by more than 2 px (the map's other estimates: 3 %), and an elevation map for collision
