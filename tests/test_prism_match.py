@@ -78,19 +78,19 @@ def test_a_surface_steeply_slanted_in_depth_is_matched(seed: int) -> None:
     assert np.mean(np.abs(dm.disparity[good] - d[good]) <= 0.5) >= 0.95
 
 
-def _wall_within_1px(seed: int, rounds: int | None = None) -> float:
+def _wall_within_1px(seed: int, **options: int) -> float:
     """Share of the synthetic bin wall (``wall_field``) that ``match`` gets within 1 px."""
     left, right, d, _ = random_dot_pair((120, 160), seed=seed, vertical=False, field=wall_field)
     wall = np.zeros(d.shape, bool)
     wall[12:-12, 72:98] = True
-    extra = {} if rounds is None else {"rounds": rounds}
-    dm = bp.prism.match(left, right, min_disparity=0, max_disparity=40, vertical_range=0, **extra)
+    dm = bp.prism.match(left, right, min_disparity=0, max_disparity=40, vertical_range=0, **options)
     return float((dm.valid & (np.abs(dm.disparity - d) <= 1.0))[wall].mean())
 
 
 @pytest.mark.parametrize("seed", [0, 2])
 def test_matches_grow_into_a_wall_slanted_in_depth(seed: int) -> None:
-    once, grown = _wall_within_1px(seed, rounds=1), _wall_within_1px(seed, rounds=8)
+    # The sign matches alone (no refinement, which recovers some of the wall by itself).
+    once, grown = _wall_within_1px(seed, rounds=1, refine=0), _wall_within_1px(seed, rounds=8, refine=0)
     assert grown >= 0.95, f"{100 * grown:.1f} % of the wall within 1 px"
     assert grown > once + 0.1, f"one round {100 * once:.1f} %, eight {100 * grown:.1f} %"
 

@@ -42,6 +42,8 @@ _SETTLED = 0.5  # px: a match that a round moves by less has not changed
 # two glossy, 11.5 -> 8.0 %).
 _RESIDUAL_BAND = 12
 _BACK_CANDIDATES = 5  # disparities of the left-right check's search around the negated residual
+_BASIN = 2  # refinement iterations (±0.5 px each) after which a match must lie within 1 px of the sign match
+_CONVERGED = 0.1  # px: a last refinement step this small means the refinement converged
 
 
 @dataclass(frozen=True)
@@ -70,7 +72,7 @@ def match(
     min_agreement: float = 0.6,
     min_distinctiveness: float = 0.02,
     subpixel: Subpixel = "equiangular",
-    refine: int = 2,
+    refine: int = 4,
     rounds: int = 8,
     left_right_check: bool = True,
     left_right_tolerance: float = 1.0,
@@ -106,7 +108,8 @@ def match(
     subpixel : {'equiangular', 'parabola'}
         Fit through the agreement at the peak and its two neighbours (see Notes).
     refine : int
-        Iterations of gradient refinement of the sub-pixel match on the finest ∇²G images (0: signs only).
+        Iterations of gradient refinement of the sub-pixel match on the finest ∇²G images (0: signs only);
+        a match the first two move by a pixel or more is dropped unless the refinement converged.
     rounds : int
         Most rounds of the match on the warped pair that grow matches into slanted surfaces (see Notes);
         1 matches the warped pair once.
@@ -491,7 +494,8 @@ def _refine(
     changes it by less than half a pixel, so discontinuities stay sharp): a warp by a noisy field
     scrambles the window and cannot be corrected by it. Each iteration warps the right ∇²G image by the
     current ``(d, e)`` and solves, per pixel, the Gaussian-weighted least squares for the correction.
-    Matches that move by a pixel or more from the sign match are dropped.
+    A match that moves by a pixel or more from the sign match in the first two iterations is dropped,
+    unless the last iteration moves it by less than 0.1 px (it converged).
     """
     lg = laplacian_of_gaussian(left, sigma)
     rg = laplacian_of_gaussian(right, sigma)
@@ -511,7 +515,11 @@ def _refine(
 
     d = smooth(d0)
     e = smooth(e0) if vertical else e0
-    for _ in range(iterations):
+    near = lev.valid
+    for it in range(iterations):
+        if it == _BASIN:
+            near = near & (np.abs(d - d0) < 1.0) & (np.abs(e - e0) < 1.0)
+        d_prev, e_prev = d, e
         mx, my = uu - d, vv + e
         rw = cv2.remap(rg, mx, my, cv2.INTER_CUBIC, borderMode=cv2.BORDER_REFLECT_101)
         ax = cv2.remap(gx, mx, my, cv2.INTER_LINEAR, borderMode=cv2.BORDER_REFLECT_101)
@@ -523,11 +531,15 @@ def _refine(
             sxx, sxr = blur(ax * ax, window), blur(ax * r, window)
             dd = np.where(sxx > 1e-30, -sxr / np.maximum(sxx, 1e-30), 0.0)
             d = d + np.clip(dd, -0.5, 0.5)
-    # Matches the refinement moved by a pixel or more are dropped. Keeping their sign match instead gives
-    # more matches but wrong ones: on the five bench piles 1.8 % more of the pixels get a disparity, 29 %
-    # of those off by more than 2 px (the map's other estimates: 3 %), and an elevation map for collision
-    # checks is better off not knowing than wrong.
-    valid = lev.valid & (np.abs(d - d0) < 1.0) & (np.abs(e - e0) < 1.0)
+    if iterations <= _BASIN:
+        near = near & (np.abs(d - d0) < 1.0) & (np.abs(e - e0) < 1.0)
+    # A match the first iterations move by a pixel or more from the sign match is dropped unless the
+    # refinement converged there. Keeping the sign match instead gives more matches but wrong ones (on
+    # the five bench piles 1.8 % more of the pixels get a disparity, 29 % of those off by more than 2 px,
+    # the map's other estimates 3 %: an elevation map for collision checks is better off not knowing);
+    # the converged ones are as good as the rest (same piles: 0.5 % more pixels, 3–6 % of them wrong).
+    converged = (np.abs(d - d_prev) < _CONVERGED) & (np.abs(e - e_prev) < _CONVERGED)
+    valid = near | (lev.valid & converged)
     e_out = e if vertical else np.nan_to_num(lev.vertical)
     return _Level(
         np.where(valid, d, np.nan).astype(np.float32), np.where(valid, e_out, np.nan).astype(np.float32),
