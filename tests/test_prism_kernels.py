@@ -204,3 +204,23 @@ def test_lk_kernels_numba_match_numpy() -> None:
         np.testing.assert_array_equal(x, y)
     assert np.abs(got[0] - d).max() <= 0.5 + 1e-6 and (got[0] != d).mean() > 0.5
     assert (got[0][:5] == d[:5]).all()
+
+
+def test_round_bands_numba_matches_numpy() -> None:
+    from binpick.prism import _rounds as R
+
+    rng = np.random.default_rng(2)
+    h, w = 40, 60
+    field = rng.uniform(0, 30, (h, w)).astype(np.float32)
+    previous = (field + rng.normal(0, 0.05, (h, w)) * (rng.random((h, w)) < 0.2)).astype(np.float32)
+    previous[:5] = np.inf  # the first round: every pixel moved
+    zero = np.zeros((h, w), np.float32)
+    done = rng.random((h, w)) < 0.7
+    args = (field, zero, previous, zero, done, 8, (0.01, 4.0), 4, 12)
+    got, want = R.round_bands_numba(*args), R.round_bands_numpy(*args)
+    for x, y in zip(got, want, strict=True):
+        assert x.dtype == y.dtype
+        np.testing.assert_array_equal(x, y)
+    active, lo, n = got
+    assert active[:5].all() and active[~done].all() and not active.all()
+    assert (n[~active] == 0).all() and set(np.unique(n[active])) <= {9, 25} and set(np.unique(lo)) == {-4, -12}

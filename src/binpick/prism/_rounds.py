@@ -10,6 +10,8 @@ at disparity ``d'`` is the forward match of left pixel ``u' - d'`` at residual `
 * :func:`residual_peaks` (:func:`residual_peaks_numba`) and its reference :func:`residual_peaks_numpy`,
   which is two calls of :func:`binpick.prism._kernels.band_peaks_numpy` on packed descriptors: the same
   signature, the same result.
+* :func:`round_bands` (:func:`round_bands_numba`) and :func:`round_bands_numpy`: which pixels a round
+  searches, and over which residuals.
 * :func:`merge_round` (:func:`merge_round_numba`) and its reference :func:`merge_round_numpy`: a round's
   matches turned into disparities, tested, and merged with the matches kept from before, in one pass
   over the pixels instead of some thirty whole-image numpy operations.
@@ -17,6 +19,7 @@ at disparity ``d'`` is the forward match of left pixel ``u' - d'`` at residual `
 
 from __future__ import annotations
 
+import cv2
 import numpy as np
 from numba import njit, prange
 from numba.extending import intrinsic
@@ -26,7 +29,7 @@ from binpick.prism._kernels import PARABOLA, _subpixel_one, band_peaks_numpy, pa
 
 __all__ = [
     "merge_round", "merge_round_numba", "merge_round_numpy", "residual_peaks", "residual_peaks_numba",
-    "residual_peaks_numpy",
+    "residual_peaks_numpy", "round_bands", "round_bands_numba", "round_bands_numpy",
 ]
 
 _F32 = NDArray[np.float32]
@@ -309,6 +312,101 @@ def residual_peaks_numba(
 
 
 residual_peaks = residual_peaks_numba
+
+
+# --- the pixels a round searches ------------------------------------------------------------------
+
+_Bands = tuple[NDArray[np.bool_], NDArray[np.int32], NDArray[np.int32]]
+
+
+def round_bands_numpy(
+    field: _F32,
+    field_e: _F32,
+    previous: _F32,
+    previous_e: _F32,
+    done: NDArray[np.bool_],
+    patch: int,
+    limits: tuple[float, float],
+    near: int,
+    band: int,
+) -> _Bands:
+    """Which pixels a round matches again, and the residuals each searches.
+
+    Parameters
+    ----------
+    field, field_e : (H, W) float32 ndarray
+        This round's warp (horizontal and vertical disparity, px).
+    previous, previous_e : (H, W) float32 ndarray
+        The last round's (``inf`` before the first round: every pixel moved).
+    done : (H, W) bool ndarray
+        Pixels consistently matched so far.
+    patch : int
+        Side of the correlation patch, px.
+    limits : (float, float)
+        ``(threshold, cap)``: a pixel is searched again if the warp moved by more than ``threshold`` px on
+        average over the ``(patch + 1)²`` window around it, each pixel's move counted up to ``cap`` px.
+    near, band : int
+        Half widths of the residual band of a pixel matched so far and of one not matched yet, px.
+
+    Returns
+    -------
+    active : (H, W) bool ndarray
+        Not done, or the warp moved under it.
+    lo, n : (H, W) int32 ndarray
+        Its residual band ``lo .. lo + n - 1``; ``n = 0`` where not active.
+    """
+    threshold, cap = (np.float32(x) for x in limits)
+    change = np.minimum(np.maximum(np.abs(field - previous), np.abs(field_e - previous_e)), cap)
+    mean = cv2.boxFilter(change, -1, (patch + 1, patch + 1), borderType=cv2.BORDER_REPLICATE)
+    active = ~done | (mean > threshold)
+    n = np.where(active, np.where(done, np.int32(2 * near + 1), np.int32(2 * band + 1)), np.int32(0))
+    return active, np.where(done, np.int32(-near), np.int32(-band)), n.astype(np.int32)
+
+
+@njit(cache=True, nogil=True, parallel=True)
+def _change(field, field_e, previous, previous_e, cap, out):  # pragma: no cover - compiled
+    h, w = field.shape
+    for v in prange(h):
+        for u in range(w):
+            c = max(abs(field[v, u] - previous[v, u]), abs(field_e[v, u] - previous_e[v, u]))
+            out[v, u] = min(c, cap)
+
+
+@njit(cache=True, nogil=True, parallel=True)
+def _bands(mean, done, threshold, near, band, active, lo, n):  # pragma: no cover - compiled
+    h, w = mean.shape
+    for v in prange(h):
+        for u in range(w):
+            a = (not done[v, u]) or mean[v, u] > threshold
+            active[v, u] = a
+            lo[v, u] = -near if done[v, u] else -band
+            n[v, u] = (2 * near + 1 if done[v, u] else 2 * band + 1) if a else 0
+
+
+def round_bands_numba(
+    field: _F32,
+    field_e: _F32,
+    previous: _F32,
+    previous_e: _F32,
+    done: NDArray[np.bool_],
+    patch: int,
+    limits: tuple[float, float],
+    near: int,
+    band: int,
+) -> _Bands:
+    """The compiled twin of :func:`round_bands_numpy` (same signature, same result)."""
+    c = lambda a: np.ascontiguousarray(a, dtype=np.float32)  # noqa: E731
+    threshold, cap = (np.float32(x) for x in limits)
+    change = np.empty(field.shape, np.float32)
+    _change(c(field), c(field_e), c(previous), c(previous_e), cap, change)
+    mean = cv2.boxFilter(change, -1, (patch + 1, patch + 1), borderType=cv2.BORDER_REPLICATE)
+    active = np.empty(field.shape, np.bool_)
+    lo, n = np.empty(field.shape, np.int32), np.empty(field.shape, np.int32)
+    _bands(mean, np.ascontiguousarray(done, dtype=np.bool_), threshold, int(near), int(band), active, lo, n)
+    return active, lo, n
+
+
+round_bands = round_bands_numba
 
 
 # --- merging a round's matches ---------------------------------------------------------------------

@@ -19,7 +19,7 @@ from binpick._validate import as_image
 from binpick.errors import InputError
 from binpick.prism._kernels import EQUIANGULAR, PARABOLA, band_peaks
 from binpick.prism._lk import lk_products, lk_step
-from binpick.prism._rounds import merge_round, residual_peaks
+from binpick.prism._rounds import merge_round, residual_peaks, round_bands
 from binpick.prism.fields import block_sums, fill_background, fill_nearest, fill_planes, smooth_field
 from binpick.prism.filters import laplacian_of_gaussian, pack_signs, sigma_of_width
 from binpick.prism.maps import DisparityMap
@@ -426,21 +426,16 @@ def _propagate(
         srw = laplacian_of_gaussian(warped, sigma) > 0
         # A pixel is matched again if unmatched, or if the warp moved under its patch: by more than
         # _WARP_CHANGE on average, each pixel's move counted up to _MOVE_CAP (a few pixels of a filled
-        # hole jumping do not shift the correlation of the whole patch).
-        change = np.abs(gd - gd_prev)
-        if vertical:
-            change = np.maximum(change, np.abs(ge - ge_prev))
-        change = np.minimum(change, _MOVE_CAP)
-        moved = cv2.boxFilter(change, -1, (patch + 1, patch + 1), borderType=cv2.BORDER_REPLICATE) > _WARP_CHANGE
-        active = ~done | moved
+        # hole jumping do not shift the correlation of the whole patch). Pixels matched so far search
+        # ±near around the warp, the others (holes the warp was filled across, where a plane may be a
+        # few pixels off) ±band.
+        active, d_lo, d_n = round_bands(
+            gd, ge, gd_prev, ge_prev, found, patch, (_WARP_CHANGE, _MOVE_CAP), near, band
+        )
         gd_prev, ge_prev = gd, ge
-        # Pixels matched so far search ±near around the warp, the others (holes the warp was filled
-        # across, where a plane may be a few pixels off) ±band; inactive pixels are not searched.
         # The left-right check in the warped frame comes from the same sweep: the warped right pixel
         # matched back to the left image over ±2 px around the negated residual there (the residual
         # varies little over the few pixels between a left pixel and where it lands).
-        d_n = np.where(active, np.where(found, np.int32(2 * near + 1), np.int32(2 * band + 1)), np.int32(0))
-        d_lo = np.where(found, np.int32(-near), np.int32(-band))
         r, agr, dst, interior, rb = residual_peaks(
             lev.signs, srw, d_lo, d_n, -band + 1, band - 1, kind, patch, _BACK_CANDIDATES
         )
