@@ -5,6 +5,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
+from binpick.errors import InputError
 from binpick.prism.fields import block_sums, fill_background, fill_membrane, fill_nearest, fill_planes, smooth_field
 
 
@@ -73,3 +74,19 @@ def test_block_sums_count_and_drop_the_odd_row_and_column() -> None:
     mask = np.ones((5, 4), bool)
     counts = block_sums(mask)
     assert counts.shape == (2, 2) and (counts == 4).all()
+
+
+def test_planes_fill_the_unsupported_holes_by_the_chosen_rule() -> None:
+    f = _plane((60, 200))
+    valid = np.zeros(f.shape, bool)
+    valid[:, :10] = True
+    valid[:, -10:] = True
+    nearest = fill_planes(f, valid, radius=5, others="nearest")
+    membrane = fill_planes(f, valid, radius=5)
+    far = (slice(None), slice(40, 160))  # no valid entry within 5 px
+    # Flat along each row from the nearer side, against the membrane's ramp between the two sides.
+    np.testing.assert_array_equal(nearest[20, 40:100], np.full(60, f[20, 9]))
+    assert np.ptp(membrane[far][20]) > 10
+    assert np.array_equal(nearest[valid], f[valid]) and np.array_equal(membrane[valid], f[valid])
+    with pytest.raises(InputError):
+        fill_planes(f, valid, others="linear")

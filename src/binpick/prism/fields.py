@@ -15,10 +15,13 @@ entries come back unchanged.
 
 from __future__ import annotations
 
+from typing import Literal
+
 import cv2
 import numpy as np
 from numpy.typing import NDArray
 
+from binpick.errors import InputError
 from binpick.prism._kernels import fill_rows, relax
 from binpick.prism._planes import plane_values
 
@@ -98,13 +101,20 @@ def fill_membrane(field: _F32, valid: NDArray[np.bool_], *, iterations: int = 16
     return np.where(valid, field, x).astype(np.float32)
 
 
-def fill_planes(field: _F32, valid: NDArray[np.bool_], *, radius: int = 12, min_support: float = 0.05) -> _F32:
+def fill_planes(
+    field: _F32,
+    valid: NDArray[np.bool_],
+    *,
+    radius: int = 12,
+    min_support: float = 0.05,
+    others: Literal["membrane", "nearest"] = "membrane",
+) -> _F32:
     """Invalid entries from the plane fitted to the valid entries of the window around them.
 
     Each invalid entry with valid entries on at least ``min_support`` of its ``(2 radius + 1)²`` window
     takes the value at its own position of the least-squares plane ``a + b u + c v`` through them (all
     windows at once, from summed-area tables of the moments: :func:`binpick.prism._planes.plane_values`);
-    the others take :func:`fill_membrane`'s value.
+    the others take :func:`fill_membrane`'s value (or :func:`fill_nearest`'s).
     Unlike a nearest or membrane fill, this carries the slope of a surface slanted in depth into a
     hole on it, so a warp by the filled field stretches or shears the image as the surface does.
 
@@ -116,21 +126,28 @@ def fill_planes(field: _F32, valid: NDArray[np.bool_], *, radius: int = 12, min_
         Half side of the square window, pixels.
     min_support : float
         Least fraction of valid entries in the window for a plane fit.
+    others : {'membrane', 'nearest'}
+        How the holes without a fit are filled: the membrane is smooth; the nearest entry on the row is
+        ten times cheaper, and for a warp as good (far from any match, the warp hardly matters).
 
     Returns
     -------
     (H, W) float32 ndarray
     """
+    if others not in ("membrane", "nearest"):
+        msg = f"others must be 'membrane' or 'nearest', got {others!r}"
+        raise InputError(msg)
     if valid.all() or not valid.any():
         return fill_membrane(field, valid)
     size = 2 * radius + 1
     lo, hi = float(field[valid].min()), float(field[valid].max())
     mid = 0.5 * (lo + hi)  # moments of values about their middle stay small
     plane, use = plane_values((field - np.float32(mid)).astype(np.float32), valid, radius, min_support * size * size)
+    rest = fill_membrane if others == "membrane" else lambda f, m: fill_nearest(np.nan_to_num(f), m)
     if not use.any():
-        return fill_membrane(field, valid)
+        return rest(field, valid)
     # A plane carried across a wide hole may run off; keep it within what the valid entries span.
-    out = fill_membrane(field, valid) if (~valid & ~use).any() else field.astype(np.float32)
+    out = rest(field, valid) if (~valid & ~use).any() else field.astype(np.float32)
     out[use] = np.clip(plane[use] + mid, lo, hi)
     return out
 

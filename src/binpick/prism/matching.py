@@ -461,14 +461,17 @@ def _propagate(
 def _warp_field(field: NDArray[np.float32], valid: NDArray[np.bool_], *, planes: bool) -> NDArray[np.float32]:
     """A smooth field through the valid entries, for a warp: made on the field halved (2 × 2 block means;
     a quarter of the pixels costs a quarter of the time), its holes filled by :func:`fill_planes` (or
-    from the nearest entry on their row), smoothed (a 3 × 3 median, a Gaussian of 1 px there), and
-    brought back to full resolution."""
+    from the nearest entry on their row, as are holes too far from any entry for a plane), smoothed (a
+    3 × 3 median, a Gaussian of 1 px there), and brought back to full resolution."""
     h, w = field.shape
     n = block_sums(valid)
     if valid.all() or not n.any():  # nothing to fill, or no valid entry left in the halved field
         return smooth_field(fill_nearest(np.nan_to_num(field), valid))
     mean = block_sums(np.where(valid, field, 0).astype(np.float32)) / np.maximum(n, 1)
-    half = fill_planes(mean, n > 0, radius=_PLANE_RADIUS // 2) if planes else fill_nearest(mean, n > 0)
+    if planes:
+        half = fill_planes(mean, n > 0, radius=_PLANE_RADIUS // 2, others="nearest")
+    else:
+        half = fill_nearest(mean, n > 0)
     # Half-resolution sample (i, j) sits at full-resolution (2 j + 0.5, 2 i + 0.5).
     return cv2.resize(smooth_field(half, median=3, sigma=1.0), (w, h), interpolation=cv2.INTER_LINEAR)
 
