@@ -18,7 +18,10 @@ def test_an_interrupted_eval_resumes_without_redoing_or_losing_scenes(tmp_path):
     rows = read_rows(out / "results.csv")
     assert done_tasks(out / "results.csv") == {(0, 2), (1, 2)}
     assert len(rows) == 2
-    assert rows[0] == first[0]  # the finished scene was neither redone nor rewritten
+    # The finished scene was neither redone nor rewritten: its values stand; the columns the new scene
+    # brought (a scene without a target has no attitude errors) are empty for it.
+    assert {k: v for k, v in rows[0].items() if k in first[0]} == first[0]
+    assert all(v == "" for k, v in rows[0].items() if k not in first[0])
     run_eval(2, [2], out, TINY, workers=1)
     assert len(read_rows(out / "results.csv")) == 2
 
