@@ -46,7 +46,7 @@ def plane_values_numpy(
     Parameters
     ----------
     values : (H, W) float32 ndarray
-        The field, 0 where not valid (best centred on its valid entries' range: smaller moments).
+        The field (read only where valid; best centred on its valid entries' range: smaller moments).
     valid : (H, W) bool ndarray
     radius : int
         Half side of the square window, pixels; the window is clipped at the borders.

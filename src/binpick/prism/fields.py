@@ -127,8 +127,8 @@ def fill_planes(
     min_support : float
         Least fraction of valid entries in the window for a plane fit.
     others : {'membrane', 'nearest'}
-        How the holes without a fit are filled: the membrane is smooth; the nearest entry on the row is
-        ten times cheaper, and for a warp as good (far from any match, the warp hardly matters).
+        How the holes without a fit are filled: the membrane is smooth; the nearest entry on the row is an
+        order of magnitude cheaper, and for a warp as good (far from any match, the warp hardly matters).
 
     Returns
     -------

@@ -534,8 +534,10 @@ def _refine(
     # A match the first iterations move by a pixel or more from the sign match is dropped unless the
     # refinement converged there. Keeping the sign match instead gives more matches but wrong ones (on
     # the five bench piles 1.8 % more of the pixels get a disparity, 29 % of those off by more than 2 px,
-    # the map's other estimates 3 %: an elevation map for collision checks is better off not knowing);
-    # the converged ones are as good as the rest (same piles: 0.5 % more pixels, 3–6 % of them wrong).
+    # the map's other estimates 3 %: an elevation map for collision checks is better off not knowing).
+    # The converged ones are nearly as good as the rest (same piles: 0.3–0.8 % of the pixels, 3–6 % of
+    # them off by more than 2 px), and with the two further iterations the piles' maps have both fewer
+    # holes (4.8 -> 4.0 % of the pixels) and fewer wrong matches (2.9 -> 2.7 %) than after two.
     converged = (np.abs(d - d_prev) < _CONVERGED) & (np.abs(e - e_prev) < _CONVERGED)
     valid = near | (lev.valid & converged)
     e_out = e if vertical else np.nan_to_num(lev.vertical)
