@@ -93,7 +93,7 @@ def lk_step_numpy(
 @njit(cache=True, nogil=True, parallel=True)
 def _step(d, e, sxx, sxr, syy, sxy, syr, od, oe):  # pragma: no cover - compiled
     h, w = d.shape
-    lim = np.float32(0.5)
+    lim = _STEP
     zero = np.float32(0.0)
     for v in prange(h):
         for u in range(w):
