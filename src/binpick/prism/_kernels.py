@@ -6,7 +6,8 @@ the tests check that they agree on random input.
 * :func:`correlate` — the agreement counts over a band of candidates (a cost volume).
 * :func:`band_peaks` — the correlation peak of each pixel over its own band, its sub-pixel position,
   agreement and distinctiveness, without storing the volume (what matching uses).
-* :func:`pack_rows` — the packed sign descriptors themselves.
+* :func:`pack_rows` — the packed sign descriptors themselves, from :func:`row_windows` (each pixel's row
+  of signs as one integer; the warped rounds' sweep uses them directly).
 * :func:`fill_rows` — invalid entries of a field from the nearest valid ones on their row.
 * :func:`relax` — Jacobi sweeps of a membrane over the unknown entries of a field.
 * :func:`plane_points` — where the left camera's pixel rays meet the planes of their heights (elevation).
@@ -15,7 +16,7 @@ the tests check that they agree on random input.
 from __future__ import annotations
 
 import numpy as np
-from numba import njit, prange, types
+from numba import njit, prange
 from numba.extending import intrinsic
 from numpy.typing import NDArray
 
@@ -42,6 +43,7 @@ __all__ = [
     "relax",
     "relax_numba",
     "relax_numpy",
+    "row_windows",
 ]
 
 EQUIANGULAR = 0
@@ -53,8 +55,8 @@ _Peaks = tuple[_F32, _F32, _F32, _F32, NDArray[np.bool_]]
 
 @intrinsic
 def _popcount(typingctx, x):
-    """The CPU's population count of a ``uint64`` (LLVM ``ctpop``)."""
-    sig = types.uint64(types.uint64)
+    """The CPU's population count of an unsigned integer of any width (LLVM ``ctpop``)."""
+    sig = x(x)
 
     def codegen(context, builder, signature, args):
         return builder.ctpop(args[0])
@@ -430,28 +432,57 @@ def pack_rows_numpy(signs: NDArray[np.bool_], patch: int) -> NDArray[np.uint64]:
 
 
 @njit(cache=True, nogil=True, parallel=True)
-def _pack_rows_numba(signs, patch, out):  # pragma: no cover - compiled
+def _row_windows(signs, half, out):  # pragma: no cover - compiled
+    """``out[y + half, x]``: bit ``j`` is the sign at ``(y, x + j - half)`` (a ``2 half`` window), 0 outside."""
     h, w = signs.shape
-    half = patch // 2
-    per_word = 64 // patch
-    words = patch * patch // 64
-    top = np.uint64(patch - 1)
-    one = np.uint64(1)
-    rows = np.zeros((h + 2 * patch, w), dtype=np.uint64)
-    for y in prange(h):
-        # Bit j of a row word is the sign at column x + j - half; slide it along the row.
+    patch = 2 * half
+    for y in prange(h):  # slide the window along the row
         acc = np.uint64(0)
         for j in range(patch):
             xx = j - half
-            if xx >= 0 and xx < w and signs[y, xx]:
-                acc |= one << np.uint64(j)
-        rows[y + patch, 0] = acc
+            if 0 <= xx < w and signs[y, xx]:
+                acc |= np.uint64(1) << np.uint64(j)
+        out[y + half, 0] = acc
         for x in range(1, w):
-            acc >>= one
+            acc >>= np.uint64(1)
             xx = x + patch - 1 - half
             if xx < w and signs[y, xx]:
-                acc |= one << top
-            rows[y + patch, x] = acc
+                acc |= np.uint64(1) << np.uint64(patch - 1)
+            out[y + half, x] = acc
+
+
+def row_windows(
+    signs: NDArray[np.bool_], patch: int, dtype: type[np.unsignedinteger], *, pad_rows: int, pad_cols: int = 0
+) -> NDArray[np.unsignedinteger]:
+    """Each pixel's row of ``patch`` signs as one unsigned integer: bit ``j`` is column offset ``j - patch // 2``.
+
+    Parameters
+    ----------
+    signs : (H, W) bool ndarray
+    patch : {8, 16, 32}
+    dtype : unsigned integer type of at least ``patch`` bits
+    pad_rows, pad_cols : int
+        Rows above and below (at least ``patch // 2``) and columns left and right of zeros.
+
+    Returns
+    -------
+    (H + 2 pad_rows, W + 2 pad_cols) ndarray
+        Pixel ``(y, x)`` at ``[y + pad_rows, x + pad_cols]``; samples outside the image are 0.
+    """
+    h, w = signs.shape
+    half = patch // 2
+    out = np.zeros((h + 2 * pad_rows, w + 2 * pad_cols), dtype)
+    _row_windows(np.ascontiguousarray(signs, dtype=np.bool_), half, out[pad_rows - half :, pad_cols : pad_cols + w])
+    return out
+
+
+@njit(cache=True, nogil=True, parallel=True)
+def _pack_rows_numba(rows, patch, out):  # pragma: no cover - compiled
+    h = out.shape[0]
+    w = out.shape[1]
+    half = patch // 2
+    per_word = 64 // patch
+    words = patch * patch // 64
     # A descriptor word is per_word consecutive row words; every word of every pixel is one of these
     # stacks, so each is made once and copied (word q of row y is the stack starting at y + q per_word - half).
     n_stacks = h + 2 * patch - per_word + 1
@@ -473,7 +504,8 @@ def pack_rows_numba(signs: NDArray[np.bool_], patch: int) -> NDArray[np.uint64]:
     """The compiled twin of :func:`pack_rows_numpy` (same signature, same result)."""
     h, w = signs.shape
     out = np.empty((h, w, patch * patch // 64), dtype=np.uint64)
-    _pack_rows_numba(np.ascontiguousarray(signs, dtype=np.bool_), int(patch), out)
+    # Row word (y, x) at rows[y + patch, x]: patch rows of zeros above and below.
+    _pack_rows_numba(row_windows(signs, patch, np.uint64, pad_rows=patch), int(patch), out)
     return out
 
 

@@ -22,10 +22,9 @@ from __future__ import annotations
 import cv2
 import numpy as np
 from numba import njit, prange
-from numba.extending import intrinsic
 from numpy.typing import NDArray
 
-from binpick.prism._kernels import PARABOLA, _subpixel_one, band_peaks_numpy, pack_rows_numpy
+from binpick.prism._kernels import PARABOLA, _popcount, _subpixel_one, band_peaks_numpy, pack_rows_numpy, row_windows
 
 __all__ = [
     "merge_round", "merge_round_numba", "merge_round_numpy", "residual_peaks", "residual_peaks_numba",
@@ -87,37 +86,6 @@ def residual_peaks_numpy(
     count = np.full(left.shape, back, np.int32)
     db, _, _, _, inside = band_peaks_numpy(dr, dl, start, count, zero, 1, d_first, d_last, PARABOLA)
     return d, agreement, distinct, interior, np.where(inside, db, np.float32(np.nan)).astype(np.float32)
-
-
-@intrinsic
-def _popcount(typingctx, x):
-    """The CPU's population count of an unsigned integer of any width (LLVM ``ctpop``)."""
-    sig = x(x)
-
-    def codegen(context, builder, signature, args):
-        return builder.ctpop(args[0])
-
-    return sig, codegen
-
-
-@njit(cache=True, nogil=True, parallel=True)
-def _row_windows(signs, half, out):  # pragma: no cover - compiled
-    """``out[y + half, x]``: bit ``j`` is the sign at ``(y, x + j - half)``, 0 outside the image."""
-    h, w = signs.shape
-    patch = 2 * half
-    for y in prange(h):
-        acc = np.uint64(0)
-        for j in range(patch):
-            xx = j - half
-            if 0 <= xx < w and signs[y, xx]:
-                acc |= np.uint64(1) << np.uint64(j)
-        out[y + half, 0] = acc
-        for x in range(1, w):
-            acc >>= np.uint64(1)
-            xx = x + patch - 1 - half
-            if xx < w and signs[y, xx]:
-                acc |= np.uint64(1) << np.uint64(patch - 1)
-            out[y + half, x] = acc
 
 
 @njit(cache=True, nogil=True)
@@ -297,10 +265,8 @@ def residual_peaks_numba(
     r_min = min(r_lo, 0) - 1 - (back - 1 - back // 2)
     r_max = max(r_hi, 0) + 1 + back // 2
     pad = max(-r_min, r_max) + 1
-    wl = np.zeros((h + patch, w), _WORD[patch])
-    wr = np.zeros((h + patch, w + 2 * pad), _WORD[patch])
-    _row_windows(np.ascontiguousarray(left, dtype=np.bool_), half, wl)
-    _row_windows(np.ascontiguousarray(right, dtype=np.bool_), half, wr[:, pad : pad + w])
+    wl = row_windows(left, patch, _WORD[patch], pad_rows=half)
+    wr = row_windows(right, patch, _WORD[patch], pad_rows=half, pad_cols=pad)
     fwd = (np.empty((h, w), np.float32), np.empty((h, w), np.float32), np.empty((h, w), np.float32),
            np.empty((h, w), np.bool_))
     bwd = (np.empty((h, w), np.float32), np.empty((h, w), np.float32), np.empty((h, w), np.float32),

@@ -415,9 +415,8 @@ def _propagate(
     vv = np.broadcast_to(np.arange(h, dtype=np.float32)[:, None], (h, w))
     disparity, vertical_out = lev.disparity, lev.vertical
     agreement, distinct = lev.agreement, lev.distinctiveness
-    done = np.zeros((h, w), bool)
-    n_done = 0
-    found = lev.valid
+    found = lev.valid  # the matches the warp follows: the first pass's, then each round's consistent ones
+    n_done = 0  # consistent matches after the last round (none before the first)
     gd_prev = ge_prev = np.full((h, w), np.inf, np.float32)
     for _ in range(rounds):
         gd = _warp_field(disparity, found, planes=True)
@@ -444,11 +443,10 @@ def _propagate(
         # if it matched it anew or moved its match by more than _SETTLED (the matches on a slanted wall
         # keep improving after nearly all of it is matched).
         before = n_done
-        disparity, vertical_out, agreement, distinct, valid_now, consistent, done, n_done, changed = merge_round(
-            r, agr, dst, interior, rb, gd, ge, active, done, disparity, vertical_out, agreement, distinct,
+        disparity, vertical_out, agreement, distinct, valid_now, consistent, found, n_done, changed = merge_round(
+            r, agr, dst, interior, rb, gd, ge, active, found, disparity, vertical_out, agreement, distinct,
             (min_agreement + _WARPED_AGREEMENT, min_distinctiveness, *d_range, tolerance, _SETTLED),
         )
-        found = done
         if before and changed < _MIN_GAIN * h * w:
             break
     return _Level(
