@@ -56,6 +56,14 @@ def wall_field(shape: tuple[int, int]) -> tuple[np.ndarray, np.ndarray]:
     return np.interp(u, [0, 70, 100, w], [30.0, 30.0, 6.0, 6.0]), np.zeros(shape)
 
 
+def wide_wall_field(shape: tuple[int, int]) -> tuple[np.ndarray, np.ndarray]:
+    """A wall as steep as :func:`wall_field`'s and four times as wide, for a 320-pixel-wide image:
+    disparity 72 px left of u = 100, falling 0.8 px per pixel to 8 px at u = 180, then 8 px."""
+    h, w = shape
+    u = np.broadcast_to(np.arange(w, dtype=np.float64), (h, w))
+    return np.interp(u, [0, 100, 180, w], [72.0, 72.0, 8.0, 8.0]), np.zeros(shape)
+
+
 def random_dot_pair(
     shape: tuple[int, int] = (120, 160), *, seed: int = 0, noise: float = 0.01, vertical: bool = True,
     field: Callable[[tuple[int, int]], tuple[np.ndarray, np.ndarray]] | None = None,

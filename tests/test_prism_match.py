@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 
 import binpick as bp
-from _synthetic_stereo import random_dot_pair, slanted_field, wall_field
+from _synthetic_stereo import random_dot_pair, slanted_field, wall_field, wide_wall_field
 from binpick.errors import InputError
 
 MIDDLEBURY = Path(__file__).resolve().parents[2] / "shared" / "data" / "middlebury2001"
@@ -95,6 +95,23 @@ def test_matches_grow_into_a_wall_slanted_in_depth(seed: int) -> None:
     assert grown > once + 0.1, f"one round {100 * once:.1f} %, eight {100 * grown:.1f} %"
 
 
+@pytest.mark.parametrize("seed", [0, 1, 2])
+def test_growing_the_middle_scale_guides_the_finest_up_a_wide_wall(seed: int) -> None:
+    # A wall 80 px wide (64 px of disparity): two rounds at the finest scale alone leave a sixth of it
+    # more than 1 px off; grown first at half resolution, the guide carries them further up the wall.
+    left, right, d, _ = random_dot_pair((240, 320), seed=seed, vertical=False, field=wide_wall_field)
+    wall = np.zeros(d.shape, bool)
+    wall[12:-12, 102:178] = True
+    got = {}
+    for guide_rounds in (0, 8):
+        dm = bp.prism.match(
+            left, right, min_disparity=0, max_disparity=80, vertical_range=0, rounds=2, refine=0,
+            guide_rounds=guide_rounds,
+        )
+        got[guide_rounds] = float((dm.valid & (np.abs(dm.disparity - d) <= 1.0))[wall].mean())
+    assert got[8] > got[0] + 0.03, f"wall within 1 px: {got}"
+
+
 @pytest.mark.parametrize("seed", [1, 4, 5])
 def test_wall_matches_settle(seed: int) -> None:
     # On these seeds the wall was all matched after two or three rounds but a sixth of it still 1-2 px
@@ -142,6 +159,8 @@ def test_fill_gives_every_pixel(dots) -> None:
         ({"subpixel": "cubic"}, "subpixel"),
         ({"patch": 12}, "patch"),
         ({"rounds": 0}, "rounds"),
+        ({"guide_rounds": -1}, "guide_rounds"),
+        ({"guide_rounds": 1.5}, "guide_rounds"),
     ],
 )
 def test_bad_options(dots, kwargs: dict, words: str) -> None:

@@ -42,15 +42,20 @@ class StereoConfig:
     """Smallest disparity searched, px; None takes it from the height table's calibrated range."""
     max_disparity: int | None = None
     """Largest disparity searched, px; None takes it from the height table."""
-    rounds: int = 8
+    rounds: int = 5
     """Most rounds of the warped match that grow matches into surfaces slanted in depth (the bin's walls); 1
     matches the warped pair once (``binpick.prism.match``)."""
+    guide_rounds: int = 8
+    """Most rounds of the same on the middle scale, before it guides the finest; 0: none."""
     grid_step: float = 2.0
     """Spacing of the elevation map's world XY grid, mm."""
 
     def __post_init__(self) -> None:
         if self.rounds < 1:
             msg = f"stereo.rounds must be at least 1, got {self.rounds}"
+            raise InputError(msg)
+        if self.guide_rounds < 0:
+            msg = f"stereo.guide_rounds must be at least 0, got {self.guide_rounds}"
             raise InputError(msg)
         if not self.grid_step > 0:
             msg = f"stereo.grid_step must be positive, got {self.grid_step} mm"

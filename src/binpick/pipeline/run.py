@@ -204,6 +204,7 @@ def run(
             max_disparity=dmax,
             heights=tables.heights,
             rounds=cfg.stereo.rounds,
+            guide_rounds=cfg.stereo.guide_rounds,
         )
         t1 = time.perf_counter()
         elev = tables.heights.elevation(disp, grid_step=cfg.stereo.grid_step, camera=left)

@@ -73,7 +73,8 @@ def match(
     min_distinctiveness: float = 0.02,
     subpixel: Subpixel = "equiangular",
     refine: int = 4,
-    rounds: int = 8,
+    rounds: int = 5,
+    guide_rounds: int = 8,
     left_right_check: bool = True,
     left_right_tolerance: float = 1.0,
     speckle_size: int = 100,
@@ -113,6 +114,9 @@ def match(
     rounds : int
         Most rounds of the match on the warped pair that grow matches into slanted surfaces (see Notes);
         1 matches the warped pair once.
+    guide_rounds : int
+        Most rounds of the same warped match on each scale between the coarsest and the finest, before
+        that scale guides the next (see Notes); 0 guides by the sign matches alone.
     left_right_check : bool
         Also match right to left and keep only matches that agree within ``left_right_tolerance`` px.
     left_right_tolerance : float
@@ -161,8 +165,12 @@ def match(
     on the right image warped by the smoothed first answer, over ±12 px of residual disparity, and the
     left-right check matches the warped right image back to the left one around the residual. This
     is done in ``rounds``: the holes of each round's field are filled from planes fitted to the matches
-    around them, so the next warp follows a slanted surface a little further in from its matched edge
-    (on the first simulated bench pile, bad-2 on the bin's walls falls from 55 % to 8 %).
+    around them, so the next warp follows a slanted surface a little further in from its matched edge.
+    The middle scales grow their matches the same way (``guide_rounds``) before they guide the next: at
+    half resolution a round costs a quarter and reaches twice as far, so the finest scale starts from a
+    guide that already follows most of a wall and needs fewer rounds of its own (on the first simulated
+    bench pile, bad-2 on the bin's walls is 55 % for square patches, 23 % after one round at the finest
+    scale, 3.3 % after the default rounds).
     Islands of fewer than ``speckle_size`` matches are then dropped as mismatches.
 
     Examples
@@ -188,6 +196,9 @@ def match(
     if not float(rounds).is_integer() or rounds < 1:
         msg = f"rounds must be a whole number >= 1, got {rounds}"
         raise InputError(msg)
+    if not float(guide_rounds).is_integer() or guide_rounds < 0:
+        msg = f"guide_rounds must be a whole number >= 0, got {guide_rounds}"
+        raise InputError(msg)
     dmin, dmax = int(min_disparity), int(max_disparity)
     widths = tuple(float(x) for x in widths)
     factors = [max(1, round(x / widths[-1])) for x in widths]
@@ -204,7 +215,8 @@ def match(
     opts = dict(
         widths=widths, factors=factors, patch=patch, band=band, vertical_range=int(vertical_range),
         min_agreement=min_agreement, min_distinctiveness=min_distinctiveness, subpixel=subpixel,
-        refine=int(refine), rounds=int(rounds), lr_tolerance=float(left_right_tolerance),
+        refine=int(refine), rounds=int(rounds), guide_rounds=int(guide_rounds),
+        lr_tolerance=float(left_right_tolerance),
     )
     vguide = _vertical_guide(heights, (h, w)) if heights is not None else None
     lv = _match_levels(lf, rf, dmin, dmax, vguide=vguide, **opts)
@@ -302,6 +314,7 @@ def _match_levels(
     subpixel: Subpixel,
     refine: int,
     rounds: int,
+    guide_rounds: int,
     lr_tolerance: float,
     vguide: _VerticalGuide | None,
 ) -> _Level | None:
@@ -310,7 +323,13 @@ def _match_levels(
     guide_e: NDArray[np.float32] | None = None
     prev_factor = 1
     result: _Level | None = None
-    for width, factor in zip(widths, factors, strict=True):
+    kind = EQUIANGULAR if subpixel == "equiangular" else PARABOLA
+    warped = dict(
+        patch=patch, band=max(band + 2, _RESIDUAL_BAND), near=band + 2, kind=kind,
+        vertical=vertical_range > 0 or vguide is not None, min_agreement=min_agreement,
+        min_distinctiveness=min_distinctiveness, tolerance=lr_tolerance,
+    )
+    for k, (width, factor) in enumerate(zip(widths, factors, strict=True)):
         lw, rw = _reduce(left, factor), _reduce(right, factor)
         sigma = math.sqrt(max(sigma_of_width(width) ** 2 - (factor**2 - 1) / 12.0, 0.25)) / factor
         sl = laplacian_of_gaussian(lw, sigma) > 0
@@ -345,7 +364,6 @@ def _match_levels(
                 n_e = 3
             else:
                 e_lo, n_e = np.zeros(shape, np.int32), 1
-        kind = EQUIANGULAR if subpixel == "equiangular" else PARABOLA
         d, e, agreement, distinct, interior = band_peaks(
             dl, dr, d_lo, d_n, e_lo, n_e, lo_all + 1, hi_all - 1, kind
         )
@@ -355,6 +373,19 @@ def _match_levels(
         lev = _Level(np.where(ok, d, np.nan), np.where(ok, e, np.nan), agreement, distinct, ok)
         if not lev.valid.any():
             return None
+        if 0 < k < len(widths) - 1 and guide_rounds > 0:
+            # A middle scale grows its matches into slanted surfaces as the finest does (see _propagate),
+            # so that it guides the finest there too: a round at half resolution costs a quarter and
+            # reaches twice as far in full-resolution pixels.
+            grown = _propagate(
+                rw, replace(lev, signs=sl), rounds=guide_rounds, sigma=sigma, d_range=(lo_all + 1, hi_all - 1),
+                **warped,
+            )
+            ok = grown.valid & (grown.consistent if grown.consistent is not None else True)
+            lev = _Level(
+                np.where(ok, grown.disparity, np.nan), np.where(ok, grown.vertical, np.nan), grown.agreement,
+                grown.distinctiveness, ok,
+            )
         if factor != factors[-1]:
             guide_d = fill_nearest(np.nan_to_num(lev.disparity), lev.valid)
             guide_e = fill_nearest(np.nan_to_num(lev.vertical), lev.valid)
@@ -363,10 +394,7 @@ def _match_levels(
     assert result is not None
     # The finest scale is matched at full resolution (its reduction factor is 1).
     result = _propagate(
-        right, replace(result, signs=sl), rounds=rounds, sigma=sigma, patch=patch,
-        band=max(band + 2, _RESIDUAL_BAND), near=band + 2, kind=kind,
-        vertical=vertical_range > 0 or vguide is not None, min_agreement=min_agreement,
-        min_distinctiveness=min_distinctiveness, d_range=(lo_all + 1, hi_all - 1), tolerance=lr_tolerance,
+        right, replace(result, signs=sl), rounds=rounds, sigma=sigma, d_range=(lo_all + 1, hi_all - 1), **warped
     )
     if refine > 0:
         result = _refine(
@@ -392,7 +420,7 @@ def _propagate(
     d_range: tuple[int, int],
     tolerance: float,
 ) -> _Level:
-    """The finest match again on the right image warped by the match so far, grown over ``rounds``.
+    """A scale's match again on its right image warped by the match so far, grown over ``rounds``.
 
     A patch on a surface slanted in depth is sheared and stretched between the views, and sign
     correlation of square patches loses it (the bin's walls, seen at a grazing angle, shrink to half
