@@ -44,6 +44,9 @@ _RESIDUAL_BAND = 12
 _BACK_CANDIDATES = 5  # disparities of the left-right check's search around the negated residual
 _BASIN = 2  # refinement iterations (±0.5 px each) after which a match must lie within 1 px of the sign match
 _CONVERGED = 0.1  # px: a last refinement step this small means the refinement converged
+# σ: the refinement's Gaussian windows are cut there, not at OpenCV's 4 σ (five bench piles: bad-2 5.11 ->
+# 5.12 %, the sub-pixel error's median the same; 3 % less time).
+_WINDOW_CUT = 3.0
 
 
 @dataclass(frozen=True)
@@ -528,7 +531,11 @@ def _refine(
     h, w = left.shape
     uu = np.arange(w, dtype=np.float32)[None, :]
     vv = np.arange(h, dtype=np.float32)[:, None]
-    blur = lambda a, s: cv2.GaussianBlur(a, (0, 0), s, borderType=cv2.BORDER_REFLECT_101)  # noqa: E731
+
+    def blur(a: NDArray[np.float32], s: float) -> NDArray[np.float32]:
+        k = 2 * math.ceil(_WINDOW_CUT * s) + 1
+        return cv2.GaussianBlur(a, (k, k), s, borderType=cv2.BORDER_REFLECT_101)
+
     d0 = fill_nearest(np.nan_to_num(lev.disparity), lev.valid)
     e0 = fill_nearest(np.nan_to_num(lev.vertical), lev.valid) if vertical else np.zeros_like(d0)
 
