@@ -41,6 +41,9 @@ _SETTLED = 0.5  # px: a match that a round moves by less has not changed
 # patches in; ±12 lets a round grow further than ±4 did (three matte bench piles, bad-2 9.9 -> 8.6 %;
 # two glossy, 11.5 -> 8.0 %).
 _RESIDUAL_BAND = 12
+# px of the middle scale (twice as many at full resolution): the same on the middle scale's rounds. Wider
+# than the finest's: on the five bench piles ±12 gave bad-2 5.11 %, ±14 5.18, ±16 4.69, ±18 4.70, ±20 4.88.
+_GUIDE_BAND = 16
 _BACK_CANDIDATES = 5  # disparities of the left-right check's search around the negated residual
 _BASIN = 2  # refinement iterations (±0.5 px each) after which a match must lie within 1 px of the sign match
 _CONVERGED = 0.1  # px: a last refinement step this small means the refinement converged
@@ -382,7 +385,7 @@ def _match_levels(
             # reaches twice as far in full-resolution pixels.
             grown = _propagate(
                 rw, replace(lev, signs=sl), rounds=guide_rounds, sigma=sigma, d_range=(lo_all + 1, hi_all - 1),
-                **warped,
+                **{**warped, "band": max(band + 2, _GUIDE_BAND)},
             )
             ok = grown.valid & (grown.consistent if grown.consistent is not None else True)
             lev = _Level(
