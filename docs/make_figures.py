@@ -55,7 +55,8 @@ def main() -> int:
 
 def stereo_errors_figure(scene: object, path: Path) -> None:
     """Where each matcher is off by more than 2 px on the demo pile: PRISM with one round of the warped
-    match, PRISM's default rounds, and SGBM on the pair rectified from the true cameras."""
+    match (without and with the middle scale's rounds), PRISM's defaults, and SGBM on the pair rectified
+    from the true cameras."""
     import matplotlib
 
     matplotlib.use("Agg")
@@ -72,15 +73,20 @@ def stereo_errors_figure(scene: object, path: Path) -> None:
     lo, hi = table.search_range
     rng = dict(min_disparity=lo, max_disparity=hi)
     maps = {}
-    for name, rounds in (("PRISM, one round", 1), ("PRISM (default: rounds grow matches)", 8)):
-        dm = bp.prism.match(left, right, vertical_range=1, heights=table, rounds=rounds, **rng)
+    settings = (
+        ("PRISM, one round, no guide rounds", dict(rounds=1, guide_rounds=0)),
+        ("PRISM, one round", dict(rounds=1)),
+        ("PRISM (defaults)", {}),
+    )
+    for name, opts in settings:
+        dm = bp.prism.match(left, right, vertical_range=1, heights=table, **rng, **opts)
         maps[name] = np.where(dm.valid, dm.disparity, np.nan)
     rect = Rectification(scene.cameras["stereo/left"], scene.cameras["stereo/right"])
     rlo, rhi = bp.prism.search_range(*rect.disparity_range(table.plate_heights))
     dr = _rectified(opencv_sgbm, rect)(left, right, min_disparity=rlo, max_disparity=rhi)
     maps["OpenCV SGBM (rectified)"] = rect.to_raw(dr)[0]
     known = np.isfinite(td)
-    fig, ax = plt.subplots(1, 3, figsize=(13, 3.6))
+    fig, ax = plt.subplots(1, 4, figsize=(16, 3.4))
     for a, (name, d) in zip(ax, maps.items(), strict=True):
         img = np.zeros((*td.shape, 3))
         img[known] = (0.55, 0.75, 0.55)
