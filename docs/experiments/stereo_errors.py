@@ -4,8 +4,9 @@ Run: ``.venv/bin/python docs/experiments/stereo_errors.py`` (the first matte ben
 ``binpick.bench.scenes``, rendered first if not cached). For each class of left-image pixel with a true
 disparity it prints the class's share of the pixels, the points of bad-2 it contributes as no estimate
 ("invalid") and as an estimate off by more than 2 px ("wrong"), and the bad rate within the class. PRISM runs
-on the raw pair with its height tables, once with a single round of the warped match (``rounds=1``) and once
-with its defaults; SGBM on the pair rectified from the true cameras, mapped back.
+on the raw pair with its height tables: one round of the warped match at the finest scale and none on the
+middle scale (``rounds=1, guide_rounds=0``), one round after the middle scale's (``rounds=1``), and its
+defaults; SGBM on the pair rectified from the true cameras, mapped back.
 """
 
 from __future__ import annotations
@@ -50,9 +51,14 @@ def main() -> None:
         "near a depth edge": near_edge, "steep (|n_z| < 0.5)": np.abs(nz) < 0.5,
     }
     lo, hi = table.search_range
-    for name, rounds in (("PRISM, one round of the warped match", 1), ("PRISM (default rounds)", 8)):
+    settings = (
+        ("PRISM, one round of the warped match, none on the middle scale", dict(rounds=1, guide_rounds=0)),
+        ("PRISM, one round of the warped match", dict(rounds=1)),
+        ("PRISM (defaults)", {}),
+    )
+    for name, opts in settings:
         dm = match(sc.images["stereo/left"], sc.images["stereo/right"], min_disparity=lo,
-                   max_disparity=hi, vertical_range=1, heights=table, rounds=rounds)
+                   max_disparity=hi, vertical_range=1, heights=table, **opts)
         _report(name, np.where(dm.valid, dm.disparity, np.nan), td, classes)
     rect = Rectification(sc.cameras["stereo/left"], sc.cameras["stereo/right"])
     rlo, rhi = search_range(*rect.disparity_range(table.plate_heights))

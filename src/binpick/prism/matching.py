@@ -174,9 +174,9 @@ def match(
     around them, so the next warp follows a slanted surface a little further in from its matched edge.
     The middle scales grow their matches the same way (``guide_rounds``) before they guide the next: at
     half resolution a round costs a quarter and reaches twice as far, so the finest scale starts from a
-    guide that already follows most of a wall and needs fewer rounds of its own (on the first simulated
-    bench pile, bad-2 on the bin's walls is 55 % for square patches, 23 % after one round at the finest
-    scale, 3.3 % after the default rounds).
+    guide that already follows most of a wall and needs fewer rounds of its own (on the first matte
+    bench pile, bad-2 on the bin's walls is 53.5 % after one round at the finest scale alone, 23.0 % after
+    one that follows the middle scale's rounds, 3.7 % with the defaults).
     Islands of fewer than ``speckle_size`` matches are then dropped as mismatches.
 
     Examples
@@ -387,7 +387,8 @@ def _match_levels(
                 rw, replace(lev, signs=sl), rounds=guide_rounds, sigma=sigma, d_range=(lo_all + 1, hi_all - 1),
                 **{**warped, "band": max(band + 2, _GUIDE_BAND)},
             )
-            ok = grown.valid & (grown.consistent if grown.consistent is not None else True)
+            assert grown.consistent is not None  # made by every round
+            ok = grown.valid & grown.consistent
             lev = _Level(
                 np.where(ok, grown.disparity, np.nan), np.where(ok, grown.vertical, np.nan), grown.agreement,
                 grown.distinctiveness, ok,
