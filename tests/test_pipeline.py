@@ -88,6 +88,9 @@ def test_config_toml_round_trip_and_errors(tmp_path):
     p.write_text("[stereo]\nrounds = 0\n")
     with pytest.raises(InputError, match=r"stereo\.rounds must be at least 1"):
         load_config(p)
+    p.write_text("[stereo]\nguide_rounds = -1\n")
+    with pytest.raises(InputError, match=r"stereo\.guide_rounds must be at least 0"):
+        load_config(p)
     with pytest.raises(InputError, match="does not exist"):
         load_config(tmp_path / "none.toml")
 
