@@ -41,8 +41,9 @@ _SETTLED = 0.5  # px: a match that a round moves by less has not changed
 # patches in; ±12 lets a round grow further than ±4 did (three matte bench piles, bad-2 9.9 -> 8.6 %;
 # two glossy, 11.5 -> 8.0 %).
 _RESIDUAL_BAND = 12
-# px of the middle scale (twice as many at full resolution): the same on the middle scale's rounds. Wider
-# than the finest's: on the five bench piles ±12 gave bad-2 5.11 %, ±14 5.18, ±16 4.69, ±18 4.70, ±20 4.88.
+# px of the middle scale (twice as many at full resolution): the same on the middle scale's rounds. On the
+# five bench piles ±12/16/18 gave bad-2 5.07/4.88/4.65 % (one glossy pile swinging 7.95/6.86/5.80), on
+# eight other piles 4.67/4.63/4.57: little between them.
 _GUIDE_BAND = 16
 _BACK_CANDIDATES = 5  # disparities of the left-right check's search around the negated residual
 _BASIN = 2  # refinement iterations (±0.5 px each) after which a match must lie within 1 px of the sign match
