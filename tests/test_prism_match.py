@@ -97,8 +97,8 @@ def test_matches_grow_into_a_wall_slanted_in_depth(seed: int) -> None:
 
 @pytest.mark.parametrize("seed", [0, 1, 2])
 def test_growing_the_middle_scale_guides_the_finest_up_a_wide_wall(seed: int) -> None:
-    # A wall 80 px wide (64 px of disparity): two rounds at the finest scale alone leave a sixth of it
-    # more than 1 px off; grown first at half resolution, the guide carries them further up the wall.
+    # A wall 80 px wide (64 px of disparity): two rounds at the finest scale alone leave a sixth to a
+    # fifth of it more than 1 px off; grown first at half resolution, the guide carries them further.
     left, right, d, _ = random_dot_pair((240, 320), seed=seed, vertical=False, field=wide_wall_field)
     wall = np.zeros(d.shape, bool)
     wall[12:-12, 102:178] = True

@@ -331,7 +331,7 @@ def _match_levels(
     prev_factor = 1
     result: _Level | None = None
     kind = EQUIANGULAR if subpixel == "equiangular" else PARABOLA
-    warped = dict(
+    round_options = dict(
         patch=patch, band=max(band + 2, _RESIDUAL_BAND), near=band + 2, kind=kind,
         vertical=vertical_range > 0 or vguide is not None, min_agreement=min_agreement,
         min_distinctiveness=min_distinctiveness, tolerance=lr_tolerance,
@@ -386,7 +386,7 @@ def _match_levels(
             # reaches twice as far in full-resolution pixels.
             grown = _propagate(
                 rw, replace(lev, signs=sl), rounds=guide_rounds, sigma=sigma, d_range=(lo_all + 1, hi_all - 1),
-                **{**warped, "band": max(band + 2, _GUIDE_BAND)},
+                **{**round_options, "band": max(band + 2, _GUIDE_BAND)},
             )
             assert grown.consistent is not None  # made by every round
             ok = grown.valid & grown.consistent
@@ -402,7 +402,8 @@ def _match_levels(
     assert result is not None
     # The finest scale is matched at full resolution (its reduction factor is 1).
     result = _propagate(
-        right, replace(result, signs=sl), rounds=rounds, sigma=sigma, d_range=(lo_all + 1, hi_all - 1), **warped
+        right, replace(result, signs=sl), rounds=rounds, sigma=sigma, d_range=(lo_all + 1, hi_all - 1),
+        **round_options,
     )
     if refine > 0:
         result = _refine(
