@@ -64,11 +64,10 @@ def stereo_errors_figure(scene: object, path: Path) -> None:
     import numpy as np
 
     import binpick as bp
-    from binpick.bench.stereo import Rectification, _rectified, bad2_pct, opencv_sgbm
+    from binpick.bench.stereo import Rectification, _rectified, bad2_pct, opencv_sgbm, true_disparity
 
     table = bp.pipeline.calibrate_stereo(scene)
-    t = scene.truth
-    td = np.where(np.asarray(t["stereo/visible_right"], bool), t["stereo/disparity"], np.nan)
+    td = true_disparity(scene)
     left, right = scene.images["stereo/left"], scene.images["stereo/right"]
     lo, hi = table.search_range
     rng = dict(min_disparity=lo, max_disparity=hi)

@@ -13,6 +13,7 @@ import cv2
 import numpy as np
 
 from binpick.bench.scenes import scenes
+from binpick.bench.stereo import true_disparity
 from binpick.pipeline import calibrate_stereo
 from binpick.prism import match
 
@@ -21,8 +22,7 @@ def main() -> None:
     print("pile                   wrong   near an edge   nearer than the truth")
     for spec, sc in scenes(kind="pile"):
         table = calibrate_stereo(sc)
-        t = sc.truth
-        td = np.where(np.asarray(t["stereo/visible_right"], bool), t["stereo/disparity"], np.nan)
+        td = true_disparity(sc)
         lo, hi = table.search_range
         dm = match(
             sc.images["stereo/left"], sc.images["stereo/right"], min_disparity=lo, max_disparity=hi,

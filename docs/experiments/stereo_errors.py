@@ -15,7 +15,7 @@ import cv2
 import numpy as np
 
 from binpick.bench.scenes import bench_specs, load
-from binpick.bench.stereo import Rectification, _rectified, opencv_sgbm
+from binpick.bench.stereo import Rectification, _rectified, opencv_sgbm, true_disparity
 from binpick.pipeline import calibrate_stereo
 from binpick.prism import match, search_range
 
@@ -39,7 +39,7 @@ def main() -> None:
     sc = load(spec)
     table = calibrate_stereo(sc)
     t = sc.truth
-    td = np.where(np.asarray(t["stereo/visible_right"], bool), t["stereo/disparity"], np.nan)
+    td = true_disparity(sc)
     inst = np.asarray(t["stereo/left/instances"])
     z = np.asarray(t["stereo/left/points"])[..., 2]
     nz = np.asarray(t["stereo/left/normals"])[..., 2]

@@ -11,7 +11,7 @@ from __future__ import annotations
 import numpy as np
 
 from binpick.bench.scenes import SceneSpec, load
-from binpick.bench.stereo import bad2_pct
+from binpick.bench.stereo import bad2_pct, true_disparity
 from binpick.pipeline import calibrate_stereo
 from binpick.prism import match
 
@@ -29,8 +29,7 @@ def main() -> None:
     for spec in PILES:
         sc = load(spec)
         table = calibrate_stereo(sc)
-        t = sc.truth
-        td = np.where(np.asarray(t["stereo/visible_right"], bool), t["stereo/disparity"], np.nan)
+        td = true_disparity(sc)
         piles.append((sc.images["stereo/left"], sc.images["stereo/right"], td, table))
     print("bad-2 % on " + ", ".join(s.name for s in PILES))
     for name, opts in SETTINGS.items():

@@ -15,7 +15,7 @@ import cv2
 import numpy as np
 
 from binpick.bench.scenes import scenes
-from binpick.bench.stereo import bad2_pct
+from binpick.bench.stereo import bad2_pct, true_disparity
 from binpick.pipeline import calibrate_stereo
 from binpick.prism import match
 
@@ -27,8 +27,7 @@ def main() -> None:
     piles = []
     for _, sc in scenes(kind="pile"):
         table = calibrate_stereo(sc)
-        t = sc.truth
-        td = np.where(np.asarray(t["stereo/visible_right"], bool), t["stereo/disparity"], np.nan)
+        td = true_disparity(sc)
         piles.append((sc.images["stereo/left"], sc.images["stereo/right"], td, table))
 
     def run(k: int, setting: tuple[int, int]) -> np.ndarray:

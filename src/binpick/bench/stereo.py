@@ -41,7 +41,10 @@ from binpick.geometry import Camera
 from binpick.io.scene import Scene
 from binpick.prism import HeightTable, match, search_range
 
-__all__ = ["Rectification", "bad2_pct", "opencv_bm", "opencv_sgbm", "pile_records", "records", "scene_records"]
+__all__ = [
+    "Rectification", "bad2_pct", "opencv_bm", "opencv_sgbm", "pile_records", "records", "scene_records",
+    "true_disparity",
+]
 
 BENCH = "stereo"
 MIDDLEBURY = Path(__file__).resolve().parents[4] / "shared" / "data" / "middlebury2001"
@@ -99,6 +102,23 @@ def _prism(
         return np.where(dm.valid, dm.disparity, np.nan).astype(np.float32)
 
     return run
+
+
+def true_disparity(scene: Scene) -> NDArray[np.float64]:
+    """The true disparity of each left stereo pixel of a simulated scene, px; NaN where the right camera
+    does not see the surface point (occluded or outside its image).
+
+    Parameters
+    ----------
+    scene : Scene
+        From :func:`binpick.sim.make_scene` (its ``stereo/disparity`` and ``stereo/visible_right`` truth).
+
+    Returns
+    -------
+    (H, W) float64 ndarray
+    """
+    t = scene.truth
+    return np.where(np.asarray(t["stereo/visible_right"], dtype=bool), t["stereo/disparity"], np.nan)
 
 
 def bad2_pct(disparity: ArrayLike, truth: ArrayLike, mask: ArrayLike) -> float:
@@ -278,10 +298,9 @@ def scene_records(scene: Scene, case: str = "sim/pile", *, repeats: int = 1) -> 
     from binpick.pipeline import calibrate_stereo
 
     table = calibrate_stereo(scene)
-    t = scene.truth
-    seen = np.asarray(t["stereo/visible_right"], dtype=bool)
-    td = np.where(seen, t["stereo/disparity"], np.nan)
-    th = np.where(seen, np.asarray(t["stereo/left/points"])[..., 2], np.nan)
+    td = true_disparity(scene)
+    seen = np.asarray(scene.truth["stereo/visible_right"], dtype=bool)
+    th = np.where(seen, np.asarray(scene.truth["stereo/left/points"])[..., 2], np.nan)
     lo, hi = table.search_range
     yield from pile_records(
         scene.images["stereo/left"], scene.images["stereo/right"], td, th, table,
