@@ -224,3 +224,33 @@ def test_round_bands_numba_matches_numpy() -> None:
     active, lo, n = got
     assert active[:5].all() and active[~done].all() and not active.all()
     assert (n[~active] == 0).all() and set(np.unique(n[active])) <= {9, 25} and set(np.unique(lo)) == {-4, -12}
+
+
+def test_output_kernels_numba_match_numpy() -> None:
+    from binpick.prism import _outputs as O
+
+    rng = np.random.default_rng(7)
+    h, w = 37, 53
+    disparity = rng.uniform(-3000, 3000, (h, w)).astype(np.float32)
+    disparity[:5] = (rng.integers(-64, 64, (5, w)) / 32).astype(np.float32)  # ties at half a code
+    disparity[rng.random((h, w)) < 0.1] = np.nan
+    valid = rng.random((h, w)) < 0.7
+    codes = O.speckle_codes_numba(disparity, valid)
+    np.testing.assert_array_equal(codes, O.speckle_codes_numpy(disparity, valid))
+    assert codes.dtype == np.int16 and (codes[~valid] == O.NO_CODE).all() and codes.max() == 32000
+    vertical, agreement, distinct = (rng.random((h, w)).astype(np.float32) for _ in range(3))
+    for a, b in zip(
+        O.masked_maps_numba(disparity, vertical, agreement, distinct, valid),
+        O.masked_maps_numpy(disparity, vertical, agreement, distinct, valid), strict=True,
+    ):
+        assert a.dtype == b.dtype == np.float32
+        np.testing.assert_array_equal(a, b)
+    finite = valid & np.isfinite(disparity)
+    for nx, ny in ((36, 26), (1, 1), (w, h), (5, 3)):
+        for a, b in zip(
+            O.cell_sums_numba(disparity, agreement, finite, nx, ny),
+            O.cell_sums_numpy(disparity, agreement, finite, nx, ny), strict=True,
+        ):
+            assert a.shape == (ny, nx)
+            np.testing.assert_allclose(a, b, rtol=1e-12, atol=1e-9)
+        assert O.cell_sums_numba(disparity, agreement, finite, nx, ny)[0].sum() == finite.sum()

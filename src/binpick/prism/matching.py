@@ -19,6 +19,7 @@ from binpick._validate import as_image
 from binpick.errors import InputError
 from binpick.prism._kernels import EQUIANGULAR, PARABOLA, band_peaks
 from binpick.prism._lk import lk_products, lk_step
+from binpick.prism._outputs import NO_CODE, cell_sums, masked_maps, speckle_codes
 from binpick.prism._rounds import merge_round, residual_peaks, round_bands
 from binpick.prism.fields import block_sums, fill_background, fill_nearest, fill_planes, smooth_field
 from binpick.prism.filters import laplacian_of_gaussian, pack_signs, sigma_of_width
@@ -190,16 +191,8 @@ def match(
     >>> round(float(np.nanmedian(dm.disparity)), 1)
     5.0
     """
-    lf = as_image(left, name="left")
-    rf = as_image(right, name="right")
-    if lf.shape != rf.shape:
-        msg = f"left and right images differ in size: {lf.shape} and {rf.shape}; give a pair of equal size"
-        raise InputError(msg)
+    lf, rf, factors = _checked_pair(left, right, min_disparity, max_disparity, vertical_range, widths, band, subpixel)
     h, w = lf.shape
-    if min(h, w) < 16:
-        msg = f"images of {lf.shape} are too small to match; give at least 16 × 16 pixels"
-        raise InputError(msg)
-    _check_options(min_disparity, max_disparity, vertical_range, widths, w, band, subpixel)
     if not float(rounds).is_integer() or rounds < 1:
         msg = f"rounds must be a whole number >= 1, got {rounds}"
         raise InputError(msg)
@@ -208,16 +201,8 @@ def match(
         raise InputError(msg)
     dmin, dmax = int(min_disparity), int(max_disparity)
     widths = tuple(float(x) for x in widths)
-    factors = [max(1, round(x / widths[-1])) for x in widths]
-
-    if _textureless(lf) or _textureless(rf):
-        which = "left" if _textureless(lf) else "right"
-        return _all_invalid(
-            (h, w),
-            f"textureless pair: the {which} image has no contrast at the ∇²G scales; "
-            "project a random texture onto the scene",
-            grid_shape,
-        )
+    if (reason := _texture_reason(lf, rf)) is not None:
+        return _all_invalid((h, w), reason, grid_shape)
 
     opts = dict(
         widths=widths, factors=factors, patch=patch, band=band, vertical_range=int(vertical_range),
@@ -227,18 +212,67 @@ def match(
     )
     vguide = _vertical_guide(heights, (h, w)) if heights is not None else None
     lv = _match_levels(lf, rf, dmin, dmax, vguide=vguide, **opts)
+    return _finish(
+        lv, (h, w), left_right_check=left_right_check, speckle_size=speckle_size, fill=fill, grid_shape=grid_shape
+    )
+
+
+def _checked_pair(
+    left: ArrayLike,
+    right: ArrayLike,
+    min_disparity: int,
+    max_disparity: int,
+    vertical_range: int,
+    widths: tuple[float, ...],
+    band: int,
+    subpixel: str,
+) -> tuple[NDArray[np.float32], NDArray[np.float32], list[int]]:
+    """The pair as float32 images and each scale's reduction factor, or InputError naming what is wrong."""
+    lf = as_image(left, name="left")
+    rf = as_image(right, name="right")
+    if lf.shape != rf.shape:
+        msg = f"left and right images differ in size: {lf.shape} and {rf.shape}; give a pair of equal size"
+        raise InputError(msg)
+    if min(lf.shape) < 16:
+        msg = f"images of {lf.shape} are too small to match; give at least 16 × 16 pixels"
+        raise InputError(msg)
+    _check_options(min_disparity, max_disparity, vertical_range, widths, lf.shape[1], band, subpixel)
+    widths = tuple(float(x) for x in widths)
+    return lf, rf, [max(1, round(x / widths[-1])) for x in widths]
+
+
+def _texture_reason(left: NDArray[np.float32], right: NDArray[np.float32]) -> str | None:
+    """Why the pair cannot be matched for want of texture, or None."""
+    if _textureless(left) or _textureless(right):
+        which = "left" if _textureless(left) else "right"
+        return (
+            f"textureless pair: the {which} image has no contrast at the ∇²G scales; "
+            "project a random texture onto the scene"
+        )
+    return None
+
+
+def _finish(
+    lv: _Level | None,
+    shape: tuple[int, int],
+    *,
+    left_right_check: bool,
+    speckle_size: int,
+    fill: bool,
+    grid_shape: tuple[int, int],
+) -> DisparityMap:
+    """The finest level's matches, checked, cleaned of speckles and filled as asked, as a DisparityMap."""
     if lv is None:
         reason = "no scale found a distinct correlation peak (no usable texture?)"
-        return _all_invalid((h, w), reason, grid_shape)
+        return _all_invalid(shape, reason, grid_shape)
     valid = lv.valid.copy()
     if left_right_check and lv.consistent is not None:  # made by the match on the warped pair
         valid &= lv.consistent
     if speckle_size > 0:
         valid &= ~_speckles(lv.disparity, valid, int(speckle_size))
-    disparity = np.where(valid, lv.disparity, np.nan).astype(np.float32)
-    vertical = np.where(valid, lv.vertical, np.nan).astype(np.float32)
-    quality = np.where(valid, np.clip(2.0 * lv.agreement - 1.0, 0.0, 1.0), 0.0).astype(np.float32)
-    distinct = np.where(valid, lv.distinctiveness, np.nan).astype(np.float32)
+    disparity, vertical, quality, distinct = masked_maps(
+        lv.disparity, lv.vertical, lv.agreement, lv.distinctiveness, valid
+    )
     if fill and valid.any():
         disparity = fill_background(disparity, valid)
         vertical = fill_nearest(np.nan_to_num(vertical), valid)
@@ -611,10 +645,9 @@ def _band(
 
 def _speckles(disparity: NDArray[np.float32], valid: NDArray[np.bool_], size: int) -> NDArray[np.bool_]:
     """Valid pixels in 4-connected islands (steps of at most 1 px) of fewer than ``size`` pixels."""
-    none = np.iinfo(np.int16).min
-    fixed = np.where(valid, np.rint(np.clip(np.nan_to_num(disparity) * 16, -32000, 32000)), none).astype(np.int16)
-    cv2.filterSpeckles(fixed, none, size, 16)
-    return valid & (fixed == none)
+    fixed = speckle_codes(disparity, valid)
+    cv2.filterSpeckles(fixed, NO_CODE, size, 16)
+    return valid & (fixed == NO_CODE)
 
 
 def _grid(
@@ -626,15 +659,10 @@ def _grid(
     nx, ny = (int(x) for x in grid_shape)
     nx, ny = max(1, min(nx, w)), max(1, min(ny, h))
     ue, ve = np.linspace(0, w, nx + 1), np.linspace(0, h, ny + 1)
-    cu = np.minimum((np.arange(w) * nx) // w, nx - 1)
-    cv = np.minimum((np.arange(h) * ny) // h, ny - 1)
-    cell = (cv[:, None] * nx + cu[None, :])[valid]
-    n = np.bincount(cell, minlength=nx * ny)
-    sd = np.bincount(cell, weights=disparity[valid], minlength=nx * ny)
-    sq = np.bincount(cell, weights=quality[valid], minlength=nx * ny)
+    n, sd, sq = cell_sums(disparity, quality, valid, nx, ny)
     with np.errstate(invalid="ignore", divide="ignore"):
-        gd = np.where(n > 0, sd / n, np.nan).reshape(ny, nx).astype(np.float32)
-        gq = np.where(n > 0, sq / n, 0.0).reshape(ny, nx).astype(np.float32)
+        gd = np.where(n > 0, sd / n, np.nan).astype(np.float32)
+        gq = np.where(n > 0, sq / n, 0.0).astype(np.float32)
     return {
         "u": (0.5 * (ue[:-1] + ue[1:]) - 0.5).astype(np.float32),
         "v": (0.5 * (ve[:-1] + ve[1:]) - 0.5).astype(np.float32),
