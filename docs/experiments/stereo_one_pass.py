@@ -32,8 +32,9 @@ from numba import njit, prange
 
 from binpick.bench.scenes import bench_specs, load
 from binpick.bench.stereo import Rectification, _rectified, _speed_pair, bad2_pct, opencv_bm, true_disparity
+from binpick.io.scene import Scene
 from binpick.pipeline import calibrate_stereo
-from binpick.prism import search_range
+from binpick.prism import HeightTable, search_range
 from binpick.prism._kernels import EQUIANGULAR
 from binpick.prism._rounds import merge_round, residual_peaks
 from binpick.prism.fields import fill_nearest
@@ -65,7 +66,8 @@ def _own_guide(disparity: np.ndarray, ok: np.ndarray, factor: int) -> np.ndarray
 
 
 def one_pass(
-    left: np.ndarray, right: np.ndarray, dmin: int, dmax: int, table: object = None, guide: Guide = _own_guide
+    left: np.ndarray, right: np.ndarray, dmin: int, dmax: int, table: HeightTable | None = None,
+    guide: Guide = _own_guide,
 ) -> np.ndarray:
     """Disparity of the left image (NaN where none); ``table`` gives the vertical offsets of a raw pair."""
     lf, rf = (np.asarray(a, dtype=np.float32) for a in (left, right))
@@ -119,7 +121,7 @@ def _timing() -> None:
           f"{best['StereoBM'] * 1e3:.1f} ms (ratio {best['one pass'] / best['StereoBM']:.1f})")
 
 
-def _classes(sc: object, table: object) -> None:
+def _classes(sc: Scene, table: HeightTable) -> None:
     """Bad rate by class of pixel on one pile: the one pass and StereoBM."""
     t = sc.truth
     td = true_disparity(sc)

@@ -46,7 +46,7 @@ def _speckle_codes(disparity, valid, out):  # pragma: no cover - compiled
             x = disparity[v, u]
             x = np.float32(0.0) if np.isnan(x) else x * np.float32(16)
             x = min(max(x, np.float32(-32000)), np.float32(32000))
-            out[v, u] = np.int16(np.rint(x)) if valid[v, u] else np.int16(-32768)
+            out[v, u] = np.int16(np.rint(x)) if valid[v, u] else np.int16(NO_CODE)
 
 
 def speckle_codes_numba(disparity: _F32, valid: NDArray[np.bool_]) -> NDArray[np.int16]:
@@ -159,7 +159,7 @@ def _cell_sums(disparity, quality, valid, nx, ny, n, sd, sq):  # pragma: no cove
 def cell_sums_numba(
     disparity: _F32, quality: _F32, valid: NDArray[np.bool_], nx: int, ny: int
 ) -> tuple[NDArray[np.float64], NDArray[np.float64], NDArray[np.float64]]:
-    """The compiled twin of :func:`cell_sums_numpy` (same signature; sums equal to rounding)."""
+    """The compiled twin of :func:`cell_sums_numpy` (same signature, same sums: pixels added in the same order)."""
     outs = [np.zeros((ny, nx), np.float64) for _ in range(3)]
     c = np.ascontiguousarray
     _cell_sums(c(disparity), c(quality), c(valid, dtype=np.bool_), int(nx), int(ny), *outs)

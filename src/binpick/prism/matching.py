@@ -237,8 +237,7 @@ def _checked_pair(
         msg = f"images of {lf.shape} are too small to match; give at least 16 × 16 pixels"
         raise InputError(msg)
     _check_options(min_disparity, max_disparity, vertical_range, widths, lf.shape[1], band, subpixel)
-    widths = tuple(float(x) for x in widths)
-    return lf, rf, [max(1, round(x / widths[-1])) for x in widths]
+    return lf, rf, [max(1, round(float(x) / float(widths[-1]))) for x in widths]
 
 
 def _texture_reason(left: NDArray[np.float32], right: NDArray[np.float32]) -> str | None:
