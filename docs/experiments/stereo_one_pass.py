@@ -12,12 +12,13 @@ searches ±4 px of residual disparity for every pixel at once with the rounds' r
 (:func:`binpick.prism._rounds.residual_peaks`), left-right checked in the warped frame. The ∇²G is the
 5-point Laplacian of a Gaussian blur cut at 3 σ (a third of the exact operator's time).
 
-It prints the one pass's time beside StereoBM's in the same process (best of seven, interleaved), and
-bad-2 on the five piles (PRISM on the raw pairs with their height tables, as the bench runs it):
-the one pass as it is, and with the true disparity (block-averaged) handed to it as the coarser
-scale's answer at one scale or at both — which says whether the fine search or the guide limits it;
-then, on the first matte pile, the bad rate on the floor, the bin's walls and the parts, beside StereoBM
-on the pair rectified from the true cameras.
+It prints the one pass's time beside StereoBM's in the same process (best of seven, interleaved); on the
+first matte pile, the bad rate on the floor, the bin's walls and the parts, beside StereoBM on the pair
+rectified from the true cameras; and bad-2 on the five piles (PRISM on the raw pairs with their height
+tables, as the bench runs it): the one pass as it is, then with the true disparity (block-averaged) handed
+to it as the coarser scale's answer — at one scale or at both, which says whether the fine search or the
+guide limits it, and at both only where the bin's walls (or walls and floor) are seen, as a model of a
+calibrated bin would give them.
 """
 
 from __future__ import annotations
@@ -121,13 +122,37 @@ def _timing() -> None:
           f"{best['StereoBM'] * 1e3:.1f} ms (ratio {best['one pass'] / best['StereoBM']:.1f})")
 
 
+def _bin_masks(sc: Scene) -> tuple[np.ndarray, np.ndarray]:
+    """The left pixels that see the bin's floor and its walls."""
+    inst = np.asarray(sc.truth["stereo/left/instances"])
+    floor = (inst == 0) & (np.abs(np.asarray(sc.truth["stereo/left/points"])[..., 2]) < 1)
+    return floor, (inst == 0) & ~floor
+
+
+def truth_guide(td: np.ndarray, scales: tuple[int, ...], where: np.ndarray | None = None) -> Guide:
+    """A guide that is the true disparity at ``scales`` (on the ``where`` pixels only, if given)."""
+    known = np.isfinite(td) if where is None else where & np.isfinite(td)
+    filled = fill_nearest(np.nan_to_num(td).astype(np.float32), known)
+
+    def guide(d: np.ndarray, ok: np.ndarray, factor: int) -> np.ndarray:
+        own = _own_guide(d, ok, factor)
+        if factor not in scales:
+            return own
+        size = (d.shape[1], d.shape[0])
+        truth = cv2.resize(filled, size, interpolation=cv2.INTER_AREA) / factor
+        if where is None:
+            return truth
+        inside = cv2.resize(known.astype(np.float32), size, interpolation=cv2.INTER_AREA) > 0.5
+        return np.where(inside, truth, own).astype(np.float32)
+
+    return guide
+
+
 def _classes(sc: Scene, table: HeightTable) -> None:
     """Bad rate by class of pixel on one pile: the one pass and StereoBM."""
-    t = sc.truth
     td = true_disparity(sc)
-    inst = np.asarray(t["stereo/left/instances"])
-    floor = (inst == 0) & (np.abs(np.asarray(t["stereo/left/points"])[..., 2]) < 1)
-    classes = {"floor": floor, "bin walls": (inst == 0) & ~floor, "parts": inst > 0}
+    floor, walls = _bin_masks(sc)
+    classes = {"floor": floor, "bin walls": walls, "parts": np.asarray(sc.truth["stereo/left/instances"]) > 0}
     left, right = sc.images["stereo/left"], sc.images["stereo/right"]
     lo, hi = table.search_range
     rect = Rectification(sc.cameras["stereo/left"], sc.cameras["stereo/right"])
@@ -146,27 +171,24 @@ def main() -> None:
     for spec in (s for s in bench_specs() if s.kind == "pile"):
         sc = load(spec)
         td = true_disparity(sc)
-        piles.append((sc.images["stereo/left"], sc.images["stereo/right"], td, calibrate_stereo(sc)))
+        piles.append((sc.images["stereo/left"], sc.images["stereo/right"], td, calibrate_stereo(sc), _bin_masks(sc)))
         if len(piles) == 1:
             _classes(sc, piles[0][3])
 
-    def truth_at(scales: tuple[int, ...], td: np.ndarray) -> Guide:
-        filled = fill_nearest(np.nan_to_num(td).astype(np.float32), np.isfinite(td))
-
-        def guide(d: np.ndarray, ok: np.ndarray, factor: int) -> np.ndarray:
-            if factor not in scales:
-                return _own_guide(d, ok, factor)
-            return cv2.resize(filled, (d.shape[1], d.shape[0]), interpolation=cv2.INTER_AREA) / factor
-
-        return guide
-
     print("bad-2 % on the five bench piles (PRISM's defaults: see binpick bench stereo)")
-    for name, scales in (("one pass", ()), ("true answer of the coarsest scale", (4,)),
-                         ("true answer of the middle scale", (2,)), ("true answer of both", (4, 2))):
+    rows: tuple[tuple[str, Callable[..., Guide]], ...] = (
+        ("one pass", lambda td, masks: _own_guide),
+        ("true answer of the coarsest scale", lambda td, masks: truth_guide(td, (4,))),
+        ("true answer of the middle scale", lambda td, masks: truth_guide(td, (2,))),
+        ("true answer of both", lambda td, masks: truth_guide(td, (4, 2))),
+        ("both true where a wall is seen", lambda td, masks: truth_guide(td, (4, 2), masks[1])),
+        ("both true where the bin is seen", lambda td, masks: truth_guide(td, (4, 2), masks[0] | masks[1])),
+    )
+    for name, make in rows:
         rates = []
-        for left, right, td, table in piles:
+        for left, right, td, table, masks in piles:
             lo, hi = table.search_range
-            d = one_pass(left, right, lo, hi, table, truth_at(scales, td))
+            d = one_pass(left, right, lo, hi, table, make(td, masks))
             rates.append(bad2_pct(d, td, np.isfinite(td)))
         print(f"{name:36s} mean {np.mean(rates):5.1f}  " + " ".join(f"{r:5.1f}" for r in rates))
 
