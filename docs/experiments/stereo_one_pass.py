@@ -18,7 +18,8 @@ rectified from the true cameras; and bad-2 on the five piles (PRISM on the raw p
 tables, as the bench runs it): the one pass as it is, then with the true disparity (block-averaged) handed
 to it as the coarser scale's answer — at one scale or at both, which says whether the fine search or the
 guide limits it, and at both only where the bin's walls (or walls and floor) are seen, as a model of a
-calibrated bin would give them.
+calibrated bin would give them; last, with such a model (``bin_disparity``: the bin of ``meta['bin']``
+seen through the two cameras) taken as what no match may lie behind (``bin_guide``).
 """
 
 from __future__ import annotations
@@ -33,6 +34,7 @@ from numba import njit, prange
 
 from binpick.bench.scenes import bench_specs, load
 from binpick.bench.stereo import Rectification, _rectified, _speed_pair, bad2_pct, opencv_bm, true_disparity
+from binpick.geometry import Camera
 from binpick.io.scene import Scene
 from binpick.pipeline import calibrate_stereo
 from binpick.prism import HeightTable, search_range
@@ -148,6 +150,50 @@ def truth_guide(td: np.ndarray, scales: tuple[int, ...], where: np.ndarray | Non
     return guide
 
 
+def bin_disparity(left: Camera, right: Camera, size: list[float], wall: float) -> np.ndarray:
+    """Disparity of the bin's floor, inner walls and rim at each left pixel (NaN off the bin), px.
+
+    The bin of ``meta['bin']``: inner ``size = (x, y, height)`` mm centred on the world origin, floor at
+    ``z = 0``, walls ``wall`` mm thick. Each left pixel's ray meets the first of those faces; that point,
+    projected into the right camera, gives the disparity.
+    """
+    ax, ay, h = size[0] / 2, size[1] / 2, float(size[2])
+    uv = left.pixel_grid()
+    rays = left.pixel_rays(uv) @ left.pose.rotation  # world directions
+    c = left.center
+    first = np.full(uv.shape[:2], np.inf)
+    points = np.full((*uv.shape[:2], 3), np.nan)
+    on_floor = lambda p: (np.abs(p[..., 0]) <= ax) & (np.abs(p[..., 1]) <= ay)  # noqa: E731
+    faces = [(2, 0.0, on_floor)]
+    for side in (-1.0, 1.0):
+        faces.append((0, side * ax, lambda p: (np.abs(p[..., 1]) <= ay) & (p[..., 2] >= 0) & (p[..., 2] <= h)))
+        faces.append((1, side * ay, lambda p: (np.abs(p[..., 0]) <= ax) & (p[..., 2] >= 0) & (p[..., 2] <= h)))
+    faces.append((2, h, lambda p: (np.abs(p[..., 0]) <= ax + wall) & (np.abs(p[..., 1]) <= ay + wall) & ~on_floor(p)))
+    for axis, value, inside in faces:
+        with np.errstate(divide="ignore", invalid="ignore"):
+            t = (value - c[axis]) / rays[..., axis]
+        p = c + t[..., None] * rays
+        nearer = (t > 0) & (t < first) & inside(p)
+        first = np.where(nearer, t, first)
+        points[nearer] = p[nearer]
+    return (uv[..., 0] - right.project(points)[..., 0]).astype(np.float32)
+
+
+def bin_guide(prior: np.ndarray) -> Guide:
+    """The scale's own guide, but the bin's disparity where it has no match or a match behind the bin."""
+    known = np.isfinite(prior)
+    filled = np.nan_to_num(prior).astype(np.float32)
+
+    def guide(d: np.ndarray, ok: np.ndarray, factor: int) -> np.ndarray:
+        own = _own_guide(d, ok, factor)
+        size = (d.shape[1], d.shape[0])
+        bin_d = cv2.resize(filled, size, interpolation=cv2.INTER_AREA) / factor
+        seen = cv2.resize(known.astype(np.float32), size, interpolation=cv2.INTER_AREA) > 0.99
+        return np.where(seen & (~ok | (own < bin_d - 1.0 / factor)), bin_d, own).astype(np.float32)
+
+    return guide
+
+
 def _classes(sc: Scene, table: HeightTable) -> None:
     """Bad rate by class of pixel on one pile: the one pass and StereoBM."""
     td = true_disparity(sc)
@@ -171,24 +217,27 @@ def main() -> None:
     for spec in (s for s in bench_specs() if s.kind == "pile"):
         sc = load(spec)
         td = true_disparity(sc)
-        piles.append((sc.images["stereo/left"], sc.images["stereo/right"], td, calibrate_stereo(sc), _bin_masks(sc)))
+        bin_d = bin_disparity(sc.cameras["stereo/left"], sc.cameras["stereo/right"], **sc.meta["bin"])
+        pair = (sc.images["stereo/left"], sc.images["stereo/right"])
+        piles.append((*pair, td, calibrate_stereo(sc), _bin_masks(sc), bin_d))
         if len(piles) == 1:
             _classes(sc, piles[0][3])
 
     print("bad-2 % on the five bench piles (PRISM's defaults: see binpick bench stereo)")
     rows: tuple[tuple[str, Callable[..., Guide]], ...] = (
-        ("one pass", lambda td, masks: _own_guide),
-        ("true answer of the coarsest scale", lambda td, masks: truth_guide(td, (4,))),
-        ("true answer of the middle scale", lambda td, masks: truth_guide(td, (2,))),
-        ("true answer of both", lambda td, masks: truth_guide(td, (4, 2))),
-        ("both true where a wall is seen", lambda td, masks: truth_guide(td, (4, 2), masks[1])),
-        ("both true where the bin is seen", lambda td, masks: truth_guide(td, (4, 2), masks[0] | masks[1])),
+        ("one pass", lambda td, masks, bin_d: _own_guide),
+        ("true answer of the coarsest scale", lambda td, masks, bin_d: truth_guide(td, (4,))),
+        ("true answer of the middle scale", lambda td, masks, bin_d: truth_guide(td, (2,))),
+        ("true answer of both", lambda td, masks, bin_d: truth_guide(td, (4, 2))),
+        ("both true where a wall is seen", lambda td, masks, bin_d: truth_guide(td, (4, 2), masks[1])),
+        ("both true where the bin is seen", lambda td, masks, bin_d: truth_guide(td, (4, 2), masks[0] | masks[1])),
+        ("the bin's model under the guide", lambda td, masks, bin_d: bin_guide(bin_d)),
     )
     for name, make in rows:
         rates = []
-        for left, right, td, table, masks in piles:
+        for left, right, td, table, masks, bin_d in piles:
             lo, hi = table.search_range
-            d = one_pass(left, right, lo, hi, table, make(td, masks))
+            d = one_pass(left, right, lo, hi, table, make(td, masks, bin_d))
             rates.append(bad2_pct(d, td, np.isfinite(td)))
         print(f"{name:36s} mean {np.mean(rates):5.1f}  " + " ".join(f"{r:5.1f}" for r in rates))
 
