@@ -152,3 +152,21 @@ def test_bin_walls_cover_every_cell_that_reaches_past_the_inner_face():
     assert walled.grid[row(-147.97), col] == 0.0
     assert walled.grid[row(0.03), col] == 0.0
     assert with_bin_walls(elev, None) is elev
+
+
+def test_the_bin_backdrop_option_matches_with_the_bin(lone_torus_640, monkeypatch):
+    seen = []
+    match = bp.prism.match
+
+    def spy(*args, **kwargs):
+        seen.append(kwargs.get("background"))
+        return match(*args, **kwargs)
+
+    monkeypatch.setattr(bp.prism, "match", spy)
+    result = bp.pipeline.run(lone_torus_640, Config().replace(**{"stereo.bin_backdrop": True}))
+    assert result.ok, result.reason
+    backdrop = seen[-1]
+    assert backdrop is not None and backdrop.shape == lone_torus_640.images["stereo/left"].shape[:2]
+    assert np.isfinite(backdrop).mean() > 0.5  # the bin fills most of the view
+    bp.pipeline.run(lone_torus_640, Config(concurrent=False))
+    assert seen[-1] is None  # off by default

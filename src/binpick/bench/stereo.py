@@ -20,7 +20,9 @@ Cases
 Methods: ``prism`` (``binpick.prism.match`` defaults, ``vertical_range=0`` on rectified pairs like the
 peers), ``prism_filled`` (the same with ``fill=True``: every pixel gets a disparity), ``prism_rounds1``
 (one round of the warped match, ``rounds=1``: what growing matches into slanted surfaces costs and gives;
-speed and ``sim/...`` cases), ``prism_vertical1`` (speed only: a vertical search of 1 px), ``opencv_bm``
+speed and ``sim/...`` cases), ``prism_bin`` (``sim/...`` only: the defaults with the bin's disparity as
+``background``, :func:`binpick.prism.bin_disparity`), ``prism_vertical1`` (speed only: a vertical search of
+1 px), ``opencv_bm``
 (block 15) and ``opencv_sgbm`` (block 5, P1 = 8·25, P2 = 32·25, uniqueness 10, speckle 100/2, LR 1).
 All methods run on the same 8-bit images; times include everything each method does.
 """
@@ -39,7 +41,7 @@ from numpy.typing import ArrayLike, NDArray
 from binpick.bench import record
 from binpick.geometry import Camera
 from binpick.io.scene import Scene
-from binpick.prism import HeightTable, match, search_range
+from binpick.prism import HeightTable, bin_disparity, match, search_range
 
 __all__ = [
     "Rectification", "bad2_pct", "opencv_bm", "opencv_sgbm", "pile_records", "records", "scene_records",
@@ -92,7 +94,7 @@ def opencv_sgbm(
 
 
 def _prism(
-    fill: bool, vertical_range: int, table: HeightTable | None = None, **options: int
+    fill: bool, vertical_range: int, table: HeightTable | None = None, **options: object
 ) -> Callable[..., NDArray[np.float32]]:
     def run(left: ArrayLike, right: ArrayLike, *, min_disparity: int, max_disparity: int) -> NDArray[np.float32]:
         dm = match(
@@ -302,10 +304,12 @@ def scene_records(scene: Scene, case: str = "sim/pile", *, repeats: int = 1) -> 
     seen = np.asarray(scene.truth["stereo/visible_right"], dtype=bool)
     th = np.where(seen, np.asarray(scene.truth["stereo/left/points"])[..., 2], np.nan)
     lo, hi = table.search_range
+    cameras = (scene.cameras["stereo/left"], scene.cameras["stereo/right"])
+    bin_spec = scene.meta.get("bin")
     yield from pile_records(
         scene.images["stereo/left"], scene.images["stereo/right"], td, th, table,
-        min_disparity=lo, max_disparity=hi, case=case, repeats=repeats,
-        cameras=(scene.cameras["stereo/left"], scene.cameras["stereo/right"]),
+        min_disparity=lo, max_disparity=hi, case=case, repeats=repeats, cameras=cameras,
+        backdrop=bin_disparity(*cameras, bin_spec) if bin_spec else None,
     )
 
 
@@ -322,6 +326,7 @@ def pile_records(
     case: str = "sim/pile",
     repeats: int = 1,
     cameras: tuple[Camera, Camera] | None = None,
+    backdrop: ArrayLike | None = None,
 ) -> Iterator[dict]:
     """Figures for one simulated pile with ground truth.
 
@@ -345,6 +350,9 @@ def pile_records(
         the remap included in their seconds), over the rectified disparities of the table's plate
         heights widened as PRISM's range is (-4, +8 px), and their figures are taken in the raw left
         image, heights by triangulation.
+    backdrop : (H, W) array_like, optional
+        The bin's disparity (:func:`binpick.prism.bin_disparity`); given, ``prism_bin`` runs PRISM's
+        defaults with it as ``background``.
 
     Yields
     ------
@@ -363,6 +371,8 @@ def pile_records(
         "prism_rounds1": _prism(False, vertical_range, table, rounds=1),
         "opencv_bm": opencv_bm, "opencv_sgbm": opencv_sgbm,
     }
+    if backdrop is not None:
+        methods["prism_bin"] = _prism(False, vertical_range, table, background=np.asarray(backdrop))
     rect = Rectification(*cameras) if cameras is not None else None
     for mname, fn in methods.items():
         if rect is not None and mname.startswith("opencv"):

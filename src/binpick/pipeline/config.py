@@ -49,6 +49,9 @@ class StereoConfig:
     """Most rounds of the same on the middle scale, before it guides the finest; 0: none."""
     grid_step: float = 2.0
     """Spacing of the elevation map's world XY grid, mm."""
+    bin_backdrop: bool = False
+    """Match with the bin's disparity as what nothing lies behind, when the bundle knows the bin
+    (``meta['bin']``) and the right camera (``binpick.prism.bin_disparity``); off until evaluated on picks."""
 
     def __post_init__(self) -> None:
         if self.rounds < 1:

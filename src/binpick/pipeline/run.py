@@ -197,6 +197,10 @@ def run(
         lo, hi = tables.heights.search_range
         dmin = cfg.stereo.min_disparity if cfg.stereo.min_disparity is not None else lo
         dmax = cfg.stereo.max_disparity if cfg.stereo.max_disparity is not None else hi
+        bin_spec = scene.meta.get("bin")
+        backdrop = None
+        if cfg.stereo.bin_backdrop and bin_spec and "stereo/right" in scene.cameras:
+            backdrop = prism.bin_disparity(left, scene.cameras["stereo/right"], bin_spec)
         disp = prism.match(
             scene.images["stereo/left"],
             scene.images["stereo/right"],
@@ -205,6 +209,7 @@ def run(
             heights=tables.heights,
             rounds=cfg.stereo.rounds,
             guide_rounds=cfg.stereo.guide_rounds,
+            background=backdrop,
         )
         t1 = time.perf_counter()
         elev = tables.heights.elevation(disp, grid_step=cfg.stereo.grid_step, camera=left)

@@ -5,6 +5,7 @@ coarse guiding the fine; ``calibrate_heights`` measures the tables that turn dis
 a flat plate at known heights; ``HeightTable.elevation`` makes the elevation map.
 """
 
+from binpick.prism.backdrop import bin_disparity
 from binpick.prism.filters import laplacian_of_gaussian, pack_signs
 from binpick.prism.heights import DEFAULT_PLATE_HEIGHTS, HeightTable, calibrate_heights, load_heights, search_range
 from binpick.prism.maps import DisparityMap, ElevationMap
@@ -16,6 +17,7 @@ __all__ = [
     "DisparityMap",
     "ElevationMap",
     "HeightTable",
+    "bin_disparity",
     "calibrate_heights",
     "laplacian_of_gaussian",
     "load_heights",

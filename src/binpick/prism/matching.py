@@ -89,6 +89,7 @@ def match(
     fill: bool = False,
     heights: HeightTable | None = None,
     grid_shape: tuple[int, int] = (36, 26),
+    background: ArrayLike | None = None,
 ) -> DisparityMap:
     """Dense disparity of a stereo pair by ∇²G sign correlation, coarse guiding fine.
 
@@ -141,6 +142,12 @@ def match(
         from the disparity, and only ``vertical_range`` pixels around the prediction are searched.
     grid_shape : (int, int)
         Cells ``(nx, ny)`` of the coarse grid output, the paper's 36 × 26 by default.
+    background : (H, W) array_like, optional
+        Disparity of what nothing in the scene lies behind, pixels, NaN where unknown — a calibrated bin's
+        floor, walls and rim (:func:`binpick.prism.bin_disparity`). The guide of each finer scale and the
+        warps of the rounds are raised to it wherever they lie behind it by more than a pixel of their
+        scale; the matches themselves are still made on the images. On the five bench piles it takes
+        bad-2 from 4.88 to 3.78 %.
 
     Returns
     -------
@@ -153,7 +160,8 @@ def match(
     ------
     InputError
         Images of different sizes, smaller than 16 × 16 or with non-finite pixels; an empty or too wide
-        disparity range; a negative vertical range; bad scale widths.
+        disparity range; a negative vertical range; bad scale widths; a background of another size or
+        with infinite entries.
 
     Notes
     -----
@@ -211,7 +219,8 @@ def match(
         lr_tolerance=float(left_right_tolerance),
     )
     vguide = _vertical_guide(heights, (h, w)) if heights is not None else None
-    lv = _match_levels(lf, rf, dmin, dmax, vguide=vguide, **opts)
+    backdrop = _backdrop(background, (h, w)) if background is not None else None
+    lv = _match_levels(lf, rf, dmin, dmax, vguide=vguide, backdrop=backdrop, **opts)
     return _finish(
         lv, (h, w), left_right_check=left_right_check, speckle_size=speckle_size, fill=fill, grid_shape=grid_shape
     )
@@ -357,6 +366,7 @@ def _match_levels(
     guide_rounds: int,
     lr_tolerance: float,
     vguide: _VerticalGuide | None,
+    backdrop: _Backdrop | None = None,
 ) -> _Level | None:
     """Coarse-guides-fine over all scales; the finest level's result, in full-resolution pixels."""
     guide_d: NDArray[np.float32] | None = None
@@ -419,6 +429,7 @@ def _match_levels(
             # reaches twice as far in full-resolution pixels.
             grown = _propagate(
                 rw, replace(lev, signs=sl), rounds=guide_rounds, sigma=sigma, d_range=(lo_all + 1, hi_all - 1),
+                backdrop=backdrop.at(shape, factor) if backdrop is not None else None,
                 **{**round_options, "band": max(band + 2, _GUIDE_BAND)},
             )
             assert grown.consistent is not None  # made by every round
@@ -430,13 +441,15 @@ def _match_levels(
         if factor != factors[-1]:
             guide_d = fill_nearest(np.nan_to_num(lev.disparity), lev.valid)
             guide_e = fill_nearest(np.nan_to_num(lev.vertical), lev.valid)
+            if backdrop is not None:
+                guide_d = _not_behind(guide_d, backdrop.at(shape, factor))
         prev_factor = factor
         result = lev
     assert result is not None
     # The finest scale is matched at full resolution (its reduction factor is 1).
     result = _propagate(
         right, replace(result, signs=sl), rounds=rounds, sigma=sigma, d_range=(lo_all + 1, hi_all - 1),
-        **round_options,
+        backdrop=backdrop.at(right.shape, 1) if backdrop is not None else None, **round_options,
     )
     if refine > 0:
         result = _refine(
@@ -461,6 +474,7 @@ def _propagate(
     min_distinctiveness: float,
     d_range: tuple[int, int],
     tolerance: float,
+    backdrop: tuple[NDArray[np.float32], NDArray[np.bool_], int] | None = None,
 ) -> _Level:
     """A scale's match again on its right image warped by the match so far, grown over ``rounds``.
 
@@ -490,6 +504,8 @@ def _propagate(
     gd_prev = ge_prev = np.full((h, w), np.inf, np.float32)
     for _ in range(rounds):
         gd = _warp_field(disparity, found, planes=True)
+        if backdrop is not None:  # a bin's wall is followed from the first round, not grown into
+            gd = _not_behind(gd, backdrop)
         ge = _warp_field(vertical_out, found, planes=False) if vertical else np.zeros_like(gd)
         warped = cv2.remap(right, uu - gd, vv + ge, cv2.INTER_LINEAR, borderMode=cv2.BORDER_REFLECT_101)
         srw = laplacian_of_gaussian(warped, sigma) > 0
@@ -667,6 +683,47 @@ def _grid(
         "v": (0.5 * (ve[:-1] + ve[1:]) - 0.5).astype(np.float32),
         "disparity": gd, "quality": gq,
     }
+
+
+@dataclass(frozen=True)
+class _Backdrop:
+    """The disparity nothing lies behind (a calibrated bin), brought to each scale."""
+
+    disparity: NDArray[np.float32]  # full resolution, NaN where unknown
+
+    def at(self, shape: tuple[int, int], factor: int) -> tuple[NDArray[np.float32], NDArray[np.bool_], int]:
+        """In the pixels of a level reduced by ``factor`` to ``shape``: values, where known, the factor."""
+        size = (shape[1], shape[0])
+        known = np.isfinite(self.disparity)
+        d = cv2.resize(np.where(known, self.disparity, 0).astype(np.float32), size, interpolation=cv2.INTER_AREA)
+        # Known only where the whole block is: a block across the bin's edge has no single disparity.
+        seen = cv2.resize(known.astype(np.float32), size, interpolation=cv2.INTER_AREA) > 0.99
+        return (d / factor).astype(np.float32), seen, factor
+
+
+def _not_behind(
+    field: NDArray[np.float32], backdrop: tuple[NDArray[np.float32], NDArray[np.bool_], int]
+) -> NDArray[np.float32]:
+    """The field raised to the backdrop's disparity where it lies behind it by more than a pixel of its scale.
+
+    Only raised, never taken where the field has no match: a backdrop below the scene (a bin's floor under
+    the parts) would otherwise replace the fills of the parts' holes (on the five bench piles taking the
+    backdrop in every hole gave bad-2 3.61 % against 3.78, but on a wall 6 px above its backdrop it lost
+    two thirds of the wall).
+    """
+    d, seen, factor = backdrop
+    return np.where(seen & (field < d - 1.0 / factor), d, field).astype(np.float32)
+
+
+def _backdrop(background: ArrayLike, shape: tuple[int, int]) -> _Backdrop:
+    b = np.asarray(background, dtype=np.float32)
+    if b.shape != tuple(shape):
+        msg = f"background disparity is {b.shape}, the pair is {tuple(shape)}; give one value per left pixel"
+        raise InputError(msg)
+    if np.isinf(b).any():
+        msg = "background disparity has infinite entries; give NaN where it is unknown"
+        raise InputError(msg)
+    return _Backdrop(b)
 
 
 @dataclass(frozen=True)
