@@ -18,8 +18,8 @@ rectified from the true cameras; and bad-2 on the five piles (PRISM on the raw p
 tables, as the bench runs it): the one pass as it is, then with the true disparity (block-averaged) handed
 to it as the coarser scale's answer — at one scale or at both, which says whether the fine search or the
 guide limits it, and at both only where the bin's walls (or walls and floor) are seen, as a model of a
-calibrated bin would give them; last, with such a model (``bin_disparity``: the bin of ``meta['bin']``
-seen through the two cameras) taken as what no match may lie behind (``bin_guide``).
+calibrated bin would give them; last, with such a model (:func:`binpick.prism.bin_disparity`: the bin of
+``meta['bin']`` seen through the two cameras) taken as what no match may lie behind (``bin_guide``).
 """
 
 from __future__ import annotations
@@ -34,10 +34,9 @@ from numba import njit, prange
 
 from binpick.bench.scenes import bench_specs, load
 from binpick.bench.stereo import Rectification, _rectified, _speed_pair, bad2_pct, opencv_bm, true_disparity
-from binpick.geometry import Camera
 from binpick.io.scene import Scene
 from binpick.pipeline import calibrate_stereo
-from binpick.prism import HeightTable, search_range
+from binpick.prism import HeightTable, bin_disparity, search_range
 from binpick.prism._kernels import EQUIANGULAR
 from binpick.prism._rounds import merge_round, residual_peaks
 from binpick.prism.fields import fill_nearest
@@ -150,35 +149,6 @@ def truth_guide(td: np.ndarray, scales: tuple[int, ...], where: np.ndarray | Non
     return guide
 
 
-def bin_disparity(left: Camera, right: Camera, size: list[float], wall: float) -> np.ndarray:
-    """Disparity of the bin's floor, inner walls and rim at each left pixel (NaN off the bin), px.
-
-    The bin of ``meta['bin']``: inner ``size = (x, y, height)`` mm centred on the world origin, floor at
-    ``z = 0``, walls ``wall`` mm thick. Each left pixel's ray meets the first of those faces; that point,
-    projected into the right camera, gives the disparity.
-    """
-    ax, ay, h = size[0] / 2, size[1] / 2, float(size[2])
-    uv = left.pixel_grid()
-    rays = left.pixel_rays(uv) @ left.pose.rotation  # world directions
-    c = left.center
-    first = np.full(uv.shape[:2], np.inf)
-    points = np.full((*uv.shape[:2], 3), np.nan)
-    on_floor = lambda p: (np.abs(p[..., 0]) <= ax) & (np.abs(p[..., 1]) <= ay)  # noqa: E731
-    faces = [(2, 0.0, on_floor)]
-    for side in (-1.0, 1.0):
-        faces.append((0, side * ax, lambda p: (np.abs(p[..., 1]) <= ay) & (p[..., 2] >= 0) & (p[..., 2] <= h)))
-        faces.append((1, side * ay, lambda p: (np.abs(p[..., 0]) <= ax) & (p[..., 2] >= 0) & (p[..., 2] <= h)))
-    faces.append((2, h, lambda p: (np.abs(p[..., 0]) <= ax + wall) & (np.abs(p[..., 1]) <= ay + wall) & ~on_floor(p)))
-    for axis, value, inside in faces:
-        with np.errstate(divide="ignore", invalid="ignore"):
-            t = (value - c[axis]) / rays[..., axis]
-        p = c + t[..., None] * rays
-        nearer = (t > 0) & (t < first) & inside(p)
-        first = np.where(nearer, t, first)
-        points[nearer] = p[nearer]
-    return (uv[..., 0] - right.project(points)[..., 0]).astype(np.float32)
-
-
 def bin_guide(prior: np.ndarray) -> Guide:
     """The scale's own guide, but the bin's disparity where it has no match or a match behind the bin."""
     known = np.isfinite(prior)
@@ -217,7 +187,7 @@ def main() -> None:
     for spec in (s for s in bench_specs() if s.kind == "pile"):
         sc = load(spec)
         td = true_disparity(sc)
-        bin_d = bin_disparity(sc.cameras["stereo/left"], sc.cameras["stereo/right"], **sc.meta["bin"])
+        bin_d = bin_disparity(sc.cameras["stereo/left"], sc.cameras["stereo/right"], sc.meta["bin"])
         pair = (sc.images["stereo/left"], sc.images["stereo/right"])
         piles.append((*pair, td, calibrate_stereo(sc), _bin_masks(sc), bin_d))
         if len(piles) == 1:
