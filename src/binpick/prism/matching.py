@@ -388,6 +388,7 @@ def _match_levels(
         shape = lw.shape
         lo_all, hi_all = math.floor(dmin / factor) - 1, math.ceil(dmax / factor) + 1
         ev = math.ceil(vertical_range / factor)
+        level_backdrop = backdrop.at(shape, factor) if backdrop is not None else None
         if guide_d is None:
             d_lo = np.full(shape, lo_all, dtype=np.int32)
             d_n = np.full(shape, hi_all - lo_all + 1, dtype=np.int32)
@@ -429,8 +430,7 @@ def _match_levels(
             # reaches twice as far in full-resolution pixels.
             grown = _propagate(
                 rw, replace(lev, signs=sl), rounds=guide_rounds, sigma=sigma, d_range=(lo_all + 1, hi_all - 1),
-                backdrop=backdrop.at(shape, factor) if backdrop is not None else None,
-                **{**round_options, "band": max(band + 2, _GUIDE_BAND)},
+                backdrop=level_backdrop, **{**round_options, "band": max(band + 2, _GUIDE_BAND)},
             )
             assert grown.consistent is not None  # made by every round
             ok = grown.valid & grown.consistent
@@ -441,15 +441,15 @@ def _match_levels(
         if factor != factors[-1]:
             guide_d = fill_nearest(np.nan_to_num(lev.disparity), lev.valid)
             guide_e = fill_nearest(np.nan_to_num(lev.vertical), lev.valid)
-            if backdrop is not None:
-                guide_d = _not_behind(guide_d, backdrop.at(shape, factor))
+            if level_backdrop is not None:
+                guide_d = _not_behind(guide_d, level_backdrop)
         prev_factor = factor
         result = lev
     assert result is not None
     # The finest scale is matched at full resolution (its reduction factor is 1).
     result = _propagate(
         right, replace(result, signs=sl), rounds=rounds, sigma=sigma, d_range=(lo_all + 1, hi_all - 1),
-        backdrop=backdrop.at(right.shape, 1) if backdrop is not None else None, **round_options,
+        backdrop=level_backdrop, **round_options,
     )
     if refine > 0:
         result = _refine(
