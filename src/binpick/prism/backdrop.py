@@ -46,7 +46,7 @@ def bin_disparity(left: Camera, right: Camera, bin_spec: Mapping) -> NDArray[np.
         lx, ly, height = (float(v) for v in bin_spec["size"])
         wall = float(bin_spec["wall"])
     except (KeyError, TypeError, ValueError) as exc:
-        msg = f"bin_spec must give 'size' = (x, y, height) and 'wall' in mm, got {dict(bin_spec)!r}"
+        msg = f"bin_spec must give 'size' = (x, y, height) and 'wall' in mm, got {bin_spec!r}"
         raise InputError(msg) from exc
     if min(lx, ly, height) <= 0 or wall < 0:
         msg = f"the bin's size must be positive and its wall not negative, got size {bin_spec['size']}, wall {wall}"
