@@ -168,5 +168,5 @@ def test_the_bin_backdrop_option_matches_with_the_bin(lone_torus_640, monkeypatc
     backdrop = seen[-1]
     assert backdrop is not None and backdrop.shape == lone_torus_640.images["stereo/left"].shape[:2]
     assert np.isfinite(backdrop).mean() > 0.5  # the bin fills most of the view
-    bp.pipeline.run(lone_torus_640, Config(concurrent=False))
+    bp.pipeline.run(lone_torus_640)
     assert seen[-1] is None  # off by default

@@ -228,29 +228,24 @@ def test_middlebury_tsukuba_bad2() -> None:
     assert bad2 < 10.0, f"bad-2 {bad2:.1f} %"  # measured 6.9 % (SGBM here: about 4 %)
 
 
-def _wall_and_all_within_1px(seed: int, background: np.ndarray | None, offset: float = 0.0) -> tuple[float, float]:
-    left, right, d, _ = random_dot_pair((240, 320), seed=seed, vertical=False, field=wide_wall_field)
-    wall = np.zeros(d.shape, bool)
-    wall[12:-12, 102:178] = True
-    dm = bp.prism.match(
-        left, right, min_disparity=0, max_disparity=80, vertical_range=0, rounds=1, guide_rounds=0, refine=0,
-        background=None if background is None else d + offset,
-    )
-    ok = dm.valid & (np.abs(dm.disparity - d) <= 1.0)
-    return float(ok[wall].mean()), float(ok.mean())
-
-
 def test_a_background_raises_the_guide_onto_a_wall_and_a_loose_one_does_no_harm() -> None:
     # One round, no middle-scale rounds: the wall is not grown into, so what the backdrop gives shows.
     # Measured before writing the test: wall within 1 px 0.66/0.66/0.63 without, 0.65/0.77/0.68 with the
     # true field as the backdrop; with one 6 px below it, the whole pair 0.68/0.70/0.68 (0.66/0.65/0.65).
     gains, loose = [], []
     for seed in (0, 1, 2):
-        wall0, all0 = _wall_and_all_within_1px(seed, None)
-        wall1, _ = _wall_and_all_within_1px(seed, np.zeros(1))
-        _, all_loose = _wall_and_all_within_1px(seed, np.zeros(1), offset=-6.0)
-        gains.append(wall1 - wall0)
-        loose.append(all_loose - all0)
+        left, right, d, _ = random_dot_pair((240, 320), seed=seed, vertical=False, field=wide_wall_field)
+        wall = np.zeros(d.shape, bool)
+        wall[12:-12, 102:178] = True
+        within = {}
+        for offset in (None, 0.0, -6.0):  # no backdrop, the true field, the true field 6 px below
+            dm = bp.prism.match(
+                left, right, min_disparity=0, max_disparity=80, vertical_range=0, rounds=1, guide_rounds=0,
+                refine=0, background=None if offset is None else d + offset,
+            )
+            within[offset] = dm.valid & (np.abs(dm.disparity - d) <= 1.0)
+        gains.append(within[0.0][wall].mean() - within[None][wall].mean())
+        loose.append(within[-6.0].mean() - within[None].mean())
     assert np.mean(gains) > 0.03, f"wall gains {gains}"
     assert min(loose) > -0.01, f"a backdrop 6 px below the scene changed the map by {loose}"
 
@@ -266,6 +261,11 @@ def test_bin_disparity_of_a_rig_looking_down() -> None:
     # Outside the bin's rim there is nothing of the bin; the rim (850 mm away) is nearer than the floor.
     assert np.isnan(d[0, 0]) and np.isnan(d[-1, -1])
     assert np.nanmax(np.abs(d)) == pytest.approx(left.fx * 60 / 850, abs=0.05)
+    # Made once per rig and handed out read only; another rig gets its own.
+    assert bp.prism.bin_disparity(left, right, {"size": [400, 300, 150], "wall": 10}) is d and not d.flags.writeable
+    wider = bp.geometry.Camera.looking_at((90, 0, 1000), (90, 0, 0), width=160, height=120, fov_x_deg=60)
+    assert abs(abs(bp.prism.bin_disparity(left, wider, {"size": [400, 300, 150], "wall": 10})[59:61, 79:81].mean())
+               - left.fx * 90 / 1000) < 0.05
 
 
 def test_bad_backgrounds_and_bin_specs_are_refused() -> None:

@@ -15,6 +15,7 @@ import numpy as np
 
 from binpick import grasp
 from binpick.bench.stereo import true_disparity
+from binpick.eval import EvalSpec
 from binpick.pipeline import Config, Tables, calibrate_photometric, calibrate_stereo, run
 from binpick.pipeline.run import _gripper, _strategy, with_bin_walls
 from binpick.prism import DisparityMap
@@ -25,8 +26,9 @@ CASES = [(seed, PAPER, "the paper's configuration") for seed in (18, 19, 22, 27,
 
 
 def main() -> None:
+    spec = EvalSpec()
     for seed, options, label in CASES:
-        scene = make_scene(seed, 10, "torus", interreflection=False, width=640, height=480, spp=16)
+        scene = make_scene(seed, 10, spec.model, interreflection=False, **spec.rig_kwargs())  # as evaluate_scene
         cfg = Config().replace(**{**options, "grasp.strategy": "ring2d"})
         tables = Tables(calibrate_photometric(scene, cfg), calibrate_stereo(scene))
         result = run(scene, cfg, tables=tables)

@@ -24,7 +24,8 @@ speed and ``sim/...`` cases), ``prism_bin`` (``sim/...`` only: the defaults with
 ``background``, :func:`binpick.prism.bin_disparity`), ``prism_vertical1`` (speed only: a vertical search of
 1 px), ``opencv_bm``
 (block 15) and ``opencv_sgbm`` (block 5, P1 = 8·25, P2 = 32·25, uniqueness 10, speckle 100/2, LR 1).
-All methods run on the same 8-bit images; times include everything each method does.
+All methods run on the same 8-bit images; times include everything each method does, but not the
+calibrations they are given (PRISM's height tables, ``prism_bin``'s bin disparity: made once per rig).
 """
 
 from __future__ import annotations

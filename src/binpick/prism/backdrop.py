@@ -8,6 +8,7 @@ slant, the hardest surfaces in a pile for square patches — are followed from t
 
 from __future__ import annotations
 
+import json
 from collections.abc import Mapping
 
 import numpy as np
@@ -51,34 +52,54 @@ def bin_disparity(left: Camera, right: Camera, bin_spec: Mapping) -> NDArray[np.
     if min(lx, ly, height) <= 0 or wall < 0:
         msg = f"the bin's size must be positive and its wall not negative, got size {bin_spec['size']}, wall {wall}"
         raise InputError(msg)
+    # The bin's disparity depends on the rig alone, which does not move between picks, and a ray cast
+    # through every (undistorted) pixel takes a few tenths of a second: one per rig, read only.
+    key = (json.dumps([left.to_dict(), right.to_dict()], sort_keys=True), (lx, ly, height, wall))
+    if key not in _CACHE:
+        if len(_CACHE) >= 4:
+            _CACHE.pop(next(iter(_CACHE)))
+        _CACHE[key] = _bin_disparity(left, right, lx, ly, height, wall)
+    return _CACHE[key]
+
+
+_CACHE: dict[tuple, NDArray[np.float32]] = {}
+
+
+def _bin_disparity(
+    left: Camera, right: Camera, lx: float, ly: float, height: float, wall: float
+) -> NDArray[np.float32]:
     ax, ay = lx / 2, ly / 2
     uv = left.pixel_grid()
     rays = left.pixel_rays(uv) @ left.pose.rotation  # world directions of the left pixels' rays
     c = left.center
     first = np.full(uv.shape[:2], np.inf)
-    points = np.full((*uv.shape[:2], 3), np.nan)
 
-    def on_floor(p: NDArray) -> NDArray[np.bool_]:
-        return (np.abs(p[..., 0]) <= ax) & (np.abs(p[..., 1]) <= ay)
+    def coords(t: NDArray, axis: int) -> NDArray:
+        return c[axis] + t * rays[..., axis]
 
-    def on_wall_x(p: NDArray) -> NDArray[np.bool_]:
-        return (np.abs(p[..., 1]) <= ay) & (p[..., 2] >= 0) & (p[..., 2] <= height)
+    def on_floor(t: NDArray) -> NDArray[np.bool_]:
+        return (np.abs(coords(t, 0)) <= ax) & (np.abs(coords(t, 1)) <= ay)
 
-    def on_wall_y(p: NDArray) -> NDArray[np.bool_]:
-        return (np.abs(p[..., 0]) <= ax) & (p[..., 2] >= 0) & (p[..., 2] <= height)
+    def on_wall(t: NDArray, along: int, half: float) -> NDArray[np.bool_]:
+        z = coords(t, 2)
+        return (np.abs(coords(t, along)) <= half) & (z >= 0) & (z <= height)
 
-    def on_rim(p: NDArray) -> NDArray[np.bool_]:
-        return (np.abs(p[..., 0]) <= ax + wall) & (np.abs(p[..., 1]) <= ay + wall) & ~on_floor(p)
+    def on_rim(t: NDArray) -> NDArray[np.bool_]:
+        x, y = np.abs(coords(t, 0)), np.abs(coords(t, 1))
+        return (x <= ax + wall) & (y <= ay + wall) & ((x > ax) | (y > ay))
 
-    faces = [(2, 0.0, on_floor), (0, -ax, on_wall_x), (0, ax, on_wall_x), (1, -ay, on_wall_y), (1, ay, on_wall_y),
-             (2, height, on_rim)]
-    for axis, value, inside in faces:
+    faces = [
+        (2, 0.0, on_floor), (0, -ax, lambda t: on_wall(t, 1, ay)), (0, ax, lambda t: on_wall(t, 1, ay)),
+        (1, -ay, lambda t: on_wall(t, 0, ax)), (1, ay, lambda t: on_wall(t, 0, ax)), (2, height, on_rim),
+    ]
+    for axis, value, inside in faces:  # the nearest face each ray meets
         with np.errstate(divide="ignore", invalid="ignore"):
             t = (value - c[axis]) / rays[..., axis]
-        p = c + t[..., None] * rays
-        nearer = (t > 0) & (t < first) & inside(p)
-        first = np.where(nearer, t, first)
-        points[nearer] = p[nearer]
+        first = np.where((t > 0) & (t < first) & inside(t), t, first)
+    hit = np.isfinite(first)
+    points = np.where(hit[..., None], c + np.where(hit, first, 0)[..., None] * rays, np.nan)
     ur = right.project(points)
     seen = (ur[..., 0] >= 0) & (ur[..., 0] <= right.width - 1) & (ur[..., 1] >= 0) & (ur[..., 1] <= right.height - 1)
-    return np.where(seen, uv[..., 0] - ur[..., 0], np.nan).astype(np.float32)
+    out = np.where(seen, uv[..., 0] - ur[..., 0], np.nan).astype(np.float32)
+    out.setflags(write=False)
+    return out

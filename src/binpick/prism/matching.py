@@ -147,7 +147,7 @@ def match(
         floor, walls and rim (:func:`binpick.prism.bin_disparity`). The guide of each finer scale and the
         warps of the rounds are raised to it wherever they lie behind it by more than a pixel of their
         scale; the matches themselves are still made on the images. On the five bench piles it takes
-        bad-2 from 4.88 to 3.78 %.
+        the mean bad-2 from 4.88 to 3.78 % (``binpick bench stereo``, ``prism_bin``).
 
     Returns
     -------
