@@ -76,3 +76,23 @@ def test_a_folder_of_other_options_is_not_resumed(tmp_path):
     with pytest.raises(bp.errors.InputError, match="another --out folder"):
         run_eval(2, [2], out, other, workers=1)
     assert len(read_rows(out / "results.csv")) == 1
+
+
+def test_a_folder_made_with_other_defaults_or_rendering_is_not_resumed(tmp_path, monkeypatch):
+    from binpick.eval.scenario import setup_key
+
+    out = tmp_path / "ev"
+    out.mkdir()
+    header = "seed,objects,strategy,model,options,setup,lifted\n"
+    (out / "results.csv").write_text(header + f"0,2,ring3d,torus,,{setup_key(TINY)},True\n")
+    assert run_eval(1, [2], out, TINY, workers=1)  # the same setup: nothing to redo
+    wider = EvalSpec(strategies=("ring3d",), width=320, height=120, spp=2)
+    with pytest.raises(bp.errors.InputError, match="another setup"):
+        run_eval(2, [2], out, wider, workers=1)
+    # binpick's defaults changed since the rows were written: the same command is refused
+    config = bp.pipeline.Config
+    changed = config().replace(**{"stereo.rounds": config().stereo.rounds + 1})
+    monkeypatch.setattr(bp.pipeline, "Config", lambda: changed)
+    with pytest.raises(bp.errors.InputError, match="defaults have changed"):
+        run_eval(2, [2], out, TINY, workers=1)
+    assert len(read_rows(out / "results.csv")) == 1

@@ -46,7 +46,8 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
         help="evaluate strategies over many simulated piles on Dask (resumable)",
         description="For every scene: render a pile, run the pipeline with each strategy, execute each grasp in "
         "MuJoCo. Scenes run as tasks on a Dask LocalCluster (one worker per core) or an existing scheduler; "
-        "rows are appended to OUT/results.csv as scenes finish, so running the command again resumes.",
+        "rows are appended to OUT/results.csv as scenes finish, so running the command again resumes "
+        "(a folder made with other options, rendering or binpick defaults is refused).",
         epilog="examples:\n  binpick eval --scenes 20 --objects 10 --out eval10\n"
         "  binpick eval --scenes 200 --objects 5,10,15 --strategy simple,ring2d,ring3d --out eval\n"
         "  binpick eval --scenes 50 --scheduler tcp://10.0.0.5:8786 --out eval",

@@ -10,7 +10,7 @@ from dataclasses import asdict
 from pathlib import Path
 
 from binpick.errors import InputError
-from binpick.eval.scenario import EvalSpec, clear_bin, evaluate_scene, options_text
+from binpick.eval.scenario import EvalSpec, clear_bin, evaluate_scene, options_text, setup_key
 
 __all__ = ["CLEARING_FILE", "RESULTS_FILE", "done_tasks", "read_rows", "run_eval"]
 
@@ -37,10 +37,12 @@ def done_tasks(path: Path) -> set[tuple[int, int]]:
 
 
 def _prepare(path: Path, spec: EvalSpec) -> None:
-    """Refuse to resume a results file made with another model or other pipeline options, and drop
-    its error rows (their scenes are run again)."""
+    """Refuse to resume a results file made with another model, other pipeline options or another setup
+    (:func:`~binpick.eval.scenario.setup_key`: rendering, binpick's defaults), and drop its error rows
+    (their scenes are run again). Rows from before the setup was recorded are checked by model and options."""
     rows = read_rows(path)
     want = options_text(spec.options)
+    setup = setup_key(spec)
     for r in rows:
         if r.get("error"):
             continue
@@ -48,6 +50,12 @@ def _prepare(path: Path, spec: EvalSpec) -> None:
             msg = (
                 f"{path} holds results of model {r.get('model')!r} with options {r.get('options', '')!r}, not "
                 f"{spec.model!r} with {want!r}; give another --out folder, or the same --model and --set options"
+            )
+            raise InputError(msg)
+        if r.get("setup") and r["setup"] != setup:
+            msg = (
+                f"{path} holds results of another setup ({r['setup']}, this run's {setup}): other rendering "
+                "settings, or binpick's defaults have changed since; give another --out folder"
             )
             raise InputError(msg)
     kept = [r for r in rows if not r.get("error")]

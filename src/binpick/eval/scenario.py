@@ -2,17 +2,39 @@
 
 from __future__ import annotations
 
+import hashlib
+import json
 import time
 from dataclasses import dataclass, field
 
 import numpy as np
 
-__all__ = ["EvalSpec", "clear_bin", "evaluate_scene", "options_text"]
+__all__ = ["EvalSpec", "clear_bin", "evaluate_scene", "options_text", "setup_key"]
 
 
 def options_text(options: dict) -> str:
     """Pipeline options as one sorted ``key=value,...`` string, as the results files record them."""
     return ",".join(f"{k}={v}" for k, v in sorted(options.items()))
+
+
+def setup_key(spec: EvalSpec) -> str:
+    """Fingerprint of everything a run's rows depend on but the seed and the strategy.
+
+    The part model, the rendering and the *whole* pipeline configuration — binpick's defaults with the
+    run's options applied — so that a results file made before a default changed is not resumed as if
+    it were the same run (the ``options`` column records only what was set).
+
+    Returns
+    -------
+    str
+        12 hexadecimal digits.
+    """
+    from binpick.pipeline import Config
+
+    config = Config().replace(**spec.options).to_dict()
+    config.get("grasp", {}).pop("strategy", None)  # each row's own
+    text = json.dumps({"model": spec.model, "rig": spec.rig_kwargs(), "config": config}, sort_keys=True, default=str)
+    return hashlib.sha256(text.encode()).hexdigest()[:12]
 
 
 @dataclass(frozen=True)
@@ -62,6 +84,7 @@ def evaluate_scene(seed: int, n_objects: int, spec: EvalSpec) -> list[dict]:
     render_s = time.perf_counter() - t0
     cfg0 = Config().replace(**spec.options) if spec.options else Config()
     tables = Tables(calibrate_photometric(scene, cfg0), calibrate_stereo(scene))
+    setup = setup_key(spec)
     rows = []
     for strategy in spec.strategies:
         cfg = cfg0.replace(**{"grasp.strategy": strategy})
@@ -77,6 +100,7 @@ def evaluate_scene(seed: int, n_objects: int, spec: EvalSpec) -> list[dict]:
             "reason": result.reason,
             "render_s": render_s,
             "options": options_text(spec.options),
+            "setup": setup,
         }
         row.update({f"err_{k}": float(v) for k, v in errors.items()})
         row.update({f"t_{k}": float(v) for k, v in result.timings.items()})
@@ -138,6 +162,7 @@ def clear_bin(seed: int, n_objects: int, spec: EvalSpec, *, strategy: str = "rin
         "strategy": strategy,
         "model": spec.model,
         "options": options_text(spec.options),
+        "setup": setup_key(spec),
         "picked": picked,
         "attempts": len(attempts),
         "clearing_pct": 100.0 * picked / n_objects,
