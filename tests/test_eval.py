@@ -96,3 +96,7 @@ def test_a_folder_made_with_other_defaults_or_rendering_is_not_resumed(tmp_path,
     with pytest.raises(bp.errors.InputError, match="defaults have changed"):
         run_eval(2, [2], out, TINY, workers=1)
     assert len(read_rows(out / "results.csv")) == 1
+    # rows from before the setup was recorded: what made them is not known
+    (out / "results.csv").write_text("seed,objects,strategy,model,options,lifted\n0,2,ring3d,torus,,True\n")
+    with pytest.raises(bp.errors.InputError, match="unknown setup"):
+        run_eval(2, [2], out, TINY, workers=1)

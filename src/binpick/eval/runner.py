@@ -39,7 +39,8 @@ def done_tasks(path: Path) -> set[tuple[int, int]]:
 def _prepare(path: Path, spec: EvalSpec) -> None:
     """Refuse to resume a results file made with another model, other pipeline options or another setup
     (:func:`~binpick.eval.scenario.setup_key`: rendering, binpick's defaults), and drop its error rows
-    (their scenes are run again). Rows from before the setup was recorded are checked by model and options."""
+    (their scenes are run again). Rows from before the setup was recorded are not resumed: what made them
+    is not known."""
     rows = read_rows(path)
     want = options_text(spec.options)
     setup = setup_key(spec)
@@ -52,10 +53,11 @@ def _prepare(path: Path, spec: EvalSpec) -> None:
                 f"{spec.model!r} with {want!r}; give another --out folder, or the same --model and --set options"
             )
             raise InputError(msg)
-        if r.get("setup") and r["setup"] != setup:
+        if r.get("setup", "") != setup:
+            made = f"another setup ({r['setup']}, this run's {setup})" if r.get("setup") else "an unknown setup"
             msg = (
-                f"{path} holds results of another setup ({r['setup']}, this run's {setup}): other rendering "
-                "settings, or binpick's defaults have changed since; give another --out folder"
+                f"{path} holds results of {made}: other rendering settings, or binpick's defaults have changed "
+                "since (rows without a setup predate its record); give another --out folder"
             )
             raise InputError(msg)
     kept = [r for r in rows if not r.get("error")]
