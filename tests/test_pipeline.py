@@ -163,10 +163,13 @@ def test_the_bin_backdrop_option_matches_with_the_bin(lone_torus_640, monkeypatc
         return match(*args, **kwargs)
 
     monkeypatch.setattr(bp.prism, "match", spy)
-    result = bp.pipeline.run(lone_torus_640, Config().replace(**{"stereo.bin_backdrop": True}))
+    result = bp.pipeline.run(lone_torus_640)  # on by default
     assert result.ok, result.reason
     backdrop = seen[-1]
     assert backdrop is not None and backdrop.shape == lone_torus_640.images["stereo/left"].shape[:2]
     assert np.isfinite(backdrop).mean() > 0.5  # the bin fills most of the view
-    bp.pipeline.run(lone_torus_640)
-    assert seen[-1] is None  # off by default
+    bp.pipeline.run(lone_torus_640, Config().replace(**{"stereo.bin_backdrop": False}))
+    assert seen[-1] is None
+    no_bin = dataclasses.replace(lone_torus_640, meta={k: v for k, v in lone_torus_640.meta.items() if k != "bin"})
+    bp.pipeline.run(no_bin)
+    assert seen[-1] is None  # a bundle without the bin is matched without it

@@ -4,7 +4,7 @@ Run: ``.venv/bin/python docs/experiments/stereo_rounds.py`` (the five piles of `
 rendered first if not cached). For each setting — the finest scale's ``rounds``, with the middle scale's
 ``guide_rounds`` at the default and at 0, and with the bin of ``meta['bin']`` as the backdrop
 (:func:`binpick.prism.bin_disparity`, made once per rig and not timed) at fewer rounds of either — it prints
-the mean bad-2 over the five piles (no estimate counts as bad) and the best of three calls on the first
+the mean bad-2 over the five piles (no estimate counts as bad) and the best of seven calls on the first
 pile, with StereoBM's time on the same raw pair as the yardstick; the calls of the different settings are
 interleaved, so a busy machine slows them alike.
 """
@@ -26,7 +26,7 @@ SETTINGS = (
     *((g, r, False) for g in (8, 0) for r in (1, 2, 3, 5, 8)),
     *((g, r, True) for g in (8, 2, 0) for r in (3, 4, 5)),
 )
-REPEATS = 3
+REPEATS = 7
 
 
 def main() -> None:

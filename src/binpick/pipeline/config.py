@@ -49,9 +49,10 @@ class StereoConfig:
     """Most rounds of the same on the middle scale, before it guides the finest; 0: none."""
     grid_step: float = 2.0
     """Spacing of the elevation map's world XY grid, mm."""
-    bin_backdrop: bool = False
+    bin_backdrop: bool = True
     """Match with the bin's disparity as what nothing lies behind, when the bundle knows the bin
-    (``meta['bin']``) and the right camera (``binpick.prism.bin_disparity``); off until evaluated on picks."""
+    (``meta['bin']``) and the right camera (``binpick.prism.bin_disparity``): the bin's walls are followed
+    from the first round instead of grown into; a bundle without the bin is matched without it."""
 
     def __post_init__(self) -> None:
         if self.rounds < 1:
