@@ -26,6 +26,7 @@ SETTINGS = {
     "the bin as backdrop": {"bin": True},
     "the bin as backdrop, 4 rounds": {"bin": True, "rounds": 4},
     "the bin as backdrop, 3 rounds": {"bin": True, "rounds": 3},
+    "the bin as backdrop, guide_rounds=2, 4 rounds": {"bin": True, "guide_rounds": 2, "rounds": 4},
 }
 
 
