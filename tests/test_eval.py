@@ -85,7 +85,8 @@ def test_a_folder_made_with_other_defaults_or_rendering_is_not_resumed(tmp_path,
     out.mkdir()
     header = "seed,objects,strategy,model,options,setup,lifted\n"
     (out / "results.csv").write_text(header + f"0,2,ring3d,torus,,{setup_key(TINY)},True\n")
-    assert run_eval(1, [2], out, TINY, workers=1)  # the same setup: nothing to redo
+    run_eval(1, [2], out, TINY, workers=1)  # the same setup resumes, with nothing to redo
+    assert read_rows(out / "results.csv")[0]["setup"] == setup_key(TINY)
     wider = EvalSpec(strategies=("ring3d",), width=320, height=120, spp=2)
     with pytest.raises(bp.errors.InputError, match="another setup"):
         run_eval(2, [2], out, wider, workers=1)
