@@ -42,23 +42,25 @@ class StereoConfig:
     """Smallest disparity searched, px; None takes it from the height table's calibrated range."""
     max_disparity: int | None = None
     """Largest disparity searched, px; None takes it from the height table."""
-    rounds: int = 5
-    """Most rounds of the warped match that grow matches into surfaces slanted in depth (the bin's walls); 1
-    matches the warped pair once (``binpick.prism.match``)."""
-    guide_rounds: int = 8
-    """Most rounds of the same on the middle scale, before it guides the finest; 0: none."""
+    rounds: int | None = None
+    """Most rounds of the warped match that grow matches into surfaces slanted in depth; 1 matches the
+    warped pair once; None: ``binpick.prism.match``'s default (5, or 2 when the bin is the backdrop)."""
+    guide_rounds: int | None = None
+    """Most rounds of the same on the middle scale, before it guides the finest; 0: none; None:
+    ``binpick.prism.match``'s default (8, or 0 when the bin is the backdrop)."""
     grid_step: float = 2.0
     """Spacing of the elevation map's world XY grid, mm."""
     bin_backdrop: bool = True
     """Match with the bin's disparity as what nothing lies behind, when the bundle knows the bin
-    (``meta['bin']``) and the right camera (``binpick.prism.bin_disparity``): the bin's walls are followed
-    from the first round instead of grown into; a bundle without the bin is matched without it."""
+    (``meta['bin']``) and the right camera (``binpick.prism.bin_disparity``): the pixels on the bin's floor,
+    walls and rim are matched first on the right image warped by it, and the rounds are left the parts; a
+    bundle without the bin is matched without it."""
 
     def __post_init__(self) -> None:
-        if self.rounds < 1:
+        if self.rounds is not None and self.rounds < 1:
             msg = f"stereo.rounds must be at least 1, got {self.rounds}"
             raise InputError(msg)
-        if self.guide_rounds < 0:
+        if self.guide_rounds is not None and self.guide_rounds < 0:
             msg = f"stereo.guide_rounds must be at least 0, got {self.guide_rounds}"
             raise InputError(msg)
         if not self.grid_step > 0:

@@ -21,6 +21,7 @@ from binpick.prism._kernels import EQUIANGULAR, PARABOLA, band_peaks
 from binpick.prism._lk import lk_products, lk_step
 from binpick.prism._outputs import NO_CODE, cell_sums, masked_maps, speckle_codes
 from binpick.prism._rounds import merge_round, residual_peaks, round_bands
+from binpick.prism._settle import Settled, settle_on_backdrop
 from binpick.prism.fields import block_sums, fill_background, fill_nearest, fill_planes, smooth_field
 from binpick.prism.filters import laplacian_of_gaussian, pack_signs, sigma_of_width
 from binpick.prism.maps import DisparityMap
@@ -52,6 +53,12 @@ _CONVERGED = 0.1  # px: a last refinement step this small means the refinement c
 # σ: the refinement's Gaussian windows are cut there, not at OpenCV's 4 σ (five bench piles: bad-2 5.11 ->
 # 5.12 %, the sub-pixel error's median the same; 3 % less time).
 _WINDOW_CUT = 3.0
+# The rounds' defaults without a background and with one. With the bin known, the pixels it explains are
+# settled before the rounds (see Notes), which are left the parts: on the five bench piles bad-2 was 2.18 %
+# with 5 and 8 rounds, 2.30 % with 2 and 0, in 0.27 against 0.17 s.
+_ROUNDS = {False: (5, 8), True: (2, 0)}
+_ON_BACKDROP_BAND = 2  # px: the residuals searched around the backdrop
+_ON_BACKDROP = 1.0  # px: a match this close to the backdrop lies on it
 
 
 @dataclass(frozen=True)
@@ -81,8 +88,8 @@ def match(
     min_distinctiveness: float = 0.02,
     subpixel: Subpixel = "equiangular",
     refine: int = 4,
-    rounds: int = 5,
-    guide_rounds: int = 8,
+    rounds: int | None = None,
+    guide_rounds: int | None = None,
     left_right_check: bool = True,
     left_right_tolerance: float = 1.0,
     speckle_size: int = 100,
@@ -120,12 +127,13 @@ def match(
     refine : int
         Iterations of gradient refinement of the sub-pixel match on the finest ∇²G images (0: signs only);
         a match the first two move by a pixel or more is dropped unless the refinement converged.
-    rounds : int
+    rounds : int, optional
         Most rounds of the match on the warped pair that grow matches into slanted surfaces (see Notes);
-        1 matches the warped pair once.
-    guide_rounds : int
+        1 matches the warped pair once. Default 5, or 2 with a ``background``.
+    guide_rounds : int, optional
         Most rounds of the same warped match on each scale between the coarsest and the finest, before
-        that scale guides the next (see Notes); 0 guides by the sign matches alone.
+        that scale guides the next (see Notes); 0 guides by the sign matches alone. Default 8, or 0 with
+        a ``background``.
     left_right_check : bool
         Also match right to left and keep only matches that agree within ``left_right_tolerance`` px.
     left_right_tolerance : float
@@ -201,6 +209,9 @@ def match(
     """
     lf, rf, factors = _checked_pair(left, right, min_disparity, max_disparity, vertical_range, widths, band, subpixel)
     h, w = lf.shape
+    default_rounds, default_guide_rounds = _ROUNDS[background is not None]
+    rounds = default_rounds if rounds is None else rounds
+    guide_rounds = default_guide_rounds if guide_rounds is None else guide_rounds
     if not float(rounds).is_integer() or rounds < 1:
         msg = f"rounds must be a whole number >= 1, got {rounds}"
         raise InputError(msg)
@@ -424,6 +435,12 @@ def _match_levels(
         lev = _Level(np.where(ok, d, np.nan), np.where(ok, e, np.nan), agreement, distinct, ok)
         if not lev.valid.any():
             return None
+        settled = None
+        if level_backdrop is not None and k == len(widths) - 1:
+            settled = _settled(
+                sl, rw, level_backdrop, vguide, sigma=sigma, d_range=(lo_all + 1, hi_all - 1), **round_options
+            )
+            lev = _with_settled(lev, settled)
         if 0 < k < len(widths) - 1 and guide_rounds > 0:
             # A middle scale grows its matches into slanted surfaces as the finest does (see _propagate),
             # so that it guides the finest there too: a round at half resolution costs a quarter and
@@ -451,12 +468,56 @@ def _match_levels(
         right, replace(result, signs=sl), rounds=rounds, sigma=sigma, d_range=(lo_all + 1, hi_all - 1),
         backdrop=level_backdrop, **round_options,
     )
+    if settled is not None:
+        result = _with_settled(result, settled)
     if refine > 0:
         result = _refine(
             left, right, result, sigma=sigma_of_width(widths[-1]) / 2.0, window=3.0 * patch / 16.0,
             iterations=refine, vertical=vertical_range > 0 or vguide is not None,
         )
     return result
+
+
+def _settled(
+    left_signs: NDArray[np.bool_],
+    right: NDArray[np.float32],
+    backdrop: tuple[NDArray[np.float32], NDArray[np.bool_], int],
+    vguide: _VerticalGuide | None,
+    *,
+    sigma: float,
+    patch: int,
+    kind: int,
+    min_agreement: float,
+    min_distinctiveness: float,
+    tolerance: float,
+    d_range: tuple[int, int],
+    **_: object,
+) -> Settled:
+    """The pixels of the finest scale that lie on the backdrop (:func:`settle_on_backdrop`), tested as the
+    rounds test their matches."""
+    d, seen, factor = backdrop
+    ge = vguide.predict(d * factor, factor) / factor if vguide is not None else np.zeros_like(d)
+    return settle_on_backdrop(
+        left_signs, right, d, seen, ge.astype(np.float32), sigma=sigma, kind=kind, patch=patch,
+        band=_ON_BACKDROP_BAND, near=_ON_BACKDROP, back=_BACK_CANDIDATES,
+        limits=(min_agreement + _WARPED_AGREEMENT, min_distinctiveness, *d_range, tolerance, _SETTLED),
+    )
+
+
+def _with_settled(lev: _Level, settled: Settled) -> _Level:
+    """A level's matches with the backdrop's wherever it explains the pixel (consistent there)."""
+    on = settled.on
+    consistent = None if lev.consistent is None else lev.consistent | on
+
+    def take(new: NDArray[np.float32], old: NDArray[np.float32]) -> NDArray[np.float32]:
+        return np.where(on, new, old).astype(np.float32)
+
+    return replace(
+        lev, disparity=take(settled.disparity, lev.disparity), vertical=take(settled.vertical, lev.vertical),
+        agreement=take(settled.agreement, lev.agreement),
+        distinctiveness=take(settled.distinctiveness, lev.distinctiveness), valid=lev.valid | on,
+        consistent=consistent,
+    )
 
 
 def _propagate(
