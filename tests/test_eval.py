@@ -92,7 +92,7 @@ def test_a_folder_made_with_other_defaults_or_rendering_is_not_resumed(tmp_path,
         run_eval(2, [2], out, wider, workers=1)
     # binpick's defaults changed since the rows were written: the same command is refused
     config = bp.pipeline.Config
-    changed = config().replace(**{"stereo.rounds": config().stereo.rounds + 1})
+    changed = config().replace(**{"stereo.grid_step": config().stereo.grid_step + 1.0})
     monkeypatch.setattr(bp.pipeline, "Config", lambda: changed)
     with pytest.raises(bp.errors.InputError, match="defaults have changed"):
         run_eval(2, [2], out, TINY, workers=1)

@@ -250,6 +250,27 @@ def test_a_background_raises_the_guide_onto_a_wall_and_a_loose_one_does_no_harm(
     assert min(loose) > -0.01, f"a backdrop 6 px below the scene changed the map by {loose}"
 
 
+def test_pixels_on_the_background_are_settled_and_a_part_in_front_of_it_keeps_its_own() -> None:
+    # The match's defaults with a background (two rounds, none on the middle scale). Measured before
+    # writing the test, within 0.5 px: the wall 0.87/0.91/0.87 without a background, 1.000 with the true
+    # field; a region whose background lies 6 px behind it (a part on the floor) 0.985/0.980/0.974.
+    for seed in (0, 1, 2):
+        left, right, d, _ = random_dot_pair((240, 320), seed=seed, vertical=False, field=wide_wall_field)
+        wall = np.zeros(d.shape, bool)
+        wall[12:-12, 102:178] = True
+        part = np.zeros(d.shape, bool)
+        part[60:140, 200:280] = True
+        within = {}
+        for name, background in (("none", None), ("true", d), ("part in front", np.where(part, d - 6.0, d))):
+            dm = bp.prism.match(
+                left, right, min_disparity=0, max_disparity=80, vertical_range=0, refine=0, background=background
+            )
+            within[name] = dm.valid & (np.abs(dm.disparity - d) <= 0.5)
+        assert within["true"][wall].mean() >= 0.99 > within["none"][wall].mean(), seed
+        assert within["part in front"][part].mean() >= 0.95, seed
+        assert within["part in front"][wall].mean() >= 0.99, seed
+
+
 def test_bin_disparity_of_a_rig_looking_down() -> None:
     left = bp.geometry.Camera.looking_at((0, 0, 1000), (0, 0, 0), width=160, height=120, fov_x_deg=60)
     right = bp.geometry.Camera.looking_at((60, 0, 1000), (60, 0, 0), width=160, height=120, fov_x_deg=60)

@@ -5,7 +5,7 @@ rendered and cached by ``binpick.bench.scenes`` on first use, about two minutes 
 prints bad-2 on every pile (no estimate counts as bad) and the mean: the defaults, the last version's
 (eight rounds at the finest scale, none on the middle scale), more or fewer rounds, and the bin of
 ``meta['bin']`` as the backdrop (:func:`binpick.prism.bin_disparity`, the pipeline's ``stereo.bin_backdrop``)
-with the default rounds and with fewer.
+with its default rounds, with fewer and with more.
 """
 
 from __future__ import annotations
@@ -23,10 +23,10 @@ SETTINGS = {
     "no middle-scale rounds, 8 rounds (the last version)": {"guide_rounds": 0, "rounds": 8},
     "4 rounds": {"rounds": 4},
     "8 rounds": {"rounds": 8},
-    "the bin as backdrop": {"bin": True},
-    "the bin as backdrop, 4 rounds": {"bin": True, "rounds": 4},
-    "the bin as backdrop, 3 rounds": {"bin": True, "rounds": 3},
-    "the bin as backdrop, guide_rounds=2, 4 rounds": {"bin": True, "guide_rounds": 2, "rounds": 4},
+    "the bin as backdrop (its defaults: 2 rounds, none on the middle scale)": {"bin": True},
+    "the bin as backdrop, 1 round": {"bin": True, "rounds": 1},
+    "the bin as backdrop, 3 rounds, 2 on the middle scale": {"bin": True, "rounds": 3, "guide_rounds": 2},
+    "the bin as backdrop, 5 rounds, 8 on the middle scale": {"bin": True, "rounds": 5, "guide_rounds": 8},
 }
 
 
@@ -49,7 +49,7 @@ def main() -> None:
                 background=bin_d if opts.get("bin") else None, **kwargs,
             )
             rates.append(bad2_pct(np.where(dm.valid, dm.disparity, np.nan), td, np.isfinite(td)))
-        print(f"{name:52s} mean {np.mean(rates):5.2f}  " + " ".join(f"{r:5.2f}" for r in rates))
+        print(f"{name:72s} mean {np.mean(rates):5.2f}  " + " ".join(f"{r:5.2f}" for r in rates))
 
 
 if __name__ == "__main__":

@@ -152,10 +152,12 @@ def match(
         Cells ``(nx, ny)`` of the coarse grid output, the paper's 36 × 26 by default.
     background : (H, W) array_like, optional
         Disparity of what nothing in the scene lies behind, pixels, NaN where unknown — a calibrated bin's
-        floor, walls and rim (:func:`binpick.prism.bin_disparity`). The guide of each finer scale and the
-        warps of the rounds are raised to it wherever they lie behind it by more than a pixel of their
-        scale; the matches themselves are still made on the images. On the five bench piles it takes
-        the mean bad-2 from 4.88 to 3.78 % (``binpick bench stereo``, ``prism_bin``).
+        floor, walls and rim (:func:`binpick.prism.bin_disparity`). Every pixel where it is known is
+        first matched on the right image warped by it, over ±2 px of residual; a match within 1 px of
+        it that passes the rounds' tests settles the pixel, which the rounds then leave as it is. The
+        guide of each finer scale and the warps of the rounds are raised to it wherever they lie behind
+        it by more than a pixel of their scale. On the five bench piles the mean bad-2 falls from 4.88 to
+        2.31 % in two thirds of the time (``binpick bench stereo``, ``prism_bin``).
 
     Returns
     -------
@@ -195,6 +197,11 @@ def match(
     guide that already follows most of a wall and needs fewer rounds of its own (on the first matte
     bench pile, bad-2 on the bin's walls is 53.5 % after one round at the finest scale alone, 23.0 % after
     one that follows the middle scale's rounds, 3.7 % with the defaults).
+    A ``background`` known to be what the scene lies on (a calibrated bin) does the walls' work without
+    rounds: warped by it, the right image's view of a wall lines up with the left's, so its pixels are
+    matched in one search (:func:`binpick.prism._settle.settle_on_backdrop`), and the rounds' defaults
+    drop to two at the finest scale and none on the middle one, since only the parts are left to them (five
+    bench piles: bad-2 on the walls 3.79 -> 0.33 %; 2.18 % overall with 5 and 8 rounds, 2.31 % with 2 and 0).
     Islands of fewer than ``speckle_size`` matches are then dropped as mismatches.
 
     Examples
