@@ -13,6 +13,7 @@ from __future__ import annotations
 from collections.abc import Callable
 from dataclasses import dataclass
 
+import cv2
 import numpy as np
 from scipy import ndimage
 
@@ -103,6 +104,43 @@ def random_dot_pair(
     left = left + noise * rng.standard_normal(left.shape)
     right = right + noise * rng.standard_normal(right.shape)
     return left.astype(np.float32), right.astype(np.float32), d, e
+
+
+def bright_box_pair(
+    seed: int = 0, *, shape: tuple[int, int] = (120, 160), floor: int = 6, top: int = 16, gain: float = 2.5,
+    box: tuple[int, int, int, int] = (40, 80, 60, 110),
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """A textured floor at disparity ``floor`` and, in front of it, a box ``gain`` times brighter at ``top``.
+
+    ``box`` = rows ``v0 .. v1 - 1`` and columns ``u0 .. u1 - 1`` of the left image. The right image is
+    composed exactly: the floor shifted by ``floor`` px, the box by ``top`` px pasted over it (it hides the
+    floor it covers). A bright part's contour is what spreads its disparity onto the floor beside it.
+
+    Returns
+    -------
+    left, right : (H, W) float32 ndarray
+    d : (H, W) float64 ndarray
+        The true left disparity (the floor's pixels the box hides in the right image included).
+    """
+    rng = np.random.default_rng(seed)
+    h, w = shape
+    tex = cv2.GaussianBlur(rng.random((h, w + 2 * top)).astype(np.float32), (0, 0), 0.8)
+    v0, v1, u0, u1 = box
+    inside = np.zeros(tex.shape, bool)
+    inside[v0:v1, u0:u1] = True
+    lit = tex * np.where(inside, gain, 1.0).astype(np.float32)
+    left = lit[:, :w].copy()
+    right = lit[:, floor : floor + w].copy()  # right(u') = left(u' + floor)
+    src = np.arange(w) + top
+    cover = inside[:, src]
+    right[cover] = lit[:, src][cover]
+    d = np.full(shape, float(floor))
+    d[v0:v1, u0:u1] = top
+
+    def noisy(a: np.ndarray) -> np.ndarray:
+        return (a + 0.01 * rng.standard_normal(a.shape)).astype(np.float32)
+
+    return noisy(left), noisy(right), d
 
 
 @dataclass(frozen=True)

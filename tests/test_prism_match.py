@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 
 import binpick as bp
-from _synthetic_stereo import random_dot_pair, slanted_field, wall_field, wide_wall_field
+from _synthetic_stereo import bright_box_pair, random_dot_pair, slanted_field, wall_field, wide_wall_field
 from binpick.errors import InputError
 
 MIDDLEBURY = Path(__file__).resolve().parents[2] / "shared" / "data" / "middlebury2001"
@@ -269,6 +269,29 @@ def test_pixels_on_the_background_are_settled_and_a_part_in_front_of_it_keeps_it
         assert within["true"][wall].mean() >= 0.99 > within["none"][wall].mean(), seed
         assert within["part in front"][part].mean() >= 0.95, seed
         assert within["part in front"][wall].mean() >= 0.99, seed
+
+
+def test_the_floor_spread_beside_a_bright_part_falls_back_to_the_backdrop() -> None:
+    # Matched without a background, the floor above and below a bright box takes the box's disparity
+    # (its contour gives the patches their signs). Measured before writing the test, seeds 0-3: 72-78 % of
+    # those pixels fall back to the floor's disparity; of the box's pixels matched within 0.5 px, 0-0.65 %.
+    from binpick.prism._settle import fall_back_to_backdrop
+
+    rows = np.zeros((120, 160), bool)
+    rows[30:40] = rows[80:90] = True  # beside the box, and seen by both cameras
+    for seed in (0, 1, 2, 3):
+        left, right, d = bright_box_pair(seed)
+        dm = bp.prism.match(left, right, min_disparity=0, max_disparity=32, vertical_range=0)
+        floor = np.full(d.shape, 6.0, np.float32)
+        back = fall_back_to_backdrop(
+            left, right, np.nan_to_num(dm.disparity), np.nan_to_num(dm.vertical), dm.valid, floor,
+            np.zeros_like(floor), np.ones(d.shape, bool), window=5, least=0.9, front=2.0,
+        )
+        spread = dm.valid & rows & (dm.disparity > d + 2)
+        on_box = dm.valid & (d > 10) & (np.abs(dm.disparity - d) <= 0.5)
+        assert spread.sum() > 100 and back[spread].mean() > 0.6, seed
+        assert back[on_box].mean() < 0.02, seed
+        assert not (back & (dm.disparity <= floor + 2)).any()  # only matches in front of it are tested
 
 
 def test_bin_disparity_of_a_rig_looking_down() -> None:

@@ -18,7 +18,7 @@ from numpy.typing import NDArray
 from binpick.prism._rounds import merge_round, residual_peaks
 from binpick.prism.filters import laplacian_of_gaussian
 
-__all__ = ["Settled", "settle_on_backdrop"]
+__all__ = ["Settled", "fall_back_to_backdrop", "settle_on_backdrop", "zncc_at"]
 
 _F32 = NDArray[np.float32]
 
@@ -36,6 +36,8 @@ class Settled(NamedTuple):
     """Peak agreement fraction of the match."""
     distinctiveness: _F32
     """Margin of the peak over the best other peak."""
+    backdrop_vertical: _F32
+    """Vertical offset of the right pixel at the backdrop's disparity, px (the warp's)."""
 
 
 def settle_on_backdrop(
@@ -103,4 +105,95 @@ def settle_on_backdrop(
         r, agr, dst, interior, rb, field, field_e, known, np.zeros((h, w), np.bool_), nan, nan, zero, zero, limits
     )
     on = valid & consistent & known & (np.abs(disparity - field) <= near)
-    return Settled(on, disparity, vert, agreement, distinct)
+    return Settled(on, disparity, vert, agreement, distinct, field_e)
+
+
+def zncc_at(left: _F32, right: _F32, disparity: _F32, vertical: _F32, window: int) -> _F32:
+    """Zero-mean normalised cross-correlation of each left pixel's window with the right image there.
+
+    Parameters
+    ----------
+    left, right : (H, W) float32 ndarray
+        The two images.
+    disparity, vertical : (H, W) float32 ndarray
+        Where each left pixel ``(u, v)`` lands in the right image: ``(u - disparity, v + vertical)``, px.
+    window : int
+        Side of the square window, px (odd).
+
+    Returns
+    -------
+    (H, W) float32 ndarray
+        The correlation, -1 .. 1 (0 where either window is flat).
+    """
+    h, w = left.shape
+    uu = np.broadcast_to(np.arange(w, dtype=np.float32), (h, w))
+    vv = np.broadcast_to(np.arange(h, dtype=np.float32)[:, None], (h, w))
+    warped = cv2.remap(right, uu - disparity, vv + vertical, cv2.INTER_LINEAR, borderMode=cv2.BORDER_REFLECT_101)
+
+    def mean(a: _F32) -> _F32:
+        return cv2.boxFilter(a, -1, (window, window), borderType=cv2.BORDER_REFLECT_101)
+
+    ml, mr = mean(left), mean(warped)
+    cov = mean(left * warped) - ml * mr
+    var = np.maximum((mean(left * left) - ml * ml) * (mean(warped * warped) - mr * mr), 0)
+    return np.where(var > 1e-12, cov / np.sqrt(np.maximum(var, 1e-12)), 0).astype(np.float32)
+
+
+def fall_back_to_backdrop(
+    left: _F32,
+    right: _F32,
+    disparity: _F32,
+    vertical: _F32,
+    valid: NDArray[np.bool_],
+    backdrop: _F32,
+    backdrop_vertical: _F32,
+    known: NDArray[np.bool_],
+    *,
+    window: int,
+    least: float,
+    front: float,
+) -> NDArray[np.bool_]:
+    """Matched pixels in front of the backdrop that its window of intensities says lie on it.
+
+    A pixel of the floor beside a part is matched at the part's disparity when its patch takes most of
+    its signs from the part's contour; a small window of the intensities themselves still tells the two
+    apart. A pixel matched more than ``front`` px in front of the backdrop falls back to it when its
+    ``window`` × ``window`` window correlates better with the right image at the backdrop than at its
+    own match, and by more than ``least``.
+
+    Parameters
+    ----------
+    left, right : (H, W) float32 ndarray
+        The two images at full resolution.
+    disparity, vertical : (H, W) float32 ndarray
+        The matches, px (any value where not ``valid``).
+    valid : (H, W) bool ndarray
+        The matches to test.
+    backdrop, backdrop_vertical : (H, W) float32 ndarray
+        The backdrop's disparity and the vertical offset of the right pixel there, px (any value where
+        not ``known``).
+    known : (H, W) bool ndarray
+        Where the backdrop is known.
+    window : int
+        Side of the correlation window, px (odd).
+    least : float
+        Least correlation at the backdrop.
+    front : float
+        Only matches more than this many px in front of the backdrop are tested.
+
+    Returns
+    -------
+    (H, W) bool ndarray
+        The pixels that fall back to the backdrop.
+    """
+    test = valid & known
+    test &= np.where(test, disparity, 0) > np.where(test, backdrop, 0) + front
+    if not test.any():
+        return test
+    own = zncc_at(left, right, np.where(valid, disparity, 0).astype(np.float32),
+                  np.where(valid, vertical, 0).astype(np.float32), window)
+    behind = zncc_at(
+        left, right, np.where(known, backdrop, 0).astype(np.float32),
+        np.where(known, backdrop_vertical, 0).astype(np.float32), window,
+    )
+    return test & (behind > own) & (behind > least)

@@ -21,7 +21,7 @@ from binpick.prism._kernels import EQUIANGULAR, PARABOLA, band_peaks
 from binpick.prism._lk import lk_products, lk_step
 from binpick.prism._outputs import NO_CODE, cell_sums, masked_maps, speckle_codes
 from binpick.prism._rounds import merge_round, residual_peaks, round_bands
-from binpick.prism._settle import Settled, settle_on_backdrop
+from binpick.prism._settle import Settled, fall_back_to_backdrop, settle_on_backdrop
 from binpick.prism.fields import block_sums, fill_background, fill_nearest, fill_planes, smooth_field
 from binpick.prism.filters import laplacian_of_gaussian, pack_signs, sigma_of_width
 from binpick.prism.maps import DisparityMap
@@ -59,6 +59,13 @@ _WINDOW_CUT = 3.0
 _ROUNDS = {False: (5, 8), True: (2, 0)}
 _ON_BACKDROP_BAND = 2  # px: the residuals searched around the backdrop
 _ON_BACKDROP = 1.0  # px: a match this close to the backdrop lies on it
+# A match more than _FRONT px in front of the backdrop falls back to it when a _ZNCC_WINDOW-pixel window of
+# the intensities correlates better there, and by more than _ZNCC_LEAST. On the five bench piles: floor
+# bad 4.20 -> 3.18 %, parts 1.19 -> 1.24 % (windows of 3 and 5 with no least: floor 1.94 and 2.51, parts
+# 3.39 and 1.71 %).
+_FRONT = 2.0
+_ZNCC_WINDOW = 5
+_ZNCC_LEAST = 0.9
 
 
 @dataclass(frozen=True)
@@ -477,6 +484,8 @@ def _match_levels(
     )
     if settled is not None:
         result = _with_settled(result, settled)
+        assert level_backdrop is not None
+        result = _fallen_back(left, right, result, settled, level_backdrop)
     if refine > 0:
         result = _refine(
             left, right, result, sigma=sigma_of_width(widths[-1]) / 2.0, window=3.0 * patch / 16.0,
@@ -508,6 +517,28 @@ def _settled(
         left_signs, right, d, seen, ge.astype(np.float32), sigma=sigma, kind=kind, patch=patch,
         band=_ON_BACKDROP_BAND, near=_ON_BACKDROP, back=_BACK_CANDIDATES,
         limits=(min_agreement + _WARPED_AGREEMENT, min_distinctiveness, *d_range, tolerance, _SETTLED),
+    )
+
+
+def _fallen_back(
+    left: NDArray[np.float32],
+    right: NDArray[np.float32],
+    lev: _Level,
+    settled: Settled,
+    backdrop: tuple[NDArray[np.float32], NDArray[np.bool_], int],
+) -> _Level:
+    """The finest level with the matches that lie on the backdrop after all moved onto it
+    (:func:`fall_back_to_backdrop`)."""
+    d, known, _ = backdrop
+    back = fall_back_to_backdrop(
+        left, right, lev.disparity, lev.vertical, lev.valid & ~settled.on, d, settled.backdrop_vertical, known,
+        window=_ZNCC_WINDOW, least=_ZNCC_LEAST, front=_FRONT,
+    )
+    if not back.any():
+        return lev
+    return replace(
+        lev, disparity=np.where(back, d, lev.disparity).astype(np.float32),
+        vertical=np.where(back, settled.backdrop_vertical, lev.vertical).astype(np.float32),
     )
 
 
