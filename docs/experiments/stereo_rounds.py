@@ -1,12 +1,11 @@
 """What PRISM's rounds of the warped match cost and give: bad-2 and time against ``rounds`` and ``guide_rounds``.
 
 Run: ``.venv/bin/python docs/experiments/stereo_rounds.py`` (the five piles of ``binpick.bench.scenes``,
-rendered first if not cached). For each setting — the finest scale's ``rounds``, with the middle scale's
-``guide_rounds`` at the default and at 0, and with the bin of ``meta['bin']`` as the backdrop
-(:func:`binpick.prism.bin_disparity`, made once per rig and not timed) at fewer rounds of either — it prints
-the mean bad-2 over the five piles (no estimate counts as bad) and the best of seven calls on the first
-pile, with StereoBM's time on the same raw pair as the yardstick; the calls of the different settings are
-interleaved, so a busy machine slows them alike.
+rendered first if not cached), matched without the bin (with it, the rounds are left the parts: see
+``stereo_settle.py``). For each setting — the finest scale's ``rounds``, with the middle scale's
+``guide_rounds`` at the default and at 0 — it prints the mean bad-2 over the five piles (no estimate counts
+as bad) and the best of seven calls on the first pile, with StereoBM's time on the same raw pair as the
+yardstick; the calls of the different settings are interleaved, so a busy machine slows them alike.
 """
 
 from __future__ import annotations
@@ -19,13 +18,10 @@ import numpy as np
 from binpick.bench.scenes import scenes
 from binpick.bench.stereo import bad2_pct, true_disparity
 from binpick.pipeline import calibrate_stereo
-from binpick.prism import bin_disparity, match
+from binpick.prism import match
 
-# (guide_rounds, rounds, the bin as backdrop)
-SETTINGS = (
-    *((g, r, False) for g in (8, 0) for r in (1, 2, 3, 5, 8)),
-    *((g, r, True) for g in (8, 2, 0) for r in (3, 4, 5)),
-)
+# (guide_rounds, rounds)
+SETTINGS = tuple((g, r) for g in (8, 0) for r in (1, 2, 3, 5, 8))
 REPEATS = 7
 
 
@@ -34,16 +30,15 @@ def main() -> None:
     for _, sc in scenes(kind="pile"):
         table = calibrate_stereo(sc)
         td = true_disparity(sc)
-        bin_d = bin_disparity(sc.cameras["stereo/left"], sc.cameras["stereo/right"], sc.meta["bin"])
-        piles.append((sc.images["stereo/left"], sc.images["stereo/right"], td, table, bin_d))
+        piles.append((sc.images["stereo/left"], sc.images["stereo/right"], td, table))
 
-    def run(k: int, setting: tuple[int, int, bool]) -> np.ndarray:
-        left, right, _, table, bin_d = piles[k]
+    def run(k: int, setting: tuple[int, int]) -> np.ndarray:
+        left, right, _, table = piles[k]
         lo, hi = table.search_range
-        guide_rounds, rounds, with_bin = setting
+        guide_rounds, rounds = setting
         dm = match(
             left, right, min_disparity=lo, max_disparity=hi, vertical_range=1, heights=table, rounds=rounds,
-            guide_rounds=guide_rounds, background=bin_d if with_bin else None,
+            guide_rounds=guide_rounds,
         )
         return np.where(dm.valid, dm.disparity, np.nan)
 
@@ -65,11 +60,11 @@ def main() -> None:
         seconds["bm"].append(time.perf_counter() - t0)
     t_bm = min(seconds["bm"])
     print(f"StereoBM on the first pile's raw pair: {1e3 * t_bm:.1f} ms")
-    print("guide_rounds  rounds  bin known  mean bad-2 (five piles)  first pile, s  × StereoBM")
+    print("guide_rounds  rounds  mean bad-2 (five piles)  first pile, s  × StereoBM")
     for setting in SETTINGS:
         t = min(seconds[setting])
         print(
-            f"{setting[0]:12d}  {setting[1]:6d}  {'yes' if setting[2] else 'no':>9s}  {bad[setting]:22.2f} %"
+            f"{setting[0]:12d}  {setting[1]:6d}  {bad[setting]:22.2f} %"
             f"  {t:13.3f}  {t / t_bm:9.0f}"
         )
 
