@@ -53,8 +53,9 @@ class StereoConfig:
     bin_backdrop: bool = True
     """Match with the bin's disparity as what nothing lies behind, when the bundle knows the bin
     (``meta['bin']``) and the right camera (``binpick.prism.bin_disparity``): the pixels on the bin's floor,
-    walls and rim are matched first on the right image warped by it, and the rounds are left the parts; a
-    bundle without the bin is matched without it."""
+    walls and rim are matched first on the right image warped by it, the rounds are left the parts, and the
+    floor beside a part falls back to the bin where the intensities say it lies on it; a bundle without the
+    bin is matched without it."""
 
     def __post_init__(self) -> None:
         if self.rounds is not None and self.rounds < 1:

@@ -54,15 +54,15 @@ _CONVERGED = 0.1  # px: a last refinement step this small means the refinement c
 # 5.12 %, the sub-pixel error's median the same; 3 % less time).
 _WINDOW_CUT = 3.0
 # The rounds' defaults without a background and with one. With the bin known, the pixels it explains are
-# settled before the rounds (see Notes), which are left the parts: on the five bench piles bad-2 was 2.18 %
-# with 5 and 8 rounds, 2.30 % with 2 and 0, in 0.27 against 0.17 s.
+# settled before the rounds (see Notes), which are left the parts: on the five bench piles bad-2 is 1.83 %
+# with 5 and 8 rounds, 1.88 % with 2 and 0, in 0.27 against 0.17 s (docs/experiments/stereo_settle.py).
 _ROUNDS = {False: (5, 8), True: (2, 0)}
 _ON_BACKDROP_BAND = 2  # px: the residuals searched around the backdrop
 _ON_BACKDROP = 1.0  # px: a match this close to the backdrop lies on it
 # A match more than _FRONT px in front of the backdrop falls back to it when a _ZNCC_WINDOW-pixel window of
 # the intensities correlates better there, and by more than _ZNCC_LEAST. On the five bench piles: floor
-# bad 4.20 -> 3.18 %, parts 1.19 -> 1.24 % (windows of 3 and 5 with no least: floor 1.94 and 2.51, parts
-# 3.39 and 1.71 %).
+# bad 4.20 -> 3.34 %, parts 1.19 -> 1.23 % (a prototype with windows of 3 and 5 and no least: floor 1.94
+# and 2.51, parts 3.39 and 1.71 %).
 _FRONT = 2.0
 _ZNCC_WINDOW = 5
 _ZNCC_LEAST = 0.9
@@ -163,8 +163,11 @@ def match(
         first matched on the right image warped by it, over ±2 px of residual; a match within 1 px of
         it that passes the rounds' tests settles the pixel, which the rounds then leave as it is. The
         guide of each finer scale and the warps of the rounds are raised to it wherever they lie behind
-        it by more than a pixel of their scale. On the five bench piles the mean bad-2 falls from 4.88 to
-        2.31 % in two thirds of the time (``binpick bench stereo``, ``prism_bin``).
+        it by more than a pixel of their scale. Last, a match more than 2 px in front of it falls back
+        to it where a 5 × 5 window of the intensities correlates better there, and by more than 0.9 (the
+        floor beside a bright part). On the five bench piles the mean bad-2 falls from 4.88 to 1.88 %
+        in three quarters of the time (``docs/experiments/stereo_settle.py``; ``binpick bench stereo``,
+        ``prism_bin``).
 
     Returns
     -------
@@ -208,7 +211,7 @@ def match(
     rounds: warped by it, the right image's view of a wall lines up with the left's, so its pixels are
     matched in one search (:func:`binpick.prism._settle.settle_on_backdrop`), and the rounds' defaults
     drop to two at the finest scale and none on the middle one, since only the parts are left to them (five
-    bench piles: bad-2 on the walls 3.79 -> 0.33 %; 2.18 % overall with 5 and 8 rounds, 2.31 % with 2 and 0).
+    bench piles: bad-2 on the walls 6.99 -> 0.27 %; 1.83 % overall with 5 and 8 rounds, 1.88 % with 2 and 0).
     Islands of fewer than ``speckle_size`` matches are then dropped as mismatches.
 
     Examples
