@@ -90,12 +90,9 @@ def settle_on_backdrop(
     Settled
     """
     h, w = backdrop.shape
-    uu = np.broadcast_to(np.arange(w, dtype=np.float32), (h, w))
-    vv = np.broadcast_to(np.arange(h, dtype=np.float32)[:, None], (h, w))
     field = np.where(known, backdrop, 0).astype(np.float32)
     field_e = np.where(known, vertical, 0).astype(np.float32)
-    warped = cv2.remap(right, uu - field, vv + field_e, cv2.INTER_LINEAR, borderMode=cv2.BORDER_REFLECT_101)
-    right_signs = laplacian_of_gaussian(warped, sigma) > 0
+    right_signs = laplacian_of_gaussian(_warped(right, field, field_e), sigma) > 0
     lo = np.full((h, w), -band, np.int32)
     n = np.where(known, 2 * band + 1, 0).astype(np.int32)
     r, agr, dst, interior, rb = residual_peaks(left_signs, right_signs, lo, n, -band + 1, band - 1, kind, patch, back)
@@ -106,6 +103,14 @@ def settle_on_backdrop(
     )
     on = valid & consistent & known & (np.abs(disparity - field) <= near)
     return Settled(on, disparity, vert, agreement, distinct, field_e)
+
+
+def _warped(right: _F32, disparity: _F32, vertical: _F32) -> _F32:
+    """The right image seen from the left: ``right(u - disparity, v + vertical)``, bilinear."""
+    h, w = disparity.shape
+    uu = np.broadcast_to(np.arange(w, dtype=np.float32), (h, w))
+    vv = np.broadcast_to(np.arange(h, dtype=np.float32)[:, None], (h, w))
+    return cv2.remap(right, uu - disparity, vv + vertical, cv2.INTER_LINEAR, borderMode=cv2.BORDER_REFLECT_101)
 
 
 def zncc_at(left: _F32, right: _F32, disparity: _F32, vertical: _F32, window: int) -> _F32:
@@ -125,10 +130,7 @@ def zncc_at(left: _F32, right: _F32, disparity: _F32, vertical: _F32, window: in
     (H, W) float32 ndarray
         The correlation, -1 .. 1 (0 where either window is flat).
     """
-    h, w = left.shape
-    uu = np.broadcast_to(np.arange(w, dtype=np.float32), (h, w))
-    vv = np.broadcast_to(np.arange(h, dtype=np.float32)[:, None], (h, w))
-    warped = cv2.remap(right, uu - disparity, vv + vertical, cv2.INTER_LINEAR, borderMode=cv2.BORDER_REFLECT_101)
+    warped = _warped(right, disparity, vertical)
 
     def mean(a: _F32) -> _F32:
         return cv2.boxFilter(a, -1, (window, window), borderType=cv2.BORDER_REFLECT_101)
