@@ -55,8 +55,8 @@ def main() -> int:
 
 def stereo_errors_figure(scene: object, path: Path) -> None:
     """Where each matcher is off by more than 2 px on the demo pile: PRISM with one round of the warped
-    match (without and with the middle scale's rounds), PRISM's defaults, and SGBM on the pair rectified
-    from the true cameras."""
+    match (without and with the middle scale's rounds), PRISM's defaults, PRISM given the bin (as the
+    pipeline matches), and SGBM on the pair rectified from the true cameras."""
     import matplotlib
 
     matplotlib.use("Agg")
@@ -80,12 +80,15 @@ def stereo_errors_figure(scene: object, path: Path) -> None:
     for name, opts in settings:
         dm = bp.prism.match(left, right, vertical_range=1, heights=table, **rng, **opts)
         maps[name] = np.where(dm.valid, dm.disparity, np.nan)
+    bin_d = bp.prism.bin_disparity(scene.cameras["stereo/left"], scene.cameras["stereo/right"], scene.meta["bin"])
+    dm = bp.prism.match(left, right, vertical_range=1, heights=table, background=bin_d, **rng)
+    maps["PRISM given the bin (the pipeline's)"] = np.where(dm.valid, dm.disparity, np.nan)
     rect = Rectification(scene.cameras["stereo/left"], scene.cameras["stereo/right"])
     rlo, rhi = bp.prism.search_range(*rect.disparity_range(table.plate_heights))
     dr = _rectified(opencv_sgbm, rect)(left, right, min_disparity=rlo, max_disparity=rhi)
     maps["OpenCV SGBM (rectified)"] = rect.to_raw(dr)[0]
     known = np.isfinite(td)
-    fig, ax = plt.subplots(1, 4, figsize=(16, 3.4))
+    fig, ax = plt.subplots(1, 5, figsize=(20, 3.4))
     for a, (name, d) in zip(ax, maps.items(), strict=True):
         img = np.zeros((*td.shape, 3))
         img[known] = (0.55, 0.75, 0.55)
