@@ -443,6 +443,12 @@ def _match_levels(
                 n_e = 3
             else:
                 e_lo, n_e = np.zeros(shape, np.int32), 1
+        settled = None
+        if level_backdrop is not None and k == len(widths) - 1:
+            settled = _settled(
+                sl, rw, level_backdrop, vguide, sigma=sigma, d_range=(lo_all + 1, hi_all - 1), **round_options
+            )
+            d_n = np.where(settled.on, 0, d_n).astype(np.int32)  # their search would be overwritten
         d, e, agreement, distinct, interior = band_peaks(
             dl, dr, d_lo, d_n, e_lo, n_e, lo_all + 1, hi_all - 1, kind
         )
@@ -450,14 +456,10 @@ def _match_levels(
             e = ge.astype(np.float32)  # the table's vertical offset, matched at the nearest whole pixel
         ok = interior & (agreement >= min_agreement) & (distinct >= min_distinctiveness)
         lev = _Level(np.where(ok, d, np.nan), np.where(ok, e, np.nan), agreement, distinct, ok)
+        if settled is not None:
+            lev = _with_settled(lev, settled)
         if not lev.valid.any():
             return None
-        settled = None
-        if level_backdrop is not None and k == len(widths) - 1:
-            settled = _settled(
-                sl, rw, level_backdrop, vguide, sigma=sigma, d_range=(lo_all + 1, hi_all - 1), **round_options
-            )
-            lev = _with_settled(lev, settled)
         if 0 < k < len(widths) - 1 and guide_rounds > 0:
             # A middle scale grows its matches into slanted surfaces as the finest does (see _propagate),
             # so that it guides the finest there too: a round at half resolution costs a quarter and
