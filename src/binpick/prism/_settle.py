@@ -9,6 +9,7 @@ exactly. Those pixels are settled before the rounds begin; the rounds are left t
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from typing import NamedTuple
 
 import cv2
@@ -16,6 +17,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from binpick.prism._rounds import merge_round, residual_peaks
+from binpick.prism.fields import warp_right
 from binpick.prism.filters import laplacian_of_gaussian
 
 __all__ = ["Settled", "fall_back_to_backdrop", "settle_on_backdrop", "zncc_at"]
@@ -92,7 +94,7 @@ def settle_on_backdrop(
     h, w = backdrop.shape
     field = np.where(known, backdrop, 0).astype(np.float32)
     field_e = np.where(known, vertical, 0).astype(np.float32)
-    right_signs = laplacian_of_gaussian(_warped(right, field, field_e), sigma) > 0
+    right_signs = laplacian_of_gaussian(warp_right(right, field, field_e), sigma) > 0
     lo = np.full((h, w), -band, np.int32)
     n = np.where(known, 2 * band + 1, 0).astype(np.int32)
     r, agr, dst, interior, rb = residual_peaks(left_signs, right_signs, lo, n, -band + 1, band - 1, kind, patch, back)
@@ -105,40 +107,40 @@ def settle_on_backdrop(
     return Settled(on, disparity, vert, agreement, distinct, field_e)
 
 
-def _warped(right: _F32, disparity: _F32, vertical: _F32) -> _F32:
-    """The right image seen from the left: ``right(u - disparity, v + vertical)``, bilinear."""
-    h, w = disparity.shape
-    uu = np.broadcast_to(np.arange(w, dtype=np.float32), (h, w))
-    vv = np.broadcast_to(np.arange(h, dtype=np.float32)[:, None], (h, w))
-    return cv2.remap(right, uu - disparity, vv + vertical, cv2.INTER_LINEAR, borderMode=cv2.BORDER_REFLECT_101)
-
-
-def zncc_at(left: _F32, right: _F32, disparity: _F32, vertical: _F32, window: int) -> _F32:
+def zncc_at(
+    left: _F32, right: _F32, warps: Sequence[tuple[_F32, _F32]], window: int
+) -> list[_F32]:
     """Zero-mean normalised cross-correlation of each left pixel's window with the right image there.
 
     Parameters
     ----------
     left, right : (H, W) float32 ndarray
         The two images.
-    disparity, vertical : (H, W) float32 ndarray
-        Where each left pixel ``(u, v)`` lands in the right image: ``(u - disparity, v + vertical)``, px.
+    warps : sequence of ((H, W), (H, W)) float32 ndarray
+        Hypotheses ``(disparity, vertical)``: each left pixel ``(u, v)`` lands in the right image at
+        ``(u - disparity, v + vertical)``, px. The left window's statistics are computed once for all.
     window : int
         Side of the square window, px (odd).
 
     Returns
     -------
-    (H, W) float32 ndarray
-        The correlation, -1 .. 1 (0 where either window is flat).
+    list of (H, W) float32 ndarray
+        The correlation under each hypothesis, -1 .. 1 (0 where either window is flat).
     """
-    warped = _warped(right, disparity, vertical)
 
     def mean(a: _F32) -> _F32:
         return cv2.boxFilter(a, -1, (window, window), borderType=cv2.BORDER_REFLECT_101)
 
-    ml, mr = mean(left), mean(warped)
-    cov = mean(left * warped) - ml * mr
-    var = np.maximum((mean(left * left) - ml * ml) * (mean(warped * warped) - mr * mr), 0)
-    return np.where(var > 1e-12, cov / np.sqrt(np.maximum(var, 1e-12)), 0).astype(np.float32)
+    ml = mean(left)
+    vl = mean(left * left) - ml * ml
+    out = []
+    for disparity, vertical in warps:
+        warped = warp_right(right, disparity, vertical)
+        mr = mean(warped)
+        cov = mean(left * warped) - ml * mr
+        var = np.maximum(vl * (mean(warped * warped) - mr * mr), 0)
+        out.append(np.where(var > 1e-12, cov / np.sqrt(np.maximum(var, 1e-12)), 0).astype(np.float32))
+    return out
 
 
 def fall_back_to_backdrop(
@@ -192,10 +194,8 @@ def fall_back_to_backdrop(
     test &= np.where(test, disparity, 0) > np.where(test, backdrop, 0) + front
     if not test.any():
         return test
-    own = zncc_at(left, right, np.where(valid, disparity, 0).astype(np.float32),
-                  np.where(valid, vertical, 0).astype(np.float32), window)
-    behind = zncc_at(
-        left, right, np.where(known, backdrop, 0).astype(np.float32),
-        np.where(known, backdrop_vertical, 0).astype(np.float32), window,
-    )
+    own, behind = zncc_at(left, right, [
+        (np.where(valid, disparity, 0).astype(np.float32), np.where(valid, vertical, 0).astype(np.float32)),
+        (np.where(known, backdrop, 0).astype(np.float32), np.where(known, backdrop_vertical, 0).astype(np.float32)),
+    ], window)
     return test & (behind > own) & (behind > least)

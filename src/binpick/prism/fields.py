@@ -8,6 +8,7 @@
   elsewhere: it carries a slope into the hole, which a surface slanted in depth needs.
 * :func:`smooth_field` — a median, then a Gaussian.
 * :func:`block_sums` — sums over 2 × 2 blocks, a pyramid's step down.
+* :func:`warp_right` — the right image brought to the left's pixels by a disparity field.
 
 The fills take and return ``(H, W)`` float32 fields with a boolean ``(H, W)`` mask of valid entries; valid
 entries come back unchanged.
@@ -25,7 +26,9 @@ from binpick.errors import InputError
 from binpick.prism._kernels import fill_rows, relax
 from binpick.prism._planes import plane_values
 
-__all__ = ["block_sums", "fill_background", "fill_membrane", "fill_nearest", "fill_planes", "smooth_field"]
+__all__ = [
+    "block_sums", "fill_background", "fill_membrane", "fill_nearest", "fill_planes", "smooth_field", "warp_right",
+]
 
 _F32 = NDArray[np.float32]
 
@@ -167,3 +170,24 @@ def smooth_field(field: _F32, *, median: int = 5, sigma: float = 2.0) -> _F32:
     """A ``median × median`` median, then a Gaussian of ``sigma`` px: a smooth field a warp can follow."""
     med = cv2.medianBlur(np.ascontiguousarray(field, dtype=np.float32), median)
     return cv2.GaussianBlur(med, (0, 0), sigma, borderType=cv2.BORDER_REFLECT_101)
+
+
+def warp_right(right: _F32, disparity: _F32, vertical: _F32) -> _F32:
+    """The right image seen from the left's pixels: ``right(u - disparity, v + vertical)``, bilinear.
+
+    Parameters
+    ----------
+    right : (H, W) float32 ndarray
+        The right image.
+    disparity, vertical : (H, W) float32 ndarray
+        Where each left pixel ``(u, v)`` lands in the right image, px.
+
+    Returns
+    -------
+    (H, W) float32 ndarray
+        Reflected at the image's borders.
+    """
+    h, w = disparity.shape
+    uu = np.broadcast_to(np.arange(w, dtype=np.float32), (h, w))
+    vv = np.broadcast_to(np.arange(h, dtype=np.float32)[:, None], (h, w))
+    return cv2.remap(right, uu - disparity, vv + vertical, cv2.INTER_LINEAR, borderMode=cv2.BORDER_REFLECT_101)

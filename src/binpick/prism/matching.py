@@ -22,7 +22,7 @@ from binpick.prism._lk import lk_products, lk_step
 from binpick.prism._outputs import NO_CODE, cell_sums, masked_maps, speckle_codes
 from binpick.prism._rounds import merge_round, residual_peaks, round_bands
 from binpick.prism._settle import Settled, fall_back_to_backdrop, settle_on_backdrop
-from binpick.prism.fields import block_sums, fill_background, fill_nearest, fill_planes, smooth_field
+from binpick.prism.fields import block_sums, fill_background, fill_nearest, fill_planes, smooth_field, warp_right
 from binpick.prism.filters import laplacian_of_gaussian, pack_signs, sigma_of_width
 from binpick.prism.maps import DisparityMap
 
@@ -446,7 +446,8 @@ def _match_levels(
         settled = None
         if level_backdrop is not None and k == len(widths) - 1:
             settled = _settled(
-                sl, rw, level_backdrop, vguide, sigma=sigma, d_range=(lo_all + 1, hi_all - 1), **round_options
+                sl, rw, level_backdrop, vguide, sigma=sigma, patch=patch, kind=kind,
+                limits=(min_agreement, min_distinctiveness, lo_all + 1, hi_all - 1, lr_tolerance),
             )
             d_n = np.where(settled.on, 0, d_n).astype(np.int32)  # their search would be overwritten
         d, e, agreement, distinct, interior = band_peaks(
@@ -508,20 +509,18 @@ def _settled(
     sigma: float,
     patch: int,
     kind: int,
-    min_agreement: float,
-    min_distinctiveness: float,
-    tolerance: float,
-    d_range: tuple[int, int],
-    **_: object,
+    limits: tuple[float, float, int, int, float],
 ) -> Settled:
     """The pixels of the finest scale that lie on the backdrop (:func:`settle_on_backdrop`), tested as the
-    rounds test their matches."""
+    rounds test their matches. ``limits``: ``(min_agreement, min_distinctiveness, d_first, d_last,
+    tolerance)``, the first pass's agreement (the rounds ask for more)."""
+    min_agreement, min_distinctiveness, d_first, d_last, tolerance = limits
     d, seen, factor = backdrop
     ge = vguide.predict(d * factor, factor) / factor if vguide is not None else np.zeros_like(d)
     return settle_on_backdrop(
         left_signs, right, d, seen, ge.astype(np.float32), sigma=sigma, kind=kind, patch=patch,
         band=_ON_BACKDROP_BAND, near=_ON_BACKDROP, back=_BACK_CANDIDATES,
-        limits=(min_agreement + _WARPED_AGREEMENT, min_distinctiveness, *d_range, tolerance, _SETTLED),
+        limits=(min_agreement + _WARPED_AGREEMENT, min_distinctiveness, d_first, d_last, tolerance, _SETTLED),
     )
 
 
@@ -599,8 +598,6 @@ def _propagate(
     """
     assert lev.signs is not None
     h, w = right.shape
-    uu = np.broadcast_to(np.arange(w, dtype=np.float32), (h, w))
-    vv = np.broadcast_to(np.arange(h, dtype=np.float32)[:, None], (h, w))
     disparity, vertical_out = lev.disparity, lev.vertical
     agreement, distinct = lev.agreement, lev.distinctiveness
     found = lev.valid  # the matches the warp follows: the first pass's, then each round's consistent ones
@@ -611,8 +608,7 @@ def _propagate(
         if backdrop is not None:  # a bin's wall is followed from the first round, not grown into
             gd = _not_behind(gd, backdrop)
         ge = _warp_field(vertical_out, found, planes=False) if vertical else np.zeros_like(gd)
-        warped = cv2.remap(right, uu - gd, vv + ge, cv2.INTER_LINEAR, borderMode=cv2.BORDER_REFLECT_101)
-        srw = laplacian_of_gaussian(warped, sigma) > 0
+        srw = laplacian_of_gaussian(warp_right(right, gd, ge), sigma) > 0
         # A pixel is matched again if unmatched, or if the warp moved under its patch: by more than
         # _WARP_CHANGE on average, each pixel's move counted up to _MOVE_CAP (a few pixels of a filled
         # hole jumping do not shift the correlation of the whole patch). Pixels matched so far search
