@@ -103,6 +103,26 @@ def test_save_and_load_round_trip(tmp_path, table, held_out) -> None:
     assert back.image_shape == table.image_shape and back.residuals == table.residuals
 
 
+def test_the_tables_kept_on_pixel_grids_give_what_a_fresh_table_gives(rig, table) -> None:
+    import pickle
+
+    d, _ = plate_disparity(rig, 75.0)
+    u = np.arange(0, 320, 2, dtype=np.float64) + 0.5
+    v = (np.arange(0, 240, 2, dtype=np.float64) + 0.5)[:, None]
+    first = (table.vertical(d), table.height(d), table.vertical(d[::2, ::2], u, v))
+    fresh = pickle.loads(pickle.dumps(table))  # what a Dask worker gets: no grids along
+    assert not fresh._grids and table._grids
+    again = (table.vertical(d), table.height(d), table.vertical(d[::2, ::2], u, v))
+    anew = (fresh.vertical(d), fresh.height(d), fresh.vertical(d[::2, ::2], u, v))
+    for a, b, c in zip(first, again, anew, strict=True):
+        np.testing.assert_array_equal(a, b)
+        np.testing.assert_array_equal(a, c)
+    assert not any(g.flags.writeable for g in table._grids.values())
+    # Another grid of the same shape is evaluated afresh, not taken from the one kept.
+    shifted = table.vertical(d[::2, ::2], u + 1.0, v)
+    assert not np.array_equal(shifted, first[2])
+
+
 def test_bad_calibration_input(plates, table, held_out) -> None:
     with pytest.raises(CalibrationError, match="one height per pair"):
         bp.prism.calibrate_heights(plates, HEIGHTS[:-1])

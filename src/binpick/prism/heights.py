@@ -36,6 +36,7 @@ def search_range(lo: float, hi: float) -> tuple[int, int]:
     return int(np.floor(lo)) - 4, int(np.ceil(hi)) + 8
 
 _FORMAT = 1
+_GRIDS_KEPT = 8  # spatial grids a table keeps (2.5 MB a polynomial term at 640 × 480)
 
 
 def _monomials(degree: int) -> list[tuple[int, int]]:
@@ -90,6 +91,17 @@ class HeightTable:
     plate_heights: NDArray[np.float64] = field(default_factory=lambda: np.zeros(0))
     disparity_range: tuple[float, float] = (0.0, 0.0)
     residuals: dict = field(default_factory=dict)
+    # The spatial polynomials evaluated on pixel grids, by (table, grid): matching evaluates the vertical
+    # table on the same few grids (each scale's pixels) every call, and the rig does not move.
+    _grids: dict = field(default_factory=dict, init=False, repr=False, compare=False)
+
+    def __getstate__(self) -> dict:
+        return {k: v for k, v in self.__dict__.items() if k != "_grids"}
+
+    def __setstate__(self, state: dict) -> None:
+        for k, v in state.items():
+            object.__setattr__(self, k, v)
+        object.__setattr__(self, "_grids", {})
 
     @property
     def search_range(self) -> tuple[int, int]:
@@ -129,6 +141,9 @@ class HeightTable:
         else:
             grid = _grid_axes(shape, u, v)
         if grid is not None:
+            key = (coef.tobytes(), grid[0].tobytes(), grid[1].tobytes())
+            if (cached := self._grids.get(key)) is not None:
+                return cached
             x, y = self._normalised(*grid)
             powers = np.arange(self.spatial_degree + 1)
             vx, vy = x[:, None] ** powers, y[:, None] ** powers
@@ -136,7 +151,12 @@ class HeightTable:
             for m, (i, k) in enumerate(_monomials(self.spatial_degree)):
                 c[:, k, i] = coef[:, m]
             # einsum's own loops: OpenBLAS threads crawl on a loaded machine for products this thin
-            return np.einsum("hk,rkw->rhw", vy, np.einsum("rki,wi->rkw", c, vx))
+            out = np.einsum("hk,rkw->rhw", vy, np.einsum("rki,wi->rkw", c, vx))
+            out.setflags(write=False)
+            if len(self._grids) >= _GRIDS_KEPT:
+                self._grids.clear()
+            self._grids[key] = out
+            return out
         uu = np.broadcast_to(np.asarray(u, np.float64), shape)
         vv = np.broadcast_to(np.asarray(v, np.float64), shape)
         return np.moveaxis(self._basis(uu, vv) @ coef.T, -1, 0)
