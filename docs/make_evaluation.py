@@ -99,6 +99,17 @@ def main(argv: list[str]) -> int:
             f"**{int(c['picked'].sum())} of {int(c['objects'].sum())} parts** cleared over {len(c)} bins "
             f"({rate:.1f} %), in {int(c['attempts'].sum())} attempts.",
         ]
+        if (cdir / "clearing_attempts.csv").is_file():
+            a = pd.read_csv(cdir / "clearing_attempts.csv", keep_default_na=False)
+            failed = a[a["lifted"].astype(str) != "True"]
+            out += ["", f"The {len(failed)} attempts that failed (clearing_attempts.csv):" if len(failed) else
+                    "No attempt failed (clearing_attempts.csv)."]
+            touched = "the hand touched a neighbour or the bin before closing; "
+            out += [
+                f"- bin {r.seed}, attempt {r.attempt} ({r.parts_left} part{'s' if int(r.parts_left) > 1 else ''} "
+                f"left): {touched if str(r.collided) == 'True' else ''}{r.reason}"
+                for r in failed.itertuples()
+            ]
         if (cdir / "NOTE.md").is_file():
             out += ["", (cdir / "NOTE.md").read_text().strip()]
     print("\n".join(out))

@@ -101,3 +101,29 @@ def test_a_folder_made_with_other_defaults_or_rendering_is_not_resumed(tmp_path,
     (out / "results.csv").write_text("seed,objects,strategy,model,options,lifted\n0,2,ring3d,torus,,True\n")
     with pytest.raises(bp.errors.InputError, match="unknown setup"):
         run_eval(2, [2], out, TINY, workers=1)
+
+
+def test_a_cleared_bin_logs_every_attempt_and_resumes_without_redoing_it(tmp_path):
+    from binpick.eval.runner import ATTEMPTS_FILE, CLEARING_FILE, _append
+
+    out = tmp_path / "clear"
+    run_eval(1, [2], out, TINY, workers=1, clearing=True)
+    (bin_row,) = read_rows(out / CLEARING_FILE)
+    log = read_rows(out / ATTEMPTS_FILE)
+    assert len(log) == int(bin_row["attempts"]) >= 1
+    assert [int(a["attempt"]) for a in log] == list(range(len(log)))
+    lifted = [a["lifted"] == "True" for a in log]
+    assert sum(lifted) == int(bin_row["picked"])
+    left = 2
+    for a, ok in zip(log, lifted, strict=True):
+        assert int(a["parts_left"]) == left
+        assert (a["reason"] == "") == ok  # a failure says why, a pick does not
+        assert int(a["part"]) > 0 or not ok
+        left -= ok
+    # It stopped because the bin was empty or three attempts in a row failed.
+    assert left == 0 or lifted[-3:] == [False] * 3
+    # Resumed: the bin is not redone; attempts of a bin whose row never came (interrupted) are dropped.
+    _append(out / ATTEMPTS_FILE, [{**log[0], "seed": "7"}])
+    run_eval(1, [2], out, TINY, workers=1, clearing=True)
+    assert read_rows(out / CLEARING_FILE) == [bin_row]
+    assert read_rows(out / ATTEMPTS_FILE) == log

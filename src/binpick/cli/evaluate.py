@@ -129,7 +129,7 @@ def run(args: argparse.Namespace) -> int:
         text = (
             f"bin clearing, {args.strategy.split(',')[0]}: {int(ok['picked'].sum())} of "
             f"{int(ok['objects'].sum())} parts picked over {len(ok)} bins ({rate:.1f} %), "
-            f"{ok['attempts'].sum() if len(ok) else 0} attempts"
+            f"{ok['attempts'].sum() if len(ok) else 0} attempts (each in clearing_attempts.csv)"
         )
         (args.out / "clearing.md").write_text(text + "\n")
         print(text)

@@ -18,6 +18,7 @@ log = logging.getLogger(__name__)
 
 RESULTS_FILE = "results.csv"
 CLEARING_FILE = "clearing.csv"
+ATTEMPTS_FILE = "clearing_attempts.csv"  # one row per pick of a clearing run, beside clearing.csv
 
 
 def read_rows(path: Path) -> list[dict]:
@@ -62,12 +63,25 @@ def _prepare(path: Path, spec: EvalSpec) -> None:
             raise InputError(msg)
     kept = [r for r in rows if not r.get("error")]
     if len(kept) < len(rows):
-        tmp = path.with_suffix(".tmp")
-        with open(tmp, "w", newline="") as fh:
-            w = csv.DictWriter(fh, fieldnames=list(rows[0].keys()), restval="")
-            w.writeheader()
-            w.writerows(kept)
-        os.replace(tmp, path)
+        _rewrite(path, list(rows[0].keys()), kept)
+
+
+def _keep_attempts_of(path: Path, done: set[tuple[int, int]]) -> None:
+    """Drop the attempts of bins not in ``done`` (interrupted after their attempts were written: redone)."""
+    rows = read_rows(path)
+    kept = [r for r in rows if (int(r["seed"]), int(r["objects"])) in done]
+    if len(kept) < len(rows):
+        _rewrite(path, list(rows[0].keys()), kept)
+
+
+def _rewrite(path: Path, columns: list[str], rows: list[dict]) -> None:
+    """The file replaced by these rows at once (written beside it, then renamed): never left half written."""
+    tmp = path.with_suffix(".tmp")
+    with open(tmp, "w", newline="") as fh:
+        w = csv.DictWriter(fh, fieldnames=columns, restval="")
+        w.writeheader()
+        w.writerows(rows)
+    os.replace(tmp, path)
 
 
 def _append(path: Path, rows: list[dict]) -> None:
@@ -75,12 +89,7 @@ def _append(path: Path, rows: list[dict]) -> None:
     old = read_rows(path)
     cols = list(dict.fromkeys([*(old[0].keys() if old else []), *(k for r in rows for k in r)]))
     if old and list(old[0].keys()) != cols:
-        tmp = path.with_suffix(".tmp")
-        with open(tmp, "w", newline="") as fh:
-            w = csv.DictWriter(fh, fieldnames=cols, restval="")
-            w.writeheader()
-            w.writerows(old + rows)
-        os.replace(tmp, path)
+        _rewrite(path, cols, old + rows)
         return
     new = not path.exists()
     with open(path, "a", newline="") as fh:
@@ -96,9 +105,7 @@ def _task(seed: int, objects: int, spec_dict: dict, clearing: bool = False) -> l
     spec = EvalSpec(**{**spec_dict, "strategies": tuple(spec_dict["strategies"])})
     try:
         if clearing:
-            r = clear_bin(seed, objects, spec, strategy=spec.strategies[0])
-            r.pop("log")
-            return [r]
+            return [clear_bin(seed, objects, spec, strategy=spec.strategies[0])]
         return evaluate_scene(seed, objects, spec)
     except Exception as e:
         return [
@@ -143,7 +150,8 @@ def run_eval(
         Called with ``(done, total)`` as scenes finish.
     clearing : bool
         Clear each bin instead (pick, remove, re-image, replan until empty or three failures in a
-        row, with the first strategy); one row per scene in ``out/clearing.csv``.
+        row, with the first strategy); one row per scene in ``out/clearing.csv``, one per attempt in
+        ``out/clearing_attempts.csv`` (:func:`~binpick.eval.scenario.clear_bin`'s ``log``).
 
     Returns
     -------
@@ -162,6 +170,9 @@ def run_eval(
     results = outdir / (CLEARING_FILE if clearing else RESULTS_FILE)
     _prepare(results, spec)
     done = done_tasks(results)
+    attempts = outdir / ATTEMPTS_FILE
+    if clearing:
+        _keep_attempts_of(attempts, done)
     todo = [(s, n) for n in sizes for s in range(first_seed, first_seed + scenes) if (s, n) not in done]
     total = len(todo) + len([d for d in done if d[1] in sizes])
     finished = total - len(todo)
@@ -187,7 +198,11 @@ def run_eval(
             client.submit(_task, s, n, spec_dict, clearing, key=f"binpick-{kind}-{s}-{n}", pure=False) for s, n in todo
         ]
         for fut in as_completed(futures):
-            _append(results, fut.result())
+            rows = fut.result()
+            log = [{"seed": r["seed"], "objects": r["objects"], **a} for r in rows for a in r.pop("log", [])]
+            if log:  # before the bin's row: a bin whose row is missing is redone, and its attempts dropped
+                _append(attempts, log)
+            _append(results, rows)
             finished += 1
             if progress:
                 progress(finished, total)

@@ -130,7 +130,10 @@ def clear_bin(seed: int, n_objects: int, spec: EvalSpec, *, strategy: str = "rin
     Returns
     -------
     dict
-        ``picked`` parts, ``attempts``, ``clearing_pct`` (share of the parts removed) and per-attempt rows.
+        ``picked`` parts, ``attempts``, ``clearing_pct`` (share of the parts removed) and ``log``, one dict
+        per attempt: ``attempt`` (from 0), ``parts_left`` (in the bin before it), ``lifted``, ``collided``
+        (before closing), ``part`` (the part picked, 0 without a grasp), ``clearance_mm`` and ``reason``
+        (why it failed: the pick's outcome, or the pipeline's when it found no grasp; empty when lifted).
     """
     from binpick.pipeline import Config, Tables, calibrate_photometric, calibrate_stereo, run
     from binpick.sim import RigSettings, execute, make_pile, remove_part, render_pile
@@ -144,13 +147,18 @@ def clear_bin(seed: int, n_objects: int, spec: EvalSpec, *, strategy: str = "rin
     while pile.parts and failures < max_failures:
         result = run(scene, cfg, tables=tables)
         lifted = False
+        row = {"attempt": k, "parts_left": len(pile.parts)}
         if result.ok:
             out = execute(pile, result.intermediates["plan"], seed=seed + k)
             lifted = bool(out.lifted)
-            attempts.append({"attempt": k, "lifted": lifted, "reason": out.reason, "part": int(out.target_id)})
+            row.update(
+                lifted=lifted, collided=bool(out.collided_before_close), part=int(out.target_id),
+                clearance_mm=float(result.grasp["clearance_mm"]), reason=out.reason,
+            )
             pile = remove_part(pile, out.target_id, outcome=out) if lifted else pile
         else:
-            attempts.append({"attempt": k, "lifted": False, "reason": result.reason, "part": 0})
+            row.update(lifted=False, collided=False, part=0, clearance_mm=np.nan, reason=result.reason or "no grasp")
+        attempts.append(row)
         picked += lifted
         failures = 0 if lifted else failures + 1
         k += 1
