@@ -50,6 +50,20 @@ def test_random_dot_field_recovered_within_quarter_pixel(dots) -> None:
     assert np.mean(verr <= 0.25) >= 0.99, f"vertical p99 error {np.percentile(verr, 99):.3f} px"
 
 
+@pytest.mark.parametrize("behind", [0.0, 10.0])
+def test_given_a_background_the_refinement_on_the_left_gradients_reaches_a_quarter_pixel_too(dots, behind) -> None:
+    # With a background the refinement takes the left image's gradients (a fixed normal matrix): the
+    # background the pair itself (every pixel settles on it) or 10 px behind it (none does).
+    left, right, d, e, _ = dots
+    dm = bp.prism.match(left, right, min_disparity=-12, max_disparity=16, background=d - behind)
+    m = _interior(d.shape)
+    assert dm.valid[m].mean() > 0.9
+    good = m & dm.valid
+    err, verr = np.abs(dm.disparity[good] - d[good]), np.abs(dm.vertical[good] - e[good])
+    assert np.mean(err <= 0.25) >= 0.99, f"p99 error {np.percentile(err, 99):.3f} px"
+    assert np.mean(verr <= 0.25) >= 0.99, f"vertical p99 error {np.percentile(verr, 99):.3f} px"
+
+
 def test_signs_only_is_coarser_but_right(dots) -> None:
     left, right, d, _, _ = dots
     dm = bp.prism.match(left, right, min_disparity=0, max_disparity=16, refine=0, subpixel="parabola")

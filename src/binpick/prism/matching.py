@@ -495,7 +495,7 @@ def _match_levels(
     if refine > 0:
         result = _refine(
             left, right, result, sigma=sigma_of_width(widths[-1]) / 2.0, window=3.0 * patch / 16.0,
-            iterations=refine, vertical=vertical_range > 0 or vguide is not None,
+            iterations=refine, vertical=vertical_range > 0 or vguide is not None, left_gradients=backdrop is not None,
         )
     return result
 
@@ -669,6 +669,7 @@ def _refine(
     window: float,
     iterations: int,
     vertical: bool,
+    left_gradients: bool = False,
 ) -> _Level:
     """Gradient (Lucas-Kanade) refinement of the sub-pixel match on the ∇²G values themselves.
 
@@ -678,11 +679,20 @@ def _refine(
     current ``(d, e)`` and solves, per pixel, the Gaussian-weighted least squares for the correction.
     A match that moves by a pixel or more from the sign match in the first two iterations is dropped,
     unless the last iteration moves it by less than 0.1 px (it converged).
+
+    With ``left_gradients`` the equations take the gradients of the *left* ∇²G image instead of the warped
+    right one's (the inverse compositional form of Baker and Matthews, for a translation): their window
+    sums are made once, and each iteration warps one image and sums two products, not three and five.
+    ``match`` uses it given a ``background``, where the bin's pixels start from their settled match: on
+    five bench piles and eight held-out ones bad-2 1.881 -> 1.867 and 1.860 -> 1.829 %, the median error
+    0.063 -> 0.061 px on both. Without one it is worse on the bin's walls, which start from the rounds'
+    matches (five piles 4.88 -> 5.18 %), so the forward form stays there.
     """
     lg = laplacian_of_gaussian(left, sigma)
     rg = laplacian_of_gaussian(right, sigma)
-    gx = cv2.Sobel(rg, cv2.CV_32F, 1, 0, ksize=1, scale=0.5)
-    gy = cv2.Sobel(rg, cv2.CV_32F, 0, 1, ksize=1, scale=0.5) if vertical else gx
+    src = lg if left_gradients else rg
+    gx = cv2.Sobel(src, cv2.CV_32F, 1, 0, ksize=1, scale=0.5)
+    gy = cv2.Sobel(src, cv2.CV_32F, 0, 1, ksize=1, scale=0.5) if vertical else gx
     h, w = left.shape
     uu = np.arange(w, dtype=np.float32)[None, :]
     vv = np.arange(h, dtype=np.float32)[:, None]
@@ -701,6 +711,9 @@ def _refine(
 
     d = smooth(d0)
     e = smooth(e0) if vertical else e0
+    fixed = None
+    if left_gradients:  # the normal matrix is the left image's own: its window sums are made once
+        fixed = tuple(blur(p, window) for p in ((gx * gx, gy * gy, gx * gy) if vertical else (gx * gx,)))
     near = lev.valid
     for it in range(iterations):
         if it == _BASIN:
@@ -708,13 +721,22 @@ def _refine(
         d_prev, e_prev = d, e
         mx, my = uu - d, vv + e
         rw = cv2.remap(rg, mx, my, cv2.INTER_CUBIC, borderMode=cv2.BORDER_REFLECT_101)
-        ax = cv2.remap(gx, mx, my, cv2.INTER_LINEAR, borderMode=cv2.BORDER_REFLECT_101)
-        if vertical:
-            ay = cv2.remap(gy, mx, my, cv2.INTER_LINEAR, borderMode=cv2.BORDER_REFLECT_101)
+        if left_gradients:
+            # L(x + Δ) ≈ L + ∇L·Δ against the warped right image, Δ = (δd, -δe): the forward form's
+            # equations with the left gradients in place of the warped right image's.
+            ax, ay = gx, gy
+        else:
+            ax = cv2.remap(gx, mx, my, cv2.INTER_LINEAR, borderMode=cv2.BORDER_REFLECT_101)
+            ay = cv2.remap(gy, mx, my, cv2.INTER_LINEAR, borderMode=cv2.BORDER_REFLECT_101) if vertical else ax
+        if vertical and fixed is not None:
+            r = lg - rw
+            d, e = lk_step(d, e, fixed[0], blur(ax * r, window), fixed[1], fixed[2], blur(ay * r, window))
+        elif vertical:
             d, e = lk_step(d, e, *(blur(p, window) for p in lk_products(lg, rw, ax, ay)))
         else:
             r = lg - rw  # r ≈ -ax δd
-            sxx, sxr = blur(ax * ax, window), blur(ax * r, window)
+            sxx = fixed[0] if fixed is not None else blur(ax * ax, window)
+            sxr = blur(ax * r, window)
             dd = np.where(sxx > 1e-30, -sxr / np.maximum(sxx, 1e-30), 0.0)
             d = d + np.clip(dd, -0.5, 0.5)
     if iterations <= _BASIN:
