@@ -165,9 +165,9 @@ def match(
         guide of each finer scale and the warps of the rounds are raised to it wherever they lie behind
         it by more than a pixel of their scale. Last, a match more than 2 px in front of it falls back
         to it where a 5 × 5 window of the intensities correlates better there, and by more than 0.9 (the
-        floor beside a bright part). On the five bench piles the mean bad-2 falls from 4.88 to 1.88 %
-        in three quarters of the time (``docs/experiments/stereo_settle.py``; ``binpick bench stereo``,
-        ``prism_bin``).
+        floor beside a bright part); the refinement then takes the left image's gradients (``_refine``).
+        On the five bench piles the mean bad-2 falls from 4.88 to 1.87 % in three quarters of the time
+        (``docs/experiments/stereo_settle.py``; ``binpick bench stereo``, ``prism_bin``).
 
     Returns
     -------
