@@ -54,8 +54,8 @@ _CONVERGED = 0.1  # px: a last refinement step this small means the refinement c
 # 5.12 %, the sub-pixel error's median the same; 3 % less time).
 _WINDOW_CUT = 3.0
 # The rounds' defaults without a background and with one. With the bin known, the pixels it explains are
-# settled before the rounds (see Notes), which are left the parts: on the five bench piles bad-2 is 1.83 %
-# with 5 and 8 rounds, 1.88 % with 2 and 0, in 0.27 against 0.17 s (docs/experiments/stereo_settle.py).
+# settled before the rounds (see Notes), which are left the parts: on the five bench piles bad-2 is 1.82 %
+# with 5 and 8 rounds, 1.87 % with 2 and 0, in 0.24 against 0.14 s (docs/experiments/stereo_settle.py).
 _ROUNDS = {False: (5, 8), True: (2, 0)}
 _ON_BACKDROP_BAND = 2  # px: the residuals searched around the backdrop
 _ON_BACKDROP = 1.0  # px: a match this close to the backdrop lies on it
@@ -166,7 +166,7 @@ def match(
         it by more than a pixel of their scale. Last, a match more than 2 px in front of it falls back
         to it where a 5 × 5 window of the intensities correlates better there, and by more than 0.9 (the
         floor beside a bright part); the refinement then takes the left image's gradients (``_refine``).
-        On the five bench piles the mean bad-2 falls from 4.88 to 1.87 % in three quarters of the time
+        On the five bench piles the mean bad-2 falls from 4.88 to 1.87 % in two thirds of the time
         (``docs/experiments/stereo_settle.py``; ``binpick bench stereo``, ``prism_bin``).
 
     Returns
@@ -211,7 +211,7 @@ def match(
     rounds: warped by it, the right image's view of a wall lines up with the left's, so its pixels are
     matched in one search (:func:`binpick.prism._settle.settle_on_backdrop`), and the rounds' defaults
     drop to two at the finest scale and none on the middle one, since only the parts are left to them (five
-    bench piles: bad-2 on the walls 6.99 -> 0.27 %; 1.83 % overall with 5 and 8 rounds, 1.88 % with 2 and 0).
+    bench piles: bad-2 on the walls 6.99 -> 0.24 %; 1.82 % overall with 5 and 8 rounds, 1.87 % with 2 and 0).
     Islands of fewer than ``speckle_size`` matches are then dropped as mismatches.
 
     Examples
