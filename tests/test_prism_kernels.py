@@ -185,6 +185,22 @@ def test_plane_values_numba_matches_numpy(radius: int) -> None:
     assert np.median(np.abs(a[0][a[1]] - (0.3 * u - 0.2 * v)[a[1]])) < 0.05
 
 
+def test_polyval_numba_matches_numpy() -> None:
+    from binpick.prism._kernels import polyval_numba, polyval_numpy
+
+    rng = np.random.default_rng(9)
+    coef = rng.normal(0, 2, (3, 30, 50))
+    d = rng.uniform(-20, 60, (30, 50))
+    d[0, :5] = np.nan  # a pixel with no disparity evaluates at t = 0: the constant term
+    d[1, :3] = (np.inf, -np.inf, 1e300)
+    with np.errstate(over="ignore", invalid="ignore"):  # the huge ones overflow, alike in both
+        a, b = polyval_numba(coef, d, 20.0, 35.0), polyval_numpy(coef, d, 20.0, 35.0)
+    np.testing.assert_array_equal(a, b)
+    np.testing.assert_array_equal(a[0, :5], coef[0, 0, :5])
+    t = (d[5] - 20.0) / 35.0
+    np.testing.assert_allclose(a[5], coef[0, 5] + coef[1, 5] * t + coef[2, 5] * t * t, rtol=1e-12)
+
+
 def test_lk_kernels_numba_match_numpy() -> None:
     from binpick.prism import _lk
 

@@ -11,6 +11,7 @@ the tests check that they agree on random input.
 * :func:`fill_rows` — invalid entries of a field from the nearest valid ones on their row.
 * :func:`relax` — Jacobi sweeps of a membrane over the unknown entries of a field.
 * :func:`plane_points` — where the left camera's pixel rays meet the planes of their heights (elevation).
+* :func:`polyval` — per-pixel polynomials of the normalised disparity (the height tables' vertical table).
 """
 
 from __future__ import annotations
@@ -40,6 +41,9 @@ __all__ = [
     "plane_points",
     "plane_points_numba",
     "plane_points_numpy",
+    "polyval",
+    "polyval_numba",
+    "polyval_numpy",
     "relax",
     "relax_numba",
     "relax_numpy",
@@ -733,3 +737,62 @@ def relax_numba(start: NDArray[np.float32], known: NDArray[np.bool_], iterations
 
 
 relax = relax_numba
+
+
+# --- per-pixel polynomials ---------------------------------------------------------------------------
+
+
+def polyval_numpy(
+    coef: NDArray[np.float64], d: NDArray[np.float64], center: float, scale: float
+) -> NDArray[np.float64]:
+    """``sum_j coef[j] t^j`` at every pixel, ``t = (d - center) / scale`` (0 where ``d`` is not finite).
+
+    Parameters
+    ----------
+    coef : (R, H, W) float64 ndarray
+        Each pixel's coefficients, constant term first.
+    d : (H, W) float64 ndarray
+        Disparity, px.
+    center, scale : float
+        The normalisation of ``d``.
+
+    Returns
+    -------
+    (H, W) float64 ndarray
+        By Horner's rule, highest power first.
+    """
+    t = np.nan_to_num((d - center) / scale)
+    out = np.zeros(d.shape)
+    for j in range(coef.shape[0] - 1, -1, -1):
+        out *= t
+        out += coef[j]
+    return out
+
+
+@njit(cache=True, nogil=True, parallel=True)
+def _polyval_numba(coef, d, center, scale, out):  # pragma: no cover - compiled
+    r, h, w = coef.shape
+    for v in prange(h):
+        for u in range(w):
+            t = (d[v, u] - center) / scale
+            if not np.isfinite(t):  # nan_to_num's: NaN to 0, infinities to the largest floats
+                t = 0.0 if np.isnan(t) else (1.7976931348623157e308 if t > 0 else -1.7976931348623157e308)
+            acc = 0.0
+            for j in range(r - 1, -1, -1):
+                acc = acc * t + coef[j, v, u]
+            out[v, u] = acc
+
+
+def polyval_numba(
+    coef: NDArray[np.float64], d: NDArray[np.float64], center: float, scale: float
+) -> NDArray[np.float64]:
+    """The compiled twin of :func:`polyval_numpy` (same signature, same result)."""
+    out = np.empty(d.shape, np.float64)
+    _polyval_numba(
+        np.ascontiguousarray(coef, dtype=np.float64), np.ascontiguousarray(d, dtype=np.float64), float(center),
+        float(scale), out,
+    )
+    return out
+
+
+polyval = polyval_numba

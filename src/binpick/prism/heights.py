@@ -21,7 +21,7 @@ from numpy.typing import ArrayLike, NDArray
 from binpick._validate import as_image
 from binpick.errors import CalibrationError, InputError
 from binpick.geometry import Camera
-from binpick.prism._kernels import plane_points
+from binpick.prism._kernels import plane_points, polyval, polyval_numpy
 from binpick.prism.maps import DisparityMap, ElevationMap
 from binpick.prism.matching import match
 
@@ -183,12 +183,8 @@ class HeightTable:
         """Predicted vertical disparity (pixels) of disparity ``d`` at left pixels ``(u, v)``."""
         d = np.asarray(disparity, dtype=np.float64)
         coef = self._spatial(self.vertical_coef, d.shape, u, v)
-        t = np.nan_to_num((d - self.d_center) / self.d_scale)
-        out = np.zeros(d.shape)
-        for j in range(coef.shape[0] - 1, -1, -1):
-            out *= t
-            out += coef[j]
-        return out
+        evaluate = polyval if d.ndim == 2 else polyval_numpy
+        return evaluate(coef, d, self.d_center, self.d_scale)
 
     def elevation(
         self,
