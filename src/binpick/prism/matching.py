@@ -55,7 +55,7 @@ _CONVERGED = 0.1  # px: a last refinement step this small means the refinement c
 _WINDOW_CUT = 3.0
 # The rounds' defaults without a background and with one. With the bin known, the pixels it explains are
 # settled before the rounds (see Notes), which are left the parts: on the five bench piles bad-2 is 1.82 %
-# with 5 and 8 rounds, 1.87 % with 2 and 0, in 0.24 against 0.14 s (docs/experiments/stereo_settle.py).
+# with 5 and 8 rounds, 1.87 % with 2 and 0, in 0.22 against 0.13 s (docs/experiments/stereo_settle.py).
 _ROUNDS = {False: (5, 8), True: (2, 0)}
 _ON_BACKDROP_BAND = 2  # px: the residuals searched around the backdrop
 _ON_BACKDROP = 1.0  # px: a match this close to the backdrop lies on it
