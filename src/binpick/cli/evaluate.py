@@ -73,7 +73,10 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
     p.add_argument(
         "--clear",
         action="store_true",
-        help="clear each bin instead: pick, remove, re-image, replan (first strategy); clearing rate",
+        help=(
+            "clear each bin instead: pick, remove, re-image, replan (first strategy); clearing rate in "
+            "OUT/clearing.csv, every attempt and why it failed in OUT/clearing_attempts.csv"
+        ),
     )
     p.add_argument("--out", type=Path, required=True, help="output folder (results.csv, summary, plots)")
     p.set_defaults(func=run)
