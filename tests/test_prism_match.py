@@ -290,6 +290,7 @@ def test_the_floor_spread_beside_a_bright_part_falls_back_to_the_backdrop() -> N
     # (its contour gives the patches their signs). Measured before writing the test, seeds 0-3: 72-78 % of
     # those pixels fall back to the floor's disparity; of the box's pixels matched within 0.5 px, 0-0.65 %.
     from binpick.prism._settle import fall_back_to_backdrop
+    from binpick.prism.fields import warp_right
 
     rows = np.zeros((120, 160), bool)
     rows[30:40] = rows[80:90] = True  # beside the box, and seen by both cameras
@@ -299,7 +300,7 @@ def test_the_floor_spread_beside_a_bright_part_falls_back_to_the_backdrop() -> N
         floor = np.full(d.shape, 6.0, np.float32)
         back = fall_back_to_backdrop(
             left, right, np.nan_to_num(dm.disparity), np.nan_to_num(dm.vertical), dm.valid, floor,
-            np.zeros_like(floor), np.ones(d.shape, bool), window=5, least=0.9, front=2.0,
+            warp_right(right, floor, np.zeros_like(floor)), np.ones(d.shape, bool), window=5, least=0.9, front=2.0,
         )
         spread = dm.valid & rows & (dm.disparity > d + 2)
         on_box = dm.valid & (d > 10) & (np.abs(dm.disparity - d) <= 0.5)

@@ -40,6 +40,8 @@ class Settled(NamedTuple):
     """Margin of the peak over the best other peak."""
     backdrop_vertical: _F32
     """Vertical offset of the right pixel at the backdrop's disparity, px (the warp's)."""
+    backdrop_warped: _F32
+    """The right image seen from the left's pixels through the backdrop (0 px where it is not known)."""
 
 
 def settle_on_backdrop(
@@ -94,7 +96,8 @@ def settle_on_backdrop(
     h, w = backdrop.shape
     field = np.where(known, backdrop, 0).astype(np.float32)
     field_e = np.where(known, vertical, 0).astype(np.float32)
-    right_signs = laplacian_of_gaussian(warp_right(right, field, field_e), sigma) > 0
+    warped = warp_right(right, field, field_e)
+    right_signs = laplacian_of_gaussian(warped, sigma) > 0
     lo = np.full((h, w), -band, np.int32)
     n = np.where(known, 2 * band + 1, 0).astype(np.int32)
     r, agr, dst, interior, rb = residual_peaks(left_signs, right_signs, lo, n, -band + 1, band - 1, kind, patch, back)
@@ -104,21 +107,19 @@ def settle_on_backdrop(
         r, agr, dst, interior, rb, field, field_e, known, np.zeros((h, w), np.bool_), nan, nan, zero, zero, limits
     )
     on = valid & consistent & known & (np.abs(disparity - field) <= near)
-    return Settled(on, disparity, vert, agreement, distinct, field_e)
+    return Settled(on, disparity, vert, agreement, distinct, field_e, warped)
 
 
-def zncc_at(
-    left: _F32, right: _F32, warps: Sequence[tuple[_F32, _F32]], window: int
-) -> list[_F32]:
+def zncc_at(left: _F32, warped: Sequence[_F32], window: int) -> list[_F32]:
     """Zero-mean normalised cross-correlation of each left pixel's window with the right image there.
 
     Parameters
     ----------
-    left, right : (H, W) float32 ndarray
-        The two images.
-    warps : sequence of ((H, W), (H, W)) float32 ndarray
-        Hypotheses ``(disparity, vertical)``: each left pixel ``(u, v)`` lands in the right image at
-        ``(u - disparity, v + vertical)``, px. The left window's statistics are computed once for all.
+    left : (H, W) float32 ndarray
+        The left image.
+    warped : sequence of (H, W) float32 ndarray
+        The right image seen from the left's pixels under each hypothesis (:func:`warp_right`). The left
+        window's statistics are computed once for all.
     window : int
         Side of the square window, px (odd).
 
@@ -134,11 +135,10 @@ def zncc_at(
     ml = mean(left)
     vl = mean(left * left) - ml * ml
     out = []
-    for disparity, vertical in warps:
-        warped = warp_right(right, disparity, vertical)
-        mr = mean(warped)
-        cov = mean(left * warped) - ml * mr
-        var = np.maximum(vl * (mean(warped * warped) - mr * mr), 0)
+    for image in warped:
+        mr = mean(image)
+        cov = mean(left * image) - ml * mr
+        var = np.maximum(vl * (mean(image * image) - mr * mr), 0)
         out.append(np.where(var > 1e-12, cov / np.sqrt(np.maximum(var, 1e-12)), 0).astype(np.float32))
     return out
 
@@ -150,7 +150,7 @@ def fall_back_to_backdrop(
     vertical: _F32,
     valid: NDArray[np.bool_],
     backdrop: _F32,
-    backdrop_vertical: _F32,
+    backdrop_warped: _F32,
     known: NDArray[np.bool_],
     *,
     window: int,
@@ -173,9 +173,11 @@ def fall_back_to_backdrop(
         The matches, px (any value where not ``valid``).
     valid : (H, W) bool ndarray
         The matches to test.
-    backdrop, backdrop_vertical : (H, W) float32 ndarray
-        The backdrop's disparity and the vertical offset of the right pixel there, px (any value where
-        not ``known``).
+    backdrop : (H, W) float32 ndarray
+        The backdrop's disparity, px (any value where not ``known``).
+    backdrop_warped : (H, W) float32 ndarray
+        The right image warped by the backdrop (:attr:`Settled.backdrop_warped`: made once, for the
+        settling).
     known : (H, W) bool ndarray
         Where the backdrop is known.
     window : int
@@ -194,8 +196,8 @@ def fall_back_to_backdrop(
     test &= np.where(test, disparity, 0) > np.where(test, backdrop, 0) + front
     if not test.any():
         return test
-    own, behind = zncc_at(left, right, [
-        (np.where(valid, disparity, 0).astype(np.float32), np.where(valid, vertical, 0).astype(np.float32)),
-        (np.where(known, backdrop, 0).astype(np.float32), np.where(known, backdrop_vertical, 0).astype(np.float32)),
-    ], window)
+    at_own = warp_right(
+        right, np.where(valid, disparity, 0).astype(np.float32), np.where(valid, vertical, 0).astype(np.float32)
+    )
+    own, behind = zncc_at(left, [at_own, backdrop_warped], window)
     return test & (behind > own) & (behind > least)

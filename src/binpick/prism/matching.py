@@ -535,7 +535,7 @@ def _fallen_back(
     (:func:`fall_back_to_backdrop`)."""
     d, known, _ = backdrop
     back = fall_back_to_backdrop(
-        left, right, lev.disparity, lev.vertical, lev.valid & ~settled.on, d, settled.backdrop_vertical, known,
+        left, right, lev.disparity, lev.vertical, lev.valid & ~settled.on, d, settled.backdrop_warped, known,
         window=_ZNCC_WINDOW, least=_ZNCC_LEAST, front=_FRONT,
     )
     if not back.any():
