@@ -287,8 +287,9 @@ def test_pixels_on_the_background_are_settled_and_a_part_in_front_of_it_keeps_it
 
 def test_the_floor_spread_beside_a_bright_part_falls_back_to_the_backdrop() -> None:
     # Matched without a background, the floor above and below a bright box takes the box's disparity
-    # (its contour gives the patches their signs). Measured before writing the test, seeds 0-3: 72-78 % of
-    # those pixels fall back to the floor's disparity; of the box's pixels matched within 0.5 px, 0-0.65 %.
+    # (its contour gives the patches their signs). Measured before writing the test, seeds 0-3: with the
+    # centred window only, 72-78 % of those pixels fall back to the floor's disparity (of the box's pixels
+    # matched within 0.5 px, 0-0.65 %); with windows shifted up to 2 px, 91-96 % (the box's 0.5-2.4 %).
     from binpick.prism._settle import fall_back_to_backdrop
     from binpick.prism.fields import warp_right
 
@@ -298,15 +299,21 @@ def test_the_floor_spread_beside_a_bright_part_falls_back_to_the_backdrop() -> N
         left, right, d = bright_box_pair(seed)
         dm = bp.prism.match(left, right, min_disparity=0, max_disparity=32, vertical_range=0)
         floor = np.full(d.shape, 6.0, np.float32)
-        back = fall_back_to_backdrop(
-            left, right, np.nan_to_num(dm.disparity), np.nan_to_num(dm.vertical), dm.valid, floor,
-            warp_right(right, floor, np.zeros_like(floor)), np.ones(d.shape, bool), window=5, least=0.9, front=2.0,
-        )
+        back = {
+            shift: fall_back_to_backdrop(
+                left, right, np.nan_to_num(dm.disparity), np.nan_to_num(dm.vertical), dm.valid, floor,
+                warp_right(right, floor, np.zeros_like(floor)), np.ones(d.shape, bool), window=5, shift=shift,
+                least=0.9, front=2.0,
+            )
+            for shift in (0, 2)
+        }
         spread = dm.valid & rows & (dm.disparity > d + 2)
         on_box = dm.valid & (d > 10) & (np.abs(dm.disparity - d) <= 0.5)
-        assert spread.sum() > 100 and back[spread].mean() > 0.6, seed
-        assert back[on_box].mean() < 0.02, seed
-        assert not (back & (dm.disparity <= floor + 2)).any()  # only matches in front of it are tested
+        assert spread.sum() > 100 and back[0][spread].mean() > 0.6, seed
+        assert back[2][spread].mean() > max(0.88, back[0][spread].mean() + 0.1), seed
+        assert back[0][on_box].mean() < 0.02 and back[2][on_box].mean() < 0.04, seed
+        for b in back.values():
+            assert not (b & (dm.disparity <= floor + 2)).any()  # only matches in front of it are tested
 
 
 def test_bin_disparity_of_a_rig_looking_down() -> None:

@@ -154,6 +154,7 @@ def fall_back_to_backdrop(
     known: NDArray[np.bool_],
     *,
     window: int,
+    shift: int,
     least: float,
     front: float,
 ) -> NDArray[np.bool_]:
@@ -163,7 +164,10 @@ def fall_back_to_backdrop(
     its signs from the part's contour; a small window of the intensities themselves still tells the two
     apart. A pixel matched more than ``front`` px in front of the backdrop falls back to it when its
     ``window`` × ``window`` window correlates better with the right image at the backdrop than at its
-    own match, and by more than ``least``.
+    own match, and by more than ``least``. Each hypothesis is scored by the best of the windows that
+    hold the pixel, centred up to ``shift`` px away (shiftable windows: a max filter over the correlation
+    maps): a floor pixel next to a part's edge has a window clear of the part, which its centred window
+    is not.
 
     Parameters
     ----------
@@ -182,6 +186,8 @@ def fall_back_to_backdrop(
         Where the backdrop is known.
     window : int
         Side of the correlation window, px (odd).
+    shift : int
+        Farthest off-centre position of a window scored for a pixel, px (0: the centred window only).
     least : float
         Least correlation at the backdrop.
     front : float
@@ -200,4 +206,7 @@ def fall_back_to_backdrop(
         right, np.where(valid, disparity, 0).astype(np.float32), np.where(valid, vertical, 0).astype(np.float32)
     )
     own, behind = zncc_at(left, [at_own, backdrop_warped], window)
+    if shift > 0:  # each hypothesis's best window that still holds the pixel
+        kernel = np.ones((2 * shift + 1, 2 * shift + 1), np.uint8)
+        own, behind = cv2.dilate(own, kernel), cv2.dilate(behind, kernel)
     return test & (behind > own) & (behind > least)

@@ -66,6 +66,11 @@ _ON_BACKDROP = 1.0  # px: a match this close to the backdrop lies on it
 _FRONT = 2.0
 _ZNCC_WINDOW = 5
 _ZNCC_LEAST = 0.9
+# px: each hypothesis is scored by its best window that holds the pixel, up to this far off-centre, so that
+# a floor pixel beside a part finds a window clear of the part's edge (shiftable windows). Five bench piles:
+# bad-2 1.87 -> 1.46 / 1.17 / 1.23 % with 1 / 2 / 3 px (floor 3.32 -> 1.77 % at 2, parts 1.25 -> 1.51 %);
+# eight held-out piles 1.83 -> 1.13 % at 2 (docs/experiments/stereo_settle.py, stereo_heldout.py).
+_ZNCC_SHIFT = 2
 
 
 @dataclass(frozen=True)
@@ -165,8 +170,9 @@ def match(
         guide of each finer scale and the warps of the rounds are raised to it wherever they lie behind
         it by more than a pixel of their scale. Last, a match more than 2 px in front of it falls back
         to it where a 5 × 5 window of the intensities correlates better there, and by more than 0.9 (the
-        floor beside a bright part); the refinement then takes the left image's gradients (``_refine``).
-        On the five bench piles the mean bad-2 falls from 4.88 to 1.87 % in two thirds of the time
+        floor beside a bright part), each hypothesis scored by its best window within 2 px that holds the
+        pixel; the refinement then takes the left image's gradients (``_refine``). On the five bench piles
+        the mean bad-2 falls from 4.88 to 1.17 % in two thirds of the time
         (``docs/experiments/stereo_settle.py``; ``binpick bench stereo``, ``prism_bin``).
 
     Returns
@@ -536,7 +542,7 @@ def _fallen_back(
     d, known, _ = backdrop
     back = fall_back_to_backdrop(
         left, right, lev.disparity, lev.vertical, lev.valid & ~settled.on, d, settled.backdrop_warped, known,
-        window=_ZNCC_WINDOW, least=_ZNCC_LEAST, front=_FRONT,
+        window=_ZNCC_WINDOW, shift=_ZNCC_SHIFT, least=_ZNCC_LEAST, front=_FRONT,
     )
     if not back.any():
         return lev
