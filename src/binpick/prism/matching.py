@@ -62,14 +62,17 @@ _ON_BACKDROP = 1.0  # px: a match this close to the backdrop lies on it
 # A match more than _FRONT px in front of the backdrop falls back to it when a _ZNCC_WINDOW-pixel window of
 # the intensities correlates better there, and by more than _ZNCC_LEAST. On the five bench piles: floor
 # bad 4.20 -> 3.34 %, parts 1.19 -> 1.23 % (a prototype with windows of 3 and 5 and no least: floor 1.94
-# and 2.51, parts 3.39 and 1.71 %).
-_FRONT = 2.0
+# and 2.51, parts 3.39 and 1.71 %). With the shifted windows below, testing every match more than 1 px in
+# front rather than 2: five bench piles 1.17 -> 0.96 % (floor 1.77 -> 1.34, parts 1.51 -> 1.54), eight
+# held-out 1.13 -> 0.92 %. The pixels it gains (without the refinement, 650-1,000 a pile, nearly all floor)
+# had no estimate before: matched 1-2 px in front of the floor, the checks after the match dropped them.
+_FRONT = 1.0
 _ZNCC_WINDOW = 5
 _ZNCC_LEAST = 0.9
 # px: each hypothesis is scored by its best window that holds the pixel, up to this far off-centre, so that
-# a floor pixel beside a part finds a window clear of the part's edge (shiftable windows). Five bench piles:
-# bad-2 1.87 -> 1.46 / 1.17 / 1.23 % with 1 / 2 / 3 px (floor 3.32 -> 1.77 % at 2, parts 1.25 -> 1.51 %);
-# eight held-out piles 1.83 -> 1.13 % at 2 (docs/experiments/stereo_settle.py, stereo_heldout.py).
+# a floor pixel beside a part finds a window clear of the part's edge (shiftable windows). Five bench piles,
+# matches 2 px in front tested: bad-2 1.87 -> 1.46 / 1.17 / 1.23 % with 1 / 2 / 3 px (floor 3.32 -> 1.77 %
+# at 2, parts 1.25 -> 1.51 %); eight held-out piles 1.83 -> 1.13 % at 2. Windows of 3 or 7 px did worse.
 _ZNCC_SHIFT = 2
 
 
@@ -168,11 +171,11 @@ def match(
         first matched on the right image warped by it, over ±2 px of residual; a match within 1 px of
         it that passes the rounds' tests settles the pixel, which the rounds then leave as it is. The
         guide of each finer scale and the warps of the rounds are raised to it wherever they lie behind
-        it by more than a pixel of their scale. Last, a match more than 2 px in front of it falls back
+        it by more than a pixel of their scale. Last, a match more than 1 px in front of it falls back
         to it where a 5 × 5 window of the intensities correlates better there, and by more than 0.9 (the
         floor beside a bright part), each hypothesis scored by its best window within 2 px that holds the
         pixel; the refinement then takes the left image's gradients (``_refine``). On the five bench piles
-        the mean bad-2 falls from 4.88 to 1.17 % in two thirds of the time
+        the mean bad-2 falls from 4.88 to 0.96 % in two thirds of the time
         (``docs/experiments/stereo_settle.py``; ``binpick bench stereo``, ``prism_bin``).
 
     Returns
