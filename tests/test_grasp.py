@@ -24,6 +24,7 @@ from binpick.grasp import (
     Gripper,
     fill_unknown,
     finger_clearance,
+    hand_clearance,
     mesh_configurations,
     plan,
     torus_configurations,
@@ -176,6 +177,21 @@ def test_tilted_approach_sees_the_solid_below_the_surface():
     tilted = Configurations(np.array([[65.0, 50.0, 10.0]]), np.array([[-np.sin(t), 0.0, -np.cos(t)]]), y_,
                             np.array([20.0]))
     assert finger_clearance(tilted, e, g)[0] < 0
+
+
+def test_the_palm_cannot_pass_a_thin_wall_between_its_samples():
+    # A hand straight down, closing along x: the palm spans x = 50 ± 31 mm and is sampled every 7.75 mm
+    # across it. A 1-mm ridge (one 1-mm cell) 150 mm tall under it, midway between two samples, is
+    # seen; one 5 mm beyond the palm's side, not.
+    g = Gripper()
+    c = Configurations(np.array([[50.0, 50.0, 10.0]]), np.array([[0.0, 0.0, -1.0]]), np.array([[1.0, 0.0, 0.0]]),
+                       np.array([20.0]))
+    between = np.zeros((101, 121))
+    between[:, 50 + 27] = 150.0  # samples at x = 50 + 23.25 and 50 + 31
+    assert hand_clearance(c, between, np.zeros(2), 1.0, g)[0] < 0
+    beyond = np.zeros((101, 121))
+    beyond[:, 50 + 31 + 5] = 150.0
+    assert hand_clearance(c, beyond, np.zeros(2), 1.0, g)[0] > 0
 
 
 def test_fill_unknown_never_makes_free_space():

@@ -10,6 +10,7 @@ from binpick.grasp.clearance import (
     fill_unknown,
     finger_clearance,
     finger_footprints,
+    hand_clearance,
     highest_obstacle,
     highest_obstacle_numpy,
 )
@@ -29,6 +30,7 @@ __all__ = [
     "fill_unknown",
     "finger_clearance",
     "finger_footprints",
+    "hand_clearance",
     "highest_obstacle",
     "highest_obstacle_numpy",
     "locate",

@@ -387,6 +387,11 @@ def hand_clearance(
     approach: the path from where the motion starts. A tilted approach near a bin wall meets the wall
     with the palm long before the fingers do.
 
+    The swept palm is sampled on a lattice, and each sample is checked against the highest cell within
+    half the lattice's widest horizontal spacing of it (a max filter of the map), so that an edge of the
+    palm between samples cannot pass through a wall's top unseen (a palm corner clipped the top of a bin
+    wall at the start of an evaluation pick that the samples alone had passed).
+
     Parameters
     ----------
     configs : Configurations
@@ -417,6 +422,10 @@ def hand_clearance(
     u = np.linspace(-1, 1, nu)[None, :] * half_c  # (M, nu)
     v = np.linspace(-1, 1, nv) * (gripper.finger_width / 2 + 2.0)
     t = np.linspace(gripper.finger_length, gripper.finger_length + palm_height + sweep, nt)
+    spacing = max(np.ptp(u[0]) / max(nu - 1, 1), np.ptp(v) / max(nv - 1, 1), np.ptp(t) / max(nt - 1, 1))
+    reach = int(np.ceil(0.5 * spacing / step - 0.5))  # cells beyond the sample's own that it stands for
+    if reach > 0:
+        heights = ndimage.maximum_filter(heights, size=2 * reach + 1, mode="nearest")
     n = -configs.approach
     wd = configs.width_direction
     p = (configs.position[:, None, None, None, :] + u[:, :, None, None, None] * configs.closing[:, None, None, None, :]
