@@ -388,7 +388,7 @@ def hand_clearance(
     with the palm long before the fingers do.
 
     The swept palm is sampled on a lattice, and each sample is checked against the highest cell within
-    half the lattice's widest horizontal spacing of it (a max filter of the map), so that an edge of the
+    half the lattice's widest spacing of it (a max filter of the map), so that an edge of the
     palm between samples cannot pass through a wall's top unseen (a palm corner clipped the top of a bin
     wall at the start of an evaluation pick that the samples alone had passed).
 
