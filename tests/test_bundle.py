@@ -70,6 +70,8 @@ def test_unknown_schema_version(bundle):
 def test_no_bundle_and_broken_json(tmp_path, bundle):
     with pytest.raises(BundleError, match="does not exist"):
         bp.io.load_bundle(tmp_path / "nothing")
+    with pytest.raises(BundleError, match="is a file, not a bundle folder"):
+        bp.io.load_bundle(bundle / "scene.json")
     (bundle / "scene.json").write_text("{ not json")
     with pytest.raises(BundleError, match="not valid JSON"):
         bp.io.load_bundle(bundle)

@@ -99,6 +99,9 @@ def load_bundle(path: str | os.PathLike) -> Scene:
         missing camera, a missing or unreadable image, an image whose size differs from its camera's.
     """
     root = Path(path)
+    if root.is_file():
+        msg = f"{root} is a file, not a bundle folder; give the folder that holds scene.json"
+        raise BundleError(msg)
     if not root.is_dir():
         msg = f"bundle folder {root} does not exist; make one with 'binpick sim --out {root}'"
         raise BundleError(msg)
