@@ -54,8 +54,9 @@ _CONVERGED = 0.1  # px: a last refinement step this small means the refinement c
 # 5.12 %, the sub-pixel error's median the same; 3 % less time).
 _WINDOW_CUT = 3.0
 # The rounds' defaults without a background and with one. With the bin known, the pixels it explains are
-# settled before the rounds (see Notes), which are left the parts: on the five bench piles bad-2 is 1.82 %
-# with 5 and 8 rounds, 1.87 % with 2 and 0, in 0.22 against 0.13 s (docs/experiments/stereo_settle.py).
+# settled before the rounds (see Notes), which are left the parts: on the five bench piles bad-2 is 0.95 %
+# with 5 and 8 rounds, 0.96 % with 2 and 0, in 0.235 against 0.140 s (docs/experiments/stereo_settle.py at
+# e9f9301; 1.82 and 1.87 % before the fall-back's shifted windows).
 _ROUNDS = {False: (5, 8), True: (2, 0)}
 _ON_BACKDROP_BAND = 2  # px: the residuals searched around the backdrop
 _ON_BACKDROP = 1.0  # px: a match this close to the backdrop lies on it
@@ -220,7 +221,7 @@ def match(
     rounds: warped by it, the right image's view of a wall lines up with the left's, so its pixels are
     matched in one search (:func:`binpick.prism._settle.settle_on_backdrop`), and the rounds' defaults
     drop to two at the finest scale and none on the middle one, since only the parts are left to them (five
-    bench piles: bad-2 on the walls 6.99 -> 0.24 %; 1.82 % overall with 5 and 8 rounds, 1.87 % with 2 and 0).
+    bench piles: bad-2 on the walls 6.99 -> 0.18 %; 0.95 % overall with 5 and 8 rounds, 0.96 % with 2 and 0).
     Islands of fewer than ``speckle_size`` matches are then dropped as mismatches.
 
     Examples
