@@ -75,6 +75,9 @@ _ZNCC_LEAST = 0.9
 # matches 2 px in front tested: bad-2 1.87 -> 1.46 / 1.17 / 1.23 % with 1 / 2 / 3 px (floor 3.32 -> 1.77 %
 # at 2, parts 1.25 -> 1.51 %); eight held-out piles 1.83 -> 1.13 % at 2. Windows of 3 or 7 px did worse.
 _ZNCC_SHIFT = 2
+# The holes left after the rounds are searched over the whole range at the finest scale (see Notes): a
+# module switch for the experiments that measure what it gives.
+_HOLE_SEARCH = True
 
 
 @dataclass(frozen=True)
@@ -222,6 +225,15 @@ def match(
     matched in one search (:func:`binpick.prism._settle.settle_on_backdrop`), and the rounds' defaults
     drop to two at the finest scale and none on the middle one, since only the parts are left to them (five
     bench piles: bad-2 on the walls 6.99 -> 0.18 %; 0.95 % overall with 5 and 8 rounds, 0.96 % with 2 and 0).
+    Coarse guiding fine misses what is much narrower than the coarse patches and far in front of what
+    surrounds it — the top of a ring standing on edge among lying ones, whose 64- and 32-pixel patches see
+    only the floor: the finest scale's bands never reach it. So the pixels still without a match after
+    the rounds (and, given a ``background``, the fall-back) are searched once more at the finest scale
+    over the whole range, and a match is kept where it passes the same tests and a left-right check over
+    the whole range from the right pixel it lands on (``_searched_holes``). On two evaluation piles
+    with such a ring, 0.6 and 6.6 % of its pixels were within 2 px before, 64 and 57 % after; on the
+    five bench piles given the bin bad-2 0.96 -> 0.94 %, on eight held-out ones 0.92 -> 0.89 %, and on
+    Middlebury tsukuba and venus 14.6 -> 13.0 % and 11.1 -> 9.8 %.
     Islands of fewer than ``speckle_size`` matches are then dropped as mismatches.
 
     Examples
@@ -502,12 +514,79 @@ def _match_levels(
         result = _with_settled(result, settled)
         assert level_backdrop is not None
         result = _fallen_back(left, right, result, settled, level_backdrop)
+    if _HOLE_SEARCH and len(widths) > 1:
+        result = _searched_holes(
+            result, dl, dr, (lo_all, hi_all), vguide, 0.5 * (dmin + dmax), ev,
+            min_agreement=min_agreement, min_distinctiveness=min_distinctiveness, kind=kind,
+            tolerance=lr_tolerance,
+        )
     if refine > 0:
         result = _refine(
             left, right, result, sigma=sigma_of_width(widths[-1]) / 2.0, window=3.0 * patch / 16.0,
             iterations=refine, vertical=vertical_range > 0 or vguide is not None, left_gradients=backdrop is not None,
         )
     return result
+
+
+def _searched_holes(
+    lev: _Level,
+    dl: NDArray[np.uint64],
+    dr: NDArray[np.uint64],
+    d_all: tuple[int, int],
+    vguide: _VerticalGuide | None,
+    d_mid: float,
+    ev: int,
+    *,
+    min_agreement: float,
+    min_distinctiveness: float,
+    kind: int,
+    tolerance: float,
+) -> _Level:
+    """The finest level with its holes matched over the whole range, left-right checked over it too.
+
+    ``lev`` is the finest level after the rounds; a pixel without a consistent match is a hole. ``dl``,
+    ``dr``: the finest scale's packed signs; ``d_all``: the whole range of candidates, ``lo .. hi``;
+    vertical offsets ``±ev`` around the table's prediction at ``d_mid`` (or around 0 without a table)
+    are searched, and a match then takes the table's offset at its own disparity. A match is kept where
+    it passes ``min_agreement`` and ``min_distinctiveness`` and the right pixel it lands on, searched over
+    the whole range back, finds it again within ``tolerance`` px.
+    """
+    h, w = lev.valid.shape
+    ok0 = lev.valid if lev.consistent is None else lev.valid & lev.consistent
+    hole = ~ok0
+    lo_all, hi_all = d_all
+    n_all = hi_all - lo_all + 1
+    e_c = vguide.predict(np.full((h, w), d_mid), 1) if vguide is not None else np.zeros((h, w))
+    hd, he, ha, hs, inside = band_peaks(
+        dl, dr, np.full((h, w), lo_all, np.int32), np.where(hole, n_all, 0).astype(np.int32),
+        (np.rint(e_c) - ev).astype(np.int32), 2 * ev + 1, lo_all + 1, hi_all - 1, kind,
+    )
+    hok = hole & inside & (ha >= min_agreement) & (hs >= min_distinctiveness)
+    if not hok.any():
+        return lev
+    if vguide is not None:
+        he = vguide.predict(np.where(hok, hd, d_mid), 1).astype(np.float32)
+    vv, uu = np.nonzero(hok)
+    ur = uu - np.rint(hd[vv, uu]).astype(np.int64)
+    vr = vv + np.rint(he[vv, uu]).astype(np.int64)
+    inb = (ur >= 0) & (ur < w) & (vr >= 0) & (vr < h)
+    vv, uu, ur, vr = vv[inb], uu[inb], ur[inb], vr[inb]
+    b_n = np.zeros((h, w), np.int32)
+    b_n[vr, ur] = n_all
+    b_e = np.zeros((h, w), np.int32)
+    b_e[vr, ur] = -np.rint(he[vv, uu]).astype(np.int32)
+    bd, _, _, _, b_in = band_peaks(
+        dr, dl, np.full((h, w), -hi_all, np.int32), b_n, b_e, 1, -hi_all + 1, -lo_all - 1, kind,
+    )
+    agree = np.zeros((h, w), bool)
+    agree[vv, uu] = b_in[vr, ur] & (np.abs(-bd[vr, ur] - hd[vv, uu]) <= tolerance)
+    hok &= agree
+    take = lambda new, old: np.where(hok, new, old).astype(np.float32)  # noqa: E731
+    consistent = None if lev.consistent is None else lev.consistent | hok
+    return replace(
+        lev, disparity=take(hd, lev.disparity), vertical=take(he, lev.vertical), agreement=take(ha, lev.agreement),
+        distinctiveness=take(hs, lev.distinctiveness), valid=ok0 | hok, consistent=consistent,
+    )
 
 
 def _settled(
