@@ -516,7 +516,7 @@ def _match_levels(
         result = _fallen_back(left, right, result, settled, level_backdrop)
     if _HOLE_SEARCH and len(widths) > 1:
         result = _searched_holes(
-            result, dl, dr, (lo_all, hi_all), vguide, 0.5 * (dmin + dmax), ev,
+            result, dl, dr, (lo_all, hi_all), vguide, 0.5 * (dmin + dmax), 0 if vguide is not None else ev,
             min_agreement=min_agreement, min_distinctiveness=min_distinctiveness, kind=kind,
             tolerance=lr_tolerance,
         )
@@ -547,7 +547,10 @@ def _searched_holes(
     ``lev`` is the finest level after the rounds; a pixel without a consistent match is a hole. ``dl``,
     ``dr``: the finest scale's packed signs; ``d_all``: the whole range of candidates, ``lo .. hi``;
     vertical offsets ``±ev`` around the table's prediction at ``d_mid`` (or around 0 without a table)
-    are searched, and a match then takes the table's offset at its own disparity. A match is kept where
+    are searched, and a match then takes the table's offset at its own disparity. ``match`` gives
+    ``ev = 0`` with a table: over the bench piles' whole range the table's offset changes by at most
+    1.2 px, and searching ±1 px around it gave no better matches (five piles given the bin 0.940 against
+    0.937 % bad-2, eight held-out 0.888 against 0.885) in three times the candidates. A match is kept where
     it passes ``min_agreement`` and ``min_distinctiveness`` and the right pixel it lands on, searched over
     the whole range back, finds it again within ``tolerance`` px.
     """
