@@ -231,8 +231,9 @@ def match(
     the rounds (and, given a ``background``, the fall-back) are searched once more at the finest scale
     over the whole range, and a match is kept where it passes the same tests and a left-right check over
     the whole range from the right pixel it lands on (``_searched_holes``). On two evaluation piles
-    with such a ring, 0.6 and 6.6 % of its pixels were within 2 px before, 64 and 57 % after; on the
-    five bench piles given the bin bad-2 0.96 -> 0.94 %, on eight held-out ones 0.92 -> 0.89 %, and on
+    with such a ring, 0.6 and 6.6 % of its pixels were within 2 px before, 66 and 57 % after
+    (``docs/experiments/stereo_standing.py``); on the
+    five bench piles given the bin bad-2 0.960 -> 0.937 %, on eight held-out ones 0.917 -> 0.880 %, and on
     Middlebury tsukuba and venus 14.6 -> 13.0 % and 11.1 -> 9.8 %.
     Islands of fewer than ``speckle_size`` matches are then dropped as mismatches.
 
@@ -588,7 +589,7 @@ def _searched_holes(
     consistent = None if lev.consistent is None else lev.consistent | hok
     return replace(
         lev, disparity=take(hd, lev.disparity), vertical=take(he, lev.vertical), agreement=take(ha, lev.agreement),
-        distinctiveness=take(hs, lev.distinctiveness), valid=ok0 | hok, consistent=consistent,
+        distinctiveness=take(hs, lev.distinctiveness), valid=lev.valid | hok, consistent=consistent,
     )
 
 
