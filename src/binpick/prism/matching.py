@@ -518,8 +518,8 @@ def _match_levels(
     if _HOLE_SEARCH and len(widths) > 1:
         result = _searched_holes(
             result, dl, dr, (lo_all, hi_all), vguide, 0.5 * (dmin + dmax), 0 if vguide is not None else ev,
-            min_agreement=min_agreement, min_distinctiveness=min_distinctiveness, kind=kind,
-            tolerance=lr_tolerance,
+            backdrop=level_backdrop, min_agreement=min_agreement,
+            min_distinctiveness=min_distinctiveness, kind=kind, tolerance=lr_tolerance,
         )
     if refine > 0:
         result = _refine(
@@ -538,6 +538,7 @@ def _searched_holes(
     d_mid: float,
     ev: int,
     *,
+    backdrop: tuple[NDArray[np.float32], NDArray[np.bool_], int] | None,
     min_agreement: float,
     min_distinctiveness: float,
     kind: int,
@@ -551,7 +552,12 @@ def _searched_holes(
     are searched, and a match then takes the table's offset at its own disparity. ``match`` gives
     ``ev = 0`` with a table: over the bench piles' whole range the table's offset changes by at most
     1.2 px, and searching ±1 px around it gave no better matches (five piles given the bin 0.940 against
-    0.937 % bad-2, eight held-out 0.888 against 0.885) in three times the candidates. A match is kept where
+    0.937 % bad-2, eight held-out 0.888 against 0.885) in three times the candidates. Given the
+    ``backdrop`` (the level's values, where known, factor 1), only the holes where it is known are
+    searched, and only disparities no more than 1 px behind it: nothing lies behind the bin, and outside
+    it there is nothing to pick (on the bench piles 94-99 % of the holes lay there, beyond the bin's rim
+    and in the left image's margin, and what the search found there was matched where no surface is seen
+    by both cameras). A match is kept where
     it passes ``min_agreement`` and ``min_distinctiveness`` and the right pixel it lands on, searched over
     the whole range back, finds it again within ``tolerance`` px.
     """
@@ -561,8 +567,13 @@ def _searched_holes(
     lo_all, hi_all = d_all
     n_all = hi_all - lo_all + 1
     e_c = vguide.predict(np.full((h, w), d_mid), 1) if vguide is not None else np.zeros((h, w))
+    first = np.full((h, w), lo_all, np.int32)
+    if backdrop is not None:
+        bd0, seen, _ = backdrop
+        hole &= seen
+        first = np.where(seen, np.clip(np.floor(bd0 - _ON_BACKDROP) - 1, lo_all, hi_all), lo_all).astype(np.int32)
     hd, he, ha, hs, inside = band_peaks(
-        dl, dr, np.full((h, w), lo_all, np.int32), np.where(hole, n_all, 0).astype(np.int32),
+        dl, dr, first, np.where(hole, hi_all - first + 1, 0).astype(np.int32),
         (np.rint(e_c) - ev).astype(np.int32), 2 * ev + 1, lo_all + 1, hi_all - 1, kind,
     )
     hok = hole & inside & (ha >= min_agreement) & (hs >= min_distinctiveness)
