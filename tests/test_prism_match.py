@@ -353,12 +353,14 @@ def test_a_strip_in_front_narrower_than_the_coarse_patches_is_found_by_the_hole_
     # scale's band around their answer never reaches the strip. Measured before writing the test, seeds
     # 0-3: none of the strip within 1 px without the whole-range search of the holes, 58-62 % with it
     # (most of the rest matched to the floor: patches straddling its edges); the floor's wrong matches
-    # 1.2-2.1 % before, 1.3-2.4 % after.
+    # 1.2-2.1 % before, 1.3-2.4 % after. Given the floor as the background (the search then tries nothing
+    # behind it): 0 % before, 58-62 % after, the floor's wrong matches 0.9-1.9 % before, 1.1-2.0 % after.
     for seed in (0, 1, 2, 3):
         left, right, d = bright_box_pair(seed, gain=1.0, top=24, box=(50, 70, 30, 140))
-        dm = bp.prism.match(left, right, min_disparity=0, max_disparity=48, vertical_range=0)
-        strip = d > 10
-        right_px = dm.valid & (np.abs(dm.disparity - d) <= 1)
-        wrong = dm.valid & (np.abs(dm.disparity - d) > 1)
-        assert right_px[strip].mean() > 0.4, seed
-        assert wrong[~strip].mean() < 0.04, seed
+        for background in (None, np.full(d.shape, 6.0)):
+            dm = bp.prism.match(left, right, min_disparity=0, max_disparity=48, vertical_range=0, background=background)
+            strip = d > 10
+            right_px = dm.valid & (np.abs(dm.disparity - d) <= 1)
+            wrong = dm.valid & (np.abs(dm.disparity - d) > 1)
+            assert right_px[strip].mean() > 0.4, seed
+            assert wrong[~strip].mean() < 0.04, seed
