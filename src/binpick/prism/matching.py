@@ -229,8 +229,9 @@ def match(
     surrounds it — the top of a ring standing on edge among lying ones, whose 64- and 32-pixel patches see
     only the floor: the finest scale's bands never reach it. So the pixels still without a match after
     the rounds (and, given a ``background``, the fall-back) are searched once more at the finest scale
-    over the whole range, and a match is kept where it passes the same tests and a left-right check over
-    the whole range from the right pixel it lands on (``_searched_holes``). On two evaluation piles
+    over the whole range — given a ``background``, only where it is known and not behind it — and a match
+    is kept where it passes the same tests and a left-right check over the whole range from the right pixel
+    it lands on (``_searched_holes``). On two evaluation piles
     with such a ring, 0.6 and 6.6 % of its pixels were within 2 px before, 66 and 57 % after
     (``docs/experiments/stereo_standing.py``); on the
     five bench piles given the bin bad-2 0.960 -> 0.937 %, on eight held-out ones 0.917 -> 0.880 %, and on
