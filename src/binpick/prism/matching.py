@@ -231,11 +231,10 @@ def match(
     the rounds (and, given a ``background``, the fall-back) are searched once more at the finest scale
     over the whole range — given a ``background``, only where it is known and not behind it — and a match
     is kept where it passes the same tests and a left-right check over the whole range from the right pixel
-    it lands on (``_searched_holes``). On two evaluation piles
-    with such a ring, 0.6 and 6.6 % of its pixels were within 2 px before, 66 and 57 % after
-    (``docs/experiments/stereo_standing.py``); on the
-    five bench piles given the bin bad-2 0.960 -> 0.937 %, on eight held-out ones 0.917 -> 0.880 %, and on
-    Middlebury tsukuba and venus 14.6 -> 13.0 % and 11.1 -> 9.8 %.
+    it lands on (``_searched_holes``). On two evaluation piles with such a ring, 0.6 and 6.6 % of its
+    pixels were within 2 px before, 66 and 57 % after (``docs/experiments/stereo_standing.py``); on the
+    five bench piles given the bin bad-2 0.960 -> 0.936 %, on eight held-out ones 0.917 -> 0.879 %, and on
+    Middlebury tsukuba and venus 14.6 -> 13.1 % and 11.1 -> 9.8 % (``binpick bench stereo``).
     Islands of fewer than ``speckle_size`` matches are then dropped as mismatches.
 
     Examples
@@ -558,21 +557,23 @@ def _searched_holes(
     searched, and only disparities no more than 1 px behind it: nothing lies behind the bin, and outside
     it there is nothing to pick (on the bench piles 94-99 % of the holes lay there, beyond the bin's rim
     and in the left image's margin, and what the search found there was matched where no surface is seen
-    by both cameras). A match is kept where
-    it passes ``min_agreement`` and ``min_distinctiveness`` and the right pixel it lands on, searched over
-    the whole range back, finds it again within ``tolerance`` px.
+    by both cameras). A match is kept where it passes ``min_agreement`` and ``min_distinctiveness`` and
+    the right pixel it lands on, searched over the whole range back, finds it again within ``tolerance``
+    px.
     """
     h, w = lev.valid.shape
     ok0 = lev.valid if lev.consistent is None else lev.valid & lev.consistent
     hole = ~ok0
     lo_all, hi_all = d_all
     n_all = hi_all - lo_all + 1
-    e_c = vguide.predict(np.full((h, w), d_mid), 1) if vguide is not None else np.zeros((h, w))
     first = np.full((h, w), lo_all, np.int32)
     if backdrop is not None:
         bd0, seen, _ = backdrop
         hole &= seen
         first = np.where(seen, np.clip(np.floor(bd0 - _ON_BACKDROP) - 1, lo_all, hi_all), lo_all).astype(np.int32)
+    if not hole.any():
+        return lev
+    e_c = vguide.predict(np.full((h, w), d_mid), 1) if vguide is not None else np.zeros((h, w))
     hd, he, ha, hs, inside = band_peaks(
         dl, dr, first, np.where(hole, hi_all - first + 1, 0).astype(np.int32),
         (np.rint(e_c) - ev).astype(np.int32), 2 * ev + 1, lo_all + 1, hi_all - 1, kind,
@@ -596,13 +597,7 @@ def _searched_holes(
     )
     agree = np.zeros((h, w), bool)
     agree[vv, uu] = b_in[vr, ur] & (np.abs(-bd[vr, ur] - hd[vv, uu]) <= tolerance)
-    hok &= agree
-    take = lambda new, old: np.where(hok, new, old).astype(np.float32)  # noqa: E731
-    consistent = None if lev.consistent is None else lev.consistent | hok
-    return replace(
-        lev, disparity=take(hd, lev.disparity), vertical=take(he, lev.vertical), agreement=take(ha, lev.agreement),
-        distinctiveness=take(hs, lev.distinctiveness), valid=lev.valid | hok, consistent=consistent,
-    )
+    return _taken(lev, hok & agree, hd, he, ha, hs)
 
 
 def _settled(
@@ -653,17 +648,26 @@ def _fallen_back(
 
 def _with_settled(lev: _Level, settled: Settled) -> _Level:
     """A level's matches with the backdrop's wherever it explains the pixel (consistent there)."""
-    on = settled.on
-    consistent = None if lev.consistent is None else lev.consistent | on
+    return _taken(lev, settled.on, settled.disparity, settled.vertical, settled.agreement, settled.distinctiveness)
+
+
+def _taken(
+    lev: _Level,
+    where: NDArray[np.bool_],
+    disparity: NDArray[np.float32],
+    vertical: NDArray[np.float32],
+    agreement: NDArray[np.float32],
+    distinctiveness: NDArray[np.float32],
+) -> _Level:
+    """A level with other matches taken at ``where``: valid and left-right consistent there."""
 
     def take(new: NDArray[np.float32], old: NDArray[np.float32]) -> NDArray[np.float32]:
-        return np.where(on, new, old).astype(np.float32)
+        return np.where(where, new, old).astype(np.float32)
 
     return replace(
-        lev, disparity=take(settled.disparity, lev.disparity), vertical=take(settled.vertical, lev.vertical),
-        agreement=take(settled.agreement, lev.agreement),
-        distinctiveness=take(settled.distinctiveness, lev.distinctiveness), valid=lev.valid | on,
-        consistent=consistent,
+        lev, disparity=take(disparity, lev.disparity), vertical=take(vertical, lev.vertical),
+        agreement=take(agreement, lev.agreement), distinctiveness=take(distinctiveness, lev.distinctiveness),
+        valid=lev.valid | where, consistent=None if lev.consistent is None else lev.consistent | where,
     )
 
 
