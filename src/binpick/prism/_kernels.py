@@ -291,6 +291,13 @@ def _band_peaks_row(
     nbits = 64 * k
     for u in range(w):
         nd = d_n[v, u]
+        if nd <= 0:  # not searched; its own branch, since the general path costs ~10 ns a pixel even then
+            o_d[v, u] = np.nan
+            o_e[v, u] = np.nan
+            o_a[v, u] = 0.0
+            o_s[v, u] = 0.0
+            o_in[v, u] = False
+            continue
         dl = d_lo[v, u]
         el = e_lo[v, u]
         # Candidates whose right pixel u - dl - i lies in the image.
