@@ -285,13 +285,17 @@ def test_pixels_on_the_background_are_settled_and_a_part_in_front_of_it_keeps_it
         assert within["part in front"][wall].mean() >= 0.99, seed
 
 
-def test_the_floor_spread_beside_a_bright_part_falls_back_to_the_backdrop() -> None:
+def test_the_floor_spread_beside_a_bright_part_falls_back_to_the_backdrop(monkeypatch) -> None:
     # Matched without a background, the floor above and below a bright box takes the box's disparity
     # (its contour gives the patches their signs). Measured before writing the test, seeds 0-3: with the
     # centred window only, 62-75 % of those pixels fall back to the floor's disparity (of the box's pixels
-    # matched within 0.5 px, 0-0.6 %); with windows shifted up to 2 px, 87-97 % (the box's 0.3-2.1 %).
+    # matched within 0.5 px, 0-0.6 %); with windows shifted up to 2 px, 87-97 % (the box's 0.3-2.1 %). The
+    # map is made without the bring-forward, which changes the spread it is given (fewer pixels, 211-242
+    # against 228-269, and harder ones: 50-63 and 83-97 % fall back).
     from binpick.prism._settle import fall_back_to_backdrop
     from binpick.prism.fields import warp_right
+
+    monkeypatch.setattr("binpick.prism.matching._BRING_FORWARD", False)
 
     rows = np.zeros((120, 160), bool)
     rows[30:40] = rows[80:90] = True  # beside the box, and seen by both cameras
@@ -355,6 +359,7 @@ def test_a_strip_in_front_narrower_than_the_coarse_patches_is_found_by_the_hole_
     # (most of the rest matched to the floor: patches straddling its edges); the floor's wrong matches
     # 1.2-2.1 % before, 1.3-2.4 % after. Given the floor as the background (the search then tries nothing
     # behind it): 0 % before, 58-62 % after, the floor's wrong matches 0.9-1.9 % before, 1.1-2.0 % after.
+    # The bring-forward (next test) then raises the strip's share to 62-74 %.
     for seed in (0, 1, 2, 3):
         left, right, d = bright_box_pair(seed, gain=1.0, top=24, box=(50, 70, 30, 140))
         for background in (None, np.full(d.shape, 6.0)):
@@ -364,3 +369,56 @@ def test_a_strip_in_front_narrower_than_the_coarse_patches_is_found_by_the_hole_
             wrong = dm.valid & (np.abs(dm.disparity - d) > 1)
             assert right_px[strip].mean() > 0.4, seed
             assert wrong[~strip].mean() < 0.04, seed
+
+
+def test_a_strip_s_edges_matched_behind_are_brought_forward(monkeypatch) -> None:
+    # The strip of the test above: the pixels along its edges whose patches hold more floor than strip are
+    # matched to the floor. Measured before writing the test (seeds 0-3, with and without the floor as the
+    # background): without the bring-forward 58-62 % of the strip within 1 px and 22-31 % matched behind
+    # it (means 60.2 and 26.6 %), with it 62-74 and 15-20 % (means 69.3 and 18.0 %); the floor's wrong
+    # matches 1.1-2.4 % before, 1.0-2.2 % after.
+    def shares(forward: bool) -> tuple[float, float, float]:
+        monkeypatch.setattr("binpick.prism.matching._BRING_FORWARD", forward)
+        ok, behind, wrong = [], [], []
+        for seed in (0, 1, 2, 3):
+            left, right, d = bright_box_pair(seed, gain=1.0, top=24, box=(50, 70, 30, 140))
+            strip = d > 10
+            for background in (None, np.full(d.shape, 6.0)):
+                dm = bp.prism.match(
+                    left, right, min_disparity=0, max_disparity=48, vertical_range=0, background=background
+                )
+                ok.append((dm.valid & (np.abs(dm.disparity - d) <= 1))[strip].mean())
+                behind.append((dm.valid & (dm.disparity < d - 1))[strip].mean())
+                wrong.append((dm.valid & (np.abs(dm.disparity - d) > 1))[~strip].mean())
+        return float(np.mean(ok)), float(np.mean(behind)), max(wrong)
+
+    ok_before, behind_before, _ = shares(False)
+    ok_after, behind_after, wrong_after = shares(True)
+    assert ok_after > 0.66 and ok_after > ok_before + 0.05
+    assert behind_after < 0.21 and behind_after < behind_before - 0.05
+    assert wrong_after < 0.03
+
+
+def test_bring_forward_moves_the_edges_matched_behind_and_leaves_the_floor() -> None:
+    # The true disparity of the strip pair with its first and last three rows set to the floor's, as the
+    # patches straddling its edges match them. Measured before writing the test, seeds 0-3: 67-74 % of
+    # those rows brought to within 1 px of the truth; of the floor 0-0.13 % moved, of the strip's other
+    # rows none.
+    from binpick.prism import matching
+    from binpick.prism._settle import bring_forward
+
+    for seed in (0, 1, 2, 3):
+        left, right, d = bright_box_pair(seed, gain=1.0, top=24, box=(50, 70, 30, 140))
+        edges = np.zeros(d.shape, bool)
+        edges[50:53, 30:140] = edges[67:70, 30:140] = True
+        disparity = np.where(edges, 6.0, d).astype(np.float32)
+        moved, new_d, new_e = bring_forward(
+            left, right, disparity, np.zeros_like(disparity), np.ones(d.shape, bool), None,
+            reach=matching._FORWARD_REACH, jump=matching._FORWARD_JUMP, step=matching._FORWARD_STEP,
+            offsets=matching._FORWARD_OFFSETS,
+            window=matching._ZNCC_WINDOW, shift=matching._ZNCC_SHIFT, least=matching._ZNCC_LEAST,
+            margin=matching._FORWARD_MARGIN,
+        )
+        assert (np.abs(new_d - d)[edges] <= 1).mean() > 0.6, seed
+        assert moved[d < 10].mean() < 0.01 and not moved[(d > 10) & ~edges].any(), seed
+        assert np.array_equal(new_d[~moved], disparity[~moved]) and not new_e.any(), seed

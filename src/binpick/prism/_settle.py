@@ -5,11 +5,15 @@ A calibrated bin's floor, walls and rim are most of a bin-picking image, and the
 left's — a wall seen at a grazing angle is no longer sheared — so one search over a few pixels of
 residual disparity around the backdrop, left-right checked, tells which pixels lie on it and where
 exactly. Those pixels are settled before the rounds begin; the rounds are left the parts.
+
+Two tests by small windows of the intensities (not the signs) then mend the edges the patches blur: a
+match in front of the backdrop falls back to it (:func:`fall_back_to_backdrop`), and a match behind a
+neighbour's is brought forward to it (:func:`bring_forward`).
 """
 
 from __future__ import annotations
 
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from typing import NamedTuple
 
 import cv2
@@ -20,7 +24,7 @@ from binpick.prism._rounds import merge_round, residual_peaks
 from binpick.prism.fields import warp_right
 from binpick.prism.filters import laplacian_of_gaussian
 
-__all__ = ["Settled", "fall_back_to_backdrop", "settle_on_backdrop", "zncc_at"]
+__all__ = ["Settled", "bring_forward", "fall_back_to_backdrop", "settle_on_backdrop", "zncc_at"]
 
 _F32 = NDArray[np.float32]
 
@@ -210,3 +214,99 @@ def fall_back_to_backdrop(
         kernel = np.ones((2 * shift + 1, 2 * shift + 1), np.uint8)
         own, behind = cv2.dilate(own, kernel), cv2.dilate(behind, kernel)
     return test & (behind > own) & (behind > least)
+
+
+def bring_forward(
+    left: _F32,
+    right: _F32,
+    disparity: _F32,
+    vertical: _F32,
+    valid: NDArray[np.bool_],
+    vertical_of: Callable[[_F32], _F32] | None,
+    *,
+    reach: int,
+    jump: float,
+    step: int,
+    offsets: Sequence[float],
+    window: int,
+    shift: int,
+    least: float,
+    margin: float,
+) -> tuple[NDArray[np.bool_], _F32, _F32]:
+    """Matches behind a neighbour's that a window of intensities says lie on the neighbour's surface.
+
+    The mirror of :func:`fall_back_to_backdrop`. A pixel of a part near its edge whose patch holds more of what lies
+    behind than of the part is matched behind (a narrow strip, such as the top of a ring standing on edge, loses a
+    band of pixels along each side). A pixel matched more than ``jump`` px behind the most forward match within
+    ``reach`` px, and within ``reach`` px of a step (a pixel more than ``jump`` px in front of another in its
+    ``step`` × ``step`` window — not a surface slanted in depth, such as a bin's wall), is tried at that disparity
+    and at ``offsets`` around it; it takes the best of them where that correlates better than its own match by more
+    than ``margin``, and by more than ``least``, each hypothesis scored by its best ``window`` × ``window`` window
+    that holds the pixel, centred up to ``shift`` px away.
+
+    Parameters
+    ----------
+    left, right : (H, W) float32 ndarray
+        The two images at full resolution.
+    disparity, vertical : (H, W) float32 ndarray
+        The matches, px (any value where not ``valid``).
+    valid : (H, W) bool ndarray
+        The matches to use and to test.
+    vertical_of : callable or None
+        The vertical offset at a disparity field (the height table's); ``None``: each pixel keeps its
+        own.
+    reach : int
+        Half side of the square neighbourhood searched for a match in front, px.
+    jump : float
+        Least disparity step to that match for a pixel to be tested, px.
+    step : int
+        Side of the window a step is looked for in, px (odd).
+    offsets : sequence of float
+        Disparities tried around the forward match, px.
+    window, shift, least :
+        As :func:`fall_back_to_backdrop` takes them.
+    margin : float
+        How much better than its own match a hypothesis must correlate.
+
+    Returns
+    -------
+    moved : (H, W) bool ndarray
+        The pixels brought forward.
+    disparity, vertical : (H, W) float32 ndarray
+        The matches with those pixels moved (the input's values elsewhere).
+    """
+    none = np.float32(-1e9)  # no match: cv2.dilate gives -FLT_MAX for -inf at the borders, not -inf
+    own_d = np.where(valid, disparity, none).astype(np.float32)
+    front = cv2.dilate(own_d, np.ones((2 * reach + 1, 2 * reach + 1), np.uint8))
+    test = valid & (front > own_d + np.float32(jump))
+    if test.any():  # the front side of a step, where a patch can straddle an edge
+        k = np.ones((step, step), np.uint8)
+        high = cv2.dilate(own_d, k)
+        low = cv2.erode(np.where(valid, disparity, -none).astype(np.float32), k)
+        edge = valid & (high - low > np.float32(jump)) & (own_d >= high - np.float32(0.5 * jump))
+        test &= cv2.dilate(edge.view(np.uint8), np.ones((2 * reach + 1, 2 * reach + 1), np.uint8)).view(bool)
+    if not test.any():
+        return test, disparity, vertical
+    own_d = np.where(valid, disparity, 0).astype(np.float32)
+    own_e = np.where(valid, vertical, 0).astype(np.float32)
+    # Each hypothesis warps every pixel by the forward matches around it, so that the windows of a pixel
+    # tested see one surface, not a patchwork of hypotheses.
+    front = np.where(front > none, front, 0).astype(np.float32)
+    # The table's vertical offset changes by about a hundredth of a pixel over the offsets tried.
+    front_e = vertical_of(front) if vertical_of is not None else own_e
+    warped = [warp_right(right, own_d, own_e)]
+    warped += [warp_right(right, front + np.float32(o), front_e) for o in offsets]
+    scores = zncc_at(left, warped, window)
+    if shift > 0:
+        kernel = np.ones((2 * shift + 1, 2 * shift + 1), np.uint8)
+        scores = [cv2.dilate(z, kernel) for z in scores]
+    best, new_d = scores[1], front + np.float32(offsets[0])
+    for o, z in zip(offsets[1:], scores[2:], strict=True):
+        better = z > best
+        best = np.maximum(best, z)
+        new_d = np.where(better, front + np.float32(o), new_d)
+    moved = test & (best > scores[0] + np.float32(margin)) & (best > np.float32(least))
+    return (
+        moved, np.where(moved, new_d, disparity).astype(np.float32),
+        np.where(moved, front_e, vertical).astype(np.float32),
+    )

@@ -21,7 +21,7 @@ from binpick.prism._kernels import EQUIANGULAR, PARABOLA, band_peaks
 from binpick.prism._lk import lk_products, lk_step
 from binpick.prism._outputs import NO_CODE, cell_sums, masked_maps, speckle_codes
 from binpick.prism._rounds import merge_round, residual_peaks, round_bands
-from binpick.prism._settle import Settled, fall_back_to_backdrop, settle_on_backdrop
+from binpick.prism._settle import Settled, bring_forward, fall_back_to_backdrop, settle_on_backdrop
 from binpick.prism.fields import block_sums, fill_background, fill_nearest, fill_planes, smooth_field, warp_right
 from binpick.prism.filters import laplacian_of_gaussian, pack_signs, sigma_of_width
 from binpick.prism.maps import DisparityMap
@@ -78,6 +78,21 @@ _ZNCC_SHIFT = 2
 # The holes left after the rounds are searched over the whole range at the finest scale (see Notes): a
 # module switch for the experiments that measure what it gives.
 _HOLE_SEARCH = True
+# A match more than _FORWARD_JUMP px behind the most forward one within _FORWARD_REACH px (half the patch: as far as a
+# patch straddling an edge reaches) is tried at that disparity and _FORWARD_OFFSETS around it, and brought forward
+# where the intensities' shifted windows correlate better there by more than _FORWARD_MARGIN (see Notes); only pixels
+# within _FORWARD_REACH of a step (more than _FORWARD_JUMP across _FORWARD_STEP x _FORWARD_STEP pixels) are tried,
+# which leaves out the bin's slanted walls. Given the bin (a /tmp prototype, the hypotheses warped by the forward
+# match at the tested pixels only): five bench piles bad-2 0.936 -> 0.886 %, eight held-out 0.879 -> 0.845; half-pixel
+# steps (nine offsets) 0.886 / 0.842 % in twice the time, steps of 1 px from -1 to 1 or of 2 px from -2 to 2: 0.876 /
+# 0.882 % (the final form: 0.863 with five), the forward match alone 0.927 %; no margin 0.958 % (the floor's pixels
+# more than 2 px in front 0.807 -> 0.836 %).
+_BRING_FORWARD = True
+_FORWARD_REACH = 8
+_FORWARD_JUMP = 2.0
+_FORWARD_STEP = 5
+_FORWARD_OFFSETS = (-2.0, -1.0, 0.0, 1.0, 2.0)
+_FORWARD_MARGIN = 0.05
 
 
 @dataclass(frozen=True)
@@ -235,6 +250,15 @@ def match(
     pixels were within 2 px before, 66 and 57 % after (``docs/experiments/stereo_standing.py``); on the
     five bench piles given the bin bad-2 0.960 -> 0.936 %, on eight held-out ones 0.917 -> 0.879 %, and on
     Middlebury tsukuba and venus 14.6 -> 13.1 % and 11.1 -> 9.8 % (``binpick bench stereo``).
+    A patch straddling a part's edge can also agree better with what lies behind, so a band along the
+    edge is matched behind it — the error a collision check cannot afford. Each match more than 2 px
+    behind the most forward one within half a patch, near a step in the map, is tried at that disparity
+    and 1 and 2 px around it, and brought forward where the intensities' shifted 5 × 5 windows correlate
+    better there by more than 0.05 (:func:`binpick.prism._settle.bring_forward`, ``_brought_forward``).
+    Given the bin, five bench piles bad-2 0.936 -> 0.863 %, eight held-out 0.879 -> 0.832 %, the parts'
+    pixels more than 2 px behind 0.551 -> 0.387 and 0.441 -> 0.381 %, the standing rings' 18.3 -> 6.2 and
+    23.1 -> 8.8 % (within 2 px 66 -> 80 and 57 -> 70 %); without it the bench piles 4.27 -> 4.30 %, the
+    parts behind 0.28 -> 0.14 %; tsukuba 13.1 -> 13.0, venus 9.8 -> 9.7 % (``/tmp`` A/B in one process).
     Islands of fewer than ``speckle_size`` matches are then dropped as mismatches.
 
     Examples
@@ -521,6 +545,8 @@ def _match_levels(
             backdrop=level_backdrop, min_agreement=min_agreement,
             min_distinctiveness=min_distinctiveness, kind=kind, tolerance=lr_tolerance,
         )
+    if _BRING_FORWARD:
+        result = _brought_forward(left, right, result, vguide)
     if refine > 0:
         result = _refine(
             left, right, result, sigma=sigma_of_width(widths[-1]) / 2.0, window=3.0 * patch / 16.0,
@@ -644,6 +670,20 @@ def _fallen_back(
         lev, disparity=np.where(back, d, lev.disparity).astype(np.float32),
         vertical=np.where(back, settled.backdrop_vertical, lev.vertical).astype(np.float32),
     )
+
+
+def _brought_forward(
+    left: NDArray[np.float32], right: NDArray[np.float32], lev: _Level, vguide: _VerticalGuide | None
+) -> _Level:
+    """The finest level with the matches behind a neighbour's brought forward to it (:func:`bring_forward`)."""
+    ok = lev.valid if lev.consistent is None else lev.valid & lev.consistent
+    moved, d, e = bring_forward(
+        left, right, lev.disparity, lev.vertical, ok,
+        (lambda f: vguide.predict(f, 1)) if vguide is not None else None,
+        reach=_FORWARD_REACH, jump=_FORWARD_JUMP, step=_FORWARD_STEP, offsets=_FORWARD_OFFSETS, window=_ZNCC_WINDOW,
+        shift=_ZNCC_SHIFT, least=_ZNCC_LEAST, margin=_FORWARD_MARGIN,
+    )
+    return replace(lev, disparity=d, vertical=e) if moved.any() else lev
 
 
 def _with_settled(lev: _Level, settled: Settled) -> _Level:
