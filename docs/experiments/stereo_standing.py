@@ -1,4 +1,5 @@
-"""A ring standing on edge among lying ones: what PRISM measures of it, with and without the hole search.
+"""A ring standing on edge among lying ones: what PRISM measures of it, with and without the hole search and the
+bring-forward.
 
 Run: ``.venv/bin/python docs/experiments/stereo_standing.py`` (renders the two evaluation piles, seeds 79
 and 176 of ``binpick eval``, a minute or two each).
@@ -6,12 +7,14 @@ and 176 of ``binpick eval``, a minute or two each).
 On both piles a torus stands on its rim, its top 60-90 mm above the parts around it: a strip some 26 px
 tall in the left image. The coarse scales' patches (64 and 32 px) see the lying rings and the floor around
 it, so the finest scale's bands never reach its disparity; in the evaluation the hand met it (seed 176's
-palm, seed 79's finger, before the pick there succeeded by another grasp). ``binpick.prism.match`` searches
-the pixels left without a consistent match over the whole range at the finest scale
-(``matching._HOLE_SEARCH``, switched off here for one row). For each pile it prints, over the standing
-ring's pixels that both cameras see, the share within 2 px of the true disparity, without an estimate,
-and more than 2 px behind the truth (matched to what lies behind it), and bad-2 over the whole pile; PRISM
-is given the bin, as the pipeline gives it.
+palm, seed 79's finger, before the pick there succeeded by another grasp). ``binpick.prism.match``
+searches the pixels left without a consistent match over the whole range at the finest scale
+(``matching._HOLE_SEARCH``, switched off here for one row), then brings forward the matches behind a
+neighbour's near a step where a small window of the intensities says so (``matching._BRING_FORWARD``,
+switched off for another: patches straddling the top's edges match what lies behind). For each pile it
+prints, over the standing ring's pixels that both cameras see, the share within 2 px of the true
+disparity, without an estimate, and more than 2 px behind the truth (matched to what lies behind it), and
+bad-2 over the whole pile; PRISM is given the bin, as the pipeline gives it.
 """
 
 from __future__ import annotations
@@ -37,19 +40,20 @@ def main() -> None:
         ring = (np.asarray(sc.truth["stereo/left/instances"]) == part) & np.isfinite(td)
         bin_d = bin_disparity(sc.cameras["stereo/left"], sc.cameras["stereo/right"], sc.meta["bin"])
         lo, hi = table.search_range
-        for searched in (False, True):
-            matching._HOLE_SEARCH = searched
+        for searched, forward in ((False, False), (True, False), (True, True)):
+            matching._HOLE_SEARCH, matching._BRING_FORWARD = searched, forward
             dm = match(sc.images["stereo/left"], sc.images["stereo/right"], min_disparity=lo, max_disparity=hi,
                        heights=table, background=bin_d)
             d = np.where(dm.valid, dm.disparity, np.nan)
             err = d[ring] - td[ring]
             print(
-                f"seed {seed:3d}, {'with' if searched else 'without'} the hole search: of the standing ring's "
+                f"seed {seed:3d}, {'with' if searched else 'without'} the hole search, "
+                f"{'with' if forward else 'without'} the bring-forward: of the standing ring's "
                 f"{ring.sum()} px {np.mean(np.abs(err) <= 2) * 100:5.1f} % within 2 px, "
                 f"{np.mean(np.isnan(err)) * 100:5.1f} % unknown, {np.mean(err < -2) * 100:5.1f} % behind; "
                 f"the pile's bad-2 {bad2_pct(d, td, np.isfinite(td)):.2f} %"
             )
-    matching._HOLE_SEARCH = True
+    matching._HOLE_SEARCH = matching._BRING_FORWARD = True
 
 
 if __name__ == "__main__":
