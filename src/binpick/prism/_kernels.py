@@ -291,40 +291,34 @@ def _band_peaks_row(
     nbits = 64 * k
     for u in range(w):
         nd = d_n[v, u]
-        if nd <= 0:  # not searched; its own branch, since the general path costs ~10 ns a pixel even then
-            o_d[v, u] = np.nan
-            o_e[v, u] = np.nan
-            o_a[v, u] = 0.0
-            o_s[v, u] = 0.0
-            o_in[v, u] = False
-            continue
-        dl = d_lo[v, u]
-        el = e_lo[v, u]
-        # Candidates whose right pixel u - dl - i lies in the image.
-        i0 = min(nd, max(0, u - dl - w + 1))
-        i1 = max(i0, min(nd, u - dl + 1))
         best = -1
         bi = 0
         bj = 0
-        for j in range(n_e):
-            vr = v + el + j
-            row = j * nd
-            if vr < 0 or vr >= h:
-                for i in range(nd):
+        if nd > 0:  # a pixel not searched skips it all: the loops below cost ~10 ns a pixel even empty
+            dl = d_lo[v, u]
+            el = e_lo[v, u]
+            # Candidates whose right pixel u - dl - i lies in the image.
+            i0 = min(nd, max(0, u - dl - w + 1))
+            i1 = max(i0, min(nd, u - dl + 1))
+            for j in range(n_e):
+                vr = v + el + j
+                row = j * nd
+                if vr < 0 or vr >= h:
+                    for i in range(nd):
+                        cost[row + i] = -1
+                    continue
+                for i in range(i0):
                     cost[row + i] = -1
-                continue
-            for i in range(i0):
-                cost[row + i] = -1
-            for i in range(i1, nd):
-                cost[row + i] = -1
-            rr = right[vr]
-            for i in range(i0, i1):
-                c = nbits - np.int32(_disagreeing(left, v, u, rr, u - dl - i, k))
-                cost[row + i] = c
-                if c > best:
-                    best = c
-                    bi = i
-                    bj = j
+                for i in range(i1, nd):
+                    cost[row + i] = -1
+                rr = right[vr]
+                for i in range(i0, i1):
+                    c = nbits - np.int32(_disagreeing(left, v, u, rr, u - dl - i, k))
+                    cost[row + i] = c
+                    if c > best:
+                        best = c
+                        bi = i
+                        bj = j
         if best < 0:
             o_d[v, u] = np.nan
             o_e[v, u] = np.nan

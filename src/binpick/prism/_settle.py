@@ -246,10 +246,8 @@ def bring_forward(
 
     Parameters
     ----------
-    left, right : (H, W) float32 ndarray
-        The two images at full resolution.
-    disparity, vertical : (H, W) float32 ndarray
-        The matches, px (any value where not ``valid``).
+    left, right, disparity, vertical : (H, W) float32 ndarray
+        As :func:`fall_back_to_backdrop` takes them: the images at full resolution and the matches, px.
     valid : (H, W) bool ndarray
         The matches to use and to test.
     vertical_of : callable or None
