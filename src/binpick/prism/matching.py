@@ -675,7 +675,8 @@ def _fallen_back(
 def _brought_forward(
     left: NDArray[np.float32], right: NDArray[np.float32], lev: _Level, vguide: _VerticalGuide | None
 ) -> _Level:
-    """The finest level with the matches behind a neighbour's brought forward to it (:func:`bring_forward`)."""
+    """The finest level with the matches behind a neighbour's brought forward to it (:func:`bring_forward`);
+    their agreement and distinctiveness stay the sign match's, and the refinement polishes them with the rest."""
     ok = lev.valid if lev.consistent is None else lev.valid & lev.consistent
     moved, d, e = bring_forward(
         left, right, lev.disparity, lev.vertical, ok,
