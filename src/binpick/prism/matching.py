@@ -82,11 +82,11 @@ _HOLE_SEARCH = True
 # patch straddling an edge reaches) is tried at that disparity and _FORWARD_OFFSETS around it, and brought forward
 # where the intensities' shifted windows correlate better there by more than _FORWARD_MARGIN (see Notes); only pixels
 # within _FORWARD_REACH of a step (more than _FORWARD_JUMP across _FORWARD_STEP x _FORWARD_STEP pixels) are tried,
-# which leaves out the bin's slanted walls. Given the bin (a /tmp prototype, the hypotheses warped by the forward
-# match at the tested pixels only): five bench piles bad-2 0.936 -> 0.886 %, eight held-out 0.879 -> 0.845; half-pixel
-# steps (nine offsets) 0.886 / 0.842 % in twice the time, steps of 1 px from -1 to 1 or of 2 px from -2 to 2: 0.876 /
-# 0.882 % (the final form: 0.863 with five), the forward match alone 0.927 %; no margin 0.958 % (the floor's pixels
-# more than 2 px in front 0.807 -> 0.836 %).
+# which leaves out the bin's slanted walls. Given the bin, five bench piles bad-2 0.936 -> 0.863 % (see Notes). A /tmp
+# prototype (the hypotheses warped by the forward match at the tested pixels only) gave 0.886 %, eight held-out 0.845;
+# there half-pixel steps (nine offsets) gave 0.886 / 0.842 % in twice the time and no margin 0.958 % (the floor's
+# pixels more than 2 px in front 0.807 -> 0.836 %). Before the step test, three offsets of 1 px or of 2 px gave 0.876
+# / 0.882 % against 0.865 with these five, the forward match alone 0.927 %.
 _BRING_FORWARD = True
 _FORWARD_REACH = 8
 _FORWARD_JUMP = 2.0
@@ -106,6 +106,11 @@ class _Level:
     valid: NDArray[np.bool_]
     signs: NDArray[np.bool_] | None = None  # the left ∇²G signs at full resolution, if made
     consistent: NDArray[np.bool_] | None = None  # the left-right check, once made
+
+    @property
+    def checked(self) -> NDArray[np.bool_]:
+        """Valid and, once the left-right check is made, consistent."""
+        return self.valid if self.consistent is None else self.valid & self.consistent
 
 
 def match(
@@ -588,8 +593,7 @@ def _searched_holes(
     px.
     """
     h, w = lev.valid.shape
-    ok0 = lev.valid if lev.consistent is None else lev.valid & lev.consistent
-    hole = ~ok0
+    hole = ~lev.checked
     lo_all, hi_all = d_all
     n_all = hi_all - lo_all + 1
     first = np.full((h, w), lo_all, np.int32)
@@ -677,9 +681,8 @@ def _brought_forward(
 ) -> _Level:
     """The finest level with the matches behind a neighbour's brought forward to it (:func:`bring_forward`);
     their agreement and distinctiveness stay the sign match's, and the refinement polishes them with the rest."""
-    ok = lev.valid if lev.consistent is None else lev.valid & lev.consistent
     moved, d, e = bring_forward(
-        left, right, lev.disparity, lev.vertical, ok,
+        left, right, lev.disparity, lev.vertical, lev.checked,
         (lambda f: vguide.predict(f, 1)) if vguide is not None else None,
         reach=_FORWARD_REACH, jump=_FORWARD_JUMP, step=_FORWARD_STEP, offsets=_FORWARD_OFFSETS, window=_ZNCC_WINDOW,
         shift=_ZNCC_SHIFT, least=_ZNCC_LEAST, margin=_FORWARD_MARGIN,
