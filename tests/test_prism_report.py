@@ -27,6 +27,25 @@ def test_bad2_counts_missing_as_bad() -> None:
     assert bad2_pct(d, t, np.ones((2, 2), bool)) == 50.0
 
 
+def test_the_speed_pairs_truth_carries_each_left_pixel_onto_its_right_pixel() -> None:
+    import cv2
+
+    from binpick.bench.stereo import _speed_pair
+
+    left, right, truth = _speed_pair(320, 240, 64)
+    ok = np.isfinite(truth)
+    assert 0.8 < ok.mean() < 1.0  # only a margin on the left has its point outside the right image
+    v, u = np.mgrid[0:240, 0:320].astype(np.float32)
+    back = cv2.remap(right.astype(np.float32), u - np.nan_to_num(truth).astype(np.float32), v, cv2.INTER_CUBIC)
+    inner = ok & (u > 8) & (u < 312)
+    err = np.abs(back - left.astype(np.float32))[inner]
+    assert np.median(err) < 2.0 and np.percentile(err, 99) < 8.0  # grey levels of 255
+    # and the test can tell: the truth read 6 px off (up to 3 px of disparity on the slopes) carries them apart
+    shifted = cv2.remap(right.astype(np.float32), u - np.roll(np.nan_to_num(truth), 6, axis=1).astype(np.float32),
+                        v, cv2.INTER_CUBIC)
+    assert np.median(np.abs(shifted - left.astype(np.float32))[inner]) > 4 * np.median(err)
+
+
 def test_pile_records_on_a_synthetic_plate() -> None:
     rig = plate_rig(width=160, height=120, seed=2, distortion=0.0, roll_deg=0.0)
     heights = (0.0, 40.0, 80.0, 120.0)
@@ -54,4 +73,6 @@ def test_bench_records_quick() -> None:
     assert ("middlebury/tsukuba" in cases) == MIDDLEBURY.is_dir()
     methods = {r["method"] for r in recs if r["case"] == "speed/320x240/d64"}
     assert {"prism", "opencv_bm", "opencv_sgbm"} <= methods
+    speed = {(r["method"], r["metric"]): r["value"] for r in recs if r["case"] == "speed/320x240/d64"}
+    assert speed[("prism", "bad2_pct")] < speed[("opencv_bm", "bad2_pct")]
     assert all(np.isfinite(r["value"]) for r in recs)

@@ -8,7 +8,8 @@ Cases
     folder is absent.
 ``speed/640x480/d128``
     Seconds (best of five) for a dense 640 × 480 pair with 128 disparities, a random texture warped
-    by a smooth disparity field.
+    by a smooth disparity field, and bad-2 against that field (every left pixel whose point the right
+    image holds: a slanted surface seen by both cameras, without occlusions).
 ``sim/pile``
     :func:`scene_records` on the rendered piles of :mod:`binpick.bench.scenes` (the first matte pile
     is ``sim/pile``, every other pile ``sim/pile/<material>/seed<k>``): :func:`pile_records` with PRISM
@@ -163,17 +164,28 @@ def _middlebury(name: str) -> tuple[NDArray, NDArray, NDArray, NDArray, int]:
     return left, right, gt, nonocc & (gt > 0), int(levels)
 
 
-def _speed_pair(w: int, h: int, ndisp: int, seed: int = 0) -> tuple[NDArray[np.uint8], NDArray[np.uint8]]:
-    """A random texture and its copy shifted by a smooth field spanning most of ``0..ndisp``."""
+def _speed_pair(
+    w: int, h: int, ndisp: int, seed: int = 0
+) -> tuple[NDArray[np.uint8], NDArray[np.uint8], NDArray[np.float64]]:
+    """A random texture and its copy shifted by a smooth field spanning most of ``0..ndisp``, and the
+    true disparity of each left pixel (NaN where its surface point lies outside the right image).
+
+    The right image is ``right(u) = left(u + f(u))`` for the field ``f`` (steep: up to half a pixel of
+    disparity per pixel), so a left pixel ``x`` has disparity ``f(u)`` at the ``u`` with ``u + f(u) = x``;
+    ``u + f(u)`` rises monotonically along a row, so each row is inverted by interpolation.
+    """
     rng = np.random.default_rng(seed)
     tex = cv2.GaussianBlur(rng.random((h, w + ndisp)).astype(np.float32), (0, 0), 1.0)
     v, u = np.mgrid[0:h, 0:w].astype(np.float32)
     d = 0.1 * ndisp + 0.8 * ndisp * (0.5 + 0.5 * np.sin(2 * np.pi * u / w) * np.cos(np.pi * v / h))
     left = cv2.remap(tex, u + ndisp, v, cv2.INTER_CUBIC)
-    right = cv2.remap(tex, u + ndisp + d, v, cv2.INTER_CUBIC)  # approximately: right(u') = left(u' + d)
+    right = cv2.remap(tex, u + ndisp + d, v, cv2.INTER_CUBIC)
     lo, hi = float(tex.min()), float(tex.max())
     q = lambda a: np.clip((a - lo) / (hi - lo) * 255, 0, 255).astype(np.uint8)  # noqa: E731
-    return q(left), q(right)
+    cols = np.arange(w, dtype=np.float64)
+    field = d.astype(np.float64)
+    truth = np.stack([np.interp(cols, cols + row, row, left=np.nan, right=np.nan) for row in field])
+    return q(left), q(right), truth
 
 
 def records(*, quick: bool = False) -> Iterator[dict]:
@@ -192,13 +204,14 @@ def records(*, quick: bool = False) -> Iterator[dict]:
     else:
         print(f"note: Middlebury data not found at {MIDDLEBURY}; skipping middlebury cases", file=sys.stderr)
     w, h, nd = (320, 240, 64) if quick else (640, 480, 128)
-    left, right = _speed_pair(w, h, nd)
+    left, right, truth = _speed_pair(w, h, nd)
     case = f"speed/{w}x{h}/d{nd}"
     speed = dict(methods)
     speed["prism_vertical1"] = _prism(False, 1)
     speed["prism_rounds1"] = _prism(False, 0, rounds=1)
     for mname, fn in speed.items():
-        _, sec = _timed(fn, repeats, left, right, min_disparity=0, max_disparity=nd)
+        d, sec = _timed(fn, repeats, left, right, min_disparity=0, max_disparity=nd)
+        yield record(BENCH, case, mname, "bad2_pct", bad2_pct(d, truth, np.isfinite(truth)))
         yield record(BENCH, case, mname, "seconds", sec)
     from binpick.bench.scenes import scenes
 
