@@ -1,5 +1,8 @@
 """Evaluation at scale (issue 9): resumable results, a Dask scheduler on loopback, bin clearing."""
 
+import json
+
+import numpy as np
 import pytest
 
 import binpick as bp
@@ -24,6 +27,25 @@ def test_an_interrupted_eval_resumes_without_redoing_or_losing_scenes(tmp_path):
     assert all(v == "" for k, v in rows[0].items() if k not in first[0])
     run_eval(2, [2], out, TINY, workers=1)
     assert len(read_rows(out / "results.csv")) == 2
+    # the two invocations that had scenes to do recorded where they ran (the third had none)
+    runs = [json.loads(line) for line in (out / "environment.jsonl").read_text().splitlines()]
+    assert len(runs) == 2
+    assert runs[0]["workers"][0]["packages"]["numpy"] == np.__version__
+    assert runs[0]["workers"] == runs[1]["workers"]
+
+
+def test_a_run_resumed_elsewhere_is_noted(tmp_path):
+    from binpick.eval.environment import environment, record_environment
+
+    here = environment()
+    assert record_environment(tmp_path, [here, here]) is None  # the first run; one worker recorded
+    assert record_environment(tmp_path, [here]) is None
+    other = {**here, "packages": {**here["packages"], "mujoco": "0.0.1"}}
+    note = record_environment(tmp_path, [other])
+    assert note is not None and "other packages" in note
+    assert [len(json.loads(line)["workers"]) for line in (tmp_path / "environment.jsonl").read_text().splitlines()] == [
+        1, 1, 1,
+    ]
 
 
 def test_tasks_run_on_a_given_scheduler(tmp_path):

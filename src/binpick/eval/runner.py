@@ -10,6 +10,7 @@ from dataclasses import asdict
 from pathlib import Path
 
 from binpick.errors import InputError
+from binpick.eval.environment import environment, record_environment
 from binpick.eval.scenario import EvalSpec, clear_bin, evaluate_scene, options_text, setup_key
 
 __all__ = ["CLEARING_FILE", "RESULTS_FILE", "done_tasks", "read_rows", "run_eval"]
@@ -153,6 +154,10 @@ def run_eval(
         row, with the first strategy); one row per scene in ``out/clearing.csv``, one per attempt in
         ``out/clearing_attempts.csv`` (:func:`~binpick.eval.scenario.clear_bin`'s ``log``).
 
+    Each invocation that has scenes to do also appends where it ran (package versions, CPU, commit, of
+    the client and of each distinct worker) to ``out/environment.jsonl``
+    (:func:`~binpick.eval.environment.record_environment`) and warns when an earlier one ran elsewhere.
+
     Returns
     -------
     Path
@@ -192,6 +197,8 @@ def run_eval(
         )
         client = Client(cluster)
     try:
+        if note := record_environment(outdir, list(client.run(environment).values())):
+            log.warning(note)
         spec_dict = asdict(spec)
         kind = "clear" if clearing else "eval"
         futures = [
@@ -199,9 +206,9 @@ def run_eval(
         ]
         for fut in as_completed(futures):
             rows = fut.result()
-            log = [{"seed": r["seed"], "objects": r["objects"], **a} for r in rows for a in r.pop("log", [])]
-            if log:  # before the bin's row: a bin whose row is missing is redone, and its attempts dropped
-                _append(attempts, log)
+            tried = [{"seed": r["seed"], "objects": r["objects"], **a} for r in rows for a in r.pop("log", [])]
+            if tried:  # before the bin's row: a bin whose row is missing is redone, and its attempts dropped
+                _append(attempts, tried)
             _append(results, rows)
             finished += 1
             if progress:
