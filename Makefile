@@ -1,5 +1,5 @@
 # Two commands: `make demo` and `make test`. Each creates .venv when it is missing or older than
-# pyproject.toml, installs binpick with its test extras, then runs.
+# pyproject.toml or constraints.txt, installs binpick with its test extras at the pinned versions, then runs.
 PYTHON ?= python3.11
 VENV := .venv
 STAMP := $(VENV)/.installed
@@ -19,12 +19,12 @@ sysdeps:
 	  else echo "make: missing system packages$$missing (apt-get install -y$$missing as root); binpick still works without them"; fi; \
 	fi
 
-$(STAMP): pyproject.toml
+$(STAMP): pyproject.toml constraints.txt
 	@$(MAKE) --no-print-directory sysdeps
 	@command -v $(PYTHON) >/dev/null 2>&1 || { echo "make: $(PYTHON) not found; install Python 3.11 or run 'make PYTHON=python3 ...'"; exit 1; }
 	@[ -x $(VENV)/bin/python ] || $(PYTHON) -m venv $(VENV)
 	$(VENV)/bin/python -m pip install -q --upgrade pip
-	$(VENV)/bin/python -m pip install -q -e '.[test]'
+	$(VENV)/bin/python -m pip install -q -c constraints.txt -e '.[test]'
 	@touch $(STAMP)
 
 venv: $(STAMP)
