@@ -76,3 +76,24 @@ def test_bench_records_quick() -> None:
     speed = {(r["method"], r["metric"]): r["value"] for r in recs if r["case"] == "speed/320x240/d64"}
     assert speed[("prism", "bad2_pct")] < speed[("opencv_bm", "bad2_pct")]
     assert all(np.isfinite(r["value"]) for r in recs)
+
+
+def test_given_the_cameras_prism_also_runs_on_the_peers_rectified_pair() -> None:
+    # a rolled, distorted pair: the peers and prism_rectified see it rectified, prism raw with its tables
+    rig = plate_rig(width=160, height=120, seed=3)
+    heights = (0.0, 40.0, 80.0, 120.0)
+    pairs = [render_plate(rig, z, seed=k) for k, z in enumerate(heights)]
+    table = bp.prism.calibrate_heights(pairs, heights, camera=rig.left, degree=1, vertical_degree=1,
+                                       spatial_degree=2)
+    z = 60.0
+    left, right = render_plate(rig, z, seed=9)
+    td, _ = plate_disparity(rig, z)
+    lo, hi = table.search_range
+    recs = list(pile_records(left, right, td, np.full(td.shape, z), table, min_disparity=lo, max_disparity=hi,
+                             vertical_range=1, cameras=(rig.left, rig.right)))
+    got = {(r["method"], r["metric"]): r["value"] for r in recs}
+    assert "prism_rectified" in {m for m, _ in got}
+    # mapped back into the raw left image as the peers' maps are: the plate's disparity, and its height as
+    # near as the peers' through the same triangulation (0.2 % bad-2 and 1.0 mm here; StereoBM 28 % and 1.6 mm)
+    assert got[("prism_rectified", "bad2_pct")] < min(5.0, got[("opencv_bm", "bad2_pct")])
+    assert got[("prism_rectified", "height_median_mm")] < min(1.5, got[("opencv_bm", "height_median_mm")])

@@ -22,9 +22,10 @@ Methods: ``prism`` (``binpick.prism.match`` defaults, ``vertical_range=0`` on re
 peers), ``prism_filled`` (the same with ``fill=True``: every pixel gets a disparity), ``prism_rounds1``
 (one round of the warped match, ``rounds=1``: what growing matches into slanted surfaces costs and gives;
 speed and ``sim/...`` cases), ``prism_bin`` (``sim/...`` only: the defaults with the bin's disparity as
-``background``, :func:`binpick.prism.bin_disparity`), ``prism_vertical1`` (speed only: a vertical search of
-1 px), ``opencv_bm``
-(block 15) and ``opencv_sgbm`` (block 5, P1 = 8·25, P2 = 32·25, uniqueness 10, speckle 100/2, LR 1).
+``background``, :func:`binpick.prism.bin_disparity`), ``prism_rectified`` (``sim/...`` only: the defaults on
+the pair rectified for the peers, as they see it, mapped back as theirs are), ``prism_vertical1`` (speed only:
+a vertical search of 1 px), ``opencv_bm`` (block 15) and ``opencv_sgbm`` (block 5, P1 = 8·25, P2 = 32·25,
+uniqueness 10, speckle 100/2, LR 1).
 All methods run on the same 8-bit images; times include everything each method does, but not the
 calibrations they are given (PRISM's height tables, ``prism_bin``'s bin disparity: made once per rig).
 """
@@ -363,7 +364,8 @@ def pile_records(
         The pair's camera models. Given, the peers run on the rectified pair (:class:`Rectification`,
         the remap included in their seconds), over the rectified disparities of the table's plate
         heights widened as PRISM's range is (-4, +8 px), and their figures are taken in the raw left
-        image, heights by triangulation.
+        image, heights by triangulation; so does ``prism_rectified``, PRISM's defaults on the same
+        rectified pair without a vertical search or tables (what PRISM gives where the peers do).
     backdrop : (H, W) array_like, optional
         The bin's disparity (:func:`binpick.prism.bin_disparity`); given, ``prism_bin`` runs PRISM's
         defaults with it as ``background``.
@@ -388,8 +390,10 @@ def pile_records(
     if backdrop is not None:
         methods["prism_bin"] = _prism(False, vertical_range, table, background=np.asarray(backdrop))
     rect = Rectification(*cameras) if cameras is not None else None
+    if rect is not None:
+        methods["prism_rectified"] = _prism(False, 0)
     for mname, fn in methods.items():
-        if rect is not None and mname.startswith("opencv"):
+        if rect is not None and mname in _ON_RECTIFIED:
             lo, hi = search_range(*rect.disparity_range(table.plate_heights))
             peer = _rectified(fn, rect)
             dr, sec = _timed(peer, repeats, left, right, min_disparity=lo, max_disparity=hi)
@@ -406,6 +410,9 @@ def pile_records(
         if ok.any():
             yield record(BENCH, case, mname, "height_median_mm", float(np.median(err[ok])))
             yield record(BENCH, case, mname, "height_p95_mm", float(np.percentile(err[ok], 95)))
+
+
+_ON_RECTIFIED = ("opencv_bm", "opencv_sgbm", "prism_rectified")  # given the cameras, on the rectified pair
 
 
 def _rectified(fn: Callable[..., NDArray[np.float32]], rect: Rectification) -> Callable[..., NDArray[np.float32]]:
