@@ -86,7 +86,10 @@ _HOLE_SEARCH = True
 # prototype (the hypotheses warped by the forward match at the tested pixels only) gave 0.886 %, eight held-out 0.845;
 # there half-pixel steps (nine offsets) gave 0.886 / 0.842 % in twice the time and no margin 0.958 % (the floor's
 # pixels more than 2 px in front 0.807 -> 0.836 %). Before the step test, three offsets of 1 px or of 2 px gave 0.876
-# / 0.882 % against 0.865 with these five, the forward match alone 0.927 %.
+# / 0.882 % against 0.865 with these five, the forward match alone 0.927 %. Tried since (/tmp, five piles given the
+# bin, 0.858 % with these): testing only where the bin is known, 0.880 % (parts' pixels behind 0.384 -> 0.413 %),
+# and only matches off the bin as the forward ones (its rim's own step left out), 0.897 % (0.448); both would have
+# shrunk the tested pixels (a quarter of the image, spread over all of it) to a box worth cropping the maps to.
 _BRING_FORWARD = True
 _FORWARD_REACH = 8
 _FORWARD_JUMP = 2.0
