@@ -88,8 +88,9 @@ _HOLE_SEARCH = True
 # pixels more than 2 px in front 0.807 -> 0.836 %). Before the step test, three offsets of 1 px or of 2 px gave 0.876
 # / 0.882 % against 0.865 with these five, the forward match alone 0.927 %. Tried since (/tmp, five piles given the
 # bin, 0.858 % with these): testing only where the bin is known, 0.880 % (parts' pixels behind 0.384 -> 0.413 %),
-# and only matches off the bin as the forward ones (its rim's own step left out), 0.897 % (0.448); both would have
-# shrunk the tested pixels (a quarter of the image, spread over all of it) to a box worth cropping the maps to.
+# and only matches off the bin as the forward ones (its rim's own step left out), 0.897 % (0.448). Both were tried to
+# thin out the tested pixels (a quarter of the image, their bounding box all of it) so that the warps and scores
+# could be cropped to them.
 _BRING_FORWARD = True
 _FORWARD_REACH = 8
 _FORWARD_JUMP = 2.0
