@@ -11,6 +11,7 @@ so that figures are compared only where they can agree.
 from __future__ import annotations
 
 import json
+import os
 import platform
 import subprocess
 import sys
@@ -57,8 +58,6 @@ def _commit() -> str:
 def environment() -> dict:
     """This process's environment: ``python``, ``platform``, ``cpu``, ``cores``, ``commit`` and ``packages``
     (``{name: version}`` of :data:`PACKAGES`, ``None`` where not installed)."""
-    import os
-
     packages: dict[str, str | None] = {}
     for name in PACKAGES:
         try:
@@ -84,12 +83,9 @@ def record_environment(outdir: Path, workers: list[dict]) -> str | None:
     path = Path(outdir) / ENVIRONMENT_FILE
     here = environment()
     distinct = [w for k, w in enumerate(workers) if w not in workers[:k]]
-    key = lambda e: (e["packages"], e["cpu"], e["commit"])  # noqa: E731
     earlier = [json.loads(line) for line in path.read_text().splitlines() if line.strip()] if path.is_file() else []
     note = None
-    if earlier and {json.dumps(key(w), sort_keys=True) for w in earlier[-1]["workers"]} != {
-        json.dumps(key(w), sort_keys=True) for w in distinct
-    }:
+    if earlier and _what_counts(earlier[-1]["workers"]) != _what_counts(distinct):
         note = (
             f"note: {outdir} was started with other packages, another CPU or commit ({path} lists both); "
             "its piles may differ from those of one uninterrupted run"
@@ -98,3 +94,8 @@ def record_environment(outdir: Path, workers: list[dict]) -> str | None:
     with open(path, "a") as fh:
         fh.write(json.dumps(entry, sort_keys=True) + "\n")
     return note
+
+
+def _what_counts(environments: list[dict]) -> set[str]:
+    """What of each environment can change the figures (packages, CPU, commit), comparable as a set."""
+    return {json.dumps([e["packages"], e["cpu"], e["commit"]], sort_keys=True) for e in environments}
