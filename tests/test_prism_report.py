@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import numpy as np
+import pytest
 
 import binpick as bp
 from _synthetic_stereo import PlateRig, plate_disparity, plate_rig, random_dot_pair, render_plate
@@ -78,6 +79,12 @@ def test_bench_records_quick() -> None:
     assert {"prism", "opencv_bm", "opencv_sgbm"} <= methods
     speed = {(r["method"], r["metric"]): r["value"] for r in recs if r["case"] == "speed/320x240/d64"}
     assert speed[("prism", "bad2_pct")] < speed[("opencv_bm", "bad2_pct")]
+    # every timed case carries its methods' time over StereoBM's in the same run
+    for case in cases:
+        got = {(r["method"], r["metric"]): r["value"] for r in recs if r["case"] == case}
+        assert got[("opencv_bm", "time_ratio_bm")] == 1.0
+        ratio = got[("prism", "seconds")] / got[("opencv_bm", "seconds")]
+        assert got[("prism", "time_ratio_bm")] == pytest.approx(ratio)
     assert all(np.isfinite(r["value"]) for r in recs)
 
 

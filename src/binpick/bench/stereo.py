@@ -34,7 +34,7 @@ from __future__ import annotations
 
 import sys
 import time
-from collections.abc import Callable, Iterator
+from collections.abc import Callable, Iterable, Iterator
 from pathlib import Path
 
 import cv2
@@ -190,7 +190,28 @@ def _speed_pair(
 
 
 def records(*, quick: bool = False) -> Iterator[dict]:
-    """All stereo figures; ``quick`` times once at 320 × 240 with 64 disparities."""
+    """All stereo figures; ``quick`` times once at 320 × 240 with 64 disparities. Each case's ``seconds``
+    are followed by ``time_ratio_bm``, every method's seconds over StereoBM's in the same run."""
+    yield from _with_time_ratios(_figures(quick))
+
+
+def _with_time_ratios(recs: Iterable[dict]) -> Iterator[dict]:
+    """The records, each case's followed by ``time_ratio_bm`` of every timed method (a case's records come
+    together)."""
+    case: list[dict] = []
+    for r in (*recs, None):
+        if case and (r is None or r["case"] != case[0]["case"]):
+            yield from case
+            secs = {c["method"]: c["value"] for c in case if c["metric"] == "seconds"}
+            if (bm := secs.get("opencv_bm", 0.0)) > 0:
+                for method, sec in secs.items():
+                    yield record(BENCH, case[0]["case"], method, "time_ratio_bm", sec / bm)
+            case = []
+        if r is not None:
+            case.append(r)
+
+
+def _figures(quick: bool) -> Iterator[dict]:
     repeats = 1 if quick else 5  # the best of five: the shared machine's timings scatter by a third
     methods = _methods()
     if MIDDLEBURY.is_dir():
