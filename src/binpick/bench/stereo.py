@@ -28,6 +28,7 @@ a vertical search of 1 px), ``opencv_bm`` (block 15) and ``opencv_sgbm`` (block 
 uniqueness 10, speckle 100/2, LR 1).
 All methods run on the same 8-bit images; times include everything each method does, but not the
 calibrations they are given (PRISM's height tables, ``prism_bin``'s bin disparity: made once per rig).
+Every case's ``seconds`` are followed by ``time_ratio_bm``: each method's time over StereoBM's in the run.
 """
 
 from __future__ import annotations
