@@ -101,3 +101,22 @@ def test_given_the_cameras_prism_also_runs_on_the_peers_rectified_pair() -> None
     # near as the peers' through the same triangulation (0.2 % bad-2 and 1.0 mm here; StereoBM 28 % and 1.6 mm)
     assert got[("prism_rectified", "bad2_pct")] < min(5.0, got[("opencv_bm", "bad2_pct")])
     assert got[("prism_rectified", "height_median_mm")] < min(1.5, got[("opencv_bm", "height_median_mm")])
+
+
+def test_time_ratios_follow_each_case_as_it_is_measured() -> None:
+    from binpick.bench import record
+    from binpick.bench.stereo import _with_time_ratios
+
+    def measured():
+        yield record("stereo", "a", "opencv_bm", "seconds", 0.01)
+        yield record("stereo", "a", "prism", "seconds", 0.2)
+        yield record("stereo", "b", "prism", "bad2_pct", 1.0)
+        raise RuntimeError("case b is still being measured")
+
+    out = _with_time_ratios(measured())
+    first = [next(out) for _ in range(4)]  # case a and its ratios, before case b is done
+    ratios = [(r["method"], r["metric"]) for r in first[2:]]
+    assert ratios == [("opencv_bm", "time_ratio_bm"), ("prism", "time_ratio_bm")]
+    assert first[3]["value"] == pytest.approx(20.0)
+    with pytest.raises(RuntimeError, match="still being measured"):
+        next(out)

@@ -36,6 +36,7 @@ from __future__ import annotations
 import sys
 import time
 from collections.abc import Callable, Iterable, Iterator
+from itertools import chain
 from pathlib import Path
 
 import cv2
@@ -54,6 +55,7 @@ __all__ = [
 
 BENCH = "stereo"
 MIDDLEBURY = Path(__file__).resolve().parents[4] / "shared" / "data" / "middlebury2001"
+_ON_RECTIFIED = ("opencv_bm", "opencv_sgbm", "prism_rectified")  # given the cameras, on the rectified pair
 
 
 def _to_u8(*images: ArrayLike) -> list[NDArray[np.uint8]]:
@@ -200,7 +202,7 @@ def _with_time_ratios(recs: Iterable[dict]) -> Iterator[dict]:
     """The records, each case's followed by ``time_ratio_bm`` of every timed method (a case's records come
     together)."""
     case: list[dict] = []
-    for r in (*recs, None):
+    for r in chain(recs, [None]):  # lazily: `binpick bench --json` prints each case as it is measured
         if case and (r is None or r["case"] != case[0]["case"]):
             yield from case
             secs = {c["method"]: c["value"] for c in case if c["metric"] == "seconds"}
@@ -432,9 +434,6 @@ def pile_records(
         if ok.any():
             yield record(BENCH, case, mname, "height_median_mm", float(np.median(err[ok])))
             yield record(BENCH, case, mname, "height_p95_mm", float(np.percentile(err[ok], 95)))
-
-
-_ON_RECTIFIED = ("opencv_bm", "opencv_sgbm", "prism_rectified")  # given the cameras, on the rectified pair
 
 
 def _rectified(fn: Callable[..., NDArray[np.float32]], rect: Rectification) -> Callable[..., NDArray[np.float32]]:
