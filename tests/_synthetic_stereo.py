@@ -2,6 +2,7 @@
 
 * :func:`random_dot_pair` — a random-dot left image and the right image warped by a known smooth
   disparity and vertical-offset field (sub-pixel, cubic interpolation of one continuous texture).
+* :func:`plate_case` — a plate pair, its truth and the height table of four other plates.
 * :func:`plate_rig` / :func:`render_plate` — two pinhole cameras about 1 m above a flat plate, about
   150 mm apart, slightly verged (optionally rolled and distorted), and a projector throwing a random
   texture onto the plate; each image is rendered analytically (ray ∩ plane z = h, then the projector's
@@ -215,3 +216,16 @@ def plate_disparity(rig: PlateRig, z: float) -> tuple[np.ndarray, np.ndarray]:
     uv = rig.left.pixel_grid()
     q = rig.right.project(plane_points(rig.left, uv, z))
     return uv[..., 0] - q[..., 0], q[..., 1] - uv[..., 1]
+
+
+def plate_case(rig: PlateRig, z: float = 60.0) -> tuple:
+    """A plate pair at ``z`` mm, its true disparity and heights, and the height table of four other plates."""
+    import binpick as bp
+
+    heights = (0.0, 40.0, 80.0, 120.0)
+    pairs = [render_plate(rig, h, seed=k) for k, h in enumerate(heights)]
+    table = bp.prism.calibrate_heights(pairs, heights, camera=rig.left, degree=1, vertical_degree=1,
+                                       spatial_degree=2)
+    left, right = render_plate(rig, z, seed=9)
+    td, _ = plate_disparity(rig, z)
+    return left, right, td, np.full(td.shape, z), table

@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 
 import binpick as bp
-from _synthetic_stereo import PlateRig, plate_disparity, plate_rig, random_dot_pair, render_plate
+from _synthetic_stereo import plate_case, plate_rig, random_dot_pair
 from binpick.bench.stereo import bad2_pct, pile_records
 from binpick.report.elevation import disparity_figure, elevation_figure, save_figure
 
@@ -47,22 +47,11 @@ def test_the_speed_pairs_truth_carries_each_left_pixel_onto_its_right_pixel() ->
     assert np.median(np.abs(shifted - left.astype(np.float32))[inner]) > 4 * np.median(err)
 
 
-def _plate_case(rig: PlateRig, z: float = 60.0) -> tuple:
-    """A plate pair at ``z`` mm, its true disparity and heights, and the height table of four other plates."""
-    heights = (0.0, 40.0, 80.0, 120.0)
-    pairs = [render_plate(rig, h, seed=k) for k, h in enumerate(heights)]
-    table = bp.prism.calibrate_heights(pairs, heights, camera=rig.left, degree=1, vertical_degree=1,
-                                       spatial_degree=2)
-    left, right = render_plate(rig, z, seed=9)
-    td, _ = plate_disparity(rig, z)
-    return left, right, td, np.full(td.shape, z), table
-
-
 def test_pile_records_on_a_synthetic_plate() -> None:
     rig = plate_rig(width=160, height=120, seed=2, distortion=0.0, roll_deg=0.0)
-    recs = list(pile_records(*_plate_case(rig), min_disparity=-40, max_disparity=40, vertical_range=4))
+    recs = list(pile_records(*plate_case(rig), min_disparity=-40, max_disparity=40, vertical_range=4))
     got = {(r["method"], r["metric"]): r["value"] for r in recs}
-    assert {m for m, _ in got} == {"prism", "prism_filled", "prism_rounds1", "opencv_bm", "opencv_sgbm"}
+    assert {m for m, _ in got} == {"prism", "prism_filled", "prism_rounds1", "prism_fast", "opencv_bm", "opencv_sgbm"}
     assert all(r["bench"] == "stereo" and r["case"] == "sim/pile" for r in recs)
     assert got[("prism", "height_median_mm")] < 1.0
     assert got[("prism_filled", "bad2_pct")] < 15.0
@@ -91,7 +80,7 @@ def test_bench_records_quick() -> None:
 def test_given_the_cameras_prism_also_runs_on_the_peers_rectified_pair() -> None:
     # a rolled, distorted pair: the peers and prism_rectified see it rectified, prism raw with its tables
     rig = plate_rig(width=160, height=120, seed=3)
-    case = _plate_case(rig)
+    case = plate_case(rig)
     lo, hi = case[-1].search_range
     recs = list(pile_records(*case, min_disparity=lo, max_disparity=hi, vertical_range=1,
                              cameras=(rig.left, rig.right)))

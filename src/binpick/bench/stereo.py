@@ -21,11 +21,12 @@ Cases
 Methods: ``prism`` (``binpick.prism.match`` defaults, ``vertical_range=0`` on rectified pairs like the
 peers), ``prism_filled`` (the same with ``fill=True``: every pixel gets a disparity), ``prism_rounds1``
 (one round of the warped match, ``rounds=1``: what growing matches into slanted surfaces costs and gives;
-speed and ``sim/...`` cases), ``prism_bin`` (``sim/...`` only: the defaults with the bin's disparity as
-``background``, :func:`binpick.prism.bin_disparity`), ``prism_rectified`` (``sim/...`` only: the defaults on
-the pair rectified for the peers, as they see it, mapped back as theirs are), ``prism_vertical1`` (speed only:
-a vertical search of 1 px), ``opencv_bm`` (block 15) and ``opencv_sgbm`` (block 5, P1 = 8·25, P2 = 32·25,
-uniqueness 10, speckle 100/2, LR 1).
+speed and ``sim/...`` cases), ``prism_fast`` (:func:`binpick.prism.match_fast`'s defaults: the paper's core in
+a few passes of one kernel per scale; on the simulated piles raw, with the height tables), ``prism_bin``
+(``sim/...`` only: the defaults with the bin's disparity as ``background``, :func:`binpick.prism.bin_disparity`),
+``prism_rectified`` (``sim/...`` only: the defaults on the pair rectified for the peers, as they see it, mapped
+back as theirs are), ``prism_vertical1`` (speed only: a vertical search of 1 px), ``opencv_bm`` (block 15) and
+``opencv_sgbm`` (block 5, P1 = 8·25, P2 = 32·25, uniqueness 10, speckle 100/2, LR 1).
 All methods run on the same 8-bit images; times include everything each method does, but not the
 calibrations they are given (PRISM's height tables, ``prism_bin``'s bin disparity: made once per rig).
 Every case's ``seconds`` are followed by ``time_ratio_bm``: each method's time over StereoBM's in the run.
@@ -46,7 +47,7 @@ from numpy.typing import ArrayLike, NDArray
 from binpick.bench import record
 from binpick.geometry import Camera
 from binpick.io.scene import Scene
-from binpick.prism import HeightTable, bin_disparity, match, search_range
+from binpick.prism import HeightTable, bin_disparity, match, match_fast, search_range
 
 __all__ = [
     "Rectification", "bad2_pct", "opencv_bm", "opencv_sgbm", "pile_records", "records", "scene_records",
@@ -112,6 +113,14 @@ def _prism(
     return run
 
 
+def _prism_fast(table: HeightTable | None = None) -> Callable[..., NDArray[np.float32]]:
+    def run(left: ArrayLike, right: ArrayLike, *, min_disparity: int, max_disparity: int) -> NDArray[np.float32]:
+        dm = match_fast(left, right, min_disparity=min_disparity, max_disparity=max_disparity, heights=table)
+        return dm.disparity  # NaN where not valid
+
+    return run
+
+
 def true_disparity(scene: Scene) -> NDArray[np.float64]:
     """The true disparity of each left stereo pixel of a simulated scene, px; NaN where the right camera
     does not see the surface point (occluded or outside its image).
@@ -151,7 +160,7 @@ def _timed(
 
 def _methods() -> dict[str, Callable[..., NDArray[np.float32]]]:
     return {
-        "prism": _prism(False, 0), "prism_filled": _prism(True, 0),
+        "prism": _prism(False, 0), "prism_filled": _prism(True, 0), "prism_fast": _prism_fast(),
         "opencv_bm": opencv_bm, "opencv_sgbm": opencv_sgbm,
     }
 
@@ -408,7 +417,7 @@ def pile_records(
     known = np.isfinite(td)
     methods: dict[str, Callable[..., NDArray[np.float32]]] = {
         "prism": _prism(False, vertical_range, table), "prism_filled": _prism(True, vertical_range, table),
-        "prism_rounds1": _prism(False, vertical_range, table, rounds=1),
+        "prism_rounds1": _prism(False, vertical_range, table, rounds=1), "prism_fast": _prism_fast(table),
         "opencv_bm": opencv_bm, "opencv_sgbm": opencv_sgbm,
     }
     if backdrop is not None:

@@ -1,11 +1,13 @@
 """PRISM binocular stereo (Nishihara 1984; Ikeuchi et al. 1986, sec. 2.2).
 
 ``match`` finds the disparity of a stereo pair by binary correlation of ∇²G signs at three scales, the
-coarse guiding the fine; ``calibrate_heights`` measures the tables that turn disparity into height from
+coarse guiding the fine (``match_fast``: the same core in a few passes of one kernel per scale, faster
+than OpenCV's StereoBM); ``calibrate_heights`` measures the tables that turn disparity into height from
 a flat plate at known heights; ``HeightTable.elevation`` makes the elevation map.
 """
 
 from binpick.prism.backdrop import bin_disparity
+from binpick.prism.fast import match_fast
 from binpick.prism.filters import laplacian_of_gaussian, pack_signs
 from binpick.prism.heights import DEFAULT_PLATE_HEIGHTS, HeightTable, calibrate_heights, load_heights, search_range
 from binpick.prism.maps import DisparityMap, ElevationMap
@@ -22,6 +24,7 @@ __all__ = [
     "laplacian_of_gaussian",
     "load_heights",
     "match",
+    "match_fast",
     "pack_signs",
     "search_range",
     "surface_normals",

@@ -1,0 +1,456 @@
+"""Kernels of the fast matcher: sign windows of a warped image, and one sweep that matches and checks.
+
+:func:`binpick.prism.match_fast` matches every scale as residuals around a warp: the right image's ∇²G
+signs are carried by a whole-pixel disparity field (a constant at the coarsest scale, the coarser
+answer below it, a scale's own answer on its later passes) and each left pixel searches the same
+``±radius`` residuals. With one band for the whole image, the agreement of every patch at every
+residual is a running sum down the columns of per-row XOR popcounts of 16-pixel row windows (one
+``uint16`` a window); the left-right check reads the same sums along the diagonal. Everything a pixel
+needs — peak, sub-pixel position, distinctiveness, check, disparity, validity — comes out of that one
+pass, so a scale costs a few passes over ``(2 radius + 1) × H × W`` small integers.
+
+* :func:`warped_windows` (:func:`warped_windows_numba`) and :func:`warped_windows_numpy`.
+* :func:`warped_peaks` (:func:`warped_peaks_numba`) and :func:`warped_peaks_numpy`.
+
+Each compiled function has a numpy twin with the same signature and result (STYLE.md rule 4). Images
+smaller than ``_PARALLEL_PIXELS`` run on one thread: starting the threads costs more than they save.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from numba import njit, prange
+from numpy.typing import NDArray
+
+from binpick.prism._kernels import PARABOLA, _popcount
+
+__all__ = [
+    "WORD", "bordered", "warped_peaks", "warped_peaks_numba", "warped_peaks_numpy", "warped_windows",
+    "warped_windows_numba", "warped_windows_numpy",
+]
+
+WORD = {8: np.uint8, 16: np.uint16, 32: np.uint32}
+_PARALLEL_PIXELS = 40_000
+_CHUNKS = 8  # row chunks of a parallel call (each starts its own running sums)
+_F32 = NDArray[np.float32]
+_Peaks = tuple[_F32, _F32, _F32, NDArray[np.bool_]]
+
+
+def bordered(signs: NDArray[np.bool_]) -> NDArray[np.bool_]:
+    """The signs with a one-pixel border of False, as :func:`warped_windows` takes them."""
+    h, w = signs.shape
+    out = np.zeros((h + 2, w + 2), np.bool_)
+    out[1:-1, 1:-1] = signs
+    return out
+
+
+# --- sign windows of the warped image ------------------------------------------------------------
+
+
+def warped_windows_numpy(
+    signs: NDArray[np.bool_], dx: NDArray[np.int32] | None, dy: NDArray[np.int32] | None, patch: int,
+    pad_cols: int = 0,
+) -> NDArray[np.unsignedinteger]:
+    """Row windows of the signs warped by whole-pixel offsets.
+
+    Parameters
+    ----------
+    signs : (H + 2, W + 2) bool ndarray
+        ∇²G signs of an image with a border of False (:func:`bordered`).
+    dx, dy : (H, W) int32 ndarray or None
+        The warp: pixel ``(u, v)`` of the warped image is the sign at ``(u - dx, v + dy)`` (False outside
+        the image); None is no offset.
+    patch : {8, 16, 32}
+    pad_cols : int
+        Columns of empty windows left and right of the image's.
+
+    Returns
+    -------
+    (H + patch, W + 2 pad_cols) ndarray of ``WORD[patch]``
+        ``out[v + patch // 2, u + pad_cols]``: bit ``j`` is the warped sign at ``(u + j - patch // 2, v)``
+        (0 outside the image); ``patch // 2`` rows of zeros above and below.
+    """
+    h, w = signs.shape[0] - 2, signs.shape[1] - 2
+    half = patch // 2
+    vv, uu = np.mgrid[0:h, 0:w]
+    x = uu - (0 if dx is None else dx)
+    y = vv + (0 if dy is None else dy)
+    warped = signs[np.clip(y, -1, h) + 1, np.clip(x, -1, w) + 1]
+    padded = np.zeros((h, w + patch), np.uint64)
+    padded[:, half : half + w] = warped
+    acc = np.zeros((h, w), np.uint64)
+    for j in range(patch):
+        acc |= padded[:, j : j + w] << np.uint64(j)
+    out = np.zeros((h + patch, w + 2 * pad_cols), WORD[patch])
+    out[half : half + h, pad_cols : pad_cols + w] = acc.astype(WORD[patch])
+    return out
+
+
+@njit(cache=True, nogil=True, inline="always")
+def _doubled(src, dst, m, n):  # pragma: no cover - compiled
+    """``dst[u]``: the ``2 m``-bit windows from the ``m``-bit ones of ``src`` (its own function, so that the
+    compiler sees two arrays, checks once that they do not overlap, and vectorises)."""
+    sh = dst.dtype.type(m)
+    for u in range(n):
+        dst[u] = src[u] | dst.dtype.type(src[u + m] << sh)
+
+
+@njit(cache=True, nogil=True)
+def _windows_rows(signs, dx, dy, warp, vertical, half, pad_cols, v0, v1, out):  # pragma: no cover - compiled
+    """Rows ``v0 .. v1 - 1``: the warped row first (a gather, the index clamped onto the border of False
+    rather than tested), then the windows by doubling — a window of 2m bits is the one of m bits at u OR
+    the one at u + m shifted by m. No loop carries a value from pixel to pixel, so both vectorise."""
+    h = signs.shape[0] - 2
+    w = signs.shape[1] - 2
+    patch = 2 * half
+    t = out.dtype.type
+    a = np.zeros(w + patch, out.dtype)
+    b = np.zeros(w + patch, out.dtype)
+    for v in range(v0, v1):
+        a[:half] = 0  # the doubling below overwrote the borders on the row before
+        a[half + w :] = 0
+        if not warp:
+            sv = signs[v + 1]
+            for u in range(w):
+                a[half + u] = t(sv[u + 1])
+        elif not vertical:
+            sv = signs[v + 1]
+            dv = dx[v]
+            for u in range(w):
+                a[half + u] = t(sv[min(max(u - dv[u], -1), w) + 1])
+        else:
+            for u in range(w):
+                y = min(max(v + dy[v, u], -1), h) + 1
+                a[half + u] = t(signs[y, min(max(u - dx[v, u], -1), w) + 1])
+        m = 1
+        into_b = True
+        while m < patch:  # ping-pong between a and b
+            if into_b:
+                _doubled(a, b, m, w + patch - 2 * m + 1)
+            else:
+                _doubled(b, a, m, w + patch - 2 * m + 1)
+            into_b = not into_b
+            m *= 2
+        out[v + half, pad_cols : pad_cols + w] = a[:w] if into_b else b[:w]
+
+
+@njit(cache=True, nogil=True, parallel=True)
+def _warped_windows(signs, dx, dy, warp, vertical, half, pad_cols, chunks, out):  # pragma: no cover - compiled
+    h = signs.shape[0] - 2
+    for c in prange(chunks):
+        _windows_rows(signs, dx, dy, warp, vertical, half, pad_cols, c * h // chunks, (c + 1) * h // chunks, out)
+
+
+def warped_windows_numba(
+    signs: NDArray[np.bool_], dx: NDArray[np.int32] | None, dy: NDArray[np.int32] | None, patch: int,
+    pad_cols: int = 0,
+) -> NDArray[np.unsignedinteger]:
+    """The compiled twin of :func:`warped_windows_numpy` (same signature, same result)."""
+    h, w = signs.shape[0] - 2, signs.shape[1] - 2
+    out = np.zeros((h + patch, w + 2 * pad_cols), WORD[patch])
+    none = np.zeros((1, 1), np.int32)
+    args = (
+        np.ascontiguousarray(signs, dtype=np.bool_),
+        none if dx is None else np.ascontiguousarray(dx, dtype=np.int32),
+        none if dy is None else np.ascontiguousarray(dy, dtype=np.int32),
+        dx is not None or dy is not None, dy is not None, patch // 2, int(pad_cols),
+    )
+    if dx is None and dy is not None:
+        args = (args[0], np.zeros((h, w), np.int32), *args[2:])
+    if h * w < _PARALLEL_PIXELS:
+        _windows_rows(*args, 0, h, out)
+    else:
+        _warped_windows(*args, _CHUNKS, out)
+    return out
+
+
+warped_windows = warped_windows_numba
+
+
+# --- the sweep ------------------------------------------------------------------------------------
+
+
+def warped_peaks_numpy(
+    left: NDArray[np.unsignedinteger],
+    right: NDArray[np.unsignedinteger],
+    dx: NDArray[np.int32],
+    radius: int,
+    kind: int,
+    limits: tuple[float, float, float, float, int],
+) -> _Peaks:
+    """Each left pixel's peak over residuals ``-radius .. radius`` on the warped pair, checked and tested.
+
+    Parameters
+    ----------
+    left : (H + patch, W) ndarray of ``WORD[patch]``
+        Row windows (:func:`warped_windows`) of the left signs.
+    right : (H + patch, W + 2 radius) ndarray of ``WORD[patch]``
+        Those of the right signs warped by ``dx``, with ``radius`` columns of empty windows on either side.
+    dx : (H, W) int32 ndarray
+        The horizontal warp of the right image, pixels.
+    radius : int
+        Residuals searched on either side of the warp, pixels (>= 1).
+    kind : {0, 1}
+        Sub-pixel fit (:data:`~binpick.prism._kernels.EQUIANGULAR` or ``PARABOLA``).
+    limits : tuple
+        ``(min_agreement, min_distinctiveness, d_first, d_last, tolerance)``: the least peak agreement
+        and distinctiveness of a valid match, its disparity range (pixels) and the left-right check's
+        tolerance (whole pixels).
+
+    Returns
+    -------
+    disparity : (H, W) float32 ndarray
+        ``r + dx[v, u - rint(r)]`` for the sub-pixel residual peak ``r`` (left ``(u, v)`` against warped
+        right ``(u - r, v)``), pixels; NaN where not valid.
+    quality : (H, W) float32 ndarray
+        ``2 a - 1`` for the fraction ``a`` of agreeing signs at the peak (0.5 = chance), clipped to
+        ``[0, 1]``; 0 where not valid.
+    distinctiveness : (H, W) float32 ndarray
+        Peak agreement minus that of the best other local maximum more than one residual away (or of the
+        lowest residual, if there is none); NaN where not valid.
+    valid : (H, W) bool ndarray
+        The peak is interior (not at ``±radius``), passes both least values, lies in the disparity range,
+        and the warped right pixel it lands on matches back (its own best residual over the same band,
+        the first of equals) within the tolerance.
+    """
+    min_agreement, min_distinct, d_first, d_last, tolerance = limits
+    hp, w = left.shape
+    patch = 8 * left.dtype.itemsize
+    h = hp - patch
+    nbits = patch * patch
+    n = 2 * radius + 1
+    rp = right
+    agree = np.empty((n, h, w), np.int64)
+    for k in range(n):
+        r = k - radius
+        rows = np.bitwise_count(left ^ rp[:, radius - r : radius - r + w]).astype(np.int64)
+        csum = np.concatenate([np.zeros((1, w), np.int64), np.cumsum(rows, axis=0)])
+        agree[k] = nbits - (csum[patch : patch + h] - csum[:h])
+    best = agree.max(axis=0)
+    kb = agree.argmax(axis=0)
+    vv, uu = np.mgrid[0:h, 0:w]
+    interior = (kb > 0) & (kb < n - 1)
+    nb = np.float32(nbits)
+    b = best.astype(np.float32)
+    cm = np.where(kb > 0, agree[np.maximum(kb - 1, 0), vv, uu], nbits - (nbits + 2)).astype(np.float32)
+    cp = np.where(kb < n - 1, agree[np.minimum(kb + 1, n - 1), vv, uu], nbits - (nbits + 2)).astype(np.float32)
+    two = np.float32(2.0)
+    den = two * (two * b - cm - cp) if kind == PARABOLA else two * np.maximum(b - cm, b - cp)
+    fit = interior & (den > 0)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        sub = np.where(fit, np.clip((cp - cm) / np.where(fit, den, np.float32(1.0)), -0.5, 0.5), 0.0)
+    sub = sub.astype(np.float32)
+    ext = np.concatenate([np.full((1, h, w), -2), agree, np.full((1, h, w), -2)])
+    local = (agree >= ext[:-2]) & (agree >= ext[2:]) & (np.abs(np.arange(n)[:, None, None] - kb) > 1)
+    others = np.where(local, agree, -1).max(axis=0)
+    second = np.where(others >= 0, others, agree.min(axis=0)).astype(np.float32)
+    # The back match of right pixel u': the best residual k of left pixel u' + r (inside the image).
+    back_agree = np.full((n, h, w), -1, np.int64)
+    for k in range(n):
+        r = k - radius
+        lo, hi = max(0, -r), min(w, w - r)
+        back_agree[k, :, lo:hi] = agree[k, :, lo + r : hi + r]
+    kback = back_agree.argmax(axis=0)
+    land = uu - (kb - radius)
+    inside = (land >= 0) & (land < w)
+    landc = np.clip(land, 0, w - 1)
+    consistent = inside & (np.abs(kback[vv, landc] - kb) <= tolerance)
+    disparity = (kb - radius).astype(np.float32) + sub + dx[vv, landc].astype(np.float32)
+    agreement = b / nb
+    distinct = (b - second) / nb
+    valid = interior & consistent & (agreement >= np.float32(min_agreement))
+    valid &= distinct >= np.float32(min_distinct)
+    valid &= (disparity >= np.float32(d_first)) & (disparity <= np.float32(d_last))
+    quality = np.where(valid, np.clip(np.float32(2) * agreement - np.float32(1), 0, 1), 0).astype(np.float32)
+    nan = np.float32(np.nan)
+    return np.where(valid, disparity, nan).astype(np.float32), quality, np.where(valid, distinct, nan), valid
+
+
+@njit(cache=True, nogil=True, error_model="numpy")
+def _peaks_rows(left, right, dx, radius, kind, limits, v0, v1, o_d, o_q, o_s, o_v):  # pragma: no cover - compiled
+    """Rows ``v0 .. v1 - 1`` of :func:`warped_peaks_numpy`, the patch sums kept running down the columns.
+
+    ``right`` has ``radius`` columns of empty windows on either side.
+    Every inner loop runs over a row with selects only and writes one or two arrays (more, and the
+    compiler gives up vectorising it for the overlaps it would have to rule out); a value read at the
+    pixel a match lands on is taken residual by residual from shifted rows rather than gathered.
+    """
+    min_agreement, min_distinct, d_first, d_last, tolerance = limits
+    hp, w = left.shape
+    patch = hp - o_d.shape[0]  # the windows' rows of zeros above and below
+    nbits = np.int16(patch * patch)
+    none = np.int16(patch * patch + 2)
+    n = 2 * radius + 1
+    pad = radius
+    # sums[1 + k, pad + u]: disagreements of left u against warped right u - (k - radius). Rows 0 and
+    # n + 1 hold `none` (a residual beyond the band is never a neighbour); the pads hold nbits + 1, so
+    # that the back search never picks a left pixel outside the image.
+    sums = np.full((n + 2, w + 2 * pad), np.int16(nbits + 1), np.int16)
+    sums[0, :] = none
+    sums[n + 1, :] = none
+    for k in range(n):
+        s = sums[1 + k, pad : pad + w]
+        s[:] = 0
+        for y in range(v0, v0 + patch):
+            a = left[y]
+            b = right[y, 2 * radius - k : 2 * radius - k + w]
+            for u in range(w):
+                s[u] = np.int16(s[u] + np.int16(_popcount(a[u] ^ b[u])))
+    best = np.empty(w, np.int16)
+    kbest = np.empty(w, np.int16)
+    lowest = np.empty(w, np.int16)
+    bback = np.empty(w, np.int16)
+    kback = np.full(w + 2 * pad, np.int16(-2 * n - 2 * tolerance - 2), np.int16)  # pads: never consistent
+    other = np.empty(w, np.int16)
+    cmv = np.empty(w, np.int16)
+    cpv = np.empty(w, np.int16)
+    kland = np.empty(w, np.int16)
+    dland = np.empty(w, np.int32)
+    half = np.float32(0.5)
+    nb = np.float32(nbits)
+    parabola = kind == PARABOLA
+    for v in range(v0, v1):
+        if v > v0:  # image row v + half - 1 enters the patches, v - half - 1 leaves (padded rows v + patch - 1, v - 1)
+            a1, a0 = left[v + patch - 1], left[v - 1]
+            for k in range(n):
+                b1 = right[v + patch - 1, 2 * radius - k : 2 * radius - k + w]
+                b0 = right[v - 1, 2 * radius - k : 2 * radius - k + w]
+                s = sums[1 + k, pad : pad + w]
+                for u in range(w):
+                    s[u] = np.int16(
+                        s[u] + np.int16(_popcount(a1[u] ^ b1[u])) - np.int16(_popcount(a0[u] ^ b0[u]))
+                    )
+        best[:] = none
+        kbest[:] = 0
+        lowest[:] = -1
+        for k in range(n):  # forward: the least disagreement, the first of equals
+            s = sums[1 + k, pad : pad + w]
+            kk = np.int16(k)
+            for u in range(w):
+                c = s[u]
+                m = c < best[u]
+                best[u] = min(c, best[u])
+                kbest[u] = kk if m else kbest[u]
+                lowest[u] = max(lowest[u], c)
+        bback[:] = none
+        kb_ = kback[pad : pad + w]
+        kb_[:] = 0
+        for k in range(n):  # back: right pixel u' against left u' + r reads sums[1 + k, pad + u' + r]
+            sb = sums[1 + k, k : k + w]
+            kk = np.int16(k)
+            for u in range(w):
+                cb = sb[u]
+                mb = cb < bback[u]
+                bback[u] = min(cb, bback[u])
+                kb_[u] = kk if mb else kb_[u]
+        other[:] = none
+        for k in range(n):  # the best other local minimum more than one residual away
+            sm = sums[k, pad : pad + w]
+            s = sums[1 + k, pad : pad + w]
+            sp = sums[2 + k, pad : pad + w]
+            kk = np.int16(k)
+            for u in range(w):
+                c = s[u]
+                kd = np.int16(kk - kbest[u])
+                local = (c <= sm[u]) & (c <= sp[u]) & ((kd > 1) | (kd < -1))
+                other[u] = min(other[u], c) if local else other[u]
+        cmv[:] = -1
+        cpv[:] = -1
+        for k in range(n):  # the peak's neighbours (rows 0 and n + 1 beyond the band)
+            s = sums[1 + k, pad : pad + w]
+            kk = np.int16(k)
+            for u in range(w):
+                kd = np.int16(kk - kbest[u])
+                cm = cmv[u]
+                cmv[u] = max(cm, s[u]) if kd == np.int16(-1) else cm
+        for k in range(n):
+            s = sums[1 + k, pad : pad + w]
+            kk = np.int16(k)
+            for u in range(w):
+                kd = np.int16(kk - kbest[u])
+                cp = cpv[u]
+                cpv[u] = max(cp, s[u]) if kd == np.int16(1) else cp
+        dxv = dx[v]
+        # A select of the shifted row's value vectorises only as a max with the one value that is taken.
+        kland[:] = np.iinfo(np.int16).min
+        dland[:] = np.iinfo(np.int32).min
+        for k in range(n):  # at the pixel each match lands on (u - r, r = k - radius): its back match, dx
+            kl = kback[2 * radius - k : 2 * radius - k + w]
+            kk = np.int16(k)
+            for u in range(w):
+                m = kland[u]
+                kland[u] = max(m, kl[u]) if kbest[u] == kk else m
+        for k in range(n):  # a pixel landing outside keeps the least int32 (its match is not consistent)
+            r = k - radius
+            u0, u1 = max(0, r), min(w, w + r)
+            dst, src, kbs = dland[u0:u1], dxv[u0 - r : u1 - r], kbest[u0:u1]
+            kk = np.int16(k)
+            for i in range(u1 - u0):
+                m = dst[i]
+                dst[i] = max(m, src[i]) if kbs[i] == kk else m
+        od, oq, os, ov = o_d[v], o_q[v], o_s[v], o_v[v]
+        for u in range(w):  # agreement in oq and distinctiveness in os for now
+            b = nb - np.float32(best[u])
+            lw = lowest[u] if other[u] > nbits else other[u]
+            oq[u] = b / nb
+            os[u] = (b - (nb - np.float32(lw))) / nb
+        two = np.float32(2.0)
+        for u in range(w):  # the sub-pixel fit's denominator, in od for now
+            b = nb - np.float32(best[u])
+            cm = nb - np.float32(cmv[u])
+            cp = nb - np.float32(cpv[u])
+            od[u] = two * (two * b - cm - cp) if parabola else two * max(b - cm, b - cp)
+        for u in range(w):
+            kb = kbest[u]
+            den = od[u]
+            fit = (kb > 0) & (kb < n - 1) & (den > 0)
+            sub = (nb - np.float32(cpv[u]) - nb + np.float32(cmv[u])) / (den if fit else np.float32(1.0))
+            od[u] = min(half, max(-half, sub)) if fit else np.float32(0.0)
+        for u in range(w):
+            kb = kbest[u]
+            d = np.float32(kb - radius) + od[u] + np.float32(dland[u])
+            ok = (kb > 0) & (kb < n - 1) & (oq[u] >= min_agreement) & (os[u] >= min_distinct)
+            ok = ok & (abs(np.int32(kland[u]) - np.int32(kb)) <= tolerance) & (d >= d_first) & (d <= d_last)
+            od[u] = d if ok else np.float32(np.nan)
+        for u in range(w):
+            ok = od[u] == od[u]
+            ov[u] = ok
+            oq[u] = min(np.float32(1.0), max(np.float32(0.0), two * oq[u] - np.float32(1.0))) if ok else np.float32(0.0)
+            os[u] = os[u] if ok else np.float32(np.nan)
+
+
+@njit(cache=True, nogil=True, parallel=True)
+def _warped_peaks(left, right, dx, radius, kind, limits, chunks, o_d, o_q, o_s, o_v):  # pragma: no cover
+    h = o_d.shape[0]
+    for c in prange(chunks):  # each chunk of rows starts its own running sums
+        _peaks_rows(left, right, dx, radius, kind, limits, c * h // chunks, (c + 1) * h // chunks, o_d, o_q, o_s, o_v)
+
+
+def warped_peaks_numba(
+    left: NDArray[np.unsignedinteger],
+    right: NDArray[np.unsignedinteger],
+    dx: NDArray[np.int32],
+    radius: int,
+    kind: int,
+    limits: tuple[float, float, float, float, int],
+) -> _Peaks:
+    """The compiled twin of :func:`warped_peaks_numpy` (same signature, same result)."""
+    hp, w = left.shape
+    h = hp - 8 * left.dtype.itemsize
+    if right.shape != (hp, w + 2 * radius):
+        msg = f"right windows are {right.shape}, need {(hp, w + 2 * radius)}: pad_cols=radius"
+        raise ValueError(msg)
+    outs = (np.empty((h, w), np.float32), np.empty((h, w), np.float32), np.empty((h, w), np.float32),
+            np.empty((h, w), np.bool_))
+    lim = (np.float32(limits[0]), np.float32(limits[1]), np.float32(limits[2]), np.float32(limits[3]),
+           int(limits[4]))
+    args = (np.ascontiguousarray(left), np.ascontiguousarray(right), np.ascontiguousarray(dx, dtype=np.int32),
+            int(radius), int(kind), lim)
+    if h * w < _PARALLEL_PIXELS or h < 2 * _CHUNKS:
+        _peaks_rows(*args, 0, h, *outs)
+    else:
+        _warped_peaks(*args, _CHUNKS, *outs)
+    return outs
+
+
+warped_peaks = warped_peaks_numba

@@ -1,0 +1,232 @@
+"""PRISM's fast matcher: the paper's coarse-guides-fine sign correlation, every scale matched on a warped pair.
+
+:func:`match_fast` keeps what the paper's PRISM did — ∇²G at three scales, the signs matched by
+binary correlation of patches, the coarse scale searching the whole range and guiding the finer ones,
+a quality for every match — and spends its time only on that. Where :func:`binpick.prism.match` adds
+rounds of warped matching, hole searches, the intensities' fall-back and bring-forward and a gradient
+refinement (each a few tens of milliseconds on a 640 × 480 pair), :func:`match_fast` matches each scale
+in a few passes of one kernel (:mod:`binpick.prism._warped`) and stops.
+"""
+
+from __future__ import annotations
+
+import math
+from typing import TYPE_CHECKING
+
+import cv2
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+
+from binpick.errors import InputError
+from binpick.prism._kernels import EQUIANGULAR, PARABOLA
+from binpick.prism._warped import WORD, warped_peaks, warped_windows
+from binpick.prism.fields import fill_nearest
+from binpick.prism.filters import sigma_of_width
+from binpick.prism.maps import DisparityMap
+from binpick.prism.matching import (
+    Subpixel,
+    _all_invalid,
+    _checked_pair,
+    _grid,
+    _speckles,
+    _texture_reason,
+    _vertical_guide,
+    _VerticalGuide,
+)
+
+if TYPE_CHECKING:
+    from binpick.prism.heights import HeightTable
+
+__all__ = ["match_fast"]
+
+# More agreement asked of a match on a warped pair than min_agreement: a warp by a wrong field lines up
+# noise as well as it lines up a surface. Two unrelated textures at 160 x 120 gave 33 / 23 / 13 / 6 % of
+# their pixels a match with +0 / 0.05 / 0.1 / 0.15 (match: 14 %); the speed pair's bad-2 2.1 / 1.9 / 1.9 /
+# 2.3 %, the five bench piles' 17.0 / - / 17.6 / 19.5 %, venus 9.8 / 9.9 / 10.3 / 11.3 %.
+_WARPED_AGREEMENT = 0.10
+_GUIDE_SMOOTHING = 4.0  # σ, pixels of a scale: the guide is its matches filled along the rows, then blurred
+
+
+def match_fast(
+    left: ArrayLike,
+    right: ArrayLike,
+    *,
+    min_disparity: int = 0,
+    max_disparity: int = 64,
+    widths: tuple[float, ...] = (32.0, 16.0, 8.0),
+    passes: tuple[int, ...] = (4, 3, 1),
+    patch: int = 16,
+    band: int = 6,
+    min_agreement: float = 0.6,
+    min_distinctiveness: float = 0.02,
+    subpixel: Subpixel = "equiangular",
+    left_right_tolerance: int = 1,
+    speckle_size: int = 0,
+    heights: HeightTable | None = None,
+    grid_shape: tuple[int, int] = (36, 26),
+) -> DisparityMap:
+    """Dense disparity by ∇²G sign correlation, coarse guiding fine, in a few passes per scale.
+
+    Parameters
+    ----------
+    left, right : (H, W) array_like
+        The two images, any integer or float dtype, the same size. Without ``heights`` they must be
+        rectified (no vertical search); with it, each pixel is matched at the vertical offset its table
+        predicts.
+    min_disparity, max_disparity : int
+        The horizontal disparity range searched, pixels, ``min_disparity < max_disparity``. A left pixel
+        ``(u, v)`` matches the right pixel ``(u - d, v + vertical)``.
+    widths : tuple of float
+        Centre widths ``w = 2√2 σ`` of the ∇²G operators, coarse to fine, pixels. Each scale is matched
+        on the image reduced by ``round(w / widths[-1])``.
+    passes : tuple of int
+        Passes of each scale (one number per width, each >= 1). The first searches the whole range (the
+        coarsest scale) or ``±band`` around the coarser answer; each further pass searches ``±band``
+        around the scale's own last answer.
+    patch : {8, 16, 32}
+        Side of the correlation patch in pixels of each scale's image.
+    band : int
+        Half width of the residual band of every pass but the coarsest's first, pixels of that scale.
+    min_agreement, min_distinctiveness : float
+        Least peak agreement (0.5 is chance) and least margin over the best other peak of a valid match.
+    subpixel : {'equiangular', 'parabola'}
+        Fit through the agreement at the peak and its two neighbours.
+    left_right_tolerance : int
+        Whole pixels: the right pixel a match lands on must match back within this many.
+    speckle_size : int
+        Drop islands of matches smaller than this many pixels (0 keeps them).
+    heights : HeightTable, optional
+        Calibration tables of the pair; their vertical table gives each pixel's vertical offset.
+    grid_shape : (int, int)
+        Cells ``(nx, ny)`` of the coarse grid output.
+
+    Returns
+    -------
+    DisparityMap
+        As :func:`binpick.prism.match` gives it; a pair without texture gives an all-invalid map whose
+        ``reason`` says so.
+
+    Raises
+    ------
+    InputError
+        As :func:`binpick.prism.match`, and ``passes`` not one whole number >= 1 per width.
+
+    Notes
+    -----
+    Every pass is a match on a warped pair: the right image's signs are carried by a whole-pixel field
+    ``g`` (the middle of the range on the coarsest scale's first pass, the coarser scale's answer on a
+    finer scale's first, the scale's own answer after that), so that ``right(u - g, v)`` lines up with
+    ``left(u, v)`` and every pixel searches the same residuals; the disparity is the residual plus ``g``
+    where the right pixel lands. The field is the matches filled along their rows and blurred (σ = 2 px of
+    the scale). Warping the signs by the field undoes the shear and stretch of a surface slanted in depth
+    between the views, which square patches lose; passes on the coarse and middle scales, where they cost
+    a sixteenth and a quarter of one at full resolution, let the warp follow such a surface before it
+    guides the next scale. The left-right check reads the same correlation sums (see
+    :mod:`binpick.prism._warped`). Compared with :func:`binpick.prism.match` there are no holes searched,
+    no refinement and no background; ``binpick bench stereo`` measures both.
+
+    Examples
+    --------
+    >>> import numpy as np, binpick as bp
+    >>> rng = np.random.default_rng(0)
+    >>> left = rng.random((64, 96)).astype(np.float32)
+    >>> right = np.roll(left, -5, axis=1)  # right(u) = left(u + 5): disparity 5
+    >>> dm = bp.prism.match_fast(left, right, min_disparity=0, max_disparity=16)
+    >>> round(float(np.nanmedian(dm.disparity)), 1)
+    5.0
+    """
+    lf, rf, factors = _checked_pair(left, right, min_disparity, max_disparity, 0, widths, band, subpixel)
+    passes = _checked_passes(passes, len(widths))
+    if patch not in WORD:
+        msg = f"patch must be 8, 16 or 32 pixels per side, got {patch}"
+        raise InputError(msg)
+    if not float(left_right_tolerance).is_integer() or left_right_tolerance < 0:
+        msg = f"left_right_tolerance must be a whole number of pixels >= 0, got {left_right_tolerance}"
+        raise InputError(msg)
+    h, w = lf.shape
+    if (reason := _texture_reason(lf, rf)) is not None:
+        return _all_invalid((h, w), reason, grid_shape)
+    vguide = _vertical_guide(heights, (h, w)) if heights is not None else None
+    kind = EQUIANGULAR if subpixel == "equiangular" else PARABOLA
+    dmin, dmax = int(min_disparity), int(max_disparity)
+    guide: NDArray[np.float32] | None = None  # full-resolution disparity of the last scale, its pixels
+    prev = 1
+    for k, (width, factor) in enumerate(zip(widths, factors, strict=True)):
+        lw, rw = _reduced(lf, factor), _reduced(rf, factor)
+        sigma = math.sqrt(max(sigma_of_width(width) ** 2 - (factor**2 - 1) / 12.0, 0.25)) / factor
+        sl, sr = _signs(lw, sigma), _signs(rw, sigma)
+        shape = lw.shape
+        wl = warped_windows(sl, None, None, patch)
+        lo_all, hi_all = math.floor(dmin / factor) - 1, math.ceil(dmax / factor) + 1
+        limits = (min_agreement, min_distinctiveness, lo_all + 1, hi_all - 1, int(left_right_tolerance))
+        warped_limits = (min_agreement + _WARPED_AGREEMENT, *limits[1:])
+        if guide is None:  # the whole range, as residuals around its middle
+            mid = (lo_all + hi_all) // 2
+            radius = max(mid - lo_all, hi_all - mid)
+            field = np.full(shape, float(mid), np.float32)
+        else:
+            field = cv2.resize(guide, (shape[1], shape[0]), interpolation=cv2.INTER_LINEAR) * np.float32(prev / factor)
+            radius = band
+        for p in range(passes[k]):
+            dx = np.rint(field).astype(np.int32)
+            dy = _vertical_offsets(vguide, field, factor) if vguide is not None else None
+            r = radius if p == 0 else band
+            disparity, quality, distinct, valid = warped_peaks(
+                wl, warped_windows(sr, dx, dy, patch, r), dx, r, kind, limits if k == 0 and p == 0 else warped_limits
+            )
+            if not valid.any():
+                reason = "no scale found a distinct correlation peak (no usable texture?)"
+                return _all_invalid((h, w), reason, grid_shape)
+            if p < passes[k] - 1 or k < len(widths) - 1:
+                field = _guide(disparity, valid)
+        guide, prev = field, factor
+    if speckle_size > 0:
+        dropped = _speckles(disparity, valid, int(speckle_size))
+        valid = valid & ~dropped
+        disparity = np.where(valid, disparity, np.float32(np.nan))
+        quality = np.where(valid, quality, np.float32(0))
+        distinct = np.where(valid, distinct, np.float32(np.nan))
+    vertical = np.where(valid, np.float32(0), np.float32(np.nan))
+    if vguide is not None:
+        vertical = np.where(valid, vguide.predict(np.nan_to_num(disparity), 1), np.float32(np.nan))
+    reason = "" if valid.any() else "no match passed the agreement, distinctiveness and left-right tests"
+    grid = _grid(disparity, quality, valid, grid_shape)
+    return DisparityMap(disparity, vertical.astype(np.float32), quality, valid, reason, grid, distinct)
+
+
+def _guide(disparity: NDArray[np.float32], valid: NDArray[np.bool_]) -> NDArray[np.float32]:
+    """The field a scale's next pass, or the next scale, is warped by: the matches filled along the rows, blurred."""
+    r = math.ceil(2.5 * _GUIDE_SMOOTHING)  # cut at 2.5 σ: a smooth field needs no more, and it costs half
+    return cv2.GaussianBlur(fill_nearest(np.nan_to_num(disparity), valid), (2 * r + 1, 2 * r + 1), _GUIDE_SMOOTHING)
+
+
+def _checked_passes(passes: tuple[int, ...], n: int) -> tuple[int, ...]:
+    out = tuple(passes)
+    if len(out) != n or any(not float(p).is_integer() or p < 1 for p in out):
+        msg = f"passes must give one whole number >= 1 for each of the {n} widths, got {passes}"
+        raise InputError(msg)
+    return tuple(int(p) for p in out)
+
+
+def _reduced(image: NDArray[np.float32], factor: int) -> NDArray[np.float32]:
+    if factor == 1:
+        return image
+    h, w = image.shape
+    return cv2.resize(image, (max(1, w // factor), max(1, h // factor)), interpolation=cv2.INTER_AREA)
+
+
+def _signs(image: NDArray[np.float32], sigma: float) -> NDArray[np.bool_]:
+    """Signs of ∇²G with a border of False (:func:`binpick.prism._warped.bordered`).
+
+    A Gaussian blur and the 5-point Laplacian: a third of the cost of the exact separable ∇²G, and its
+    zero crossings up to the Laplacian's discretisation. Cut at 3 σ."""
+    r = max(1, math.ceil(3.0 * sigma))
+    lap = cv2.Laplacian(cv2.GaussianBlur(image, (2 * r + 1, 2 * r + 1), sigma), cv2.CV_32F)
+    out = np.zeros((lap.shape[0] + 2, lap.shape[1] + 2), np.bool_)  # a border of False (warped_windows)
+    np.greater(lap, 0, out=out[1:-1, 1:-1])
+    return out
+
+
+def _vertical_offsets(vguide: _VerticalGuide, field: NDArray[np.float32], factor: int) -> NDArray[np.int32]:
+    """Whole-pixel vertical offsets of a scale, the table's prediction at the field's disparity."""
+    return np.rint(vguide.predict(field * np.float32(factor), factor) / factor).astype(np.int32)

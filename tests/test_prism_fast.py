@@ -1,0 +1,223 @@
+"""PRISM's fast matcher: its kernels against their numpy twins, synthetic pairs with known disparity, bad input."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+from scipy import ndimage
+
+import binpick as bp
+from _synthetic_stereo import plate_case, plate_rig, random_dot_pair, slanted_field, wall_field
+from binpick.bench.stereo import _speed_pair, bad2_pct
+from binpick.errors import InputError
+from binpick.prism._kernels import EQUIANGULAR, PARABOLA
+from binpick.prism._warped import (
+    bordered,
+    warped_peaks_numba,
+    warped_peaks_numpy,
+    warped_windows_numba,
+    warped_windows_numpy,
+)
+
+
+def _interior(shape: tuple[int, int]) -> np.ndarray:
+    m = np.zeros(shape, bool)
+    m[12:-12, 20:-12] = True  # the right image shows nothing left of u = d near the left border
+    return m
+
+
+def _signs(seed: int, shape: tuple[int, int]) -> tuple[np.ndarray, np.ndarray]:
+    rng = np.random.default_rng(seed)
+    left = rng.random(shape) > 0.5
+    right = np.roll(left, -3, axis=1) ^ (rng.random(shape) > 0.9)  # disparity 3, a tenth of the signs flipped
+    return left, right
+
+
+@pytest.mark.parametrize(("patch", "pad"), [(8, 0), (16, 3), (32, 1)])
+@pytest.mark.parametrize("warp", ["none", "dx", "dx+dy"])
+def test_warped_windows_twins_agree(patch: int, pad: int, warp: str) -> None:
+    signs, _ = _signs(1, (37, 45))
+    rng = np.random.default_rng(2)
+    dx = rng.integers(-3, 4, signs.shape).astype(np.int32) if warp != "none" else None
+    dy = rng.integers(-2, 3, signs.shape).astype(np.int32) if warp == "dx+dy" else None
+    a = warped_windows_numpy(bordered(signs), dx, dy, patch, pad)
+    b = warped_windows_numba(bordered(signs), dx, dy, patch, pad)
+    assert a.dtype == b.dtype and a.shape == (37 + patch, 45 + 2 * pad)
+    np.testing.assert_array_equal(a, b)
+
+
+def test_warped_windows_hold_each_pixels_row_of_warped_signs() -> None:
+    signs, _ = _signs(3, (20, 30))
+    dx = np.full(signs.shape, 2, np.int32)  # warped(u) = signs(u - 2)
+    win = warped_windows_numba(bordered(signs), dx, None, 8)
+    v, u = 5, 12
+    bits = [(int(win[v + 4, u]) >> j) & 1 for j in range(8)]
+    assert bits == [int(signs[v, u + j - 4 - 2]) for j in range(8)]
+
+
+@pytest.mark.parametrize(("patch", "radius", "kind"), [(16, 1, EQUIANGULAR), (16, 4, PARABOLA), (8, 6, EQUIANGULAR),
+                                                         (32, 2, PARABOLA)])
+def test_warped_peaks_twins_agree(patch: int, radius: int, kind: int) -> None:
+    left, right = _signs(4, (50, 70))
+    dx = np.random.default_rng(5).integers(0, 5, left.shape).astype(np.int32)
+    wl = warped_windows_numpy(bordered(left), None, None, patch)
+    wr = warped_windows_numpy(bordered(right), dx, None, patch, radius)
+    limits = (0.55, 0.02, -100.0, 100.0, 1)
+    got_np = warped_peaks_numpy(wl, wr, dx, radius, kind, limits)
+    got_nb = warped_peaks_numba(wl, wr, dx, radius, kind, limits)
+    for a, b in zip(got_np, got_nb, strict=True):
+        assert a.dtype == b.dtype
+        np.testing.assert_array_equal(a, b)
+    assert 0.05 < got_nb[3].mean() < 0.95  # some matches pass the tests and some fail them
+
+
+def test_warped_peaks_refuse_right_windows_without_the_residual_columns() -> None:
+    left, right = _signs(6, (40, 40))
+    wl = warped_windows_numba(bordered(left), None, None, 16)
+    wr = warped_windows_numba(bordered(right), None, None, 16)  # pad_cols=0, radius 2 needs 2
+    with pytest.raises(ValueError, match="pad_cols=radius"):
+        warped_peaks_numba(wl, wr, np.zeros(left.shape, np.int32), 2, EQUIANGULAR, (0.6, 0.02, -9.0, 9.0, 1))
+
+
+@pytest.fixture(scope="module")
+def dots():
+    left, right, d, _ = random_dot_pair((120, 160), seed=1, vertical=False)
+    return left, right, d, bp.prism.match_fast(left, right, min_disparity=0, max_disparity=16)
+
+
+def test_result_shapes_types_and_masks(dots) -> None:
+    left, _, _, dm = dots
+    assert isinstance(dm, bp.prism.DisparityMap) and dm.shape == left.shape and dm.reason == ""
+    for a in (dm.disparity, dm.vertical, dm.quality, dm.distinctiveness):
+        assert a.dtype == np.float32 and a.shape == left.shape
+    assert np.isnan(dm.disparity[~dm.valid]).all() and np.isfinite(dm.disparity[dm.valid]).all()
+    assert np.isnan(dm.distinctiveness[~dm.valid]).all() and (dm.quality[~dm.valid] == 0).all()
+    assert (dm.quality[dm.valid] > 0).all() and (dm.quality <= 1).all()
+    assert (dm.vertical[dm.valid] == 0).all()
+    assert dm.grid["disparity"].shape == (26, 36)
+
+
+def test_random_dot_field_recovered_by_the_signs(dots) -> None:
+    # Signs only, no refinement: as match(refine=0) — a median of a few tenths of a pixel, no gross errors.
+    _, _, d, dm = dots
+    m = _interior(d.shape)
+    assert dm.valid[m].mean() > 0.95
+    err = np.abs(dm.disparity[m & dm.valid] - d[m & dm.valid])
+    assert np.median(err) < 0.2
+    assert np.mean(err < 1.0) > 0.99
+
+
+@pytest.mark.parametrize("seed", [0, 2])
+def test_a_surface_steeply_slanted_in_depth_is_matched(seed: int) -> None:
+    # 0.45 px of disparity per pixel down the image: a 16-pixel patch spans 7 px of it.
+    left, right, d, _ = random_dot_pair((120, 160), seed=seed, field=slanted_field)
+    dm = bp.prism.match_fast(left, right, min_disparity=0, max_disparity=72)
+    m = _interior(d.shape)
+    assert np.mean(np.abs(dm.disparity[m] - d[m]) <= 1.0) > 0.85
+
+
+def test_the_passes_follow_the_bench_speed_pairs_slopes() -> None:
+    # The bench's speed pair at 320 x 240: slopes up to half a pixel of disparity per pixel. Warped by their
+    # own answers, the coarse and middle scales' later passes guide the finest scale up them.
+    left, right, truth = _speed_pair(320, 240, 64)
+    known = np.isfinite(truth)
+
+    def bad2(passes: tuple[int, ...]) -> float:
+        dm = bp.prism.match_fast(left, right, min_disparity=0, max_disparity=64, passes=passes)
+        return bad2_pct(dm.disparity, truth, known)
+
+    default, single = bad2((4, 3, 1)), bad2((1, 1, 1))
+    assert default < 7.0
+    assert default < 0.75 * single
+
+
+def test_a_wall_between_a_floor_and_a_rim_is_matched() -> None:
+    left, right, d, _ = random_dot_pair((120, 160), seed=3, field=wall_field)
+    dm = bp.prism.match_fast(left, right, min_disparity=0, max_disparity=40)
+    m = _interior(d.shape)
+    assert np.mean(np.abs(dm.disparity[m] - d[m]) <= 2.0) > 0.8
+
+
+def test_swapping_the_pair_negates_disparity(dots) -> None:
+    left, right, _, dm = dots
+    back = bp.prism.match_fast(right, left, min_disparity=-16, max_disparity=0)
+    mirror = bp.prism.match_fast(right[:, ::-1], left[:, ::-1], min_disparity=0, max_disparity=16)
+    mirrored = mirror.disparity[:, ::-1]
+    w = left.shape[1]
+    v, u = np.nonzero(dm.valid)
+    ur = np.rint(u - dm.disparity[v, u]).astype(int)
+    inside = (ur >= 0) & (ur < w)
+    v, u, ur = v[inside], u[inside], ur[inside]
+    d = dm.disparity[v, u]
+    neg, pos = back.disparity[v, ur], mirrored[v, ur]
+    ok = np.isfinite(neg) & np.isfinite(pos)
+    assert ok.mean() > 0.85
+    assert np.median(np.abs(neg[ok] + d[ok])) < 0.2
+    assert np.median(np.abs(pos[ok] - d[ok])) < 0.2
+    assert np.nanmedian(back.disparity) < 0 < np.nanmedian(mirror.disparity)
+
+
+def test_a_raw_plate_pair_is_matched_at_its_tables_vertical_offsets() -> None:
+    # A rig rolled by 3° and distorted: rows do not correspond (the vertical disparity spans ±7 px); the
+    # height table's vertical disparity does.
+    left, right, td, _, table = plate_case(plate_rig(width=160, height=120, seed=3, roll_deg=3.0))
+    lo, hi = table.search_range
+    m = _interior(td.shape) & np.isfinite(td)
+
+    def run(heights: bp.prism.HeightTable | None) -> tuple[bp.prism.DisparityMap, float]:
+        dm = bp.prism.match_fast(left, right, min_disparity=lo, max_disparity=hi, heights=heights)
+        return dm, float(np.mean(~(np.abs(dm.disparity[m] - td[m]) <= 2.0)))
+
+    (dm, with_table), (_, without) = run(table), run(None)
+    assert with_table < 0.05
+    assert without > with_table + 0.2
+    assert np.isfinite(dm.vertical[dm.valid]).all() and np.abs(dm.vertical[dm.valid]).max() > 5.0  # the table's
+
+
+@pytest.mark.parametrize(
+    ("kwargs", "words"),
+    [
+        ({"min_disparity": 5, "max_disparity": 5}, "empty disparity range"),
+        ({"min_disparity": 0, "max_disparity": 400}, "as wide as the image"),
+        ({"widths": (8.0, 16.0), "passes": (1, 1)}, "coarse to fine"),
+        ({"passes": (1, 1)}, "passes"),
+        ({"passes": (2, 0, 1)}, "passes"),
+        ({"band": 0}, "band"),
+        ({"patch": 12}, "patch"),
+        ({"subpixel": "cubic"}, "subpixel"),
+        ({"left_right_tolerance": -1}, "left_right_tolerance"),
+    ],
+)
+def test_bad_options(dots, kwargs: dict, words: str) -> None:
+    left, right = dots[0], dots[1]
+    with pytest.raises(InputError, match=words):
+        bp.prism.match_fast(left, right, **kwargs)
+
+
+def test_bad_images(dots) -> None:
+    left, right = dots[0], dots[1]
+    with pytest.raises(InputError, match="differ in size"):
+        bp.prism.match_fast(left, right[:, :-1])
+    bad = left.copy()
+    bad[3, 4] = np.nan
+    with pytest.raises(InputError, match="non-finite"):
+        bp.prism.match_fast(bad, right)
+
+
+@pytest.mark.parametrize("value", [0, 128])
+def test_textureless_pair_gives_all_invalid_with_reason(value: int) -> None:
+    flat = np.full((60, 80), value, np.uint8)
+    dm = bp.prism.match_fast(flat, flat, min_disparity=0, max_disparity=16)
+    assert not dm.valid.any() and np.isnan(dm.disparity).all() and "textureless" in dm.reason
+
+
+def test_unrelated_textures_find_few_matches() -> None:
+    # Two independent blurred textures: any match is false. The warped passes ask 0.1 more agreement, or a
+    # warp by a field of false matches lines up more noise (a third of the pixels without; match: 14 %).
+    rng = np.random.default_rng(7)
+    found = []
+    for blur in (0.7, 1.5):
+        a, b = (ndimage.zoom(rng.standard_normal((70, 90)), 2, order=3)[:120, :160] for _ in range(2))
+        a, b = (ndimage.gaussian_filter(x, blur) for x in (a, b))
+        found.append(bp.prism.match_fast(a, b, min_disparity=0, max_disparity=16).valid.mean())
+    assert np.mean(found) < 0.2
