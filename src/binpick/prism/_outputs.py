@@ -143,17 +143,22 @@ def cell_sums_numpy(
     return tuple(s.astype(np.float64).reshape(ny, nx) for s in sums)  # type: ignore[return-value]
 
 
-@njit(cache=True, nogil=True)
+@njit(cache=True, nogil=True, parallel=True)
 def _cell_sums(disparity, quality, valid, nx, ny, n, sd, sq):  # pragma: no cover - compiled
     h, w = disparity.shape
-    for v in range(h):
-        cv = min((v * ny) // h, ny - 1)
-        for u in range(w):
-            if valid[v, u]:
-                cu = min((u * nx) // w, nx - 1)
-                n[cv, cu] += 1.0
-                sd[cv, cu] += np.float64(disparity[v, u])
-                sq[cv, cu] += np.float64(quality[v, u])
+    cols = np.empty(w, np.int64)
+    for u in range(w):
+        cols[u] = min((u * nx) // w, nx - 1)
+    for cv in prange(ny):  # a row of cells is its own: each cell's pixels are added in the twin's order
+        for v in range(h):
+            if min((v * ny) // h, ny - 1) != cv:
+                continue
+            for u in range(w):
+                if valid[v, u]:
+                    cu = cols[u]
+                    n[cv, cu] += 1.0
+                    sd[cv, cu] += np.float64(disparity[v, u])
+                    sq[cv, cu] += np.float64(quality[v, u])
 
 
 def cell_sums_numba(

@@ -87,19 +87,42 @@ def warped_windows_numpy(
 
 
 @njit(cache=True, nogil=True, inline="always")
-def _doubled(src, dst, m, n):  # pragma: no cover - compiled
-    """``dst[u]``: the ``2 m``-bit windows from the ``m``-bit ones of ``src`` (its own function, so that the
-    compiler sees two arrays, checks once that they do not overlap, and vectorises)."""
-    sh = dst.dtype.type(m)
-    for u in range(n):
-        dst[u] = src[u] | dst.dtype.type(src[u + m] << sh)
+def _doubled(a, b, n, patch):  # pragma: no cover - compiled
+    """The ``patch``-bit windows of the bits in ``a``, into ``a``, by doubling: a window of 2m bits is the one of
+    m bits at u OR the one at u + m shifted by m. Written out with constant shifts: with the shift a
+    variable the compiler does not vectorise it (20 times slower)."""
+    t = a.dtype.type
+    for u in range(n - 1):
+        b[u] = a[u] | t(a[u + 1] << t(1))
+    for u in range(n - 3):
+        a[u] = b[u] | t(b[u + 2] << t(2))
+    for u in range(n - 7):
+        b[u] = a[u] | t(a[u + 4] << t(4))
+    if patch == 8:
+        for u in range(n - 7):
+            a[u] = b[u]
+        return
+    for u in range(n - 15):
+        a[u] = b[u] | t(b[u + 8] << t(8))
+    if patch == 32:
+        for u in range(n - 31):
+            b[u] = a[u] | t(a[u + 16] << t(16))
+        for u in range(n - 31):
+            a[u] = b[u]
+
+
+@njit(cache=True, nogil=True, inline="always")
+def _copied(src, dst):  # pragma: no cover - compiled
+    """``dst[:] = src[:len(dst)]`` as a loop the compiler vectorises (numba's slice assignment does not)."""
+    for u in range(dst.shape[0]):
+        dst[u] = src[u]
 
 
 @njit(cache=True, nogil=True)
 def _windows_rows(signs, dx, dy, warp, vertical, half, pad_cols, v0, v1, out):  # pragma: no cover - compiled
     """Rows ``v0 .. v1 - 1``: the warped row first (a gather, the index clamped onto the border of False
-    rather than tested), then the windows by doubling — a window of 2m bits is the one of m bits at u OR
-    the one at u + m shifted by m. No loop carries a value from pixel to pixel, so both vectorise."""
+    rather than tested), then the windows by doubling (:func:`_doubled`). No loop carries a value from
+    pixel to pixel, so both vectorise."""
     h = signs.shape[0] - 2
     w = signs.shape[1] - 2
     patch = 2 * half
@@ -109,29 +132,22 @@ def _windows_rows(signs, dx, dy, warp, vertical, half, pad_cols, v0, v1, out):  
     for v in range(v0, v1):
         a[:half] = 0  # the doubling below overwrote the borders on the row before
         a[half + w :] = 0
+        row = a[half : half + w]  # slices, not offsets: the copy below vectorises only so
         if not warp:
-            sv = signs[v + 1]
+            sv = signs[v + 1, 1 : w + 1]
             for u in range(w):
-                a[half + u] = t(sv[u + 1])
+                row[u] = t(sv[u])
         elif not vertical:
             sv = signs[v + 1]
             dv = dx[v]
             for u in range(w):
-                a[half + u] = t(sv[min(max(u - dv[u], -1), w) + 1])
+                row[u] = t(sv[min(max(u - dv[u], -1), w) + 1])
         else:
             for u in range(w):
                 y = min(max(v + dy[v, u], -1), h) + 1
-                a[half + u] = t(signs[y, min(max(u - dx[v, u], -1), w) + 1])
-        m = 1
-        into_b = True
-        while m < patch:  # ping-pong between a and b
-            if into_b:
-                _doubled(a, b, m, w + patch - 2 * m + 1)
-            else:
-                _doubled(b, a, m, w + patch - 2 * m + 1)
-            into_b = not into_b
-            m *= 2
-        out[v + half, pad_cols : pad_cols + w] = a[:w] if into_b else b[:w]
+                row[u] = t(signs[y, min(max(u - dx[v, u], -1), w) + 1])
+        _doubled(a, b, w + patch, patch)
+        _copied(a, out[v + half, pad_cols : pad_cols + w])
 
 
 @njit(cache=True, nogil=True, parallel=True)
@@ -150,7 +166,7 @@ def warped_windows_numba(
     out = np.zeros((h + patch, w + 2 * pad_cols), WORD[patch])
     none = np.zeros((1, 1), np.int32)
     args = (
-        np.ascontiguousarray(signs, dtype=np.bool_),
+        np.ascontiguousarray(signs, dtype=np.bool_).view(np.uint8),  # bytes: numba copies bools one by one
         none if dx is None else np.ascontiguousarray(dx, dtype=np.int32),
         none if dy is None else np.ascontiguousarray(dy, dtype=np.int32),
         dx is not None or dy is not None, dy is not None, patch // 2, int(pad_cols),
@@ -271,9 +287,9 @@ def _peaks_rows(left, right, dx, radius, kind, limits, v0, v1, o_d, o_q, o_s, o_
     """Rows ``v0 .. v1 - 1`` of :func:`warped_peaks_numpy`, the patch sums kept running down the columns.
 
     ``right`` has ``radius`` columns of empty windows on either side.
-    Every inner loop runs over a row with selects only and writes one or two arrays (more, and the
-    compiler gives up vectorising it for the overlaps it would have to rule out); a value read at the
-    pixel a match lands on is taken residual by residual from shifted rows rather than gathered.
+    Every inner loop over the residuals runs over a row with selects only and writes one or two arrays
+    (more, and the compiler gives up vectorising it for the overlaps it would have to rule out); the
+    values at the pixel a match lands on are gathered, once a pixel.
     """
     min_agreement, min_distinct, d_first, d_last, tolerance = limits
     hp, w = left.shape
@@ -372,22 +388,10 @@ def _peaks_rows(left, right, dx, radius, kind, limits, v0, v1, o_d, o_q, o_s, o_
                 cpv[u] = max(cp, s[u]) if kd == np.int16(1) else cp
         dxv = dx[v]
         # A select of the shifted row's value vectorises only as a max with the one value that is taken.
-        kland[:] = np.iinfo(np.int16).min
-        dland[:] = np.iinfo(np.int32).min
-        for k in range(n):  # at the pixel each match lands on (u - r, r = k - radius): its back match, dx
-            kl = kback[2 * radius - k : 2 * radius - k + w]
-            kk = np.int16(k)
-            for u in range(w):
-                m = kland[u]
-                kland[u] = max(m, kl[u]) if kbest[u] == kk else m
-        for k in range(n):  # a pixel landing outside keeps the least int32 (its match is not consistent)
-            r = k - radius
-            u0, u1 = max(0, r), min(w, w + r)
-            dst, src, kbs = dland[u0:u1], dxv[u0 - r : u1 - r], kbest[u0:u1]
-            kk = np.int16(k)
-            for i in range(u1 - u0):
-                m = dst[i]
-                dst[i] = max(m, src[i]) if kbs[i] == kk else m
+        for u in range(w):  # at the pixel each match lands on (u - r): its back match and dx, gathered
+            land = u - np.int32(kbest[u]) + radius
+            kland[u] = kback[pad + land]
+            dland[u] = dxv[min(max(land, 0), w - 1)]
         od, oq, os, ov = o_d[v], o_q[v], o_s[v], o_v[v]
         for u in range(w):  # agreement in oq and distinctiveness in os for now
             b = nb - np.float32(best[u])
