@@ -11,6 +11,12 @@ from _synthetic_stereo import plate_case, plate_rig, random_dot_pair, slanted_fi
 from binpick.bench.stereo import _speed_pair, bad2_pct
 from binpick.errors import InputError
 from binpick.prism._kernels import EQUIANGULAR, PARABOLA
+from binpick.prism._lk import (
+    rounded_products_numba,
+    rounded_products_numpy,
+    rounded_step_numba,
+    rounded_step_numpy,
+)
 from binpick.prism._warped import (
     bordered,
     warped_peaks_numba,
@@ -63,8 +69,9 @@ def test_warped_peaks_twins_agree(patch: int, radius: int, kind: int) -> None:
     wl = warped_windows_numpy(bordered(left), None, None, patch)
     wr = warped_windows_numpy(bordered(right), dx, None, patch, radius)
     limits = (0.55, 0.02, -100.0, 100.0, 1)
-    got_np = warped_peaks_numpy(wl, wr, dx, radius, kind, limits)
-    got_nb = warped_peaks_numba(wl, wr, dx, radius, kind, limits)
+    base = (dx + np.random.default_rng(6).random(dx.shape)).astype(np.float32)  # any field
+    got_np = warped_peaks_numpy(wl, wr, base, radius, kind, limits)
+    got_nb = warped_peaks_numba(wl, wr, base, radius, kind, limits)
     for a, b in zip(got_np, got_nb, strict=True):
         assert a.dtype == b.dtype
         np.testing.assert_array_equal(a, b)
@@ -76,7 +83,36 @@ def test_warped_peaks_refuse_right_windows_without_the_residual_columns() -> Non
     wl = warped_windows_numba(bordered(left), None, None, 16)
     wr = warped_windows_numba(bordered(right), None, None, 16)  # pad_cols=0, radius 2 needs 2
     with pytest.raises(ValueError, match="pad_cols=radius"):
-        warped_peaks_numba(wl, wr, np.zeros(left.shape, np.int32), 2, EQUIANGULAR, (0.6, 0.02, -9.0, 9.0, 1))
+        warped_peaks_numba(wl, wr, np.zeros(left.shape, np.float32), 2, EQUIANGULAR, (0.6, 0.02, -9.0, 9.0, 1))
+
+
+@pytest.mark.parametrize("vertical", [False, True])
+def test_rounded_refinement_twins_agree(vertical: bool) -> None:
+    rng = np.random.default_rng(8)
+    left, right = (rng.standard_normal((40, 50)).astype(np.float32) for _ in range(2))
+    d = (5 + 3 * rng.random(left.shape)).astype(np.float32)
+    e = (4 * rng.random(left.shape) - 2).astype(np.float32) if vertical else None
+    for a, b in zip(rounded_products_numpy(left, right, d, e), rounded_products_numba(left, right, d, e), strict=True):
+        np.testing.assert_array_equal(a, b)
+    valid = rng.random(left.shape) > 0.3
+    sums = rng.standard_normal(left.shape).astype(np.float32), (rng.random(left.shape) + 0.1).astype(np.float32)
+    start = d + rng.standard_normal(left.shape).astype(np.float32)  # a third of it more than a pixel off
+    got_np, got_nb = rounded_step_numpy(d, start, valid, *sums), rounded_step_numba(d, start, valid, *sums)
+    np.testing.assert_array_equal(got_np, got_nb)
+    assert np.isnan(got_nb[~valid]).all() and (got_nb[valid] != start[valid]).any()
+
+
+def test_the_rounded_step_recovers_a_sub_pixel_shift() -> None:
+    # right(u) = left(u + 3.3): carried by the match 3 (n) and 0.3 to first order, one step finds 3.3
+    rng = np.random.default_rng(9)
+    tex = ndimage.gaussian_filter(rng.standard_normal((60, 200)), 2.0)
+    left = tex[:, 20:120].astype(np.float32)
+    right = ndimage.shift(tex, (0, -3.3), order=3)[:, 20:120].astype(np.float32)
+    d = np.full(left.shape, 3.0, np.float32)
+    gr, gg = rounded_products_numba(left, right, d, None)
+    box = lambda a: ndimage.uniform_filter(a, 15)  # noqa: E731
+    out = rounded_step_numba(d, d, np.ones(left.shape, bool), box(gr), box(gg))
+    assert abs(float(np.median(out[10:-10, 20:-20])) - 3.3) < 0.03
 
 
 @pytest.fixture(scope="module")
@@ -97,13 +133,17 @@ def test_result_shapes_types_and_masks(dots) -> None:
     assert dm.grid["disparity"].shape == (26, 36)
 
 
-def test_random_dot_field_recovered_by_the_signs(dots) -> None:
-    # Signs only, no refinement: as match(refine=0) — a median of a few tenths of a pixel, no gross errors.
-    _, _, d, dm = dots
+def test_random_dot_field_recovered(dots) -> None:
+    left, right, d, dm = dots
     m = _interior(d.shape)
     assert dm.valid[m].mean() > 0.95
     err = np.abs(dm.disparity[m & dm.valid] - d[m & dm.valid])
-    assert np.median(err) < 0.2
+    assert np.median(err) < 0.05 and np.percentile(err, 95) < 0.2  # 0.02 and 0.07 px
+    assert np.mean(err < 1.0) > 0.99
+    # the signs alone, as match(refine=0): a median of a tenth of a pixel or so, no gross errors
+    signs = bp.prism.match_fast(left, right, min_disparity=0, max_disparity=16, refine=False)
+    err = np.abs(signs.disparity[m & signs.valid] - d[m & signs.valid])
+    assert 0.05 < np.median(err) < 0.2
     assert np.mean(err < 1.0) > 0.99
 
 

@@ -51,7 +51,9 @@ def test_pile_records_on_a_synthetic_plate() -> None:
     rig = plate_rig(width=160, height=120, seed=2, distortion=0.0, roll_deg=0.0)
     recs = list(pile_records(*plate_case(rig), min_disparity=-40, max_disparity=40, vertical_range=4))
     got = {(r["method"], r["metric"]): r["value"] for r in recs}
-    assert {m for m, _ in got} == {"prism", "prism_filled", "prism_rounds1", "prism_fast", "opencv_bm", "opencv_sgbm"}
+    assert {m for m, _ in got} == {
+        "prism", "prism_filled", "prism_rounds1", "prism_fast", "prism_fast_signs", "opencv_bm", "opencv_sgbm"
+    }
     assert all(r["bench"] == "stereo" and r["case"] == "sim/pile" for r in recs)
     assert got[("prism", "height_median_mm")] < 1.0
     assert got[("prism_filled", "bad2_pct")] < 15.0
@@ -68,6 +70,7 @@ def test_bench_records_quick() -> None:
     assert {"prism", "opencv_bm", "opencv_sgbm"} <= methods
     speed = {(r["method"], r["metric"]): r["value"] for r in recs if r["case"] == "speed/320x240/d64"}
     assert speed[("prism", "bad2_pct")] < speed[("opencv_bm", "bad2_pct")]
+    assert speed[("prism_fast", "bad2_pct")] < speed[("opencv_bm", "bad2_pct")]
     # every timed case carries its methods' time over StereoBM's in the same run
     for case in cases:
         got = {(r["method"], r["metric"]): r["value"] for r in recs if r["case"] == case}

@@ -22,7 +22,8 @@ Methods: ``prism`` (``binpick.prism.match`` defaults, ``vertical_range=0`` on re
 peers), ``prism_filled`` (the same with ``fill=True``: every pixel gets a disparity), ``prism_rounds1``
 (one round of the warped match, ``rounds=1``: what growing matches into slanted surfaces costs and gives;
 speed and ``sim/...`` cases), ``prism_fast`` (:func:`binpick.prism.match_fast`'s defaults: the paper's core in
-a few passes of one kernel per scale; on the simulated piles raw, with the height tables), ``prism_bin``
+a few passes of one kernel per scale and one gradient step; on the simulated piles raw, with the height tables),
+``prism_fast_signs`` (the same without the gradient step, ``refine=False``), ``prism_bin``
 (``sim/...`` only: the defaults with the bin's disparity as ``background``, :func:`binpick.prism.bin_disparity`),
 ``prism_rectified`` (``sim/...`` only: the defaults on the pair rectified for the peers, as they see it, mapped
 back as theirs are), ``prism_vertical1`` (speed only: a vertical search of 1 px), ``opencv_bm`` (block 15) and
@@ -113,9 +114,11 @@ def _prism(
     return run
 
 
-def _prism_fast(table: HeightTable | None = None) -> Callable[..., NDArray[np.float32]]:
+def _prism_fast(table: HeightTable | None = None, *, refine: bool = True) -> Callable[..., NDArray[np.float32]]:
     def run(left: ArrayLike, right: ArrayLike, *, min_disparity: int, max_disparity: int) -> NDArray[np.float32]:
-        dm = match_fast(left, right, min_disparity=min_disparity, max_disparity=max_disparity, heights=table)
+        dm = match_fast(
+            left, right, min_disparity=min_disparity, max_disparity=max_disparity, heights=table, refine=refine
+        )
         return dm.disparity  # NaN where not valid
 
     return run
@@ -161,6 +164,7 @@ def _timed(
 def _methods() -> dict[str, Callable[..., NDArray[np.float32]]]:
     return {
         "prism": _prism(False, 0), "prism_filled": _prism(True, 0), "prism_fast": _prism_fast(),
+        "prism_fast_signs": _prism_fast(refine=False),
         "opencv_bm": opencv_bm, "opencv_sgbm": opencv_sgbm,
     }
 
@@ -418,6 +422,7 @@ def pile_records(
     methods: dict[str, Callable[..., NDArray[np.float32]]] = {
         "prism": _prism(False, vertical_range, table), "prism_filled": _prism(True, vertical_range, table),
         "prism_rounds1": _prism(False, vertical_range, table, rounds=1), "prism_fast": _prism_fast(table),
+        "prism_fast_signs": _prism_fast(table, refine=False),
         "opencv_bm": opencv_bm, "opencv_sgbm": opencv_sgbm,
     }
     if backdrop is not None:

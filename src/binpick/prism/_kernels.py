@@ -635,11 +635,11 @@ def fill_rows_numpy(
     return out, valid.any(axis=1)
 
 
-@njit(cache=True, nogil=True)
+@njit(cache=True, nogil=True, parallel=True)
 def _fill_rows_numba(field, valid, nearest, out, row_ok):  # pragma: no cover - compiled
     h, w = field.shape
-    right = np.empty(w, dtype=np.int64)
-    for y in range(h):
+    for y in prange(h):  # rows are independent
+        right = np.empty(w, dtype=np.int64)
         nxt = w
         for x in range(w - 1, -1, -1):
             if valid[y, x]:

@@ -5,7 +5,10 @@ of the gradients and the residual, and solves a 2 × 2 system per pixel; as nump
 some thirty whole-image operations an iteration.
 
 * :func:`lk_products` (:func:`lk_products_numba`) and :func:`lk_products_numpy`;
-* :func:`lk_step` (:func:`lk_step_numba`) and :func:`lk_step_numpy`.
+* :func:`lk_step` (:func:`lk_step_numba`) and :func:`lk_step_numpy`;
+* :func:`rounded_products` (:func:`rounded_products_numba`) and :func:`rounded_products_numpy`, and
+  :func:`rounded_step` (:func:`rounded_step_numba`) and :func:`rounded_step_numpy`: the fast matcher's one
+  step, on the right image carried by the match rounded to whole pixels (a gather, no interpolation).
 
 Each pair has the same signature and the same float32 result.
 """
@@ -16,7 +19,11 @@ import numpy as np
 from numba import njit, prange
 from numpy.typing import NDArray
 
-__all__ = ["lk_products", "lk_products_numba", "lk_products_numpy", "lk_step", "lk_step_numba", "lk_step_numpy"]
+__all__ = [
+    "lk_products", "lk_products_numba", "lk_products_numpy", "lk_step", "lk_step_numba", "lk_step_numpy",
+    "rounded_products", "rounded_products_numba", "rounded_products_numpy", "rounded_step", "rounded_step_numba",
+    "rounded_step_numpy",
+]
 
 _F32 = NDArray[np.float32]
 _STEP = np.float32(0.5)  # px: the most an iteration moves a match, in either direction
@@ -120,3 +127,118 @@ def lk_step_numba(
 
 lk_products = lk_products_numba
 lk_step = lk_step_numba
+
+
+
+# --- the fast matcher's step: the right image carried by the rounded match ---------------------------
+
+
+def rounded_products_numpy(left: _F32, right: _F32, d: _F32, e: _F32 | None) -> tuple[_F32, _F32]:
+    """The two products whose window sums give one horizontal Gauss-Newton step of the match ``d``.
+
+    Parameters
+    ----------
+    left, right : (H, W) float32 ndarray
+        The left and right ∇²G images.
+    d : (H, W) float32 ndarray
+        A smooth match, px: left ``(u, v)`` against right ``(u - d, v + e)``.
+    e : (H, W) float32 ndarray or None
+        Vertical offsets, px (None: none).
+
+    Returns
+    -------
+    g r, g² : (H, W) float32 ndarray
+        ``g`` the left image's horizontal gradient (central differences, 0 on the first and last
+        columns) and ``r`` the residual against the right image at the match to first order: carried by
+        ``n = rint(d)`` and ``m = rint(e)`` (a gather, clamped into the image), then by the rest, ``r = left
+        - right(u - n, v + m) + g (d - n) - g_v (e - m)`` with ``g_v`` the left image's vertical gradient.
+    """
+    h, w = left.shape
+    half = np.float32(0.5)
+    g = np.zeros_like(left)
+    g[:, 1:-1] = half * (left[:, 2:] - left[:, :-2])
+    n = np.rint(d).astype(np.int64)
+    vv, uu = np.mgrid[0:h, 0:w]
+    r = left + g * (d - n.astype(np.float32))
+    if e is None:
+        r = r - right[vv, np.clip(uu - n, 0, w - 1)]
+    else:
+        m = np.rint(e).astype(np.int64)
+        gv = np.zeros_like(left)
+        gv[1:-1] = half * (left[2:] - left[:-2])
+        r = r - right[np.clip(vv + m, 0, h - 1), np.clip(uu - n, 0, w - 1)] - gv * (e - m.astype(np.float32))
+    return (g * r).astype(np.float32), (g * g).astype(np.float32)
+
+
+@njit(cache=True, nogil=True, parallel=True)
+def _rounded_products(left, right, d, e, vertical, o_gr, o_gg):  # pragma: no cover - compiled
+    h, w = left.shape
+    half = np.float32(0.5)
+    for v in prange(h):
+        for u in range(w):
+            g = half * (left[v, u + 1] - left[v, u - 1]) if 0 < u < w - 1 else np.float32(0.0)
+            n = np.rint(d[v, u])
+            x = min(max(u - np.int64(n), 0), w - 1)
+            r = left[v, u] + g * (d[v, u] - np.float32(n))
+            if vertical:
+                m = np.rint(e[v, u])
+                y = min(max(v + np.int64(m), 0), h - 1)
+                gv = half * (left[v + 1, u] - left[v - 1, u]) if 0 < v < h - 1 else np.float32(0.0)
+                r = r - right[y, x] - gv * (e[v, u] - np.float32(m))
+            else:
+                r = r - right[v, x]
+            o_gr[v, u] = g * r
+            o_gg[v, u] = g * g
+
+
+def rounded_products_numba(left: _F32, right: _F32, d: _F32, e: _F32 | None) -> tuple[_F32, _F32]:
+    """The compiled twin of :func:`rounded_products_numpy`."""
+    c = lambda a: np.ascontiguousarray(a, dtype=np.float32)  # noqa: E731
+    gr, gg = np.empty(left.shape, np.float32), np.empty(left.shape, np.float32)
+    _rounded_products(c(left), c(right), c(d), c(d) if e is None else c(e), e is not None, gr, gg)
+    return gr, gg
+
+
+def rounded_step_numpy(d: _F32, start: _F32, valid: NDArray[np.bool_], sgr: _F32, sgg: _F32) -> _F32:
+    """The step: ``d - Σ g r / Σ g²``, or the sign match ``start`` where that lands a pixel or more from it.
+
+    Parameters
+    ----------
+    d, start : (H, W) float32 ndarray
+        The smooth match the products were made at, and the sign match (filled), px.
+    valid : (H, W) bool ndarray
+    sgr, sgg : (H, W) float32 ndarray
+        Window sums of :func:`rounded_products_numpy`'s products.
+
+    Returns
+    -------
+    (H, W) float32 ndarray
+        The refined disparity, NaN where not ``valid``.
+    """
+    out = d - sgr / np.maximum(sgg, np.float32(1e-12))
+    out = np.where(np.abs(out - start) < np.float32(1.0), out, start)
+    return np.where(valid, out, np.float32(np.nan)).astype(np.float32)
+
+
+@njit(cache=True, nogil=True, parallel=True)
+def _rounded_step(d, start, valid, sgr, sgg, out):  # pragma: no cover - compiled
+    h, w = d.shape
+    eps = np.float32(1e-12)
+    one = np.float32(1.0)
+    for v in prange(h):
+        for u in range(w):
+            x = d[v, u] - sgr[v, u] / max(sgg[v, u], eps)
+            x = x if abs(x - start[v, u]) < one else start[v, u]
+            out[v, u] = x if valid[v, u] else np.float32(np.nan)
+
+
+def rounded_step_numba(d: _F32, start: _F32, valid: NDArray[np.bool_], sgr: _F32, sgg: _F32) -> _F32:
+    """The compiled twin of :func:`rounded_step_numpy`."""
+    c = lambda a: np.ascontiguousarray(a, dtype=np.float32)  # noqa: E731
+    out = np.empty(d.shape, np.float32)
+    _rounded_step(c(d), c(start), np.ascontiguousarray(valid, dtype=np.bool_), c(sgr), c(sgg), out)
+    return out
+
+
+rounded_products = rounded_products_numba
+rounded_step = rounded_step_numba

@@ -189,7 +189,7 @@ warped_windows = warped_windows_numba
 def warped_peaks_numpy(
     left: NDArray[np.unsignedinteger],
     right: NDArray[np.unsignedinteger],
-    dx: NDArray[np.int32],
+    base: NDArray[np.float32],
     radius: int,
     kind: int,
     limits: tuple[float, float, float, float, int],
@@ -201,9 +201,11 @@ def warped_peaks_numpy(
     left : (H + patch, W) ndarray of ``WORD[patch]``
         Row windows (:func:`warped_windows`) of the left signs.
     right : (H + patch, W + 2 radius) ndarray of ``WORD[patch]``
-        Those of the right signs warped by ``dx``, with ``radius`` columns of empty windows on either side.
-    dx : (H, W) int32 ndarray
-        The horizontal warp of the right image, pixels.
+        Those of the right signs warped by a whole-pixel field ``dx``, with ``radius`` columns of empty
+        windows on either side.
+    base : (H, W) float32 ndarray
+        The disparity a residual is added to, pixels: the warp ``dx`` averaged over the patch around each
+        pixel (where ``dx`` steps by a pixel inside a patch, the peak lies between its two values).
     radius : int
         Residuals searched on either side of the warp, pixels (>= 1).
     kind : {0, 1}
@@ -216,7 +218,7 @@ def warped_peaks_numpy(
     Returns
     -------
     disparity : (H, W) float32 ndarray
-        ``r + dx[v, u - rint(r)]`` for the sub-pixel residual peak ``r`` (left ``(u, v)`` against warped
+        ``r + base[v, u - rint(r)]`` for the sub-pixel residual peak ``r`` (left ``(u, v)`` against warped
         right ``(u - r, v)``), pixels; NaN where not valid.
     quality : (H, W) float32 ndarray
         ``2 a - 1`` for the fraction ``a`` of agreeing signs at the peak (0.5 = chance), clipped to
@@ -271,7 +273,7 @@ def warped_peaks_numpy(
     inside = (land >= 0) & (land < w)
     landc = np.clip(land, 0, w - 1)
     consistent = inside & (np.abs(kback[vv, landc] - kb) <= tolerance)
-    disparity = (kb - radius).astype(np.float32) + sub + dx[vv, landc].astype(np.float32)
+    disparity = (kb - radius).astype(np.float32) + sub + base[vv, landc].astype(np.float32)
     agreement = b / nb
     distinct = (b - second) / nb
     valid = interior & consistent & (agreement >= np.float32(min_agreement))
@@ -283,7 +285,7 @@ def warped_peaks_numpy(
 
 
 @njit(cache=True, nogil=True, error_model="numpy")
-def _peaks_rows(left, right, dx, radius, kind, limits, v0, v1, o_d, o_q, o_s, o_v):  # pragma: no cover - compiled
+def _peaks_rows(left, right, base, radius, kind, limits, v0, v1, o_d, o_q, o_s, o_v):  # pragma: no cover - compiled
     """Rows ``v0 .. v1 - 1`` of :func:`warped_peaks_numpy`, the patch sums kept running down the columns.
 
     ``right`` has ``radius`` columns of empty windows on either side.
@@ -321,7 +323,7 @@ def _peaks_rows(left, right, dx, radius, kind, limits, v0, v1, o_d, o_q, o_s, o_
     cmv = np.empty(w, np.int16)
     cpv = np.empty(w, np.int16)
     kland = np.empty(w, np.int16)
-    dland = np.empty(w, np.int32)
+    dland = np.empty(w, np.float32)
     half = np.float32(0.5)
     nb = np.float32(nbits)
     parabola = kind == PARABOLA
@@ -386,12 +388,12 @@ def _peaks_rows(left, right, dx, radius, kind, limits, v0, v1, o_d, o_q, o_s, o_
                 kd = np.int16(kk - kbest[u])
                 cp = cpv[u]
                 cpv[u] = max(cp, s[u]) if kd == np.int16(1) else cp
-        dxv = dx[v]
+        bv = base[v]
         # A select of the shifted row's value vectorises only as a max with the one value that is taken.
-        for u in range(w):  # at the pixel each match lands on (u - r): its back match and dx, gathered
+        for u in range(w):  # at the pixel each match lands on (u - r): its back match and base, gathered
             land = u - np.int32(kbest[u]) + radius
             kland[u] = kback[pad + land]
-            dland[u] = dxv[min(max(land, 0), w - 1)]
+            dland[u] = bv[min(max(land, 0), w - 1)]
         od, oq, os, ov = o_d[v], o_q[v], o_s[v], o_v[v]
         for u in range(w):  # agreement in oq and distinctiveness in os for now
             b = nb - np.float32(best[u])
@@ -412,7 +414,7 @@ def _peaks_rows(left, right, dx, radius, kind, limits, v0, v1, o_d, o_q, o_s, o_
             od[u] = min(half, max(-half, sub)) if fit else np.float32(0.0)
         for u in range(w):
             kb = kbest[u]
-            d = np.float32(kb - radius) + od[u] + np.float32(dland[u])
+            d = np.float32(kb - radius) + od[u] + dland[u]
             ok = (kb > 0) & (kb < n - 1) & (oq[u] >= min_agreement) & (os[u] >= min_distinct)
             ok = ok & (abs(np.int32(kland[u]) - np.int32(kb)) <= tolerance) & (d >= d_first) & (d <= d_last)
             od[u] = d if ok else np.float32(np.nan)
@@ -424,16 +426,16 @@ def _peaks_rows(left, right, dx, radius, kind, limits, v0, v1, o_d, o_q, o_s, o_
 
 
 @njit(cache=True, nogil=True, parallel=True)
-def _warped_peaks(left, right, dx, radius, kind, limits, chunks, o_d, o_q, o_s, o_v):  # pragma: no cover
+def _warped_peaks(left, right, base, radius, kind, limits, chunks, o_d, o_q, o_s, o_v):  # pragma: no cover
     h = o_d.shape[0]
     for c in prange(chunks):  # each chunk of rows starts its own running sums
-        _peaks_rows(left, right, dx, radius, kind, limits, c * h // chunks, (c + 1) * h // chunks, o_d, o_q, o_s, o_v)
+        _peaks_rows(left, right, base, radius, kind, limits, c * h // chunks, (c + 1) * h // chunks, o_d, o_q, o_s, o_v)
 
 
 def warped_peaks_numba(
     left: NDArray[np.unsignedinteger],
     right: NDArray[np.unsignedinteger],
-    dx: NDArray[np.int32],
+    base: NDArray[np.float32],
     radius: int,
     kind: int,
     limits: tuple[float, float, float, float, int],
@@ -448,7 +450,7 @@ def warped_peaks_numba(
             np.empty((h, w), np.bool_))
     lim = (np.float32(limits[0]), np.float32(limits[1]), np.float32(limits[2]), np.float32(limits[3]),
            int(limits[4]))
-    args = (np.ascontiguousarray(left), np.ascontiguousarray(right), np.ascontiguousarray(dx, dtype=np.int32),
+    args = (np.ascontiguousarray(left), np.ascontiguousarray(right), np.ascontiguousarray(base, dtype=np.float32),
             int(radius), int(kind), lim)
     if h * w < _PARALLEL_PIXELS or h < 2 * _CHUNKS:
         _peaks_rows(*args, 0, h, *outs)
@@ -458,3 +460,4 @@ def warped_peaks_numba(
 
 
 warped_peaks = warped_peaks_numba
+

@@ -19,6 +19,7 @@ from numpy.typing import ArrayLike, NDArray
 
 from binpick.errors import InputError
 from binpick.prism._kernels import EQUIANGULAR, PARABOLA
+from binpick.prism._lk import rounded_products, rounded_step
 from binpick.prism._warped import WORD, warped_peaks, warped_windows
 from binpick.prism.fields import fill_nearest
 from binpick.prism.filters import sigma_of_width
@@ -44,7 +45,16 @@ __all__ = ["match_fast"]
 # their pixels a match with +0 / 0.05 / 0.1 / 0.15 (match: 14 %); the speed pair's bad-2 2.1 / 1.9 / 1.9 /
 # 2.3 %, the five bench piles' 17.0 / - / 17.6 / 19.5 %, venus 9.8 / 9.9 / 10.3 / 11.3 %.
 _WARPED_AGREEMENT = 0.10
-_GUIDE_SMOOTHING = 4.0  # σ, pixels of a scale: the guide is its matches filled along the rows, then blurred
+# Side of the box filters, applied twice (about a Gaussian of σ = side / 2.5, at half its cost here): the guide
+# of a scale's next pass (σ ≈ 4 px of the scale; 2 and 1 did worse on the piles and the speed pair, 6 no
+# better), the refinement's start (after a 3 × 3 median) and its window.
+_GUIDE_BOX = 11
+_START_BOX = 5
+_WINDOW_BOX = 7
+
+
+def _twice_boxed(a: NDArray[np.float32], side: int) -> NDArray[np.float32]:
+    return cv2.blur(cv2.blur(a, (side, side)), (side, side))
 
 
 def match_fast(
@@ -61,6 +71,7 @@ def match_fast(
     min_distinctiveness: float = 0.02,
     subpixel: Subpixel = "equiangular",
     left_right_tolerance: int = 1,
+    refine: bool = True,
     speckle_size: int = 0,
     heights: HeightTable | None = None,
     grid_shape: tuple[int, int] = (36, 26),
@@ -93,6 +104,9 @@ def match_fast(
         Fit through the agreement at the peak and its two neighbours.
     left_right_tolerance : int
         Whole pixels: the right pixel a match lands on must match back within this many.
+    refine : bool
+        One gradient (Lucas-Kanade) step of the sub-pixel match on ∇²G values half as wide as the finest
+        operator (see Notes); False keeps the sign matches' sub-pixel fit.
     speckle_size : int
         Drop islands of matches smaller than this many pixels (0 keeps them).
     heights : HeightTable, optional
@@ -122,8 +136,14 @@ def match_fast(
     between the views, which square patches lose; passes on the coarse and middle scales, where they cost
     a sixteenth and a quarter of one at full resolution, let the warp follow such a surface before it
     guides the next scale. The left-right check reads the same correlation sums (see
-    :mod:`binpick.prism._warped`). Compared with :func:`binpick.prism.match` there are no holes searched,
-    no refinement and no background; ``binpick bench stereo`` measures both.
+    :mod:`binpick.prism._warped`). Compared with :func:`binpick.prism.match` there are no rounds, holes
+    searched, fall-back or bring-forward and no background; ``binpick bench stereo`` measures both.
+
+    Sign correlation places a match to a fifth of a pixel or so; ``refine`` then takes one gradient step on
+    the ∇²G values (σ half the finest operator's) from the smoothed sign match, with the right image
+    carried by the match rounded to whole pixels and the rest to first order, no interpolation (vertically
+    too, by the table's offsets). On the five bench piles it takes the median disparity error from 0.23 to
+    0.07 px, the median height error from 1.2 to 0.4 mm (``docs/experiments/stereo_fast.py``).
 
     Examples
     --------
@@ -171,8 +191,12 @@ def match_fast(
             dx = np.rint(field).astype(np.int32)
             dy = _vertical_offsets(vguide, field, factor) if vguide is not None else None
             r = radius if p == 0 else band
+            # The disparity a residual adds to: the warp averaged under the patch (where it steps by a pixel
+            # inside a patch, the peak lies between its two values; the five bench piles' median error
+            # 0.34 -> 0.23 px against dx itself, before the refinement).
+            base = cv2.boxFilter(dx.astype(np.float32), -1, (patch, patch))
             disparity, quality, distinct, valid = warped_peaks(
-                wl, warped_windows(sr, dx, dy, patch, r), dx, r, kind, limits if k == 0 and p == 0 else warped_limits
+                wl, warped_windows(sr, dx, dy, patch, r), base, r, kind, limits if k == 0 and p == 0 else warped_limits
             )
             if not valid.any():
                 reason = "no scale found a distinct correlation peak (no usable texture?)"
@@ -186,9 +210,11 @@ def match_fast(
         disparity = np.where(valid, disparity, np.float32(np.nan))
         quality = np.where(valid, quality, np.float32(0))
         distinct = np.where(valid, distinct, np.float32(np.nan))
-    vertical = np.where(valid, np.float32(0), np.float32(np.nan))
-    if vguide is not None:
-        vertical = np.where(valid, vguide.predict(np.nan_to_num(disparity), 1), np.float32(np.nan))
+    vertical = vguide.predict(np.nan_to_num(disparity), 1) if vguide is not None else None
+    if refine and valid.any():
+        s = sigma_of_width(widths[-1]) / 2.0  # finer than the match's: the step needs the texture's detail
+        disparity = _refined(_log(lf, s), _log(rf, s), disparity, valid, vertical)
+    vertical = np.where(valid, np.float32(0) if vertical is None else vertical, np.float32(np.nan))
     reason = "" if valid.any() else "no match passed the agreement, distinctiveness and left-right tests"
     grid = _grid(disparity, quality, valid, grid_shape)
     return DisparityMap(disparity, vertical.astype(np.float32), quality, valid, reason, grid, distinct)
@@ -196,8 +222,29 @@ def match_fast(
 
 def _guide(disparity: NDArray[np.float32], valid: NDArray[np.bool_]) -> NDArray[np.float32]:
     """The field a scale's next pass, or the next scale, is warped by: the matches filled along the rows, blurred."""
-    r = math.ceil(2.5 * _GUIDE_SMOOTHING)  # cut at 2.5 σ: a smooth field needs no more, and it costs half
-    return cv2.GaussianBlur(fill_nearest(np.nan_to_num(disparity), valid), (2 * r + 1, 2 * r + 1), _GUIDE_SMOOTHING)
+    return _twice_boxed(fill_nearest(np.nan_to_num(disparity), valid), _GUIDE_BOX)
+
+
+def _refined(
+    lg: NDArray[np.float32],
+    rg: NDArray[np.float32],
+    disparity: NDArray[np.float32],
+    valid: NDArray[np.bool_],
+    vertical: NDArray[np.float32] | None,
+) -> NDArray[np.float32]:
+    """One gradient (Lucas-Kanade) step of the sub-pixel match on ∇²G values, horizontal only.
+
+    The sign match is filled and smoothed (a 3 × 3 median, then two 5 × 5 boxes): a step from a noisy match
+    scrambles its window. The right image is carried to that smooth match by a gather to the nearest
+    pixel and the rest to first order (:func:`binpick.prism._lk.rounded_products`: no interpolation), and
+    the match moves by ``-Σ g r / Σ g²`` over a window of two 7 × 7 boxes (about a Gaussian of σ = 3 px);
+    one that lands a pixel or more from the sign match keeps the sign match.
+    """
+    start = fill_nearest(np.nan_to_num(disparity), valid)
+    smooth = _twice_boxed(cv2.medianBlur(start, 3), _START_BOX)
+    gr, gg = rounded_products(lg, rg, smooth, vertical)
+    window = lambda a: _twice_boxed(a, _WINDOW_BOX)  # noqa: E731
+    return rounded_step(smooth, start, valid, window(gr), window(gg))
 
 
 def _checked_passes(passes: tuple[int, ...], n: int) -> tuple[int, ...]:
@@ -215,14 +262,17 @@ def _reduced(image: NDArray[np.float32], factor: int) -> NDArray[np.float32]:
     return cv2.resize(image, (max(1, w // factor), max(1, h // factor)), interpolation=cv2.INTER_AREA)
 
 
-def _signs(image: NDArray[np.float32], sigma: float) -> NDArray[np.bool_]:
-    """Signs of ∇²G with a border of False (:func:`binpick.prism._warped.bordered`).
-
-    A Gaussian blur and the 5-point Laplacian: a third of the cost of the exact separable ∇²G, and its
-    zero crossings up to the Laplacian's discretisation. Cut at 3 σ."""
+def _log(image: NDArray[np.float32], sigma: float) -> NDArray[np.float32]:
+    """∇²G as a Gaussian blur (cut at 3 σ) and the 5-point Laplacian: a third of the cost of the exact
+    separable operator, and its zero crossings up to the Laplacian's discretisation."""
     r = max(1, math.ceil(3.0 * sigma))
-    lap = cv2.Laplacian(cv2.GaussianBlur(image, (2 * r + 1, 2 * r + 1), sigma), cv2.CV_32F)
-    out = np.zeros((lap.shape[0] + 2, lap.shape[1] + 2), np.bool_)  # a border of False (warped_windows)
+    return cv2.Laplacian(cv2.GaussianBlur(image, (2 * r + 1, 2 * r + 1), sigma), cv2.CV_32F)
+
+
+def _signs(image: NDArray[np.float32], sigma: float) -> NDArray[np.bool_]:
+    """Signs of :func:`_log` with a border of False (:func:`binpick.prism._warped.bordered`)."""
+    lap = _log(image, sigma)
+    out = np.zeros((lap.shape[0] + 2, lap.shape[1] + 2), np.bool_)
     np.greater(lap, 0, out=out[1:-1, 1:-1])
     return out
 
