@@ -28,6 +28,7 @@ ROWS: list[tuple[str, dict, float]] = [  # name, match_fast options, fast._WARPE
     ("refine=False", {"refine": False}, 0.10),
     ("passes (1, 1, 1)", {"passes": (1, 1, 1)}, 0.10),
     ("passes (3, 3, 1)", {"passes": (3, 3, 1)}, 0.10),
+    ("passes (3, 2, 1)", {"passes": (3, 2, 1)}, 0.10),
     ("passes (4, 3, 2)", {"passes": (4, 3, 2)}, 0.10),
     ("band 2", {"band": 2}, 0.10),
     ("band 4", {"band": 4}, 0.10),

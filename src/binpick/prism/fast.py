@@ -41,13 +41,13 @@ if TYPE_CHECKING:
 __all__ = ["match_fast"]
 
 # More agreement asked of a match on a warped pair than min_agreement: a warp by a wrong field lines up
-# noise as well as it lines up a surface. Two unrelated textures at 160 x 120 gave 33 / 23 / 13 / 6 % of
-# their pixels a match with +0 / 0.05 / 0.1 / 0.15 (match: 14 %); the speed pair's bad-2 2.1 / 1.9 / 1.9 /
-# 2.3 %, the five bench piles' 17.0 / - / 17.6 / 19.5 %, venus 9.8 / 9.9 / 10.3 / 11.3 %.
+# noise as well as it lines up a surface. On two pairs of unrelated textures (160 x 120) +0 / 0.05 / 0.1 /
+# 0.15 matched 27 / 17 / 9 / 4 % of the pixels (every match false; match: 14 %), the speed pair's bad-2 2.40 /
+# 1.99 / 1.97 / 2.22 %, the five bench piles' 15.2 / 15.3 / 16.1 / 18.2 % (docs/experiments/stereo_fast.py).
 _WARPED_AGREEMENT = 0.10
 # Side of the box filters, applied twice (about a Gaussian of σ = side / 2.5, at half its cost here): the guide
-# of a scale's next pass (σ ≈ 4 px of the scale; 2 and 1 did worse on the piles and the speed pair, 6 no
-# better), the refinement's start (after a 3 × 3 median) and its window.
+# of a scale's next pass (σ ≈ 4 px of the scale: Gaussians of 2 and 1 px did worse on the piles and the
+# speed pair, 6 no better; /tmp), the refinement's start (after a 3 × 3 median) and its window.
 _GUIDE_BOX = 11
 _START_BOX = 5
 _WINDOW_BOX = 7
