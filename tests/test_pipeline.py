@@ -154,6 +154,23 @@ def test_bin_walls_cover_every_cell_that_reaches_past_the_inner_face():
     assert with_bin_walls(elev, None) is elev
 
 
+def test_the_fast_matcher_option_runs_the_pipeline_on_match_fast(lone_torus_640, monkeypatch):
+    called = []
+    fast = bp.prism.match_fast
+
+    def spy(*args, **kwargs):
+        called.append(kwargs.get("heights"))
+        return fast(*args, **kwargs)
+
+    monkeypatch.setattr(bp.prism, "match_fast", spy)
+    monkeypatch.setattr(bp.prism, "match", lambda *a, **k: pytest.fail("the full matcher ran"))
+    result = bp.pipeline.run(lone_torus_640, Config().replace(**{"stereo.matcher": "fast"}))
+    assert called and called[-1] is not None  # with the height table's vertical offsets
+    assert result.ok, result.reason
+    with pytest.raises(InputError, match=r"stereo\.matcher must be one of full, fast"):
+        Config().replace(**{"stereo.matcher": "sgbm"})
+
+
 def test_the_bin_backdrop_option_matches_with_the_bin(lone_torus_640, monkeypatch):
     seen = []
     match = bp.prism.match

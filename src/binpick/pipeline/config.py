@@ -50,6 +50,11 @@ class StereoConfig:
     ``binpick.prism.match``'s default (8, or 0 when the bin is the backdrop)."""
     grid_step: float = 2.0
     """Spacing of the elevation map's world XY grid, mm."""
+    matcher: str = "full"
+    """``"full"``: ``binpick.prism.match`` (rounds, hole search, the bin as backdrop); ``"fast"``:
+    ``binpick.prism.match_fast``, the paper's core alone in a third to a tenth of the time, with bad-2 13–19 %
+    on the bench piles where the full matcher has 0.6–1.1 given the bin (``rounds``, ``guide_rounds`` and
+    ``bin_backdrop`` do not apply to it)."""
     bin_backdrop: bool = True
     """Match with the bin's disparity as what nothing lies behind, when the bundle knows the bin
     (``meta['bin']``) and the right camera (``binpick.prism.bin_disparity``): the pixels on the bin's floor,
@@ -58,6 +63,7 @@ class StereoConfig:
     bin is matched without it."""
 
     def __post_init__(self) -> None:
+        _choice("stereo.matcher", self.matcher, ("full", "fast"))
         if self.rounds is not None and self.rounds < 1:
             msg = f"stereo.rounds must be at least 1, got {self.rounds}"
             raise InputError(msg)

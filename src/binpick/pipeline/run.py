@@ -199,18 +199,24 @@ def run(
         dmax = cfg.stereo.max_disparity if cfg.stereo.max_disparity is not None else hi
         bin_spec = scene.meta.get("bin")
         backdrop = None
-        if cfg.stereo.bin_backdrop and bin_spec and "stereo/right" in scene.cameras:
+        if cfg.stereo.matcher == "full" and cfg.stereo.bin_backdrop and bin_spec and "stereo/right" in scene.cameras:
             backdrop = prism.bin_disparity(left, scene.cameras["stereo/right"], bin_spec)
-        disp = prism.match(
-            scene.images["stereo/left"],
-            scene.images["stereo/right"],
-            min_disparity=dmin,
-            max_disparity=dmax,
-            heights=tables.heights,
-            rounds=cfg.stereo.rounds,
-            guide_rounds=cfg.stereo.guide_rounds,
-            background=backdrop,
-        )
+        if cfg.stereo.matcher == "fast":
+            disp = prism.match_fast(
+                scene.images["stereo/left"], scene.images["stereo/right"], min_disparity=dmin, max_disparity=dmax,
+                heights=tables.heights,
+            )
+        else:
+            disp = prism.match(
+                scene.images["stereo/left"],
+                scene.images["stereo/right"],
+                min_disparity=dmin,
+                max_disparity=dmax,
+                heights=tables.heights,
+                rounds=cfg.stereo.rounds,
+                guide_rounds=cfg.stereo.guide_rounds,
+                background=backdrop,
+            )
         t1 = time.perf_counter()
         elev = tables.heights.elevation(disp, grid_step=cfg.stereo.grid_step, camera=left)
         return disp, elev, t1 - t0, time.perf_counter() - t1

@@ -3,9 +3,9 @@
 :func:`match_fast` keeps what the paper's PRISM did — ∇²G at three scales, the signs matched by
 binary correlation of patches, the coarse scale searching the whole range and guiding the finer ones,
 a quality for every match — and spends its time only on that. Where :func:`binpick.prism.match` adds
-rounds of warped matching, hole searches, the intensities' fall-back and bring-forward and a gradient
-refinement (each a few tens of milliseconds on a 640 × 480 pair), :func:`match_fast` matches each scale
-in a few passes of one kernel (:mod:`binpick.prism._warped`) and stops.
+rounds of warped matching, hole searches, the intensities' fall-back and bring-forward and four gradient
+iterations (each a few tens of milliseconds on a 640 × 480 pair), :func:`match_fast` matches each scale
+in a few passes of one kernel (:mod:`binpick.prism._warped`) and takes one gradient step.
 """
 
 from __future__ import annotations
@@ -131,19 +131,21 @@ def match_fast(
     ``g`` (the middle of the range on the coarsest scale's first pass, the coarser scale's answer on a
     finer scale's first, the scale's own answer after that), so that ``right(u - g, v)`` lines up with
     ``left(u, v)`` and every pixel searches the same residuals; the disparity is the residual plus ``g``
-    where the right pixel lands. The field is the matches filled along their rows and blurred (σ = 2 px of
-    the scale). Warping the signs by the field undoes the shear and stretch of a surface slanted in depth
-    between the views, which square patches lose; passes on the coarse and middle scales, where they cost
-    a sixteenth and a quarter of one at full resolution, let the warp follow such a surface before it
-    guides the next scale. The left-right check reads the same correlation sums (see
+    averaged under the patch, where the right pixel lands. The field is the matches filled along their
+    rows and blurred (two 11-pixel boxes, about a Gaussian of σ = 4 px of the scale). Warping the signs by
+    the field undoes the shear and stretch of a surface slanted in depth between the views, which square
+    patches lose; passes on the coarse and middle scales, where they cost a sixteenth and a quarter of one
+    at full resolution, let the warp follow such a surface before it guides the next scale. The left-right
+    check reads the same correlation sums (see
     :mod:`binpick.prism._warped`). Compared with :func:`binpick.prism.match` there are no rounds, holes
     searched, fall-back or bring-forward and no background; ``binpick bench stereo`` measures both.
 
     Sign correlation places a match to a fifth of a pixel or so; ``refine`` then takes one gradient step on
     the ∇²G values (σ half the finest operator's) from the smoothed sign match, with the right image
     carried by the match rounded to whole pixels and the rest to first order, no interpolation (vertically
-    too, by the table's offsets). On the five bench piles it takes the median disparity error from 0.23 to
-    0.07 px, the median height error from 1.2 to 0.4 mm (``docs/experiments/stereo_fast.py``).
+    too, by the table's offsets). On the five bench piles it takes the median height error from 1.25 to
+    0.42 mm (``docs/experiments/stereo_fast.py``; on three of them the median disparity error 0.23 -> 0.07
+    px, /tmp).
 
     Examples
     --------
@@ -192,8 +194,8 @@ def match_fast(
             dy = _vertical_offsets(vguide, field, factor) if vguide is not None else None
             r = radius if p == 0 else band
             # The disparity a residual adds to: the warp averaged under the patch (where it steps by a pixel
-            # inside a patch, the peak lies between its two values; the five bench piles' median error
-            # 0.34 -> 0.23 px against dx itself, before the refinement).
+            # inside a patch, the peak lies between its two values; three bench piles' median error
+            # 0.34 -> 0.23 px against dx itself, before the refinement; /tmp).
             base = cv2.boxFilter(dx.astype(np.float32), -1, (patch, patch))
             disparity, quality, distinct, valid = warped_peaks(
                 wl, warped_windows(sr, dx, dy, patch, r), base, r, kind, limits if k == 0 and p == 0 else warped_limits
