@@ -3,6 +3,7 @@
 * :func:`random_dot_pair` — a random-dot left image and the right image warped by a known smooth
   disparity and vertical-offset field (sub-pixel, cubic interpolation of one continuous texture).
 * :func:`plate_case` — a plate pair, its truth and the height table of four other plates.
+* :func:`swapped_errors` — how a matcher's maps of the swapped and the mirrored pair agree with its own.
 * :func:`plate_rig` / :func:`render_plate` — two pinhole cameras about 1 m above a flat plate, about
   150 mm apart, slightly verged (optionally rolled and distorted), and a projector throwing a random
   texture onto the plate; each image is rendered analytically (ray ∩ plane z = h, then the projector's
@@ -229,3 +230,29 @@ def plate_case(rig: PlateRig, z: float = 60.0) -> tuple:
     left, right = render_plate(rig, z, seed=9)
     td, _ = plate_disparity(rig, z)
     return left, right, td, np.full(td.shape, z), table
+
+
+def swapped_errors(match: Callable[..., object], left: np.ndarray, right: np.ndarray, dm: object,
+                   dmax: int) -> tuple[float, float, float, float, float]:
+    """A matcher run on the pair swapped (right as left: negative disparities) and on it swapped and
+    mirrored (a normal pair again), read at the right pixel each of ``dm``'s matches lands on.
+
+    Returns
+    -------
+    found, negated, mirrored, back_median, mirror_median : float
+        The share of ``dm``'s matches both runs find; the median of ``|back + d|`` and of ``|mirrored - d|``
+        there, px; the two runs' median disparities.
+    """
+    back = match(right, left, min_disparity=-dmax, max_disparity=0)
+    mirror = match(right[:, ::-1], left[:, ::-1], min_disparity=0, max_disparity=dmax)
+    mirrored = mirror.disparity[:, ::-1]
+    w = left.shape[1]
+    v, u = np.nonzero(dm.valid)
+    ur = np.rint(u - dm.disparity[v, u]).astype(int)
+    inside = (ur >= 0) & (ur < w)
+    v, u, ur = v[inside], u[inside], ur[inside]
+    d = dm.disparity[v, u]
+    neg, pos = back.disparity[v, ur], mirrored[v, ur]
+    ok = np.isfinite(neg) & np.isfinite(pos)
+    return (float(ok.mean()), float(np.median(np.abs(neg[ok] + d[ok]))), float(np.median(np.abs(pos[ok] - d[ok]))),
+            float(np.nanmedian(back.disparity)), float(np.nanmedian(mirror.disparity)))

@@ -154,15 +154,21 @@ def test_bin_walls_cover_every_cell_that_reaches_past_the_inner_face():
     assert with_bin_walls(elev, None) is elev
 
 
-def test_the_fast_matcher_option_runs_the_pipeline_on_match_fast(lone_torus_640, monkeypatch):
-    called = []
-    fast = bp.prism.match_fast
+def _spied(monkeypatch, name: str, key: str) -> list:
+    """``bp.prism.<name>`` replaced by itself noting each call's keyword ``key``."""
+    seen = []
+    real = getattr(bp.prism, name)
 
     def spy(*args, **kwargs):
-        called.append(kwargs.get("heights"))
-        return fast(*args, **kwargs)
+        seen.append(kwargs.get(key))
+        return real(*args, **kwargs)
 
-    monkeypatch.setattr(bp.prism, "match_fast", spy)
+    monkeypatch.setattr(bp.prism, name, spy)
+    return seen
+
+
+def test_the_fast_matcher_option_runs_the_pipeline_on_match_fast(lone_torus_640, monkeypatch):
+    called = _spied(monkeypatch, "match_fast", "heights")
     monkeypatch.setattr(bp.prism, "match", lambda *a, **k: pytest.fail("the full matcher ran"))
     result = bp.pipeline.run(lone_torus_640, Config().replace(**{"stereo.matcher": "fast"}))
     assert called and called[-1] is not None  # with the height table's vertical offsets
@@ -172,14 +178,7 @@ def test_the_fast_matcher_option_runs_the_pipeline_on_match_fast(lone_torus_640,
 
 
 def test_the_bin_backdrop_option_matches_with_the_bin(lone_torus_640, monkeypatch):
-    seen = []
-    match = bp.prism.match
-
-    def spy(*args, **kwargs):
-        seen.append(kwargs.get("background"))
-        return match(*args, **kwargs)
-
-    monkeypatch.setattr(bp.prism, "match", spy)
+    seen = _spied(monkeypatch, "match", "background")
     result = bp.pipeline.run(lone_torus_640)  # on by default
     assert result.ok, result.reason
     backdrop = seen[-1]

@@ -7,7 +7,7 @@ import pytest
 from scipy import ndimage
 
 import binpick as bp
-from _synthetic_stereo import plate_case, plate_rig, random_dot_pair, slanted_field, wall_field
+from _synthetic_stereo import plate_case, plate_rig, random_dot_pair, slanted_field, swapped_errors, wall_field
 from binpick.bench.stereo import _speed_pair, bad2_pct
 from binpick.errors import InputError
 from binpick.prism._kernels import EQUIANGULAR, PARABOLA
@@ -179,22 +179,11 @@ def test_a_wall_between_a_floor_and_a_rim_is_matched() -> None:
 
 
 def test_swapping_the_pair_negates_disparity(dots) -> None:
+    # right as left: the right view's disparity, negative; mirrored and swapped: the same, positive
     left, right, _, dm = dots
-    back = bp.prism.match_fast(right, left, min_disparity=-16, max_disparity=0)
-    mirror = bp.prism.match_fast(right[:, ::-1], left[:, ::-1], min_disparity=0, max_disparity=16)
-    mirrored = mirror.disparity[:, ::-1]
-    w = left.shape[1]
-    v, u = np.nonzero(dm.valid)
-    ur = np.rint(u - dm.disparity[v, u]).astype(int)
-    inside = (ur >= 0) & (ur < w)
-    v, u, ur = v[inside], u[inside], ur[inside]
-    d = dm.disparity[v, u]
-    neg, pos = back.disparity[v, ur], mirrored[v, ur]
-    ok = np.isfinite(neg) & np.isfinite(pos)
-    assert ok.mean() > 0.85
-    assert np.median(np.abs(neg[ok] + d[ok])) < 0.2
-    assert np.median(np.abs(pos[ok] - d[ok])) < 0.2
-    assert np.nanmedian(back.disparity) < 0 < np.nanmedian(mirror.disparity)
+    found, negated, mirrored, back, mirror = swapped_errors(bp.prism.match_fast, left, right, dm, 16)
+    assert found > 0.85 and negated < 0.2 and mirrored < 0.2
+    assert back < 0 < mirror
 
 
 def test_a_raw_plate_pair_is_matched_at_its_tables_vertical_offsets() -> None:

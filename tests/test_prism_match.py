@@ -8,7 +8,14 @@ import numpy as np
 import pytest
 
 import binpick as bp
-from _synthetic_stereo import bright_box_pair, random_dot_pair, slanted_field, wall_field, wide_wall_field
+from _synthetic_stereo import (
+    bright_box_pair,
+    random_dot_pair,
+    slanted_field,
+    swapped_errors,
+    wall_field,
+    wide_wall_field,
+)
 from binpick.errors import InputError
 
 MIDDLEBURY = Path(__file__).resolve().parents[2] / "shared" / "data" / "middlebury2001"
@@ -135,24 +142,11 @@ def test_wall_matches_settle(seed: int) -> None:
 
 
 def test_swapping_the_pair_negates_disparity(dots) -> None:
+    # right as left: the right view's disparity, negative; mirrored and swapped: the same, positive
     left, right, _, _, dm = dots
-    # Right as left, without mirroring: the disparity of the right view, negative.
-    back = bp.prism.match(right, left, min_disparity=-16, max_disparity=0)
-    # Mirrored and swapped: a normal pair again, the same disparity, positive.
-    mirror = bp.prism.match(right[:, ::-1], left[:, ::-1], min_disparity=0, max_disparity=16)
-    mirrored = mirror.disparity[:, ::-1]
-    w = left.shape[1]
-    v, u = np.nonzero(dm.valid)
-    ur = np.rint(u - dm.disparity[v, u]).astype(int)
-    inside = (ur >= 0) & (ur < w)
-    v, u, ur = v[inside], u[inside], ur[inside]
-    d = dm.disparity[v, u]
-    neg, pos = back.disparity[v, ur], mirrored[v, ur]
-    ok = np.isfinite(neg) & np.isfinite(pos)
-    assert ok.mean() > 0.85
-    assert np.median(np.abs(neg[ok] + d[ok])) < 0.1
-    assert np.median(np.abs(pos[ok] - d[ok])) < 0.1
-    assert np.nanmedian(back.disparity) < 0 < np.nanmedian(mirror.disparity)
+    found, negated, mirrored, back, mirror = swapped_errors(bp.prism.match, left, right, dm, 16)
+    assert found > 0.85 and negated < 0.1 and mirrored < 0.1
+    assert back < 0 < mirror
 
 
 def test_fill_gives_every_pixel(dots) -> None:
