@@ -374,7 +374,9 @@ def _peaks_rows(left, right, base, radius, kind, limits, v0, v1, o_d, o_q, o_s, 
                 other[u] = min(other[u], c) if local else other[u]
         cmv[:] = -1
         cpv[:] = -1
-        for k in range(n):  # the peak's neighbours (rows 0 and n + 1 beyond the band)
+        # The peak's neighbours (rows 0 and n + 1 beyond the band). A select of a value at one residual
+        # vectorises only as a max with it (the array starts below every value).
+        for k in range(n):
             s = sums[1 + k, pad : pad + w]
             kk = np.int16(k)
             for u in range(w):
@@ -389,7 +391,6 @@ def _peaks_rows(left, right, base, radius, kind, limits, v0, v1, o_d, o_q, o_s, 
                 cp = cpv[u]
                 cpv[u] = max(cp, s[u]) if kd == np.int16(1) else cp
         bv = base[v]
-        # A select of the shifted row's value vectorises only as a max with the one value that is taken.
         for u in range(w):  # at the pixel each match lands on (u - r): its back match and base, gathered
             land = u - np.int32(kbest[u]) + radius
             kland[u] = kback[pad + land]
