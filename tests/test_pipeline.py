@@ -168,10 +168,13 @@ def _spied(monkeypatch, name: str, key: str) -> list:
 
 
 def test_the_fast_matcher_option_runs_the_pipeline_on_match_fast(lone_torus_640, monkeypatch):
-    called = _spied(monkeypatch, "match_fast", "heights")
+    heights = _spied(monkeypatch, "match_fast", "heights")
     monkeypatch.setattr(bp.prism, "match", lambda *a, **k: pytest.fail("the full matcher ran"))
     result = bp.pipeline.run(lone_torus_640, Config().replace(**{"stereo.matcher": "fast"}))
-    assert called and called[-1] is not None  # with the height table's vertical offsets
+    assert heights and heights[-1] is not None  # with the height table's vertical offsets
+    backdrops = _spied(monkeypatch, "match_fast", "background")
+    bp.pipeline.run(lone_torus_640, Config().replace(**{"stereo.matcher": "fast"}))
+    assert backdrops[-1] is not None  # and the bin, as the full matcher takes it
     assert result.ok, result.reason
     with pytest.raises(InputError, match=r"stereo\.matcher must be one of full, fast"):
         Config().replace(**{"stereo.matcher": "sgbm"})

@@ -7,7 +7,15 @@ import pytest
 from scipy import ndimage
 
 import binpick as bp
-from _synthetic_stereo import plate_case, plate_rig, random_dot_pair, slanted_field, swapped_errors, wall_field
+from _synthetic_stereo import (
+    plate_case,
+    plate_rig,
+    random_dot_pair,
+    slanted_field,
+    swapped_errors,
+    wall_field,
+    wide_wall_field,
+)
 from binpick.bench.stereo import _speed_pair, bad2_pct
 from binpick.errors import InputError
 from binpick.prism._kernels import EQUIANGULAR, PARABOLA
@@ -176,6 +184,35 @@ def test_a_wall_between_a_floor_and_a_rim_is_matched() -> None:
     dm = bp.prism.match_fast(left, right, min_disparity=0, max_disparity=40)
     m = _interior(d.shape)
     assert np.mean(np.abs(dm.disparity[m] - d[m]) <= 2.0) > 0.8
+
+
+def test_a_background_brings_a_wall_in_and_a_loose_one_does_no_harm() -> None:
+    # Measured before writing the test: the wide wall within 1 px 0.79/0.96/0.97 without, 0.99/0.98/0.99
+    # with the true field as the background; with one 6 px below it, the whole pair 0.754/0.755/0.760
+    # (0.648/0.756/0.761 without).
+    gains, loose = [], []
+    for seed in (0, 1, 2):
+        left, right, d, _ = random_dot_pair((240, 320), seed=seed, vertical=False, field=wide_wall_field)
+        wall = np.zeros(d.shape, bool)
+        wall[12:-12, 102:178] = True
+        within = {}
+        for offset in (None, 0.0, -6.0):  # no background, the true field, the true field 6 px below
+            dm = bp.prism.match_fast(
+                left, right, min_disparity=0, max_disparity=80, background=None if offset is None else d + offset
+            )
+            within[offset] = dm.valid & (np.abs(dm.disparity - d) <= 1.0)
+        gains.append(within[0.0][wall].mean() - within[None][wall].mean())
+        loose.append(within[-6.0].mean() - within[None].mean())
+    assert np.mean(gains) > 0.04, f"wall gains {gains}"
+    assert min(loose) > -0.01, f"a background 6 px below the scene changed the map by {loose}"
+
+
+def test_a_bad_background_is_refused(dots) -> None:
+    left, right = dots[0], dots[1]
+    with pytest.raises(InputError, match="background disparity"):
+        bp.prism.match_fast(left, right, background=np.zeros((5, 5)))
+    with pytest.raises(InputError, match="infinite"):
+        bp.prism.match_fast(left, right, background=np.full(left.shape, np.inf))
 
 
 def test_swapping_the_pair_negates_disparity(dots) -> None:

@@ -23,7 +23,8 @@ peers), ``prism_filled`` (the same with ``fill=True``: every pixel gets a dispar
 (one round of the warped match, ``rounds=1``: what growing matches into slanted surfaces costs and gives;
 speed and ``sim/...`` cases), ``prism_fast`` (:func:`binpick.prism.match_fast`'s defaults: the paper's core in
 a few passes of one kernel per scale and one gradient step; on the simulated piles raw, with the height tables),
-``prism_fast_signs`` (the same without the gradient step, ``refine=False``), ``prism_bin``
+``prism_fast_signs`` (the same without the gradient step, ``refine=False``), ``prism_fast_bin`` (``sim/...``
+only: ``prism_fast`` with the bin's disparity as ``background``), ``prism_bin``
 (``sim/...`` only: the defaults with the bin's disparity as ``background``, :func:`binpick.prism.bin_disparity`),
 ``prism_rectified`` (``sim/...`` only: the defaults on the pair rectified for the peers, as they see it, mapped
 back as theirs are), ``prism_vertical1`` (speed only: a vertical search of 1 px), ``opencv_bm`` (block 15) and
@@ -114,10 +115,13 @@ def _prism(
     return run
 
 
-def _prism_fast(table: HeightTable | None = None, *, refine: bool = True) -> Callable[..., NDArray[np.float32]]:
+def _prism_fast(
+    table: HeightTable | None = None, *, refine: bool = True, background: NDArray[np.float32] | None = None
+) -> Callable[..., NDArray[np.float32]]:
     def run(left: ArrayLike, right: ArrayLike, *, min_disparity: int, max_disparity: int) -> NDArray[np.float32]:
         dm = match_fast(
-            left, right, min_disparity=min_disparity, max_disparity=max_disparity, heights=table, refine=refine
+            left, right, min_disparity=min_disparity, max_disparity=max_disparity, heights=table, refine=refine,
+            background=background,
         )
         return dm.disparity  # NaN where not valid
 
@@ -427,6 +431,7 @@ def pile_records(
     }
     if backdrop is not None:
         methods["prism_bin"] = _prism(False, vertical_range, table, background=np.asarray(backdrop))
+        methods["prism_fast_bin"] = _prism_fast(table, background=np.asarray(backdrop))
     rect = Rectification(*cameras) if cameras is not None else None
     if rect is not None:
         methods["prism_rectified"] = _prism(False, 0)

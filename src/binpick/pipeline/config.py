@@ -51,10 +51,10 @@ class StereoConfig:
     grid_step: float = 2.0
     """Spacing of the elevation map's world XY grid, mm."""
     matcher: str = "full"
-    """``"full"``: ``binpick.prism.match`` (rounds, hole search, the bin as backdrop); ``"fast"``:
-    ``binpick.prism.match_fast``, the paper's core alone in a third to a tenth of the time, with bad-2 13–19 %
-    on the bench piles where the full matcher has 0.6–1.1 given the bin (``rounds``, ``guide_rounds`` and
-    ``bin_backdrop`` do not apply to it)."""
+    """``"full"``: ``binpick.prism.match`` (rounds, hole search, fall-back, bring-forward); ``"fast"``:
+    ``binpick.prism.match_fast``, the paper's core alone in a third to a tenth of the time, with bad-2 7–8 %
+    on the bench piles given the bin where the full matcher has 0.6–1.1 (``rounds`` and ``guide_rounds`` do
+    not apply to it)."""
     bin_backdrop: bool = True
     """Match with the bin's disparity as what nothing lies behind, when the bundle knows the bin
     (``meta['bin']``) and the right camera (``binpick.prism.bin_disparity``): the pixels on the bin's floor,

@@ -199,12 +199,12 @@ def run(
         dmax = cfg.stereo.max_disparity if cfg.stereo.max_disparity is not None else hi
         bin_spec = scene.meta.get("bin")
         backdrop = None
-        if cfg.stereo.matcher == "full" and cfg.stereo.bin_backdrop and bin_spec and "stereo/right" in scene.cameras:
+        if cfg.stereo.bin_backdrop and bin_spec and "stereo/right" in scene.cameras:
             backdrop = prism.bin_disparity(left, scene.cameras["stereo/right"], bin_spec)
         if cfg.stereo.matcher == "fast":
             disp = prism.match_fast(
                 scene.images["stereo/left"], scene.images["stereo/right"], min_disparity=dmin, max_disparity=dmax,
-                heights=tables.heights,
+                heights=tables.heights, background=backdrop,
             )
         else:
             disp = prism.match(

@@ -27,8 +27,10 @@ from binpick.prism.maps import DisparityMap
 from binpick.prism.matching import (
     Subpixel,
     _all_invalid,
+    _backdrop,
     _checked_pair,
     _grid,
+    _not_behind,
     _speckles,
     _texture_reason,
     _vertical_guide,
@@ -75,6 +77,7 @@ def match_fast(
     speckle_size: int = 0,
     heights: HeightTable | None = None,
     grid_shape: tuple[int, int] = (36, 26),
+    background: ArrayLike | None = None,
 ) -> DisparityMap:
     """Dense disparity by ∇²G sign correlation, coarse guiding fine, in a few passes per scale.
 
@@ -113,6 +116,13 @@ def match_fast(
         Calibration tables of the pair; their vertical table gives each pixel's vertical offset.
     grid_shape : (int, int)
         Cells ``(nx, ny)`` of the coarse grid output.
+    background : (H, W) array_like, optional
+        Disparity of what nothing in the scene lies behind, pixels, NaN where unknown — a calibrated bin
+        (:func:`binpick.prism.bin_disparity`). The coarsest scale's first pass then searches in front of it,
+        every guide is raised to it where it lies behind it by more than a pixel of its scale, and the
+        finest scale is matched once more on the right signs warped by it (±2 px), a match within 1 px of it
+        taking the pixel. On the five bench piles bad-2 16.1 -> 7.7 % (``binpick bench stereo``,
+        ``prism_fast_bin``).
 
     Returns
     -------
@@ -123,7 +133,8 @@ def match_fast(
     Raises
     ------
     InputError
-        As :func:`binpick.prism.match`, and ``passes`` not one whole number >= 1 per width.
+        As :func:`binpick.prism.match`, and ``passes`` not one whole number >= 1 per width; a background of
+        another size or with infinite entries.
 
     Notes
     -----
@@ -138,7 +149,7 @@ def match_fast(
     at full resolution, let the warp follow such a surface before it guides the next scale. The left-right
     check reads the same correlation sums (see
     :mod:`binpick.prism._warped`). Compared with :func:`binpick.prism.match` there are no rounds, holes
-    searched, fall-back or bring-forward and no background; ``binpick bench stereo`` measures both.
+    searched, fall-back or bring-forward; ``binpick bench stereo`` measures both.
 
     Sign correlation places a match to a fifth of a pixel or so; ``refine`` then takes one gradient step on
     the ∇²G values (σ half the finest operator's) from the smoothed sign match, with the right image
@@ -169,6 +180,7 @@ def match_fast(
     if (reason := _texture_reason(lf, rf)) is not None:
         return _all_invalid((h, w), reason, grid_shape)
     vguide = _vertical_guide(heights, (h, w)) if heights is not None else None
+    backdrop = _backdrop(background, (h, w)) if background is not None else None
     kind = EQUIANGULAR if subpixel == "equiangular" else PARABOLA
     dmin, dmax = int(min_disparity), int(max_disparity)
     guide: NDArray[np.float32] | None = None  # full-resolution disparity of the last scale, its pixels
@@ -182,10 +194,14 @@ def match_fast(
         lo_all, hi_all = math.floor(dmin / factor) - 1, math.ceil(dmax / factor) + 1
         limits = (min_agreement, min_distinctiveness, lo_all + 1, hi_all - 1, int(left_right_tolerance))
         warped_limits = (min_agreement + _WARPED_AGREEMENT, *limits[1:])
+        level_backdrop = backdrop.at(shape, factor) if backdrop is not None else None
         if guide is None:  # the whole range, as residuals around its middle
             mid = (lo_all + hi_all) // 2
             radius = max(mid - lo_all, hi_all - mid)
             field = np.full(shape, float(mid), np.float32)
+            if level_backdrop is not None:  # in front of the backdrop, where it is known
+                bd, seen, _ = level_backdrop
+                field = np.where(seen, bd + np.float32(radius - 1), field).astype(np.float32)
         else:
             field = cv2.resize(guide, (shape[1], shape[0]), interpolation=cv2.INTER_LINEAR) * np.float32(prev / factor)
             radius = band
@@ -203,8 +219,15 @@ def match_fast(
             if not valid.any():
                 reason = "no scale found a distinct correlation peak (no usable texture?)"
                 return _all_invalid((h, w), reason, grid_shape)
+            if level_backdrop is not None and k == len(widths) - 1 and p == passes[k] - 1:
+                disparity, quality, distinct, valid = _settled(
+                    (disparity, quality, distinct, valid), wl, sr, field, level_backdrop, dy, patch, kind,
+                    warped_limits,
+                )
             if p < passes[k] - 1 or k < len(widths) - 1:
                 field = _guide(disparity, valid)
+                if level_backdrop is not None:
+                    field = _not_behind(field, level_backdrop)
         guide, prev = field, factor
     if speckle_size > 0:
         dropped = _speckles(disparity, valid, int(speckle_size))
@@ -220,6 +243,28 @@ def match_fast(
     reason = "" if valid.any() else "no match passed the agreement, distinctiveness and left-right tests"
     grid = _grid(disparity, quality, valid, grid_shape)
     return DisparityMap(disparity, vertical.astype(np.float32), quality, valid, reason, grid, distinct)
+
+
+def _settled(
+    found: tuple[NDArray[np.float32], NDArray[np.float32], NDArray[np.float32], NDArray[np.bool_]],
+    wl: NDArray[np.unsignedinteger],
+    sr: NDArray[np.bool_],
+    field: NDArray[np.float32],
+    backdrop: tuple[NDArray[np.float32], NDArray[np.bool_], int],
+    dy: NDArray[np.int32] | None,
+    patch: int,
+    kind: int,
+    limits: tuple[float, float, float, float, int],
+) -> tuple[NDArray[np.float32], NDArray[np.float32], NDArray[np.float32], NDArray[np.bool_]]:
+    """The finest scale matched once more on the right signs warped by the backdrop (±2 px): a match within
+    1 px of it replaces the pixel's (``found``: disparity, quality, distinctiveness, validity). The vertical
+    offsets ``dy`` are the last pass's: they change by a small fraction of a pixel per pixel of disparity."""
+    bd, seen, _ = backdrop
+    dx = np.rint(np.where(seen, bd, field)).astype(np.int32)
+    base = cv2.boxFilter(dx.astype(np.float32), -1, (patch, patch))
+    d, q, s, v = warped_peaks(wl, warped_windows(sr, dx, dy, patch, 2), base, 2, kind, limits)
+    on = v & seen & (np.abs(d - bd) <= 1.0)
+    return tuple(np.where(on, new, old) for new, old in zip((d, q, s, on), found, strict=True))  # type: ignore[return-value]
 
 
 def _guide(disparity: NDArray[np.float32], valid: NDArray[np.bool_]) -> NDArray[np.float32]:
