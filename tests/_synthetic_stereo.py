@@ -4,6 +4,7 @@
   disparity and vertical-offset field (sub-pixel, cubic interpolation of one continuous texture).
 * :func:`plate_case` — a plate pair, its truth and the height table of four other plates.
 * :func:`swapped_errors` — how a matcher's maps of the swapped and the mirrored pair agree with its own.
+* :func:`background_gains` — what a background gives a matcher on a wide wall, and what a loose one costs.
 * :func:`plate_rig` / :func:`render_plate` — two pinhole cameras about 1 m above a flat plate, about
   150 mm apart, slightly verged (optionally rolled and distorted), and a projector throwing a random
   texture onto the plate; each image is rendered analytically (ray ∩ plane z = h, then the projector's
@@ -256,3 +257,21 @@ def swapped_errors(match: Callable[..., object], left: np.ndarray, right: np.nda
     ok = np.isfinite(neg) & np.isfinite(pos)
     return (float(ok.mean()), float(np.median(np.abs(neg[ok] + d[ok]))), float(np.median(np.abs(pos[ok] - d[ok]))),
             float(np.nanmedian(back.disparity)), float(np.nanmedian(mirror.disparity)))
+
+
+def background_gains(match: Callable[..., object], seeds: tuple[int, ...] = (0, 1, 2)) -> tuple[list, list]:
+    """``match(left, right, background)`` on :func:`wide_wall_field` pairs (240 × 320) without a background,
+    with the true field and with it 6 px below: the gain of the wall's pixels within 1 px with the true
+    field, and the change of the whole pair's with the loose one, one per seed."""
+    gains, loose = [], []
+    for seed in seeds:
+        left, right, d, _ = random_dot_pair((240, 320), seed=seed, vertical=False, field=wide_wall_field)
+        wall = np.zeros(d.shape, bool)
+        wall[12:-12, 102:178] = True
+        within = {}
+        for offset in (None, 0.0, -6.0):
+            dm = match(left, right, None if offset is None else d + offset)
+            within[offset] = dm.valid & (np.abs(dm.disparity - d) <= 1.0)
+        gains.append(float(within[0.0][wall].mean() - within[None][wall].mean()))
+        loose.append(float(within[-6.0].mean() - within[None].mean()))
+    return gains, loose

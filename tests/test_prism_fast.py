@@ -8,13 +8,13 @@ from scipy import ndimage
 
 import binpick as bp
 from _synthetic_stereo import (
+    background_gains,
     plate_case,
     plate_rig,
     random_dot_pair,
     slanted_field,
     swapped_errors,
     wall_field,
-    wide_wall_field,
 )
 from binpick.bench.stereo import _speed_pair, bad2_pct
 from binpick.errors import InputError
@@ -190,19 +190,11 @@ def test_a_background_brings_a_wall_in_and_a_loose_one_does_no_harm() -> None:
     # Measured before writing the test: the wide wall within 1 px 0.79/0.96/0.97 without, 0.99/0.98/0.99
     # with the true field as the background; with one 6 px below it, the whole pair 0.754/0.755/0.760
     # (0.648/0.756/0.761 without).
-    gains, loose = [], []
-    for seed in (0, 1, 2):
-        left, right, d, _ = random_dot_pair((240, 320), seed=seed, vertical=False, field=wide_wall_field)
-        wall = np.zeros(d.shape, bool)
-        wall[12:-12, 102:178] = True
-        within = {}
-        for offset in (None, 0.0, -6.0):  # no background, the true field, the true field 6 px below
-            dm = bp.prism.match_fast(
-                left, right, min_disparity=0, max_disparity=80, background=None if offset is None else d + offset
-            )
-            within[offset] = dm.valid & (np.abs(dm.disparity - d) <= 1.0)
-        gains.append(within[0.0][wall].mean() - within[None][wall].mean())
-        loose.append(within[-6.0].mean() - within[None].mean())
+    gains, loose = background_gains(
+        lambda left, right, background: bp.prism.match_fast(
+            left, right, min_disparity=0, max_disparity=80, background=background
+        )
+    )
     assert np.mean(gains) > 0.04, f"wall gains {gains}"
     assert min(loose) > -0.01, f"a background 6 px below the scene changed the map by {loose}"
 
@@ -258,23 +250,6 @@ def test_bad_options(dots, kwargs: dict, words: str) -> None:
     left, right = dots[0], dots[1]
     with pytest.raises(InputError, match=words):
         bp.prism.match_fast(left, right, **kwargs)
-
-
-def test_bad_images(dots) -> None:
-    left, right = dots[0], dots[1]
-    with pytest.raises(InputError, match="differ in size"):
-        bp.prism.match_fast(left, right[:, :-1])
-    bad = left.copy()
-    bad[3, 4] = np.nan
-    with pytest.raises(InputError, match="non-finite"):
-        bp.prism.match_fast(bad, right)
-
-
-@pytest.mark.parametrize("value", [0, 128])
-def test_textureless_pair_gives_all_invalid_with_reason(value: int) -> None:
-    flat = np.full((60, 80), value, np.uint8)
-    dm = bp.prism.match_fast(flat, flat, min_disparity=0, max_disparity=16)
-    assert not dm.valid.any() and np.isnan(dm.disparity).all() and "textureless" in dm.reason
 
 
 def test_unrelated_textures_find_few_matches() -> None:

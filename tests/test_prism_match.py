@@ -9,6 +9,7 @@ import pytest
 
 import binpick as bp
 from _synthetic_stereo import (
+    background_gains,
     bright_box_pair,
     random_dot_pair,
     slanted_field,
@@ -177,27 +178,30 @@ def test_bad_options(dots, kwargs: dict, words: str) -> None:
         bp.prism.match(left, right, **kwargs)
 
 
-def test_bad_images(dots) -> None:
+@pytest.mark.parametrize("matcher", ["match", "match_fast"])
+def test_bad_images(dots, matcher: str) -> None:
+    run = getattr(bp.prism, matcher)
     left, right = dots[0], dots[1]
     with pytest.raises(InputError, match="differ in size"):
-        bp.prism.match(left, right[:, :-1])
+        run(left, right[:, :-1])
     bad = left.copy()
     bad[3, 4] = np.nan
     with pytest.raises(InputError, match="non-finite"):
-        bp.prism.match(bad, right)
+        run(bad, right)
     bad[3, 4] = np.inf
     with pytest.raises(InputError, match="non-finite"):
-        bp.prism.match(left, bad)
+        run(left, bad)
     with pytest.raises(InputError, match="colour"):
-        bp.prism.match(np.zeros((40, 40, 3)), np.zeros((40, 40, 3)))
+        run(np.zeros((40, 40, 3)), np.zeros((40, 40, 3)))
     with pytest.raises(InputError, match="too small"):
-        bp.prism.match(left[:10, :10], right[:10, :10], max_disparity=4)
+        run(left[:10, :10], right[:10, :10], max_disparity=4)
 
 
+@pytest.mark.parametrize("matcher", ["match", "match_fast"])
 @pytest.mark.parametrize("value", [0, 128])
-def test_textureless_pair_gives_all_invalid_with_reason(value: int) -> None:
+def test_textureless_pair_gives_all_invalid_with_reason(value: int, matcher: str) -> None:
     flat = np.full((60, 80), value, np.uint8)
-    dm = bp.prism.match(flat, flat, min_disparity=0, max_disparity=16)
+    dm = getattr(bp.prism, matcher)(flat, flat, min_disparity=0, max_disparity=16)
     assert not dm.valid.any() and np.isnan(dm.disparity).all()
     assert "textureless" in dm.reason
 
@@ -240,20 +244,12 @@ def test_a_background_raises_the_guide_onto_a_wall_and_a_loose_one_does_no_harm(
     # One round, no middle-scale rounds: the wall is not grown into, so what the backdrop gives shows.
     # Measured before writing the test: wall within 1 px 0.66/0.66/0.63 without, 0.65/0.77/0.68 with the
     # true field as the backdrop; with one 6 px below it, the whole pair 0.68/0.70/0.68 (0.66/0.65/0.65).
-    gains, loose = [], []
-    for seed in (0, 1, 2):
-        left, right, d, _ = random_dot_pair((240, 320), seed=seed, vertical=False, field=wide_wall_field)
-        wall = np.zeros(d.shape, bool)
-        wall[12:-12, 102:178] = True
-        within = {}
-        for offset in (None, 0.0, -6.0):  # no backdrop, the true field, the true field 6 px below
-            dm = bp.prism.match(
-                left, right, min_disparity=0, max_disparity=80, vertical_range=0, rounds=1, guide_rounds=0,
-                refine=0, background=None if offset is None else d + offset,
-            )
-            within[offset] = dm.valid & (np.abs(dm.disparity - d) <= 1.0)
-        gains.append(within[0.0][wall].mean() - within[None][wall].mean())
-        loose.append(within[-6.0].mean() - within[None].mean())
+    gains, loose = background_gains(
+        lambda left, right, background: bp.prism.match(
+            left, right, min_disparity=0, max_disparity=80, vertical_range=0, rounds=1, guide_rounds=0, refine=0,
+            background=background,
+        )
+    )
     assert np.mean(gains) > 0.03, f"wall gains {gains}"
     assert min(loose) > -0.01, f"a backdrop 6 px below the scene changed the map by {loose}"
 
