@@ -1,9 +1,9 @@
 """PRISM binocular stereo (Nishihara 1984; Ikeuchi et al. 1986, sec. 2.2).
 
 ``match`` finds the disparity of a stereo pair by binary correlation of ∇²G signs at three scales, the
-coarse guiding the fine (``match_fast``: the same core in a few passes of one kernel per scale, faster
-than OpenCV's StereoBM); ``calibrate_heights`` measures the tables that turn disparity into height from
-a flat plate at known heights; ``HeightTable.elevation`` makes the elevation map.
+coarse guiding the fine (``match_fast``: the same core in a few passes of one kernel per scale, in one
+and a half to three times OpenCV StereoBM's time); ``calibrate_heights`` measures the tables that turn
+disparity into height from a flat plate at known heights; ``HeightTable.elevation`` makes the elevation map.
 """
 
 from binpick.prism.backdrop import bin_disparity
