@@ -164,15 +164,16 @@ def warped_windows_numba(
     """The compiled twin of :func:`warped_windows_numpy` (same signature, same result)."""
     h, w = signs.shape[0] - 2, signs.shape[1] - 2
     out = np.zeros((h + patch, w + 2 * pad_cols), WORD[patch])
-    none = np.zeros((1, 1), np.int32)
+    warp, vertical = dx is not None or dy is not None, dy is not None
+    if vertical and dx is None:  # the vertical path reads both offsets
+        dx = np.zeros((h, w), np.int32)
+    unused = np.zeros((1, 1), np.int32)
     args = (
         np.ascontiguousarray(signs, dtype=np.bool_).view(np.uint8),  # bytes: numba copies bools one by one
-        none if dx is None else np.ascontiguousarray(dx, dtype=np.int32),
-        none if dy is None else np.ascontiguousarray(dy, dtype=np.int32),
-        dx is not None or dy is not None, dy is not None, patch // 2, int(pad_cols),
+        unused if dx is None else np.ascontiguousarray(dx, dtype=np.int32),
+        unused if dy is None else np.ascontiguousarray(dy, dtype=np.int32),
+        warp, vertical, patch // 2, int(pad_cols),
     )
-    if dx is None and dy is not None:
-        args = (args[0], np.zeros((h, w), np.int32), *args[2:])
     if h * w < _PARALLEL_PIXELS:
         _windows_rows(*args, 0, h, out)
     else:

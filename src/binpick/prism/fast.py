@@ -31,6 +31,7 @@ from binpick.prism.matching import (
     _checked_pair,
     _grid,
     _not_behind,
+    _reduce,
     _speckles,
     _texture_reason,
     _vertical_guide,
@@ -186,7 +187,7 @@ def match_fast(
     guide: NDArray[np.float32] | None = None  # full-resolution disparity of the last scale, its pixels
     prev = 1
     for k, (width, factor) in enumerate(zip(widths, factors, strict=True)):
-        lw, rw = _reduced(lf, factor), _reduced(rf, factor)
+        lw, rw = _reduce(lf, factor), _reduce(rf, factor)
         sigma = math.sqrt(max(sigma_of_width(width) ** 2 - (factor**2 - 1) / 12.0, 0.25)) / factor
         sl, sr = _signs(lw, sigma), _signs(rw, sigma)
         shape = lw.shape
@@ -206,13 +207,9 @@ def match_fast(
             field = cv2.resize(guide, (shape[1], shape[0]), interpolation=cv2.INTER_LINEAR) * np.float32(prev / factor)
             radius = band
         for p in range(passes[k]):
-            dx = np.rint(field).astype(np.int32)
+            dx, base = _warp(field, patch)
             dy = _vertical_offsets(vguide, field, factor) if vguide is not None else None
             r = radius if p == 0 else band
-            # The disparity a residual adds to: the warp averaged under the patch (where it steps by a pixel
-            # inside a patch, the peak lies between its two values; three bench piles' median error
-            # 0.34 -> 0.23 px against dx itself, before the refinement; /tmp).
-            base = cv2.boxFilter(dx.astype(np.float32), -1, (patch, patch))
             disparity, quality, distinct, valid = warped_peaks(
                 wl, warped_windows(sr, dx, dy, patch, r), base, r, kind, limits if k == 0 and p == 0 else warped_limits
             )
@@ -245,6 +242,14 @@ def match_fast(
     return DisparityMap(disparity, vertical.astype(np.float32), quality, valid, reason, grid, distinct)
 
 
+def _warp(field: NDArray[np.float32], patch: int) -> tuple[NDArray[np.int32], NDArray[np.float32]]:
+    """The whole-pixel warp of a field and the disparity its residuals add to: the warp averaged under the
+    patch (where it steps by a pixel inside a patch, the peak lies between its two values; three bench
+    piles' median error 0.34 -> 0.23 px against the warp itself, before the refinement; /tmp)."""
+    rounded = np.rint(field).astype(np.float32)
+    return rounded.astype(np.int32), cv2.boxFilter(rounded, -1, (patch, patch))
+
+
 def _settled(
     found: tuple[NDArray[np.float32], NDArray[np.float32], NDArray[np.float32], NDArray[np.bool_]],
     wl: NDArray[np.unsignedinteger],
@@ -260,8 +265,7 @@ def _settled(
     1 px of it replaces the pixel's (``found``: disparity, quality, distinctiveness, validity). The vertical
     offsets ``dy`` are the last pass's: they change by a small fraction of a pixel per pixel of disparity."""
     bd, seen, _ = backdrop
-    dx = np.rint(np.where(seen, bd, field)).astype(np.int32)
-    base = cv2.boxFilter(dx.astype(np.float32), -1, (patch, patch))
+    dx, base = _warp(np.where(seen, bd, field), patch)
     d, q, s, v = warped_peaks(wl, warped_windows(sr, dx, dy, patch, 2), base, 2, kind, limits)
     on = v & seen & (np.abs(d - bd) <= 1.0)
     return tuple(np.where(on, new, old) for new, old in zip((d, q, s, on), found, strict=True))  # type: ignore[return-value]
@@ -300,13 +304,6 @@ def _checked_passes(passes: tuple[int, ...], n: int) -> tuple[int, ...]:
         msg = f"passes must give one whole number >= 1 for each of the {n} widths, got {passes}"
         raise InputError(msg)
     return tuple(int(p) for p in out)
-
-
-def _reduced(image: NDArray[np.float32], factor: int) -> NDArray[np.float32]:
-    if factor == 1:
-        return image
-    h, w = image.shape
-    return cv2.resize(image, (max(1, w // factor), max(1, h // factor)), interpolation=cv2.INTER_AREA)
 
 
 def _log(image: NDArray[np.float32], sigma: float) -> NDArray[np.float32]:
