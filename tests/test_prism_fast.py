@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import cv2
 import numpy as np
 import pytest
 from scipy import ndimage
@@ -19,6 +20,7 @@ from _synthetic_stereo import (
 from binpick.bench.stereo import _speed_pair, bad2_pct
 from binpick.errors import InputError
 from binpick.prism._kernels import EQUIANGULAR, PARABOLA
+from binpick.prism._laplace import laplacian_numba, laplacian_numpy, laplacian_signs_numba, laplacian_signs_numpy
 from binpick.prism._lk import (
     rounded_products_numba,
     rounded_products_numpy,
@@ -92,6 +94,24 @@ def test_warped_peaks_refuse_right_windows_without_the_residual_columns() -> Non
     wr = warped_windows_numba(bordered(right), None, None, 16)  # pad_cols=0, radius 2 needs 2
     with pytest.raises(ValueError, match="pad_cols=radius"):
         warped_peaks_numba(wl, wr, np.zeros(left.shape, np.float32), 2, EQUIANGULAR, (0.6, 0.02, -9.0, 9.0, 1))
+
+
+@pytest.mark.parametrize("shape", [(1, 1), (1, 5), (4, 1), (2, 2), (37, 45)])
+def test_laplacian_twins_agree_and_match_opencv(shape: tuple[int, int]) -> None:
+    image = np.random.default_rng(9).standard_normal(shape).astype(np.float32)
+    got_np, got_nb = laplacian_numpy(image), laplacian_numba(image)
+    np.testing.assert_array_equal(got_np, got_nb)
+    np.testing.assert_allclose(got_nb, cv2.Laplacian(image, cv2.CV_32F), atol=1e-5)  # its 3 x 3 kernel, reflected
+    signs = laplacian_signs_numba(image)
+    np.testing.assert_array_equal(signs, laplacian_signs_numpy(image))
+    assert signs.shape == (shape[0] + 2, shape[1] + 2) and signs.dtype == np.bool_
+    assert not (signs[0].any() or signs[-1].any() or signs[:, 0].any() or signs[:, -1].any())
+    np.testing.assert_array_equal(signs[1:-1, 1:-1], got_nb > 0)
+
+
+def test_laplacian_refuses_an_empty_image() -> None:
+    with pytest.raises(ValueError, match="non-empty"):
+        laplacian_numba(np.zeros((0, 4), np.float32))
 
 
 @pytest.mark.parametrize("vertical", [False, True])

@@ -4,10 +4,12 @@ from __future__ import annotations
 
 import argparse
 import logging
+import os
 import sys
 from importlib import import_module
 
 from binpick import __version__
+from binpick._allocator import DISABLE_VARIABLE, keep_freed_memory
 from binpick.errors import BinpickError
 
 __all__ = ["main"]
@@ -58,6 +60,8 @@ def main(argv: list[str] | None = None) -> int:
     if args.command is None:
         parser.print_help()
         return 2
+    if not os.environ.get(DISABLE_VARIABLE):
+        keep_freed_memory()  # the matchers' large temporaries are reused, not faulted in again (binpick._allocator)
     try:
         return int(args.func(args) or 0)
     except BinpickError as e:

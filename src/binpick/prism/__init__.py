@@ -6,6 +6,7 @@ and a half to three times OpenCV StereoBM's time); ``calibrate_heights`` measure
 disparity into height from a flat plate at known heights; ``HeightTable.elevation`` makes the elevation map.
 """
 
+from binpick._allocator import keep_freed_memory
 from binpick.prism.backdrop import bin_disparity
 from binpick.prism.fast import match_fast
 from binpick.prism.filters import laplacian_of_gaussian, pack_signs
@@ -21,6 +22,7 @@ __all__ = [
     "HeightTable",
     "bin_disparity",
     "calibrate_heights",
+    "keep_freed_memory",
     "laplacian_of_gaussian",
     "load_heights",
     "match",

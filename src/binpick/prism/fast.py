@@ -19,6 +19,7 @@ from numpy.typing import ArrayLike, NDArray
 
 from binpick.errors import InputError
 from binpick.prism._kernels import EQUIANGULAR, PARABOLA
+from binpick.prism._laplace import laplacian, laplacian_signs
 from binpick.prism._lk import rounded_products, rounded_step
 from binpick.prism._warped import WORD, warped_peaks, warped_windows
 from binpick.prism.fields import fill_nearest
@@ -273,7 +274,7 @@ def _settled(
 
 def _guide(disparity: NDArray[np.float32], valid: NDArray[np.bool_]) -> NDArray[np.float32]:
     """The field a scale's next pass, or the next scale, is warped by: the matches filled along the rows, blurred."""
-    return _twice_boxed(fill_nearest(np.nan_to_num(disparity), valid), _GUIDE_BOX)
+    return _twice_boxed(fill_nearest(disparity, valid), _GUIDE_BOX)
 
 
 def _refined(
@@ -291,7 +292,7 @@ def _refined(
     the match moves by ``-Σ g r / Σ g²`` over a window of two 7 × 7 boxes (about a Gaussian of σ = 3 px);
     one that lands a pixel or more from the sign match keeps the sign match.
     """
-    start = fill_nearest(np.nan_to_num(disparity), valid)
+    start = fill_nearest(disparity, valid)
     smooth = _twice_boxed(cv2.medianBlur(start, 3), _START_BOX)
     gr, gg = rounded_products(lg, rg, smooth, vertical)
     window = lambda a: _twice_boxed(a, _WINDOW_BOX)  # noqa: E731
@@ -306,19 +307,20 @@ def _checked_passes(passes: tuple[int, ...], n: int) -> tuple[int, ...]:
     return tuple(int(p) for p in out)
 
 
+def _blurred(image: NDArray[np.float32], sigma: float) -> NDArray[np.float32]:
+    r = max(1, math.ceil(3.0 * sigma))
+    return cv2.GaussianBlur(image, (2 * r + 1, 2 * r + 1), sigma)
+
+
 def _log(image: NDArray[np.float32], sigma: float) -> NDArray[np.float32]:
     """∇²G as a Gaussian blur (cut at 3 σ) and the 5-point Laplacian: a third of the cost of the exact
     separable operator, and its zero crossings up to the Laplacian's discretisation."""
-    r = max(1, math.ceil(3.0 * sigma))
-    return cv2.Laplacian(cv2.GaussianBlur(image, (2 * r + 1, 2 * r + 1), sigma), cv2.CV_32F)
+    return laplacian(_blurred(image, sigma))
 
 
 def _signs(image: NDArray[np.float32], sigma: float) -> NDArray[np.bool_]:
     """Signs of :func:`_log` with a border of False (:func:`binpick.prism._warped.bordered`)."""
-    lap = _log(image, sigma)
-    out = np.zeros((lap.shape[0] + 2, lap.shape[1] + 2), np.bool_)
-    np.greater(lap, 0, out=out[1:-1, 1:-1])
-    return out
+    return laplacian_signs(_blurred(image, sigma))
 
 
 def _vertical_offsets(vguide: _VerticalGuide, field: NDArray[np.float32], factor: int) -> NDArray[np.int32]:

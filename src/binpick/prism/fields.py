@@ -36,7 +36,7 @@ _F32 = NDArray[np.float32]
 def fill_nearest(field: _F32, valid: NDArray[np.bool_]) -> _F32:
     """Invalid entries from the nearest valid one on their row (rows without any, on their column).
 
-    An all-invalid field gives zeros.
+    The values of invalid entries are never read (they may be NaN). An all-invalid field gives zeros.
     """
     if valid.all():
         return field
