@@ -3,7 +3,8 @@
 OpenCV's ``Laplacian`` (``ksize=1``) runs a general 3 × 3 filter; the fast matcher needs four of them at
 full resolution a call, and only the signs of two. These kernels read each row and its two neighbours
 once and write the values, or the signs straight into the array with a border of False that
-:func:`binpick.prism._warped.warped_windows` takes (no separate comparison and copy).
+:func:`binpick.prism._warped.warped_windows` takes (no separate comparison and copy). They run on one
+thread (0.07 ms a 640 × 480 call): parallel, the matcher was no faster.
 
 * :func:`laplacian` (:func:`laplacian_numba`) and :func:`laplacian_numpy`;
 * :func:`laplacian_signs` (:func:`laplacian_signs_numba`) and :func:`laplacian_signs_numpy`.
@@ -16,7 +17,7 @@ function has a numpy twin with the same signature and the same result, bit for b
 from __future__ import annotations
 
 import numpy as np
-from numba import njit, prange
+from numba import njit
 from numpy.typing import NDArray
 
 __all__ = [
@@ -73,18 +74,18 @@ def _reflected(i, n):  # pragma: no cover - compiled
     return 1 if i < 0 else (n - 2 if i >= n else i)
 
 
-@njit(cache=True, nogil=True, parallel=True)
+@njit(cache=True, nogil=True)
 def _laplacian(image, out):  # pragma: no cover - compiled
-    for v in prange(image.shape[0]):
+    for v in range(image.shape[0]):
         _row(image, v, out[v])
 
 
-@njit(cache=True, nogil=True, parallel=True)
+@njit(cache=True, nogil=True)
 def _laplacian_signs(image, out):  # pragma: no cover - compiled
     h, w = image.shape
     zero = np.float32(0.0)
-    for v in prange(h):
-        row = np.empty(w, np.float32)
+    row = np.empty(w, np.float32)
+    for v in range(h):
         _row(image, v, row)
         o = out[v + 1, 1 : w + 1]
         for u in range(w):
