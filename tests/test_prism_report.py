@@ -112,3 +112,15 @@ def test_time_ratios_follow_each_case_as_it_is_measured() -> None:
     assert first[3]["value"] == pytest.approx(20.0)
     with pytest.raises(RuntimeError, match="still being measured"):
         next(out)
+
+
+def test_a_cases_methods_are_timed_in_rounds() -> None:
+    from binpick.bench.stereo import _timed_together
+
+    order: list[str] = []
+    calls = {name: (lambda name=name: order.append(name) or name.upper()) for name in ("bm", "prism", "sgbm")}
+    got = _timed_together(calls, 2)
+    # a warming round, then two rounds of every method in turn: all of them see the machine's same moments
+    assert order == ["bm", "prism", "sgbm"] * 3
+    assert [out for out, _ in got.values()] == ["BM", "PRISM", "SGBM"]
+    assert list(got) == ["bm", "prism", "sgbm"] and all(sec >= 0 for _, sec in got.values())

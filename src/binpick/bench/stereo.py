@@ -36,11 +36,13 @@ Every case's ``seconds`` are followed by ``time_ratio_bm``: each method's time o
 
 from __future__ import annotations
 
+import functools
 import sys
 import time
 from collections.abc import Callable, Iterable, Iterator
 from itertools import chain
 from pathlib import Path
+from typing import TypeVar
 
 import cv2
 import numpy as np
@@ -59,13 +61,14 @@ __all__ = [
 BENCH = "stereo"
 MIDDLEBURY = Path(__file__).resolve().parents[4] / "shared" / "data" / "middlebury2001"
 _ON_RECTIFIED = ("opencv_bm", "opencv_sgbm", "prism_rectified")  # given the cameras, on the rectified pair
+_T = TypeVar("_T")
 
 
 def _to_u8(*images: ArrayLike) -> list[NDArray[np.uint8]]:
     """The images on one common 8-bit scale (OpenCV's matchers take 8-bit input)."""
-    arrs = [np.asarray(a, dtype=np.float64) for a in images]
-    if all(a.dtype == np.uint8 for a in map(np.asarray, images)):
+    if all(np.asarray(a).dtype == np.uint8 for a in images):  # before any conversion: it is in the peers' time
         return [np.asarray(a, dtype=np.uint8) for a in images]
+    arrs = [np.asarray(a, dtype=np.float64) for a in images]
     lo = min(float(a.min()) for a in arrs)
     hi = max(float(a.max()) for a in arrs)
     scale = 255.0 / (hi - lo) if hi > lo else 0.0
@@ -153,16 +156,22 @@ def bad2_pct(disparity: ArrayLike, truth: ArrayLike, mask: ArrayLike) -> float:
     return 100.0 * float(np.mean(~(np.abs(d[m] - t[m]) <= 2.0)))
 
 
-def _timed(
-    fn: Callable[..., NDArray[np.float32]], repeats: int, *args: ArrayLike, **kwargs: int
-) -> tuple[NDArray[np.float32], float]:
-    """The result and the best wall time of ``repeats`` calls, after one call that warms caches."""
-    out, best = fn(*args, **kwargs), float("inf")
+def _timed_together(calls: dict[str, Callable[[], _T]], repeats: int) -> dict[str, tuple[_T, float]]:
+    """Each call's result and best wall time over ``repeats`` rounds that make every call once in turn,
+    after a round that warms caches.
+
+    Rounds, not each method's calls in a row: the methods of a case then share the machine's state, and
+    their ratios hold where its speed drifts (on the shared machine, StereoBM's own time moved from 10 to
+    20 ms within an hour).
+    """
+    out = {name: call() for name, call in calls.items()}
+    best = dict.fromkeys(calls, float("inf"))
     for _ in range(repeats):
-        t0 = time.perf_counter()
-        out = fn(*args, **kwargs)
-        best = min(best, time.perf_counter() - t0)
-    return out, best
+        for name, call in calls.items():
+            t0 = time.perf_counter()
+            out[name] = call()
+            best[name] = min(best[name], time.perf_counter() - t0)
+    return {name: (out[name], best[name]) for name in calls}
 
 
 def _methods() -> dict[str, Callable[..., NDArray[np.float32]]]:
@@ -239,8 +248,8 @@ def _figures(quick: bool) -> Iterator[dict]:
             left, right, gt, mask, levels = _middlebury(name)
             dmax = levels if name == "tsukuba" else 20
             case = f"middlebury/{name}"
-            for mname, fn in methods.items():
-                d, sec = _timed(fn, repeats, left, right, min_disparity=0, max_disparity=dmax)
+            timed = _timed_together(_calls(methods, left, right, 0, dmax), repeats)
+            for mname, (d, sec) in timed.items():
                 yield record(BENCH, case, mname, "bad2_pct", bad2_pct(d, gt, mask))
                 yield record(BENCH, case, mname, "seconds", sec)
     else:
@@ -251,8 +260,7 @@ def _figures(quick: bool) -> Iterator[dict]:
     speed = dict(methods)
     speed["prism_vertical1"] = _prism(False, 1)
     speed["prism_rounds1"] = _prism(False, 0, rounds=1)
-    for mname, fn in speed.items():
-        d, sec = _timed(fn, repeats, left, right, min_disparity=0, max_disparity=nd)
+    for mname, (d, sec) in _timed_together(_calls(speed, left, right, 0, nd), repeats).items():
         yield record(BENCH, case, mname, "bad2_pct", bad2_pct(d, truth, np.isfinite(truth)))
         yield record(BENCH, case, mname, "seconds", sec)
     from binpick.bench.scenes import scenes
@@ -435,15 +443,16 @@ def pile_records(
     rect = Rectification(*cameras) if cameras is not None else None
     if rect is not None:
         methods["prism_rectified"] = _prism(False, 0)
-    for mname, fn in methods.items():
+    calls = _calls(methods, left, right, min_disparity, max_disparity)
+    if rect is not None:
+        lo, hi = search_range(*rect.disparity_range(table.plate_heights))
+        on_rectified = {m: fn for m, fn in methods.items() if m in _ON_RECTIFIED}
+        calls |= _calls({m: _rectified(fn, rect) for m, fn in on_rectified.items()}, left, right, lo, hi)
+    for mname, (dm, sec) in _timed_together(calls, repeats).items():
         if rect is not None and mname in _ON_RECTIFIED:
-            lo, hi = search_range(*rect.disparity_range(table.plate_heights))
-            peer = _rectified(fn, rect)
-            dr, sec = _timed(peer, repeats, left, right, min_disparity=lo, max_disparity=hi)
-            d, height = rect.to_raw(dr)
+            d, height = rect.to_raw(dm)
         else:
-            d, sec = _timed(fn, repeats, left, right, min_disparity=min_disparity, max_disparity=max_disparity)
-            height = table.height(d)
+            d, height = dm, table.height(dm)
         yield record(BENCH, case, mname, "bad2_pct", bad2_pct(d, td, known))
         valid = 100.0 * float(np.isfinite(d[known]).mean()) if known.any() else 0.0
         yield record(BENCH, case, mname, "valid_pct", valid)
@@ -453,6 +462,15 @@ def pile_records(
         if ok.any():
             yield record(BENCH, case, mname, "height_median_mm", float(np.median(err[ok])))
             yield record(BENCH, case, mname, "height_p95_mm", float(np.percentile(err[ok], 95)))
+
+
+def _calls(
+    methods: dict[str, Callable[..., NDArray[np.float32]]], left: ArrayLike, right: ArrayLike, lo: int, hi: int
+) -> dict[str, Callable[[], NDArray[np.float32]]]:
+    """Each method bound to the pair and the disparity range ``lo .. hi``, for :func:`_timed_together`."""
+    return {
+        m: functools.partial(fn, left, right, min_disparity=lo, max_disparity=hi) for m, fn in methods.items()
+    }
 
 
 def _rectified(fn: Callable[..., NDArray[np.float32]], rect: Rectification) -> Callable[..., NDArray[np.float32]]:

@@ -257,7 +257,7 @@ def _warp(field: NDArray[np.float32], patch: int) -> tuple[NDArray[np.int32], ND
     """The whole-pixel warp of a field and the disparity its residuals add to: the warp averaged under the
     patch (where it steps by a pixel inside a patch, the peak lies between its two values; three bench
     piles' median error 0.34 -> 0.23 px against the warp itself, before the refinement; /tmp)."""
-    rounded = np.rint(field).astype(np.float32)
+    rounded = np.rint(field, dtype=np.float32)
     return rounded.astype(np.int32), cv2.boxFilter(rounded, -1, (patch, patch))
 
 

@@ -335,8 +335,8 @@ def _checked_pair(
 
 def _texture_reason(left: NDArray[np.float32], right: NDArray[np.float32]) -> str | None:
     """Why the pair cannot be matched for want of texture, or None."""
-    if _textureless(left) or _textureless(right):
-        which = "left" if _textureless(left) else "right"
+    if (flat := [name for name, image in (("left", left), ("right", right)) if _textureless(image)]):
+        which = flat[0]
         return (
             f"textureless pair: the {which} image has no contrast at the ∇²G scales; "
             "project a random texture onto the scene"
@@ -407,8 +407,8 @@ def _check_options(
 
 def _textureless(image: NDArray[np.float32]) -> bool:
     """True when the image is constant up to rounding (its ∇²G response is nothing but noise of floats)."""
-    scale = max(1.0, float(np.abs(image).max()))
-    return float(image.max() - image.min()) <= 1e-5 * scale
+    lo, hi = float(image.min()), float(image.max())
+    return hi - lo <= 1e-5 * max(1.0, abs(lo), abs(hi))
 
 
 def _all_invalid(shape: tuple[int, int], reason: str, grid_shape: tuple[int, int]) -> DisparityMap:
