@@ -261,6 +261,8 @@ def test_a_raw_plate_pair_is_matched_at_its_tables_vertical_offsets() -> None:
         ({"passes": (1, 1)}, "passes"),
         ({"passes": (2, 0, 1)}, "passes"),
         ({"band": 0}, "band"),
+        ({"follow_band": 0}, "follow_band"),
+        ({"band": 3, "follow_band": 4}, "follow_band"),
         ({"patch": 12}, "patch"),
         ({"subpixel": "cubic"}, "subpixel"),
         ({"left_right_tolerance": -1}, "left_right_tolerance"),

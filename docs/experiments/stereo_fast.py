@@ -5,9 +5,10 @@ rendered and cached on first use, the benchmark's 640 × 480 pair with 128 dispa
 unrelated textures).
 
 Each row is ``match_fast`` with its defaults but one setting, and prints: its time over StereoBM's on the
-640 × 480 pair (best of nine calls each, interleaved in this process), that pair's bad-2, the five piles'
+640 × 480 pair (best of fifteen calls each, interleaved in this process), that pair's bad-2, the five piles'
 mean bad-2 and median height error (raw pairs with their height tables, as the bench runs ``prism_fast``),
-and the share of pixels matched on two unrelated blurred textures (160 × 120; every match there is false).
+the same given the bin as ``background`` (``prism_fast_bin``), and the share of pixels matched on two
+unrelated blurred textures (160 × 120; every match there is false).
 """
 
 from __future__ import annotations
@@ -21,16 +22,18 @@ import binpick.prism.fast as fast
 from binpick.bench.scenes import scenes
 from binpick.bench.stereo import _speed_pair, bad2_pct, opencv_bm, true_disparity
 from binpick.pipeline import calibrate_stereo
-from binpick.prism import match_fast
+from binpick.prism import bin_disparity, keep_freed_memory, match_fast
 
 ROWS: list[tuple[str, dict, float]] = [  # name, match_fast options, fast._WARPED_AGREEMENT
     ("defaults", {}, 0.10),
     ("refine=False", {"refine": False}, 0.10),
     ("passes (1, 1, 1)", {"passes": (1, 1, 1)}, 0.10),
-    ("passes (3, 3, 1)", {"passes": (3, 3, 1)}, 0.10),
+    ("passes (4, 3, 1)", {"passes": (4, 3, 1)}, 0.10),
+    ("passes (4, 3, 1), follow_band 6", {"passes": (4, 3, 1), "follow_band": 6}, 0.10),
     ("passes (3, 2, 1)", {"passes": (3, 2, 1)}, 0.10),
-    ("passes (4, 3, 2)", {"passes": (4, 3, 2)}, 0.10),
-    ("band 2", {"band": 2}, 0.10),
+    ("passes (3, 3, 2)", {"passes": (3, 3, 2)}, 0.10),
+    ("follow_band 3", {"follow_band": 3}, 0.10),
+    ("follow_band 6", {"follow_band": 6}, 0.10),
     ("band 4", {"band": 4}, 0.10),
     ("band 8", {"band": 8}, 0.10),
     ("warped agreement +0", {}, 0.0),
@@ -49,24 +52,26 @@ def _unrelated() -> list[tuple[np.ndarray, np.ndarray]]:
 
 
 def main() -> None:
+    keep_freed_memory()  # as the command line does (binpick._allocator)
     piles = []
     for _, scene in scenes(kind="pile"):
         seen = np.asarray(scene.truth["stereo/visible_right"], dtype=bool)
         height = np.where(seen, np.asarray(scene.truth["stereo/left/points"])[..., 2], np.nan)
+        bin_d = bin_disparity(scene.cameras["stereo/left"], scene.cameras["stereo/right"], scene.meta["bin"])
         piles.append((scene.images["stereo/left"], scene.images["stereo/right"], true_disparity(scene), height,
-                      calibrate_stereo(scene)))
+                      calibrate_stereo(scene), bin_d))
     left, right, truth = _speed_pair(640, 480, 128)
     unrelated = _unrelated()
     print("| match_fast | time ÷ StereoBM's | 640 × 480 bad-2 | five piles bad-2 | height error median "
-          "| unrelated textures matched |")
-    print("| --- | --- | --- | --- | --- | --- |")
+          "| given the bin: bad-2, median | unrelated textures matched |")
+    print("| --- | --- | --- | --- | --- | --- | --- |")
     for name, options, agreement in ROWS:
         fast._WARPED_AGREEMENT = agreement
         run = lambda: match_fast(left, right, min_disparity=0, max_disparity=128, **options)  # noqa: B023, E731
         bm = lambda: opencv_bm(left, right, min_disparity=0, max_disparity=128)  # noqa: E731
         run(), bm()
         t_fast, t_bm = [], []
-        for _ in range(9):
+        for _ in range(15):
             t0 = time.perf_counter()
             dm = run()
             t_fast.append(time.perf_counter() - t0)
@@ -74,18 +79,21 @@ def main() -> None:
             bm()
             t_bm.append(time.perf_counter() - t0)
         speed_bad = bad2_pct(dm.disparity, truth, np.isfinite(truth))
-        bad, herr = [], []
-        for pl, pr, td, th, table in piles:
+        bad: dict[bool, list[float]] = {False: [], True: []}
+        herr: dict[bool, list[float]] = {False: [], True: []}
+        for pl, pr, td, th, table, bin_d in piles:
             lo, hi = table.search_range
-            d = match_fast(pl, pr, min_disparity=lo, max_disparity=hi, heights=table, **options).disparity
-            bad.append(bad2_pct(d, td, np.isfinite(td)))
-            err = np.abs(table.height(d) - th)
-            herr.append(np.median(err[np.isfinite(err)]))
+            for given in (False, True):
+                d = match_fast(pl, pr, min_disparity=lo, max_disparity=hi, heights=table,
+                               background=bin_d if given else None, **options).disparity
+                bad[given].append(bad2_pct(d, td, np.isfinite(td)))
+                err = np.abs(table.height(d) - th)
+                herr[given].append(np.median(err[np.isfinite(err)]))
         false = np.mean([match_fast(a, b, min_disparity=0, max_disparity=16, **options).valid.mean()
                          for a, b in unrelated])
         ratio = f"{min(t_fast) / min(t_bm):.2f} ({1e3 * min(t_fast):.1f} ms, StereoBM {1e3 * min(t_bm):.1f})"
-        print(f"| {name} | {ratio} | {speed_bad:.2f} % | {np.mean(bad):.1f} % | {np.mean(herr):.2f} mm "
-              f"| {100 * false:.0f} % |", flush=True)
+        print(f"| {name} | {ratio} | {speed_bad:.2f} % | {np.mean(bad[False]):.1f} % | {np.mean(herr[False]):.2f} mm "
+              f"| {np.mean(bad[True]):.1f} %, {np.mean(herr[True]):.2f} mm | {100 * false:.0f} % |", flush=True)
     fast._WARPED_AGREEMENT = 0.10
 
 

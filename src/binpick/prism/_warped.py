@@ -420,11 +420,13 @@ def _peaks_rows(left, right, base, radius, kind, limits, v0, v1, o_d, o_q, o_s, 
             ok = (kb > 0) & (kb < n - 1) & (oq[u] >= min_agreement) & (os[u] >= min_distinct)
             ok = ok & (abs(np.int32(kland[u]) - np.int32(kb)) <= tolerance) & (d >= d_first) & (d <= d_last)
             od[u] = d if ok else np.float32(np.nan)
+        for u in range(w):  # one array written a loop, bytes for the bools: the loops vectorise
+            ov[u] = np.uint8(od[u] == od[u])
         for u in range(w):
-            ok = od[u] == od[u]
-            ov[u] = ok
-            oq[u] = min(np.float32(1.0), max(np.float32(0.0), two * oq[u] - np.float32(1.0))) if ok else np.float32(0.0)
-            os[u] = os[u] if ok else np.float32(np.nan)
+            q = min(np.float32(1.0), max(np.float32(0.0), two * oq[u] - np.float32(1.0)))
+            oq[u] = q if od[u] == od[u] else np.float32(0.0)
+        for u in range(w):
+            os[u] = os[u] if od[u] == od[u] else np.float32(np.nan)
 
 
 @njit(cache=True, nogil=True, parallel=True)
@@ -449,7 +451,7 @@ def warped_peaks_numba(
         msg = f"right windows are {right.shape}, need {(hp, w + 2 * radius)}: pad_cols=radius"
         raise ValueError(msg)
     outs = (np.empty((h, w), np.float32), np.empty((h, w), np.float32), np.empty((h, w), np.float32),
-            np.empty((h, w), np.bool_))
+            np.empty((h, w), np.uint8))
     lim = (np.float32(limits[0]), np.float32(limits[1]), np.float32(limits[2]), np.float32(limits[3]),
            int(limits[4]))
     args = (np.ascontiguousarray(left), np.ascontiguousarray(right), np.ascontiguousarray(base, dtype=np.float32),
@@ -458,7 +460,7 @@ def warped_peaks_numba(
         _peaks_rows(*args, 0, h, *outs)
     else:
         _warped_peaks(*args, _CHUNKS, *outs)
-    return outs
+    return outs[0], outs[1], outs[2], outs[3].view(np.bool_)
 
 
 warped_peaks = warped_peaks_numba

@@ -78,9 +78,10 @@ def match_fast(
     min_disparity: int = 0,
     max_disparity: int = 64,
     widths: tuple[float, ...] = (32.0, 16.0, 8.0),
-    passes: tuple[int, ...] = (4, 3, 1),
+    passes: tuple[int, ...] = (3, 3, 1),
     patch: int = 16,
     band: int = 6,
+    follow_band: int | None = None,
     min_agreement: float = 0.6,
     min_distinctiveness: float = 0.02,
     subpixel: Subpixel = "equiangular",
@@ -107,12 +108,16 @@ def match_fast(
         on the image reduced by ``round(w / widths[-1])``.
     passes : tuple of int
         Passes of each scale (one number per width, each >= 1). The first searches the whole range (the
-        coarsest scale) or ``±band`` around the coarser answer; each further pass searches ``±band``
-        around the scale's own last answer.
+        coarsest scale) or ``±band`` around the coarser answer; each further pass searches
+        ``±follow_band`` around the scale's own last answer.
     patch : {8, 16, 32}
         Side of the correlation patch in pixels of each scale's image.
     band : int
-        Half width of the residual band of every pass but the coarsest's first, pixels of that scale.
+        Half width of the residual band of a finer scale's first pass, pixels of that scale.
+    follow_band : int, optional
+        Half width of the band of a scale's further passes, pixels of that scale (from 1 to ``band``);
+        default ``min(4, band)``. Against ``band`` (6) for them, on the 640 × 480 pair bad-2 1.98 -> 1.69 %,
+        on the five bench piles 15.7 -> 16.2 % (``docs/experiments/stereo_fast.py``), in less time.
     min_agreement, min_distinctiveness : float
         Least peak agreement (0.5 is chance) and least margin over the best other peak of a valid match.
     subpixel : {'equiangular', 'parabola'}
@@ -182,6 +187,11 @@ def match_fast(
     """
     lf, rf, factors = _checked_pair(left, right, min_disparity, max_disparity, 0, widths, band, subpixel)
     passes = _checked_passes(passes, len(widths))
+    follow_band = min(4, band) if follow_band is None else follow_band
+    if not float(follow_band).is_integer() or not 1 <= follow_band <= band:
+        msg = f"follow_band must be a whole number of pixels from 1 to band ({band}), got {follow_band}"
+        raise InputError(msg)
+    follow_band = int(follow_band)
     if patch not in WORD:
         msg = f"patch must be 8, 16 or 32 pixels per side, got {patch}"
         raise InputError(msg)
@@ -220,7 +230,7 @@ def match_fast(
         for p in range(passes[k]):
             dx, base = _warp(field, patch)
             dy = _vertical_offsets(vguide, field, factor) if vguide is not None else None
-            r = radius if p == 0 else band
+            r = radius if p == 0 else follow_band
             disparity, quality, distinct, valid = warped_peaks(
                 wl, warped_windows(sr, dx, dy, patch, r), base, r, kind, limits if k == 0 and p == 0 else warped_limits
             )
