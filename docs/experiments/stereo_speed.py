@@ -1,0 +1,50 @@
+"""PRISM fast against StereoBM on the benchmark's 640 × 480 pair with 128 disparities, round by round.
+
+Run: ``.venv/bin/python docs/experiments/stereo_speed.py [ROUNDS]`` (default 100), and the same with
+``BINPICK_MALLOC_DEFAULTS=1`` in the environment for glibc's own malloc thresholds
+(:func:`binpick.prism.keep_freed_memory` is what the command line sets).
+
+Each round calls ``match_fast``, ``match_fast(refine=False)`` and StereoBM once each, as ``binpick bench
+stereo`` binds them; the ratio of each to StereoBM's time in the same round is taken, and the median and
+quartiles of those ratios printed. A ratio within a round is immune to the machine's speed drifting between
+rounds, which on the shared machine moves StereoBM's own time between 10 and 40 ms.
+"""
+
+from __future__ import annotations
+
+import os
+import sys
+import time
+
+import numpy as np
+
+from binpick.bench.stereo import _calls, _methods, _speed_pair
+from binpick.prism import keep_freed_memory
+
+
+def main(rounds: int) -> None:
+    kept = not os.environ.get("BINPICK_MALLOC_DEFAULTS")
+    if kept:
+        keep_freed_memory()
+    left, right, _ = _speed_pair(640, 480, 128)
+    methods = {k: v for k, v in _methods().items() if k in ("prism_fast", "prism_fast_signs", "opencv_bm")}
+    calls = _calls(methods, left, right, 0, 128)
+    for call in calls.values():  # compiled kernels loaded, caches and the heap warmed
+        call(), call()
+    times: dict[str, list[float]] = {name: [] for name in calls}
+    for _ in range(rounds):
+        for name, call in calls.items():
+            t0 = time.perf_counter()
+            call()
+            times[name].append(time.perf_counter() - t0)
+    bm = np.array(times["opencv_bm"])
+    setting = "freed memory kept" if kept else "glibc's malloc thresholds"
+    print(f"{rounds} rounds, {setting}; StereoBM median {1e3 * np.median(bm):.1f} ms")
+    for name in ("prism_fast", "prism_fast_signs"):
+        ratio = np.array(times[name]) / bm
+        q1, q3 = np.percentile(ratio, [25, 75])
+        print(f"  {name}: time / StereoBM's median {np.median(ratio):.2f} (quartiles {q1:.2f}-{q3:.2f})")
+
+
+if __name__ == "__main__":
+    main(int(sys.argv[1]) if len(sys.argv) > 1 else 100)
