@@ -1,6 +1,8 @@
 import subprocess
 import sys
 
+import pytest
+
 import binpick as bp
 from binpick.cli import main
 
@@ -32,3 +34,17 @@ def test_cli_errors_are_one_line(tmp_path):
     last = r.stderr.strip().splitlines()[-1]
     assert last.startswith("binpick sim: error: unknown part model 'doughnut'")
     assert not (tmp_path / "x").exists()
+
+
+@pytest.mark.parametrize(("env", "calls"), [(None, 1), ("1", 0)])
+def test_the_command_keeps_freed_memory_unless_told_not_to(monkeypatch, capsys, env, calls):
+    import binpick.cli as cli
+
+    seen: list[bool] = []
+    monkeypatch.setattr(cli, "keep_freed_memory", lambda: seen.append(True) or True)
+    if env is None:
+        monkeypatch.delenv("BINPICK_MALLOC_DEFAULTS", raising=False)
+    else:
+        monkeypatch.setenv("BINPICK_MALLOC_DEFAULTS", env)
+    assert cli.main(["config"]) == 0
+    assert len(seen) == calls
