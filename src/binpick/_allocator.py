@@ -3,7 +3,7 @@
 A 640 × 480 match makes and frees some forty full-size float32 images (1.2 MB each) in OpenCV, numpy and
 the compiled kernels. glibc's malloc returns a freed block that large, or a heap top that large, to the
 operating system, and the next image of that size faults its pages in again, zeroed. On the machine the
-figures in the README come from that was 4,700 page faults per :func:`binpick.prism.match_fast` call, and
+figures in the README come from that was 4,800 page faults per :func:`binpick.prism.match_fast` call, and
 about 40 % of its time; StereoBM, whose buffers live in its matcher, faults 70 times. Asking malloc to
 keep what it frees takes the faults to none.
 """
@@ -21,7 +21,7 @@ DISABLE_VARIABLE = "BINPICK_MALLOC_DEFAULTS"
 _M_TRIM_THRESHOLD = -1
 _M_MMAP_THRESHOLD = -3
 # Blocks up to 32 MB (glibc's largest mmap threshold on 64-bit) come from the heap, and up to 256 MB
-# freed at its top stays there: a pile's working set (a few hundred MB in the full matcher) is reused.
+# freed at its top stays there, so a match's temporaries are made in memory already paged in.
 _MMAP_BYTES = 32 * 1024 * 1024
 _TRIM_BYTES = 256 * 1024 * 1024
 

@@ -56,7 +56,7 @@ _GUIDE_BOX = 11
 _START_BOX = 5
 _WINDOW_BOX = 7
 # The refinement's ∇²G Gaussian is cut at 2 σ (7 taps where 3 σ takes 11): the five bench piles' median
-# height error 0.418 mm either way, bad-2 16.08 / 16.10 % (/tmp, this session).
+# height error 0.418 mm either way, bad-2 16.08 / 16.10 % (/tmp, at 212dcb0).
 _REFINE_CUT = 2.0
 
 
@@ -256,7 +256,7 @@ def match_fast(
                 if level_backdrop is not None:
                     field = _not_behind(field, level_backdrop)
         guide, prev = field, factor
-        if vguide is not None and not finest:
+        if vguide is not None and k == len(widths) - 2:  # for the finest scale (_finest_offsets)
             guide_ev = vguide.predict(field * np.float32(factor), factor)
     if speckle_size > 0:
         dropped = _speckles(disparity, valid, int(speckle_size))
@@ -318,10 +318,11 @@ def _refined(
     """One gradient (Lucas-Kanade) step of the sub-pixel match on ∇²G values, horizontal only.
 
     The sign match is filled and smoothed (a 3 × 3 median, then two 5 × 5 boxes as one filter): a step
-    from a noisy match scrambles its window. The right image is carried to that smooth match by a gather to the nearest
-    pixel and the rest to first order (:func:`binpick.prism._lk.rounded_products`: no interpolation), and
-    the match moves by ``-Σ g r / Σ g²`` over a window of two 7 × 7 boxes (about a Gaussian of σ = 3 px);
-    one that lands a pixel or more from the sign match keeps the sign match.
+    from a noisy match scrambles its window. The right image is carried to that smooth match by a gather
+    to the nearest pixel and the rest to first order (:func:`binpick.prism._lk.rounded_products`: no
+    interpolation), and the match moves by ``-Σ g r / Σ g²`` over a window of two 7 × 7 boxes (one 13-tap
+    filter, about a Gaussian of σ = 3 px); one that lands a pixel or more from the sign match keeps the
+    sign match.
     """
     start = fill_nearest(disparity, valid)
     smooth = _triangle(cv2.medianBlur(start, 3), _START_BOX)
