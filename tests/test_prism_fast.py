@@ -284,3 +284,13 @@ def test_unrelated_textures_find_few_matches() -> None:
         a, b = (ndimage.gaussian_filter(x, blur) for x in (a, b))
         found.append(bp.prism.match_fast(a, b, min_disparity=0, max_disparity=16).valid.mean())
     assert np.mean(found) < 0.2
+
+
+def test_an_8_bit_pair_read_as_it_is_gives_its_float_copys_map() -> None:
+    left, right, _ = _speed_pair(160, 120, 32)
+    assert left.dtype == np.uint8
+    got = bp.prism.match_fast(left, right, min_disparity=0, max_disparity=32)
+    ref = bp.prism.match_fast(left.astype(np.float32), right.astype(np.float32), min_disparity=0, max_disparity=32)
+    np.testing.assert_array_equal(got.valid, ref.valid)
+    np.testing.assert_array_equal(got.disparity, ref.disparity)
+    assert got.valid.mean() > 0.5

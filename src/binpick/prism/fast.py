@@ -188,6 +188,7 @@ def match_fast(
     """
     lf, rf, factors = _checked_pair(left, right, min_disparity, max_disparity, 0, widths, band, subpixel)
     passes = _checked_passes(passes, len(widths))
+    l8, r8 = _as_read(left, lf), _as_read(right, rf)
     follow_band = min(4, band) if follow_band is None else follow_band
     if not float(follow_band).is_integer() or not 1 <= follow_band <= band:
         msg = f"follow_band must be a whole number of pixels from 1 to band ({band}), got {follow_band}"
@@ -213,7 +214,7 @@ def match_fast(
     for k, (width, factor) in enumerate(zip(widths, factors, strict=True)):
         lw, rw = _reduce(lf, factor), _reduce(rf, factor)
         sigma = math.sqrt(max(sigma_of_width(width) ** 2 - (factor**2 - 1) / 12.0, 0.25)) / factor
-        sl, sr = _signs(lw, sigma), _signs(rw, sigma)
+        sl, sr = (_signs(lw, sigma), _signs(rw, sigma)) if factor > 1 else (_signs(l8, sigma), _signs(r8, sigma))
         shape = lw.shape
         wl = warped_windows(sl, None, None, patch)
         lo_all, hi_all = math.floor(dmin / factor) - 1, math.ceil(dmax / factor) + 1
@@ -267,7 +268,7 @@ def match_fast(
     vertical = ev
     if refine and valid.any():
         s = sigma_of_width(widths[-1]) / 2.0  # finer than the match's: the step needs the texture's detail
-        disparity = _refined(_log(lf, s, _REFINE_CUT), _log(rf, s, _REFINE_CUT), disparity, valid, vertical)
+        disparity = _refined(_log(l8, s, _REFINE_CUT), _log(r8, s, _REFINE_CUT), disparity, valid, vertical)
     vertical = np.where(valid, np.float32(0) if vertical is None else vertical, np.float32(np.nan))
     reason = "" if valid.any() else "no match passed the agreement, distinctiveness and left-right tests"
     grid = _grid(disparity, quality, valid, grid_shape)
@@ -338,8 +339,25 @@ def _checked_passes(passes: tuple[int, ...], n: int) -> tuple[int, ...]:
     return tuple(int(p) for p in out)
 
 
-def _blurred(image: NDArray[np.float32], sigma: float, cut: float = 3.0) -> NDArray[np.float32]:
+# OpenCV's separable filter reads 8-bit images into float32 faster than it blurs a float32 copy; 16-bit
+# ones slower (the five bench piles, 16-bit: 1.5-2.0 -> 1.7-2.4x StereoBM's time, /tmp).
+_READ_AS_IS = (np.uint8,)
+
+
+def _as_read(image: ArrayLike, checked: NDArray[np.float32]) -> NDArray:
+    """The 8-bit image itself where it is one (the full-resolution blurs read it), else the float32 copy.
+    On the 640 × 480 pair PRISM fast's time over StereoBM's 0.94 -> 0.89, round by round (/tmp, 80
+    rounds), the map the same."""
+    a = np.asarray(image)
+    return np.ascontiguousarray(a) if a.dtype in _READ_AS_IS else checked
+
+
+def _blurred(image: NDArray, sigma: float, cut: float = 3.0) -> NDArray[np.float32]:
+    """A Gaussian blur cut at ``cut`` σ, float32; an 8-bit image is read as it is (:func:`_as_read`)."""
     r = max(1, math.ceil(cut * sigma))
+    if image.dtype in _READ_AS_IS:
+        k = cv2.getGaussianKernel(2 * r + 1, sigma, cv2.CV_32F)
+        return cv2.sepFilter2D(image, cv2.CV_32F, k, k)
     return cv2.GaussianBlur(image, (2 * r + 1, 2 * r + 1), sigma)
 
 
