@@ -1,8 +1,8 @@
 """The C allocator's handling of freed memory, which decides much of a fast matcher's time on some machines.
 
-A 640 × 480 match makes and frees some forty full-size float32 images (1.2 MB each) in OpenCV, numpy and
+A 640 × 480 match makes and frees dozens of full-size float32 images (1.2 MB each) in OpenCV, numpy and
 the compiled kernels. glibc's malloc returns a freed block that large, or a heap top that large, to the
-operating system, and the next image of that size faults its pages in again, zeroed. On the machine the
+operating system, and a later image of that size faults its pages in again, zeroed. On the machine the
 figures in the README come from that was 4,800 page faults per :func:`binpick.prism.match_fast` call, and
 about 40 % of its time; StereoBM, whose buffers live in its matcher, faults 70 times. Asking malloc to
 keep what it frees takes the faults to none.
