@@ -209,7 +209,7 @@ def match_fast(
     dmin, dmax = int(min_disparity), int(max_disparity)
     guide: NDArray[np.float32] | None = None  # full-resolution disparity of the last scale, its pixels
     guide_ev: NDArray[np.float32] | None = None  # the table's vertical offsets at the guide, full-resolution px
-    ev: NDArray[np.float32] | None = None  # the finest scale's
+    ev: NDArray[np.float32] | None = None  # the finest scale's; the map's `vertical` where valid
     prev = 1
     for k, (width, factor) in enumerate(zip(widths, factors, strict=True)):
         lw, rw = _reduce(lf, factor), _reduce(rf, factor)
@@ -265,14 +265,13 @@ def match_fast(
         disparity = np.where(valid, disparity, np.float32(np.nan))
         quality = np.where(valid, quality, np.float32(0))
         distinct = np.where(valid, distinct, np.float32(np.nan))
-    vertical = ev
     if refine and valid.any():
         s = sigma_of_width(widths[-1]) / 2.0  # finer than the match's: the step needs the texture's detail
-        disparity = _refined(_log(l8, s, _REFINE_CUT), _log(r8, s, _REFINE_CUT), disparity, valid, vertical)
-    vertical = np.where(valid, np.float32(0) if vertical is None else vertical, np.float32(np.nan))
+        disparity = _refined(_log(l8, s, _REFINE_CUT), _log(r8, s, _REFINE_CUT), disparity, valid, ev)
+    vertical = np.where(valid, np.float32(0) if ev is None else ev, np.float32(np.nan))
     reason = "" if valid.any() else "no match passed the agreement, distinctiveness and left-right tests"
     grid = _grid(disparity, quality, valid, grid_shape)
-    return DisparityMap(disparity, vertical.astype(np.float32), quality, valid, reason, grid, distinct)
+    return DisparityMap(disparity, vertical, quality, valid, reason, grid, distinct)
 
 
 def _warp(field: NDArray[np.float32], patch: int) -> tuple[NDArray[np.int32], NDArray[np.float32]]:
