@@ -21,12 +21,7 @@ from binpick.bench.stereo import _speed_pair, bad2_pct
 from binpick.errors import InputError
 from binpick.prism._kernels import EQUIANGULAR, PARABOLA
 from binpick.prism._laplace import laplacian_numba, laplacian_numpy, laplacian_signs_numba, laplacian_signs_numpy
-from binpick.prism._lk import (
-    rounded_products_numba,
-    rounded_products_numpy,
-    rounded_step_numba,
-    rounded_step_numpy,
-)
+from binpick.prism._lk import rounded_products_numpy, rounded_step_numpy, windowed_step_numba, windowed_step_numpy
 from binpick.prism._warped import (
     bordered,
     warped_peaks_numba,
@@ -115,31 +110,35 @@ def test_laplacian_refuses_an_empty_image() -> None:
 
 
 @pytest.mark.parametrize("vertical", [False, True])
-def test_rounded_refinement_twins_agree(vertical: bool) -> None:
+@pytest.mark.parametrize("shape", [(40, 50), (70, 33), (5, 9), (1, 20), (20, 1)])
+def test_windowed_step_twins_agree_and_sum_as_opencv_filters(vertical: bool, shape: tuple[int, int]) -> None:
     rng = np.random.default_rng(8)
-    left, right = (rng.standard_normal((40, 50)).astype(np.float32) for _ in range(2))
-    d = (5 + 3 * rng.random(left.shape)).astype(np.float32)
-    e = (4 * rng.random(left.shape) - 2).astype(np.float32) if vertical else None
-    for a, b in zip(rounded_products_numpy(left, right, d, e), rounded_products_numba(left, right, d, e), strict=True):
-        np.testing.assert_array_equal(a, b)
-    valid = rng.random(left.shape) > 0.3
-    sums = rng.standard_normal(left.shape).astype(np.float32), (rng.random(left.shape) + 0.1).astype(np.float32)
-    start = d + rng.standard_normal(left.shape).astype(np.float32)  # a third of it more than a pixel off
-    got_np, got_nb = rounded_step_numpy(d, start, valid, *sums), rounded_step_numba(d, start, valid, *sums)
+    left, right = (rng.standard_normal(shape).astype(np.float32) for _ in range(2))
+    d = (2 + 3 * rng.random(shape)).astype(np.float32)
+    e = (4 * rng.random(shape) - 2).astype(np.float32) if vertical else None
+    start = d + rng.standard_normal(shape).astype(np.float32)  # a third of it more than a pixel off
+    valid = rng.random(shape) > 0.3
+    got_np = windowed_step_numpy(left, right, d, e, start, valid, 7)
+    got_nb = windowed_step_numba(left, right, d, e, start, valid, 7)
     np.testing.assert_array_equal(got_np, got_nb)
-    assert np.isnan(got_nb[~valid]).all() and (got_nb[valid] != start[valid]).any()
+    assert np.isnan(got_nb[~valid]).all() and np.isfinite(got_nb[valid]).all()
+    if min(shape) > 1:  # OpenCV's filters need two pixels a side to reflect; the windows are twice-boxed 7s
+        k = (np.convolve(np.ones(7), np.ones(7)) / 49).astype(np.float32)
+        gr, gg = rounded_products_numpy(left, right, d, e)
+        want = rounded_step_numpy(d, start, valid, cv2.sepFilter2D(gr, -1, k, k), cv2.sepFilter2D(gg, -1, k, k))
+        np.testing.assert_allclose(got_nb, want, rtol=0, atol=1e-5)
+        moved = valid & (np.abs(got_nb - start) > 0)
+        assert moved.mean() > 0.3 * valid.mean() and (got_nb[valid] == start[valid]).any()
 
 
-def test_the_rounded_step_recovers_a_sub_pixel_shift() -> None:
+def test_the_windowed_step_recovers_a_sub_pixel_shift() -> None:
     # right(u) = left(u + 3.3): carried by the match 3 (n) and 0.3 to first order, one step finds 3.3
     rng = np.random.default_rng(9)
     tex = ndimage.gaussian_filter(rng.standard_normal((60, 200)), 2.0)
     left = tex[:, 20:120].astype(np.float32)
     right = ndimage.shift(tex, (0, -3.3), order=3)[:, 20:120].astype(np.float32)
     d = np.full(left.shape, 3.0, np.float32)
-    gr, gg = rounded_products_numba(left, right, d, None)
-    box = lambda a: ndimage.uniform_filter(a, 15)  # noqa: E731
-    out = rounded_step_numba(d, d, np.ones(left.shape, bool), box(gr), box(gg))
+    out = windowed_step_numba(left, right, d, None, d, np.ones(left.shape, bool), 8)
     assert abs(float(np.median(out[10:-10, 20:-20])) - 3.3) < 0.03
 
 
@@ -157,7 +156,7 @@ def test_result_shapes_types_and_masks(dots) -> None:
     assert np.isnan(dm.disparity[~dm.valid]).all() and np.isfinite(dm.disparity[dm.valid]).all()
     assert np.isnan(dm.distinctiveness[~dm.valid]).all() and (dm.quality[~dm.valid] == 0).all()
     assert (dm.quality[dm.valid] > 0).all() and (dm.quality <= 1).all()
-    assert (dm.vertical[dm.valid] == 0).all()
+    assert (dm.vertical[dm.valid] == 0).all() and np.isnan(dm.vertical[~dm.valid]).all() and not dm.valid.all()
     assert dm.grid["disparity"].shape == (26, 36)
 
 
@@ -250,6 +249,7 @@ def test_a_raw_plate_pair_is_matched_at_its_tables_vertical_offsets() -> None:
     assert with_table < 0.05
     assert without > with_table + 0.2
     assert np.isfinite(dm.vertical[dm.valid]).all() and np.abs(dm.vertical[dm.valid]).max() > 5.0  # the table's
+    assert np.isnan(dm.vertical[~dm.valid]).all() and not dm.valid.all()
 
 
 @pytest.mark.parametrize(

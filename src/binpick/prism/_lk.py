@@ -6,9 +6,10 @@ some thirty whole-image operations an iteration.
 
 * :func:`lk_products` (:func:`lk_products_numba`) and :func:`lk_products_numpy`;
 * :func:`lk_step` (:func:`lk_step_numba`) and :func:`lk_step_numpy`;
-* :func:`rounded_products` (:func:`rounded_products_numba`) and :func:`rounded_products_numpy`, and
-  :func:`rounded_step` (:func:`rounded_step_numba`) and :func:`rounded_step_numpy`: the fast matcher's one
-  step, on the right image carried by the match rounded to whole pixels (a gather, no interpolation).
+* :func:`windowed_step` (:func:`windowed_step_numba`) and :func:`windowed_step_numpy`: the fast matcher's
+  one step, on the right image carried by the match rounded to whole pixels (a gather, no interpolation),
+  its products (:func:`rounded_products_numpy`) summed over triangular windows and the step taken
+  (:func:`rounded_step_numpy`) in one pass.
 
 Each pair has the same signature and the same float32 result.
 """
@@ -21,8 +22,7 @@ from numpy.typing import NDArray
 
 __all__ = [
     "lk_products", "lk_products_numba", "lk_products_numpy", "lk_step", "lk_step_numba", "lk_step_numpy",
-    "rounded_products", "rounded_products_numba", "rounded_products_numpy", "rounded_step", "rounded_step_numba",
-    "rounded_step_numpy",
+    "rounded_products_numpy", "rounded_step_numpy", "windowed_step", "windowed_step_numba", "windowed_step_numpy",
 ]
 
 _F32 = NDArray[np.float32]
@@ -170,35 +170,6 @@ def rounded_products_numpy(left: _F32, right: _F32, d: _F32, e: _F32 | None) -> 
     return (g * r).astype(np.float32), (g * g).astype(np.float32)
 
 
-@njit(cache=True, nogil=True, parallel=True)
-def _rounded_products(left, right, d, e, vertical, o_gr, o_gg):  # pragma: no cover - compiled
-    h, w = left.shape
-    half = np.float32(0.5)
-    for v in prange(h):
-        for u in range(w):
-            g = half * (left[v, u + 1] - left[v, u - 1]) if 0 < u < w - 1 else np.float32(0.0)
-            n = np.rint(d[v, u])
-            x = min(max(u - np.int64(n), 0), w - 1)
-            r = left[v, u] + g * (d[v, u] - np.float32(n))
-            if vertical:
-                m = np.rint(e[v, u])
-                y = min(max(v + np.int64(m), 0), h - 1)
-                gv = half * (left[v + 1, u] - left[v - 1, u]) if 0 < v < h - 1 else np.float32(0.0)
-                r = r - right[y, x] - gv * (e[v, u] - np.float32(m))
-            else:
-                r = r - right[v, x]
-            o_gr[v, u] = g * r
-            o_gg[v, u] = g * g
-
-
-def rounded_products_numba(left: _F32, right: _F32, d: _F32, e: _F32 | None) -> tuple[_F32, _F32]:
-    """The compiled twin of :func:`rounded_products_numpy`."""
-    c = lambda a: np.ascontiguousarray(a, dtype=np.float32)  # noqa: E731
-    gr, gg = np.empty(left.shape, np.float32), np.empty(left.shape, np.float32)
-    _rounded_products(c(left), c(right), c(d), c(d) if e is None else c(e), e is not None, gr, gg)
-    return gr, gg
-
-
 def rounded_step_numpy(d: _F32, start: _F32, valid: NDArray[np.bool_], sgr: _F32, sgg: _F32) -> _F32:
     """The step: ``d - Σ g r / Σ g²``, or the sign match ``start`` where that lands a pixel or more from it.
 
@@ -220,25 +191,157 @@ def rounded_step_numpy(d: _F32, start: _F32, valid: NDArray[np.bool_], sgr: _F32
     return np.where(valid, out, np.float32(np.nan)).astype(np.float32)
 
 
-@njit(cache=True, nogil=True, parallel=True)
-def _rounded_step(d, start, valid, sgr, sgg, out):  # pragma: no cover - compiled
-    h, w = d.shape
-    eps = np.float32(1e-12)
-    one = np.float32(1.0)
-    for v in prange(h):
-        for u in range(w):
-            x = d[v, u] - sgr[v, u] / max(sgg[v, u], eps)
-            x = x if abs(x - start[v, u]) < one else start[v, u]
-            out[v, u] = x if valid[v, u] else np.float32(np.nan)
+def _triangle_weights(side: int) -> _F32:
+    """The box of ``side`` pixels convolved with itself: ``2 side - 1`` weights summing to 1."""
+    return (np.convolve(np.ones(side), np.ones(side)) / float(side * side)).astype(np.float32)
 
 
-def rounded_step_numba(d: _F32, start: _F32, valid: NDArray[np.bool_], sgr: _F32, sgg: _F32) -> _F32:
-    """The compiled twin of :func:`rounded_step_numpy`."""
-    c = lambda a: np.ascontiguousarray(a, dtype=np.float32)  # noqa: E731
-    out = np.empty(d.shape, np.float32)
-    _rounded_step(c(d), c(start), np.ascontiguousarray(valid, dtype=np.bool_), c(sgr), c(sgg), out)
+def _triangle_numpy(a: _F32, k: _F32) -> _F32:
+    """Separable filter by ``k`` down the columns, then along the rows; borders reflected without the edge
+    pixel (OpenCV's ``BORDER_REFLECT_101``, numpy's ``"reflect"``)."""
+    r = k.size // 2
+    p = np.pad(a, ((r, r), (0, 0)), mode="reflect")
+    cols = np.zeros_like(a)
+    for t in range(k.size):
+        cols += k[t] * p[t : t + a.shape[0]]
+    p = np.pad(cols, ((0, 0), (r, r)), mode="reflect")
+    out = np.zeros_like(a)
+    for t in range(k.size):
+        out += k[t] * p[:, t : t + a.shape[1]]
     return out
 
 
-rounded_products = rounded_products_numba
-rounded_step = rounded_step_numba
+def windowed_step_numpy(
+    left: _F32, right: _F32, d: _F32, e: _F32 | None, start: _F32, valid: NDArray[np.bool_], side: int
+) -> _F32:
+    """One horizontal Gauss-Newton step of the smooth match ``d`` over triangular windows.
+
+    Parameters
+    ----------
+    left, right : (H, W) float32 ndarray
+        The left and right ∇²G images.
+    d : (H, W) float32 ndarray
+        A smooth match, px: left ``(u, v)`` against right ``(u - d, v + e)``.
+    e : (H, W) float32 ndarray or None
+        Vertical offsets, px (None: none).
+    start : (H, W) float32 ndarray
+        The sign match (filled), px.
+    valid : (H, W) bool ndarray
+    side : int
+        The window is a box of ``side`` pixels applied twice (``2 side - 1`` taps a direction), the image's
+        borders reflected without the edge pixel (as OpenCV's filters do by default).
+
+    Returns
+    -------
+    (H, W) float32 ndarray
+        ``d - Σ g r / Σ g²`` (the sums of :func:`rounded_products_numpy`'s products over the window), or
+        ``start`` where that lands a pixel or more from it (:func:`rounded_step_numpy`); NaN where not
+        ``valid``.
+    """
+    k = _triangle_weights(side)
+    gr, gg = rounded_products_numpy(left, right, d, e)
+    return rounded_step_numpy(d, start, valid, _triangle_numpy(gr, k), _triangle_numpy(gg, k))
+
+
+_WINDOW_ROWS = 32  # output rows a thread takes at a time: its products, with the window's margin, stay in cache
+
+
+@njit(cache=True, nogil=True, inline="always")
+def _reflected(p, n):  # pragma: no cover - compiled
+    if n == 1:
+        return 0
+    while p < 0 or p >= n:
+        p = -p if p < 0 else 2 * n - 2 - p
+    return p
+
+
+@njit(cache=True, nogil=True)
+def _product_row(left, right, d, e, vertical, v, gr, gg):  # pragma: no cover - compiled
+    h, w = left.shape
+    half = np.float32(0.5)
+    for u in range(w):
+        g = half * (left[v, u + 1] - left[v, u - 1]) if 0 < u < w - 1 else np.float32(0.0)
+        n = np.rint(d[v, u])
+        x = min(max(u - np.int64(n), 0), w - 1)
+        r = left[v, u] + g * (d[v, u] - np.float32(n))
+        if vertical:
+            m = np.rint(e[v, u])
+            y = min(max(v + np.int64(m), 0), h - 1)
+            gv = half * (left[v + 1, u] - left[v - 1, u]) if 0 < v < h - 1 else np.float32(0.0)
+            r = r - right[y, x] - gv * (e[v, u] - np.float32(m))
+        else:
+            r = r - right[v, x]
+        gr[u] = g * r
+        gg[u] = g * g
+
+
+@njit(cache=True, nogil=True)
+def _along_row(cols, k, pad, out):  # pragma: no cover - compiled
+    w = cols.size
+    r = k.size // 2
+    for u in range(w):
+        pad[r + u] = cols[u]
+    for j in range(1, r + 1):
+        pad[r - j] = cols[_reflected(-j, w)]
+        pad[r + w - 1 + j] = cols[_reflected(w - 1 + j, w)]
+    out[:] = 0
+    for t in range(k.size):
+        kt = k[t]
+        for u in range(w):
+            out[u] += kt * pad[t + u]
+
+
+@njit(cache=True, nogil=True, parallel=True)
+def _windowed_step(left, right, d, e, vertical, start, valid, k, out):  # pragma: no cover - compiled
+    h, w = left.shape
+    r = k.size // 2
+    eps = np.float32(1e-12)
+    one = np.float32(1.0)
+    chunks = (h + _WINDOW_ROWS - 1) // _WINDOW_ROWS
+    for c in prange(chunks):
+        v0 = c * _WINDOW_ROWS
+        v1 = min(h, v0 + _WINDOW_ROWS)
+        lo = max(0, v0 - r)
+        hi = min(h, v1 + r)
+        gr = np.empty((hi - lo, w), np.float32)
+        gg = np.empty((hi - lo, w), np.float32)
+        for v in range(lo, hi):
+            _product_row(left, right, d, e, vertical, v, gr[v - lo], gg[v - lo])
+        cr = np.empty(w, np.float32)
+        cg = np.empty(w, np.float32)
+        pad = np.empty(w + 2 * r, np.float32)
+        sr = np.empty(w, np.float32)
+        sg = np.empty(w, np.float32)
+        for v in range(v0, v1):
+            cr[:] = 0
+            cg[:] = 0
+            for t in range(k.size):
+                i = _reflected(v - r + t, h) - lo
+                kt = k[t]
+                for u in range(w):
+                    cr[u] += kt * gr[i, u]
+                    cg[u] += kt * gg[i, u]
+            _along_row(cr, k, pad, sr)
+            _along_row(cg, k, pad, sg)
+            for u in range(w):
+                x = d[v, u] - sr[u] / max(sg[u], eps)
+                x = x if abs(x - start[v, u]) < one else start[v, u]
+                out[v, u] = x if valid[v, u] else np.float32(np.nan)
+
+
+def windowed_step_numba(
+    left: _F32, right: _F32, d: _F32, e: _F32 | None, start: _F32, valid: NDArray[np.bool_], side: int
+) -> _F32:
+    """The compiled twin of :func:`windowed_step_numpy`: each thread forms the products of a band of rows
+    (with the window's margin) and sums them down the columns and along the rows while they are in cache."""
+    c = lambda a: np.ascontiguousarray(a, dtype=np.float32)  # noqa: E731
+    out = np.empty(left.shape, np.float32)
+    dd = c(d)
+    _windowed_step(
+        c(left), c(right), dd, dd if e is None else c(e), e is not None, c(start),
+        np.ascontiguousarray(valid, dtype=np.bool_), _triangle_weights(side), out,
+    )
+    return out
+
+
+windowed_step = windowed_step_numba

@@ -17,10 +17,11 @@ import cv2
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
+from binpick._paired import on_both
 from binpick.errors import InputError
 from binpick.prism._kernels import EQUIANGULAR, PARABOLA
 from binpick.prism._laplace import laplacian, laplacian_signs
-from binpick.prism._lk import rounded_products, rounded_step
+from binpick.prism._lk import windowed_step
 from binpick.prism._warped import WORD, warped_peaks, warped_windows
 from binpick.prism.fields import fill_nearest
 from binpick.prism.filters import sigma_of_width
@@ -211,11 +212,12 @@ def match_fast(
     guide_ev: NDArray[np.float32] | None = None  # the table's vertical offsets at the guide, full-resolution px
     ev: NDArray[np.float32] | None = None  # the finest scale's; the map's `vertical` where valid
     prev = 1
-    for k, (width, factor) in enumerate(zip(widths, factors, strict=True)):
-        lw, rw = _reduce(lf, factor), _reduce(rf, factor)
-        sigma = math.sqrt(max(sigma_of_width(width) ** 2 - (factor**2 - 1) / 12.0, 0.25)) / factor
-        sl, sr = (_signs(lw, sigma), _signs(rw, sigma)) if factor > 1 else (_signs(l8, sigma), _signs(r8, sigma))
-        shape = lw.shape
+    refine_sigma = sigma_of_width(widths[-1]) / 2.0 if refine else None  # finer: the step needs the detail
+    (left_signs, lg), (right_signs, rg) = on_both(
+        _prepared, (l8, lf, widths, factors, refine_sigma), (r8, rf, widths, factors, refine_sigma)
+    )
+    for k, (sl, sr, factor) in enumerate(zip(left_signs, right_signs, factors, strict=True)):
+        shape = (sl.shape[0] - 2, sl.shape[1] - 2)
         wl = warped_windows(sl, None, None, patch)
         lo_all, hi_all = math.floor(dmin / factor) - 1, math.ceil(dmax / factor) + 1
         limits = (min_agreement, min_distinctiveness, lo_all + 1, hi_all - 1, int(left_right_tolerance))
@@ -265,10 +267,12 @@ def match_fast(
         disparity = np.where(valid, disparity, np.float32(np.nan))
         quality = np.where(valid, quality, np.float32(0))
         distinct = np.where(valid, distinct, np.float32(np.nan))
-    if refine and valid.any():
-        s = sigma_of_width(widths[-1]) / 2.0  # finer than the match's: the step needs the texture's detail
-        disparity = _refined(_log(l8, s, _REFINE_CUT), _log(r8, s, _REFINE_CUT), disparity, valid, ev)
-    vertical = np.where(valid, np.float32(0) if ev is None else ev, np.float32(np.nan))
+    if lg is not None and rg is not None and valid.any():
+        disparity = _refined(lg, rg, disparity, valid, ev)
+    # where(valid, ev, NaN) by the map's rule that the disparity is NaN exactly where not valid, in a sixth
+    # of the time (0.03 against 0.18 ms at 640 x 480)
+    nan_or_zero = disparity - disparity
+    vertical = nan_or_zero if ev is None else ev + nan_or_zero
     reason = "" if valid.any() else "no match passed the agreement, distinctiveness and left-right tests"
     grid = _grid(disparity, quality, valid, grid_shape)
     return DisparityMap(disparity, vertical, quality, valid, reason, grid, distinct)
@@ -319,15 +323,14 @@ def _refined(
 
     The sign match is filled and smoothed (a 3 × 3 median, then two 5 × 5 boxes as one filter): a step
     from a noisy match scrambles its window. The right image is carried to that smooth match by a gather
-    to the nearest pixel and the rest to first order (:func:`binpick.prism._lk.rounded_products`: no
-    interpolation), and the match moves by ``-Σ g r / Σ g²`` over a window of two 7 × 7 boxes (one 13-tap
-    filter, about a Gaussian of σ = 3 px); one that lands a pixel or more from the sign match keeps the
-    sign match.
+    to the nearest pixel and the rest to first order (no interpolation), and the match moves by
+    ``-Σ g r / Σ g²`` over a window of two 7 × 7 boxes (13 taps a direction, about a Gaussian of σ = 3 px);
+    one that lands a pixel or more from the sign match keeps the sign match
+    (:func:`binpick.prism._lk.windowed_step`: the products, their sums and the step in one pass).
     """
     start = fill_nearest(disparity, valid)
     smooth = _triangle(cv2.medianBlur(start, 3), _START_BOX)
-    gr, gg = rounded_products(lg, rg, smooth, vertical)
-    return rounded_step(smooth, start, valid, _triangle(gr, _WINDOW_BOX), _triangle(gg, _WINDOW_BOX))
+    return windowed_step(lg, rg, smooth, vertical, start, valid, _WINDOW_BOX)
 
 
 def _checked_passes(passes: tuple[int, ...], n: int) -> tuple[int, ...]:
@@ -369,6 +372,21 @@ def _log(image: NDArray[np.float32], sigma: float, cut: float = 3.0) -> NDArray[
 def _signs(image: NDArray[np.float32], sigma: float) -> NDArray[np.bool_]:
     """Signs of :func:`_log` with a border of False (:func:`binpick.prism._warped.bordered`)."""
     return laplacian_signs(_blurred(image, sigma))
+
+
+def _prepared(
+    read: NDArray, checked: NDArray[np.float32], widths: tuple[float, ...], factors: list[int],
+    refine_sigma: float | None,
+) -> tuple[list[NDArray[np.bool_]], NDArray[np.float32] | None]:
+    """One image's ∇²G signs at every scale (bordered, coarse to fine) and, given ``refine_sigma``, its ∇²G
+    values for the refinement: the part of a match that reads each image alone (:func:`binpick._paired.on_both`
+    runs the left one beside the right one). ``read`` is the image as the full-resolution blurs read it
+    (:func:`_as_read`), ``checked`` its float32 copy."""
+    signs = []
+    for width, factor in zip(widths, factors, strict=True):
+        sigma = math.sqrt(max(sigma_of_width(width) ** 2 - (factor**2 - 1) / 12.0, 0.25)) / factor
+        signs.append(_signs(_reduce(checked, factor) if factor > 1 else read, sigma))
+    return signs, None if refine_sigma is None else _log(read, refine_sigma, _REFINE_CUT)
 
 
 def _finest_offsets(
