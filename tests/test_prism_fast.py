@@ -24,6 +24,8 @@ from binpick.prism._laplace import laplacian_numba, laplacian_numpy, laplacian_s
 from binpick.prism._lk import rounded_products_numpy, rounded_step_numpy, windowed_step_numba, windowed_step_numpy
 from binpick.prism._warped import (
     bordered,
+    rounded_warp_numba,
+    rounded_warp_numpy,
     warped_peaks_numba,
     warped_peaks_numpy,
     warped_windows_numba,
@@ -107,6 +109,21 @@ def test_laplacian_twins_agree_and_match_opencv(shape: tuple[int, int]) -> None:
 def test_laplacian_refuses_an_empty_image() -> None:
     with pytest.raises(ValueError, match="non-empty"):
         laplacian_numba(np.zeros((0, 4), np.float32))
+
+
+@pytest.mark.parametrize("patch", [8, 16, 32])
+@pytest.mark.parametrize("shape", [(240, 200), (120, 160), (4, 4), (1, 7), (7, 1), (17, 5)])  # parallel, serial
+def test_rounded_warp_twins_agree_with_opencvs_box_filter_to_the_bit(patch: int, shape: tuple[int, int]) -> None:
+    field = (np.random.default_rng(patch).random(shape) * 60 - 20).astype(np.float32)
+    field.flat[:3] = (2.5, 3.5, -0.5)  # halves round to even
+    (dx_np, base_np), (dx_nb, base_nb) = rounded_warp_numpy(field, patch), rounded_warp_numba(field, patch)
+    np.testing.assert_array_equal(dx_np, dx_nb)
+    np.testing.assert_array_equal(base_np, base_nb)
+    assert dx_nb.dtype == np.int32 and base_nb.dtype == np.float32 and tuple(dx_nb.flat[:3]) == (2, 4, 0)
+    rounded = np.rint(field, dtype=np.float32)
+    np.testing.assert_array_equal(dx_nb, rounded.astype(np.int32))
+    if min(shape) > 1:  # OpenCV's filters need two pixels a side to reflect
+        np.testing.assert_array_equal(base_nb, cv2.boxFilter(rounded, -1, (patch, patch)))
 
 
 @pytest.mark.parametrize("vertical", [False, True])

@@ -11,6 +11,8 @@ pass, so a scale costs a few passes over ``(2 radius + 1) × H × W`` small inte
 
 * :func:`warped_windows` (:func:`warped_windows_numba`) and :func:`warped_windows_numpy`.
 * :func:`warped_peaks` (:func:`warped_peaks_numba`) and :func:`warped_peaks_numpy`.
+* :func:`rounded_warp` (:func:`rounded_warp_numba`) and :func:`rounded_warp_numpy`: a field's whole-pixel
+  warp and its mean under the patch, the disparity a pass's residuals add to.
 
 Each compiled function has a numpy twin with the same signature and result (STYLE.md rule 4). Images
 smaller than ``_PARALLEL_PIXELS`` run on one thread: starting the threads costs more than they save.
@@ -25,8 +27,8 @@ from numpy.typing import NDArray
 from binpick.prism._kernels import PARABOLA, _popcount
 
 __all__ = [
-    "WORD", "bordered", "warped_peaks", "warped_peaks_numba", "warped_peaks_numpy", "warped_windows",
-    "warped_windows_numba", "warped_windows_numpy",
+    "WORD", "bordered", "rounded_warp", "rounded_warp_numba", "rounded_warp_numpy", "warped_peaks",
+    "warped_peaks_numba", "warped_peaks_numpy", "warped_windows", "warped_windows_numba", "warped_windows_numpy",
 ]
 
 WORD = {8: np.uint8, 16: np.uint16, 32: np.uint32}
@@ -182,6 +184,136 @@ def warped_windows_numba(
 
 
 warped_windows = warped_windows_numba
+
+
+# --- the warp ---------------------------------------------------------------------------------------
+
+
+def _reflected_numpy(i: NDArray[np.int64], n: int) -> NDArray[np.int64]:
+    """Indices reflected into ``0 .. n - 1`` without repeating the edge (OpenCV's ``BORDER_REFLECT_101``)."""
+    if n == 1:
+        return np.zeros_like(i)
+    i = i.copy()
+    while ((i < 0) | (i >= n)).any():
+        i = np.where(i < 0, -i, np.where(i >= n, 2 * n - 2 - i, i))
+    return i
+
+
+def rounded_warp_numpy(field: _F32, patch: int) -> tuple[NDArray[np.int32], _F32]:
+    """The whole-pixel warp of a field, and the warp averaged under the patch.
+
+    Parameters
+    ----------
+    field : (H, W) float32 ndarray
+        A finite disparity field, pixels.
+    patch : int
+        Side of the correlation patch.
+
+    Returns
+    -------
+    dx : (H, W) int32 ndarray
+        ``rint(field)`` (halves to even).
+    base : (H, W) float32 ndarray
+        The mean of ``dx`` over rows ``v - patch // 2 .. v + patch // 2 - 1`` and the same columns, the
+        borders reflected without the edge pixel: OpenCV's ``boxFilter(dx, -1, (patch, patch))`` of the
+        rounded field, to the bit (integer sums, then one division by a power of two).
+    """
+    h, w = field.shape
+    half = patch // 2
+    dx = np.rint(field).astype(np.int32)
+    rows = _reflected_numpy(np.arange(-half, h + half - 1), h)
+    cols = _reflected_numpy(np.arange(-half, w + half - 1), w)
+    a = dx.astype(np.int64)[rows][:, cols]
+    c = np.zeros((a.shape[0] + 1, a.shape[1]), np.int64)
+    c[1:] = np.cumsum(a, axis=0)
+    a = c[patch:] - c[:-patch]
+    c = np.zeros((h, a.shape[1] + 1), np.int64)
+    c[:, 1:] = np.cumsum(a, axis=1)
+    sums = c[:, patch:] - c[:, :-patch]
+    return dx, sums.astype(np.float32) * np.float32(1.0 / (patch * patch))
+
+
+@njit(cache=True, nogil=True, inline="always")
+def _reflected(i, n):  # pragma: no cover - compiled
+    if n == 1:
+        return 0
+    while i < 0 or i >= n:
+        i = -i if i < 0 else 2 * n - 2 - i
+    return i
+
+
+@njit(cache=True, nogil=True)
+def _rounded_rows(field, dx, v0, v1):  # pragma: no cover - compiled
+    w = field.shape[1]
+    for v in range(v0, v1):
+        f = field[v]
+        d = dx[v]
+        for u in range(w):
+            d[u] = np.int32(np.rint(f[u]))
+
+
+@njit(cache=True, nogil=True)
+def _box_rows(dx, patch, cols, v0, v1, base):  # pragma: no cover - compiled
+    """Rows ``v0 .. v1 - 1`` of the box means: the column sums carried down the rows (started afresh at
+    ``v0``), then each row's prefix sums. Integers throughout, so where a chunk starts does not change a
+    bit. Slices rather than offsets, as in :func:`_windows_rows`: only so do the loops vectorise."""
+    h, w = dx.shape
+    half = patch // 2
+    n = w + patch - 1
+    scale = np.float32(1.0 / (patch * patch))
+    col = np.zeros(w, np.int32)
+    pad = np.zeros(n, np.int32)
+    pre = np.zeros(n + 1, np.int32)
+    for j in range(-half, half):
+        r = dx[_reflected(v0 + j, h)]
+        for u in range(w):
+            col[u] += r[u]
+    mid = pad[half : half + w]
+    hi, lo = pre[patch : patch + w], pre[:w]
+    for v in range(v0, v1):
+        if v > v0:
+            add, sub = dx[_reflected(v + half - 1, h)], dx[_reflected(v - half - 1, h)]
+            for u in range(w):
+                col[u] += add[u] - sub[u]
+        for u in range(w):
+            mid[u] = col[u]
+        for j in range(half):
+            pad[j] = col[cols[j]]
+        for j in range(half + w, n):
+            pad[j] = col[cols[j]]
+        s = np.int32(0)
+        for j in range(n):
+            s += pad[j]
+            pre[j + 1] = s
+        b = base[v]
+        for u in range(w):
+            b[u] = np.float32(hi[u] - lo[u]) * scale
+
+
+@njit(cache=True, nogil=True, parallel=True)
+def _rounded_warp(field, patch, cols, chunks, dx, base):  # pragma: no cover - compiled
+    h = field.shape[0]
+    for c in prange(chunks):
+        _rounded_rows(field, dx, c * h // chunks, (c + 1) * h // chunks)
+    for c in prange(chunks):
+        _box_rows(dx, patch, cols, c * h // chunks, (c + 1) * h // chunks, base)
+
+
+def rounded_warp_numba(field: _F32, patch: int) -> tuple[NDArray[np.int32], _F32]:
+    """The compiled twin of :func:`rounded_warp_numpy` (same signature, same result)."""
+    h, w = field.shape
+    f = np.ascontiguousarray(field, dtype=np.float32)
+    dx, base = np.empty((h, w), np.int32), np.empty((h, w), np.float32)
+    cols = _reflected_numpy(np.arange(-(patch // 2), w + patch // 2 - 1), w)
+    if h * w < _PARALLEL_PIXELS or h < 2 * _CHUNKS:
+        _rounded_rows(f, dx, 0, h)
+        _box_rows(dx, int(patch), cols, 0, h, base)
+    else:
+        _rounded_warp(f, int(patch), cols, _CHUNKS, dx, base)
+    return dx, base
+
+
+rounded_warp = rounded_warp_numba
 
 
 # --- the sweep ------------------------------------------------------------------------------------

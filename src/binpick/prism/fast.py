@@ -22,7 +22,7 @@ from binpick.errors import InputError
 from binpick.prism._kernels import EQUIANGULAR, PARABOLA
 from binpick.prism._laplace import laplacian, laplacian_signs
 from binpick.prism._lk import windowed_step
-from binpick.prism._warped import WORD, warped_peaks, warped_windows
+from binpick.prism._warped import WORD, rounded_warp, warped_peaks, warped_windows
 from binpick.prism.fields import fill_nearest
 from binpick.prism.filters import sigma_of_width
 from binpick.prism.maps import DisparityMap
@@ -281,9 +281,9 @@ def match_fast(
 def _warp(field: NDArray[np.float32], patch: int) -> tuple[NDArray[np.int32], NDArray[np.float32]]:
     """The whole-pixel warp of a field and the disparity its residuals add to: the warp averaged under the
     patch (where it steps by a pixel inside a patch, the peak lies between its two values; three bench
-    piles' median error 0.34 -> 0.23 px against the warp itself, before the refinement; /tmp)."""
-    rounded = np.rint(field, dtype=np.float32)
-    return rounded.astype(np.int32), cv2.boxFilter(rounded, -1, (patch, patch))
+    piles' median error 0.34 -> 0.23 px against the warp itself, before the refinement; /tmp), as
+    OpenCV's box filter gives it to the bit (:func:`binpick.prism._warped.rounded_warp`)."""
+    return rounded_warp(field, patch)
 
 
 def _settled(
