@@ -128,22 +128,24 @@ def test_rounded_warp_twins_agree_with_opencvs_box_filter_to_the_bit(patch: int,
 
 @pytest.mark.parametrize("vertical", [False, True])
 @pytest.mark.parametrize("shape", [(40, 50), (70, 33), (5, 9), (1, 20), (20, 1)])
-def test_windowed_step_twins_agree_and_sum_as_opencv_filters(vertical: bool, shape: tuple[int, int]) -> None:
+def test_windowed_step_twins_agree_and_filter_as_opencv_does(vertical: bool, shape: tuple[int, int]) -> None:
     rng = np.random.default_rng(8)
     left, right = (rng.standard_normal(shape).astype(np.float32) for _ in range(2))
-    d = (2 + 3 * rng.random(shape)).astype(np.float32)
+    m = (2 + 3 * rng.random(shape)).astype(np.float32)
     e = (4 * rng.random(shape) - 2).astype(np.float32) if vertical else None
-    start = d + rng.standard_normal(shape).astype(np.float32)  # a third of it more than a pixel off
+    start = m + rng.standard_normal(shape).astype(np.float32)  # a third of it more than a pixel off
     valid = rng.random(shape) > 0.3
-    got_np = windowed_step_numpy(left, right, d, e, start, valid, 7)
-    got_nb = windowed_step_numba(left, right, d, e, start, valid, 7)
+    got_np = windowed_step_numpy(left, right, m, e, start, valid, 5, 7)
+    got_nb = windowed_step_numba(left, right, m, e, start, valid, 5, 7)
     np.testing.assert_array_equal(got_np, got_nb)
     assert np.isnan(got_nb[~valid]).all() and np.isfinite(got_nb[valid]).all()
-    if min(shape) > 1:  # OpenCV's filters need two pixels a side to reflect; the windows are twice-boxed 7s
-        k = (np.convolve(np.ones(7), np.ones(7)) / 49).astype(np.float32)
+    if min(shape) > 1:  # OpenCV's filters need two pixels a side to reflect; boxes of 5 and 7, twice each
+        k5, k7 = ((np.convolve(np.ones(s), np.ones(s)) / s**2).astype(np.float32) for s in (5, 7))
+        d = cv2.sepFilter2D(m, -1, k5, k5)
         gr, gg = rounded_products_numpy(left, right, d, e)
-        want = rounded_step_numpy(d, start, valid, cv2.sepFilter2D(gr, -1, k, k), cv2.sepFilter2D(gg, -1, k, k))
-        np.testing.assert_allclose(got_nb, want, rtol=0, atol=1e-5)
+        want = rounded_step_numpy(d, start, valid, cv2.sepFilter2D(gr, -1, k7, k7), cv2.sepFilter2D(gg, -1, k7, k7))
+        close = np.isclose(got_nb, want, rtol=0, atol=1e-5, equal_nan=True)  # but where a rounding or the
+        assert close.mean() > 0.995, close.mean()  # one-pixel test flips on a last bit of the smoothing
         moved = valid & (np.abs(got_nb - start) > 0)
         assert moved.mean() > 0.3 * valid.mean() and (got_nb[valid] == start[valid]).any()
 
@@ -155,7 +157,7 @@ def test_the_windowed_step_recovers_a_sub_pixel_shift() -> None:
     left = tex[:, 20:120].astype(np.float32)
     right = ndimage.shift(tex, (0, -3.3), order=3)[:, 20:120].astype(np.float32)
     d = np.full(left.shape, 3.0, np.float32)
-    out = windowed_step_numba(left, right, d, None, d, np.ones(left.shape, bool), 8)
+    out = windowed_step_numba(left, right, d, None, d, np.ones(left.shape, bool), 1, 8)  # a box of 1: d itself
     assert abs(float(np.median(out[10:-10, 20:-20])) - 3.3) < 0.03
 
 

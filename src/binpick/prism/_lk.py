@@ -212,32 +212,35 @@ def _triangle_numpy(a: _F32, k: _F32) -> _F32:
 
 
 def windowed_step_numpy(
-    left: _F32, right: _F32, d: _F32, e: _F32 | None, start: _F32, valid: NDArray[np.bool_], side: int
+    left: _F32, right: _F32, m: _F32, e: _F32 | None, start: _F32, valid: NDArray[np.bool_], smooth_side: int,
+    side: int,
 ) -> _F32:
-    """One horizontal Gauss-Newton step of the smooth match ``d`` over triangular windows.
+    """One horizontal Gauss-Newton step of a smoothed match over triangular windows.
 
     Parameters
     ----------
     left, right : (H, W) float32 ndarray
         The left and right ∇²G images.
-    d : (H, W) float32 ndarray
-        A smooth match, px: left ``(u, v)`` against right ``(u - d, v + e)``.
+    m : (H, W) float32 ndarray
+        The match the step starts from, before its smoothing (a median of the sign match), px.
     e : (H, W) float32 ndarray or None
-        Vertical offsets, px (None: none).
+        Vertical offsets, px (None: none): left ``(u, v)`` against right ``(u - d, v + e)``.
     start : (H, W) float32 ndarray
         The sign match (filled), px.
     valid : (H, W) bool ndarray
-    side : int
-        The window is a box of ``side`` pixels applied twice (``2 side - 1`` taps a direction), the image's
-        borders reflected without the edge pixel (as OpenCV's filters do by default).
+    smooth_side, side : int
+        ``m`` is smoothed by a box of ``smooth_side`` pixels applied twice into ``d``, and the products are
+        summed over a box of ``side`` pixels applied twice (``2 side - 1`` taps a direction; the image's
+        borders reflected without the edge pixel, as OpenCV's filters do by default).
 
     Returns
     -------
     (H, W) float32 ndarray
-        ``d - Σ g r / Σ g²`` (the sums of :func:`rounded_products_numpy`'s products over the window), or
-        ``start`` where that lands a pixel or more from it (:func:`rounded_step_numpy`); NaN where not
-        ``valid``.
+        ``d - Σ g r / Σ g²`` (the sums of :func:`rounded_products_numpy`'s products at ``d``, over the
+        window), or ``start`` where that lands a pixel or more from it (:func:`rounded_step_numpy`); NaN where
+        not ``valid``.
     """
+    d = _triangle_numpy(m, _triangle_weights(smooth_side))
     k = _triangle_weights(side)
     gr, gg = rounded_products_numpy(left, right, d, e)
     return rounded_step_numpy(d, start, valid, _triangle_numpy(gr, k), _triangle_numpy(gg, k))
@@ -257,13 +260,14 @@ def _reflected(p, n):  # pragma: no cover - compiled
 
 @njit(cache=True, nogil=True)
 def _product_row(left, right, d, e, vertical, v, gr, gg):  # pragma: no cover - compiled
+    """Row ``v`` of :func:`rounded_products_numpy`'s products, ``d`` that row of the match."""
     h, w = left.shape
     half = np.float32(0.5)
     for u in range(w):
         g = half * (left[v, u + 1] - left[v, u - 1]) if 0 < u < w - 1 else np.float32(0.0)
-        n = np.rint(d[v, u])
+        n = np.rint(d[u])
         x = min(max(u - np.int64(n), 0), w - 1)
-        r = left[v, u] + g * (d[v, u] - np.float32(n))
+        r = left[v, u] + g * (d[u] - np.float32(n))
         if vertical:
             m = np.rint(e[v, u])
             y = min(max(v + np.int64(m), 0), h - 1)
@@ -276,23 +280,40 @@ def _product_row(left, right, d, e, vertical, v, gr, gg):  # pragma: no cover - 
 
 
 @njit(cache=True, nogil=True)
+def _down_column(rows, first, v, h, k, acc):  # pragma: no cover - compiled
+    """``acc = Σ_t k[t] rows[reflect(v - r + t) - first]``: the filter down the columns at row ``v``, from a
+    band of rows starting at image row ``first``. Slices rather than offsets: only so does it vectorise."""
+    r = k.size // 2
+    w = acc.size
+    acc[:] = 0
+    for t in range(k.size):
+        a = rows[_reflected(v - r + t, h) - first]
+        kt = k[t]
+        for u in range(w):
+            acc[u] += kt * a[u]
+
+
+@njit(cache=True, nogil=True)
 def _along_row(cols, k, pad, out):  # pragma: no cover - compiled
+    """``out`` the filter of ``cols`` by ``k`` along the row, its ends reflected; ``pad`` a scratch row."""
     w = cols.size
     r = k.size // 2
+    mid = pad[r : r + w]
     for u in range(w):
-        pad[r + u] = cols[u]
+        mid[u] = cols[u]
     for j in range(1, r + 1):
         pad[r - j] = cols[_reflected(-j, w)]
         pad[r + w - 1 + j] = cols[_reflected(w - 1 + j, w)]
     out[:] = 0
     for t in range(k.size):
         kt = k[t]
+        a = pad[t : t + w]
         for u in range(w):
-            out[u] += kt * pad[t + u]
+            out[u] += kt * a[u]
 
 
 @njit(cache=True, nogil=True, parallel=True)
-def _windowed_step(left, right, d, e, vertical, start, valid, k, out):  # pragma: no cover - compiled
+def _windowed_step(left, right, m, e, vertical, start, valid, ks, k, out):  # pragma: no cover - compiled
     h, w = left.shape
     r = k.size // 2
     eps = np.float32(1e-12)
@@ -303,43 +324,42 @@ def _windowed_step(left, right, d, e, vertical, start, valid, k, out):  # pragma
         v1 = min(h, v0 + _WINDOW_ROWS)
         lo = max(0, v0 - r)
         hi = min(h, v1 + r)
+        acc = np.empty(w, np.float32)
+        acc2 = np.empty(w, np.float32)
+        pad = np.empty(w + 2 * max(r, ks.size // 2), np.float32)
+        d = np.empty((hi - lo, w), np.float32)  # the smoothed match on the rows the products need
         gr = np.empty((hi - lo, w), np.float32)
         gg = np.empty((hi - lo, w), np.float32)
         for v in range(lo, hi):
-            _product_row(left, right, d, e, vertical, v, gr[v - lo], gg[v - lo])
-        cr = np.empty(w, np.float32)
-        cg = np.empty(w, np.float32)
-        pad = np.empty(w + 2 * r, np.float32)
+            _down_column(m, 0, v, h, ks, acc)
+            _along_row(acc, ks, pad, d[v - lo])
+            _product_row(left, right, d[v - lo], e, vertical, v, gr[v - lo], gg[v - lo])
         sr = np.empty(w, np.float32)
         sg = np.empty(w, np.float32)
         for v in range(v0, v1):
-            cr[:] = 0
-            cg[:] = 0
-            for t in range(k.size):
-                i = _reflected(v - r + t, h) - lo
-                kt = k[t]
-                for u in range(w):
-                    cr[u] += kt * gr[i, u]
-                    cg[u] += kt * gg[i, u]
-            _along_row(cr, k, pad, sr)
-            _along_row(cg, k, pad, sg)
+            _down_column(gr, lo, v, h, k, acc)
+            _down_column(gg, lo, v, h, k, acc2)
+            _along_row(acc, k, pad, sr)
+            _along_row(acc2, k, pad, sg)
+            dv = d[v - lo]
             for u in range(w):
-                x = d[v, u] - sr[u] / max(sg[u], eps)
+                x = dv[u] - sr[u] / max(sg[u], eps)
                 x = x if abs(x - start[v, u]) < one else start[v, u]
                 out[v, u] = x if valid[v, u] else np.float32(np.nan)
 
 
 def windowed_step_numba(
-    left: _F32, right: _F32, d: _F32, e: _F32 | None, start: _F32, valid: NDArray[np.bool_], side: int
+    left: _F32, right: _F32, m: _F32, e: _F32 | None, start: _F32, valid: NDArray[np.bool_], smooth_side: int,
+    side: int,
 ) -> _F32:
-    """The compiled twin of :func:`windowed_step_numpy`: each thread forms the products of a band of rows
-    (with the window's margin) and sums them down the columns and along the rows while they are in cache."""
+    """The compiled twin of :func:`windowed_step_numpy`: each thread smooths the match on a band of rows
+    (with the window's margin), forms the products there and sums them down the columns and along the rows
+    while they are in cache."""
     c = lambda a: np.ascontiguousarray(a, dtype=np.float32)  # noqa: E731
     out = np.empty(left.shape, np.float32)
-    dd = c(d)
     _windowed_step(
-        c(left), c(right), dd, dd if e is None else c(e), e is not None, c(start),
-        np.ascontiguousarray(valid, dtype=np.bool_), _triangle_weights(side), out,
+        c(left), c(right), c(m), c(m) if e is None else c(e), e is not None, c(start),
+        np.ascontiguousarray(valid, dtype=np.bool_), _triangle_weights(smooth_side), _triangle_weights(side), out,
     )
     return out
 

@@ -65,13 +65,6 @@ def _twice_boxed(a: NDArray[np.float32], side: int) -> NDArray[np.float32]:
     return cv2.blur(cv2.blur(a, (side, side)), (side, side))
 
 
-def _triangle(a: NDArray[np.float32], side: int) -> NDArray[np.float32]:
-    """:func:`_twice_boxed` as one separable filter of ``2 side - 1`` taps (the box convolved with itself):
-    the same weights, faster at full resolution for sides 5 and 7 (slower for 11 at a half or less)."""
-    k = np.convolve(np.ones(side), np.ones(side)).astype(np.float32) / np.float32(side * side)
-    return cv2.sepFilter2D(a, -1, k, k)
-
-
 def match_fast(
     left: ArrayLike,
     right: ArrayLike,
@@ -329,8 +322,7 @@ def _refined(
     (:func:`binpick.prism._lk.windowed_step`: the products, their sums and the step in one pass).
     """
     start = fill_nearest(disparity, valid)
-    smooth = _triangle(cv2.medianBlur(start, 3), _START_BOX)
-    return windowed_step(lg, rg, smooth, vertical, start, valid, _WINDOW_BOX)
+    return windowed_step(lg, rg, cv2.medianBlur(start, 3), vertical, start, valid, _START_BOX, _WINDOW_BOX)
 
 
 def _checked_passes(passes: tuple[int, ...], n: int) -> tuple[int, ...]:
