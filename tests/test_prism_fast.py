@@ -48,14 +48,15 @@ def _signs(seed: int, shape: tuple[int, int]) -> tuple[np.ndarray, np.ndarray]:
 
 @pytest.mark.parametrize(("patch", "pad"), [(8, 0), (16, 3), (32, 1)])
 @pytest.mark.parametrize("warp", ["none", "dx", "dx+dy"])
-def test_warped_windows_twins_agree(patch: int, pad: int, warp: str) -> None:
-    signs, _ = _signs(1, (37, 45))
+@pytest.mark.parametrize("shape", [(37, 45), (200, 210)])  # one thread, rows in parallel
+def test_warped_windows_twins_agree(patch: int, pad: int, warp: str, shape: tuple[int, int]) -> None:
+    signs, _ = _signs(1, shape)
     rng = np.random.default_rng(2)
     dx = rng.integers(-3, 4, signs.shape).astype(np.int32) if warp != "none" else None
     dy = rng.integers(-2, 3, signs.shape).astype(np.int32) if warp == "dx+dy" else None
     a = warped_windows_numpy(bordered(signs), dx, dy, patch, pad)
     b = warped_windows_numba(bordered(signs), dx, dy, patch, pad)
-    assert a.dtype == b.dtype and a.shape == (37 + patch, 45 + 2 * pad)
+    assert a.dtype == b.dtype and a.shape == (shape[0] + patch, shape[1] + 2 * pad)
     np.testing.assert_array_equal(a, b)
 
 
@@ -70,8 +71,8 @@ def test_warped_windows_hold_each_pixels_row_of_warped_signs() -> None:
 
 @pytest.mark.parametrize(("patch", "radius", "kind"), [(16, 1, EQUIANGULAR), (16, 4, PARABOLA), (8, 6, EQUIANGULAR),
                                                          (32, 2, PARABOLA)])
-def test_warped_peaks_twins_agree(patch: int, radius: int, kind: int) -> None:
-    left, right = _signs(4, (50, 70))
+def test_warped_peaks_twins_agree(patch: int, radius: int, kind: int, shape: tuple[int, int] = (50, 70)) -> None:
+    left, right = _signs(4, shape)
     dx = np.random.default_rng(5).integers(0, 5, left.shape).astype(np.int32)
     wl = warped_windows_numpy(bordered(left), None, None, patch)
     wr = warped_windows_numpy(bordered(right), dx, None, patch, radius)
@@ -83,6 +84,11 @@ def test_warped_peaks_twins_agree(patch: int, radius: int, kind: int) -> None:
         assert a.dtype == b.dtype
         np.testing.assert_array_equal(a, b)
     assert 0.05 < got_nb[3].mean() < 0.95  # some matches pass the tests and some fail them
+
+
+@pytest.mark.parametrize("shape", [(120, 100), (200, 200)])  # in 4 chunks, in 8
+def test_warped_peaks_twins_agree_in_parallel_chunks(shape: tuple[int, int]) -> None:
+    test_warped_peaks_twins_agree(16, 1, EQUIANGULAR, shape)
 
 
 def test_warped_peaks_refuse_right_windows_without_the_residual_columns() -> None:

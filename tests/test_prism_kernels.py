@@ -90,10 +90,11 @@ def test_plane_points_numba_matches_numpy(distortion: tuple[float, ...]) -> None
 
 
 @pytest.mark.parametrize("nearest", [True, False])
-def test_fill_rows_numba_matches_numpy(nearest: bool) -> None:
+@pytest.mark.parametrize("shape", [(23, 31), (230, 310)])  # one thread, and rows in parallel
+def test_fill_rows_numba_matches_numpy(nearest: bool, shape: tuple[int, int]) -> None:
     rng = np.random.default_rng(5)
-    field = rng.normal(size=(23, 31)).astype(np.float32)
-    valid = rng.random((23, 31)) < 0.3
+    field = rng.normal(size=shape).astype(np.float32)
+    valid = rng.random(shape) < 0.3
     valid[4] = False  # a row without any valid entry
     valid[7, :] = True
     a, ok_a = K.fill_rows_numba(field, valid, nearest)

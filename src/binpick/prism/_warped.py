@@ -34,6 +34,8 @@ __all__ = [
 WORD = {8: np.uint8, 16: np.uint16, 32: np.uint32}
 _PARALLEL_PIXELS = 40_000
 _CHUNKS = 8  # row chunks of a parallel call (each starts its own running sums)
+_SWEEP_PARALLEL_PIXELS = 10_000
+_SMALL_CHUNKS = 4  # below _PARALLEL_PIXELS: fewer, longer chunks (each repeats a patch of rows)
 _F32 = NDArray[np.float32]
 _Peaks = tuple[_F32, _F32, _F32, NDArray[np.bool_]]
 
@@ -588,10 +590,10 @@ def warped_peaks_numba(
            int(limits[4]))
     args = (np.ascontiguousarray(left), np.ascontiguousarray(right), np.ascontiguousarray(base, dtype=np.float32),
             int(radius), int(kind), lim)
-    if h * w < _PARALLEL_PIXELS or h < 2 * _CHUNKS:
+    if h * w < _SWEEP_PARALLEL_PIXELS or h < 2 * _CHUNKS:
         _peaks_rows(*args, 0, h, *outs)
     else:
-        _warped_peaks(*args, _CHUNKS, *outs)
+        _warped_peaks(*args, _CHUNKS if h * w >= _PARALLEL_PIXELS else _SMALL_CHUNKS, *outs)
     return outs[0], outs[1], outs[2], outs[3].view(np.bool_)
 
 
