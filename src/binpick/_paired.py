@@ -1,11 +1,10 @@
-"""Work on a second thread: the same work on the two images of a pair, or work needed only later.
+"""The same work on the two images of a pair, one of them on a second thread.
 
 OpenCV's separable, box, median and resizing filters run on one thread (in the OpenCV wheels binpick
 installs: the same time with ``cv2.setNumThreads(1)`` as with two, 640 × 480 float32 images), and so do
 the small compiled kernels (:mod:`binpick.prism._laplace`). A stereo pair's two images go through the
-same chain of them independently, so the chain of one image can run on a worker thread while the caller
-runs the other's (:func:`on_both`), or the chain a later step needs can run while the caller goes on
-(:func:`in_background`): both release the GIL.
+same chain of them independently, so the chain of one image runs on a worker thread while the caller
+runs the other's: both release the GIL.
 """
 
 from __future__ import annotations
@@ -13,10 +12,10 @@ from __future__ import annotations
 import os
 import threading
 from collections.abc import Callable
-from concurrent.futures import Future, ThreadPoolExecutor
+from concurrent.futures import ThreadPoolExecutor
 from typing import Any, TypeVar
 
-__all__ = ["in_background", "on_both"]
+__all__ = ["on_both"]
 
 _T = TypeVar("_T")
 _lock = threading.Lock()
@@ -32,12 +31,6 @@ def _worker() -> ThreadPoolExecutor:
         return _pool[1]
 
 
-def in_background(fn: Callable[..., _T], *args: Any) -> Future[_T]:
-    """``fn(*args)`` started on this process's worker thread; ``.result()`` waits for it (and raises what it
-    raised). A result never asked for is dropped when the work ends."""
-    return _worker().submit(fn, *args)
-
-
 def on_both(fn: Callable[..., _T], first: tuple[Any, ...], second: tuple[Any, ...]) -> tuple[_T, _T]:
     """``(fn(*first), fn(*second))``, the first on a worker thread while this thread computes the second.
 
@@ -45,7 +38,7 @@ def on_both(fn: Callable[..., _T], first: tuple[Any, ...], second: tuple[Any, ..
     GIL (OpenCV, numba ``nogil`` kernels, large numpy operations); an exception in either call is raised
     here, after both have finished.
     """
-    future = in_background(fn, *first)
+    future = _worker().submit(fn, *first)
     try:
         out = fn(*second)
     finally:
