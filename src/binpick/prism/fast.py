@@ -195,7 +195,7 @@ def match_fast(
         msg = f"left_right_tolerance must be a whole number of pixels >= 0, got {left_right_tolerance}"
         raise InputError(msg)
     h, w = lf.shape
-    if (reason := _texture_reason(lf, rf)) is not None:
+    if (reason := _texture_reason(l8, r8)) is not None:  # an 8-bit pair's extremes read in a quarter of the time
         return _all_invalid((h, w), reason, grid_shape)
     vguide = _vertical_guide(heights, (h, w)) if heights is not None else None
     backdrop = _backdrop(background, (h, w)) if background is not None else None
