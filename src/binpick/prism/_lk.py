@@ -197,17 +197,21 @@ def _triangle_weights(side: int) -> _F32:
 
 
 def _triangle_numpy(a: _F32, k: _F32) -> _F32:
-    """Separable filter by ``k`` down the columns, then along the rows; borders reflected without the edge
-    pixel (OpenCV's ``BORDER_REFLECT_101``, numpy's ``"reflect"``)."""
+    """Separable filter by the symmetric ``k`` down the columns, then along the rows, each tap pair's two
+    terms added before their weight multiplies them; borders reflected without the edge pixel (OpenCV's
+    ``BORDER_REFLECT_101``, numpy's ``"reflect"``)."""
     r = k.size // 2
+    h, w = a.shape
     p = np.pad(a, ((r, r), (0, 0)), mode="reflect")
     cols = np.zeros_like(a)
-    for t in range(k.size):
-        cols += k[t] * p[t : t + a.shape[0]]
+    for t in range(r):
+        cols += k[t] * (p[t : t + h] + p[2 * r - t : 2 * r - t + h])
+    cols += k[r] * p[r : r + h]
     p = np.pad(cols, ((0, 0), (r, r)), mode="reflect")
     out = np.zeros_like(a)
-    for t in range(k.size):
-        out += k[t] * p[:, t : t + a.shape[1]]
+    for t in range(r):
+        out += k[t] * (p[:, t : t + w] + p[:, 2 * r - t : 2 * r - t + w])
+    out += k[r] * p[:, r : r + w]
     return out
 
 
@@ -259,43 +263,91 @@ def _reflected(p, n):  # pragma: no cover - compiled
 
 
 @njit(cache=True, nogil=True)
-def _product_row(left, right, d, e, vertical, v, gr, gg):  # pragma: no cover - compiled
-    """Row ``v`` of :func:`rounded_products_numpy`'s products, ``d`` that row of the match."""
+def _product_row(left, right, d, e, vertical, v, at, gr, gg):  # pragma: no cover - compiled
+    """Row ``v`` of :func:`rounded_products_numpy`'s products, ``d`` that row of the match; ``at`` a scratch
+    row of int64. The gradient by slices and the gather in a loop of its own: each loop vectorises (the
+    gather among the arithmetic made the row 1.6 times slower)."""
     h, w = left.shape
     half = np.float32(0.5)
+    lv = left[v]
+    flat = right.ravel()
+    g = gg  # the gradient, in gg until the last loop
+    g[0] = 0
+    g[w - 1] = 0
+    if w > 2:
+        lo, hi, mid = lv[: w - 2], lv[2:], g[1 : w - 1]
+        for u in range(w - 2):
+            mid[u] = half * (hi[u] - lo[u])
+    if vertical:
+        ev = e[v]
+        for u in range(w):
+            x = min(max(u - np.int64(np.rint(d[u])), 0), w - 1)
+            at[u] = min(max(v + np.int64(np.rint(ev[u])), 0), h - 1) * w + x
+    else:
+        for u in range(w):
+            at[u] = v * w + min(max(u - np.int64(np.rint(d[u])), 0), w - 1)
     for u in range(w):
-        g = half * (left[v, u + 1] - left[v, u - 1]) if 0 < u < w - 1 else np.float32(0.0)
-        n = np.rint(d[u])
-        x = min(max(u - np.int64(n), 0), w - 1)
-        r = left[v, u] + g * (d[u] - np.float32(n))
-        if vertical:
-            m = np.rint(e[v, u])
-            y = min(max(v + np.int64(m), 0), h - 1)
-            gv = half * (left[v + 1, u] - left[v - 1, u]) if 0 < v < h - 1 else np.float32(0.0)
-            r = r - right[y, x] - gv * (e[v, u] - np.float32(m))
-        else:
-            r = r - right[v, x]
-        gr[u] = g * r
-        gg[u] = g * g
+        gr[u] = flat[at[u]]
+    if vertical:
+        up, dn = left[max(v - 1, 0)], left[min(v + 1, h - 1)]
+        inside = np.float32(1.0) if 0 < v < h - 1 else np.float32(0.0)
+        for u in range(w):
+            gv = inside * half * (dn[u] - up[u])
+            gr[u] = lv[u] + g[u] * (d[u] - np.rint(d[u])) - gr[u] - gv * (ev[u] - np.rint(ev[u]))
+    else:
+        for u in range(w):
+            gr[u] = lv[u] + g[u] * (d[u] - np.rint(d[u])) - gr[u]
+    for u in range(w):
+        gu = g[u]
+        gr[u] = gu * gr[u]
+        gg[u] = gu * gu
 
 
 @njit(cache=True, nogil=True)
 def _down_column(rows, first, v, h, k, acc):  # pragma: no cover - compiled
-    """``acc = Σ_t k[t] rows[reflect(v - r + t) - first]``: the filter down the columns at row ``v``, from a
-    band of rows starting at image row ``first``. Slices rather than offsets: only so does it vectorise."""
+    """The symmetric filter ``k`` down the columns at row ``v`` into ``acc``, from a band of rows starting at
+    image row ``first`` (in :func:`_triangle_numpy`'s order). Slices rather than offsets: only so does it
+    vectorise."""
     r = k.size // 2
     w = acc.size
     acc[:] = 0
-    for t in range(k.size):
+    for t in range(r):
         a = rows[_reflected(v - r + t, h) - first]
+        b = rows[_reflected(v + r - t, h) - first]
         kt = k[t]
         for u in range(w):
-            acc[u] += kt * a[u]
+            acc[u] += kt * (a[u] + b[u])
+    a = rows[_reflected(v, h) - first]
+    kt = k[r]
+    for u in range(w):
+        acc[u] += kt * a[u]
+
+
+@njit(cache=True, nogil=True)
+def _down_columns(rows, rows2, first, v, h, k, acc, acc2):  # pragma: no cover - compiled
+    """:func:`_down_column` of two bands at once (the same rows of each, one pass over the taps)."""
+    r = k.size // 2
+    w = acc.size
+    acc[:] = 0
+    acc2[:] = 0
+    for t in range(r):
+        i, j = _reflected(v - r + t, h) - first, _reflected(v + r - t, h) - first
+        a, b, a2, b2 = rows[i], rows[j], rows2[i], rows2[j]
+        kt = k[t]
+        for u in range(w):
+            acc[u] += kt * (a[u] + b[u])
+            acc2[u] += kt * (a2[u] + b2[u])
+    i = _reflected(v, h) - first
+    a, a2 = rows[i], rows2[i]
+    kt = k[r]
+    for u in range(w):
+        acc[u] += kt * a[u]
+        acc2[u] += kt * a2[u]
 
 
 @njit(cache=True, nogil=True)
 def _along_row(cols, k, pad, out):  # pragma: no cover - compiled
-    """``out`` the filter of ``cols`` by ``k`` along the row, its ends reflected; ``pad`` a scratch row."""
+    """``out`` the symmetric filter ``k`` of ``cols`` along the row, its ends reflected; ``pad`` a scratch row."""
     w = cols.size
     r = k.size // 2
     mid = pad[r : r + w]
@@ -305,11 +357,15 @@ def _along_row(cols, k, pad, out):  # pragma: no cover - compiled
         pad[r - j] = cols[_reflected(-j, w)]
         pad[r + w - 1 + j] = cols[_reflected(w - 1 + j, w)]
     out[:] = 0
-    for t in range(k.size):
+    for t in range(r):
         kt = k[t]
         a = pad[t : t + w]
+        b = pad[2 * r - t : 2 * r - t + w]
         for u in range(w):
-            out[u] += kt * a[u]
+            out[u] += kt * (a[u] + b[u])
+    kt = k[r]
+    for u in range(w):
+        out[u] += kt * mid[u]
 
 
 @njit(cache=True, nogil=True, parallel=True)
@@ -330,15 +386,15 @@ def _windowed_step(left, right, m, e, vertical, start, valid, ks, k, out):  # pr
         d = np.empty((hi - lo, w), np.float32)  # the smoothed match on the rows the products need
         gr = np.empty((hi - lo, w), np.float32)
         gg = np.empty((hi - lo, w), np.float32)
+        at = np.empty(w, np.int64)
         for v in range(lo, hi):
             _down_column(m, 0, v, h, ks, acc)
             _along_row(acc, ks, pad, d[v - lo])
-            _product_row(left, right, d[v - lo], e, vertical, v, gr[v - lo], gg[v - lo])
+            _product_row(left, right, d[v - lo], e, vertical, v, at, gr[v - lo], gg[v - lo])
         sr = np.empty(w, np.float32)
         sg = np.empty(w, np.float32)
         for v in range(v0, v1):
-            _down_column(gr, lo, v, h, k, acc)
-            _down_column(gg, lo, v, h, k, acc2)
+            _down_columns(gr, gg, lo, v, h, k, acc, acc2)
             _along_row(acc, k, pad, sr)
             _along_row(acc2, k, pad, sg)
             dv = d[v - lo]
