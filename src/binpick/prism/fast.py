@@ -51,9 +51,10 @@ __all__ = ["match_fast"]
 # 1.99 / 1.97 / 2.22 %, the five bench piles' 15.2 / 15.3 / 16.1 / 18.2 % (docs/experiments/stereo_fast.py).
 _WARPED_AGREEMENT = 0.10
 # Side of the box filters, applied twice (about a Gaussian of σ = side / 2.5, at half its cost here): the guide
-# of a scale's next pass (σ ≈ 4 px of the scale: Gaussians of 2 and 1 px did worse on the piles and the
-# speed pair, 6 no better; /tmp), the refinement's start (after a 3 × 3 median) and its window.
-_GUIDE_BOX = 11
+# of a scale's next pass, on the field reduced by 2 (σ ≈ 2 px there, 4 px of the scale: Gaussians of 2 and 1 px
+# did worse on the piles and the speed pair, 6 no better; /tmp), the refinement's start (after a 3 × 3
+# median) and its window.
+_GUIDE_BOX = 5
 _START_BOX = 5
 _WINDOW_BOX = 7
 # The refinement's ∇²G Gaussian is cut at 2 σ (7 taps where 3 σ takes 11): the five bench piles' median
@@ -301,8 +302,16 @@ def _settled(
 
 
 def _guide(disparity: NDArray[np.float32], valid: NDArray[np.bool_]) -> NDArray[np.float32]:
-    """The field a scale's next pass, or the next scale, is warped by: the matches filled along the rows, blurred."""
-    return _twice_boxed(fill_nearest(disparity, valid), _GUIDE_BOX)
+    """The field a scale's next pass, or the next scale, is warped by: the matches filled along the rows,
+    blurred on the field reduced by 2 (two 5-pixel boxes there) and enlarged back. Against two 11-pixel boxes
+    at the scale's own resolution: a third of the cost, and bad-2 on the five bench piles 16.18 -> 16.06 %, on
+    the speed pair 1.69 -> 1.61 % (/tmp, at 1bd5658)."""
+    filled = fill_nearest(disparity, valid)
+    h, w = filled.shape
+    if min(h, w) < 2 * _GUIDE_BOX:  # too small to reduce: the same blur at full resolution
+        return _twice_boxed(filled, 2 * _GUIDE_BOX + 1)
+    half = cv2.resize(filled, (w // 2, h // 2), interpolation=cv2.INTER_AREA)
+    return cv2.resize(_twice_boxed(half, _GUIDE_BOX), (w, h), interpolation=cv2.INTER_LINEAR)
 
 
 def _refined(
