@@ -19,6 +19,7 @@ from _synthetic_stereo import (
 )
 from binpick.bench.stereo import _speed_pair, bad2_pct
 from binpick.errors import InputError
+from binpick.prism._gauss import gaussian_kernel, pair_log_numba, pair_log_numpy
 from binpick.prism._kernels import EQUIANGULAR, PARABOLA
 from binpick.prism._laplace import laplacian_numba, laplacian_numpy, laplacian_signs_numba, laplacian_signs_numpy
 from binpick.prism._lk import rounded_products_numpy, rounded_step_numpy, windowed_step_numba, windowed_step_numpy
@@ -110,6 +111,32 @@ def test_laplacian_twins_agree_and_match_opencv(shape: tuple[int, int]) -> None:
     assert signs.shape == (shape[0] + 2, shape[1] + 2) and signs.dtype == np.bool_
     assert not (signs[0].any() or signs[-1].any() or signs[:, 0].any() or signs[:, -1].any())
     np.testing.assert_array_equal(signs[1:-1, 1:-1], got_nb > 0)
+
+
+@pytest.mark.parametrize("signs", [True, False])
+@pytest.mark.parametrize("dtype", [np.uint8, np.uint16, np.float32])
+@pytest.mark.parametrize("shape", [(120, 160), (3, 7), (1, 5), (6, 1)])
+def test_pair_log_twins_agree(signs: bool, dtype: type, shape: tuple[int, int]) -> None:
+    rng = np.random.default_rng(3)
+    left, right = ((rng.random(shape) * 200).astype(dtype) for _ in range(2))
+    k = gaussian_kernel(2.83) if signs else gaussian_kernel(1.41, 2.0)
+    for a, b in zip(pair_log_numpy(left, right, k, signs), pair_log_numba(left, right, k, signs), strict=True):
+        assert a.dtype == b.dtype and a.shape == (shape[0] + 2 * signs, shape[1] + 2 * signs)
+        np.testing.assert_array_equal(a, b)
+
+
+def test_pair_log_is_opencvs_blur_and_the_laplacian() -> None:
+    image = (np.random.default_rng(4).random((120, 160)) * 255).astype(np.uint8)
+    k = gaussian_kernel(2.0)
+    assert k.size == 13 and abs(float(k.sum()) - 1.0) < 1e-6
+    want = laplacian_numba(cv2.sepFilter2D(image, cv2.CV_32F, k, k))
+    values, _ = pair_log_numba(image, image, k, False)
+    np.testing.assert_allclose(values, want, rtol=0, atol=1e-3 * float(np.abs(want).max()))
+    signs, again = pair_log_numba(image, image, k, True)
+    np.testing.assert_array_equal(signs, again)
+    assert (signs[1:-1, 1:-1] == (want > 0)).mean() > 0.999  # but where the Laplacian is within rounding of 0
+    with pytest.raises(ValueError, match="one dtype"):
+        pair_log_numba(image, image.astype(np.float32), k, True)
 
 
 def test_laplacian_refuses_an_empty_image() -> None:

@@ -17,10 +17,9 @@ import cv2
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from binpick._paired import on_both
 from binpick.errors import InputError
+from binpick.prism._gauss import gaussian_kernel, pair_log
 from binpick.prism._kernels import EQUIANGULAR, PARABOLA
-from binpick.prism._laplace import laplacian, laplacian_signs
 from binpick.prism._lk import windowed_step
 from binpick.prism._warped import WORD, rounded_warp, warped_peaks, warped_windows
 from binpick.prism.fields import fill_nearest
@@ -206,11 +205,9 @@ def match_fast(
     guide_ev: NDArray[np.float32] | None = None  # the table's vertical offsets at the guide, full-resolution px
     ev: NDArray[np.float32] | None = None  # the finest scale's; the map's `vertical` where valid
     prev = 1
-    refine_sigma = sigma_of_width(widths[-1]) / 2.0 if refine else None  # finer: the step needs the detail
-    (left_signs, lg), (right_signs, rg) = on_both(
-        _prepared, (l8, lf, widths, factors, refine_sigma), (r8, rf, widths, factors, refine_sigma)
-    )
-    for k, (sl, sr, factor) in enumerate(zip(left_signs, right_signs, factors, strict=True)):
+    for k, (width, factor) in enumerate(zip(widths, factors, strict=True)):
+        pair = (_reduce(lf, factor), _reduce(rf, factor)) if factor > 1 else (l8, r8)
+        sl, sr = pair_log(*pair, gaussian_kernel(_scale_sigma(width, factor)), True)
         shape = (sl.shape[0] - 2, sl.shape[1] - 2)
         wl = warped_windows(sl, None, None, patch)
         lo_all, hi_all = math.floor(dmin / factor) - 1, math.ceil(dmax / factor) + 1
@@ -261,8 +258,9 @@ def match_fast(
         disparity = np.where(valid, disparity, np.float32(np.nan))
         quality = np.where(valid, quality, np.float32(0))
         distinct = np.where(valid, distinct, np.float32(np.nan))
-    if lg is not None and rg is not None and valid.any():
-        disparity = _refined(lg, rg, disparity, valid, ev)
+    if refine and valid.any():
+        s = sigma_of_width(widths[-1]) / 2.0  # finer than the match's: the step needs the texture's detail
+        disparity = _refined(*pair_log(l8, r8, gaussian_kernel(s, _REFINE_CUT), False), disparity, valid, ev)
     # where(valid, ev, NaN) by the map's rule that the disparity is NaN exactly where not valid, in a sixth
     # of the time (0.03 against 0.18 ms at 640 x 480)
     nan_or_zero = disparity - disparity
@@ -342,52 +340,22 @@ def _checked_passes(passes: tuple[int, ...], n: int) -> tuple[int, ...]:
     return tuple(int(p) for p in out)
 
 
-# OpenCV's separable filter reads 8-bit images into float32 faster than it blurs a float32 copy; 16-bit
-# ones slower (the five bench piles, 16-bit: 1.5-2.0 -> 1.7-2.4x StereoBM's time, /tmp).
+# The full-resolution blurs read an 8-bit pair as it is (:func:`binpick.prism._gauss.pair_log`); other pairs
+# as their float32 copies (16-bit read as they are was slower with OpenCV's filters: the five bench piles
+# 1.5-2.0 -> 1.7-2.4x StereoBM's time, /tmp).
 _READ_AS_IS = (np.uint8,)
 
 
 def _as_read(image: ArrayLike, checked: NDArray[np.float32]) -> NDArray:
-    """The 8-bit image itself where it is one (the full-resolution blurs read it), else the float32 copy.
-    On the 640 × 480 pair PRISM fast's time over StereoBM's 0.94 -> 0.89, round by round (/tmp, 80
-    rounds), the map the same."""
+    """The 8-bit image itself where it is one, else the float32 copy ``checked``."""
     a = np.asarray(image)
     return np.ascontiguousarray(a) if a.dtype in _READ_AS_IS else checked
 
 
-def _blurred(image: NDArray, sigma: float, cut: float = 3.0) -> NDArray[np.float32]:
-    """A Gaussian blur cut at ``cut`` σ, float32; an 8-bit image is read as it is (:func:`_as_read`)."""
-    r = max(1, math.ceil(cut * sigma))
-    if image.dtype in _READ_AS_IS:
-        k = cv2.getGaussianKernel(2 * r + 1, sigma, cv2.CV_32F)
-        return cv2.sepFilter2D(image, cv2.CV_32F, k, k)
-    return cv2.GaussianBlur(image, (2 * r + 1, 2 * r + 1), sigma)
-
-
-def _log(image: NDArray[np.float32], sigma: float, cut: float = 3.0) -> NDArray[np.float32]:
-    """∇²G as a Gaussian blur (cut at ``cut`` σ) and the 5-point Laplacian: a third of the cost of the exact
-    separable operator, and its zero crossings up to the Laplacian's discretisation."""
-    return laplacian(_blurred(image, sigma, cut))
-
-
-def _signs(image: NDArray[np.float32], sigma: float) -> NDArray[np.bool_]:
-    """Signs of :func:`_log` with a border of False (:func:`binpick.prism._warped.bordered`)."""
-    return laplacian_signs(_blurred(image, sigma))
-
-
-def _prepared(
-    read: NDArray, checked: NDArray[np.float32], widths: tuple[float, ...], factors: list[int],
-    refine_sigma: float | None,
-) -> tuple[list[NDArray[np.bool_]], NDArray[np.float32] | None]:
-    """One image's ∇²G signs at every scale (bordered, coarse to fine) and, given ``refine_sigma``, its ∇²G
-    values for the refinement: the part of a match that reads each image alone (:func:`binpick._paired.on_both`
-    runs the left one beside the right one). ``read`` is the image as the full-resolution blurs read it
-    (:func:`_as_read`), ``checked`` its float32 copy."""
-    signs = []
-    for width, factor in zip(widths, factors, strict=True):
-        sigma = math.sqrt(max(sigma_of_width(width) ** 2 - (factor**2 - 1) / 12.0, 0.25)) / factor
-        signs.append(_signs(_reduce(checked, factor) if factor > 1 else read, sigma))
-    return signs, None if refine_sigma is None else _log(read, refine_sigma, _REFINE_CUT)
+def _scale_sigma(width: float, factor: int) -> float:
+    """σ of a scale's ∇²G in pixels of its image reduced by ``factor`` (the reduction's own blur, a box of
+    ``factor`` pixels, taken off)."""
+    return math.sqrt(max(sigma_of_width(width) ** 2 - (factor**2 - 1) / 12.0, 0.25)) / factor
 
 
 def _finest_offsets(

@@ -1,0 +1,133 @@
+"""∇²G of both images of a pair at once, on both cores: a Gaussian blur, then the 5-point Laplacian.
+
+OpenCV's separable filters run on one thread (in the wheels binpick installs), so a pair's two blurs took
+twice one blur's time, or needed a second thread of Python that a core busy elsewhere delays. Here one
+compiled call blurs both images, its threads taking bands of rows of either, and then takes the
+Laplacian (:mod:`binpick.prism._laplace`) or its signs.
+
+* :func:`pair_log` (:func:`pair_log_numba`) and :func:`pair_log_numpy`: the same signature and the same
+  result. The blur adds each pair of symmetric taps before weighting it, down the columns and then along
+  the rows, borders reflected without the edge pixel (OpenCV's default); with OpenCV's Gaussian weights
+  (:func:`gaussian_kernel`) it is OpenCV's ``sepFilter2D`` up to the order of the sums.
+"""
+
+from __future__ import annotations
+
+import math
+
+import cv2
+import numpy as np
+from numba import njit, prange
+from numpy.typing import NDArray
+
+from binpick.prism._laplace import _laplacian, _laplacian_signs, laplacian_numpy, laplacian_signs_numpy
+from binpick.prism._lk import _along_row, _reflected
+
+__all__ = ["gaussian_kernel", "pair_log", "pair_log_numba", "pair_log_numpy"]
+
+_F32 = NDArray[np.float32]
+_CHUNKS = 8  # bands of rows of each image
+
+
+def gaussian_kernel(sigma: float, cut: float = 3.0) -> _F32:
+    """OpenCV's Gaussian weights (``getGaussianKernel``) of σ ``sigma`` px, cut at ``cut`` σ: ``2r + 1``
+    float32 weights, ``r = max(1, ceil(cut σ))``."""
+    r = max(1, math.ceil(cut * sigma))
+    return cv2.getGaussianKernel(2 * r + 1, sigma, cv2.CV_32F).ravel()
+
+
+def _blurred_numpy(image: NDArray, k: _F32) -> _F32:
+    h, w = image.shape
+    r = k.size // 2
+    a = image.astype(np.float32)
+    p = np.pad(a, ((r, r), (0, 0)), mode="reflect")
+    cols = np.zeros_like(a)
+    for t in range(r):
+        cols += k[t] * (p[t : t + h] + p[2 * r - t : 2 * r - t + h])
+    cols += k[r] * a
+    p = np.pad(cols, ((0, 0), (r, r)), mode="reflect")
+    out = np.zeros_like(a)
+    for t in range(r):
+        out += k[t] * (p[:, t : t + w] + p[:, 2 * r - t : 2 * r - t + w])
+    out += k[r] * cols
+    return out
+
+
+def pair_log_numpy(left: NDArray, right: NDArray, k: _F32, signs: bool) -> tuple[NDArray, NDArray]:
+    """∇²G of both images: the blur by the symmetric weights ``k``, then the 5-point Laplacian.
+
+    Parameters
+    ----------
+    left, right : (H, W) ndarray
+        The pair, of one integer or float dtype, finite.
+    k : (2r + 1,) float32 ndarray
+        Symmetric weights of the blur (:func:`gaussian_kernel`), applied down the columns, then along the
+        rows, each pair of taps added before it is weighted; borders reflected without the edge pixel.
+    signs : bool
+        True: where the Laplacian is positive, ``(H + 2, W + 2)`` bool with a border of False
+        (:func:`binpick.prism._laplace.laplacian_signs_numpy`). False: the Laplacian, ``(H, W)`` float32.
+
+    Returns
+    -------
+    left's, right's : ndarray
+    """
+    k = np.asarray(k, np.float32)
+    lap = laplacian_signs_numpy if signs else laplacian_numpy
+    return lap(_blurred_numpy(left, k)), lap(_blurred_numpy(right, k))
+
+
+@njit(cache=True, nogil=True)
+def _blurred_rows(image, k, v0, v1, out):  # pragma: no cover - compiled
+    """Rows ``v0 .. v1 - 1`` of the blur, in :func:`_blurred_numpy`'s order. Slices: the loops vectorise."""
+    h, w = image.shape
+    r = k.size // 2
+    acc = np.empty(w, np.float32)
+    pad = np.empty(w + 2 * r, np.float32)
+    for v in range(v0, v1):
+        acc[:] = 0
+        for t in range(r):
+            a = image[_reflected(v - r + t, h)]
+            b = image[_reflected(v + r - t, h)]
+            kt = k[t]
+            for u in range(w):
+                acc[u] += kt * (np.float32(a[u]) + np.float32(b[u]))
+        a = image[v]
+        kt = k[r]
+        for u in range(w):
+            acc[u] += kt * np.float32(a[u])
+        _along_row(acc, k, pad, out[v])
+
+
+@njit(cache=True, nogil=True, parallel=True)
+def _pair_log(left, right, k, signs, chunks, bl, br, ol, orr):  # pragma: no cover - compiled
+    h = left.shape[0]
+    for c in prange(2 * chunks):  # the bands of both images
+        i = c % chunks
+        if c < chunks:
+            _blurred_rows(left, k, i * h // chunks, (i + 1) * h // chunks, bl)
+        else:
+            _blurred_rows(right, k, i * h // chunks, (i + 1) * h // chunks, br)
+    for c in prange(2):
+        b, o = (bl, ol) if c == 0 else (br, orr)
+        if signs:
+            _laplacian_signs(b, o)
+        else:
+            _laplacian(b, o)
+
+
+def pair_log_numba(left: NDArray, right: NDArray, k: _F32, signs: bool) -> tuple[NDArray, NDArray]:
+    """The compiled twin of :func:`pair_log_numpy` (same signature, same result)."""
+    if left.shape != right.shape or left.dtype != right.dtype or left.ndim != 2 or left.size == 0:
+        msg = (f"a pair of non-empty (H, W) images of one dtype, got {left.shape} {left.dtype} and "
+               f"{right.shape} {right.dtype}")
+        raise ValueError(msg)
+    h, w = left.shape
+    a, b = np.ascontiguousarray(left), np.ascontiguousarray(right)
+    bl, br = np.empty((h, w), np.float32), np.empty((h, w), np.float32)
+    shape, dtype = ((h + 2, w + 2), np.uint8) if signs else ((h, w), np.float32)
+    ol, orr = np.zeros(shape, dtype), np.zeros(shape, dtype)
+    _pair_log(a, b, np.ascontiguousarray(k, dtype=np.float32), bool(signs), min(_CHUNKS, h), bl, br, ol, orr)
+    return (ol.view(np.bool_), orr.view(np.bool_)) if signs else (ol, orr)
+
+
+pair_log = pair_log_numba
