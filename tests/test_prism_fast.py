@@ -338,11 +338,15 @@ def test_unrelated_textures_find_few_matches() -> None:
     assert np.mean(found) < 0.2
 
 
-def test_an_8_bit_pair_read_as_it_is_gives_its_float_copys_map() -> None:
+@pytest.mark.parametrize("dtype", [np.uint8, np.uint16])
+def test_an_integer_pair_read_as_it_is_gives_its_float_copys_map(dtype: type) -> None:
     left, right, _ = _speed_pair(160, 120, 32)
     assert left.dtype == np.uint8
+    left, right = (a.astype(dtype) * dtype(1 if dtype == np.uint8 else 257) for a in (left, right))
     got = bp.prism.match_fast(left, right, min_disparity=0, max_disparity=32)
     ref = bp.prism.match_fast(left.astype(np.float32), right.astype(np.float32), min_disparity=0, max_disparity=32)
     np.testing.assert_array_equal(got.valid, ref.valid)
     np.testing.assert_array_equal(got.disparity, ref.disparity)
     assert got.valid.mean() > 0.5
+    mixed = bp.prism.match_fast(left, right.astype(np.float32), min_disparity=0, max_disparity=32)  # two dtypes
+    np.testing.assert_array_equal(mixed.disparity, ref.disparity)

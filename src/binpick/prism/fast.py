@@ -182,7 +182,7 @@ def match_fast(
     """
     lf, rf, factors = _checked_pair(left, right, min_disparity, max_disparity, 0, widths, band, subpixel)
     passes = _checked_passes(passes, len(widths))
-    l8, r8 = _as_read(left, lf), _as_read(right, rf)
+    l8, r8 = _as_read(left, right, (lf, rf))
     follow_band = min(4, band) if follow_band is None else follow_band
     if not float(follow_band).is_integer() or not 1 <= follow_band <= band:
         msg = f"follow_band must be a whole number of pixels from 1 to band ({band}), got {follow_band}"
@@ -340,16 +340,20 @@ def _checked_passes(passes: tuple[int, ...], n: int) -> tuple[int, ...]:
     return tuple(int(p) for p in out)
 
 
-# The full-resolution blurs read an 8-bit pair as it is (:func:`binpick.prism._gauss.pair_log`); other pairs
-# as their float32 copies (16-bit read as they are was slower with OpenCV's filters: the five bench piles
-# 1.5-2.0 -> 1.7-2.4x StereoBM's time, /tmp).
-_READ_AS_IS = (np.uint8,)
+# The full-resolution blurs (:func:`binpick.prism._gauss.pair_log`) read an 8- or 16-bit pair as it is, each
+# value exact in float32 (the same map; 16-bit: 1.01 -> 0.95 ms a pair's signs at 640 x 480); other pairs as
+# their float32 copies.
+_READ_AS_IS = (np.uint8, np.uint16)
 
 
-def _as_read(image: ArrayLike, checked: NDArray[np.float32]) -> NDArray:
-    """The 8-bit image itself where it is one, else the float32 copy ``checked``."""
-    a = np.asarray(image)
-    return np.ascontiguousarray(a) if a.dtype in _READ_AS_IS else checked
+def _as_read(
+    left: ArrayLike, right: ArrayLike, checked: tuple[NDArray[np.float32], NDArray[np.float32]]
+) -> tuple[NDArray, NDArray]:
+    """The pair itself where it is 8- or 16-bit, both images of one dtype; else the float32 copies ``checked``."""
+    a, b = np.asarray(left), np.asarray(right)
+    if a.dtype in _READ_AS_IS and a.dtype == b.dtype:
+        return np.ascontiguousarray(a), np.ascontiguousarray(b)
+    return checked
 
 
 def _scale_sigma(width: float, factor: int) -> float:
