@@ -205,8 +205,9 @@ def match_fast(
     guide_ev: NDArray[np.float32] | None = None  # the table's vertical offsets at the guide, full-resolution px
     ev: NDArray[np.float32] | None = None  # the finest scale's; the map's `vertical` where valid
     prev = 1
+    lp, rp = _pyramid(lf, factors), _pyramid(rf, factors)
     for k, (width, factor) in enumerate(zip(widths, factors, strict=True)):
-        pair = (_reduce(lf, factor), _reduce(rf, factor)) if factor > 1 else (l8, r8)
+        pair = (lp[factor], rp[factor]) if factor > 1 else (l8, r8)
         sl, sr = pair_log(*pair, gaussian_kernel(_scale_sigma(width, factor)), True)
         shape = (sl.shape[0] - 2, sl.shape[1] - 2)
         wl = warped_windows(sl, None, None, patch)
@@ -354,6 +355,17 @@ def _as_read(
     if a.dtype in _READ_AS_IS and a.dtype == b.dtype:
         return np.ascontiguousarray(a), np.ascontiguousarray(b)
     return checked
+
+
+def _pyramid(image: NDArray[np.float32], factors: list[int]) -> dict[int, NDArray[np.float32]]:
+    """The image reduced by each factor (area averages), each from the finest reduction already made whose
+    factor divides it: at 640 × 480 a reduction by 4 from the one by 2 costs a fifth of one from the image
+    (and for sizes the factors divide, the same averages up to rounding)."""
+    out = {1: image}
+    for f in sorted(set(factors)):
+        g = max(k for k in out if f % k == 0)
+        out[f] = _reduce(out[g], f // g)
+    return out
 
 
 def _scale_sigma(width: float, factor: int) -> float:
