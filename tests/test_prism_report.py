@@ -119,8 +119,18 @@ def test_a_cases_methods_are_timed_in_rounds() -> None:
 
     order: list[str] = []
     calls = {name: (lambda name=name: order.append(name) or name.upper()) for name in ("bm", "prism", "sgbm")}
-    got = _timed_together(calls, 2)
-    # a warming round, then two rounds of every method in turn: all of them see the machine's same moments
-    assert order == ["bm", "prism", "sgbm"] * 3
+    got = _timed_together(calls, 3, settle=0.0)
+    # a warming round, then three rounds of every method in turn, forward and backward: all of them see the
+    # machine's same moments, and none always follows the same one
+    assert order == ["bm", "prism", "sgbm"] * 2 + ["sgbm", "prism", "bm"] + ["bm", "prism", "sgbm"]
     assert [out for out, _ in got.values()] == ["BM", "PRISM", "SGBM"]
     assert list(got) == ["bm", "prism", "sgbm"] and all(sec >= 0 for _, sec in got.values())
+
+
+def test_each_timed_call_starts_after_the_settling_pause(monkeypatch: pytest.MonkeyPatch) -> None:
+    from binpick.bench import stereo
+
+    events: list[object] = []
+    monkeypatch.setattr(stereo.time, "sleep", lambda s: events.append(s))
+    stereo._timed_together({"a": lambda: events.append("a"), "b": lambda: events.append("b")}, 2, settle=0.25)
+    assert events == ["a", "b", 0.25, "a", 0.25, "b", 0.25, "b", 0.25, "a"]

@@ -5,9 +5,12 @@ Run: ``.venv/bin/python docs/experiments/stereo_speed.py [ROUNDS]`` (default 100
 (:func:`binpick.prism.keep_freed_memory` is what the command line sets).
 
 Each round calls ``match_fast``, ``match_fast(refine=False)`` and StereoBM once each, as ``binpick bench
-stereo`` binds them; the ratio of each to StereoBM's time in the same round is taken, and the median and
-quartiles of those ratios printed. A ratio within a round is immune to the machine's speed drifting between
-rounds, which on the shared machine moves StereoBM's own time between 10 and 40 ms.
+stereo`` binds them, forward and backward in alternate rounds; the ratio of each to StereoBM's time in the
+same round is taken, and the median and quartiles of those ratios printed. A ratio within a round is immune
+to the machine's speed drifting between rounds, which on the shared machine moves StereoBM's own time
+between 10 and 40 ms. Two ways: each call after the bench's pause (``_SETTLE_S``: the threads of the call
+before gone idle), and back to back (StereoBM then runs beside the OpenMP threads PRISM's kernels leave
+spinning, which flatters PRISM).
 """
 
 from __future__ import annotations
@@ -18,7 +21,7 @@ import time
 
 import numpy as np
 
-from binpick.bench.stereo import _calls, _methods, _speed_pair
+from binpick.bench.stereo import _SETTLE_S, _calls, _methods, _speed_pair
 from binpick.prism import keep_freed_memory
 
 
@@ -31,19 +34,23 @@ def main(rounds: int) -> None:
     calls = _calls(methods, left, right, 0, 128)
     for call in calls.values():  # compiled kernels loaded, caches and the heap warmed
         call(), call()
-    times: dict[str, list[float]] = {name: [] for name in calls}
-    for _ in range(rounds):
-        for name, call in calls.items():
-            t0 = time.perf_counter()
-            call()
-            times[name].append(time.perf_counter() - t0)
-    bm = np.array(times["opencv_bm"])
     setting = "freed memory kept" if kept else "glibc's malloc thresholds"
-    print(f"{rounds} rounds, {setting}; StereoBM median {1e3 * np.median(bm):.1f} ms")
-    for name in ("prism_fast", "prism_fast_signs"):
-        ratio = np.array(times[name]) / bm
-        q1, q3 = np.percentile(ratio, [25, 75])
-        print(f"  {name}: time / StereoBM's median {np.median(ratio):.2f} (quartiles {q1:.2f}-{q3:.2f})")
+    names = list(calls)
+    for settle in (_SETTLE_S, 0.0):
+        times: dict[str, list[float]] = {name: [] for name in calls}
+        for k in range(rounds):
+            for name in names[::-1] if k % 2 else names:
+                time.sleep(settle)
+                t0 = time.perf_counter()
+                calls[name]()
+                times[name].append(time.perf_counter() - t0)
+        bm = np.array(times["opencv_bm"])
+        how = f"each call after {1e3 * settle:.0f} ms idle" if settle else "back to back"
+        print(f"{rounds} rounds, {setting}, {how}; StereoBM median {1e3 * np.median(bm):.1f} ms")
+        for name in ("prism_fast", "prism_fast_signs"):
+            ratio = np.array(times[name]) / bm
+            q1, q3 = np.percentile(ratio, [25, 75])
+            print(f"  {name}: time / StereoBM's median {np.median(ratio):.2f} (quartiles {q1:.2f}-{q3:.2f})")
 
 
 if __name__ == "__main__":

@@ -156,20 +156,34 @@ def bad2_pct(disparity: ArrayLike, truth: ArrayLike, mask: ArrayLike) -> float:
     return 100.0 * float(np.mean(~(np.abs(d[m] - t[m]) <= 2.0)))
 
 
-def _timed_together(calls: dict[str, Callable[[], _T]], repeats: int) -> dict[str, tuple[_T, float]]:
+# Seconds idle before each timed call. After a parallel kernel, numba's OpenMP threads spin for a while
+# waiting for the next (about 9 ms on the machine the README's figures come from), and OpenCV's threads
+# briefly too: a method timed while another's threads still spin loses a core to them. In the bench's speed
+# case timed back to back StereoBM took 13-18 ms (best of 7) where it takes 10-14 ms after a pause, and the
+# fast matcher's time over StereoBM's read 0.63-0.74 where it is 0.74-1.03 (/tmp, three runs of each way);
+# docs/experiments/stereo_speed.py measures both ways.
+_SETTLE_S = 0.02
+
+
+def _timed_together(
+    calls: dict[str, Callable[[], _T]], repeats: int, settle: float = _SETTLE_S
+) -> dict[str, tuple[_T, float]]:
     """Each call's result and best wall time over ``repeats`` rounds that make every call once in turn,
-    after a round that warms caches.
+    after a round that warms caches; each timed call starts after ``settle`` seconds idle.
 
     Rounds, not each method's calls in a row: the methods of a case then share the machine's state, and
     their ratios hold where its speed drifts (on the shared machine, StereoBM's own time moved from 10 to
-    20 ms within an hour).
+    20 ms within an hour). The rounds alternate forward and backward, so that no method always follows the
+    same one; the pause lets the threads of the method before go idle (see ``_SETTLE_S``).
     """
     out = {name: call() for name, call in calls.items()}
     best = dict.fromkeys(calls, float("inf"))
-    for _ in range(repeats):
-        for name, call in calls.items():
+    names = list(calls)
+    for k in range(repeats):
+        for name in names[::-1] if k % 2 else names:
+            time.sleep(settle)
             t0 = time.perf_counter()
-            out[name] = call()
+            out[name] = calls[name]()
             best[name] = min(best[name], time.perf_counter() - t0)
     return {name: (out[name], best[name]) for name in calls}
 
