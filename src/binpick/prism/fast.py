@@ -52,10 +52,11 @@ _WARPED_AGREEMENT = 0.10
 # Side of the box filters, applied twice (about a Gaussian of σ = side / 2.5, at half its cost here): the guide
 # of a scale's next pass, on the field reduced by 2 (σ ≈ 2 px there, 4 px of the scale: Gaussians of 2 and 1 px
 # did worse on the piles and the speed pair, 6 no better; /tmp), the refinement's start (after a 3 × 3
-# median) and its window.
+# median; 4 and 3 took the five bench piles' median height error 0.413 to 0.432 and 0.457 mm) and its window
+# (7, 5 and 4: 0.413, 0.397 and 0.425 mm, bad-2 16.05, 16.02 and 16.06 %; /tmp).
 _GUIDE_BOX = 5
 _START_BOX = 5
-_WINDOW_BOX = 7
+_WINDOW_BOX = 5
 # The refinement's ∇²G Gaussian is cut at 2 σ (7 taps where 3 σ takes 11): the five bench piles' median
 # height error 0.418 mm either way, bad-2 16.08 / 16.10 % (/tmp, at 212dcb0).
 _REFINE_CUT = 2.0
@@ -325,7 +326,7 @@ def _refined(
     The sign match is filled and smoothed (a 3 × 3 median, then two 5 × 5 boxes as one filter): a step
     from a noisy match scrambles its window. The right image is carried to that smooth match by a gather
     to the nearest pixel and the rest to first order (no interpolation), and the match moves by
-    ``-Σ g r / Σ g²`` over a window of two 7 × 7 boxes (13 taps a direction, about a Gaussian of σ = 3 px);
+    ``-Σ g r / Σ g²`` over a window of two 5 × 5 boxes (9 taps a direction, about a Gaussian of σ = 2 px);
     one that lands a pixel or more from the sign match keeps the sign match
     (:func:`binpick.prism._lk.windowed_step`: the products, their sums and the step in one pass).
     """
