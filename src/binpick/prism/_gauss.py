@@ -20,7 +20,7 @@ import numpy as np
 from numba import njit, prange
 from numpy.typing import NDArray
 
-from binpick.prism._laplace import _laplacian, _laplacian_signs, laplacian_numpy, laplacian_signs_numpy
+from binpick.prism._laplace import laplacian_numpy, laplacian_signs_numpy
 from binpick.prism._lk import _along_row, _reflected
 
 __all__ = ["gaussian_kernel", "pair_log", "pair_log_numba", "pair_log_numpy"]
@@ -77,8 +77,9 @@ def pair_log_numpy(left: NDArray, right: NDArray, k: _F32, signs: bool) -> tuple
 
 
 @njit(cache=True, nogil=True)
-def _blurred_rows(image, k, v0, v1, out):  # pragma: no cover - compiled
-    """Rows ``v0 .. v1 - 1`` of the blur, in :func:`_blurred_numpy`'s order. Slices: the loops vectorise."""
+def _blurred_rows(image, k, v0, v1, out, first):  # pragma: no cover - compiled
+    """Rows ``v0 .. v1 - 1`` of the blur into ``out[v - first]``, in :func:`_blurred_numpy`'s order. Slices:
+    the loops vectorise."""
     h, w = image.shape
     r = k.size // 2
     acc = np.empty(w, np.float32)
@@ -95,24 +96,50 @@ def _blurred_rows(image, k, v0, v1, out):  # pragma: no cover - compiled
         kt = k[r]
         for u in range(w):
             acc[u] += kt * np.float32(a[u])
-        _along_row(acc, k, pad, out[v])
+        _along_row(acc, k, pad, out[v - first])
+
+
+@njit(cache=True, nogil=True)
+def _log_rows(image, k, signs, v0, v1, band, row, out):  # pragma: no cover - compiled
+    """Rows ``v0 .. v1 - 1`` of the Laplacian of the blur (or its signs, into the bordered ``out``): the
+    blurred rows ``v0 - 1 .. v1`` (reflected at the image's edges) made into ``band`` first, so that the
+    blurred image is never written out whole."""
+    h, w = image.shape
+    first = max(v0 - 1, 0)
+    last = min(v1 + 1, h)  # blurred rows first .. last - 1 into band[0 .. last - first - 1]
+    _blurred_rows(image, k, first, last, band, first)
+    four = np.float32(4.0)
+    zero = np.float32(0.0)
+    for v in range(v0, v1):
+        up = band[_reflected(v - 1, h) - first]
+        down = band[_reflected(v + 1, h) - first]
+        c = band[v - first]
+        for u in range(1, w - 1):  # the order of binpick.prism._laplace
+            row[u] = (up[u] + down[u]) + (c[u - 1] + c[u + 1]) - four * c[u]
+        for u in (0, w - 1):
+            row[u] = (up[u] + down[u]) + (c[_reflected(u - 1, w)] + c[_reflected(u + 1, w)]) - four * c[u]
+        if signs:
+            o = out[v + 1, 1 : w + 1]
+            for u in range(w):
+                o[u] = np.uint8(row[u] > zero)
+        else:
+            o = out[v]
+            for u in range(w):
+                o[u] = row[u]
 
 
 @njit(cache=True, nogil=True, parallel=True)
-def _pair_log(left, right, k, signs, chunks, bl, br, ol, orr):  # pragma: no cover - compiled
-    h = left.shape[0]
+def _pair_log(left, right, k, signs, chunks, ol, orr):  # pragma: no cover - compiled
+    h, w = left.shape
     for c in prange(2 * chunks):  # the bands of both images
         i = c % chunks
+        v0, v1 = i * h // chunks, (i + 1) * h // chunks
+        band = np.empty((v1 - v0 + 2, w), np.float32)
+        row = np.empty(w, np.float32)
         if c < chunks:
-            _blurred_rows(left, k, i * h // chunks, (i + 1) * h // chunks, bl)
+            _log_rows(left, k, signs, v0, v1, band, row, ol)
         else:
-            _blurred_rows(right, k, i * h // chunks, (i + 1) * h // chunks, br)
-    for c in prange(2):
-        b, o = (bl, ol) if c == 0 else (br, orr)
-        if signs:
-            _laplacian_signs(b, o)
-        else:
-            _laplacian(b, o)
+            _log_rows(right, k, signs, v0, v1, band, row, orr)
 
 
 def pair_log_numba(left: NDArray, right: NDArray, k: _F32, signs: bool) -> tuple[NDArray, NDArray]:
@@ -123,10 +150,9 @@ def pair_log_numba(left: NDArray, right: NDArray, k: _F32, signs: bool) -> tuple
         raise ValueError(msg)
     h, w = left.shape
     a, b = np.ascontiguousarray(left), np.ascontiguousarray(right)
-    bl, br = np.empty((h, w), np.float32), np.empty((h, w), np.float32)
-    shape, dtype = ((h + 2, w + 2), np.uint8) if signs else ((h, w), np.float32)
-    ol, orr = np.zeros(shape, dtype), np.zeros(shape, dtype)
-    _pair_log(a, b, np.ascontiguousarray(k, dtype=np.float32), bool(signs), min(_CHUNKS, h), bl, br, ol, orr)
+    shape, dtype = ((h + 2, w + 2), np.uint8) if signs else ((h, w), np.float32)  # bytes: numba writes bools
+    ol, orr = np.zeros(shape, dtype), np.zeros(shape, dtype)  # one by one
+    _pair_log(a, b, np.ascontiguousarray(k, dtype=np.float32), bool(signs), min(_CHUNKS, h), ol, orr)
     return (ol.view(np.bool_), orr.view(np.bool_)) if signs else (ol, orr)
 
 
