@@ -5,7 +5,8 @@ rendered and cached on first use, the benchmark's 640 × 480 pair with 128 dispa
 unrelated textures).
 
 Each row is ``match_fast`` with its defaults but one setting, and prints: its time over StereoBM's on the
-640 × 480 pair (best of fifteen calls each, interleaved in this process), that pair's bad-2, the five piles'
+640 × 480 pair (best of seven rounds, timed as ``binpick bench stereo`` times them: each call after a pause,
+the rounds forward and backward), that pair's bad-2, the five piles'
 mean bad-2 and median height error (raw pairs with their height tables, as the bench runs ``prism_fast``),
 the same given the bin as ``background`` (``prism_fast_bin``), and the share of pixels matched on two
 unrelated blurred textures (160 × 120; every match there is false).
@@ -13,32 +14,32 @@ unrelated blurred textures (160 × 120; every match there is false).
 
 from __future__ import annotations
 
-import time
-
 import numpy as np
 from scipy import ndimage
 
 import binpick.prism.fast as fast
 from binpick.bench.scenes import scenes
-from binpick.bench.stereo import _speed_pair, bad2_pct, opencv_bm, true_disparity
+from binpick.bench.stereo import _speed_pair, _timed_together, bad2_pct, opencv_bm, true_disparity
 from binpick.pipeline import calibrate_stereo
 from binpick.prism import bin_disparity, keep_freed_memory, match_fast
 
-ROWS: list[tuple[str, dict, float]] = [  # name, match_fast options, fast._WARPED_AGREEMENT
-    ("defaults", {}, 0.10),
-    ("refine=False", {"refine": False}, 0.10),
-    ("passes (1, 1, 1)", {"passes": (1, 1, 1)}, 0.10),
-    ("passes (4, 3, 1)", {"passes": (4, 3, 1)}, 0.10),
-    ("passes (4, 3, 1), follow_band 6", {"passes": (4, 3, 1), "follow_band": 6}, 0.10),
-    ("passes (3, 2, 1)", {"passes": (3, 2, 1)}, 0.10),
-    ("passes (3, 3, 2)", {"passes": (3, 3, 2)}, 0.10),
-    ("follow_band 3", {"follow_band": 3}, 0.10),
-    ("follow_band 6", {"follow_band": 6}, 0.10),
-    ("band 4", {"band": 4}, 0.10),
-    ("band 8", {"band": 8}, 0.10),
-    ("warped agreement +0", {}, 0.0),
-    ("warped agreement +0.05", {}, 0.05),
-    ("warped agreement +0.15", {}, 0.15),
+ROWS: list[tuple[str, dict, dict]] = [  # name, match_fast options, binpick.prism.fast's constants
+    ("defaults", {}, {}),
+    ("refine=False", {"refine": False}, {}),
+    ("passes (1, 1, 1)", {"passes": (1, 1, 1)}, {}),
+    ("passes (4, 3, 1)", {"passes": (4, 3, 1)}, {}),
+    ("passes (4, 3, 1), follow_band 6", {"passes": (4, 3, 1), "follow_band": 6}, {}),
+    ("passes (3, 2, 1)", {"passes": (3, 2, 1)}, {}),
+    ("passes (3, 3, 2)", {"passes": (3, 3, 2)}, {}),
+    ("follow_band 3", {"follow_band": 3}, {}),
+    ("follow_band 6", {"follow_band": 6}, {}),
+    ("band 4", {"band": 4}, {}),
+    ("band 8", {"band": 8}, {}),
+    ("warped agreement +0", {}, {"_WARPED_AGREEMENT": 0.0}),
+    ("warped agreement +0.05", {}, {"_WARPED_AGREEMENT": 0.05}),
+    ("warped agreement +0.15", {}, {"_WARPED_AGREEMENT": 0.15}),
+    ("refinement window two 7-px boxes", {}, {"_WINDOW_BOX": 7}),
+    ("refinement window two 4-px boxes", {}, {"_WINDOW_BOX": 4}),
 ]
 
 
@@ -65,19 +66,14 @@ def main() -> None:
     print("| match_fast | time ÷ StereoBM's | 640 × 480 bad-2 | five piles bad-2 | height error median "
           "| given the bin: bad-2, median | unrelated textures matched |")
     print("| --- | --- | --- | --- | --- | --- | --- |")
-    for name, options, agreement in ROWS:
-        fast._WARPED_AGREEMENT = agreement
+    defaults = {name: getattr(fast, name) for _, _, constants in ROWS for name in constants}
+    for name, options, constants in ROWS:
+        for constant, value in {**defaults, **constants}.items():
+            setattr(fast, constant, value)
         run = lambda: match_fast(left, right, min_disparity=0, max_disparity=128, **options)  # noqa: B023, E731
         bm = lambda: opencv_bm(left, right, min_disparity=0, max_disparity=128)  # noqa: E731
-        run(), bm()
-        t_fast, t_bm = [], []
-        for _ in range(15):
-            t0 = time.perf_counter()
-            dm = run()
-            t_fast.append(time.perf_counter() - t0)
-            t0 = time.perf_counter()
-            bm()
-            t_bm.append(time.perf_counter() - t0)
+        timed = _timed_together({"fast": run, "bm": bm}, 7)
+        (dm, t_fast), (_, t_bm) = timed["fast"], timed["bm"]
         speed_bad = bad2_pct(dm.disparity, truth, np.isfinite(truth))
         bad: dict[bool, list[float]] = {False: [], True: []}
         herr: dict[bool, list[float]] = {False: [], True: []}
@@ -91,10 +87,11 @@ def main() -> None:
                 herr[given].append(np.median(err[np.isfinite(err)]))
         false = np.mean([match_fast(a, b, min_disparity=0, max_disparity=16, **options).valid.mean()
                          for a, b in unrelated])
-        ratio = f"{min(t_fast) / min(t_bm):.2f} ({1e3 * min(t_fast):.1f} ms, StereoBM {1e3 * min(t_bm):.1f})"
+        ratio = f"{t_fast / t_bm:.2f} ({1e3 * t_fast:.1f} ms, StereoBM {1e3 * t_bm:.1f})"
         print(f"| {name} | {ratio} | {speed_bad:.2f} % | {np.mean(bad[False]):.1f} % | {np.mean(herr[False]):.2f} mm "
               f"| {np.mean(bad[True]):.1f} %, {np.mean(herr[True]):.2f} mm | {100 * false:.0f} % |", flush=True)
-    fast._WARPED_AGREEMENT = 0.10
+    for constant, value in defaults.items():
+        setattr(fast, constant, value)
 
 
 if __name__ == "__main__":
