@@ -167,9 +167,9 @@ def match_fast(
     Sign correlation places a match to a fifth of a pixel or so; ``refine`` then takes one gradient step on
     the ∇²G values (σ half the finest operator's) from the smoothed sign match, with the right image
     carried by the match rounded to whole pixels and the rest to first order, no interpolation (vertically
-    too, by the table's offsets). On the five bench piles it takes the median height error from 1.25 to
-    0.42 mm (``docs/experiments/stereo_fast.py``; on three of them the median disparity error 0.23 -> 0.07
-    px, /tmp).
+    too, by the table's offsets). On the five bench piles it takes the median height error from 1.24 to
+    0.40 mm (``docs/experiments/stereo_fast.py``; on three of them the median disparity error 0.23 -> 0.07
+    px, /tmp, with the earlier 7-pixel window).
 
     Examples
     --------
