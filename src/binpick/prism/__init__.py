@@ -2,9 +2,10 @@
 
 ``match`` finds the disparity of a stereo pair by binary correlation of ∇²G signs at three scales, the
 coarse guiding the fine (``match_fast``: the same core in a few passes of one kernel per scale, a little
-under OpenCV StereoBM's time on a 640 × 480 pair with 128 disparities — 0.85-1.05 of it in four benchmark
-runs — and up to 1.7 times it on smaller ranges and images); ``calibrate_heights`` measures the tables that turn disparity
-into height from a flat plate at known heights; ``HeightTable.elevation`` makes the elevation map.
+under OpenCV StereoBM's time on a 640 × 480 pair with 128 disparities — 0.85-1.05 of it in five benchmark
+runs — and up to 1.7 times it on smaller ranges and images); ``calibrate_heights`` measures the tables that
+turn disparity into height from a flat plate at known heights; ``HeightTable.elevation`` makes the elevation
+map.
 ``keep_freed_memory`` asks glibc's malloc to keep what it frees, which the fast matcher's speed depends on.
 """
 
