@@ -20,8 +20,9 @@ import numpy as np
 from numba import njit, prange
 from numpy.typing import NDArray
 
+from binpick.prism._borders import reflected
 from binpick.prism._laplace import laplacian_numpy, laplacian_signs_numpy
-from binpick.prism._lk import _along_row, _reflected
+from binpick.prism._lk import _along_row
 
 __all__ = ["gaussian_kernel", "pair_log", "pair_log_numba", "pair_log_numpy"]
 
@@ -87,8 +88,8 @@ def _blurred_rows(image, k, v0, v1, out, first):  # pragma: no cover - compiled
     for v in range(v0, v1):
         acc[:] = 0
         for t in range(r):
-            a = image[_reflected(v - r + t, h)]
-            b = image[_reflected(v + r - t, h)]
+            a = image[reflected(v - r + t, h)]
+            b = image[reflected(v + r - t, h)]
             kt = k[t]
             for u in range(w):
                 acc[u] += kt * (np.float32(a[u]) + np.float32(b[u]))
@@ -111,13 +112,13 @@ def _log_rows(image, k, signs, v0, v1, band, row, out):  # pragma: no cover - co
     four = np.float32(4.0)
     zero = np.float32(0.0)
     for v in range(v0, v1):
-        up = band[_reflected(v - 1, h) - first]
-        down = band[_reflected(v + 1, h) - first]
+        up = band[reflected(v - 1, h) - first]
+        down = band[reflected(v + 1, h) - first]
         c = band[v - first]
         for u in range(1, w - 1):  # the order of binpick.prism._laplace
             row[u] = (up[u] + down[u]) + (c[u - 1] + c[u + 1]) - four * c[u]
         for u in (0, w - 1):
-            row[u] = (up[u] + down[u]) + (c[_reflected(u - 1, w)] + c[_reflected(u + 1, w)]) - four * c[u]
+            row[u] = (up[u] + down[u]) + (c[reflected(u - 1, w)] + c[reflected(u + 1, w)]) - four * c[u]
         if signs:
             o = out[v + 1, 1 : w + 1]
             for u in range(w):

@@ -20,6 +20,8 @@ import numpy as np
 from numba import njit, prange
 from numpy.typing import NDArray
 
+from binpick.prism._borders import reflected
+
 __all__ = [
     "lk_products", "lk_products_numba", "lk_products_numpy", "lk_step", "lk_step_numba", "lk_step_numpy",
     "rounded_products_numpy", "rounded_step_numpy", "windowed_step", "windowed_step_numba", "windowed_step_numpy",
@@ -253,15 +255,6 @@ def windowed_step_numpy(
 _WINDOW_ROWS = 32  # output rows a thread takes at a time: its products, with the window's margin, stay in cache
 
 
-@njit(cache=True, nogil=True, inline="always")
-def _reflected(p, n):  # pragma: no cover - compiled
-    if n == 1:
-        return 0
-    while p < 0 or p >= n:
-        p = -p if p < 0 else 2 * n - 2 - p
-    return p
-
-
 @njit(cache=True, nogil=True)
 def _product_row(left, right, d, e, vertical, v, at, gr, gg):  # pragma: no cover - compiled
     """Row ``v`` of :func:`rounded_products_numpy`'s products, ``d`` that row of the match; ``at`` a scratch
@@ -312,12 +305,12 @@ def _down_column(rows, first, v, h, k, acc):  # pragma: no cover - compiled
     w = acc.size
     acc[:] = 0
     for t in range(r):
-        a = rows[_reflected(v - r + t, h) - first]
-        b = rows[_reflected(v + r - t, h) - first]
+        a = rows[reflected(v - r + t, h) - first]
+        b = rows[reflected(v + r - t, h) - first]
         kt = k[t]
         for u in range(w):
             acc[u] += kt * (a[u] + b[u])
-    a = rows[_reflected(v, h) - first]
+    a = rows[reflected(v, h) - first]
     kt = k[r]
     for u in range(w):
         acc[u] += kt * a[u]
@@ -331,13 +324,13 @@ def _down_columns(rows, rows2, first, v, h, k, acc, acc2):  # pragma: no cover -
     acc[:] = 0
     acc2[:] = 0
     for t in range(r):
-        i, j = _reflected(v - r + t, h) - first, _reflected(v + r - t, h) - first
+        i, j = reflected(v - r + t, h) - first, reflected(v + r - t, h) - first
         a, b, a2, b2 = rows[i], rows[j], rows2[i], rows2[j]
         kt = k[t]
         for u in range(w):
             acc[u] += kt * (a[u] + b[u])
             acc2[u] += kt * (a2[u] + b2[u])
-    i = _reflected(v, h) - first
+    i = reflected(v, h) - first
     a, a2 = rows[i], rows2[i]
     kt = k[r]
     for u in range(w):
@@ -354,8 +347,8 @@ def _along_row(cols, k, pad, out):  # pragma: no cover - compiled
     for u in range(w):
         mid[u] = cols[u]
     for j in range(1, r + 1):
-        pad[r - j] = cols[_reflected(-j, w)]
-        pad[r + w - 1 + j] = cols[_reflected(w - 1 + j, w)]
+        pad[r - j] = cols[reflected(-j, w)]
+        pad[r + w - 1 + j] = cols[reflected(w - 1 + j, w)]
     out[:] = 0
     for t in range(r):
         kt = k[t]

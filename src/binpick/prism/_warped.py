@@ -24,6 +24,7 @@ import numpy as np
 from numba import njit, prange
 from numpy.typing import NDArray
 
+from binpick.prism._borders import reflected, reflected_numpy
 from binpick.prism._kernels import PARABOLA, _popcount
 
 __all__ = [
@@ -191,16 +192,6 @@ warped_windows = warped_windows_numba
 # --- the warp ---------------------------------------------------------------------------------------
 
 
-def _reflected_numpy(i: NDArray[np.int64], n: int) -> NDArray[np.int64]:
-    """Indices reflected into ``0 .. n - 1`` without repeating the edge (OpenCV's ``BORDER_REFLECT_101``)."""
-    if n == 1:
-        return np.zeros_like(i)
-    i = i.copy()
-    while ((i < 0) | (i >= n)).any():
-        i = np.where(i < 0, -i, np.where(i >= n, 2 * n - 2 - i, i))
-    return i
-
-
 def rounded_warp_numpy(field: _F32, patch: int) -> tuple[NDArray[np.int32], _F32]:
     """The whole-pixel warp of a field, and the warp averaged under the patch.
 
@@ -223,8 +214,8 @@ def rounded_warp_numpy(field: _F32, patch: int) -> tuple[NDArray[np.int32], _F32
     h, w = field.shape
     half = patch // 2
     dx = np.rint(field).astype(np.int32)
-    rows = _reflected_numpy(np.arange(-half, h + half - 1), h)
-    cols = _reflected_numpy(np.arange(-half, w + half - 1), w)
+    rows = reflected_numpy(np.arange(-half, h + half - 1), h)
+    cols = reflected_numpy(np.arange(-half, w + half - 1), w)
     a = dx.astype(np.int64)[rows][:, cols]
     c = np.zeros((a.shape[0] + 1, a.shape[1]), np.int64)
     c[1:] = np.cumsum(a, axis=0)
@@ -233,15 +224,6 @@ def rounded_warp_numpy(field: _F32, patch: int) -> tuple[NDArray[np.int32], _F32
     c[:, 1:] = np.cumsum(a, axis=1)
     sums = c[:, patch:] - c[:, :-patch]
     return dx, sums.astype(np.float32) * np.float32(1.0 / (patch * patch))
-
-
-@njit(cache=True, nogil=True, inline="always")
-def _reflected(i, n):  # pragma: no cover - compiled
-    if n == 1:
-        return 0
-    while i < 0 or i >= n:
-        i = -i if i < 0 else 2 * n - 2 - i
-    return i
 
 
 @njit(cache=True, nogil=True)
@@ -267,14 +249,14 @@ def _box_rows(dx, patch, cols, v0, v1, base):  # pragma: no cover - compiled
     pad = np.zeros(n, np.int32)
     pre = np.zeros(n + 1, np.int32)
     for j in range(-half, half):
-        r = dx[_reflected(v0 + j, h)]
+        r = dx[reflected(v0 + j, h)]
         for u in range(w):
             col[u] += r[u]
     mid = pad[half : half + w]
     hi, lo = pre[patch : patch + w], pre[:w]
     for v in range(v0, v1):
         if v > v0:
-            add, sub = dx[_reflected(v + half - 1, h)], dx[_reflected(v - half - 1, h)]
+            add, sub = dx[reflected(v + half - 1, h)], dx[reflected(v - half - 1, h)]
             for u in range(w):
                 col[u] += add[u] - sub[u]
         for u in range(w):
@@ -306,7 +288,7 @@ def rounded_warp_numba(field: _F32, patch: int) -> tuple[NDArray[np.int32], _F32
     h, w = field.shape
     f = np.ascontiguousarray(field, dtype=np.float32)
     dx, base = np.empty((h, w), np.int32), np.empty((h, w), np.float32)
-    cols = _reflected_numpy(np.arange(-(patch // 2), w + patch // 2 - 1), w)
+    cols = reflected_numpy(np.arange(-(patch // 2), w + patch // 2 - 1), w)
     if h * w < _PARALLEL_PIXELS or h < 2 * _CHUNKS:
         _rounded_rows(f, dx, 0, h)
         _box_rows(dx, int(patch), cols, 0, h, base)
