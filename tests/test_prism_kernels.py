@@ -90,7 +90,7 @@ def test_plane_points_numba_matches_numpy(distortion: tuple[float, ...]) -> None
 
 
 @pytest.mark.parametrize("nearest", [True, False])
-@pytest.mark.parametrize("shape", [(23, 31), (230, 310)])  # one thread, and rows in parallel
+@pytest.mark.parametrize("shape", [(23, 31), (230, 310)])
 def test_fill_rows_numba_matches_numpy(nearest: bool, shape: tuple[int, int]) -> None:
     rng = np.random.default_rng(5)
     field = rng.normal(size=shape).astype(np.float32)

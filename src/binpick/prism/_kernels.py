@@ -635,11 +635,11 @@ def fill_rows_numpy(
     return out, valid.any(axis=1)
 
 
-@njit(cache=True, nogil=True)
-def _fill_rows(field, valid, nearest, out, row_ok, y0, y1):  # pragma: no cover - compiled
-    w = field.shape[1]
-    right = np.empty(w, dtype=np.int64)
-    for y in range(y0, y1):
+@njit(cache=True, nogil=True, parallel=True)
+def _fill_rows_numba(field, valid, nearest, out, row_ok):  # pragma: no cover - compiled
+    h, w = field.shape
+    for y in prange(h):  # rows are independent
+        right = np.empty(w, dtype=np.int64)
         nxt = w
         for x in range(w - 1, -1, -1):
             if valid[y, x]:
@@ -666,19 +666,6 @@ def _fill_rows(field, valid, nearest, out, row_ok, y0, y1):  # pragma: no cover 
         row_ok[y] = right[0] < w
 
 
-@njit(cache=True, nogil=True, parallel=True)
-def _fill_rows_numba(field, valid, nearest, out, row_ok, chunks):  # pragma: no cover - compiled
-    h = field.shape[0]
-    for c in prange(chunks):  # rows are independent
-        _fill_rows(field, valid, nearest, out, row_ok, c * h // chunks, (c + 1) * h // chunks)
-
-
-# Below this many pixels fill_rows runs on one thread: starting the threads costs more than they save
-# (160 x 120: 0.09 ms on two, 0.02 on one; and a kernel on two threads waits for a busy core).
-_FILL_PARALLEL_PIXELS = 40_000
-_FILL_CHUNKS = 8
-
-
 def fill_rows_numba(
     field: NDArray[np.float32], valid: NDArray[np.bool_], nearest: bool
 ) -> tuple[NDArray[np.float32], NDArray[np.bool_]]:
@@ -686,12 +673,10 @@ def fill_rows_numba(
     h, w = field.shape
     out = np.empty((h, w), dtype=np.float32)
     row_ok = np.empty(h, dtype=np.bool_)
-    args = (np.ascontiguousarray(field, dtype=np.float32), np.ascontiguousarray(valid, dtype=np.bool_), bool(nearest),
-            out, row_ok)
-    if h * w < _FILL_PARALLEL_PIXELS or h < 2 * _FILL_CHUNKS:
-        _fill_rows(*args, 0, h)
-    else:
-        _fill_rows_numba(*args, _FILL_CHUNKS)
+    _fill_rows_numba(
+        np.ascontiguousarray(field, dtype=np.float32), np.ascontiguousarray(valid, dtype=np.bool_), bool(nearest),
+        out, row_ok,
+    )
     return out, row_ok
 
 
