@@ -32,6 +32,8 @@ back as theirs are), ``prism_vertical1`` (speed only: a vertical search of 1 px)
 All methods run on the same 8-bit images; times include everything each method does, but not the
 calibrations they are given (PRISM's height tables, ``prism_bin``'s bin disparity: made once per rig).
 Every case's ``seconds`` are followed by ``time_ratio_bm``: each method's time over StereoBM's in the run.
+Each timed call starts after 20 ms idle, so that no method is timed beside the threads of the one before
+(``_SETTLE_S``).
 """
 
 from __future__ import annotations
