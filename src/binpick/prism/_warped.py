@@ -239,7 +239,7 @@ def _rounded_rows(field, dx, v0, v1):  # pragma: no cover - compiled
 
 
 @njit(cache=True, nogil=True)
-def _box_rows(dx, patch, cols, v0, v1, base):  # pragma: no cover - compiled
+def _box_rows(dx, patch, v0, v1, base):  # pragma: no cover - compiled
     """Rows ``v0 .. v1 - 1`` of the box means: the column sums carried down the rows (started afresh at
     ``v0``), then each row's prefix sums. Integers throughout, so where a chunk starts does not change a
     bit. Slices rather than offsets, as in :func:`_windows_rows`: only so do the loops vectorise."""
@@ -264,9 +264,9 @@ def _box_rows(dx, patch, cols, v0, v1, base):  # pragma: no cover - compiled
         for u in range(w):
             mid[u] = col[u]
         for j in range(half):
-            pad[j] = col[cols[j]]
+            pad[j] = col[reflected(j - half, w)]
         for j in range(half + w, n):
-            pad[j] = col[cols[j]]
+            pad[j] = col[reflected(j - half, w)]
         s = np.int32(0)
         for j in range(n):
             s += pad[j]
@@ -277,12 +277,12 @@ def _box_rows(dx, patch, cols, v0, v1, base):  # pragma: no cover - compiled
 
 
 @njit(cache=True, nogil=True, parallel=True)
-def _rounded_warp(field, patch, cols, chunks, dx, base):  # pragma: no cover - compiled
+def _rounded_warp(field, patch, chunks, dx, base):  # pragma: no cover - compiled
     h = field.shape[0]
     for c in prange(chunks):
         _rounded_rows(field, dx, c * h // chunks, (c + 1) * h // chunks)
     for c in prange(chunks):
-        _box_rows(dx, patch, cols, c * h // chunks, (c + 1) * h // chunks, base)
+        _box_rows(dx, patch, c * h // chunks, (c + 1) * h // chunks, base)
 
 
 def rounded_warp_numba(field: _F32, patch: int) -> tuple[NDArray[np.int32], _F32]:
@@ -290,12 +290,11 @@ def rounded_warp_numba(field: _F32, patch: int) -> tuple[NDArray[np.int32], _F32
     h, w = field.shape
     f = np.ascontiguousarray(field, dtype=np.float32)
     dx, base = np.empty((h, w), np.int32), np.empty((h, w), np.float32)
-    cols = reflected_numpy(np.arange(-(patch // 2), w + patch // 2 - 1), w)
     if h * w < _PARALLEL_PIXELS or h < 2 * _CHUNKS:
         _rounded_rows(f, dx, 0, h)
-        _box_rows(dx, int(patch), cols, 0, h, base)
+        _box_rows(dx, int(patch), 0, h, base)
     else:
-        _rounded_warp(f, int(patch), cols, _CHUNKS, dx, base)
+        _rounded_warp(f, int(patch), _CHUNKS, dx, base)
     return dx, base
 
 
