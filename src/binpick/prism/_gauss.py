@@ -151,8 +151,10 @@ def pair_log_numba(left: NDArray, right: NDArray, k: _F32, signs: bool) -> tuple
         raise ValueError(msg)
     h, w = left.shape
     a, b = np.ascontiguousarray(left), np.ascontiguousarray(right)
-    shape, dtype = ((h + 2, w + 2), np.uint8) if signs else ((h, w), np.float32)  # bytes: numba writes bools
-    ol, orr = np.zeros(shape, dtype), np.zeros(shape, dtype)  # one by one
+    if signs:  # bytes (numba writes bools one by one), the border of False left zero
+        ol, orr = np.zeros((h + 2, w + 2), np.uint8), np.zeros((h + 2, w + 2), np.uint8)
+    else:  # every value written
+        ol, orr = np.empty((h, w), np.float32), np.empty((h, w), np.float32)
     _pair_log(a, b, np.ascontiguousarray(k, dtype=np.float32), bool(signs), min(_CHUNKS, h), ol, orr)
     return (ol.view(np.bool_), orr.view(np.bool_)) if signs else (ol, orr)
 
