@@ -19,9 +19,10 @@ from _synthetic_stereo import (
 )
 from binpick.bench.stereo import _speed_pair, bad2_pct
 from binpick.errors import InputError
+from binpick.prism._borders import reflected_numpy
 from binpick.prism._gauss import gaussian_kernel, pair_log_numba, pair_log_numpy
 from binpick.prism._kernels import EQUIANGULAR, PARABOLA
-from binpick.prism._laplace import laplacian_numba, laplacian_numpy, laplacian_signs_numba, laplacian_signs_numpy
+from binpick.prism._laplace import laplacian_numpy, laplacian_row, laplacian_signs_numpy
 from binpick.prism._lk import rounded_products_numpy, rounded_step_numpy, windowed_step_numba, windowed_step_numpy
 from binpick.prism._warped import (
     bordered,
@@ -101,16 +102,20 @@ def test_warped_peaks_refuse_right_windows_without_the_residual_columns() -> Non
 
 
 @pytest.mark.parametrize("shape", [(1, 1), (1, 5), (4, 1), (2, 2), (37, 45)])
-def test_laplacian_twins_agree_and_match_opencv(shape: tuple[int, int]) -> None:
+def test_laplacian_rows_agree_with_the_reference_and_match_opencv(shape: tuple[int, int]) -> None:
     image = np.random.default_rng(9).standard_normal(shape).astype(np.float32)
-    got_np, got_nb = laplacian_numpy(image), laplacian_numba(image)
-    np.testing.assert_array_equal(got_np, got_nb)
-    np.testing.assert_allclose(got_nb, cv2.Laplacian(image, cv2.CV_32F), atol=1e-5)  # its 3 x 3 kernel, reflected
-    signs = laplacian_signs_numba(image)
-    np.testing.assert_array_equal(signs, laplacian_signs_numpy(image))
+    want = laplacian_numpy(image)
+    np.testing.assert_allclose(want, cv2.Laplacian(image, cv2.CV_32F), atol=1e-5)  # its 3 x 3 kernel, reflected
+    h = shape[0]
+    row = np.empty(shape[1], np.float32)
+    for v in range(h):
+        up, down = reflected_numpy(np.array([v - 1, v + 1]), h)
+        laplacian_row(image[up], image[v], image[down], row)
+        np.testing.assert_array_equal(row, want[v])
+    signs = laplacian_signs_numpy(image)
     assert signs.shape == (shape[0] + 2, shape[1] + 2) and signs.dtype == np.bool_
     assert not (signs[0].any() or signs[-1].any() or signs[:, 0].any() or signs[:, -1].any())
-    np.testing.assert_array_equal(signs[1:-1, 1:-1], got_nb > 0)
+    np.testing.assert_array_equal(signs[1:-1, 1:-1], want > 0)
 
 
 @pytest.mark.parametrize("signs", [True, False])
@@ -129,7 +134,7 @@ def test_pair_log_is_opencvs_blur_and_the_laplacian() -> None:
     image = (np.random.default_rng(4).random((120, 160)) * 255).astype(np.uint8)
     k = gaussian_kernel(2.0)
     assert k.size == 13 and abs(float(k.sum()) - 1.0) < 1e-6
-    want = laplacian_numba(cv2.sepFilter2D(image, cv2.CV_32F, k, k))
+    want = laplacian_numpy(cv2.sepFilter2D(image, cv2.CV_32F, k, k))
     values, _ = pair_log_numba(image, image, k, False)
     np.testing.assert_allclose(values, want, rtol=0, atol=1e-3 * float(np.abs(want).max()))
     signs, again = pair_log_numba(image, image, k, True)
@@ -141,7 +146,7 @@ def test_pair_log_is_opencvs_blur_and_the_laplacian() -> None:
 
 def test_laplacian_refuses_an_empty_image() -> None:
     with pytest.raises(ValueError, match="non-empty"):
-        laplacian_numba(np.zeros((0, 4), np.float32))
+        laplacian_numpy(np.zeros((0, 4), np.float32))
 
 
 @pytest.mark.parametrize("patch", [8, 16, 32])

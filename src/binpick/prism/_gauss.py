@@ -21,7 +21,7 @@ from numba import njit, prange
 from numpy.typing import NDArray
 
 from binpick.prism._borders import reflected
-from binpick.prism._laplace import laplacian_numpy, laplacian_signs_numpy
+from binpick.prism._laplace import laplacian_numpy, laplacian_row, laplacian_signs_numpy
 from binpick.prism._lk import _along_row
 
 __all__ = ["gaussian_kernel", "pair_log", "pair_log_numba", "pair_log_numpy"]
@@ -80,7 +80,8 @@ def pair_log_numpy(left: NDArray, right: NDArray, k: _F32, signs: bool) -> tuple
 @njit(cache=True, nogil=True)
 def _blurred_rows(image, k, v0, v1, out, first):  # pragma: no cover - compiled
     """Rows ``v0 .. v1 - 1`` of the blur into ``out[v - first]``, in :func:`_blurred_numpy`'s order. Slices:
-    the loops vectorise."""
+    the loops vectorise. The loop down the columns is :func:`binpick.prism._lk._down_column`'s, written out
+    for the image's own dtype: through that function an 8-bit pair's signs took 1.19 ms, here 0.84 (640 × 480)."""
     h, w = image.shape
     r = k.size // 2
     acc = np.empty(w, np.float32)
@@ -109,16 +110,9 @@ def _log_rows(image, k, signs, v0, v1, band, row, out):  # pragma: no cover - co
     first = max(v0 - 1, 0)
     last = min(v1 + 1, h)  # blurred rows first .. last - 1 into band[0 .. last - first - 1]
     _blurred_rows(image, k, first, last, band, first)
-    four = np.float32(4.0)
     zero = np.float32(0.0)
     for v in range(v0, v1):
-        up = band[reflected(v - 1, h) - first]
-        down = band[reflected(v + 1, h) - first]
-        c = band[v - first]
-        for u in range(1, w - 1):  # the order of binpick.prism._laplace
-            row[u] = (up[u] + down[u]) + (c[u - 1] + c[u + 1]) - four * c[u]
-        for u in (0, w - 1):
-            row[u] = (up[u] + down[u]) + (c[reflected(u - 1, w)] + c[reflected(u + 1, w)]) - four * c[u]
+        laplacian_row(band[reflected(v - 1, h) - first], band[v - first], band[reflected(v + 1, h) - first], row)
         if signs:
             o = out[v + 1, 1 : w + 1]
             for u in range(w):

@@ -1,17 +1,17 @@
 """The 5-point Laplacian of a blurred image, as values or as the bordered signs the fast matcher takes.
 
-OpenCV's ``Laplacian`` (``ksize=1``) runs a general 3 × 3 filter; the fast matcher needs four of them at
-full resolution a call, and only the signs of two. These kernels read each row and its two neighbours
-once and write the values, or the signs straight into the array with a border of False that
-:func:`binpick.prism._warped.warped_windows` takes (no separate comparison and copy). They run on one
-thread (0.07 ms a 640 × 480 call): parallel, the matcher was no faster.
+OpenCV's ``Laplacian`` (``ksize=1``) runs a general 3 × 3 filter; the fast matcher takes the Laplacian of
+each band of blurred rows while it is in cache (:func:`binpick.prism._gauss.pair_log`), one row at a time
+(:func:`laplacian_row`, compiled), and the signs straight into the array with a border of False that
+:func:`binpick.prism._warped.warped_windows` takes.
 
-* :func:`laplacian` (:func:`laplacian_numba`) and :func:`laplacian_numpy`;
-* :func:`laplacian_signs` (:func:`laplacian_signs_numba`) and :func:`laplacian_signs_numpy`.
+* :func:`laplacian_numpy` and :func:`laplacian_signs_numpy`: the references (``pair_log``'s twin is made of
+  them);
+* :func:`laplacian_row`: one row, from the rows above and below.
 
-Borders are reflected without repeating the edge (OpenCV's ``BORDER_REFLECT_101``). Each compiled
-function has a numpy twin with the same signature and the same result, bit for bit: both add
-``(up + down) + (left + right) - 4 centre`` in float32 in that order.
+Borders are reflected without repeating the edge (OpenCV's ``BORDER_REFLECT_101``). Both add
+``(up + down) + (left + right) - 4 centre`` in float32 in that order, so the compiled rows and the
+references agree bit for bit.
 """
 
 from __future__ import annotations
@@ -20,10 +20,9 @@ import numpy as np
 from numba import njit
 from numpy.typing import NDArray
 
-__all__ = [
-    "laplacian", "laplacian_numba", "laplacian_numpy", "laplacian_signs", "laplacian_signs_numba",
-    "laplacian_signs_numpy",
-]
+from binpick.prism._borders import reflected
+
+__all__ = ["laplacian_numpy", "laplacian_row", "laplacian_signs_numpy"]
 
 _F32 = NDArray[np.float32]
 
@@ -52,44 +51,16 @@ def laplacian_signs_numpy(image: _F32) -> NDArray[np.bool_]:
     return out
 
 
-@njit(cache=True, nogil=True, inline="always")
-def _row(image, v, row):  # pragma: no cover - compiled
-    """The Laplacian of row ``v`` into ``row``: the inner columns in a loop the compiler vectorises."""
-    h, w = image.shape
-    up = image[_reflected(v - 1, h)]
-    down = image[_reflected(v + 1, h)]
-    c = image[v]
+@njit(cache=True, nogil=True)
+def laplacian_row(up, centre, down, row):  # pragma: no cover - compiled
+    """The Laplacian of the row ``centre`` into ``row``, ``up`` and ``down`` the rows beside it (already
+    reflected at the image's edges): the inner columns in a loop the compiler vectorises."""
+    w = centre.size
     four = np.float32(4.0)
     for u in range(1, w - 1):
-        row[u] = (up[u] + down[u]) + (c[u - 1] + c[u + 1]) - four * c[u]
+        row[u] = (up[u] + down[u]) + (centre[u - 1] + centre[u + 1]) - four * centre[u]
     for u in (0, w - 1):
-        row[u] = (up[u] + down[u]) + (c[_reflected(u - 1, w)] + c[_reflected(u + 1, w)]) - four * c[u]
-
-
-@njit(cache=True, nogil=True, inline="always")
-def _reflected(i, n):  # pragma: no cover - compiled
-    """Index ``i`` in ``-1 .. n`` reflected into ``0 .. n - 1`` without repeating the edge (n = 1: 0)."""
-    if n == 1:
-        return 0
-    return 1 if i < 0 else (n - 2 if i >= n else i)
-
-
-@njit(cache=True, nogil=True)
-def _laplacian(image, out):  # pragma: no cover - compiled
-    for v in range(image.shape[0]):
-        _row(image, v, out[v])
-
-
-@njit(cache=True, nogil=True)
-def _laplacian_signs(image, out):  # pragma: no cover - compiled
-    h, w = image.shape
-    zero = np.float32(0.0)
-    row = np.empty(w, np.float32)
-    for v in range(h):
-        _row(image, v, row)
-        o = out[v + 1, 1 : w + 1]
-        for u in range(w):
-            o[u] = np.uint8(row[u] > zero)
+        row[u] = (up[u] + down[u]) + (centre[reflected(u - 1, w)] + centre[reflected(u + 1, w)]) - four * centre[u]
 
 
 def _checked(image: _F32) -> _F32:
@@ -98,24 +69,3 @@ def _checked(image: _F32) -> _F32:
         msg = f"the Laplacian needs a non-empty (H, W) image, got shape {a.shape}"
         raise ValueError(msg)
     return a
-
-
-def laplacian_numba(image: _F32) -> _F32:
-    """The compiled twin of :func:`laplacian_numpy` (same signature, same result)."""
-    a = _checked(image)
-    out = np.empty(a.shape, np.float32)
-    _laplacian(a, out)
-    return out
-
-
-def laplacian_signs_numba(image: _F32) -> NDArray[np.bool_]:
-    """The compiled twin of :func:`laplacian_signs_numpy` (same signature, same result)."""
-    a = _checked(image)
-    h, w = a.shape
-    out = np.zeros((h + 2, w + 2), np.uint8)  # bytes: numba writes bools one by one
-    _laplacian_signs(a, out)
-    return out.view(np.bool_)
-
-
-laplacian = laplacian_numba
-laplacian_signs = laplacian_signs_numba
