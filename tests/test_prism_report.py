@@ -119,12 +119,15 @@ def test_a_cases_methods_are_timed_in_rounds() -> None:
 
     order: list[str] = []
     calls = {name: (lambda name=name: order.append(name) or name.upper()) for name in ("bm", "prism", "sgbm")}
-    got = _timed_together(calls, 3, settle=0.0)
+    every: dict[str, list[float]] = {}
+    got = _timed_together(calls, 3, settle=0.0, every=every)
     # a warming round, then three rounds of every method in turn, forward and backward: all of them see the
     # machine's same moments, and none always follows the same one
     assert order == ["bm", "prism", "sgbm"] * 2 + ["sgbm", "prism", "bm"] + ["bm", "prism", "sgbm"]
     assert [out for out, _ in got.values()] == ["BM", "PRISM", "SGBM"]
     assert list(got) == ["bm", "prism", "sgbm"] and all(sec >= 0 for _, sec in got.values())
+    assert sorted(every) == ["bm", "prism", "sgbm"] and all(len(t) == 3 for t in every.values())
+    assert all(got[name][1] == min(t) for name, t in every.items())  # the best is the least of the rounds
 
 
 def test_each_timed_call_starts_after_the_settling_pause(monkeypatch: pytest.MonkeyPatch) -> None:

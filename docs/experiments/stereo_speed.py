@@ -5,7 +5,8 @@ Run: ``.venv/bin/python docs/experiments/stereo_speed.py [ROUNDS]`` (default 100
 (:func:`binpick.prism.keep_freed_memory` is what the command line sets).
 
 Each round calls ``match_fast``, ``match_fast(refine=False)`` and StereoBM once each, as ``binpick bench
-stereo`` binds them, forward and backward in alternate rounds; the ratio of each to StereoBM's time in the
+stereo`` binds and times them (its ``_timed_together``, which also hands back every round's times), forward
+and backward in alternate rounds; the ratio of each to StereoBM's time in the
 same round is taken, and the median and quartiles of those ratios printed. A ratio within a round is immune
 to the machine's speed drifting between rounds, which on the shared machine moves StereoBM's own time
 between 10 and 40 ms. Two ways: each call after the bench's pause (``_SETTLE_S``: the threads of the call
@@ -17,11 +18,10 @@ from __future__ import annotations
 
 import os
 import sys
-import time
 
 import numpy as np
 
-from binpick.bench.stereo import _SETTLE_S, _calls, _methods, _speed_pair
+from binpick.bench.stereo import _SETTLE_S, _calls, _methods, _speed_pair, _timed_together
 from binpick.prism import keep_freed_memory
 
 
@@ -33,17 +33,11 @@ def main(rounds: int) -> None:
     methods = {k: v for k, v in _methods().items() if k in ("prism_fast", "prism_fast_signs", "opencv_bm")}
     calls = _calls(methods, left, right, 0, 128)
     for call in calls.values():  # compiled kernels loaded, caches and the heap warmed
-        call(), call()
+        call()
     setting = "freed memory kept" if kept else "glibc's malloc thresholds"
-    names = list(calls)
     for settle in (_SETTLE_S, 0.0):
-        times: dict[str, list[float]] = {name: [] for name in calls}
-        for k in range(rounds):
-            for name in names[::-1] if k % 2 else names:
-                time.sleep(settle)
-                t0 = time.perf_counter()
-                calls[name]()
-                times[name].append(time.perf_counter() - t0)
+        times: dict[str, list[float]] = {}
+        _timed_together(calls, rounds, settle, every=times)
         bm = np.array(times["opencv_bm"])
         how = f"each call after {1e3 * settle:.0f} ms idle" if settle else "back to back"
         print(f"{rounds} rounds, {setting}, {how}; StereoBM median {1e3 * np.median(bm):.1f} ms")

@@ -168,10 +168,12 @@ _SETTLE_S = 0.02
 
 
 def _timed_together(
-    calls: dict[str, Callable[[], _T]], repeats: int, settle: float = _SETTLE_S
+    calls: dict[str, Callable[[], _T]], repeats: int, settle: float = _SETTLE_S,
+    every: dict[str, list[float]] | None = None,
 ) -> dict[str, tuple[_T, float]]:
     """Each call's result and best wall time over ``repeats`` rounds that make every call once in turn,
-    after a round that warms caches; each timed call starts after ``settle`` seconds idle.
+    after a round that warms caches; each timed call starts after ``settle`` seconds idle. ``every``, if
+    given, gets each call's time of every round appended under its name.
 
     Rounds, not each method's calls in a row: the methods of a case then share the machine's state, and
     their ratios hold where its speed drifts (on the shared machine, StereoBM's own time moved from 10 to
@@ -186,7 +188,10 @@ def _timed_together(
             time.sleep(settle)
             t0 = time.perf_counter()
             out[name] = calls[name]()
-            best[name] = min(best[name], time.perf_counter() - t0)
+            sec = time.perf_counter() - t0
+            best[name] = min(best[name], sec)
+            if every is not None:
+                every.setdefault(name, []).append(sec)
     return {name: (out[name], best[name]) for name in calls}
 
 
