@@ -25,6 +25,7 @@ from binpick.prism._kernels import EQUIANGULAR, PARABOLA
 from binpick.prism._laplace import laplacian_numpy, laplacian_row, laplacian_signs_numpy
 from binpick.prism._lk import rounded_products_numpy, rounded_step_numpy, windowed_step_numba, windowed_step_numpy
 from binpick.prism._warped import (
+    _key_dtype,
     bordered,
     rounded_warp_numba,
     rounded_warp_numpy,
@@ -72,7 +73,7 @@ def test_warped_windows_hold_each_pixels_row_of_warped_signs() -> None:
 
 
 @pytest.mark.parametrize(("patch", "radius", "kind"), [(16, 1, EQUIANGULAR), (16, 4, PARABOLA), (8, 6, EQUIANGULAR),
-                                                         (32, 2, PARABOLA)])
+                                                         (32, 2, PARABOLA), (16, 64, EQUIANGULAR)])
 def test_warped_peaks_twins_agree(patch: int, radius: int, kind: int, shape: tuple[int, int] = (50, 70)) -> None:
     left, right = _signs(4, shape)
     dx = np.random.default_rng(5).integers(0, 5, left.shape).astype(np.int32)
@@ -86,6 +87,12 @@ def test_warped_peaks_twins_agree(patch: int, radius: int, kind: int, shape: tup
         assert a.dtype == b.dtype
         np.testing.assert_array_equal(a, b)
     assert 0.05 < got_nb[3].mean() < 0.95  # some matches pass the tests and some fail them
+
+
+def test_the_sweeps_keys_are_16_bit_where_a_count_and_a_residual_fit() -> None:
+    # patch 32 (counts to 1026) and more than 128 residuals take 32-bit keys: both cases are twin-tested above
+    assert [_key_dtype(p, r) for p, r in ((8, 63), (16, 63), (16, 64), (32, 1))] == [
+        np.uint16, np.uint16, np.uint32, np.uint32]
 
 
 @pytest.mark.parametrize("shape", [(120, 100), (200, 200)])  # in 4 chunks, in 8

@@ -23,7 +23,8 @@ the sweep, whose work grows with the band, runs from ``_SWEEP_PARALLEL_PIXELS`` 
 from __future__ import annotations
 
 import numpy as np
-from numba import njit, prange
+from numba import njit, prange, types
+from numba.extending import overload
 from numpy.typing import NDArray
 
 from binpick.prism._borders import reflected, reflected_numpy
@@ -303,6 +304,38 @@ rounded_warp = rounded_warp_numba
 
 # --- the sweep ------------------------------------------------------------------------------------
 
+# Each residual's patch sum is kept as one unsigned key, the disagreement count above the residual's index
+# (``count << shift | k``): the least key is the least count, the first of equals, so the forward and the
+# back search are a plain minimum over the rows, and the peak's neighbours one gather each. Why: numba
+# lowers ``x if c else a[u]`` to a load inside a branch; a loop so written vectorises only where the CPU
+# has masked loads of its width (AVX-512BW for 16 bits), and on AVX2 alone (a Zen 3 here) it ran scalar.
+# The sweep that selected the index beside its minimum took the finest 640 x 480 scale 22 ms on one
+# thread, 4.1 ms now (every select here reads values loaded before it). 16-bit keys hold a count up to 511
+# and 128 residuals (patch 8 or 16, radius up to 63); other sweeps take 32-bit keys.
+_SHIFT16 = 7
+_SHIFT32 = 16
+
+
+def _key_shift(keys):  # pragma: no cover - typed only, in compiled code
+    raise NotImplementedError
+
+
+@overload(_key_shift, inline="always")
+def _key_shift_typed(keys):  # pragma: no cover - compiled
+    """The shift of a key array's dtype, as a constant of the compiled code (a variable shift, or one read from
+    the array's itemsize at run time, leaves the loops scalar)."""
+    if keys.dtype == types.uint16:
+        return lambda keys: np.uint16(_SHIFT16)
+    return lambda keys: np.uint32(_SHIFT32)
+
+
+def _key_dtype(patch: int, radius: int) -> type:
+    """The narrowest key that holds a patch's counts (up to ``patch² + 2``) and the residuals' indices."""
+    if patch * patch + 2 < 1 << (16 - _SHIFT16) and 2 * radius + 1 <= 1 << _SHIFT16:
+        return np.uint16
+    return np.uint32
+
+
 
 def warped_peaks_numpy(
     left: NDArray[np.unsignedinteger],
@@ -403,39 +436,45 @@ def warped_peaks_numpy(
 
 
 @njit(cache=True, nogil=True, error_model="numpy")
-def _peaks_rows(left, right, base, radius, kind, limits, v0, v1, o_d, o_q, o_s, o_v):  # pragma: no cover - compiled
+def _peaks_rows(left, right, base, radius, kind, limits, keys, v0, v1, o_d, o_q, o_s, o_v):  # pragma: no cover
     """Rows ``v0 .. v1 - 1`` of :func:`warped_peaks_numpy`, the patch sums kept running down the columns.
 
-    ``right`` has ``radius`` columns of empty windows on either side.
-    Every inner loop over the residuals runs over a row with selects only and writes one or two arrays
-    (more, and the compiler gives up vectorising it for the overlaps it would have to rule out); the
-    values at the pixel a match lands on are gathered, once a pixel.
+    ``right`` has ``radius`` columns of empty windows on either side; ``keys`` is an empty array of the
+    sums' dtype (:func:`_key_dtype`). Every inner loop over the residuals runs over a row with selects only
+    and writes one array; the values at the peak's neighbours and at the pixel a match lands on are
+    gathered, once a pixel.
     """
     min_agreement, min_distinct, d_first, d_last, tolerance = limits
     hp, w = left.shape
     patch = hp - o_d.shape[0]  # the windows' rows of zeros above and below
+    t = keys.dtype.type
+    sh = _key_shift(keys)
+    low = t((1 << sh) - 1)
     nbits = np.int16(patch * patch)
     none = np.int16(patch * patch + 2)
     n = 2 * radius + 1
     pad = radius
-    # sums[1 + k, pad + u]: disagreements of left u against warped right u - (k - radius). Rows 0 and
-    # n + 1 hold `none` (a residual beyond the band is never a neighbour); the pads hold nbits + 1, so
-    # that the back search never picks a left pixel outside the image.
-    sums = np.full((n + 2, w + 2 * pad), np.int16(nbits + 1), np.int16)
-    sums[0, :] = none
-    sums[n + 1, :] = none
+    # sums[1 + k, pad + u]: disagreements of left u against warped right u - (k - radius), as the key
+    # count << sh | k. Rows 0 and n + 1 hold `none` (a residual beyond the band is never a neighbour); the
+    # pads hold nbits + 1, so that the back search never picks a left pixel outside the image.
+    sums = np.empty((n + 2, w + 2 * pad), keys.dtype)
+    sums[0, :] = t(t(none) << sh)
+    sums[n + 1, :] = t(t(none) << sh)
     for k in range(n):
+        sums[1 + k, :] = t(t(t(nbits + 1) << sh) | t(k))
         s = sums[1 + k, pad : pad + w]
-        s[:] = 0
+        s[:] = t(k)
         for y in range(v0, v0 + patch):
             a = left[y]
             b = right[y, 2 * radius - k : 2 * radius - k + w]
             for u in range(w):
-                s[u] = np.int16(s[u] + np.int16(_popcount(a[u] ^ b[u])))
+                s[u] = t(s[u] + t(t(_popcount(a[u] ^ b[u])) << sh))
+    least = np.empty(w, keys.dtype)
+    most = np.empty(w, keys.dtype)
+    back = np.empty(w, keys.dtype)
     best = np.empty(w, np.int16)
     kbest = np.empty(w, np.int16)
     lowest = np.empty(w, np.int16)
-    bback = np.empty(w, np.int16)
     kback = np.full(w + 2 * pad, np.int16(-2 * n - 2 * tolerance - 2), np.int16)  # pads: never consistent
     other = np.empty(w, np.int16)
     cmv = np.empty(w, np.int16)
@@ -452,33 +491,27 @@ def _peaks_rows(left, right, base, radius, kind, limits, v0, v1, o_d, o_q, o_s, 
                 b1 = right[v + patch - 1, 2 * radius - k : 2 * radius - k + w]
                 b0 = right[v - 1, 2 * radius - k : 2 * radius - k + w]
                 s = sums[1 + k, pad : pad + w]
-                for u in range(w):
-                    s[u] = np.int16(
-                        s[u] + np.int16(_popcount(a1[u] ^ b1[u])) - np.int16(_popcount(a0[u] ^ b0[u]))
-                    )
-        best[:] = none
-        kbest[:] = 0
-        lowest[:] = -1
-        for k in range(n):  # forward: the least disagreement, the first of equals
+                for u in range(w):  # modulo the key's width: the count itself never leaves its range
+                    s[u] = t(s[u] + t(t(_popcount(a1[u] ^ b1[u])) << sh) - t(t(_popcount(a0[u] ^ b0[u])) << sh))
+        least[:] = t(-1)
+        most[:] = 0
+        back[:] = t(-1)
+        for k in range(n):  # forward: the least disagreement, the first of equals; and the most
             s = sums[1 + k, pad : pad + w]
-            kk = np.int16(k)
             for u in range(w):
-                c = s[u]
-                m = c < best[u]
-                best[u] = min(c, best[u])
-                kbest[u] = kk if m else kbest[u]
-                lowest[u] = max(lowest[u], c)
-        bback[:] = none
-        kb_ = kback[pad : pad + w]
-        kb_[:] = 0
+                least[u] = min(least[u], s[u])
+            for u in range(w):
+                most[u] = max(most[u], s[u])
         for k in range(n):  # back: right pixel u' against left u' + r reads sums[1 + k, pad + u' + r]
             sb = sums[1 + k, k : k + w]
-            kk = np.int16(k)
             for u in range(w):
-                cb = sb[u]
-                mb = cb < bback[u]
-                bback[u] = min(cb, bback[u])
-                kb_[u] = kk if mb else kb_[u]
+                back[u] = min(back[u], sb[u])
+        kb_ = kback[pad : pad + w]
+        for u in range(w):
+            best[u] = np.int16(least[u] >> sh)
+            kbest[u] = np.int16(least[u] & low)
+            lowest[u] = np.int16(most[u] >> sh)
+            kb_[u] = np.int16(back[u] & low)
         other[:] = none
         for k in range(n):  # the best other local minimum more than one residual away
             sm = sums[k, pad : pad + w]
@@ -486,37 +519,24 @@ def _peaks_rows(left, right, base, radius, kind, limits, v0, v1, o_d, o_q, o_s, 
             sp = sums[2 + k, pad : pad + w]
             kk = np.int16(k)
             for u in range(w):
-                c = s[u]
+                c = np.int16(s[u] >> sh)
                 kd = np.int16(kk - kbest[u])
-                local = (c <= sm[u]) & (c <= sp[u]) & ((kd > 1) | (kd < -1))
-                other[u] = min(other[u], c) if local else other[u]
-        cmv[:] = -1
-        cpv[:] = -1
-        # The peak's neighbours (rows 0 and n + 1 beyond the band). A select of a value at one residual
-        # vectorises only as a max with it (the array starts below every value).
-        for k in range(n):
-            s = sums[1 + k, pad : pad + w]
-            kk = np.int16(k)
-            for u in range(w):
-                kd = np.int16(kk - kbest[u])
-                cm = cmv[u]
-                cmv[u] = max(cm, s[u]) if kd == np.int16(-1) else cm
-        for k in range(n):
-            s = sums[1 + k, pad : pad + w]
-            kk = np.int16(k)
-            for u in range(w):
-                kd = np.int16(kk - kbest[u])
-                cp = cpv[u]
-                cpv[u] = max(cp, s[u]) if kd == np.int16(1) else cp
+                o = other[u]
+                local = (c <= np.int16(sm[u] >> sh)) & (c <= np.int16(sp[u] >> sh)) & ((kd > 1) | (kd < -1))
+                other[u] = min(o, c) if local else o
         bv = base[v]
-        for u in range(w):  # at the pixel each match lands on (u - r): its back match and base, gathered
-            land = u - np.int32(kbest[u]) + radius
+        for u in range(w):  # the peak's neighbours (rows 0 and n + 1 beyond the band), and at the pixel each
+            kb = np.int32(kbest[u])  # match lands on (u - r): its back match and base, gathered
+            cmv[u] = np.int16(sums[kb, pad + u] >> sh)
+            cpv[u] = np.int16(sums[kb + 2, pad + u] >> sh)
+            land = u - kb + radius
             kland[u] = kback[pad + land]
             dland[u] = bv[min(max(land, 0), w - 1)]
         od, oq, os, ov = o_d[v], o_q[v], o_s[v], o_v[v]
         for u in range(w):  # agreement in oq and distinctiveness in os for now
             b = nb - np.float32(best[u])
-            lw = lowest[u] if other[u] > nbits else other[u]
+            lo, o = lowest[u], other[u]
+            lw = lo if o > nbits else o
             oq[u] = b / nb
             os[u] = (b - (nb - np.float32(lw))) / nb
         two = np.float32(2.0)
@@ -543,14 +563,16 @@ def _peaks_rows(left, right, base, radius, kind, limits, v0, v1, o_d, o_q, o_s, 
             q = min(np.float32(1.0), max(np.float32(0.0), two * oq[u] - np.float32(1.0)))
             oq[u] = q if od[u] == od[u] else np.float32(0.0)
         for u in range(w):
-            os[u] = os[u] if od[u] == od[u] else np.float32(np.nan)
+            s = os[u]
+            os[u] = s if od[u] == od[u] else np.float32(np.nan)
 
 
 @njit(cache=True, nogil=True, parallel=True)
-def _warped_peaks(left, right, base, radius, kind, limits, chunks, o_d, o_q, o_s, o_v):  # pragma: no cover
+def _warped_peaks(left, right, base, radius, kind, limits, keys, chunks, o_d, o_q, o_s, o_v):  # pragma: no cover
     h = o_d.shape[0]
     for c in prange(chunks):  # each chunk of rows starts its own running sums
-        _peaks_rows(left, right, base, radius, kind, limits, c * h // chunks, (c + 1) * h // chunks, o_d, o_q, o_s, o_v)
+        v0, v1 = c * h // chunks, (c + 1) * h // chunks
+        _peaks_rows(left, right, base, radius, kind, limits, keys, v0, v1, o_d, o_q, o_s, o_v)
 
 
 def warped_peaks_numba(
@@ -572,7 +594,7 @@ def warped_peaks_numba(
     lim = (np.float32(limits[0]), np.float32(limits[1]), np.float32(limits[2]), np.float32(limits[3]),
            int(limits[4]))
     args = (np.ascontiguousarray(left), np.ascontiguousarray(right), np.ascontiguousarray(base, dtype=np.float32),
-            int(radius), int(kind), lim)
+            int(radius), int(kind), lim, np.empty(0, _key_dtype(8 * left.dtype.itemsize, int(radius))))
     if h * w < _SWEEP_PARALLEL_PIXELS or h < 2 * _CHUNKS:
         _peaks_rows(*args, 0, h, *outs)
     else:
