@@ -390,11 +390,12 @@ def _windowed_step(left, right, m, e, vertical, start, valid, ks, k, out):  # pr
             _down_columns(gr, gg, lo, v, h, k, acc, acc2)
             _along_row(acc, k, pad, sr)
             _along_row(acc2, k, pad, sg)
-            dv = d[v - lo]
-            for u in range(w):
+            dv, sv, ok, ov = d[v - lo], start[v], valid[v], out[v]
+            for u in range(w):  # every select of values loaded before it (a load in a branch stays scalar)
                 x = dv[u] - sr[u] / max(sg[u], eps)
-                x = x if abs(x - start[v, u]) < one else start[v, u]
-                out[v, u] = x if valid[v, u] else np.float32(np.nan)
+                s = sv[u]
+                x = x if abs(x - s) < one else s
+                ov[u] = x if ok[u] else np.float32(np.nan)
 
 
 def windowed_step_numba(

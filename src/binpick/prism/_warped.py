@@ -441,8 +441,11 @@ def _peaks_rows(left, right, base, radius, kind, limits, keys, v0, v1, o_d, o_q,
 
     ``right`` has ``radius`` columns of empty windows on either side; ``keys`` is an empty array of the
     sums' dtype (:func:`_key_dtype`). Every inner loop over the residuals runs over a row with selects only
-    and writes one array; the values at the peak's neighbours and at the pixel a match lands on are
-    gathered, once a pixel.
+    and writes one array, and every select chooses between values computed before it: numba lowers
+    ``x if c else y`` to branches, and a load or a ``min`` inside one, or a select that stores back the value
+    it loaded, leaves the loop scalar where the CPU has no masked loads and stores of the width (AVX2 for 16
+    bits; on this Zen 3 the finest 640 × 480 sweep went 4.1 -> 3.2 ms on one thread so written). The values at
+    the pixel a match lands on are gathered, once a pixel.
     """
     min_agreement, min_distinct, d_first, d_last, tolerance = limits
     hp, w = left.shape
@@ -525,10 +528,20 @@ def _peaks_rows(left, right, base, radius, kind, limits, keys, v0, v1, o_d, o_q,
                 local = (c <= np.int16(sm[u] >> sh)) & (c <= np.int16(sp[u] >> sh)) & ((kd > 1) | (kd < -1))
                 other[u] = min(o, c) if local else o
         bv = base[v]
-        for u in range(w):  # the peak's neighbours (rows 0 and n + 1 beyond the band), and at the pixel each
-            kb = np.int32(kbest[u])  # match lands on (u - r): its back match and base, gathered
-            cmv[u] = np.int16(sums[kb, pad + u] >> sh)
-            cpv[u] = np.int16(sums[kb + 2, pad + u] >> sh)
+        for k in range(n):  # the peak's neighbours (rows 0 and n + 1 beyond the band)
+            sm = sums[k, pad : pad + w]
+            kk = np.int16(k)
+            for u in range(w):
+                a, b = cmv[u], np.int16(sm[u] >> sh)
+                cmv[u] = b if kbest[u] == kk else a
+        for k in range(n):
+            sp = sums[2 + k, pad : pad + w]
+            kk = np.int16(k)
+            for u in range(w):
+                a, b = cpv[u], np.int16(sp[u] >> sh)
+                cpv[u] = b if kbest[u] == kk else a
+        for u in range(w):
+            kb = np.int32(kbest[u])
             land = u - kb + radius
             kland[u] = kback[pad + land]
             dland[u] = bv[min(max(land, 0), w - 1)]
@@ -550,12 +563,14 @@ def _peaks_rows(left, right, base, radius, kind, limits, keys, v0, v1, o_d, o_q,
             den = od[u]
             fit = (kb > 0) & (kb < n - 1) & (den > 0)
             sub = (nb - np.float32(cpv[u]) - nb + np.float32(cmv[u])) / (den if fit else np.float32(1.0))
-            od[u] = min(half, max(-half, sub)) if fit else np.float32(0.0)
+            sub = min(half, max(-half, sub))
+            od[u] = sub if fit else np.float32(0.0)
         for u in range(w):
             kb = kbest[u]
             d = np.float32(kb - radius) + od[u] + dland[u]
-            ok = (kb > 0) & (kb < n - 1) & (oq[u] >= min_agreement) & (os[u] >= min_distinct)
-            ok = ok & (abs(np.int32(kland[u]) - np.int32(kb)) <= tolerance) & (d >= d_first) & (d <= d_last)
+            ok = (kb > np.int16(0)) & (kb < np.int16(n - 1)) & (oq[u] >= min_agreement) & (os[u] >= min_distinct)
+            dk = np.int16(kland[u] - kb)
+            ok = ok & (dk <= np.int16(tolerance)) & (dk >= np.int16(-tolerance)) & (d >= d_first) & (d <= d_last)
             od[u] = d if ok else np.float32(np.nan)
         for u in range(w):  # one array written a loop, bytes for the bools: the loops vectorise
             ov[u] = np.uint8(od[u] == od[u])
@@ -563,8 +578,7 @@ def _peaks_rows(left, right, base, radius, kind, limits, keys, v0, v1, o_d, o_q,
             q = min(np.float32(1.0), max(np.float32(0.0), two * oq[u] - np.float32(1.0)))
             oq[u] = q if od[u] == od[u] else np.float32(0.0)
         for u in range(w):
-            s = os[u]
-            os[u] = s if od[u] == od[u] else np.float32(np.nan)
+            os[u] = os[u] + (od[u] - od[u])
 
 
 @njit(cache=True, nogil=True, parallel=True)
@@ -592,7 +606,7 @@ def warped_peaks_numba(
     outs = (np.empty((h, w), np.float32), np.empty((h, w), np.float32), np.empty((h, w), np.float32),
             np.empty((h, w), np.uint8))
     lim = (np.float32(limits[0]), np.float32(limits[1]), np.float32(limits[2]), np.float32(limits[3]),
-           int(limits[4]))
+           min(int(limits[4]), 2 * int(radius) + 1))  # wider accepts no more: 16 bits hold it
     args = (np.ascontiguousarray(left), np.ascontiguousarray(right), np.ascontiguousarray(base, dtype=np.float32),
             int(radius), int(kind), lim, np.empty(0, _key_dtype(8 * left.dtype.itemsize, int(radius))))
     if h * w < _SWEEP_PARALLEL_PIXELS or h < 2 * _CHUNKS:
