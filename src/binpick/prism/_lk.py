@@ -258,7 +258,7 @@ _WINDOW_ROWS = 32  # output rows a thread takes at a time: its products, with th
 @njit(cache=True, nogil=True)
 def _product_row(left, right, d, e, vertical, v, at, gr, gg):  # pragma: no cover - compiled
     """Row ``v`` of :func:`rounded_products_numpy`'s products, ``d`` that row of the match; ``at`` a scratch
-    row of int64. The gradient by slices and the gather in a loop of its own: each loop vectorises (the
+    row of int32. The gradient by slices and the gather in a loop of its own: each loop vectorises (the
     gather among the arithmetic made the row 1.6 times slower)."""
     h, w = left.shape
     half = np.float32(0.5)
@@ -271,14 +271,19 @@ def _product_row(left, right, d, e, vertical, v, at, gr, gg):  # pragma: no cove
         lo, hi, mid = lv[: w - 2], lv[2:], g[1 : w - 1]
         for u in range(w - 2):
             mid[u] = half * (hi[u] - lo[u])
+    # 32-bit indices: AVX2 converts floats to 32-bit integers only, and a conversion to 64 bits leaves the
+    # loop scalar (0.55 -> 0.35 ms for the 480 rows of a 640 x 480 pair, on one thread)
+    zero, last, w32 = np.int32(0), np.int32(w - 1), np.int32(w)
     if vertical:
         ev = e[v]
+        top, v32 = np.int32(h - 1), np.int32(v)
         for u in range(w):
-            x = min(max(u - np.int64(np.rint(d[u])), 0), w - 1)
-            at[u] = min(max(v + np.int64(np.rint(ev[u])), 0), h - 1) * w + x
+            x = min(max(np.int32(u) - np.int32(np.rint(d[u])), zero), last)
+            at[u] = min(max(v32 + np.int32(np.rint(ev[u])), zero), top) * w32 + x
     else:
+        row = np.int32(v * w)
         for u in range(w):
-            at[u] = v * w + min(max(u - np.int64(np.rint(d[u])), 0), w - 1)
+            at[u] = row + min(max(np.int32(u) - np.int32(np.rint(d[u])), zero), last)
     for u in range(w):
         gr[u] = flat[at[u]]
     if vertical:
@@ -379,7 +384,7 @@ def _windowed_step(left, right, m, e, vertical, start, valid, ks, k, out):  # pr
         d = np.empty((hi - lo, w), np.float32)  # the smoothed match on the rows the products need
         gr = np.empty((hi - lo, w), np.float32)
         gg = np.empty((hi - lo, w), np.float32)
-        at = np.empty(w, np.int64)
+        at = np.empty(w, np.int32)
         for v in range(lo, hi):
             _down_column(m, 0, v, h, ks, acc)
             _along_row(acc, ks, pad, d[v - lo])
