@@ -91,13 +91,13 @@ def _masked_maps(disparity, vertical, agreement, distinct, valid, o_d, o_e, o_q,
     h, w = disparity.shape
     nan = np.float32(np.nan)
     for v in prange(h):
-        for u in range(w):
-            ok = valid[v, u]
-            q = np.float32(2) * agreement[v, u] - np.float32(1)
-            o_d[v, u] = disparity[v, u] if ok else nan
-            o_e[v, u] = vertical[v, u] if ok else nan
-            o_q[v, u] = min(max(q, np.float32(0)), np.float32(1)) if ok else np.float32(0)
-            o_s[v, u] = distinct[v, u] if ok else nan
+        for u in range(w):  # every select of values loaded before it: a load in a branch stays scalar on AVX2
+            ok, d, e, s = valid[v, u], disparity[v, u], vertical[v, u], distinct[v, u]
+            q = min(max(np.float32(2) * agreement[v, u] - np.float32(1), np.float32(0)), np.float32(1))
+            o_d[v, u] = d if ok else nan
+            o_e[v, u] = e if ok else nan
+            o_q[v, u] = q if ok else np.float32(0)
+            o_s[v, u] = s if ok else nan
 
 
 def masked_maps_numba(

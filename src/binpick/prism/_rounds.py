@@ -133,31 +133,34 @@ def _row_peaks(
         kk = np.int16(k)
         if step == 0:
             for u in range(w):
-                c = np.int16(full - s[u]) if (kk >= klo[u]) & (kk < khi[u]) else none
-                m = c > best[u]
-                best[u] = c if m else best[u]
-                bk[u] = kk if m else bk[u]
+                x, b, kb = np.int16(full - s[u]), best[u], bk[u]
+                c = x if (kk >= klo[u]) & (kk < khi[u]) else none
+                m = c > b
+                best[u] = c if m else b
+                bk[u] = kk if m else kb
         else:
             for u in range(w):
-                c = np.int16(full - s[u]) if (kk >= klo[u]) & (kk < khi[u]) else none
-                m = c >= best[u]
-                best[u] = c if m else best[u]
-                bk[u] = kk if m else bk[u]
+                x, b, kb = np.int16(full - s[u]), best[u], bk[u]
+                c = x if (kk >= klo[u]) & (kk < khi[u]) else none
+                m = c >= b
+                best[u] = c if m else b
+                bk[u] = kk if m else kb
     s = sums[0, base : base + w]
     for u in range(w):
-        ccur[u] = np.int16(full - s[u]) if (klo[u] <= 0) & (khi[u] > 0) else none
+        x = np.int16(full - s[u])
+        ccur[u] = x if (klo[u] <= 0) & (khi[u] > 0) else none
     for k in range(n_r):
         k1 = min(k + 1, n_r - 1)
         s = sums[k1, base + step * k1 : base + step * k1 + w]
         kk = np.int16(k)
         kn = np.int16(k + 1)
         for u in range(w):
-            cn = np.int16(full - s[u]) if (kn >= klo[u]) & (kn < khi[u]) else none
-            c = ccur[u]
+            x, c, a, b = np.int16(full - s[u]), ccur[u], cm[u], cp[u]
+            cn = x if (kn >= klo[u]) & (kn < khi[u]) else none
             dk = np.int16(kk - bk[u])
             lowest[u] = min(lowest[u], c if c >= 0 else big)
-            cm[u] = c if dk == -1 else cm[u]
-            cp[u] = c if dk == 1 else cp[u]
+            cm[u] = c if dk == -1 else a
+            cp[u] = c if dk == 1 else b
             local = (c >= cprev[u]) & (c >= cn) & ((dk > 1) | (dk < -1))
             other[u] = max(other[u], c if local else none)
             cprev[u] = c
