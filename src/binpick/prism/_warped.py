@@ -473,7 +473,6 @@ def _peaks_rows(left, right, base, radius, kind, limits, keys, v0, v1, o_d, o_q,
             for u in range(w):
                 s[u] = t(s[u] + t(t(_popcount(a[u] ^ b[u])) << sh))
     least = np.empty(w, keys.dtype)
-    most = np.empty(w, keys.dtype)
     back = np.empty(w, keys.dtype)
     best = np.empty(w, np.int16)
     kbest = np.empty(w, np.int16)
@@ -497,23 +496,23 @@ def _peaks_rows(left, right, base, radius, kind, limits, keys, v0, v1, o_d, o_q,
                 for u in range(w):  # modulo the key's width: the count itself never leaves its range
                     s[u] = t(s[u] + t(t(_popcount(a1[u] ^ b1[u])) << sh) - t(t(_popcount(a0[u] ^ b0[u])) << sh))
         least[:] = t(-1)
-        most[:] = 0
         back[:] = t(-1)
-        for k in range(n):  # forward: the least disagreement, the first of equals; and the most
+        for k in range(n):  # forward: the least disagreement, the first of equals
             s = sums[1 + k, pad : pad + w]
             for u in range(w):
                 least[u] = min(least[u], s[u])
-            for u in range(w):
-                most[u] = max(most[u], s[u])
         for k in range(n):  # back: right pixel u' against left u' + r reads sums[1 + k, pad + u' + r]
             sb = sums[1 + k, k : k + w]
             for u in range(w):
                 back[u] = min(back[u], sb[u])
         kb_ = kback[pad : pad + w]
+        first, final = sums[1, pad : pad + w], sums[n, pad : pad + w]
         for u in range(w):
             best[u] = np.int16(least[u] >> sh)
             kbest[u] = np.int16(least[u] & low)
-            lowest[u] = np.int16(most[u] >> sh)
+            # the lowest agreement, read only where no other local minimum is: the curve then falls to its
+            # peak and rises from it, so that lies at an end of the band
+            lowest[u] = np.int16(max(first[u], final[u]) >> sh)
             kb_[u] = np.int16(back[u] & low)
         other[:] = none
         for k in range(n):  # the best other local minimum more than one residual away
