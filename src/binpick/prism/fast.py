@@ -73,9 +73,9 @@ def match_fast(
     min_disparity: int = 0,
     max_disparity: int = 64,
     widths: tuple[float, ...] = (32.0, 16.0, 8.0),
-    passes: tuple[int, ...] = (3, 3, 1),
+    passes: tuple[int, ...] = (3, 1, 1),
     patch: int = 16,
-    band: int = 6,
+    band: int = 10,
     follow_band: int | None = None,
     min_agreement: float = 0.6,
     min_distinctiveness: float = 0.02,
@@ -104,15 +104,22 @@ def match_fast(
     passes : tuple of int
         Passes of each scale (one number per width, each >= 1). The first searches the whole range (the
         coarsest scale) or ``±band`` around the coarser answer; each further pass searches
-        ``±follow_band`` around the scale's own last answer.
+        ``±follow_band`` around the scale's own last answer. The coarsest scale's passes cost a sixteenth
+        of one at full resolution and let its warp follow a surface slanted in depth; the middle scale's
+        second and third passes bought less than a wider ``band`` (below).
     patch : {8, 16, 32}
         Side of the correlation patch in pixels of each scale's image.
     band : int
-        Half width of the residual band of a finer scale's first pass, pixels of that scale.
+        Half width of the residual band of a finer scale's first pass, pixels of that scale. Wide, because
+        the finest scale's band decides where a pile's edges land: on the five bench piles (raw pairs and
+        their tables) bad-2 16.0, 15.0, 14.7 and 14.1 % with ±8, ±9, ±10 and ±12 (``passes=(3, 1, 1)``),
+        against 16.4 % for the defaults before, ``passes=(3, 3, 1)`` with ±6 — which took 0.86 of StereoBM's
+        time on the 640 × 480 pair where these take 0.74–0.77, 0.79 and 0.82 (the median height error
+        0.395–0.400 mm throughout; ``docs/experiments/stereo_fast.py``).
     follow_band : int, optional
         Half width of the band of a scale's further passes, pixels of that scale (from 1 to ``band``);
-        default ``min(4, band)``. Against ``band`` (6) for them, on the 640 × 480 pair bad-2 1.98 -> 1.69 %,
-        on the five bench piles 15.7 -> 16.2 % (``docs/experiments/stereo_fast.py``), in less time.
+        default ``min(4, band)``. Against 6 for them, on the five bench piles bad-2 14.7 -> 15.5 %, on the
+        640 × 480 pair 1.91 -> 2.59 % (``docs/experiments/stereo_fast.py``).
     min_agreement, min_distinctiveness : float
         Least peak agreement (0.5 is chance) and least margin over the best other peak of a valid match.
     subpixel : {'equiangular', 'parabola'}
