@@ -20,7 +20,7 @@ from _synthetic_stereo import (
 from binpick.bench.stereo import _speed_pair, bad2_pct
 from binpick.errors import InputError
 from binpick.prism._borders import reflected_numpy
-from binpick.prism._gauss import gaussian_kernel, pair_log_numba, pair_log_numpy
+from binpick.prism._gauss import gaussian_kernel, pair_halves_numba, pair_halves_numpy, pair_log_numba, pair_log_numpy
 from binpick.prism._kernels import EQUIANGULAR, PARABOLA
 from binpick.prism._laplace import laplacian_numpy, laplacian_row, laplacian_signs_numpy
 from binpick.prism._lk import rounded_products_numpy, rounded_step_numpy, windowed_step_numba, windowed_step_numpy
@@ -149,6 +149,30 @@ def test_pair_log_is_opencvs_blur_and_the_laplacian() -> None:
     assert (signs[1:-1, 1:-1] == (want > 0)).mean() > 0.999  # but where the Laplacian is within rounding of 0
     with pytest.raises(ValueError, match="one dtype"):
         pair_log_numba(image, image.astype(np.float32), k, True)
+
+
+@pytest.mark.parametrize("dtype", [np.uint8, np.uint16, np.float32])
+@pytest.mark.parametrize("shape", [(120, 160), (2, 2), (6, 10)])
+def test_pair_halves_twins_agree_and_are_opencvs_area_reduction_of_ints(dtype: type, shape: tuple[int, int]) -> None:
+    rng = np.random.default_rng(8)
+    left, right = ((rng.random(shape) * 250).astype(dtype) for _ in range(2))
+    got, want = pair_halves_numba(left, right), pair_halves_numpy(left, right)
+    for a, b, image in zip(got, want, (left, right), strict=True):
+        assert a.dtype == np.float32 and a.shape == (shape[0] // 2, shape[1] // 2)
+        np.testing.assert_array_equal(a, b)
+        area = cv2.resize(image.astype(np.float32), (shape[1] // 2, shape[0] // 2), interpolation=cv2.INTER_AREA)
+        if dtype != np.float32:  # sums of integers are exact in any order
+            np.testing.assert_array_equal(a, area)
+        else:
+            np.testing.assert_allclose(a, area, rtol=1e-6)
+
+
+def test_pair_halves_refuse_an_odd_size_or_two_dtypes() -> None:
+    image = np.zeros((6, 7), np.uint8)
+    with pytest.raises(ValueError, match="even size"):
+        pair_halves_numba(image, image)
+    with pytest.raises(ValueError, match="one dtype"):
+        pair_halves_numba(image[:, :6], image[:, :6].astype(np.uint16))
 
 
 def test_laplacian_refuses_an_empty_image() -> None:

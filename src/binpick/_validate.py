@@ -9,7 +9,7 @@ from numpy.typing import ArrayLike, NDArray
 
 from binpick.errors import InputError
 
-__all__ = ["as_image", "as_image_stack", "as_unit_vectors", "check_shape"]
+__all__ = ["as_image", "as_image_stack", "as_unit_vectors", "check_shape", "image_as_read"]
 
 
 def _to_float(a: np.ndarray, name: str) -> NDArray[np.float32]:
@@ -39,6 +39,19 @@ def as_image(image: ArrayLike, *, name: str = "image") -> NDArray[np.float32]:
     InputError
         Wrong number of axes, a non-numeric dtype, or non-finite values.
     """
+    return _to_float(_two_dimensional(image, name), name)
+
+
+def image_as_read(image: ArrayLike, *, name: str = "image") -> NDArray:
+    """:func:`as_image`'s checks, an 8- or 16-bit unsigned image returned as it is (every value exact in float32)
+    and any other as :func:`as_image` returns it: for kernels that read either without a float copy."""
+    a = _two_dimensional(image, name)
+    if a.dtype in (np.uint8, np.uint16):
+        return a
+    return _to_float(a, name)
+
+
+def _two_dimensional(image: ArrayLike, name: str) -> np.ndarray:
     a = np.asarray(image)
     if a.ndim != 2:
         msg = f"{name} must be a (H, W) array, got shape {a.shape}"
@@ -48,7 +61,7 @@ def as_image(image: ArrayLike, *, name: str = "image") -> NDArray[np.float32]:
     if min(a.shape) < 2:
         msg = f"{name} has shape {a.shape}; need at least 2 x 2 pixels"
         raise InputError(msg)
-    return _to_float(a, name)
+    return a
 
 
 def as_image_stack(

@@ -9,6 +9,8 @@ Laplacian (:mod:`binpick.prism._laplace`) or its signs.
   result. The blur adds each pair of symmetric taps before weighting it, down the columns and then along
   the rows, borders reflected without the edge pixel (OpenCV's default); with OpenCV's Gaussian weights
   (:func:`gaussian_kernel`) it is OpenCV's ``sepFilter2D`` up to the order of the sums.
+* :func:`pair_halves` (:func:`pair_halves_numba`) and :func:`pair_halves_numpy`: both images' 2 × 2 block
+  means, read as they are (an 8-bit pair needs no float copy for its first reduction).
 """
 
 from __future__ import annotations
@@ -24,7 +26,10 @@ from binpick.prism._borders import reflected
 from binpick.prism._laplace import laplacian_numpy, laplacian_row, laplacian_signs_numpy
 from binpick.prism._lk import _along_row
 
-__all__ = ["gaussian_kernel", "pair_log", "pair_log_numba", "pair_log_numpy"]
+__all__ = [
+    "gaussian_kernel", "pair_halves", "pair_halves_numba", "pair_halves_numpy", "pair_log", "pair_log_numba",
+    "pair_log_numpy",
+]
 
 _F32 = NDArray[np.float32]
 _CHUNKS = 8  # bands of rows of each image
@@ -154,3 +159,58 @@ def pair_log_numba(left: NDArray, right: NDArray, k: _F32, signs: bool) -> tuple
 
 
 pair_log = pair_log_numba
+
+
+# --- the first step down the pyramid ---------------------------------------------------------------
+
+
+def pair_halves_numpy(left: NDArray, right: NDArray) -> tuple[_F32, _F32]:
+    """Both images' means over 2 × 2 blocks.
+
+    Parameters
+    ----------
+    left, right : (H, W) ndarray
+        The pair, of one integer or float dtype, finite; ``H`` and ``W`` even.
+
+    Returns
+    -------
+    left's, right's : (H // 2, W // 2) float32 ndarray
+        ``((a + b) + (c + d)) / 4`` of each block's four values in float32 (top left, top right, bottom left,
+        bottom right). Of integer images below 2^22 the sums are exact, so this is OpenCV's
+        ``resize(INTER_AREA)`` by 2 of their float copies to the bit.
+    """
+    return _halves_numpy(left), _halves_numpy(right)
+
+
+def _halves_numpy(image: NDArray) -> _F32:
+    a = image.astype(np.float32)
+    return ((a[0::2, 0::2] + a[0::2, 1::2]) + (a[1::2, 0::2] + a[1::2, 1::2])) * np.float32(0.25)
+
+
+@njit(cache=True, nogil=True, parallel=True)
+def _pair_halves(left, right, chunks, ol, orr):  # pragma: no cover - compiled
+    hh, wh = ol.shape
+    quarter = np.float32(0.25)
+    for c in prange(2 * chunks):  # bands of rows of both images
+        image, out = (left, ol) if c < chunks else (right, orr)
+        i = c % chunks
+        for y in range(i * hh // chunks, (i + 1) * hh // chunks):
+            a, b, o = image[2 * y], image[2 * y + 1], out[y]
+            for x in range(wh):
+                top = np.float32(a[2 * x]) + np.float32(a[2 * x + 1])
+                o[x] = (top + (np.float32(b[2 * x]) + np.float32(b[2 * x + 1]))) * quarter
+
+
+def pair_halves_numba(left: NDArray, right: NDArray) -> tuple[_F32, _F32]:
+    """The compiled twin of :func:`pair_halves_numpy` (same signature, same result)."""
+    h, w = left.shape
+    if left.shape != right.shape or left.dtype != right.dtype or h % 2 or w % 2 or left.size == 0:
+        msg = (f"a pair of one dtype and of even size, got {left.shape} {left.dtype} and "
+               f"{right.shape} {right.dtype}")
+        raise ValueError(msg)
+    ol, orr = np.empty((h // 2, w // 2), np.float32), np.empty((h // 2, w // 2), np.float32)
+    _pair_halves(np.ascontiguousarray(left), np.ascontiguousarray(right), min(_CHUNKS, h // 2), ol, orr)
+    return ol, orr
+
+
+pair_halves = pair_halves_numba

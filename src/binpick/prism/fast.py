@@ -18,7 +18,7 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from binpick.errors import InputError
-from binpick.prism._gauss import gaussian_kernel, pair_log
+from binpick.prism._gauss import gaussian_kernel, pair_halves, pair_log
 from binpick.prism._kernels import EQUIANGULAR, PARABOLA
 from binpick.prism._lk import windowed_step
 from binpick.prism._warped import WORD, rounded_warp, warped_peaks, warped_windows
@@ -188,9 +188,9 @@ def match_fast(
     >>> round(float(np.nanmedian(dm.disparity)), 1)
     5.0
     """
-    lf, rf, factors = _checked_pair(left, right, min_disparity, max_disparity, 0, widths, band, subpixel)
+    l8, r8, factors = _checked_pair(left, right, min_disparity, max_disparity, 0, widths, band, subpixel, as_read=True)
     passes = _checked_passes(passes, len(widths))
-    l8, r8 = _as_read(left, right, (lf, rf))
+    l8, r8 = _as_read(l8, r8)
     follow_band = min(4, band) if follow_band is None else follow_band
     if not float(follow_band).is_integer() or not 1 <= follow_band <= band:
         msg = f"follow_band must be a whole number of pixels from 1 to band ({band}), got {follow_band}"
@@ -202,7 +202,7 @@ def match_fast(
     if not float(left_right_tolerance).is_integer() or left_right_tolerance < 0:
         msg = f"left_right_tolerance must be a whole number of pixels >= 0, got {left_right_tolerance}"
         raise InputError(msg)
-    h, w = lf.shape
+    h, w = l8.shape
     if (reason := _texture_reason(l8, r8)) is not None:  # an 8-bit pair's extremes read in a quarter of the time
         return _all_invalid((h, w), reason, grid_shape)
     vguide = _vertical_guide(heights, (h, w)) if heights is not None else None
@@ -213,7 +213,7 @@ def match_fast(
     guide_ev: NDArray[np.float32] | None = None  # the table's vertical offsets at the guide, full-resolution px
     ev: NDArray[np.float32] | None = None  # the finest scale's; the map's `vertical` where valid
     prev = 1
-    lp, rp = _pyramid(lf, factors), _pyramid(rf, factors)
+    lp, rp = _pyramids(l8, r8, factors)
     for k, (width, factor) in enumerate(zip(widths, factors, strict=True)):
         pair = (lp[factor], rp[factor]) if factor > 1 else (l8, r8)
         sl, sr = pair_log(*pair, gaussian_kernel(_scale_sigma(width, factor)), True)
@@ -349,31 +349,33 @@ def _checked_passes(passes: tuple[int, ...], n: int) -> tuple[int, ...]:
     return tuple(int(p) for p in out)
 
 
-# The full-resolution blurs (:func:`binpick.prism._gauss.pair_log`) read an 8- or 16-bit pair as it is, each
-# value exact in float32 (the same map; 16-bit: 1.01 -> 0.95 ms a pair's signs at 640 x 480); other pairs as
-# their float32 copies.
-_READ_AS_IS = (np.uint8, np.uint16)
+def _as_read(left: NDArray, right: NDArray) -> tuple[NDArray, NDArray]:
+    """The pair as the kernels read it: as it is where both images are of one dtype (8- or 16-bit, or float32:
+    :func:`binpick._validate.image_as_read`), else both as float32 copies. The full-resolution blurs
+    (:func:`binpick.prism._gauss.pair_log`) read an 8- or 16-bit pair as it is, each value exact in float32:
+    the same map (16-bit: 1.01 -> 0.95 ms a pair's signs at 640 × 480)."""
+    if left.dtype == right.dtype:
+        return np.ascontiguousarray(left), np.ascontiguousarray(right)
+    return left.astype(np.float32), right.astype(np.float32)
 
 
-def _as_read(
-    left: ArrayLike, right: ArrayLike, checked: tuple[NDArray[np.float32], NDArray[np.float32]]
-) -> tuple[NDArray, NDArray]:
-    """The pair itself where it is 8- or 16-bit, both images of one dtype; else the float32 copies ``checked``."""
-    a, b = np.asarray(left), np.asarray(right)
-    if a.dtype in _READ_AS_IS and a.dtype == b.dtype:
-        return np.ascontiguousarray(a), np.ascontiguousarray(b)
-    return checked
-
-
-def _pyramid(image: NDArray[np.float32], factors: list[int]) -> dict[int, NDArray[np.float32]]:
-    """The image reduced by each factor (area averages), each from the finest reduction already made whose
-    factor divides it: at 640 × 480 a reduction by 4 from the one by 2 costs a fifth of one from the image
-    (and for sizes the factors divide, the same averages up to rounding)."""
-    out = {1: image}
-    for f in sorted(set(factors)):
-        g = max(k for k in out if f % k == 0)
-        out[f] = _reduce(out[g], f // g)
-    return out
+def _pyramids(left: NDArray, right: NDArray, factors: list[int]) -> tuple[dict[int, NDArray], dict[int, NDArray]]:
+    """Both images reduced by each factor (area averages, float32), each from the finest reduction already made
+    whose factor divides it: at 640 × 480 a reduction by 4 from the one by 2 costs a fifth of one from the image
+    (and for sizes the factors divide, the same averages up to rounding). A reduction by 2 of a pair of even
+    size is :func:`binpick.prism._gauss.pair_halves`, which reads an 8- or 16-bit pair as it is: OpenCV's
+    ``resize(INTER_AREA)`` of its float copies to the bit, in a quarter of the time with the copies (0.20 ->
+    0.05 ms at 640 × 480)."""
+    lo: dict[int, NDArray] = {1: left}
+    ro: dict[int, NDArray] = {1: right}
+    for f in sorted(set(factors) - {1}):
+        g = max(k for k in lo if f % k == 0)
+        a, b = lo[g], ro[g]
+        if f // g == 2 and a.shape[0] % 2 == 0 and a.shape[1] % 2 == 0:
+            lo[f], ro[f] = pair_halves(a, b)
+        else:
+            lo[f], ro[f] = (_reduce(x.astype(np.float32, copy=False), f // g) for x in (a, b))
+    return lo, ro
 
 
 def _scale_sigma(width: float, factor: int) -> float:

@@ -15,7 +15,7 @@ import cv2
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from binpick._validate import as_image
+from binpick._validate import as_image, image_as_read
 from binpick.errors import InputError
 from binpick.prism._kernels import EQUIANGULAR, PARABOLA, band_peaks
 from binpick.prism._lk import lk_products, lk_step
@@ -319,10 +319,14 @@ def _checked_pair(
     widths: tuple[float, ...],
     band: int,
     subpixel: str,
-) -> tuple[NDArray[np.float32], NDArray[np.float32], list[int]]:
-    """The pair as float32 images and each scale's reduction factor, or InputError naming what is wrong."""
-    lf = as_image(left, name="left")
-    rf = as_image(right, name="right")
+    *,
+    as_read: bool = False,
+) -> tuple[NDArray, NDArray, list[int]]:
+    """The pair as float32 images and each scale's reduction factor, or InputError naming what is wrong;
+    ``as_read``: 8- and 16-bit images as they are (:func:`binpick._validate.image_as_read`)."""
+    read = image_as_read if as_read else as_image
+    lf = read(left, name="left")
+    rf = read(right, name="right")
     if lf.shape != rf.shape:
         msg = f"left and right images differ in size: {lf.shape} and {rf.shape}; give a pair of equal size"
         raise InputError(msg)
