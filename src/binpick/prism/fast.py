@@ -231,7 +231,9 @@ def match_fast(
                 bd, seen, _ = level_backdrop
                 field = np.where(seen, bd + np.float32(radius - 1), field).astype(np.float32)
         else:
-            field = cv2.resize(guide, (shape[1], shape[0]), interpolation=cv2.INTER_LINEAR) * np.float32(prev / factor)
+            # scaled before it is enlarged: a quarter of the multiplications, the same field where the ratio is
+            # a power of two (the default widths' 2)
+            field = cv2.resize(guide * np.float32(prev / factor), (shape[1], shape[0]), interpolation=cv2.INTER_LINEAR)
             radius = band
         finest = k == len(widths) - 1
         if vguide is not None and finest:
