@@ -771,17 +771,24 @@ def polyval_numpy(
 
 
 @njit(cache=True, nogil=True, parallel=True)
-def _polyval_numba(coef, d, center, scale, out):  # pragma: no cover - compiled
+def _polyval_numba(coef, d, center, scale, chunks, out):  # pragma: no cover - compiled
+    """Horner's rule a row at a time, each step over the whole row: a loop over the coefficients inside the
+    one over the pixels stays scalar (the finest 640 x 480 offsets of a raw pair: 4 times the time)."""
     r, h, w = coef.shape
-    for v in prange(h):
-        for u in range(w):
-            t = (d[v, u] - center) / scale
-            if not np.isfinite(t):  # nan_to_num's: NaN to 0, infinities to the largest floats
-                t = 0.0 if np.isnan(t) else (1.7976931348623157e308 if t > 0 else -1.7976931348623157e308)
-            acc = 0.0
+    big = 1.7976931348623157e308
+    for c in prange(chunks):
+        t = np.empty(w, np.float64)
+        for v in range(c * h // chunks, (c + 1) * h // chunks):
+            dv, acc = d[v], out[v]
+            for u in range(w):  # nan_to_num's: NaN to 0, infinities to the largest floats
+                x = (dv[u] - center) / scale
+                x = x if np.isfinite(x) else (0.0 if np.isnan(x) else (big if x > 0 else -big))
+                t[u] = x
+                acc[u] = 0.0
             for j in range(r - 1, -1, -1):
-                acc = acc * t + coef[j, v, u]
-            out[v, u] = acc
+                cj = coef[j, v]
+                for u in range(w):
+                    acc[u] = acc[u] * t[u] + cj[u]
 
 
 def polyval_numba(
@@ -791,7 +798,7 @@ def polyval_numba(
     out = np.empty(d.shape, np.float64)
     _polyval_numba(
         np.ascontiguousarray(coef, dtype=np.float64), np.ascontiguousarray(d, dtype=np.float64), float(center),
-        float(scale), out,
+        float(scale), max(1, min(8, d.shape[0])), out,
     )
     return out
 
