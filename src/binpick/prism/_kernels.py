@@ -773,7 +773,7 @@ def polyval_numpy(
 @njit(cache=True, nogil=True, parallel=True)
 def _polyval_numba(coef, d, center, scale, chunks, out):  # pragma: no cover - compiled
     """Horner's rule a row at a time, each step over the whole row: a loop over the coefficients inside the
-    one over the pixels stays scalar (the finest 640 x 480 offsets of a raw pair: 4 times the time)."""
+    one over the pixels stays scalar (0.70 against 0.23 ms at 640 x 480)."""
     r, h, w = coef.shape
     big = 1.7976931348623157e308
     for c in prange(chunks):

@@ -272,7 +272,7 @@ def _product_row(left, right, d, e, vertical, v, at, gr, gg):  # pragma: no cove
         for u in range(w - 2):
             mid[u] = half * (hi[u] - lo[u])
     # 32-bit indices: AVX2 converts floats to 32-bit integers only, and a conversion to 64 bits leaves the
-    # loop scalar (0.55 -> 0.35 ms for the 480 rows of a 640 x 480 pair, on one thread)
+    # loop scalar (0.55 -> 0.40 ms for the 480 rows of a 640 x 480 pair, on one thread)
     zero, last, w32 = np.int32(0), np.int32(w - 1), np.int32(w)
     if vertical:
         ev = e[v]

@@ -306,12 +306,12 @@ rounded_warp = rounded_warp_numba
 
 # Each residual's patch sum is kept as one unsigned key, the disagreement count above the residual's index
 # (``count << shift | k``): the least key is the least count, the first of equals, so the forward and the
-# back search are a plain minimum over the rows, and the peak's neighbours one gather each. Why: numba
-# lowers ``x if c else a[u]`` to a load inside a branch; a loop so written vectorises only where the CPU
-# has masked loads of its width (AVX-512BW for 16 bits), and on AVX2 alone (a Zen 3 here) it ran scalar.
-# The sweep that selected the index beside its minimum took the finest 640 x 480 scale 22 ms on one
-# thread, 4.1 ms now (every select here reads values loaded before it). 16-bit keys hold a count up to 511
-# and 128 residuals (patch 8 or 16, radius up to 63); other sweeps take 32-bit keys.
+# back search are a plain minimum over the rows. Why: numba lowers ``x if c else a[u]`` to a load inside a
+# branch; a loop so written vectorises only where the CPU has masked loads of its width (AVX-512BW for 16
+# bits), and on AVX2 alone (a Zen 3 here) the search that selected the index beside its minimum ran scalar:
+# the finest 640 x 480 sweep took 22 ms on one thread, 3.2 ms with the keys and every select reading values
+# loaded before it. 16-bit keys hold a count up to 511 and 128 residuals (patch 8 or 16, radius up to 63);
+# other sweeps take 32-bit keys.
 _SHIFT16 = 7
 _SHIFT32 = 16
 
@@ -334,7 +334,6 @@ def _key_dtype(patch: int, radius: int) -> type:
     if patch * patch + 2 < 1 << (16 - _SHIFT16) and 2 * radius + 1 <= 1 << _SHIFT16:
         return np.uint16
     return np.uint32
-
 
 
 def warped_peaks_numpy(
@@ -444,8 +443,8 @@ def _peaks_rows(left, right, base, radius, kind, limits, keys, v0, v1, o_d, o_q,
     and writes one array, and every select chooses between values computed before it: numba lowers
     ``x if c else y`` to branches, and a load or a ``min`` inside one, or a select that stores back the value
     it loaded, leaves the loop scalar where the CPU has no masked loads and stores of the width (AVX2 for 16
-    bits; on this Zen 3 the finest 640 × 480 sweep went 4.1 -> 3.2 ms on one thread so written). The values at
-    the pixel a match lands on are gathered, once a pixel.
+    bits). The peak's neighbours come from two passes (gathered, they took longer at 21 residuals); the values
+    at the pixel a match lands on are gathered, once a pixel.
     """
     min_agreement, min_distinct, d_first, d_last, tolerance = limits
     hp, w = left.shape
@@ -576,7 +575,7 @@ def _peaks_rows(left, right, base, radius, kind, limits, keys, v0, v1, o_d, o_q,
         for u in range(w):
             q = min(np.float32(1.0), max(np.float32(0.0), two * oq[u] - np.float32(1.0)))
             oq[u] = q if od[u] == od[u] else np.float32(0.0)
-        for u in range(w):
+        for u in range(w):  # NaN where not valid, by arithmetic: a select storing back what it read stays scalar
             os[u] = os[u] + (od[u] - od[u])
 
 

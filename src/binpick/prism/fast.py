@@ -113,9 +113,9 @@ def match_fast(
         Half width of the residual band of a finer scale's first pass, pixels of that scale. Wide, because
         the finest scale's band decides where a pile's edges land: on the five bench piles (raw pairs and
         their tables) bad-2 16.0, 15.0, 14.7 and 14.1 % with ±8, ±9, ±10 and ±12 (``passes=(3, 1, 1)``),
-        against 16.4 % for the defaults before, ``passes=(3, 3, 1)`` with ±6 — which took 0.86 of StereoBM's
-        time on the 640 × 480 pair where these take 0.74–0.77, 0.79 and 0.82 (the median height error
-        0.395–0.400 mm throughout; ``docs/experiments/stereo_fast.py``).
+        in 0.75, 0.77, 0.80 and 0.82 of StereoBM's time on the 640 × 480 pair, against 16.4 % in 0.86 for the
+        defaults before, ``passes=(3, 3, 1)`` with ±6 (the median height error 0.39–0.40 mm throughout;
+        ``docs/experiments/stereo_fast.py``).
     follow_band : int, optional
         Half width of the band of a scale's further passes, pixels of that scale (from 1 to ``band``);
         default ``min(4, band)``. Against 6 for them, on the five bench piles bad-2 14.7 -> 15.5 %, on the
