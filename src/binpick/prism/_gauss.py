@@ -25,6 +25,7 @@ from numpy.typing import NDArray
 from binpick.prism._borders import reflected
 from binpick.prism._laplace import laplacian_numpy, laplacian_row, laplacian_signs_numpy
 from binpick.prism._lk import _along_row
+from binpick.prism.fields import block_sums
 
 __all__ = [
     "gaussian_kernel", "pair_halves", "pair_halves_numba", "pair_halves_numpy", "pair_log", "pair_log_numba",
@@ -175,16 +176,16 @@ def pair_halves_numpy(left: NDArray, right: NDArray) -> tuple[_F32, _F32]:
     Returns
     -------
     left's, right's : (H // 2, W // 2) float32 ndarray
-        ``((a + b) + (c + d)) / 4`` of each block's four values in float32 (top left, top right, bottom left,
-        bottom right). Of integer images below 2^22 the sums are exact, so this is OpenCV's
-        ``resize(INTER_AREA)`` by 2 of their float copies to the bit.
+        The block sums of the float32 images (:func:`binpick.prism.fields.block_sums`: ``(a + c) + (b + d)``
+        for the top left, top right, bottom left and bottom right values) over 4. Of integer images below
+        2^22 the sums are exact, so this is OpenCV's ``resize(INTER_AREA)`` by 2 of their float copies to the
+        bit.
     """
     return _halves_numpy(left), _halves_numpy(right)
 
 
 def _halves_numpy(image: NDArray) -> _F32:
-    a = image.astype(np.float32)
-    return ((a[0::2, 0::2] + a[0::2, 1::2]) + (a[1::2, 0::2] + a[1::2, 1::2])) * np.float32(0.25)
+    return block_sums(image.astype(np.float32)) * np.float32(0.25)
 
 
 @njit(cache=True, nogil=True, parallel=True)
@@ -197,8 +198,8 @@ def _pair_halves(left, right, chunks, ol, orr):  # pragma: no cover - compiled
         for y in range(i * hh // chunks, (i + 1) * hh // chunks):
             a, b, o = image[2 * y], image[2 * y + 1], out[y]
             for x in range(wh):
-                top = np.float32(a[2 * x]) + np.float32(a[2 * x + 1])
-                o[x] = (top + (np.float32(b[2 * x]) + np.float32(b[2 * x + 1]))) * quarter
+                first = np.float32(a[2 * x]) + np.float32(b[2 * x])
+                o[x] = (first + (np.float32(a[2 * x + 1]) + np.float32(b[2 * x + 1]))) * quarter
 
 
 def pair_halves_numba(left: NDArray, right: NDArray) -> tuple[_F32, _F32]:
