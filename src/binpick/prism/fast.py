@@ -215,7 +215,7 @@ def match_fast(
     prev = 1
     lp, rp = _pyramids(l8, r8, factors)
     for k, (width, factor) in enumerate(zip(widths, factors, strict=True)):
-        pair = (lp[factor], rp[factor]) if factor > 1 else (l8, r8)
+        pair = (lp[factor], rp[factor])  # the pair itself at factor 1
         sl, sr = pair_log(*pair, gaussian_kernel(_scale_sigma(width, factor)), True)
         shape = (sl.shape[0] - 2, sl.shape[1] - 2)
         wl = warped_windows(sl, None, None, patch)
