@@ -7,21 +7,20 @@ import dataclasses
 import typing
 from pathlib import Path
 
-from binpick.pipeline.config import Config, _docs, load_config
+from binpick.pipeline.config import Config, choices, load_config, option_doc
 
 __all__ = ["add_config_arguments", "config_from_args"]
 
 
 def _walk(cls: type, prefix: str = ""):
     hints = typing.get_type_hints(cls)
-    docs = _docs(cls)
     for f in dataclasses.fields(cls):
         name = f"{prefix}{f.name}"
         default = f.default_factory() if f.default_factory is not dataclasses.MISSING else f.default
         if dataclasses.is_dataclass(default):
             yield from _walk(type(default), f"{name}.")
         else:
-            yield name, hints[f.name], default, docs.get(f.name, "")
+            yield name, hints[f.name], default, option_doc(f), choices(cls, f.name)
 
 
 def _scalar(t: object) -> type:
@@ -33,11 +32,15 @@ def add_config_arguments(p: argparse.ArgumentParser, *, skip: tuple[str, ...] = 
     """``--config FILE`` and one flag per option (but ``skip``); flags override the file."""
     g = p.add_argument_group("pipeline options (binpick config --print shows them with their defaults)")
     g.add_argument("--config", type=Path, help="TOML file of options")
-    for name, t, default, doc in _walk(Config):
+    for name, t, default, doc, allowed in _walk(Config):
         if name in skip:
             continue
+        # argparse %-formats help strings: a literal percent sign must be doubled
+        help_text = f"{doc} (default: {default})".replace("%", "%%")
+        if allowed is not None:
+            g.add_argument(f"--{name}", dest=name, choices=allowed, default=None, help=help_text)
+            continue
         kind = _scalar(t)
-        help_text = f"{doc} (default: {default})"
         if kind is bool:
             g.add_argument(f"--{name}", dest=name, action=argparse.BooleanOptionalAction, default=None, help=help_text)
         else:

@@ -18,7 +18,7 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
         epilog="examples:\n  binpick bench stereo --json\n  binpick bench photometric --quick",
         formatter_class=argparse.RawDescriptionHelpFormatter,
     )
-    p.add_argument("name", choices=bench.NAMES)
+    p.add_argument("name", choices=bench.NAMES, help="which stage to measure")
     p.add_argument("--json", action="store_true", help="one JSON object per line (DESIGN.md format)")
     p.add_argument("--quick", action="store_true", help="small sizes, for a smoke run")
     p.set_defaults(func=run)

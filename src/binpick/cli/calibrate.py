@@ -17,8 +17,12 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
         epilog="examples:\n  binpick calibrate photometric scene0\n  binpick calibrate stereo scene0",
         formatter_class=argparse.RawDescriptionHelpFormatter,
     )
-    p.add_argument("what", choices=("photometric", "stereo"))
-    p.add_argument("bundle", type=Path)
+    p.add_argument(
+        "what",
+        choices=("photometric", "stereo"),
+        help="which table: the photometric lookup table or the PRISM height tables",
+    )
+    p.add_argument("bundle", type=Path, help="bundle folder with the calibration sets (scene.json, images)")
     add_config_arguments(p)
     p.set_defaults(func=run)
 

@@ -57,10 +57,12 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--objects", type=_ints, default=[10], help="pile sizes, comma list (default 10)")
     p.add_argument("--strategy", default="simple,ring2d,ring3d", help="strategies, comma list")
     p.add_argument("--model", default="torus", help="part model of the piles (default torus)")
-    p.add_argument("--width", type=int, default=640)
-    p.add_argument("--height", type=int, default=480)
+    p.add_argument("--width", type=int, default=640, help="image width, px (default 640)")
+    p.add_argument("--height", type=int, default=480, help="image height, px (default 480)")
     p.add_argument("--spp", type=int, default=16, help="samples per pixel (default 16)")
-    p.add_argument("--first-seed", type=int, default=0)
+    p.add_argument(
+        "--first-seed", type=int, default=0, help="seed of the first pile; piles take seeds upwards (default 0)"
+    )
     p.add_argument(
         "--set",
         action="append",

@@ -3,67 +3,126 @@
 from __future__ import annotations
 
 import dataclasses
-import itertools
 import tomllib
+import typing
 from dataclasses import dataclass, field, fields
 from pathlib import Path
-from typing import Any
+from typing import Any, Literal
 
 from binpick.errors import InputError
 
-__all__ = ["Config", "GraspConfig", "PhotometricConfig", "SegmentConfig", "StereoConfig", "load_config"]
+__all__ = [
+    "Config",
+    "GraspConfig",
+    "PhotometricConfig",
+    "SegmentConfig",
+    "StereoConfig",
+    "choices",
+    "load_config",
+    "option_doc",
+]
+
+PhotometricMode = Literal["brightness", "albedo_free"]
+StereoMatcher = Literal["full", "fast"]
+GraspStrategy = Literal["auto", "simple", "ring2d", "ring3d", "antipodal"]
 
 
-def _choice(name: str, value: object, choices: tuple[str, ...]) -> None:
-    if value not in choices:
-        msg = f"{name} must be one of {', '.join(choices)}; got {value!r}"
-        raise InputError(msg)
+def doc(*text: str) -> dict[str, str]:
+    """A configuration field's metadata: its documentation (``--help`` and ``binpick config --print`` show it)."""
+    return {"doc": "".join(text)}
+
+
+def option_doc(f: dataclasses.Field) -> str:
+    """The documentation of a configuration field, ``""`` when it has none."""
+    return str(f.metadata.get("doc", ""))
+
+
+def choices(cls: type, name: str) -> tuple[str, ...] | None:
+    """The allowed values of a ``Literal`` field of a configuration dataclass, or None for a free field."""
+    t = typing.get_type_hints(cls)[name]
+    return typing.get_args(t) if typing.get_origin(t) is Literal else None
+
+
+def _check_choices(obj: Any, section: str) -> None:
+    for f in fields(obj):
+        allowed = choices(type(obj), f.name)
+        value = getattr(obj, f.name)
+        if allowed is not None and value not in allowed:
+            msg = f"{section}.{f.name} must be one of {', '.join(allowed)}; got {value!r}"
+            raise InputError(msg)
 
 
 @dataclass(frozen=True)
 class PhotometricConfig:
     """Photometric stereo (sec. 2.1)."""
 
-    mode: str = "albedo_free"
-    """Lookup-table index: 'brightness' (the paper's table on raw triples) or 'albedo_free' (normalised
-    triples; parts may differ in albedo from the calibration object)."""
-    refine: bool = True
-    """Run the detailed pass over the target region with a finer table (sec. 2.4 step 5)."""
+    mode: PhotometricMode = field(
+        default="albedo_free",
+        metadata=doc(
+            "Lookup-table index: 'brightness' (the paper's table on raw triples) or 'albedo_free' (normalised "
+            "triples; parts may differ in albedo from the calibration object)."
+        ),
+    )
+    refine: bool = field(
+        default=True,
+        metadata=doc("Run the detailed pass over the target region with a finer table (sec. 2.4 step 5)."),
+    )
 
     def __post_init__(self) -> None:
-        _choice("photometric.mode", self.mode, ("brightness", "albedo_free"))
+        _check_choices(self, "photometric")
 
 
 @dataclass(frozen=True)
 class StereoConfig:
     """PRISM stereo (sec. 2.2)."""
 
-    min_disparity: int | None = None
-    """Smallest disparity searched, px; None takes it from the height table's calibrated range."""
-    max_disparity: int | None = None
-    """Largest disparity searched, px; None takes it from the height table."""
-    rounds: int | None = None
-    """Most rounds of the warped match that grow matches into surfaces slanted in depth; 1 matches the
-    warped pair once; None: ``binpick.prism.match``'s default (5, or 2 when the bin is the backdrop)."""
-    guide_rounds: int | None = None
-    """Most rounds of the same on the middle scale, before it guides the finest; 0: none; None:
-    ``binpick.prism.match``'s default (8, or 0 when the bin is the backdrop)."""
-    grid_step: float = 2.0
-    """Spacing of the elevation map's world XY grid, mm."""
-    matcher: str = "full"
-    """``"full"``: ``binpick.prism.match`` (rounds, hole search, fall-back, bring-forward); ``"fast"``:
-    ``binpick.prism.match_fast``, the paper's core alone in a third to a tenth of the time, with bad-2 7–8 %
-    on the bench piles given the bin where the full matcher has 0.6–1.1 (``rounds`` and ``guide_rounds`` do
-    not apply to it)."""
-    bin_backdrop: bool = True
-    """Match with the bin's disparity as what nothing lies behind, when the bundle knows the bin
-    (``meta['bin']``) and the right camera (``binpick.prism.bin_disparity``): the pixels on the bin's floor,
-    walls and rim are matched first on the right image warped by it, the rounds are left the parts, and the
-    floor beside a part falls back to the bin where the intensities say it lies on it; a bundle without the
-    bin is matched without it."""
+    min_disparity: int | None = field(
+        default=None,
+        metadata=doc("Smallest disparity searched, px; None takes it from the height table's calibrated range."),
+    )
+    max_disparity: int | None = field(
+        default=None,
+        metadata=doc("Largest disparity searched, px; None takes it from the height table."),
+    )
+    rounds: int | None = field(
+        default=None,
+        metadata=doc(
+            "Most rounds of the warped match that grow matches into surfaces slanted in depth; 1 matches the "
+            "warped pair once; None: ``binpick.prism.match``'s default (5, or 2 when the bin is the backdrop)."
+        ),
+    )
+    guide_rounds: int | None = field(
+        default=None,
+        metadata=doc(
+            "Most rounds of the same on the middle scale, before it guides the finest; 0: none; None: "
+            "``binpick.prism.match``'s default (8, or 0 when the bin is the backdrop)."
+        ),
+    )
+    grid_step: float = field(
+        default=2.0,
+        metadata=doc("Spacing of the elevation map's world XY grid, mm."),
+    )
+    matcher: StereoMatcher = field(
+        default="full",
+        metadata=doc(
+            "'full': binpick.prism.match (rounds, hole search, fall-back, bring-forward); 'fast': "
+            "binpick.prism.match_fast, the paper's core alone, faster and less accurate ('binpick bench stereo' "
+            "measures both; rounds and guide_rounds do not apply to it)."
+        ),
+    )
+    bin_backdrop: bool = field(
+        default=True,
+        metadata=doc(
+            "Match with the bin's disparity as what nothing lies behind, when the bundle knows the bin "
+            "(``meta['bin']``) and the right camera (``binpick.prism.bin_disparity``): the pixels on the bin's "
+            "floor, walls and rim are matched first on the right image warped by it, the rounds are left the "
+            "parts, and the floor beside a part falls back to the bin where the intensities say it lies on it; a "
+            "bundle without the bin is matched without it."
+        ),
+    )
 
     def __post_init__(self) -> None:
-        _choice("stereo.matcher", self.matcher, ("full", "fast"))
+        _check_choices(self, "stereo")
         if self.rounds is not None and self.rounds < 1:
             msg = f"stereo.rounds must be at least 1, got {self.rounds}"
             raise InputError(msg)
@@ -79,51 +138,91 @@ class StereoConfig:
 class SegmentConfig:
     """Segmentation and target choice (sec. 2.4 steps 3-4)."""
 
-    max_turn_deg: float = 30.0
-    """A boundary where the normal turns more than this between neighbouring pixels, degrees."""
-    min_area: int = 50
-    """Smallest region kept, pixels."""
-    floor_height: float = 4.0
-    """Pixels that stereo puts lower than this above the bin floor are background, mm."""
-    max_height_step: float = 4.0
-    """A boundary where the stereo height jumps more than this between neighbouring pixels, mm."""
-    max_targets: int = 4
-    """Target regions tried in turn when the first has no collision-free grasp (1: the paper's one target)."""
-    min_score: float = 0.8
-    """A target whose EGI matches the part's prototypes worse than this is not taken for the part."""
-    fallback_area: float = 0.25
-    """After the regions with the part's Euler number, try others at least this share of a part's largest
-    image area (a doughnut whose hole is covered has Euler number 1)."""
-    stereo_normals: bool = True
-    """When the needle map yields no pickable target, complete it with normals of the stereo surface where
-    photometric stereo has none (shadows: a part along a bin wall is in the wall's shadow under one light)
-    and try again."""
+    max_turn_deg: float = field(
+        default=30.0,
+        metadata=doc("A boundary where the normal turns more than this between neighbouring pixels, degrees."),
+    )
+    min_area: int = field(
+        default=50,
+        metadata=doc("Smallest region kept, pixels."),
+    )
+    floor_height: float = field(
+        default=4.0,
+        metadata=doc("Pixels that stereo puts lower than this above the bin floor are background, mm."),
+    )
+    max_height_step: float = field(
+        default=4.0,
+        metadata=doc("A boundary where the stereo height jumps more than this between neighbouring pixels, mm."),
+    )
+    max_targets: int = field(
+        default=4,
+        metadata=doc(
+            "Target regions tried in turn when the first has no collision-free grasp (1: the paper's one target)."
+        ),
+    )
+    min_score: float = field(
+        default=0.8,
+        metadata=doc("A target whose EGI matches the part's prototypes worse than this is not taken for the part."),
+    )
+    fallback_area: float = field(
+        default=0.25,
+        metadata=doc(
+            "After the regions with the part's Euler number, try others at least this share of a part's largest "
+            "image area (a doughnut whose hole is covered has Euler number 1)."
+        ),
+    )
+    stereo_normals: bool = field(
+        default=True,
+        metadata=doc(
+            "When the needle map yields no pickable target, complete it with normals of the stereo surface where "
+            "photometric stereo has none (shadows: a part along a bin wall is in the wall's shadow under one "
+            "light) and try again."
+        ),
+    )
 
 
 @dataclass(frozen=True)
 class GraspConfig:
     """Grasp planning (secs. 3-4)."""
 
-    strategy: str = "auto"
-    """'simple', 'ring2d', 'ring3d', 'antipodal', or 'auto' (ring3d for a torus, antipodal otherwise)."""
-    finger_width: float = 10.0
-    """Finger breadth across the closing direction and the approach, mm."""
-    finger_thickness: float = 6.0
-    """Finger thickness along the closing direction, mm."""
-    finger_length: float = 40.0
-    """How far the fingers reach past the hand along the approach, mm."""
-    min_opening: float = 2.0
-    """Narrowest grasp, mm."""
-    max_opening: float = 50.0
-    """Widest the jaws open, mm."""
-    clearance_margin: float = 4.0
-    """Gap between each finger and its contact during the approach, mm. Stereo blurs a part's edge
-    over a millimetre or two; fingers that come down closer would collide with the blur."""
-    friction: float = 0.0
-    """Coefficient of friction at the contacts; 0 demands exactly collinear normals (sec. 3.1)."""
+    strategy: GraspStrategy = field(
+        default="auto",
+        metadata=doc("'simple', 'ring2d', 'ring3d', 'antipodal', or 'auto' (ring3d for a torus, antipodal otherwise)."),
+    )
+    finger_width: float = field(
+        default=10.0,
+        metadata=doc("Finger breadth across the closing direction and the approach, mm."),
+    )
+    finger_thickness: float = field(
+        default=6.0,
+        metadata=doc("Finger thickness along the closing direction, mm."),
+    )
+    finger_length: float = field(
+        default=40.0,
+        metadata=doc("How far the fingers reach past the hand along the approach, mm."),
+    )
+    min_opening: float = field(
+        default=2.0,
+        metadata=doc("Narrowest grasp, mm."),
+    )
+    max_opening: float = field(
+        default=50.0,
+        metadata=doc("Widest the jaws open, mm."),
+    )
+    clearance_margin: float = field(
+        default=4.0,
+        metadata=doc(
+            "Gap between each finger and its contact during the approach, mm. Stereo blurs a part's edge over a "
+            "millimetre or two; fingers that come down closer would collide with the blur."
+        ),
+    )
+    friction: float = field(
+        default=0.0,
+        metadata=doc("Coefficient of friction at the contacts; 0 demands exactly collinear normals (sec. 3.1)."),
+    )
 
     def __post_init__(self) -> None:
-        _choice("grasp.strategy", self.strategy, ("auto", "simple", "ring2d", "ring3d", "antipodal"))
+        _check_choices(self, "grasp")
         if not 0 < self.min_opening < self.max_opening:
             msg = (
                 f"grasp openings must satisfy 0 < min_opening < max_opening, got {self.min_opening}, {self.max_opening}"
@@ -138,10 +237,16 @@ class GraspConfig:
 class Config:
     """Everything :func:`binpick.pipeline.run` can be told."""
 
-    model: str = "auto"
-    """The part: 'torus', 'cylinder', 'box', a mesh path, or 'auto' (from the bundle's parts, else torus)."""
-    concurrent: bool = True
-    """Run the photometric and stereo branches at the same time, as the paper's two Lisp machines did."""
+    model: str = field(
+        default="auto",
+        metadata=doc(
+            "The part: 'torus', 'cylinder', 'box', a mesh path, or 'auto' (from the bundle's parts, else torus)."
+        ),
+    )
+    concurrent: bool = field(
+        default=True,
+        metadata=doc("Run the photometric and stereo branches at the same time, as the paper's two Lisp machines did."),
+    )
     photometric: PhotometricConfig = field(default_factory=PhotometricConfig)
     stereo: StereoConfig = field(default_factory=StereoConfig)
     segment: SegmentConfig = field(default_factory=SegmentConfig)
@@ -178,21 +283,6 @@ class Config:
         return "\n".join(out) + "\n"
 
 
-def _docs(cls: type) -> dict[str, str]:
-    """Attribute docstrings (the string literal after each field) of a dataclass, read from its source."""
-    import ast
-    import inspect
-    import textwrap
-
-    tree = ast.parse(textwrap.dedent(inspect.getsource(cls)))
-    body = tree.body[0].body  # type: ignore[attr-defined]
-    docs = {}
-    for a, b in itertools.pairwise(body):
-        if isinstance(a, ast.AnnAssign) and isinstance(b, ast.Expr) and isinstance(b.value, ast.Constant):
-            docs[a.target.id] = " ".join(str(b.value.value).split())  # type: ignore[union-attr]
-    return docs
-
-
 def _toml_value(v: Any) -> str:
     import tomli_w
 
@@ -200,14 +290,13 @@ def _toml_value(v: Any) -> str:
 
 
 def _toml_section(obj: Any, name: str) -> list[str]:
-    docs = _docs(type(obj))
     scalars, subs = [], []
     for f in fields(obj):
         v = getattr(obj, f.name)
         if dataclasses.is_dataclass(v):
             subs.append((f.name, v))
             continue
-        doc = docs.get(f.name, "")
+        doc = option_doc(f)
         if doc:
             scalars.append(f"# {doc}")
         scalars.append(f"{f.name} = {_toml_value(v)}" if v is not None else f"# {f.name} = (unset: automatic)")

@@ -10,8 +10,6 @@ from __future__ import annotations
 
 import json
 import logging
-import os
-import sys
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -23,6 +21,7 @@ from binpick.grasp.gripper import Gripper
 from binpick.grasp.plan import Grasp, GraspPlan
 from binpick.io.scene import Scene
 from binpick.objects import PartModel, from_spec
+from binpick.sim.engine import load_mujoco
 from binpick.sim.gripper_mjcf import HAND_BODIES, HandSpec, hand_xml
 from binpick.sim.mjcf import MM, Bin
 from binpick.sim.pile import Pile, PlacedPart, SettleReport, build_model_xml
@@ -36,19 +35,6 @@ PHASES = ("settle", "approach", "close", "lift", "hold")
 
 _HAND_NAMES = {"hand": "palm", "finger_left": "finger_left", "finger_right": "finger_right"}
 _UNIT_TOL = 1e-6
-
-
-def _prefer_headless_gl() -> None:
-    """Let MuJoCo's offscreen renderer use EGL on a machine without a display.
-
-    MuJoCo picks its OpenGL backend from ``MUJOCO_GL`` once, when it is first imported, so the choice
-    has to be made before that; a value the user set is never changed.
-    """
-    if "MUJOCO_GL" not in os.environ and not os.environ.get("DISPLAY") and "mujoco" not in sys.modules:
-        os.environ["MUJOCO_GL"] = "egl"
-
-
-_prefer_headless_gl()
 
 
 @dataclass(frozen=True)
@@ -363,9 +349,7 @@ class _Run:
 
     def __init__(self, parts: _Parts, spec: HandSpec, start: NDArray[np.float64], rot: NDArray[np.float64],
                  target: int, timestep: float) -> None:
-        import mujoco  # deferred: physics only when a pick is executed
-
-        self.mj = mujoco
+        mujoco = self.mj = load_mujoco()  # deferred: physics only when a pick is executed
         world, extra = hand_xml(spec, start, matrix_to_quat(rot))
         bodies = [
             (mi, pose.translation, matrix_to_quat(pose.rotation))

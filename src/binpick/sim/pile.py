@@ -11,6 +11,7 @@ import numpy as np
 from binpick.errors import InputError, SimulationError
 from binpick.geometry.transforms import RigidTransform, matrix_to_quat, quat_to_matrix, random_rotation
 from binpick.objects import PartModel, get
+from binpick.sim.engine import load_mujoco
 from binpick.sim.mjcf import MM, Bin, bin_xml, part_assets_xml, part_body_xml
 
 __all__ = ["Pile", "PlacedPart", "SettleReport", "build_model_xml", "make_pile"]
@@ -186,7 +187,7 @@ def make_pile(
     Pile
         Final poses and a :class:`SettleReport` (``settled`` is False if ``max_time`` ran out).
     """
-    import mujoco  # deferred: physics only when a pile is built
+    mujoco = load_mujoco()  # deferred: physics only when a pile is built
 
     if not 0 < spread <= 1:
         msg = f"spread must be in (0, 1], got {spread}"
