@@ -126,13 +126,13 @@ def wall_shadow_figure(path: Path) -> None:
     lit = scene.images["photometric/0"]
     ax[0].imshow(lit[box], cmap="gray", vmax=float(np.percentile(lit, 99.5)))
     ax[0].set_title("light 1: the wall's shadow")
-    ax[1].imshow(normal_map_rgb(alone.intermediates["needle"].normals)[box])
+    ax[1].imshow(normal_map_rgb(alone.intermediates.needle.normals)[box])
     ax[1].set_title(f"photometric stereo: {alone.reason.split(':')[0]}", fontsize=9)
-    ax[2].imshow(normal_map_rgb(r.intermediates["needle_completed"].normals)[box])
-    ax[2].contour(r.intermediates["target"].mask[box], levels=[0.5], colors="r", linewidths=1)
+    ax[2].imshow(normal_map_rgb(r.intermediates.needle_completed.normals)[box])
+    ax[2].contour(r.intermediates.target.mask[box], levels=[0.5], colors="r", linewidths=1)
     ax[2].set_title("completed by stereo normals; target", fontsize=9)
     e = bp.eval.pick_errors(r, scene)
-    ax[3].imshow(r.intermediates["stereo_filled"][box], cmap="gray")
+    ax[3].imshow(r.intermediates.stereo_filled[box], cmap="gray")
     ax[3].set_title(f"pixels from stereo (attitude error {e['attitude_deg']:.1f}°)", fontsize=9)
     for a in ax:
         a.axis("off")

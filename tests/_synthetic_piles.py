@@ -5,8 +5,8 @@ from __future__ import annotations
 import numpy as np
 
 import binpick as bp
+from binpick.bench.constructed_piles import render_heights
 from binpick.geometry import RigidTransform, axis_angle
-from binpick.grasp.synthetic import render_heights
 from binpick.prism.maps import ElevationMap
 
 STEP = 1.0

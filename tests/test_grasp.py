@@ -337,7 +337,7 @@ def test_antipodal_on_a_lone_box():
     pose = RigidTransform(axis_angle([0, 0, 1.0], 0.3), [100.0, 100.0, 10.0])
     mesh = box.mesh.copy()
     mesh.apply_transform(pose.matrix())
-    from binpick.grasp.synthetic import render_heights
+    from binpick.bench.constructed_piles import render_heights
 
     e = elevation(render_heights([mesh], np.zeros(2), 1.0, (201, 201)))
     p = plan(None, None, e, box, strategy="antipodal", pose=pose)

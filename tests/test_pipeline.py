@@ -21,13 +21,13 @@ def test_a_lone_torus_is_found_and_grasped(lone_result, lone_torus_640):
     assert r.ok, r.reason
     e = bp.eval.pick_errors(r, lone_torus_640)
     assert e["target_part"] == 1 and e["target_purity_pct"] > 90
-    assert r.target["euler_number"] == 0
+    assert r.target.euler_number == 0
     assert e["attitude_deg"] < 8
     assert e["position_mm"] < 2
     assert e["grasp_off_tube_mm"] < 2  # the fingers close across the tube, not beside it
     g = r.grasp
-    assert g["clearance_mm"] > 0 and g["opening_mm"] < 50
-    assert np.dot(g["approach"], [0, 0, -1]) > 0.5
+    assert g.clearance > 0 and g.opening < 50
+    assert np.dot(g.approach, [0, 0, -1]) > 0.5
 
 
 def test_result_is_json_with_a_schema_version_and_stage_times(lone_result):
@@ -38,9 +38,29 @@ def test_result_is_json_with_a_schema_version_and_stage_times(lone_result):
     assert "intermediates" not in d
 
 
+def test_result_json_round_trips_through_the_typed_result(lone_result):
+    d = json.loads(lone_result.to_json())
+    back = bp.pipeline.PickResult.from_dict(d)
+    assert isinstance(back.grasp, bp.pipeline.Grasp) and isinstance(back.attitude, bp.pipeline.Attitude)
+    assert isinstance(back.target, bp.pipeline.Target)
+    assert json.loads(back.to_json()) == d
+    assert set(d["grasp"]) == {"position_mm", "approach", "closing", "opening_mm", "clearance_mm", "strategy", "params"}
+    assert set(d["attitude"]) == {"rotation_camera", "rotation_world", "axis_world", "score"}
+    assert {"label", "area_px", "euler_number", "centroid_uv", "bbox"} <= set(d["target"])
+
+
+def test_a_result_of_another_schema_or_kind_is_refused():
+    with pytest.raises(InputError, match="schema version"):
+        bp.pipeline.PickResult.from_dict({"schema_version": 99, "ok": True})
+    with pytest.raises(InputError, match="position_mm"):
+        bp.pipeline.Grasp.from_dict({"approach": [0, 0, -1]})
+    with pytest.raises(InputError, match="3x3"):
+        bp.pipeline.Attitude.from_dict({"rotation_camera": [1, 2], "rotation_world": [1], "score": 1})
+
+
 def test_sequential_and_concurrent_branches_agree(lone_torus_640, lone_result):
     seq = bp.pipeline.run(lone_torus_640, Config(concurrent=False))
-    np.testing.assert_allclose(seq.grasp["position_mm"], lone_result.grasp["position_mm"])
+    np.testing.assert_allclose(seq.grasp.position, lone_result.grasp.position)
 
 
 def test_nothing_to_pick_is_a_normal_result(lone_torus_scene):
@@ -114,12 +134,12 @@ def test_a_part_in_a_walls_shadow_is_found_through_stereo_normals(torus_by_the_w
     assert not alone.ok and alone.reason.startswith("no target region"), alone.reason
     r = bp.pipeline.run(scene)
     assert r.ok, r.reason
-    assert r.target["needle"] == "photometric+stereo"
+    assert r.target.needle == "photometric+stereo"
     e = bp.eval.pick_errors(r, scene)
     assert e["target_part"] == 1 and e["target_purity_pct"] > 75  # stereo's smoothing spills onto the floor
     assert e["attitude_deg"] < 10 and e["position_mm"] < 3
-    assert r.intermediates["stereo_filled"][inst].mean() > 0.5
-    out = bp.sim.execute(scene, r.intermediates["plan"])
+    assert r.intermediates.stereo_filled[inst].mean() > 0.5
+    out = bp.sim.execute(scene, r.intermediates.plan)
     assert out.lifted, out.reason
 
 
@@ -129,9 +149,9 @@ def test_a_part_seen_by_stereo_alone_is_still_planned(torus_by_the_wall):
     dim = scene.images["photometric/0"]
     scene.images["photometric/0"] = (dim // 50).astype(dim.dtype)
     r = bp.pipeline.run(scene)
-    assert not r.intermediates["needle"].valid[scene.truth["photometric/instances"] == 1].any()
+    assert not r.intermediates.needle.valid[scene.truth["photometric/instances"] == 1].any()
     assert r.ok, r.reason
-    assert r.target["needle"] == "photometric+stereo"
+    assert r.target.needle == "photometric+stereo"
     e = bp.eval.pick_errors(r, scene)
     assert e["target_part"] == 1 and e["attitude_deg"] < 10
 

@@ -17,6 +17,7 @@ import numpy as np
 import pytest
 
 from binpick.errors import InputError
+from binpick.pipeline.result import Intermediates
 
 SECTIONS = ("summary", "images", "needles", "segment", "egi", "prism", "grasp", "numbers")
 FIGURES = (
@@ -48,18 +49,18 @@ def _both_outcomes(result):
     """The run as a pick and as "nothing to pick", whichever it was: the grasp kept or dropped from the plan."""
     from binpick.grasp import GraspPlan
 
-    plan = result.intermediates["plan"]
+    plan = result.intermediates.plan
     if result.ok:
         reason = "all configurations collide (made for the test)"
         dropped = GraspPlan(None, plan.scored, reason, plan.pose, plan.gripper)
         nothing = dataclasses.replace(result, ok=False, reason=f"no collision-free grasp: {reason}", grasp=None,
-                                      intermediates={**result.intermediates, "plan": dropped})
+                                      intermediates=dataclasses.replace(result.intermediates, plan=dropped))
         return result, nothing
     best = plan.scored.grasp(int(np.argmax(plan.scored.clearance)))
     best = dataclasses.replace(best, clearance=abs(best.clearance) + 1.0)
     chosen = GraspPlan(best, plan.scored, "", plan.pose, plan.gripper)
-    pick = dataclasses.replace(result, ok=True, reason="", grasp=best.to_dict(),
-                               intermediates={**result.intermediates, "plan": chosen})
+    pick = dataclasses.replace(result, ok=True, reason="", grasp=best,
+                               intermediates=dataclasses.replace(result.intermediates, plan=chosen))
     return pick, result
 
 
@@ -74,7 +75,7 @@ def reports(result, scene, tmp_path_factory):
     for name, res in (("nothing", nothing), ("pick", pick)):
         folder = tmp_path_factory.mktemp(f"report-{name}")
         write_result_json(res, folder / "result.json")
-        write_ply(res.intermediates["elevation"], folder / "elevation.ply")
+        write_ply(res.intermediates.elevation, folder / "elevation.ply")
         t0 = time.perf_counter()
         write_report(res, folder, scene=scene)
         out[name] = folder
@@ -96,7 +97,7 @@ def test_report_has_every_section_and_figure(reports, result, name):
         assert f"id='{s}'" in page, f"section {s!r} missing from the {name} report"
     for f in FIGURES:
         assert f"id='fig-{f}'" in page, f"figure {f!r} missing from the {name} report"
-    strategy = result.intermediates["plan"].scored.strategy
+    strategy = result.intermediates.plan.scored.strategy
     assert f"id='fig-{'clearance_map' if strategy == 'ring3d' else 'clearance_profile'}'" in page
     assert "not drawn:" not in page
     assert "Errors against the bundle" in page and "attitude error" in page
@@ -128,8 +129,9 @@ def test_report_says_why_nothing_was_picked(reports):
 def test_report_of_a_result_that_stopped_at_segmentation(result, tmp_path):
     from binpick.report.html import write_report
 
-    kept = {k: v for k, v in result.intermediates.items() if k in ("images", "camera", "needle", "disparity",
-                                                                   "elevation", "model")}
+    i = result.intermediates
+    kept = Intermediates(images=i.images, camera=i.camera, needle=i.needle, disparity=i.disparity,
+                         elevation=i.elevation, model=i.model)
     early = dataclasses.replace(result, ok=False, reason="no target region: every region is too small", target=None,
                                 attitude=None, pose=None, grasp=None, candidates={}, intermediates=kept)
     page = write_report(early, tmp_path).read_text(encoding="utf-8")
@@ -145,7 +147,7 @@ def test_ply_parses_back(result, tmp_path):
 
     from binpick.io.results import elevation_mesh, write_ply
 
-    elev = result.intermediates["elevation"]
+    elev = result.intermediates.elevation
     known = int(np.isfinite(elev.grid).sum())
     vertices, faces = elevation_mesh(elev)
     mesh = trimesh.load(write_ply(elev, tmp_path / "e.ply"), process=False)
@@ -183,7 +185,7 @@ def test_grasp_on_image_checks_the_camera(result):
     from binpick.report.overlay import finger_volumes, grasp_on_image
 
     inter = result.intermediates
-    plan = inter["plan"]
+    plan = inter.plan
     g = plan.scored.grasp(0)
     vols = finger_volumes(g, plan.gripper)
     assert vols.shape == (2, 2, 4, 3)
@@ -191,7 +193,7 @@ def test_grasp_on_image_checks_the_camera(result):
     np.testing.assert_allclose(vols[:, 1] - vols[:, 0], np.broadcast_to(-plan.gripper.finger_length * g.approach,
                                                                         (2, 4, 3)))
     with pytest.raises(InputError, match="camera"):
-        grasp_on_image(inter["images"][:, :60, :80], inter["camera"], g, plan.gripper)
+        grasp_on_image(inter.images[:, :60, :80], inter.camera, g, plan.gripper)
 
 
 # ---------------------------------------------------------------- headless Chromium

@@ -33,28 +33,28 @@ def main() -> None:
         tables = Tables(calibrate_photometric(scene, cfg), calibrate_stereo(scene))
         result = run(scene, cfg, tables=tables)
         inter = result.intermediates
-        target, attitude = inter.get("target"), inter.get("attitude")
+        target, attitude = inter.target, inter.attitude
         print(f"seed {seed} ({label}): {result.reason or 'a grasp'}")
         if target is None or not attitude:
             continue
-        disp = inter["disparity"]
+        disp = inter.disparity
         td = true_disparity(scene).astype(np.float32)
         truth = DisparityMap(
             np.nan_to_num(td), disp.vertical, disp.quality, np.isfinite(td), "", disp.grid, disp.distinctiveness
         )
         bin_spec = scene.meta.get("bin")
         maps = {
-            "PRISM's map": with_bin_walls(inter["elevation"], bin_spec),
+            "PRISM's map": with_bin_walls(inter.elevation, bin_spec),
             "map of the true disparity": with_bin_walls(
                 tables.heights.elevation(truth, grid_step=cfg.stereo.grid_step, camera=scene.cameras["stereo/left"]),
                 bin_spec,
             ),
         }
-        model = inter["model"]
+        model = inter.model
         for name, elevation in maps.items():
             plan = grasp.plan(
                 target, attitude, elevation, model, _gripper(cfg), strategy=_strategy(cfg, model),
-                camera=inter["camera"], friction=cfg.grasp.friction,
+                camera=inter.camera, friction=cfg.grasp.friction,
             )
             print(f"  first target on {name:26s} {'collision-free grasp' if plan else plan.reason}")
 

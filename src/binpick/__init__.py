@@ -1,6 +1,6 @@
 """binpick: vision-guided bin picking after Ikeuchi, Nishihara, Horn, Sobalvarro and Nagata (1986).
 
-Subpackages follow the paper's data flow (DESIGN.md): ``photometric`` → ``segment`` → ``egi`` for the
+Subpackages follow the paper's data flow (docs/architecture.md): ``photometric`` → ``segment`` → ``egi`` for the
 attitude, ``prism`` for the elevation map, ``grasp`` for the collision-free grasp, ``pipeline`` wiring
 them, ``sim`` making scenes with ground truth and executing picks, ``io`` for bundles.
 """

@@ -2,10 +2,10 @@
 
 A 640 × 480 match makes and frees dozens of full-size float32 images (1.2 MB each) in OpenCV, numpy and
 the compiled kernels. glibc's malloc returns a freed block that large, or a heap top that large, to the
-operating system, and a later image of that size faults its pages in again, zeroed. On the machine the
-figures in the README come from that was 4,800 page faults per :func:`binpick.prism.match_fast` call, and
-about 40 % of its time; StereoBM, whose buffers live in its matcher, faults 70 times. Asking malloc to
-keep what it frees takes the faults to none.
+operating system, and a later image of that size faults its pages in again, zeroed: thousands of page
+faults a :func:`binpick.prism.match_fast` call, where StereoBM, whose buffers live in its matcher, faults
+a few dozen times. Asking malloc to keep what it frees takes the faults to none
+(``docs/experiments/stereo_speed.py`` times a match with and without it).
 """
 
 from __future__ import annotations

@@ -1,4 +1,4 @@
-"""Benchmarks: binpick beside its peers in the same run (DESIGN.md, Benchmarks).
+"""Benchmarks: binpick beside its peers in the same run (docs/architecture.md, Benchmarks).
 
 Each benchmark is a module ``binpick.bench.<name>`` with a function
 ``records(*, quick: bool = False) -> Iterator[dict]`` yielding one figure per record:
@@ -18,7 +18,7 @@ NAMES = ("photometric", "stereo", "egi", "grasp", "pipeline")
 
 
 def record(bench: str, case: str, method: str, metric: str, value: float) -> dict:
-    """One benchmark figure in DESIGN.md's format."""
+    """One benchmark figure in the format of docs/architecture.md."""
     return {"bench": bench, "case": case, "method": method, "metric": metric, "value": float(value)}
 
 

@@ -176,7 +176,7 @@ def _catalogue(n_each: int, seed: int) -> Iterator[dict]:
 
 
 def records(*, quick: bool = False) -> Iterator[dict]:
-    """The benchmark's figures, each measured in this run (DESIGN.md format)."""
+    """The benchmark's figures, each measured in this run (docs/architecture.md, Benchmarks)."""
     n = 6 if quick else 30
     yield from _single(torus(), n, 0, "sim/single")
     yield from _single(box(), max(n // 3, 3), 1, "sim/single/box")

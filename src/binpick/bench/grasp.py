@@ -6,18 +6,15 @@ Cases
     Seconds to score 10,000 ring3d configurations of one target in a pile: the compiled kernel
     (``binpick``), its vectorised numpy reference (``numpy``) and a naive Python loop over the
     configurations (``python_loop``), all in this run.
-``sim/pile``
-    Piles of 10 tori dropped at random onto a 260 mm bin floor (:func:`binpick.grasp.synthetic.drop_pile`),
-    until the renderer-made piles are wired in. Each strategy plans on an *estimated* elevation map
+``sim/pile/constructed``
+    Piles of 10 tori dropped at random onto a 260 mm bin floor (:func:`binpick.bench.constructed_piles.drop_pile`),
+    no rendering. Each strategy plans on an *estimated* elevation map
     (the true height field sampled every 2 mm, 0.5 mm noise, 3 % of cells and half of the cells just
     before a rise of more than 8 mm along the stereo baseline, x, unknown) with a perturbed pose
     (2° and 1 mm), and its chosen grasp is then checked against the TRUE 1 mm height field:
     ``collision_free_pct`` is the share of visible targets whose chosen grasp is collision-free on
     the truth, ``clearance_mm`` the mean true finger clearance of the grasps chosen, ``found_pct``
     the share of targets given a grasp at all.
-
-    Until the rendered piles were wired in, this case was named ``sim/pile``; it is now
-    ``sim/pile/constructed``.
 ``sim/pile``
     :func:`scene_records` on the rendered piles of :mod:`binpick.bench.scenes`: the pipeline
     (:func:`binpick.pipeline.run`, default configuration) gives the target, its estimated pose and the
@@ -37,6 +34,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from binpick.bench import record
+from binpick.bench.constructed_piles import drop_pile
 from binpick.geometry.transforms import RigidTransform, axis_angle
 from binpick.grasp.clearance import (
     FingerLattice,
@@ -49,7 +47,6 @@ from binpick.grasp.configurations import Configurations, torus_configurations
 from binpick.grasp.gripper import Gripper
 from binpick.grasp.placement import exclude_target
 from binpick.grasp.plan import plan
-from binpick.grasp.synthetic import drop_pile
 from binpick.io.scene import Scene
 from binpick.objects import PartModel, torus
 from binpick.prism.maps import ElevationMap
@@ -306,7 +303,7 @@ def scene_records(
         guess = RigidTransform.from_dict(result.pose)
         heights, origin = true_height_grid(scene)
         for s in strategies:
-            outcomes[s].append(evaluate_target(heights, origin, 1.0, result.intermediates["elevation"], true_pose,
+            outcomes[s].append(evaluate_target(heights, origin, 1.0, result.intermediates.elevation, true_pose,
                                                model, gripper, s, planning_pose=guess))
     yield record(BENCH, case, "binpick", "targets", len(next(iter(outcomes.values()))))
     yield from _outcome_records(case, outcomes)

@@ -23,7 +23,6 @@ Cases
 
 from __future__ import annotations
 
-import os
 import sys
 import time
 from collections.abc import Callable, Iterator
@@ -33,6 +32,7 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from binpick.bench import record
+from binpick.bench.data import find_data, missing_note
 from binpick.geometry import Camera
 from binpick.io.scene import PHOTOMETRIC_ROLES, Scene
 from binpick.photometric import (
@@ -53,11 +53,10 @@ _DETECTED = (Reason.SHADOW, Reason.IMPOSSIBLE)
 
 
 def records(*, quick: bool = False) -> Iterator[dict]:
-    """Yield the benchmark's figures (DESIGN.md format); ``quick`` times fewer repeats."""
+    """Yield the benchmark's figures (docs/architecture.md, Benchmarks); ``quick`` times fewer repeats."""
     root = diligent_folder()
     if root is None:
-        print("note: DiLiGenT data not found (set BINPICK_DATA to the folder holding diligent/); "
-              "skipping diligent/ball and diligent/cat", file=sys.stderr)
+        print(missing_note("diligent"), file=sys.stderr)
     else:
         yield from _diligent(root)
     for w, h in SPEED_SIZES:
@@ -72,14 +71,8 @@ def records(*, quick: bool = False) -> Iterator[dict]:
 
 
 def diligent_folder() -> Path | None:
-    """The folder holding ``ballPNG`` and ``catPNG``: ``$BINPICK_DATA/diligent``, else ``../shared/data/diligent``."""
-    here = Path(__file__).resolve()
-    candidates = [Path(os.environ["BINPICK_DATA"]) / "diligent"] if "BINPICK_DATA" in os.environ else []
-    candidates += [Path.cwd().parent / "shared" / "data" / "diligent", here.parents[4] / "shared" / "data" / "diligent"]
-    for c in candidates:
-        if (c / "ballPNG").is_dir() and (c / "catPNG").is_dir():
-            return c
-    return None
+    """The folder holding ``ballPNG`` and ``catPNG`` (see :mod:`binpick.bench.data`), or None."""
+    return find_data("diligent", needs=("ballPNG", "catPNG"))
 
 
 def sim_records(

@@ -51,6 +51,7 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from binpick.bench import record
+from binpick.bench.data import find_data, missing_note
 from binpick.geometry import Camera
 from binpick.io.scene import Scene
 from binpick.prism import HeightTable, bin_disparity, match, match_fast, search_range
@@ -61,7 +62,6 @@ __all__ = [
 ]
 
 BENCH = "stereo"
-MIDDLEBURY = Path(__file__).resolve().parents[4] / "shared" / "data" / "middlebury2001"
 _ON_RECTIFIED = ("opencv_bm", "opencv_sgbm", "prism_rectified")  # given the cameras, on the rectified pair
 _T = TypeVar("_T")
 
@@ -159,11 +159,8 @@ def bad2_pct(disparity: ArrayLike, truth: ArrayLike, mask: ArrayLike) -> float:
 
 
 # Seconds idle before each timed call. After a parallel kernel, numba's OpenMP threads spin for a while
-# waiting for the next (about 9 ms on the machine the README's figures come from), and OpenCV's threads
-# briefly too: a method timed while another's threads still spin loses a core to them. In the bench's speed
-# case timed back to back StereoBM took 13-18 ms (best of 7) where it takes 10-14 ms after a pause, and the
-# fast matcher's time over StereoBM's read 0.63-0.74 where it is 0.74-1.03 (/tmp, three runs of each way);
-# docs/experiments/stereo_speed.py measures both ways.
+# waiting for the next (some 9 ms), and OpenCV's threads briefly too: a method timed while another's
+# threads still spin loses a core to them. docs/experiments/stereo_speed.py times it both ways.
 _SETTLE_S = 0.02
 
 
@@ -203,10 +200,10 @@ def _methods() -> dict[str, Callable[..., NDArray[np.float32]]]:
     }
 
 
-def _middlebury(name: str) -> tuple[NDArray, NDArray, NDArray, NDArray, int]:
+def _middlebury(root: Path, name: str) -> tuple[NDArray, NDArray, NDArray, NDArray, int]:
     import imageio.v3 as iio
 
-    d = MIDDLEBURY / name
+    d = root / name
     grey = lambda a: a if a.ndim == 2 else a[..., :3].mean(2).astype(np.uint8)  # noqa: E731
     left, right = grey(iio.imread(d / "imL.png")), grey(iio.imread(d / "imR.png"))
     scale, levels = (float(x) for x in (d / "info.txt").read_text().split()[:2])
@@ -264,9 +261,10 @@ def _with_time_ratios(recs: Iterable[dict]) -> Iterator[dict]:
 def _figures(quick: bool) -> Iterator[dict]:
     repeats = 1 if quick else 5  # the best of five: the shared machine's timings scatter by a third
     methods = _methods()
-    if MIDDLEBURY.is_dir():
+    middlebury = find_data("middlebury2001", needs=("tsukuba", "venus"))
+    if middlebury is not None:
         for name in ("tsukuba", "venus"):
-            left, right, gt, mask, levels = _middlebury(name)
+            left, right, gt, mask, levels = _middlebury(middlebury, name)
             dmax = levels if name == "tsukuba" else 20
             case = f"middlebury/{name}"
             timed = _timed_together(_calls(methods, left, right, 0, dmax), repeats)
@@ -274,7 +272,7 @@ def _figures(quick: bool) -> Iterator[dict]:
                 yield record(BENCH, case, mname, "bad2_pct", bad2_pct(d, gt, mask))
                 yield record(BENCH, case, mname, "seconds", sec)
     else:
-        print(f"note: Middlebury data not found at {MIDDLEBURY}; skipping middlebury cases", file=sys.stderr)
+        print(missing_note("middlebury2001"), file=sys.stderr)
     w, h, nd = (320, 240, 64) if quick else (640, 480, 128)
     left, right, truth = _speed_pair(w, h, nd)
     case = f"speed/{w}x{h}/d{nd}"

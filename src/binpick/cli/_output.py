@@ -25,7 +25,7 @@ def execute_if_simulated(result, scene):
         return None
     from binpick.sim import execute
 
-    return execute(scene, result.intermediates["plan"], render=True)
+    return execute(scene, result.intermediates.plan, render=True)
 
 
 def summary(result, errors: dict | None = None, outcome=None) -> str:
@@ -36,14 +36,14 @@ def summary(result, errors: dict | None = None, outcome=None) -> str:
         rows.append(
             (
                 "target",
-                f"region {t['label']}: {t['area_px']} px, Euler number {t['euler_number']}, "
-                f"centroid {_v(t['centroid_uv'], '{:.0f}')} px"
-                + (", found with stereo normals in shadow" if t.get("needle") == "photometric+stereo" else ""),
+                f"region {t.label}: {t.area_px} px, Euler number {t.euler_number}, "
+                f"centroid {_v(t.centroid_uv, '{:.0f}')} px"
+                + (", found with stereo normals in shadow" if t.needle == "photometric+stereo" else ""),
             )
         )
     if result.attitude:
         a = result.attitude
-        rows.append(("attitude", f"part axis {_v(a['axis_world'], '{:+.3f}')} (world), EGI score {a['score']:.3f}"))
+        rows.append(("attitude", f"part axis {_v(a.axis_world, '{:+.3f}')} (world), EGI score {a.score:.3f}"))
     if result.pose:
         rows.append(("part centre", f"{_v(result.pose['translation'])} mm (world)"))
     if result.grasp:
@@ -51,20 +51,20 @@ def summary(result, errors: dict | None = None, outcome=None) -> str:
         rows.append(
             (
                 "grasp",
-                f"at {_v(g['position_mm'])} mm, approach {_v(g['approach'], '{:+.2f}')}, "
-                f"closing {_v(g['closing'], '{:+.2f}')}",
+                f"at {_v(g.position)} mm, approach {_v(g.approach, '{:+.2f}')}, "
+                f"closing {_v(g.closing, '{:+.2f}')}",
             )
         )
         rows.append(
             (
                 "",
-                f"opening {g['opening_mm']:.1f} mm, strategy {g['strategy']}, "
+                f"opening {g.opening:.1f} mm, strategy {g.strategy}, "
                 f"{result.candidates.get('collision_free', 0)}/{result.candidates.get('scored', 0)} "
                 "configurations collision-free",
             )
         )
-        rows.append(("height", f"{g['position_mm'][2]:.1f} mm above the floor at the pickup point"))
-        rows.append(("finger clearance", f"{g['clearance_mm']:.1f} mm"))
+        rows.append(("height", f"{g.position[2]:.1f} mm above the floor at the pickup point"))
+        rows.append(("finger clearance", f"{g.clearance:.1f} mm"))
     else:
         rows.append(("nothing to pick", result.reason))
     if outcome is not None:
@@ -131,7 +131,7 @@ def write_outputs(
     tmp = Path(tempfile.mkdtemp(prefix=f".{out.name}.", dir=out.parent))
     try:
         write_result_json(result, tmp / "result.json")
-        elev = result.intermediates.get("elevation")
+        elev = result.intermediates.elevation
         if elev is not None:
             write_ply(elev, tmp / "elevation.ply")
         if outcome is not None:

@@ -5,9 +5,13 @@ from __future__ import annotations
 import argparse
 import json
 import math
+import os
 import sys
+from pathlib import Path
 
 from binpick import bench
+from binpick.bench.data import DATA_VARIABLE
+from binpick.errors import InputError
 
 
 def add_parser(sub: argparse._SubParsersAction) -> None:
@@ -19,12 +23,23 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
         formatter_class=argparse.RawDescriptionHelpFormatter,
     )
     p.add_argument("name", choices=bench.NAMES, help="which stage to measure")
-    p.add_argument("--json", action="store_true", help="one JSON object per line (DESIGN.md format)")
+    p.add_argument("--json", action="store_true", help="one JSON object per line (docs/architecture.md, Benchmarks)")
     p.add_argument("--quick", action="store_true", help="small sizes, for a smoke run")
+    p.add_argument(
+        "--data",
+        type=Path,
+        help="folder holding the real data sets (diligent/, middlebury2001/); default $BINPICK_DATA, "
+        "else ../shared/data",
+    )
     p.set_defaults(func=run)
 
 
 def run(args: argparse.Namespace) -> int:
+    if args.data is not None:
+        if not args.data.is_dir():
+            msg = f"--data {args.data} is not a folder; give the folder that holds diligent/ and middlebury2001/"
+            raise InputError(msg)
+        os.environ[DATA_VARIABLE] = str(args.data)
     rows = []
     for r in bench.run(args.name, quick=args.quick):
         if args.json:

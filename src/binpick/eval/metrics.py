@@ -65,11 +65,11 @@ def pick_errors(result: object, scene: Scene) -> dict[str, float]:
     out: dict[str, float] = {}
     if "photometric/normals" in scene.truth:
         parts = scene.truth["photometric/instances"] > 0
-        nm = inter["needle"]
+        nm = inter.needle
         out.update(needle_errors(nm.normals, nm.valid, scene.truth["photometric/normals"], parts))
-    elev = inter.get("elevation")
+    elev = inter.elevation
     out.update(stereo_errors(None if elev is None else elev.height, scene))
-    target = inter.get("target")
+    target = inter.target
     if target is None or not target or not scene.parts:
         return out
     out.update(target_truth(target.mask, scene))
@@ -82,14 +82,14 @@ def pick_errors(result: object, scene: Scene) -> dict[str, float]:
     cam = scene.cameras["photometric"]
     if result.attitude is not None:  # type: ignore[attr-defined]
         r_cam_true = cam.pose.rotation @ pose.rotation
-        err = model.symmetry.attitude_error(r_cam_true, np.asarray(result.attitude["rotation_camera"]))  # type: ignore[attr-defined]
+        err = model.symmetry.attitude_error(r_cam_true, result.attitude.rotation_camera)  # type: ignore[attr-defined]
         out["attitude_deg"] = float(np.degrees(err))
     if result.pose is not None:  # type: ignore[attr-defined]
         est = RigidTransform.from_dict(result.pose)  # type: ignore[attr-defined]
         out["position_mm"] = float(np.linalg.norm(est.translation - pose.translation))
         out["centre_height_mm"] = float(est.translation[2] - pose.translation[2])
     if result.grasp is not None:  # type: ignore[attr-defined]
-        g = np.asarray(result.grasp["position_mm"])  # type: ignore[attr-defined]
+        g = np.asarray(result.grasp.position)  # type: ignore[attr-defined]
         local = pose.inverse().apply(g)
         # distance of the grasp point from the part's surface (0 = on it; the middle of a tube grasp is inside)
         out["grasp_to_part_mm"] = float(abs(model.mesh.nearest.signed_distance(local[None])[0]))

@@ -105,7 +105,7 @@ def evaluate_scene(seed: int, n_objects: int, spec: EvalSpec) -> list[dict]:
         row.update({f"err_{k}": float(v) for k, v in errors.items()})
         row.update({f"t_{k}": float(v) for k, v in result.timings.items()})
         if result.ok:
-            plan = result.intermediates["plan"]
+            plan = result.intermediates.plan
             target_id = int(errors.get("target_part", 0)) or None
             out = execute(scene, plan, target_id=target_id, seed=seed)
             row.update(
@@ -113,7 +113,7 @@ def evaluate_scene(seed: int, n_objects: int, spec: EvalSpec) -> list[dict]:
                 collided=bool(out.collided_before_close),
                 picked_part=int(out.target_id),
                 pick_reason=out.reason,
-                clearance_mm=float(result.grasp["clearance_mm"]),
+                clearance_mm=float(result.grasp.clearance),
             )
         else:
             row.update(lifted=False, collided=False, picked_part=0, pick_reason="no grasp", clearance_mm=np.nan)
@@ -149,11 +149,11 @@ def clear_bin(seed: int, n_objects: int, spec: EvalSpec, *, strategy: str = "rin
         lifted = False
         row = {"attempt": k, "parts_left": len(pile.parts)}
         if result.ok:
-            out = execute(pile, result.intermediates["plan"], seed=seed + k)
+            out = execute(pile, result.intermediates.plan, seed=seed + k)
             lifted = bool(out.lifted)
             row.update(
                 lifted=lifted, collided=bool(out.collided_before_close), part=int(out.target_id),
-                clearance_mm=float(result.grasp["clearance_mm"]), reason=out.reason,
+                clearance_mm=float(result.grasp.clearance), reason=out.reason,
             )
             pile = remove_part(pile, out.target_id, outcome=out) if lifted else pile
         else:

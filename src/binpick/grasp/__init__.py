@@ -12,7 +12,6 @@ from binpick.grasp.clearance import (
     finger_footprints,
     hand_clearance,
     highest_obstacle,
-    highest_obstacle_numpy,
 )
 from binpick.grasp.configurations import Configurations, mesh_configurations, torus_configurations
 from binpick.grasp.gripper import Gripper
@@ -32,7 +31,6 @@ __all__ = [
     "finger_footprints",
     "hand_clearance",
     "highest_obstacle",
-    "highest_obstacle_numpy",
     "locate",
     "mesh_configurations",
     "model_heights",

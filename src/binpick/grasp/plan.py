@@ -73,12 +73,36 @@ class Grasp:
         return np.stack([self.position - h, self.position + h])
 
     def to_dict(self) -> dict:
+        """The grasp as ``result.json`` holds it (world mm)."""
         return {
-            "position_mm": self.position.tolist(), "approach": self.approach.tolist(),
-            "closing": self.closing.tolist(), "opening_mm": float(self.opening),
+            "position_mm": np.asarray(self.position).tolist(), "approach": np.asarray(self.approach).tolist(),
+            "closing": np.asarray(self.closing).tolist(), "opening_mm": float(self.opening),
             "clearance_mm": float(self.clearance), "strategy": self.strategy,
             "params": {k: float(v) for k, v in self.params.items()},
         }
+
+    @classmethod
+    def from_dict(cls, d: dict) -> Grasp:
+        """The grasp of :meth:`to_dict` (a ``result.json``'s ``grasp``); a missing clearance is unknown (inf).
+
+        Raises
+        ------
+        InputError
+            A key is missing or holds a value of the wrong kind.
+        """
+        try:
+            return cls(
+                np.asarray(d["position_mm"], dtype=np.float64), np.asarray(d["approach"], dtype=np.float64),
+                np.asarray(d["closing"], dtype=np.float64), float(d["opening_mm"]),
+                float(np.inf if d.get("clearance_mm") is None else d["clearance_mm"]),
+                str(d.get("strategy", "")), {str(k): float(v) for k, v in dict(d.get("params", {})).items()},
+            )
+        except (KeyError, TypeError, ValueError, AttributeError) as e:
+            msg = (
+                f"grasp dict lacks a usable {e}; it needs 'position_mm', 'approach', 'closing' and 'opening_mm' "
+                "as Grasp.to_dict() writes them"
+            )
+            raise InputError(msg) from e
 
 
 @dataclass(frozen=True)

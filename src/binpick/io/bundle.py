@@ -1,4 +1,4 @@
-"""The scene bundle on disk: ``scene.json``, the images (PNG/TIFF) and ``truth.npz`` (DESIGN.md)."""
+"""The scene bundle on disk: ``scene.json``, the images (PNG/TIFF) and ``truth.npz`` (docs/architecture.md)."""
 
 from __future__ import annotations
 

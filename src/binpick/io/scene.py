@@ -19,7 +19,7 @@ STEREO_ROLES = ("stereo/left", "stereo/right")
 
 @dataclass
 class Scene:
-    """A scene bundle in memory (DESIGN.md, "The scene bundle").
+    """A scene bundle in memory (docs/architecture.md, "The scene bundle").
 
     Attributes
     ----------

@@ -23,7 +23,7 @@ from binpick.photometric import NeedleMap
 from binpick.pipeline.calibration import Tables, calibrate_photometric, calibrate_stereo, load_tables
 from binpick.pipeline.config import Config
 from binpick.pipeline.hybrid import complete_needle_map, mask_background
-from binpick.pipeline.result import PickResult
+from binpick.pipeline.result import Attitude, Intermediates, PickResult, Target
 from binpick.prism import ElevationMap
 
 __all__ = ["height_steps", "max_part_area", "pixel_heights", "resolve_model", "run", "with_bin_walls"]
@@ -232,14 +232,7 @@ def run(
         disp, elev, timings["stereo"], timings["elevation"] = stereo_branch()
     timings["vision_branches"] = time.perf_counter() - t_start
 
-    inter: dict = {
-        "needle": needle,
-        "disparity": disp,
-        "elevation": elev,
-        "model": model,
-        "images": images,
-        "camera": cam_p,
-    }
+    inter = Intermediates(needle=needle, disparity=disp, elevation=elev, model=model, images=images, camera=cam_p)
     result = PickResult(ok=False, model=model.spec(), calibration=calib, intermediates=inter, timings=timings)
 
     say("segmentation")
@@ -251,7 +244,7 @@ def run(
     area_cap = max_part_area(model, cam_p, elev)
     regions, candidates = _targets(mask_background(needle, background), model, heights_px, area_cap, cfg)
     timings["segmentation"] = time.perf_counter() - t0
-    inter.update(regions=regions, pixel_heights=heights_px, needle_source="photometric")
+    inter.regions, inter.pixel_heights, inter.needle_source = regions, heights_px, "photometric"
 
     elev_bin = with_bin_walls(elev, scene.meta.get("bin"))
     protos = egi_mod.prototypes(model)
@@ -267,13 +260,12 @@ def run(
         tried2 = _try_targets(candidates2, needle, completed, context)
         if any(a["plan"] for a in tried2) or not tried:
             regions, candidates, tried = regions2, candidates2, tried2
-            inter.update(
-                regions=regions, needle_completed=completed, stereo_filled=filled, needle_source="photometric+stereo"
-            )
+            inter.regions, inter.needle_completed, inter.stereo_filled = regions, completed, filled
+            inter.needle_source = "photometric+stereo"
     if not candidates:
         # only now ask the paper's rule why nothing qualified
         target = segment.select_target(regions, model, heights=heights_px, max_area=area_cap)
-        inter["target"] = target
+        inter.target = target
         why = target.reason if not target else "the regions that qualify are longer than the part"
         result.reason = f"no target region: {why}"
         timings["latency"] = time.perf_counter() - t_start
@@ -281,33 +273,26 @@ def run(
     chosen = next((a for a in tried if a["plan"]), tried[0])
     timings["latency"] = time.perf_counter() - t_start
     target = chosen["target"]
-    inter.update(
-        target=target,
-        needle_target=chosen["needle"],
-        egi=chosen["egi"],
-        attitude=chosen["attitude"],
-        plan=chosen["plan"],
-        targets_tried=[a["target"].label for a in tried],
+    inter.target, inter.needle_target, inter.egi = target, chosen["needle"], chosen["egi"]
+    inter.attitude, inter.plan = chosen["attitude"], chosen["plan"]
+    inter.targets_tried = [a["target"].label for a in tried]
+    result.target = Target(
+        label=int(target.label),
+        area_px=int(target.area),
+        euler_number=int(target.euler_number),
+        centroid_uv=(float(target.centroid[0]), float(target.centroid[1])),
+        bbox=tuple(int(b) for b in target.bbox),
+        rank=tried.index(chosen) + 1,
+        tried=len(tried),
+        needle=inter.needle_source,
     )
-    result.target = {
-        "label": target.label,
-        "area_px": target.area,
-        "euler_number": target.euler_number,
-        "centroid_uv": target.centroid,
-        "bbox": target.bbox,
-        "rank": tried.index(chosen) + 1,
-        "tried": len(tried),
-        "needle": inter["needle_source"],
-    }
     attitude = chosen["attitude"]
     if attitude is not None and attitude:
-        r_world = cam_p.pose.rotation.T @ attitude.rotation
-        result.attitude = {
-            "rotation_camera": attitude.rotation,
-            "rotation_world": r_world,
-            "axis_world": r_world[:, 2],
-            "score": attitude.score,
-        }
+        result.attitude = Attitude(
+            rotation_camera=np.asarray(attitude.rotation, dtype=np.float64),
+            rotation_world=cam_p.pose.rotation.T @ attitude.rotation,
+            score=float(attitude.score),
+        )
     gp = chosen["plan"]
     if gp is not None:
         if gp.pose is not None:
@@ -318,7 +303,7 @@ def run(
         result.reason = chosen["reason"] + (f" (and on {len(tried) - 1} more target regions)" if len(tried) > 1 else "")
         return result
     result.ok = True
-    result.grasp = gp.best.to_dict()
+    result.grasp = gp.best
     return result
 
 

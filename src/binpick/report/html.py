@@ -20,6 +20,7 @@ from matplotlib.figure import Figure
 
 import binpick
 from binpick.errors import InputError
+from binpick.pipeline.result import Intermediates
 from binpick.report.figures import png_data_uri, save_png
 from binpick.report.overlay import display_image, grasp_on_image
 
@@ -143,7 +144,7 @@ def _error_row(key: str, value: Any) -> tuple[str, str]:
 # ---------------------------------------------------------------- sections
 
 
-def _summary_rows(result: Any, inter: dict) -> list[tuple[str, str]]:
+def _summary_rows(result: Any, inter: Intermediates) -> list[tuple[str, str]]:
     model = dict(result.model or {})
     kind = model.pop("kind", model.pop("name", "?"))
     params = ", ".join(f"{k.replace('_', ' ')} {_f(v, 1)}" for k, v in model.items() if isinstance(v, (int, float)))
@@ -151,10 +152,10 @@ def _summary_rows(result: Any, inter: dict) -> list[tuple[str, str]]:
     rows.append(("part model", f"{kind}" + (f" ({params} mm)" if params else "")))
     if result.target:
         t = result.target
-        rows.append(("target region", f"label {t['label']}, {t['area_px']} px, Euler number {t['euler_number']}, "
-                     f"centroid (u, v) = {_vec(t['centroid_uv'], 0)}"))
-    heights = inter.get("pixel_heights")
-    target = inter.get("target")
+        rows.append(("target region", f"label {t.label}, {t.area_px} px, Euler number {t.euler_number}, "
+                     f"centroid (u, v) = {_vec(t.centroid_uv, 0)}"))
+    heights = inter.pixel_heights
+    target = inter.target
     if heights is not None and target is not None and target:
         h = heights[target.mask]
         h = h[np.isfinite(h)]
@@ -162,15 +163,15 @@ def _summary_rows(result: Any, inter: dict) -> list[tuple[str, str]]:
             rows.append(("target surface height", f"{np.median(h):.1f} mm (median of the stereo heights over it)"))
     if result.attitude:
         a = result.attitude
-        rows.append(("attitude: part axis (world)", f"{_vec(a['axis_world'], 3)}, "
-                     f"{_tilt_deg(a['axis_world'], down=False):.1f}° from vertical"))
-        rows.append(("attitude: EGI match score", _f(a["score"], 3)))
+        rows.append(("attitude: part axis (world)", f"{_vec(a.axis_world, 3)}, "
+                     f"{_tilt_deg(a.axis_world, down=False):.1f}° from vertical"))
+        rows.append(("attitude: EGI match score", _f(a.score, 3)))
     if result.pose:
         rows.append(("part centre (world)", _vec(result.pose.get("translation"), 1, "mm")))
     if result.grasp:
         g = result.grasp
-        rows.append(("grasp", f"{g['strategy']}, clearance {_f(g['clearance_mm'], 1, 'mm')}, "
-                     f"opening {_f(g['opening_mm'], 1, 'mm')}"))
+        rows.append(("grasp", f"{g.strategy}, clearance {_f(g.clearance, 1, 'mm')}, "
+                     f"opening {_f(g.opening, 1, 'mm')}"))
     if result.candidates:
         c = result.candidates
         counts = f"{c.get('scored', 0)} legal scored, {c.get('collision_free', 0)} collision-free"
@@ -182,17 +183,17 @@ def _summary_rows(result: Any, inter: dict) -> list[tuple[str, str]]:
 
 def _grasp_rows(result: Any, plan: Any) -> list[tuple[str, str]]:
     g = result.grasp
-    if not g:
+    if g is None:
         return []
     rows = [
-        ("strategy", g["strategy"]),
-        ("position (midway between the grasp points)", _vec(g["position_mm"], 1, "mm")),
-        ("approach direction", f"{_vec(g['approach'], 3)}, {_tilt_deg(g['approach'], down=True):.1f}° from vertical"),
-        ("closing direction (gripper normal)", _vec(g["closing"], 3)),
-        ("opening (between the contacts)", _f(g["opening_mm"], 1, "mm")),
-        ("finger clearance", _f(g["clearance_mm"], 2, "mm")),
+        ("strategy", g.strategy),
+        ("position (midway between the grasp points)", _vec(g.position, 1, "mm")),
+        ("approach direction", f"{_vec(g.approach, 3)}, {_tilt_deg(g.approach, down=True):.1f}° from vertical"),
+        ("closing direction (gripper normal)", _vec(g.closing, 3)),
+        ("opening (between the contacts)", _f(g.opening, 1, "mm")),
+        ("finger clearance", _f(g.clearance, 2, "mm")),
     ]
-    p = g.get("params") or {}
+    p = g.params
     if "alpha" in p:
         alpha, beta = np.degrees(p["alpha"]) % 360, np.degrees(p.get("beta", 0.0))
         rows.append(("legal configuration", f"α = {alpha:.1f}°, β = {beta:.1f}°, class {int(p.get('grasp_class', 2))}"))
@@ -205,19 +206,19 @@ def _grasp_rows(result: Any, plan: Any) -> list[tuple[str, str]]:
     return rows
 
 
-def _attitude_rows(result: Any, inter: dict) -> list[tuple[str, str]]:
+def _attitude_rows(result: Any, inter: Intermediates) -> list[tuple[str, str]]:
     rows = []
-    egi = inter.get("egi")
+    egi = inter.egi
     if egi is not None and egi:
         rows.append(("EGI samples", f"{egi.n_samples} pixels over the target"))
         rows.append(("height of the mass centre (apparent / actual area)", _f(egi.height, 3)))
     if result.attitude:
         a = result.attitude
-        r = np.asarray(a["rotation_camera"], dtype=np.float64)
+        r = np.asarray(a.rotation_camera, dtype=np.float64)
         rows.append(("object-to-camera rotation", "<br>".join(html.escape(_vec(row, 3)) for row in r)))
-        rows.append(("part axis in the world", _vec(a["axis_world"], 3)))
-        rows.append(("match score", _f(a["score"], 3)))
-    att = inter.get("attitude")
+        rows.append(("part axis in the world", _vec(a.axis_world, 3)))
+        rows.append(("match score", _f(a.score, 3)))
+    att = inter.attitude
     if att is not None and not att:
         rows.append(("no attitude", html.escape(att.reason)))
     return rows
@@ -225,11 +226,11 @@ def _attitude_rows(result: Any, inter: dict) -> list[tuple[str, str]]:
 
 def _build_sections(result: Any, figs: _Figures, scene: Any, errors: dict) -> list[_Section]:
     inter = result.intermediates
-    images = inter.get("images")
-    needle = inter.get("needle")
-    regions, target = inter.get("regions"), inter.get("target")
-    egi, plan, elev, disp = inter.get("egi"), inter.get("plan"), inter.get("elevation"), inter.get("disparity")
-    camera = inter.get("camera")
+    images = inter.images
+    needle = inter.needle
+    regions, target = inter.regions, inter.target
+    egi, plan, elev, disp = inter.egi, inter.plan, inter.elevation, inter.disparity
+    camera = inter.camera
     sections: list[_Section] = []
     grey = None if images is None else display_image(images)
 
@@ -280,7 +281,7 @@ def _build_sections(result: Any, figs: _Figures, scene: Any, errors: dict) -> li
             "region_map", "Region map and target",
             "Each region in its own colour with its label and Euler number; the target region outlined in red.",
             lambda: _region_map(regions, target)))
-    needle_t = inter.get("needle_target")
+    needle_t = inter.needle_target
     if needle_t is not None and target is not None and target:
         s.figures.append(figs.draw(
             "detailed_needles", "Detailed needle diagram over the target (Fig. 8)",
@@ -291,8 +292,8 @@ def _build_sections(result: Any, figs: _Figures, scene: Any, errors: dict) -> li
         s.note = f"No target region: {target.reason}"
     elif regions is None:
         s.note = "Not reached."
-    elif inter.get("stereo_filled") is not None:
-        n = int(inter["stereo_filled"].sum())
+    elif inter.stereo_filled is not None:
+        n = int(inter.stereo_filled.sum())
         s.note = (f"The needle map alone gave no pickable target, so its {n} unsolved pixels (shadows, saturated "
                   "or impossible triples) took the normals of the stereo surface, and the regions here are those "
                   "of the completed map.")
@@ -634,7 +635,7 @@ def _pick_section(outcome: Any, figs: _Figures, result: Any) -> _Section:
     s = _Section("pick", "8. The pick, executed in simulation",
                  "The chosen grasp carried out by a parallel-jaw hand in MuJoCo: approach along the planned "
                  "direction, close, lift 100 mm, hold 1 s — as the PUMA arm did in the paper.")
-    plan = result.intermediates.get("plan")
+    plan = result.intermediates.plan
     s.figures.append(figs.draw(
         "pick", "Pickup motion (Fig. 16)",
         "“Pickup motion by the PUMA arm” (Fig. 16), here the simulated hand at the end of each phase.",

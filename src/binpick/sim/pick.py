@@ -275,25 +275,9 @@ def _unit(v: ArrayLike, name: str) -> NDArray[np.float64]:
     return a
 
 
-def _grasp_from_dict(d: dict) -> Grasp:
-    """A :class:`Grasp` from its :meth:`Grasp.to_dict` (what ``PickResult.grasp`` holds)."""
-    try:
-        return Grasp(
-            np.asarray(d["position_mm"], dtype=np.float64), np.asarray(d["approach"], dtype=np.float64),
-            np.asarray(d["closing"], dtype=np.float64), float(d["opening_mm"]),
-            float(d.get("clearance_mm", np.inf)), str(d.get("strategy", "")), dict(d.get("params", {})),
-        )
-    except (KeyError, TypeError, ValueError) as e:
-        msg = (
-            f"grasp dict lacks a usable {e}; it needs 'position_mm', 'approach', 'closing' and 'opening_mm' "
-            "as Grasp.to_dict() writes them"
-        )
-        raise InputError(msg) from e
-
-
 def _check_grasp(grasp: Grasp | GraspPlan | dict, gripper: Gripper | None) -> tuple[Grasp, Gripper]:
     if isinstance(grasp, dict):
-        grasp = _grasp_from_dict(grasp)
+        grasp = Grasp.from_dict(grasp)
     if isinstance(grasp, GraspPlan):
         if grasp.best is None:
             msg = f"the grasp plan holds no grasp ({grasp.reason or 'no reason given'}); there is nothing to execute"
@@ -525,8 +509,8 @@ def execute(
         A scene with ground-truth ``parts`` and ``meta['bin']``, or a pile. Poses are object-to-world,
         mm.
     grasp : Grasp, GraspPlan or dict
-        World frame, mm; a plan's ``best`` grasp (and its gripper, when ``gripper`` is not given), or
-        :meth:`Grasp.to_dict` as a pipeline result's ``grasp`` holds it.
+        World frame, mm: a pipeline result's ``grasp``, or a plan's ``best`` grasp (and its gripper, when
+        ``gripper`` is not given); a dict is read by :meth:`Grasp.from_dict` (``result.json``'s ``grasp``).
     target_id : int, optional
         The part being picked, 1-based (the scene's part ``id``, or ``k + 1`` for a pile's k-th part).
         Default: the part whose surface is nearest ``grasp.position``.

@@ -1,5 +1,5 @@
 """Simulated scenes: a settled pile, rendered for photometric and PRISM stereo, with calibration sets
-and ground truth (the scene bundle of DESIGN.md)."""
+and ground truth (the scene bundle of docs/architecture.md)."""
 
 from __future__ import annotations
 
