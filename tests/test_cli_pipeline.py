@@ -69,4 +69,8 @@ def test_config_print_and_bad_option(tmp_path):
     r = _cli("config", "--print")
     assert r.returncode == 0 and "[grasp]" in r.stdout and 'strategy = "auto"' in r.stdout
     r = _cli("run", str(tmp_path), "--grasp.strategy", "grab")
-    assert r.returncode == 2 and "grasp.strategy must be one of" in r.stderr
+    assert r.returncode == 2 and "--grasp.strategy: invalid choice: 'grab'" in r.stderr
+    bad = tmp_path / "bad.toml"
+    bad.write_text('[grasp]\nstrategy = "grab"\n')
+    r = _cli("run", str(tmp_path), "--config", str(bad))
+    assert r.returncode == 2 and "grasp.strategy must be one of" in r.stderr.strip().splitlines()[-1]
