@@ -47,6 +47,9 @@ def n_images(n_plates: int = 6) -> int:
     return 6 + 3 + 2 + 2 * n_plates
 
 
+BOARD_IMAGES = 15 + 2 * 15 + 3 + 15  # binpick.sim.boards.BoardSettings' default views
+
+
 def add_parser(sub: argparse._SubParsersAction) -> None:
     p = sub.add_parser(
         "sim",
@@ -55,12 +58,18 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
         "calibration sets (Mitsuba 3), and write a bundle with ground truth.",
         epilog="examples:\n  binpick sim --out scene0\n"
         "  binpick sim --seed 4 --objects 15 --model torus,cylinder --out mix4\n"
-        "  binpick sim --width 160 --height 120 --spp 8 --out small",
+        "  binpick sim --width 160 --height 120 --spp 8 --out small\n"
+        "  binpick sim --boards --out cell0           with board sets for camera and hand-eye calibration",
         formatter_class=argparse.RawDescriptionHelpFormatter,
     )
     add_rig_arguments(p)
     p.add_argument("--out", required=True, type=Path, help="bundle folder to write")
     p.add_argument("--force", action="store_true", help="replace --out if it exists")
+    p.add_argument(
+        "--boards",
+        action="store_true",
+        help="also render ChArUco board sets for 'binpick calibrate cameras' and 'calibrate hand-eye'",
+    )
     p.set_defaults(func=run)
 
 
@@ -73,9 +82,10 @@ def run(args: argparse.Namespace) -> int:
         msg = f"{args.out} already exists; choose another --out or add --force"
         raise BundleError(msg)
     t0 = time.perf_counter()
-    tick, close = bar(n_images(), "rendering")
+    boards = getattr(args, "boards", False)
+    tick, close = bar(n_images() + (BOARD_IMAGES if boards else 0), "rendering")
     try:
-        scene = make_scene(args.seed, args.objects, models(args), progress=tick, **rig_kwargs(args))
+        scene = make_scene(args.seed, args.objects, models(args), progress=tick, boards=boards, **rig_kwargs(args))
     finally:
         close()
     save_bundle(scene, args.out, overwrite=args.force)

@@ -18,7 +18,7 @@ import trimesh
 
 from binpick.geometry.camera import Camera
 
-__all__ = ["PlyCache", "Surface", "camera_to_world_matrix", "render", "write_ply"]
+__all__ = ["PlyCache", "Surface", "camera_to_world_matrix", "render", "render_camera", "write_ply"]
 
 _LLVM_CANDIDATES = ("/usr/lib/x86_64-linux-gnu/libLLVM-19.so", "/usr/lib/llvm-19/lib/libLLVM-19.so")
 
@@ -58,8 +58,10 @@ class Surface:
 
     Attributes
     ----------
-    ply : Path
-        Mesh file in the object frame (mm), with vertex normals when ``smooth``.
+    ply : Path or None
+        Mesh file in the object frame (mm), with vertex normals when ``smooth``; None for the square
+        ``[-1, 1]²`` in the object's xy plane (Mitsuba's ``rectangle``, texture coordinates
+        ``((x + 1) / 2, (y + 1) / 2)`` with ``v`` running down the texture's rows).
     to_world : (4, 4) ndarray
         Object-to-world transform, mm.
     albedo : float
@@ -69,14 +71,18 @@ class Surface:
     roughness : float
     smooth : bool
         Interpolate vertex normals (curved parts); False shades flat faces (boxes, meshes).
+    texture : (h, w) ndarray or None
+        Albedo per texel in [0, 1], replacing ``albedo`` (a printed calibration board); a textured
+        surface is Lambertian and reflects on both sides.
     """
 
-    ply: Path
+    ply: Path | None
     to_world: np.ndarray
     albedo: float
     glossy: bool = False
     roughness: float = 0.12
     smooth: bool = True
+    texture: np.ndarray | None = None
 
 
 def write_ply(mesh: trimesh.Trimesh, path: Path, *, normals: bool) -> Path:
@@ -133,6 +139,11 @@ def _sensor(cam: Camera, spp: int, seed: int) -> dict:
 
 
 def _bsdf(s: Surface) -> dict:
+    if s.texture is not None:
+        mi = _mi()
+        tex = mi.Bitmap(np.ascontiguousarray(s.texture, dtype=np.float32))  # one channel: grey albedo
+        bitmap = {"type": "bitmap", "bitmap": tex, "raw": True, "filter_type": "bilinear"}
+        return {"type": "twosided", "bsdf": {"type": "diffuse", "reflectance": bitmap}}
     rgb = {"type": "rgb", "value": [s.albedo] * 3}
     if s.glossy:
         return {
@@ -183,11 +194,15 @@ def render(
         "sensor": _sensor(camera, spp, seed),
     }
     for k, s in enumerate(surfaces):
+        to_world = mi.ScalarTransform4f(np.asarray(s.to_world).tolist())
+        if s.ply is None:
+            scene[f"shape{k}"] = {"type": "rectangle", "to_world": to_world, "bsdf": _bsdf(s)}
+            continue
         scene[f"shape{k}"] = {
             "type": "ply",
             "filename": str(s.ply),
             "face_normals": not s.smooth,
-            "to_world": mi.ScalarTransform4f(np.asarray(s.to_world).tolist()),
+            "to_world": to_world,
             "bsdf": _bsdf(s),
         }
     for k, d in enumerate(np.zeros((0, 3)) if lights is None else lights):
@@ -209,6 +224,23 @@ def render(
         }
     img = np.array(mi.render(mi.load_dict(scene), seed=int(seed)), dtype=np.float32)
     return img[..., 0] if img.ndim == 3 else img
+
+
+def render_camera(camera: Camera, surfaces: Sequence[Surface], **kw) -> np.ndarray:
+    """:func:`render` through ``camera``'s lens: a distorted lens is rendered as a wider pinhole image,
+    then remapped (OpenCV's ``remap``, bilinear)."""
+    if not camera.has_distortion:
+        return render(camera, surfaces, **kw)
+    import cv2
+
+    xy = camera.pixel_rays(camera.pixel_grid().reshape(-1, 2))[:, :2]
+    half_w = int(np.ceil(np.abs(xy[:, 0]).max() * camera.fx)) + 2
+    half_h = int(np.ceil(np.abs(xy[:, 1]).max() * camera.fy)) + 2
+    wide = Camera(2 * half_w + 1, 2 * half_h + 1, camera.fx, camera.fy, half_w, half_h, camera.pose)
+    img = render(wide, surfaces, **kw)
+    mx = (xy[:, 0] * camera.fx + half_w).reshape(camera.height, camera.width).astype(np.float32)
+    my = (xy[:, 1] * camera.fy + half_h).reshape(camera.height, camera.width).astype(np.float32)
+    return cv2.remap(img, mx, my, cv2.INTER_LINEAR, borderMode=cv2.BORDER_CONSTANT, borderValue=0)
 
 
 class PlyCache:

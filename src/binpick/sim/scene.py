@@ -12,7 +12,7 @@ import numpy as np
 from binpick.geometry.camera import Camera
 from binpick.io.scene import Scene
 from binpick.objects import PartModel
-from binpick.sim.mitsuba_scene import PlyCache, Surface, render
+from binpick.sim.mitsuba_scene import PlyCache, Surface, render, render_camera
 from binpick.sim.pile import Pile, make_pile
 from binpick.sim.rig import RigSettings, light_directions, photometric_camera, projector_pose, stereo_cameras
 from binpick.sim.sensor import expose
@@ -33,19 +33,7 @@ def _smooth(model: PartModel) -> bool:
 
 
 def _render_camera(cam: Camera, surfaces: Sequence[Surface], **kw) -> np.ndarray:
-    """Render through ``cam``; a distorted lens is rendered as a wider pinhole image, then remapped."""
-    if not cam.has_distortion:
-        return render(cam, surfaces, **kw)
-    import cv2
-
-    xy = cam.pixel_rays(cam.pixel_grid().reshape(-1, 2))[:, :2]
-    half_w = int(np.ceil(np.abs(xy[:, 0]).max() * cam.fx)) + 2
-    half_h = int(np.ceil(np.abs(xy[:, 1]).max() * cam.fy)) + 2
-    wide = Camera(2 * half_w + 1, 2 * half_h + 1, cam.fx, cam.fy, half_w, half_h, cam.pose)
-    img = render(wide, surfaces, **kw)
-    mx = (xy[:, 0] * cam.fx + half_w).reshape(cam.height, cam.width).astype(np.float32)
-    my = (xy[:, 1] * cam.fy + half_h).reshape(cam.height, cam.width).astype(np.float32)
-    return cv2.remap(img, mx, my, cv2.INTER_LINEAR, borderMode=cv2.BORDER_CONSTANT, borderValue=0)
+    return render_camera(cam, surfaces, **kw)
 
 
 def _texture(s: RigSettings, seed: int) -> np.ndarray:
@@ -61,6 +49,7 @@ def render_pile(
     progress: Progress | None = None,
     calibration: bool = True,
     interreflection: bool = True,
+    boards: bool = False,
 ) -> Scene:
     """Render a settled pile into a complete scene bundle.
 
@@ -82,6 +71,9 @@ def render_pile(
     interreflection : bool
         Also render the direct-only images behind the interreflection truth (off for evaluation runs
         that do not score it).
+    boards : bool
+        Also render the ChArUco board sets for camera and hand-eye calibration in the empty bin
+        (:func:`binpick.sim.boards.add_board_sets`).
 
     Returns
     -------
@@ -227,6 +219,12 @@ def render_pile(
                     scene.add_image(f"calibration/stereo/{k}/{name}", dig(img, white_s), f"stereo/{name}")
                     tick(f"calibration/stereo/{k}/{name}")
             scene.calibration["stereo"] = {"object": "plate", "heights": heights}
+
+        if boards:
+            from binpick.sim.boards import add_board_sets
+
+            bin_surfaces = surfaces[: len(bin_meshes(pile.bin))]
+            truth.update(add_board_sets(scene, s, background=bin_surfaces, seed=seed, progress=tick))
     finally:
         plys.close()
 
@@ -308,6 +306,7 @@ def make_scene(
     progress: Progress | None = None,
     calibration: bool = True,
     interreflection: bool = True,
+    boards: bool = False,
     **rig: object,
 ) -> Scene:
     """A pile of ``n_objects`` parts, settled in MuJoCo and rendered with Mitsuba 3, with ground truth.
@@ -321,7 +320,7 @@ def make_scene(
         ``'torus'`` (default, the paper's doughnut), ``'cylinder'``, ``'box'``, a mesh path, or a mix.
     settings : RigSettings, optional
     progress : callable, optional
-    calibration, interreflection : bool
+    calibration, interreflection, boards : bool
         As in :func:`render_pile`.
     **rig
         Overrides of :class:`RigSettings` fields (``width=160, height=120, spp=8``).
@@ -342,4 +341,6 @@ def make_scene(
         d.update(rig)
         s = RigSettings.from_dict(d)
     pile = make_pile(n_objects, model, seed=seed)
-    return render_pile(pile, s, seed=seed, progress=progress, calibration=calibration, interreflection=interreflection)
+    return render_pile(
+        pile, s, seed=seed, progress=progress, calibration=calibration, interreflection=interreflection, boards=boards
+    )

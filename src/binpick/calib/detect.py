@@ -1,0 +1,90 @@
+"""Finding a ChArUco board's corners in an image (OpenCV's ``CharucoDetector``)."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+
+from binpick._validate import as_image
+from binpick.calib.board import ChArUcoBoard
+
+__all__ = ["Detection", "detect_board", "to_uint8"]
+
+
+@dataclass(frozen=True)
+class Detection:
+    """The board corners found in one image.
+
+    Attributes
+    ----------
+    ids : (N,) int ndarray
+        Corner ids (rows of :meth:`ChArUcoBoard.corners`).
+    uv : (N, 2) float ndarray
+        Their pixel positions ``(u, v)``, sub-pixel.
+    object_points : (N, 3) float ndarray
+        The same corners in the board frame, mm.
+    image_size : (int, int)
+        ``(width, height)`` of the image.
+    """
+
+    ids: NDArray[np.int32]
+    uv: NDArray[np.float64]
+    object_points: NDArray[np.float64]
+    image_size: tuple[int, int]
+
+    def __len__(self) -> int:
+        return len(self.ids)
+
+    def subset(self, keep: NDArray[np.bool_]) -> Detection:
+        """The detection cut to the corners where ``keep`` is True."""
+        return Detection(self.ids[keep], self.uv[keep], self.object_points[keep], self.image_size)
+
+    def common(self, other: Detection) -> tuple[Detection, Detection]:
+        """Both detections cut to the corners they share, in the same order."""
+        shared, ia, ib = np.intersect1d(self.ids, other.ids, return_indices=True)
+        return (
+            Detection(shared.astype(np.int32), self.uv[ia], self.object_points[ia], self.image_size),
+            Detection(shared.astype(np.int32), other.uv[ib], other.object_points[ib], other.image_size),
+        )
+
+
+def to_uint8(image: ArrayLike) -> NDArray[np.uint8]:
+    """An image of any depth stretched to 8 bits (its 99.5th percentile to 255), as the detector takes it."""
+    a = as_image(image)
+    top = float(np.percentile(a, 99.5))
+    if top <= 0:
+        return np.zeros(a.shape, dtype=np.uint8)
+    return np.clip(a * (255.0 / top), 0, 255).round().astype(np.uint8)
+
+
+def detect_board(image: ArrayLike, board: ChArUcoBoard) -> Detection:
+    """The board's inner corners seen in ``image``.
+
+    Parameters
+    ----------
+    image : (H, W) array_like
+        Any integer or float dtype (linear 16-bit sensor images included).
+    board : ChArUcoBoard
+
+    Returns
+    -------
+    Detection
+        Possibly empty (``len(d) == 0``) when the board is not found.
+    """
+    import cv2
+
+    im = to_uint8(image)
+    b = board.opencv()
+    params = cv2.aruco.CharucoParameters()
+    params.minMarkers = 2  # a corner counts when both its neighbouring markers are seen
+    corners, ids, _, _ = cv2.aruco.CharucoDetector(b, params).detectBoard(im)
+    size = (int(im.shape[1]), int(im.shape[0]))
+    if ids is None or len(ids) == 0:
+        return Detection(np.zeros(0, np.int32), np.zeros((0, 2)), np.zeros((0, 3)), size)
+    ids = ids.ravel().astype(np.int32)
+    order = np.argsort(ids)
+    ids = ids[order]
+    uv = corners.reshape(-1, 2).astype(np.float64)[order]
+    return Detection(ids, uv, board.corners()[ids], size)
