@@ -8,7 +8,7 @@ from binpick.calib.detect import Detection, detect_board
 from binpick.calib.handeye import HandEye, check_rotation_variety, solve_hand_eye
 from binpick.calib.intrinsics import CameraCalibration, calibrate_intrinsics
 from binpick.calib.stereo import StereoCalibration, calibrate_pair
-from binpick.calib.world import board_pose, camera_world_pose
+from binpick.calib.world import board_pose, camera_world_pose, rig_world_pose
 
 __all__ = [
     "DICTIONARIES",
@@ -23,5 +23,6 @@ __all__ = [
     "camera_world_pose",
     "check_rotation_variety",
     "detect_board",
+    "rig_world_pose",
     "solve_hand_eye",
 ]

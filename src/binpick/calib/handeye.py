@@ -3,8 +3,15 @@ robot's flange holds, and the flange poses the controller reports.
 
 Per view ``i`` the board corners ``X`` (board frame) are seen at ``C_i = cam_from_base · base_from_flange_i
 · flange_from_board · X``, with ``cam_from_base`` and ``flange_from_board`` fixed and unknown. OpenCV's
-``calibrateRobotWorldHandEye`` (Shah's closed form) solves ``A_i X = Z B_i`` for both; with the corners
-given, a Levenberg-Marquardt pass (scipy ``least_squares``) then minimises their reprojection error.
+``calibrateRobotWorldHandEye`` (Shah's closed form) solves ``A_i X = Z B_i`` for both.
+
+Notes
+-----
+A Levenberg-Marquardt pass minimising the corners' reprojection error with the flange poses held
+exact came out worse than the closed form on synthetic views with the controller's noise (0.1 mm,
+0.01°): over 10 seeds of 15 views, 0.75 mm / 0.072° mean camera-from-base error against 0.47 mm /
+0.028°, since a flange error of 0.1 mm moves a board 700 mm away by more pixels than the corner noise.
+The reprojection error is reported, not minimised.
 """
 
 from __future__ import annotations
@@ -14,7 +21,6 @@ from dataclasses import dataclass
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
-from scipy.optimize import least_squares
 from scipy.spatial.transform import Rotation
 
 from binpick.calib.detect import Detection
@@ -42,7 +48,7 @@ class HandEye:
         RMS reprojection error of every corner under the solution (NaN without corners).
     views : list of str
     method : str
-        ``'shah'`` or ``'shah+lm'``.
+        ``'shah'``.
     """
 
     cam_from_base: NDArray[np.float64]
@@ -52,13 +58,6 @@ class HandEye:
     rms_px: float
     views: list[str]
     method: str
-
-
-def _matrix(rotvec: ArrayLike, t: ArrayLike) -> NDArray[np.float64]:
-    m = np.eye(4)
-    m[:3, :3] = Rotation.from_rotvec(np.asarray(rotvec, dtype=np.float64)).as_matrix()
-    m[:3, 3] = np.asarray(t, dtype=np.float64).ravel()
-    return m
 
 
 def check_rotation_variety(base_from_flange: Sequence[ArrayLike], views: Sequence[str]) -> None:
@@ -108,7 +107,8 @@ def solve_hand_eye(
     views : sequence of str, optional
         View names for messages (default ``view0``, ``view1``, ...).
     detections : sequence of Detection, optional
-        The corners of each view; with ``K`` (and ``distortion``), the closed form is refined on them.
+        The corners of each view; with ``K`` (and ``distortion``), the solution's reprojection error is
+        reported on them.
     K, distortion : array_like, optional
         The camera's intrinsics.
 
@@ -154,57 +154,34 @@ def solve_hand_eye(
     p_from_g = np.eye(4)
     p_from_g[:3, :3], p_from_g[:3, 3] = r_pg, np.asarray(t_pg).ravel()
     flange_from_board = np.linalg.inv(p_from_g)
-    method = "shah"
     rms = float("nan")
     if detections is not None and K is not None:
-        cam_from_base, flange_from_board, rms = _refine(
-            cam_from_base, flange_from_board, b, detections, np.asarray(K, dtype=np.float64), distortion
-        )
-        method = "shah+lm"
+        rms = _reprojection_rms(cam_from_base, flange_from_board, b, detections, np.asarray(K, np.float64), distortion)
     pos, rot = [], []
     for ai, bi in zip(a, b, strict=True):
         pred = cam_from_base @ bi @ flange_from_board
         d = np.linalg.inv(ai) @ pred
         pos.append(np.linalg.norm(pred[:3, 3] - ai[:3, 3]))
         rot.append(np.degrees(np.linalg.norm(Rotation.from_matrix(d[:3, :3]).as_rotvec())))
-    return HandEye(cam_from_base, flange_from_board, np.array(pos), np.array(rot), rms, names, method)
+    return HandEye(cam_from_base, flange_from_board, np.array(pos), np.array(rot), rms, names, "shah")
 
 
-def _refine(
+def _reprojection_rms(
     cam_from_base: NDArray[np.float64],
     flange_from_board: NDArray[np.float64],
     base_from_flange: list[NDArray[np.float64]],
     detections: Sequence[Detection],
     K: NDArray[np.float64],
     distortion: ArrayLike | None,
-) -> tuple[NDArray[np.float64], NDArray[np.float64], float]:
-    """Both transforms refined to minimise the corners' reprojection error over every view."""
+) -> float:
+    """RMS distance (px) between the corners found and where the solution and the flange poses put them."""
     import cv2
 
     dist = np.zeros(5) if distortion is None else np.asarray(distortion, dtype=np.float64)
-
-    def unpack(x: NDArray[np.float64]) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
-        return _matrix(x[0:3], x[3:6]), _matrix(x[6:9], x[9:12])
-
-    def residuals(x: NDArray[np.float64]) -> NDArray[np.float64]:
-        cb, fb = unpack(x)
-        out = []
-        for bf, det in zip(base_from_flange, detections, strict=True):
-            m = cb @ bf @ fb
-            rvec = cv2.Rodrigues(m[:3, :3])[0]
-            proj, _ = cv2.projectPoints(det.object_points, rvec, m[:3, 3], K, dist)
-            out.append((proj.reshape(-1, 2) - det.uv).ravel())
-        return np.concatenate(out)
-
-    x0 = np.concatenate(
-        [
-            Rotation.from_matrix(cam_from_base[:3, :3]).as_rotvec(),
-            cam_from_base[:3, 3],
-            Rotation.from_matrix(flange_from_board[:3, :3]).as_rotvec(),
-            flange_from_board[:3, 3],
-        ]
-    )
-    sol = least_squares(residuals, x0, method="lm", x_scale="jac")
-    cb, fb = unpack(sol.x)
-    r = sol.fun.reshape(-1, 2)
-    return cb, fb, float(np.sqrt(np.mean(np.sum(r * r, axis=1))))
+    out = []
+    for bf, det in zip(base_from_flange, detections, strict=True):
+        m = cam_from_base @ bf @ flange_from_board
+        proj, _ = cv2.projectPoints(det.object_points, cv2.Rodrigues(m[:3, :3])[0], m[:3, 3], K, dist)
+        out.append(proj.reshape(-1, 2) - det.uv)
+    r = np.concatenate(out)
+    return float(np.sqrt(np.mean(np.sum(r * r, axis=1))))

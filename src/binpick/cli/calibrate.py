@@ -116,10 +116,16 @@ def _cameras(args: argparse.Namespace, scene) -> int:
             if isinstance(e, dict):
                 print(
                     f"    {name}: focal {e['focal_pct']:.3f} %, principal point {e['principal_px']:.2f} px, "
-                    f"world pose {e['position_mm']:.2f} mm / {e['rotation_deg']:.3f} deg"
+                    f"world pose {e['position_mm']:.2f} mm / {e['rotation_deg']:.3f} deg, "
+                    f"floor points {e['floor_mm']:.2f} mm"
                 )
         if "baseline_mm" in err:
             print(f"    stereo baseline {err['baseline_mm']:.3f} mm")
         if "base_position_mm" in err:
             print(f"    robot base {err['base_position_mm']:.2f} mm / {err['base_rotation_deg']:.3f} deg")
+        if "camera_in_base_mm" in err:
+            print(
+                f"    {doc['robot']['camera']} camera in the base frame {err['camera_in_base_mm']:.2f} mm / "
+                f"{err['camera_in_base_deg']:.3f} deg"
+            )
     return 0

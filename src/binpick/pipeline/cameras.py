@@ -31,6 +31,7 @@ from binpick.calib import (
     calibrate_pair,
     camera_world_pose,
     detect_board,
+    rig_world_pose,
     solve_hand_eye,
 )
 from binpick.errors import BundleError, CalibrationError
@@ -108,7 +109,7 @@ def calibrate_cameras(scene: Scene) -> dict:
         "stereo/right": _roles(scene, r"calibration/board/stereo/(\d+)/right"),
     }
     dets = {cam: _detect(scene, roles, board) for cam, roles in sets.items()}
-    cals, cams = {}, {}
+    cals, cams, floors = {}, {}, {}
     for name in CAMERAS:
         if not sets[name]:
             continue
@@ -131,6 +132,7 @@ def calibrate_cameras(scene: Scene) -> dict:
             cal.distortion,
         )
         cals[name] = cal
+        floors[name] = det
         cams[name] = {**cam.to_dict(), "rms_px": cal.rms_px, "views": len(cal.views), "world_rms_px": wrms}
     if not cams:
         msg = "the bundle's board set has no calibration/board/<camera>/<k> images"
@@ -155,6 +157,17 @@ def calibrate_cameras(scene: Scene) -> dict:
             "rms_px": st.rms_px,
             "views": len(st.views),
         }
+        # the pair's world poses fitted together, the pair's extrinsics held: two directions fix the tilt
+        pair = ("stereo/left", "stereo/right")
+        poses, rms = rig_world_pose(
+            {n: floors[n] for n in pair},
+            {n: (cals[n].K, cals[n].distortion) for n in pair},
+            {"stereo/left": np.eye(4), "stereo/right": st.right_from_left},
+            world_from_board,
+        )
+        for n in pair:
+            cams[n]["pose"] = RigidTransform.from_matrix(poses[n]).to_dict()
+            cams[n]["world_rms_px"] = rms
     return out
 
 
@@ -279,9 +292,12 @@ def calibration_errors(truth: dict[str, Camera], calibration: dict, *, truth_arr
     -------
     dict
         Per camera: ``focal_pct`` (worst of fx, fy), ``principal_px`` (distance), ``rms_px``,
-        ``position_mm`` (optical centre in the world) and ``rotation_deg``; ``baseline_mm`` (error of
+        ``position_mm`` (optical centre in the world), ``rotation_deg``, and ``floor_mm`` (the worst
+        error, over a grid on the bin floor, of a floor point found from the pixel where the true camera
+        sees it); ``baseline_mm`` (error of
         the stereo baseline); with ``truth_arrays`` (``truth.npz``) holding the robot's truth,
-        ``base_position_mm`` and ``base_rotation_deg``.
+        ``base_position_mm`` and ``base_rotation_deg``, and ``camera_in_base_mm`` and
+        ``camera_in_base_deg`` (the hand-eye camera's pose in the robot base frame).
     """
     out: dict = {}
     for name, d in calibration.get("cameras", {}).items():
@@ -289,12 +305,18 @@ def calibration_errors(truth: dict[str, Camera], calibration: dict, *, truth_arr
             continue
         t, c = truth[name], Camera.from_dict(d)
         r = c.pose.rotation @ t.pose.rotation.T
+        # floor points where the true camera sees them, found again through the calibrated camera
+        g = np.stack(np.meshgrid(np.linspace(-180, 180, 7), np.linspace(-130, 130, 5)), -1).reshape(-1, 2)
+        floor = np.column_stack([g, np.zeros(len(g))])
+        rays = c.pose.inverse().apply_vectors(c.pixel_rays(t.project(floor)))
+        found = c.center + rays * (-c.center[2] / rays[:, 2])[:, None]
         out[name] = {
             "focal_pct": 100 * max(abs(c.fx / t.fx - 1), abs(c.fy / t.fy - 1)),
             "principal_px": float(np.hypot(c.cx - t.cx, c.cy - t.cy)),
             "rms_px": float(d.get("rms_px", np.nan)),
             "position_mm": float(np.linalg.norm(c.center - t.center)),
             "rotation_deg": float(np.degrees(rotation_angle(r))),
+            "floor_mm": float(np.linalg.norm(found - floor, axis=1).max()),
         }
     st = calibration.get("stereo")
     if st and "stereo/left" in truth and "stereo/right" in truth:
@@ -306,4 +328,12 @@ def calibration_errors(truth: dict[str, Camera], calibration: dict, *, truth_arr
         c = np.asarray(rob["world_from_base"])
         out["base_position_mm"] = float(np.linalg.norm(c[:3, 3] - t[:3, 3]))
         out["base_rotation_deg"] = float(np.degrees(rotation_angle(c[:3, :3] @ t[:3, :3].T)))
+        name = rob.get("camera", "photometric")
+        if name in truth and name in calibration.get("cameras", {}):
+            # the camera in the robot's base frame: what a pick seen by that camera depends on (its world
+            # pose's error cancels: the base's world pose was found through it)
+            est = np.linalg.inv(c) @ Camera.from_dict(calibration["cameras"][name]).pose.inverse().matrix()
+            true = np.linalg.inv(t) @ truth[name].pose.inverse().matrix()
+            out["camera_in_base_mm"] = float(np.linalg.norm(est[:3, 3] - true[:3, 3]))
+            out["camera_in_base_deg"] = float(np.degrees(rotation_angle(est[:3, :3] @ true[:3, :3].T)))
     return out

@@ -13,7 +13,7 @@ Image roles a board set adds to a scene (DESIGN.md's bundle):
 from __future__ import annotations
 
 from collections.abc import Callable, Sequence
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 
 import numpy as np
 from numpy.typing import NDArray
@@ -25,7 +25,7 @@ from binpick.geometry.camera import Camera
 from binpick.geometry.poses import pose_matrix
 from binpick.io.scene import Scene
 from binpick.sim.mitsuba_scene import Surface, render_camera
-from binpick.sim.rig import RigSettings, light_directions
+from binpick.sim.rig import RigSettings
 from binpick.sim.sensor import expose
 
 __all__ = [
@@ -38,7 +38,9 @@ __all__ = [
 ]
 
 BOARD_WHITE, BOARD_BLACK = 0.8, 0.04  # albedos of the print's paper and ink
-BOARD_WHITE_LEVEL = 2.5  # radiance at 90 % of the sensor's range: the three lights on a white board stay below it
+BOARD_WHITE_LEVEL = 1.0  # radiance at 90 % of the sensor's range: the print's white, lit face on, stays below it
+# the cell's ceiling light while calibrating: straight down, so the bin's walls shade none of its floor
+CEILING_LIGHT = np.array([[0.0, 0.0, 1.0]])
 
 
 @dataclass(frozen=True)
@@ -225,7 +227,8 @@ def add_board_sets(
     scene : Scene
         Holds the cameras ``'photometric'``, ``'stereo/left'``, ``'stereo/right'``.
     rig : RigSettings
-        The lights and the sensor.
+        The sensor. The board is lit by :data:`CEILING_LIGHT`, not the photometric lights (which are
+        off while calibrating: each would add wall shadows across the floor board).
     settings : BoardSettings, optional
     background : sequence of Surface
         What else is in the cell (the empty bin).
@@ -245,7 +248,7 @@ def add_board_sets(
     tick = progress or (lambda _label: None)
     rng = np.random.default_rng([seed, 33])
     noise_rng = np.random.default_rng([seed, 34]) if rig.noise else None
-    lights = light_directions(rig)
+    lights = CEILING_LIGHT
     cam_p, left, right = (scene.cameras[k] for k in ("photometric", "stereo/left", "stereo/right"))
     count = [0]
 
@@ -274,7 +277,8 @@ def add_board_sets(
     floor = floor_board_pose(s.board, s.floor_z_mm)
     for name in ("photometric", "stereo/left", "stereo/right"):
         shoot(f"calibration/board/floor/{name}", name, floor)
-    held = held_board_poses([cam_p], s, s.hand_eye_views, rng)
+    # the hand-eye views show the whole board: one pose per view, from its corners alone
+    held = held_board_poses([cam_p], replace(s, min_visible=max(s.min_visible, 0.95)), s.hand_eye_views, rng)
     true, reported = reported_flange_poses(held, s, rng)
     for k, wb in enumerate(held):
         shoot(f"calibration/hand_eye/{k}", "photometric", wb)

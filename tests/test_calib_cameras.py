@@ -1,0 +1,135 @@
+"""Camera calibration on small rendered ChArUco boards: detection, intrinsics, stereo, world poses,
+the bundle's calibration.json and the CLI."""
+
+import json
+
+import numpy as np
+import pytest
+
+from binpick.calib import ChArUcoBoard, detect_board
+from binpick.io.scene import Scene
+from binpick.sim.boards import BoardSettings, add_board_sets
+from binpick.sim.rig import RigSettings, photometric_camera, stereo_cameras
+
+# a board with big squares, so that 320 x 240 images resolve its markers (about 3 px per marker bit)
+SMALL = BoardSettings(
+    board=ChArUcoBoard(7, 5, 50.0, 38.0),
+    camera_views=7,
+    stereo_views=7,
+    hand_eye_views=5,
+    distance_mm=(650.0, 820.0),
+    spp=4,
+)
+
+
+@pytest.fixture(scope="module")
+def board_scene() -> Scene:
+    rig = RigSettings(width=320, height=240)
+    left, right = stereo_cameras(rig)
+    scene = Scene(cameras={"photometric": photometric_camera(rig), "stereo/left": left, "stereo/right": right})
+    scene.truth = add_board_sets(scene, rig, SMALL, seed=5)
+    scene.meta = {"generator": "binpick.sim"}
+    return scene
+
+
+def test_board_is_detected_where_it_was_rendered(board_scene):
+    cam = board_scene.cameras["photometric"]
+    floor = np.asarray(board_scene.calibration["cameras"]["floor"]["board_to_world"])
+    det = detect_board(board_scene.images["calibration/board/floor/photometric"], SMALL.board)
+    assert len(det) == SMALL.board.n_corners  # the whole board, at 320 x 240
+    world = det.object_points @ floor[:3, :3].T + floor[:3, 3]
+    err = np.linalg.norm(det.uv - cam.project(world), axis=1)
+    assert np.sqrt(np.mean(err**2)) < 0.3
+
+
+def test_cameras_are_calibrated_from_the_boards(board_scene):
+    from binpick.pipeline.cameras import calibrate_cameras, calibration_errors
+
+    doc = calibrate_cameras(board_scene)
+    err = calibration_errors(board_scene.cameras, doc)
+    for name in ("photometric", "stereo/left", "stereo/right"):
+        e = err[name]
+        # 7 views at 320 x 240; docs/calibration.md gives the figures for 15 views at 640 x 480
+        assert e["focal_pct"] < 1.0, (name, e)
+        assert e["principal_px"] < 5.0, (name, e)
+        assert e["rms_px"] <= 0.3, (name, e)
+        assert e["floor_mm"] < 1.5, (name, e)  # where a pixel lands on the floor, the calibrated camera's world pose
+    assert err["baseline_mm"] < 1.5  # the baseline scales with the focal lengths: 1 % of 150 mm
+    assert abs(doc["cameras"]["stereo/left"]["distortion"][0] - (-0.02)) < 0.01  # the stereo lenses' k1
+
+
+def test_world_pose_from_the_floor_board(board_scene):
+    from binpick.calib import camera_world_pose, rig_world_pose
+    from binpick.geometry import Camera, RigidTransform
+    from binpick.geometry.transforms import rotation_angle
+
+    floor = np.asarray(board_scene.calibration["cameras"]["floor"]["board_to_world"])
+    dets, poses = {}, {}
+    for name, cam in board_scene.cameras.items():
+        dets[name] = detect_board(board_scene.images[f"calibration/board/floor/{name}"], SMALL.board)
+        poses[name], rms = camera_world_pose(dets[name], cam.K, cam.distortion, floor, view=name)
+        assert rms < 0.3
+    left, right = board_scene.cameras["stereo/left"], board_scene.cameras["stereo/right"]
+    pair = ("stereo/left", "stereo/right")
+    rel = {"stereo/left": np.eye(4), "stereo/right": right.pose.matrix() @ left.pose.inverse().matrix()}
+    joint, _ = rig_world_pose(
+        {n: dets[n] for n in pair},
+        {n: (board_scene.cameras[n].K, board_scene.cameras[n].distortion) for n in pair},
+        rel,
+        floor,
+    )
+    poses.update(joint)
+    grid = np.array([[x, y, 0.0] for x in (-150, 0, 150) for y in (-100, 0, 100)])
+    for name, cam in board_scene.cameras.items():
+        m = poses[name]
+        # one view of a flat board 1 m away fixes the tilt poorly (0.1 px of corner noise gives some 0.4 deg at
+        # 320 x 240), but the tilt and the shift it brings map the floor alike: the floor is where it should be
+        uv = cam.project(grid)
+        est = Camera(
+            cam.width, cam.height, cam.fx, cam.fy, cam.cx, cam.cy, RigidTransform.from_matrix(m), cam.distortion
+        )
+        np.testing.assert_allclose(est.project(grid), uv, atol=0.3, err_msg=name)
+        assert np.degrees(rotation_angle(m[:3, :3] @ cam.pose.rotation.T)) < 1.0, name
+
+
+def test_calibrate_cli_writes_calibration_json_that_run_reads(board_scene, tmp_path, capsys):
+    from binpick.cli import main
+    from binpick.io import load_bundle, save_bundle
+    from binpick.pipeline.cameras import apply_calibration, load_calibration
+
+    bundle = save_bundle(board_scene, tmp_path / "cell")
+    assert main(["calibrate", "hand-eye", str(bundle)]) == 2  # cameras first
+    assert "calibrate cameras" in capsys.readouterr().err
+    assert main(["calibrate", "cameras", str(bundle)]) == 0
+    out = capsys.readouterr().out
+    assert "stereo: baseline" in out and "against the simulator's truth" in out
+    assert main(["calibrate", "hand-eye", str(bundle)]) == 0
+    assert "robot base" in capsys.readouterr().out
+    doc = load_calibration(bundle)
+    assert set(doc["cameras"]) == {"photometric", "stereo/left", "stereo/right"} and "robot" in doc
+    base = np.asarray(doc["robot"]["world_from_base"])
+    true = SMALL.world_from_base()
+    assert np.linalg.norm(base[:3, 3] - true[:3, 3]) < 10.0  # through a 320 x 240 camera's world pose
+    scene = apply_calibration(load_bundle(bundle), doc)
+    assert scene.cameras["photometric"].fx == doc["cameras"]["photometric"]["fx"]
+    (bundle / "calibration.json").write_text(json.dumps({"schema": "other"}))
+    assert main(["calibrate", "hand-eye", str(bundle)]) == 2
+    assert "schema" in capsys.readouterr().err
+
+
+def test_hand_eye_names_a_view_without_the_board(board_scene, tmp_path, capsys):
+    from binpick.cli import main
+    from binpick.io import save_bundle
+
+    scene = Scene(
+        cameras=dict(board_scene.cameras),
+        images=dict(board_scene.images),
+        image_cameras=dict(board_scene.image_cameras),
+        calibration=json.loads(json.dumps(board_scene.calibration)),
+    )
+    scene.images["calibration/hand_eye/2"] = np.zeros_like(scene.images["calibration/hand_eye/2"])
+    bundle = save_bundle(scene, tmp_path / "cell")
+    assert main(["calibrate", "cameras", str(bundle)]) == 0
+    capsys.readouterr()
+    assert main(["calibrate", "hand-eye", str(bundle)]) == 2
+    assert "not detected in calibration/hand_eye/2" in capsys.readouterr().err
