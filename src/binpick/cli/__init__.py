@@ -20,6 +20,7 @@ COMMANDS = {
     "sim": "binpick.cli.sim",
     "run": "binpick.cli.run",
     "calibrate": "binpick.cli.calibrate",
+    "bundle": "binpick.cli.bundle",
     "eval": "binpick.cli.evaluate",
     "bench": "binpick.cli.bench",
     "config": "binpick.cli.config",
