@@ -130,3 +130,36 @@ def test_bad_poses_are_refused():
         parse_pose({"position": [0, 0, 0], "quaternion_xyzw": [0, 0, 0, 0]})
     with pytest.raises(InputError, match="'C'"):
         from_vendor({"X": 0, "Y": 0, "Z": 0, "A": 0, "B": 0}, "kuka")
+
+
+def test_tool_frame_of_a_downward_grasp():
+    from binpick.geometry.tool_frame import approach_offset, flange_pose, tool_pose
+
+    t = tool_pose([10.0, 20.0, 30.0], [0, 0, -1], [1.0, 0.0, 0.2])  # closing tilted: made perpendicular
+    np.testing.assert_allclose(t[:3, 2], [0, 0, -1])
+    np.testing.assert_allclose(t[:3, 1], [1, 0, 0], atol=1e-12)
+    np.testing.assert_allclose(t[:3, 0], [0, 1, 0], atol=1e-12)  # x = y cross z
+    np.testing.assert_allclose(t[:3, :3], RZ90 @ RX180, atol=1e-12)  # hand-worked: Rz(90) Rx(180)
+    np.testing.assert_allclose(approach_offset(t, 100.0)[:3, 3], [10, 20, 130])  # backed off, upwards
+    np.testing.assert_allclose(flange_pose(t, 150.0)[:3, 3], [10, 20, 180])
+    with pytest.raises(InputError, match="parallel"):
+        tool_pose([0, 0, 0], [0, 0, -1], [0, 0, 1])
+
+
+def test_robot_targets_in_the_base_frame():
+    from binpick.pipeline.config import RobotConfig
+    from binpick.pipeline.robot import robot_targets
+
+    grasp = {"position_mm": [10.0, 20.0, 30.0], "approach": [0.0, 0.0, -1.0], "closing": [1.0, 0.0, 0.0]}
+    world_from_base = pose_matrix(RZ90, [-650.0, 0.0, -200.0])  # base off the bin, turned 90 degrees
+    cfg = RobotConfig(frame="base", pose_format="quaternion", tcp_offset_mm=150.0, pre_grasp_mm=100.0)
+    r = robot_targets(grasp, world_from_base=world_from_base, config=cfg)
+    # the TCP in the base frame: world (10, 20, 30) is base Rz(-90) ((10, 20, 30) - (-650, 0, -200))
+    np.testing.assert_allclose(r["pose_base"]["position"], [20.0, -660.0, 230.0], atol=1e-9)
+    np.testing.assert_allclose(r["pre_grasp"]["position"], [20.0, -660.0, 330.0], atol=1e-9)
+    np.testing.assert_allclose(r["flange_base"]["position"], [20.0, -660.0, 380.0], atol=1e-9)
+    assert r["pose"]["frame"] == "base" and "quaternion_xyzw" in r["pose"]
+    base = np.asarray(r["pose_base"]["matrix"])
+    np.testing.assert_allclose(world_from_base @ base, np.asarray(r["pose_world"]["matrix"]), atol=1e-9)
+    alone = robot_targets(grasp, config=cfg)  # no hand-eye calibration: the base frame is the world's
+    assert alone["base_frame"] == "world" and alone["pose"]["frame"] == "world"

@@ -15,6 +15,7 @@ __all__ = [
     "Config",
     "GraspConfig",
     "PhotometricConfig",
+    "RobotConfig",
     "SegmentConfig",
     "StereoConfig",
     "choices",
@@ -233,6 +234,45 @@ class GraspConfig:
             raise InputError(msg)
 
 
+RobotFrame = Literal["base", "world", "camera"]
+PoseFormatName = Literal["matrix", "quaternion", "rotvec", "euler-zyx"]
+
+
+@dataclass(frozen=True)
+class RobotConfig:
+    """The grasp as the robot takes it: its frame, pose format, tool centre point and approach offsets."""
+
+    frame: RobotFrame = field(
+        default="base",
+        metadata=doc(
+            "Frame of the grasp's 'pose': 'base' (the robot's, from 'binpick calibrate hand-eye'; the world "
+            "when the bundle has no hand-eye calibration), 'world' (bin floor z = 0) or 'camera' (photometric)."
+        ),
+    )
+    pose_format: PoseFormatName = field(
+        default="matrix",
+        metadata=doc("Form of the grasp's 'pose': 'matrix' (4x4 mm), 'quaternion' (xyzw), 'rotvec' or 'euler-zyx'."),
+    )
+    tcp_offset_mm: float = field(
+        default=0.0,
+        metadata=doc("The tool centre point's distance from the flange along tool z; the flange pose is given too."),
+    )
+    pre_grasp_mm: float = field(
+        default=100.0,
+        metadata=doc("The pre-grasp pose backs off this far from the grasp along the approach, mm."),
+    )
+    retreat_mm: float = field(
+        default=150.0,
+        metadata=doc("The retreat pose backs off this far from the grasp along the approach, mm."),
+    )
+
+    def __post_init__(self) -> None:
+        _check_choices(self, "robot")
+        if self.pre_grasp_mm < 0 or self.retreat_mm < 0:
+            msg = f"robot.pre_grasp_mm and robot.retreat_mm must be >= 0, got {self.pre_grasp_mm}, {self.retreat_mm}"
+            raise InputError(msg)
+
+
 @dataclass(frozen=True)
 class Config:
     """Everything :func:`binpick.pipeline.run` can be told."""
@@ -251,6 +291,7 @@ class Config:
     stereo: StereoConfig = field(default_factory=StereoConfig)
     segment: SegmentConfig = field(default_factory=SegmentConfig)
     grasp: GraspConfig = field(default_factory=GraspConfig)
+    robot: RobotConfig = field(default_factory=RobotConfig)
 
     def to_dict(self) -> dict[str, Any]:
         return dataclasses.asdict(self)

@@ -1,0 +1,75 @@
+"""The grasp as a robot controller takes it: the tool's target pose in the robot base frame (and the
+world's and the camera's), pre-grasp and retreat poses, the flange pose, in the configured format.
+
+The tool frame is :mod:`binpick.geometry.tool_frame`'s: z along the approach, y along the closing
+direction, origin the tool centre point (TCP) midway between the contacts."""
+
+from __future__ import annotations
+
+import numpy as np
+from numpy.typing import ArrayLike
+
+from binpick.geometry.poses import all_formats, format_pose
+from binpick.geometry.tool_frame import approach_offset, flange_pose, tool_pose
+from binpick.geometry.transforms import RigidTransform
+from binpick.pipeline.config import RobotConfig
+
+__all__ = ["TOOL_FRAME", "robot_targets"]
+
+TOOL_FRAME = {
+    "z": "approach, from the hand towards the part",
+    "y": "closing, through the contacts",
+    "x": "y cross z",
+    "origin": "tool centre point, midway between the contacts",
+}
+
+
+def robot_targets(
+    grasp: dict,
+    *,
+    world_from_base: ArrayLike | None = None,
+    camera: RigidTransform | None = None,
+    config: RobotConfig | None = None,
+) -> dict:
+    """The robot's poses for a grasp (a result's ``grasp``: ``position_mm``, ``approach``, ``closing``).
+
+    Parameters
+    ----------
+    grasp : dict
+    world_from_base : (4, 4) array_like, optional
+        The robot base's pose in the world (``calibration.json``'s ``robot.world_from_base``); without it
+        the base frame is the world's.
+    camera : RigidTransform, optional
+        World-to-camera pose of the camera for ``frame='camera'``.
+    config : RobotConfig, optional
+
+    Returns
+    -------
+    dict
+        ``tool_frame`` (the convention and ``tcp_offset_mm``), ``base_frame`` (``'robot'`` or
+        ``'world'``), ``pose_base``, ``pre_grasp``, ``retreat`` and ``flange_base`` (every format of
+        :func:`~binpick.geometry.poses.all_formats`, base frame), ``pose_world``, and ``pose``: the
+        configured frame and format.
+    """
+    cfg = config or RobotConfig()
+    tcp_world = tool_pose(grasp["position_mm"], grasp["approach"], grasp["closing"])
+    base_from_world = np.eye(4) if world_from_base is None else np.linalg.inv(np.asarray(world_from_base, float))
+    tcp_base = base_from_world @ tcp_world
+    frames = {"base": tcp_base, "world": tcp_world}
+    frame = cfg.frame
+    if frame == "base" and world_from_base is None:
+        frame = "world"
+    if camera is not None:
+        frames["camera"] = camera.matrix() @ tcp_world
+    elif frame == "camera":
+        frame = "world"
+    return {
+        "tool_frame": {**TOOL_FRAME, "tcp_offset_mm": cfg.tcp_offset_mm},
+        "base_frame": "robot" if world_from_base is not None else "world",
+        "pose_base": all_formats(tcp_base),
+        "pre_grasp": all_formats(approach_offset(tcp_base, cfg.pre_grasp_mm)),
+        "retreat": all_formats(approach_offset(tcp_base, cfg.retreat_mm)),
+        "flange_base": all_formats(flange_pose(tcp_base, cfg.tcp_offset_mm)),
+        "pose_world": all_formats(tcp_world),
+        "pose": {"frame": frame, "format": cfg.pose_format, **format_pose(frames[frame], cfg.pose_format)},
+    }
