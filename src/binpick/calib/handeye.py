@@ -7,11 +7,10 @@ Per view ``i`` the board corners ``X`` (board frame) are seen at ``C_i = cam_fro
 
 Notes
 -----
-A Levenberg-Marquardt pass minimising the corners' reprojection error with the flange poses held
-exact came out worse than the closed form on synthetic views with the controller's noise (0.1 mm,
-0.01°): over 10 seeds of 15 views, 0.75 mm / 0.072° mean camera-from-base error against 0.47 mm /
-0.028°, since a flange error of 0.1 mm moves a board 700 mm away by more pixels than the corner noise.
-The reprojection error is reported, not minimised.
+The solution is the closed form. A Levenberg-Marquardt pass over the corners' reprojection error with the
+flange poses held exact fits the controller's noise instead (a flange error of 0.1 mm moves a board 700 mm
+away by more pixels than the corner noise) and lands farther from the truth on synthetic views. ``docs/experiments/calibration_limits.py`` measures the closed
+form (15 views, 0.1 px corners, 0.1 mm / 0.01° flange noise: 0.35 mm / 0.023° mean error over 10 seeds).
 """
 
 from __future__ import annotations
