@@ -15,15 +15,32 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
         help="find a part and a collision-free grasp in a bundle",
         description="Run the whole pipeline (photometric stereo, PRISM stereo, segmentation, EGI attitude, grasp "
         "planning) on a scene bundle and write the result and a report. Uses BUNDLE/tables/ when "
-        "'binpick calibrate' wrote them, else calibrates from the bundle's calibration sets.",
+        "'binpick calibrate' wrote them, else calibrates from the bundle's calibration sets; takes the cameras "
+        "of BUNDLE/calibration.json ('binpick calibrate cameras') over scene.json's, and gives the grasp in the "
+        "robot's base frame when it holds a hand-eye calibration (docs/calibration.md).",
         epilog="examples:\n  binpick run scene0\n  binpick run scene0 --out picks/scene0 --grasp.strategy ring2d\n"
-        "  binpick run scene0 --config binpick.toml --json",
+        "  binpick run scene0 --config binpick.toml --json\n"
+        "  binpick run cell0 --frame base --pose-format quaternion --robot.tcp_offset_mm 180",
         formatter_class=argparse.RawDescriptionHelpFormatter,
     )
     p.add_argument("bundle", type=Path, help="bundle folder (scene.json, images, optional truth.npz)")
     p.add_argument("--out", type=Path, help="output folder (default: <bundle>-pick)")
     p.add_argument("--json", action="store_true", help="print result.json to stdout instead of the summary")
     p.add_argument("--no-execute", action="store_true", help="do not carry a simulated bundle's grasp out in MuJoCo")
+    p.add_argument(
+        "--frame",
+        dest="robot.frame",
+        choices=("base", "world", "camera"),
+        default=None,
+        help="frame of the grasp's 'pose' in result.json (as --robot.frame)",
+    )
+    p.add_argument(
+        "--pose-format",
+        dest="robot.pose_format",
+        choices=("matrix", "quaternion", "rotvec", "euler-zyx"),
+        default=None,
+        help="format of the grasp's 'pose' in result.json (as --robot.pose_format)",
+    )
     add_config_arguments(p)
     p.set_defaults(func=run)
 
@@ -34,9 +51,11 @@ def run(args: argparse.Namespace) -> int:
     from binpick.io import load_bundle
     from binpick.pipeline import load_tables
     from binpick.pipeline import run as run_pipeline
+    from binpick.pipeline.cameras import apply_calibration, load_calibration
 
     cfg = config_from_args(args)
-    scene = load_bundle(args.bundle)
+    calibration = load_calibration(args.bundle)
+    scene = apply_calibration(load_bundle(args.bundle), calibration)
     tables, source = load_tables(args.bundle, scene, cfg)
     result = run_pipeline(scene, cfg, tables=tables)
     result.calibration = source
