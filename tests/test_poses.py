@@ -163,3 +163,16 @@ def test_robot_targets_in_the_base_frame():
     np.testing.assert_allclose(world_from_base @ base, np.asarray(r["pose_world"]["matrix"]), atol=1e-9)
     alone = robot_targets(grasp, config=cfg)  # no hand-eye calibration: the base frame is the world's
     assert alone["base_frame"] == "world" and alone["pose"]["frame"] == "world"
+
+
+def test_a_grasp_as_a_miscalibrated_robot_executes_it():
+    from binpick.pipeline.robot import as_executed
+
+    grasp = {"position_mm": [10.0, 20.0, 30.0], "approach": [0.0, 0.0, -1.0], "closing": [1.0, 0.0, 0.0]}
+    true = pose_matrix(RZ90, [-650.0, 0.0, -200.0])
+    assert as_executed(grasp, true, true)["position_mm"] == pytest.approx(grasp["position_mm"])
+    off = true.copy()
+    off[:3, 3] += [1.0, 0.0, 0.0]  # calibration puts the base 1 mm too far along world x
+    moved = as_executed(grasp, off, true)
+    np.testing.assert_allclose(moved["position_mm"], [9.0, 20.0, 30.0], atol=1e-9)
+    np.testing.assert_allclose(moved["approach"], grasp["approach"], atol=1e-12)

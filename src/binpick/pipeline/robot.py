@@ -14,7 +14,7 @@ from binpick.geometry.tool_frame import approach_offset, flange_pose, tool_pose
 from binpick.geometry.transforms import RigidTransform
 from binpick.pipeline.config import RobotConfig
 
-__all__ = ["TOOL_FRAME", "robot_targets"]
+__all__ = ["TOOL_FRAME", "as_executed", "robot_targets"]
 
 TOOL_FRAME = {
     "z": "approach, from the hand towards the part",
@@ -73,3 +73,17 @@ def robot_targets(
         "pose_world": all_formats(tcp_world),
         "pose": {"frame": frame, "format": cfg.pose_format, **format_pose(frames[frame], cfg.pose_format)},
     }
+
+
+def as_executed(grasp: dict, world_from_base: ArrayLike, true_world_from_base: ArrayLike) -> dict:
+    """Where a robot whose base truly stands at ``true_world_from_base`` takes a grasp it was given in the
+    base frame found by calibration (``world_from_base``): the grasp's ``position_mm``, ``approach`` and
+    ``closing`` moved by ``true_world_from_base · world_from_base⁻¹`` (the identity for a perfect
+    calibration). A simulated cell executes this, so the hand-eye error reaches the pick."""
+    m = np.asarray(true_world_from_base, dtype=np.float64) @ np.linalg.inv(np.asarray(world_from_base, float))
+    r, t = m[:3, :3], m[:3, 3]
+    out = dict(grasp)
+    out["position_mm"] = (r @ np.asarray(grasp["position_mm"], dtype=np.float64) + t).tolist()
+    out["approach"] = (r @ np.asarray(grasp["approach"], dtype=np.float64)).tolist()
+    out["closing"] = (r @ np.asarray(grasp["closing"], dtype=np.float64)).tolist()
+    return out
