@@ -62,7 +62,7 @@ def run(args: argparse.Namespace) -> int:
     errors = pick_errors(result, scene) if scene.truth else {}
     result.errors = errors
     out = args.out or args.bundle.with_name(args.bundle.name + "-pick")
-    outcome = None if args.no_execute else execute_if_simulated(result, scene)
+    outcome = None if args.no_execute else _execute(result, scene, calibration, execute_if_simulated)
     write_outputs(result, out, scene=scene, errors=errors, outcome=outcome)
     if args.json:
         print(result.to_json())
@@ -70,3 +70,16 @@ def run(args: argparse.Namespace) -> int:
         print(summary(result, errors, outcome))
         print(f"wrote {out}/report.html, result.json, elevation.ply", file=sys.stderr)
     return 0 if result.ok else 1
+
+
+def _execute(result, scene, calibration: dict | None, execute_if_simulated):
+    """Carry a simulated bundle's grasp out; with a hand-eye calibration, as the robot takes it: given in
+    the base frame calibration found, executed from where the base truly stands (the bundle's truth)."""
+    robot = (calibration or {}).get("robot")
+    true_base = scene.truth.get("calibration/world_from_base")
+    if robot is None or true_base is None or not result.ok or not scene.parts or "bin" not in scene.meta:
+        return execute_if_simulated(result, scene)
+    from binpick.pipeline.robot import as_executed
+    from binpick.sim import execute
+
+    return execute(scene, as_executed(result.to_dict()["grasp"], robot["world_from_base"], true_base), render=True)
