@@ -89,6 +89,12 @@ def test_bundle_init_on_a_stripped_sim_bundle_gives_the_same_pick(lone_torus_640
     ga, gb = a.to_dict()["grasp"], b.to_dict()["grasp"]
     np.testing.assert_allclose(gb["position_mm"], ga["position_mm"], atol=1e-3)
     np.testing.assert_allclose(gb["approach"], ga["approach"], atol=1e-6)
+    # no hand-eye calibration: the grasp's base frame is the world's, and says so
+    assert gb["base_frame"] == "world" and gb["pose"]["frame"] == "world"
+    np.testing.assert_allclose(gb["pose_base"]["position"], gb["position_mm"], atol=1e-9)
+    np.testing.assert_allclose(np.asarray(gb["pose_base"]["matrix"])[:3, 2], gb["approach"], atol=1e-9)
+    back = bp.pipeline.PickResult.from_dict(json.loads(b.to_json()))
+    assert back.robot["pose_base"] == b.robot["pose_base"] and back.grasp.opening == b.grasp.opening
 
 
 def test_bundle_init_names_what_is_wrong(tmp_path, capsys):

@@ -44,7 +44,8 @@ def test_result_json_round_trips_through_the_typed_result(lone_result):
     assert isinstance(back.grasp, bp.pipeline.Grasp) and isinstance(back.attitude, bp.pipeline.Attitude)
     assert isinstance(back.target, bp.pipeline.Target)
     assert json.loads(back.to_json()) == d
-    assert set(d["grasp"]) == {"position_mm", "approach", "closing", "opening_mm", "clearance_mm", "strategy", "params"}
+    core = {"position_mm", "approach", "closing", "opening_mm", "clearance_mm", "strategy", "params"}
+    assert set(d["grasp"]) == core | set(bp.pipeline.result.ROBOT_KEYS)  # and the robot's poses (issue 33)
     assert set(d["attitude"]) == {"rotation_camera", "rotation_world", "axis_world", "score"}
     assert {"label", "area_px", "euler_number", "centroid_uv", "bbox"} <= set(d["target"])
 

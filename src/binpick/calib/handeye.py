@@ -9,8 +9,9 @@ Notes
 -----
 The solution is the closed form. A Levenberg-Marquardt pass over the corners' reprojection error with the
 flange poses held exact fits the controller's noise instead (a flange error of 0.1 mm moves a board 700 mm
-away by more pixels than the corner noise) and lands farther from the truth on synthetic views. ``docs/experiments/calibration_limits.py`` measures the closed
-form (15 views, 0.1 px corners, 0.1 mm / 0.01° flange noise: 0.35 mm / 0.023° mean error over 10 seeds).
+away by more pixels than the corner noise) and lands farther from the truth on synthetic views.
+``docs/experiments/calibration_limits.py`` measures the closed form (15 views, 0.1 px corners, 0.1 mm /
+0.01° flange noise: 0.35 mm / 0.023° mean error over 10 seeds).
 """
 
 from __future__ import annotations

@@ -57,7 +57,7 @@ def run(args: argparse.Namespace) -> int:
     calibration = load_calibration(args.bundle)
     scene = apply_calibration(load_bundle(args.bundle), calibration)
     tables, source = load_tables(args.bundle, scene, cfg)
-    result = run_pipeline(scene, cfg, tables=tables)
+    result = run_pipeline(scene, cfg, tables=tables, calibration=calibration)
     result.calibration = source
     errors = pick_errors(result, scene) if scene.truth else {}
     result.errors = errors
@@ -82,4 +82,4 @@ def _execute(result, scene, calibration: dict | None, execute_if_simulated):
     from binpick.pipeline.robot import as_executed
     from binpick.sim import execute
 
-    return execute(scene, as_executed(result.to_dict()["grasp"], robot["world_from_base"], true_base), render=True)
+    return execute(scene, as_executed(result.grasp.to_dict(), robot["world_from_base"], true_base), render=True)

@@ -15,6 +15,8 @@ from binpick.grasp.plan import Grasp
 __all__ = ["RESULT_SCHEMA_VERSION", "Attitude", "Grasp", "Intermediates", "PickResult", "Target"]
 
 RESULT_SCHEMA_VERSION = 1
+# the grasp's keys in result.json that PickResult.robot holds (binpick.pipeline.robot.robot_targets)
+ROBOT_KEYS = ("tool_frame", "base_frame", "pose_base", "pre_grasp", "retreat", "flange_base", "pose_world", "pose")
 
 
 def _plain(o: Any) -> Any:
@@ -221,6 +223,10 @@ class PickResult:
         Wall seconds per stage; ``'latency'`` is the pipeline from images to grasp (calibration apart).
     errors : dict
         Against ground truth, when the bundle has it (see :mod:`binpick.eval.metrics`).
+    robot : dict
+        The grasp as a robot takes it (:func:`binpick.pipeline.robot.robot_targets`: ``pose_base``,
+        ``pre_grasp``, ``retreat``, ``flange_base``, ``pose_world``, ``pose``, ``tool_frame``,
+        ``base_frame``); ``result.json`` holds these keys in its ``grasp``.
     intermediates : Intermediates
         Needle maps, regions, disparity, elevation, EGI, plan: kept for the report, not serialised.
     """
@@ -236,6 +242,7 @@ class PickResult:
     timings: dict = field(default_factory=dict)
     errors: dict = field(default_factory=dict)
     calibration: dict = field(default_factory=dict)
+    robot: dict = field(default_factory=dict)
     intermediates: Intermediates = field(default_factory=Intermediates, repr=False)
 
     def __bool__(self) -> bool:
@@ -243,10 +250,12 @@ class PickResult:
 
     def to_dict(self) -> dict:
         """JSON-ready dictionary (NaN becomes null)."""
-        d = {k: getattr(self, k) for k in self.__dataclass_fields__ if k != "intermediates"}
+        d = {k: getattr(self, k) for k in self.__dataclass_fields__ if k not in ("intermediates", "robot")}
         for k in ("target", "attitude", "grasp"):
             if d[k] is not None:
                 d[k] = d[k].to_dict()
+        if d["grasp"] is not None:
+            d["grasp"].update(self.robot)
         return _plain({"schema_version": RESULT_SCHEMA_VERSION, **d})
 
     @classmethod
@@ -263,7 +272,9 @@ class PickResult:
             msg = f"result schema version {got!r} is not {RESULT_SCHEMA_VERSION}; re-run 'binpick run' to write it"
             raise InputError(msg)
         typed = {"target": Target, "attitude": Attitude, "grasp": Grasp}
-        kw = {k: d[k] for k in cls.__dataclass_fields__ if k in d and k != "intermediates"}
+        kw = {k: d[k] for k in cls.__dataclass_fields__ if k in d and k not in ("intermediates", "robot")}
+        if isinstance(d.get("grasp"), dict):
+            kw["robot"] = {k: v for k, v in d["grasp"].items() if k in ROBOT_KEYS}
         for k, kind in typed.items():
             if kw.get(k) is not None:
                 kw[k] = kind.from_dict(kw[k])

@@ -21,9 +21,11 @@ from binpick.io.scene import PHOTOMETRIC_ROLES, STEREO_ROLES, Scene
 from binpick.objects import PartModel
 from binpick.photometric import NeedleMap
 from binpick.pipeline.calibration import Tables, calibrate_photometric, calibrate_stereo, load_tables
+from binpick.pipeline.cameras import apply_calibration, load_calibration
 from binpick.pipeline.config import Config
 from binpick.pipeline.hybrid import complete_needle_map, mask_background
 from binpick.pipeline.result import Attitude, Intermediates, PickResult, Target
+from binpick.pipeline.robot import robot_targets
 from binpick.prism import ElevationMap
 
 __all__ = ["height_steps", "max_part_area", "pixel_heights", "resolve_model", "run", "with_bin_walls"]
@@ -131,6 +133,7 @@ def run(
     *,
     tables: Tables | None = None,
     progress: Progress | None = None,
+    calibration: dict | None = None,
 ) -> PickResult:
     """Find a part in the pile, its attitude and height, and a collision-free grasp.
 
@@ -148,6 +151,10 @@ def run(
         calibrated now from its calibration sets.
     progress : callable, optional
         Called with each stage's name as it starts.
+    calibration : dict, optional
+        The cell's camera and robot calibration (``calibration.json``, :mod:`binpick.pipeline.cameras`);
+        for a bundle folder, its own ``calibration.json`` when it has one. Its cameras replace the
+        bundle's; its robot base gives the grasp in the base frame (``result.robot``).
 
     Returns
     -------
@@ -162,6 +169,9 @@ def run(
     cfg = config or Config()
     say = progress or (lambda _stage: None)
     scene = bundle if isinstance(bundle, Scene) else load_bundle(bundle)
+    if calibration is None and not isinstance(bundle, Scene):
+        calibration = load_calibration(bundle)
+    scene = apply_calibration(scene, calibration)
     scene.require(PHOTOMETRIC_ROLES + STEREO_ROLES)
     for cam in ("photometric", "stereo/left"):
         if cam not in scene.cameras:
@@ -304,6 +314,10 @@ def run(
         return result
     result.ok = True
     result.grasp = gp.best
+    base = (calibration or {}).get("robot", {}).get("world_from_base")
+    result.robot = robot_targets(
+        gp.best.to_dict(), world_from_base=base, camera=scene.cameras["photometric"].pose, config=cfg.robot
+    )
     return result
 
 
