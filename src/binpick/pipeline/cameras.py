@@ -331,7 +331,7 @@ def calibration_errors(truth: dict[str, Camera], calibration: dict, *, truth_arr
         name = rob.get("camera", "photometric")
         if name in truth and name in calibration.get("cameras", {}):
             # the camera in the robot's base frame: what a pick seen by that camera depends on (its world
-            # pose's error cancels: the base's world pose was found through it)
+            # pose's error cancels: the base's world pose is found through it)
             est = np.linalg.inv(c) @ Camera.from_dict(calibration["cameras"][name]).pose.inverse().matrix()
             true = np.linalg.inv(t) @ truth[name].pose.inverse().matrix()
             out["camera_in_base_mm"] = float(np.linalg.norm(est[:3, 3] - true[:3, 3]))
