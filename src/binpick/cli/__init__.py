@@ -24,6 +24,8 @@ COMMANDS = {
     "eval": "binpick.cli.evaluate",
     "bench": "binpick.cli.bench",
     "config": "binpick.cli.config",
+    "serve": "binpick.cli.serve",
+    "pick": "binpick.cli.pick",
 }
 
 EPILOG = """examples:
