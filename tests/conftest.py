@@ -38,3 +38,18 @@ def lone_torus_640():
     import binpick as bp
 
     return bp.sim.make_scene(seed=1, n_objects=1, width=640, height=480, spp=4, noise=False)
+
+
+@pytest.fixture(scope="session")
+def served_bundle(small_scene, tmp_path_factory):
+    """``small_scene`` as a bundle with its tables where ``binpick calibrate`` writes them: what the
+    pick service's tests load (tests/test_service*.py, tests/test_fuzz_requests.py)."""
+    import binpick as bp
+    from binpick.pipeline import calibrate_photometric, calibrate_stereo, table_paths
+
+    path = bp.io.save_bundle(small_scene, tmp_path_factory.mktemp("served") / "cell")
+    pp, sp = table_paths(path)
+    pp.parent.mkdir()
+    calibrate_photometric(small_scene).save(pp)
+    calibrate_stereo(small_scene).save(sp)
+    return path
