@@ -6,6 +6,7 @@ import json
 import os
 import shutil
 import tempfile
+import zipfile
 from pathlib import Path
 
 import numpy as np
@@ -13,7 +14,7 @@ import numpy as np
 from binpick.errors import BundleError, InputError
 from binpick.geometry.camera import Camera
 from binpick.io.images import read_image, write_image
-from binpick.io.scene import SCHEMA_VERSION, Scene
+from binpick.io.scene import SCHEMA_VERSION, Scene, check_scene_doc
 
 __all__ = ["load_bundle", "save_bundle"]
 
@@ -109,21 +110,18 @@ def load_bundle(path: str | os.PathLike) -> Scene:
     if not sj.is_file():
         msg = f"{root} has no scene.json; it is not a binpick bundle"
         raise BundleError(msg)
-    try:
-        doc = json.loads(sj.read_text())
-    except json.JSONDecodeError as e:
-        msg = f"{sj} is not valid JSON (line {e.lineno}: {e.msg})"
-        raise BundleError(msg) from e
+    doc = _read_scene_json(sj)
     version = doc.get("schema_version")
     if version != SCHEMA_VERSION:
         msg = (
-            f"{sj}: schema_version {version!r} is not supported (this binpick reads {SCHEMA_VERSION}); "
+            f"{sj}: schema_version {repr(version)[:40]} is not supported (this binpick reads {SCHEMA_VERSION}); "
             "upgrade binpick or re-export the bundle"
         )
         raise BundleError(msg)
     if doc.get("units", "mm") != "mm":
-        msg = f"{sj}: units {doc.get('units')!r}; binpick bundles are in mm"
+        msg = f"{sj}: units {repr(doc.get('units'))[:40]}; binpick bundles are in mm"
         raise BundleError(msg)
+    check_scene_doc(doc, str(sj))
     try:
         cameras = {k: Camera.from_dict(c) for k, c in doc.get("cameras", {}).items()}
     except InputError as e:
@@ -143,8 +141,12 @@ def load_bundle(path: str | os.PathLike) -> Scene:
             have = ", ".join(cameras) or "none"
             msg = f"{sj}: image {role!r} names camera {cam!r}, which is not among the cameras ({have})"
             raise BundleError(msg)
-        im = read_image(root / info["file"])
         c = cameras[cam]
+        _check_image_header(root / info["file"], role, cam, c)
+        im = read_image(root / info["file"])
+        if im.dtype not in (np.uint8, np.uint16):
+            msg = f"{root / info['file']} ({role}) is {im.dtype}; bundle images are 8- or 16-bit (uint8, uint16)"
+            raise BundleError(msg)
         if im.shape != (c.height, c.width):
             msg = (
                 f"{root / info['file']} ({role}) is {im.shape[1]}x{im.shape[0]} but camera {cam!r} is "
@@ -159,10 +161,60 @@ def load_bundle(path: str | os.PathLike) -> Scene:
         if not tp.is_file():
             msg = f"{sj} lists ground truth but {tp.name} is missing"
             raise BundleError(msg)
-        with np.load(tp) as z:
-            missing = [n for n in truth_names if n not in z.files]
-            if missing:
-                msg = f"{tp} lacks {missing}"
-                raise BundleError(msg)
-            scene.truth = {n: z[n] for n in truth_names}
+        try:
+            with np.load(tp, allow_pickle=False) as z:
+                missing = [n for n in truth_names if n not in z.files]
+                if missing:
+                    msg = f"{tp} lacks {missing}"
+                    raise BundleError(msg)
+                scene.truth = {n: z[n] for n in truth_names}
+        except (OSError, ValueError, EOFError, zipfile.BadZipFile) as e:
+            if isinstance(e, BundleError):
+                raise
+            msg = f"{tp} cannot be read ({type(e).__name__}: {e}); the file is truncated or not a .npz"
+            raise BundleError(msg) from None
     return scene
+
+
+def _read_scene_json(sj: Path) -> dict:
+    """``scene.json`` parsed, or a BundleError saying why it cannot be."""
+    try:
+        text = sj.read_bytes().decode("utf-8")
+    except UnicodeDecodeError as e:
+        msg = f"{sj} is not UTF-8 text (byte {e.start}); write scene.json as UTF-8 JSON"
+        raise BundleError(msg) from None
+    try:
+        doc = json.loads(text)
+    except json.JSONDecodeError as e:
+        msg = f"{sj} is not valid JSON (line {e.lineno}: {e.msg})"
+        raise BundleError(msg) from None
+    except RecursionError:
+        msg = f"{sj} nests too deeply to be a scene description"
+        raise BundleError(msg) from None
+    if not isinstance(doc, dict):
+        msg = f"{sj}: the top level must be an object {{schema_version, cameras, ...}}, got a {type(doc).__name__}"
+        raise BundleError(msg)
+    return doc
+
+
+def _check_image_header(path: Path, role: str, cam_name: str, cam: Camera) -> None:
+    """Compare an image's size, read from its header, with its camera's before any pixel is decoded (a
+    file whose header claims a huge size is refused without allocating it)."""
+    from PIL import Image
+
+    if not path.is_file():
+        return  # read_image names the missing file
+    try:
+        with Image.open(path) as im:
+            w, h = im.size
+    except Image.DecompressionBombError as e:
+        msg = f"{path} ({role}) claims a size far beyond camera {cam_name!r}'s {cam.width}x{cam.height}: {e}"
+        raise BundleError(msg) from None
+    except Exception:  # not an image PIL knows: read_image says what is wrong with it
+        return
+    if (h, w) != (cam.height, cam.width):
+        msg = (
+            f"{path} ({role}) is {w}x{h} but camera {cam_name!r} is {cam.width}x{cam.height}; "
+            "fix the image or the camera in scene.json"
+        )
+        raise BundleError(msg)
