@@ -119,4 +119,9 @@ def test_pipeline_bench_runs_both_methods(tiny) -> None:
     keys = _keys(recs)
     for method in ("concurrent", "sequential"):
         assert ("sim/160x120/latency", method, "seconds") in keys
+        assert ("sim/160x120/latency", method, "latency_ratio_bm") in keys
+    bm = next(r["value"] for r in recs if r["case"] == "sim/160x120/stereo_bm")
+    latency = next(r["value"] for r in recs if r["case"] == "sim/160x120/latency" and r["metric"] == "seconds")
+    ratio = next(r["value"] for r in recs if r["metric"] == "latency_ratio_bm" and r["method"] == "concurrent")
+    assert bm > 0 and ratio == pytest.approx(latency / bm)
     assert ("sim/pile", "binpick", "success_pct") in keys

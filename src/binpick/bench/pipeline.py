@@ -13,6 +13,10 @@ Cases
     (``photometric``, ``stereo``, ``elevation``, ``vision_branches`` -- both branches, wall clock --,
     ``segmentation``, ``detailed_needle_map``, ``egi``, ``grasp``) and ``latency`` (images in memory to
     grasp, calibration excluded); ``calibration`` (method ``binpick``) is the one-off table building.
+``sim/<W>x<H>/stereo_bm``
+    The peer: OpenCV's StereoBM (``opencv_bm`` of :mod:`binpick.bench.stereo`) on each pile's own stereo
+    pair over the pipeline's disparity range, best of 5 calls, median over the piles; ``latency`` of
+    each method is followed by ``latency_ratio_bm``, its median latency over this time.
 ``sim/pile``, ``sim/pile/<material>``
     What the concurrent runs found (method ``binpick``; the sequential runs must give the same answer,
     else the benchmark stops): ``success_pct`` (a grasp returned), ``target_ok_pct`` (the target region
@@ -24,7 +28,7 @@ Cases
 
 from __future__ import annotations
 
-from collections.abc import Iterator, Sequence
+from collections.abc import Callable, Iterator, Sequence
 from dataclasses import replace
 
 import numpy as np
@@ -66,6 +70,7 @@ def timing_records(piles: Sequence[tuple[SceneSpec, Scene]], *, execute: bool = 
     import json
     import time
 
+    from binpick.bench.stereo import opencv_bm
     from binpick.pipeline import Config, Tables, calibrate_photometric, calibrate_stereo, run
 
     if not piles:
@@ -79,7 +84,7 @@ def timing_records(piles: Sequence[tuple[SceneSpec, Scene]], *, execute: bool = 
         calib.append(time.perf_counter() - t0)
     run(piles[0][1], cfg, tables=tables[0])  # compile the kernels, fill the EGI cache: not timed
     timings: dict[str, list[dict[str, float]]] = {m: [] for m in METHODS}
-    results = []
+    results, bm = [], []
     for (_, scene), tab in zip(piles, tables, strict=True):
         found = {}
         for method, concurrent in METHODS.items():
@@ -90,13 +95,36 @@ def timing_records(piles: Sequence[tuple[SceneSpec, Scene]], *, execute: bool = 
             msg = "the concurrent and sequential pipelines chose different grasps on the same scene"
             raise RuntimeError(msg)
         results.append(found["concurrent"])
+        bm.append(_stereo_bm_seconds(scene, tab, opencv_bm))
     yield record(BENCH, f"sim/{size}/calibration", "binpick", "seconds", float(np.median(calib)))
     for stage in STAGES:
         for method, ts in timings.items():
             values = [t[stage] for t in ts if stage in t]
             if values:
                 yield record(BENCH, f"sim/{size}/{stage}", method, "seconds", float(np.median(values)))
+    bm_s = float(np.median(bm))
+    yield record(BENCH, f"sim/{size}/stereo_bm", "opencv_bm", "seconds", bm_s)
+    for method, ts in timings.items():
+        latency = float(np.median([t["latency"] for t in ts]))
+        yield record(BENCH, f"sim/{size}/latency", method, "latency_ratio_bm", latency / bm_s)
     yield from accuracy_records(piles, results, execute=execute)
+
+
+def _stereo_bm_seconds(scene: Scene, tables: object, opencv_bm: Callable[..., object], repeats: int = 5) -> float:
+    """StereoBM's best time of ``repeats`` calls on the scene's pair, over the range the pipeline searches,
+    after one call that warms OpenCV's buffers."""
+    import time
+
+    lo, hi = tables.heights.search_range  # type: ignore[attr-defined]
+    left, right = scene.images["stereo/left"], scene.images["stereo/right"]
+    dmin, dmax = int(np.floor(lo)), int(np.ceil(hi))
+    opencv_bm(left, right, min_disparity=dmin, max_disparity=dmax)
+    best = float("inf")
+    for _ in range(repeats):
+        t0 = time.perf_counter()
+        opencv_bm(left, right, min_disparity=dmin, max_disparity=dmax)
+        best = min(best, time.perf_counter() - t0)
+    return best
 
 
 def accuracy_records(
