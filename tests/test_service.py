@@ -221,26 +221,21 @@ def test_reason_labels_are_few():
 
 
 def test_the_client_and_pick_command_over_the_app(client, images, answer, served_bundle, tmp_path, monkeypatch):
-    """binpick.client and ``binpick pick`` against the app (the transport is the app itself, no socket)."""
-    import httpx
-
+    """binpick.client and ``binpick pick`` against the app, sent through the test client (no socket)."""
+    import binpick.client
     from binpick.cli import main
-    from binpick.client import PickClient
 
-    real = httpx.Client.__init__
-
-    def through_app(self, *a, **kw):
-        real(self, *a, transport=client._transport, **kw)
-
-    monkeypatch.setattr(httpx.Client, "__init__", through_app)
-    with PickClient("http://testserver") as c:
+    with binpick.client.PickClient("http://testserver", http=client) as c:
         got = c.pick(images, encoding="png")
         assert got["grasp"] == answer["grasp"] and c.result(got["id"]) == got
         assert c.health()["status"] == "ok"
+    real = binpick.client.PickClient
+    monkeypatch.setattr(binpick.client, "PickClient", lambda url, **kw: real(url, http=client))
     out = tmp_path / "answer.json"
     code = main(["pick", str(served_bundle), "--url", "http://testserver", "--out", str(out)])
     assert code == (0 if answer["ok"] else 1)
     assert json.loads(out.read_text())["grasp"] == answer["grasp"]
+    assert not list(tmp_path.glob(".*"))
 
 
 def test_images_decode_as_the_bundle_holds_them(pipeline, images):

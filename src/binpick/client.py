@@ -69,17 +69,25 @@ class PickClient:
         Seconds to wait for an answer (a pick queued behind others takes longer).
     retries : int
         How often a 429 (queue full) is retried, after the ``Retry-After`` the service gives.
+    http : httpx.Client, optional
+        The HTTP client to send through (e.g. FastAPI's ``TestClient`` of an application in this process);
+        ``url`` and ``timeout`` are then its own.
     """
 
     def __init__(self, url: str = "http://127.0.0.1:8734", *, token: str | None = None, timeout: float = 120.0,
-                 retries: int = 3) -> None:
+                 retries: int = 3, http: Any = None) -> None:
         import httpx
 
         token = token or os.environ.get("BINPICK_TOKEN") or None
         headers = {"Authorization": f"Bearer {token}"} if token else {}
         self.url = url.rstrip("/")
         self.retries = retries
-        self._http = httpx.Client(base_url=self.url, headers=headers, timeout=timeout)
+        self._owned = http is None  # a client handed in is its owner's to close
+        if http is None:
+            http = httpx.Client(base_url=self.url, headers=headers, timeout=timeout)
+        else:
+            http.headers.update(headers)
+        self._http = http
 
     def __enter__(self) -> PickClient:
         return self
@@ -88,7 +96,8 @@ class PickClient:
         self.close()
 
     def close(self) -> None:
-        self._http.close()
+        if self._owned:
+            self._http.close()
 
     def _request(self, method: str, path: str, **kw: Any):
         import httpx
