@@ -192,7 +192,8 @@ def segment(
     lut = np.zeros(comp.max() + 2 if comp.size else 1, dtype=np.int32)
     lut[kept + 1] = np.arange(1, len(kept) + 1, dtype=np.int32)
     labels = lut[comp + 1].reshape(h, w)
-    regions = tuple(_region(labels, k, min_hole_area) for k in range(1, len(kept) + 1))
+    boxes = ndimage.find_objects(labels)
+    regions = tuple(_region(labels, k, boxes[k - 1], min_hole_area) for k in range(1, len(kept) + 1))
     return Regions(labels, regions)
 
 
@@ -216,7 +217,11 @@ def _split_necks(
     out = comp.copy()
     nxt = int(comp.max()) + 1
     boxes = find_objects(comp + 1)
-    for k, box in enumerate(boxes):
+    # a region holds two seeds of min_seed pixels only if it has 2 * min_seed pixels: the many small
+    # pieces of a pile's needle map are passed over without a look
+    sizes = np.bincount(comp[comp >= 0].ravel(), minlength=len(boxes))
+    for k in np.flatnonzero(sizes >= 2 * min_seed):
+        box = boxes[k]
         if box is None:
             continue
         inside = comp[box] == k
@@ -251,18 +256,20 @@ def _grow(
 ) -> NDArray[np.int64]:
     """Hand boundary pixels, one ring per step, to a neighbouring region they join smoothly."""
     comp = comp.copy()
+    # whether the edge to each of the four neighbours (right, left, below, above) is smooth, per pixel
+    smooth = (
+        np.pad(right, ((0, 0), (0, 1))), np.pad(right, ((0, 0), (1, 0))),
+        np.pad(down, ((0, 1), (0, 0))), np.pad(down, ((1, 0), (0, 0))),
+    )
     for _ in range(steps):
         free = valid & (comp < 0)
         if not free.any():
             break
         new = np.full_like(comp, -1)
-        # (neighbour's label, edge smooth) for the four neighbours of every pixel
-        for lab, ok in (
-            (np.pad(comp[:, 1:], ((0, 0), (0, 1)), constant_values=-1), np.pad(right, ((0, 0), (0, 1)))),
-            (np.pad(comp[:, :-1], ((0, 0), (1, 0)), constant_values=-1), np.pad(right, ((0, 0), (1, 0)))),
-            (np.pad(comp[1:], ((0, 1), (0, 0)), constant_values=-1), np.pad(down, ((0, 1), (0, 0)))),
-            (np.pad(comp[:-1], ((1, 0), (0, 0)), constant_values=-1), np.pad(down, ((1, 0), (0, 0)))),
-        ):
+        # the label of each of the four neighbours, in the order of ``smooth``
+        padded = np.pad(comp, 1, constant_values=-1)
+        labels = (padded[1:-1, 2:], padded[1:-1, :-2], padded[2:, 1:-1], padded[:-2, 1:-1])
+        for lab, ok in zip(labels, smooth, strict=True):
             take = free & (new < 0) & ok & (lab >= 0)
             new[take] = lab[take]
         if not (new >= 0).any():
@@ -271,11 +278,14 @@ def _grow(
     return comp
 
 
-def _region(labels: NDArray[np.int32], k: int, min_hole_area: int) -> Region:
-    vv, uu = np.nonzero(labels == k)
-    u0, u1, v0, v1 = int(uu.min()), int(uu.max()), int(vv.min()), int(vv.max())
+def _region(labels: NDArray[np.int32], k: int, box: tuple[slice, slice], min_hole_area: int) -> Region:
+    """Region ``k`` of the label map, ``box`` its bounding slices (``ndimage.find_objects``)."""
     mask = labels == k
-    crop = mask[v0 : v1 + 1, u0 : u1 + 1]
+    crop = mask[box]
+    vv, uu = np.nonzero(crop)
+    v0, u0 = box[0].start, box[1].start
+    vv, uu = vv + v0, uu + u0
+    u1, v1 = box[1].stop - 1, box[0].stop - 1
     return Region(
         label=k,
         mask=mask,
