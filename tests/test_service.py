@@ -250,3 +250,23 @@ def test_images_decode_as_the_bundle_holds_them(pipeline, images):
         assert np.array_equal(decode_image(tif, specs[role], source=role), a)
     back = decode_npz(encode_npz(images), specs)
     assert all(np.array_equal(back[r], images[r]) for r in PICK_ROLES)
+
+
+def test_a_taken_port_and_broken_tables_are_one_line(served_bundle, tmp_path):
+    import shutil
+    import socket
+
+    from binpick.errors import BinpickError
+    from binpick.service.server import check_address
+
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        s.listen()
+        with pytest.raises(BinpickError, match="cannot listen on 127.0.0.1"):
+            check_address("127.0.0.1", s.getsockname()[1])
+    broken = tmp_path / "cell"
+    shutil.copytree(served_bundle, broken)
+    data = (broken / "tables" / "stereo.npz").read_bytes()
+    (broken / "tables" / "stereo.npz").write_bytes(data[: len(data) // 3])
+    with pytest.raises(BinpickError, match="tables"):
+        PickPipeline.from_bundle(broken)

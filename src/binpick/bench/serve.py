@@ -46,7 +46,7 @@ BENCH = "serve"
 SINGLE = 30
 REQUESTS = 500
 CLIENTS = 4
-MAX_SECONDS = 3600.0
+MAX_SECONDS = 2400.0
 
 
 def free_port() -> int:

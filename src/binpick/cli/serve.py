@@ -47,7 +47,7 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
 def run(args: argparse.Namespace) -> int:
     from binpick.errors import InputError
     from binpick.service import PickPipeline, ServiceSettings, serve
-    from binpick.service.server import token_for
+    from binpick.service.server import check_address, token_for
 
     bundle = args.bundle_opt or args.bundle
     if bundle is None:
@@ -57,6 +57,7 @@ def run(args: argparse.Namespace) -> int:
     if not 0 <= args.port <= 65535:
         raise InputError(f"--port {args.port} is not a TCP port (0-65535)")
     token = token_for(args.host, args.token)
+    check_address(args.host, args.port)
     cfg = config_from_args(args)
     t0 = time.perf_counter()
     pipeline = PickPipeline.from_bundle(bundle, cfg)

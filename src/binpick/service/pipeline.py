@@ -5,13 +5,14 @@ from __future__ import annotations
 import logging
 import os
 import time
+import zipfile
 from collections.abc import Mapping
 from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
 
-from binpick.errors import BundleError
+from binpick.errors import BinpickError, BundleError
 from binpick.io.scene import Scene
 from binpick.pipeline import Config, PickResult, Tables, load_tables, resolve_model
 from binpick.pipeline import run as run_pipeline
@@ -64,7 +65,13 @@ class PickPipeline:
             if cam not in scene.cameras:
                 msg = f"{path}: the bundle has no {cam!r} camera; a pick service needs the cell's three cameras"
                 raise BundleError(msg)
-        tables, source = load_tables(Path(path), scene, cfg)
+        try:
+            tables, source = load_tables(Path(path), scene, cfg)
+        except (OSError, ValueError, KeyError, EOFError, zipfile.BadZipFile) as e:
+            if isinstance(e, BinpickError):
+                raise
+            msg = f"{path}/tables: a saved table cannot be read ({type(e).__name__}: {e}); rerun 'binpick calibrate'"
+            raise BundleError(msg) from None
         return cls(scene=scene, tables=tables, config=cfg, calibration=source, bundle=Path(path))
 
     def specs(self) -> dict[str, ImageSpec]:

@@ -4,12 +4,13 @@ from __future__ import annotations
 
 import ipaddress
 import os
+import socket
 
 from binpick.errors import InputError
 from binpick.service.app import ServiceSettings, create_app
 from binpick.service.pipeline import PickPipeline
 
-__all__ = ["TOKEN_VARIABLE", "is_loopback", "serve", "token_for"]
+__all__ = ["TOKEN_VARIABLE", "check_address", "is_loopback", "serve", "token_for"]
 
 TOKEN_VARIABLE = "BINPICK_TOKEN"
 """The environment variable ``binpick serve`` reads the token from when ``--token`` is not given."""
@@ -41,6 +42,30 @@ def token_for(host: str, token: str | None) -> str | None:
         )
         raise InputError(msg)
     return token
+
+
+def check_address(host: str, port: int) -> None:
+    """Bind ``host:port`` for a moment, so that a taken port or an unknown address is said in one line
+    before the bundle is loaded.
+
+    Raises
+    ------
+    InputError
+        The address cannot be bound.
+    """
+    try:
+        infos = socket.getaddrinfo(host, port, type=socket.SOCK_STREAM)
+    except socket.gaierror as e:
+        msg = f"cannot resolve --host {host!r}: {e.strerror}"
+        raise InputError(msg) from None
+    family, kind, proto, _, address = infos[0]
+    with socket.socket(family, kind, proto) as s:
+        s.setsockopt(socket.SOL_SOCKET, socket.SO_REUSEADDR, 1)
+        try:
+            s.bind(address)
+        except OSError as e:
+            msg = f"cannot listen on {host}:{port}: {e.strerror}; is another server running there? choose --port"
+            raise InputError(msg) from None
 
 
 def serve(pipeline: PickPipeline, settings: ServiceSettings, *, host: str = "127.0.0.1", port: int = 8734) -> None:
