@@ -262,7 +262,7 @@ def test_a_taken_port_and_broken_tables_are_one_line(served_bundle, tmp_path):
     with socket.socket() as s:
         s.bind(("127.0.0.1", 0))
         s.listen()
-        with pytest.raises(BinpickError, match="cannot listen on 127.0.0.1"):
+        with pytest.raises(BinpickError, match=r"cannot listen on 127\.0\.0\.1"):
             check_address("127.0.0.1", s.getsockname()[1])
     broken = tmp_path / "cell"
     shutil.copytree(served_bundle, broken)

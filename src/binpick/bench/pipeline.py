@@ -37,7 +37,7 @@ from binpick.bench import record
 from binpick.bench.scenes import SceneSpec, scenes
 from binpick.io.scene import Scene
 
-__all__ = ["STAGES", "accuracy_records", "records", "timing_records"]
+__all__ = ["STAGES", "accuracy_records", "records", "stereo_bm_seconds", "timing_records"]
 
 BENCH = "pipeline"
 STAGES = (
@@ -95,7 +95,7 @@ def timing_records(piles: Sequence[tuple[SceneSpec, Scene]], *, execute: bool = 
             msg = "the concurrent and sequential pipelines chose different grasps on the same scene"
             raise RuntimeError(msg)
         results.append(found["concurrent"])
-        bm.append(_stereo_bm_seconds(scene, tab, opencv_bm))
+        bm.append(stereo_bm_seconds(scene, tab, opencv_bm))
     yield record(BENCH, f"sim/{size}/calibration", "binpick", "seconds", float(np.median(calib)))
     for stage in STAGES:
         for method, ts in timings.items():
@@ -110,7 +110,7 @@ def timing_records(piles: Sequence[tuple[SceneSpec, Scene]], *, execute: bool = 
     yield from accuracy_records(piles, results, execute=execute)
 
 
-def _stereo_bm_seconds(scene: Scene, tables: object, opencv_bm: Callable[..., object], repeats: int = 5) -> float:
+def stereo_bm_seconds(scene: Scene, tables: object, opencv_bm: Callable[..., object], repeats: int = 5) -> float:
     """StereoBM's best time of ``repeats`` calls on the scene's pair, over the range the pipeline searches,
     after one call that warms OpenCV's buffers."""
     import time
