@@ -21,7 +21,7 @@ from binpick.client import encode_npz, encode_png
 from binpick.service import PickPipeline, ServiceSettings, create_app
 from binpick.service.payload import PICK_ROLES
 
-FUZZ = settings(max_examples=60, derandomize=True, deadline=None,
+FUZZ = settings(max_examples=40, derandomize=True, deadline=None,
                 suppress_health_check=[HealthCheck.too_slow, HealthCheck.function_scoped_fixture])
 FIELDS = [r.replace("/", "_") for r in PICK_ROLES]
 

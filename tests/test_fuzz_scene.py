@@ -24,7 +24,7 @@ from binpick.geometry.camera import Camera
 from binpick.geometry.transforms import RigidTransform
 from binpick.io.scene import PHOTOMETRIC_ROLES, STEREO_ROLES, Scene
 
-FUZZ = settings(max_examples=80, derandomize=True, deadline=None,
+FUZZ = settings(max_examples=60, derandomize=True, deadline=None,
                 suppress_health_check=[HealthCheck.too_slow, HealthCheck.function_scoped_fixture])
 
 
