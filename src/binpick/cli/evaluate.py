@@ -40,6 +40,15 @@ def _options(pairs: list[str]) -> dict:
     return out
 
 
+def _replay_target(text: str) -> tuple[int, int | None]:
+    seed, _, attempt = text.partition(":")
+    try:
+        return int(seed), (int(attempt) if attempt else None)
+    except ValueError:
+        msg = f"expected SEED or SEED:ATTEMPT (integers), got {text!r}"
+        raise argparse.ArgumentTypeError(msg) from None
+
+
 def add_parser(sub: argparse._SubParsersAction) -> None:
     p = sub.add_parser(
         "eval",
@@ -50,7 +59,9 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
         "(a folder made with other options, rendering or binpick defaults is refused).",
         epilog="examples:\n  binpick eval --scenes 20 --objects 10 --out eval10\n"
         "  binpick eval --scenes 200 --objects 5,10,15 --strategy simple,ring2d,ring3d --out eval\n"
-        "  binpick eval --scenes 50 --scheduler tcp://10.0.0.5:8786 --out eval",
+        "  binpick eval --scenes 50 --scheduler tcp://10.0.0.5:8786 --out eval\n"
+        "  binpick eval --clear --scenes 20 --objects 10 --strategy ring3d --first-seed 7200 --out clear\n"
+        "  binpick eval --clear --objects 10 --strategy ring3d --out clear --replay 7201:4",
         formatter_class=argparse.RawDescriptionHelpFormatter,
     )
     p.add_argument("--scenes", type=int, default=20, help="scenes per pile size (default 20)")
@@ -80,6 +91,15 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
             "OUT/clearing.csv, every attempt and why it failed in OUT/clearing_attempts.csv"
         ),
     )
+    p.add_argument(
+        "--replay",
+        type=_replay_target,
+        metavar="SEED[:ATTEMPT]",
+        help=(
+            "with --clear: repeat one attempt of bin SEED of the clearing run in OUT (default its first failed "
+            "attempt) from the pile recorded before it, and write its report to OUT/replay/SEED-ATTEMPT"
+        ),
+    )
     p.add_argument("--out", type=Path, required=True, help="output folder (results.csv, summary, plots)")
     p.set_defaults(func=run)
 
@@ -104,6 +124,8 @@ def run(args: argparse.Namespace) -> int:
         spp=args.spp,
         options=_options(args.set),
     )
+    if args.replay is not None:
+        return _replay(args, spec, strategies[0])
     bar = tqdm(desc="scenes", unit="scene", dynamic_ncols=True)
 
     def progress(done: int, total: int) -> None:
@@ -147,4 +169,55 @@ def run(args: argparse.Namespace) -> int:
     write_plots(df, args.out)
     print(table)
     print(f"wrote {results}, summary.md, summary.json and plots in {args.out}", file=sys.stderr)
+    return 0
+
+
+def _replay(args: argparse.Namespace, spec, strategy: str) -> int:
+    """``--replay SEED[:ATTEMPT]``: one attempt of a clearing run again, with its report."""
+    from binpick.cli._output import summary, write_outputs
+    from binpick.eval.runner import ATTEMPTS_FILE, CLEARING_FILE, read_rows, read_states
+    from binpick.eval.scenario import clear_bin, replay, setup_key
+    from binpick.io import save_bundle
+
+    if not args.clear:
+        msg = "--replay repeats an attempt of a clearing run: add --clear"
+        raise InputError(msg)
+    seed, attempt = args.replay
+    objects = args.objects[0]
+    bins = [r for r in read_rows(args.out / CLEARING_FILE) if int(r["seed"]) == seed and int(r["objects"]) == objects]
+    if bins and bins[0].get("setup") != setup_key(spec):
+        msg = (
+            f"bin {seed} in {args.out} was cleared with another setup ({bins[0].get('setup')}); give the "
+            "--model, --width, --height, --spp and --set options of that run"
+        )
+        raise InputError(msg)
+    tried = [r for r in read_rows(args.out / ATTEMPTS_FILE) if int(r["seed"]) == seed and int(r["objects"]) == objects]
+    if attempt is None:
+        attempt = next((int(r["attempt"]) for r in tried if r["lifted"] != "True"), 0)
+    states = read_states(args.out, seed, objects)
+    if not states:  # a bin not cleared here (or before pile states were kept): clear it up to the attempt
+        print(f"bin {seed} has no pile states in {args.out}; clearing it up to attempt {attempt} first",
+              file=sys.stderr)
+        states = clear_bin(seed, objects, spec, strategy=strategy, stop_before=attempt)["states"]
+    state = next((s for s in states if int(s["attempt"]) == attempt), None)
+    if state is None:
+        msg = f"bin {seed} had attempts 0-{len(states) - 1}, not {attempt}"
+        raise InputError(msg)
+    done = replay(seed, objects, spec, state, strategy=strategy)
+    out = args.out / "replay" / f"{seed}-{attempt}"
+    errors = {k[4:]: v for k, v in done.row.items() if k.startswith("err_")}
+    done.result.errors = errors
+    write_outputs(done.result, out, scene=done.scene, errors=errors, outcome=done.outcome)
+    save_bundle(done.scene, out.with_name(out.name + "-bundle"), overwrite=True)
+    print(summary(done.result, errors, done.outcome))
+    keys = ("closing_section_mm", "closing_miss_mm", "moved_settle_mm", "moved_approach_mm", "between_fingers_mm")
+    measured = ", ".join(f"{k} {done.row[k]:.1f}" for k in keys if k in done.row)
+    if measured:
+        print(f"  against the truth: {measured}")
+    if done.row.get("why"):
+        print(f"  why: {done.row['why']}")
+    recorded = next((r for r in tried if int(r["attempt"]) == attempt), None)
+    if recorded is not None and (recorded["lifted"] == "True") != bool(done.row["lifted"]):
+        print(f"  the run recorded lifted={recorded['lifted']}: this machine or these versions differ", file=sys.stderr)
+    print(f"wrote {out}/report.html and the attempt's bundle {out.name}-bundle", file=sys.stderr)
     return 0

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import csv
+import json
 import logging
 import os
 from collections.abc import Callable, Iterable
@@ -13,13 +14,36 @@ from binpick.errors import InputError
 from binpick.eval.environment import environment, record_environment
 from binpick.eval.scenario import EvalSpec, clear_bin, evaluate_scene, options_text, setup_key
 
-__all__ = ["CLEARING_FILE", "RESULTS_FILE", "done_tasks", "read_rows", "run_eval"]
+__all__ = ["ATTEMPTS_FILE", "CLEARING_FILE", "RESULTS_FILE", "done_tasks", "read_rows", "read_states", "run_eval",
+           "states_path"]
 
 log = logging.getLogger(__name__)
 
 RESULTS_FILE = "results.csv"
 CLEARING_FILE = "clearing.csv"
 ATTEMPTS_FILE = "clearing_attempts.csv"  # one row per pick of a clearing run, beside clearing.csv
+PILES_DIR = "piles"  # a clearing run's pile before each attempt, one JSON line each: what --replay starts from
+
+
+def states_path(out: Path, seed: int, objects: int) -> Path:
+    """Where a clearing run keeps the pile states of one bin (:func:`~binpick.eval.scenario.clear_bin`)."""
+    return Path(out) / PILES_DIR / f"{int(seed)}-{int(objects)}.jsonl"
+
+
+def read_states(out: Path, seed: int, objects: int) -> list[dict]:
+    """The pile states of one bin of a clearing run, by attempt; empty when the bin was not run there."""
+    path = states_path(out, seed, objects)
+    if not path.is_file():
+        return []
+    return [json.loads(line) for line in path.read_text().splitlines() if line.strip()]
+
+
+def _write_states(out: Path, seed: int, objects: int, states: list[dict]) -> None:
+    path = states_path(out, seed, objects)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    tmp = path.with_suffix(".tmp")
+    tmp.write_text("".join(json.dumps(s) + "\n" for s in states))
+    os.replace(tmp, path)
 
 
 def read_rows(path: Path) -> list[dict]:
@@ -152,7 +176,9 @@ def run_eval(
     clearing : bool
         Clear each bin instead (pick, remove, re-image, replan until empty or three failures in a
         row, with the first strategy); one row per scene in ``out/clearing.csv``, one per attempt in
-        ``out/clearing_attempts.csv`` (:func:`~binpick.eval.scenario.clear_bin`'s ``log``).
+        ``out/clearing_attempts.csv`` (:func:`~binpick.eval.scenario.clear_bin`'s ``log``: the
+        outcome and its errors against the truth), and the pile before each attempt in
+        ``out/piles/SEED-OBJECTS.jsonl`` (:func:`read_states`, for ``binpick eval --replay``).
 
     Each invocation that has scenes to do also appends where it ran (package versions, CPU, commit, of
     the client and of each distinct worker) to ``out/environment.jsonl``
@@ -206,6 +232,9 @@ def run_eval(
         ]
         for fut in as_completed(futures):
             rows = fut.result()
+            for r in rows:
+                if states := r.pop("states", None):
+                    _write_states(outdir, r["seed"], r["objects"], states)
             tried = [{"seed": r["seed"], "objects": r["objects"], **a} for r in rows for a in r.pop("log", [])]
             if tried:  # before the bin's row: a bin whose row is missing is redone, and its attempts dropped
                 _append(attempts, tried)

@@ -9,7 +9,19 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-__all__ = ["EvalSpec", "clear_bin", "evaluate_scene", "options_text", "setup_key"]
+__all__ = [
+    "Attempt",
+    "EvalSpec",
+    "clear_bin",
+    "evaluate_scene",
+    "moved_to",
+    "options_text",
+    "pick_attempt",
+    "pile_from_state",
+    "pile_state",
+    "replay",
+    "setup_key",
+]
 
 
 def options_text(options: dict) -> str:
@@ -73,8 +85,10 @@ def evaluate_scene(seed: int, n_objects: int, spec: EvalSpec) -> list[dict]:
 
     Each row holds the scene (seed, objects), the strategy, whether a target and a grasp were found,
     the pick's outcome in physics (lifted, collided before closing), the errors against ground truth
-    and the stage times. Plain values only, so rows go straight into a table.
+    (the pipeline's, ``err_*``, and the executed grasp's, :func:`~binpick.eval.attempt.attempt_errors`,
+    with ``why`` it failed) and the stage times. Plain values only, so rows go straight into a table.
     """
+    from binpick.eval.attempt import attempt_errors, explain
     from binpick.eval.metrics import pick_errors
     from binpick.pipeline import Config, Tables, calibrate_photometric, calibrate_stereo, run
     from binpick.sim import execute, make_scene
@@ -113,52 +127,152 @@ def evaluate_scene(seed: int, n_objects: int, spec: EvalSpec) -> list[dict]:
                 collided=bool(out.collided_before_close),
                 picked_part=int(out.target_id),
                 pick_reason=out.reason,
-                clearance_mm=float(result.grasp.clearance),
+                clearance_mm=float(plan.best.clearance),
             )
+            more = attempt_errors(plan.best, scene, out, plan.gripper, target_part=int(errors.get("target_part", 0)))
+            row.update({k: v for k, v in more.items() if k != "picked_part"})
         else:
             row.update(lifted=False, collided=False, picked_part=0, pick_reason="no grasp", clearance_mm=np.nan)
+        row["why"] = explain({**row, "reason": row["pick_reason"]})
         rows.append(row)
     return rows
 
 
-def clear_bin(seed: int, n_objects: int, spec: EvalSpec, *, strategy: str = "ring3d", max_failures: int = 3) -> dict:
+def pile_state(pile) -> dict:
+    """A pile as JSON: its bin, part models, parts' poses, seed and settle report (:func:`pile_from_state`)."""
+    return {
+        "bin": pile.bin.to_dict(),
+        "models": [m.spec() for m in pile.models],
+        "parts": [p.to_dict() for p in pile.parts],
+        "seed": int(pile.seed),
+        "settle": pile.settle.to_dict(),
+    }
+
+
+def pile_from_state(state: dict):
+    """The pile :func:`pile_state` wrote."""
+    from binpick.objects import from_spec
+    from binpick.sim.mjcf import Bin
+    from binpick.sim.pile import Pile, PlacedPart, SettleReport
+
+    return Pile(
+        Bin.from_dict(state["bin"]), tuple(from_spec(m) for m in state["models"]),
+        tuple(PlacedPart.from_dict(p) for p in state["parts"]), int(state["seed"]), SettleReport(**state["settle"]),
+    )
+
+
+def moved_to(pile, outcome):
+    """The pile with every part where a pick (:class:`~binpick.sim.PickOutcome`) left it, none removed."""
+    from binpick.sim.pile import Pile, PlacedPart
+
+    poses = outcome.part_poses
+    parts = tuple(PlacedPart(p.model, poses.get(k + 1, p.pose)) for k, p in enumerate(pile.parts))
+    return Pile(pile.bin, pile.models, parts, pile.seed, pile.settle)
+
+
+@dataclass
+class Attempt:
+    """One pick of a clearing run: the view of the bin, the pipeline's result, the execution and its row."""
+
+    scene: object
+    result: object
+    outcome: object | None
+    row: dict
+
+
+def pick_attempt(
+    pile, scene, tables, cfg, *, attempt: int, seed: int, excluded: tuple = (), render: bool = False
+) -> Attempt:
+    """Plan on the images of ``pile``, execute the grasp on it, measure both against the truth.
+
+    ``excluded`` are grasps that failed on this pile: the planner leaves them and their neighbours
+    out (:func:`binpick.grasp.plan`'s ``exclude``). The row holds ``attempt``, ``parts_left``,
+    ``lifted``, ``collided`` (before closing), ``part`` (the part the hand went for, 0 without a
+    grasp), ``clearance_mm``, ``reason`` (why it failed: the pick's outcome, or the pipeline's when it
+    found no grasp; empty when lifted), ``excluded`` (how many failed grasps the plan avoided), the
+    pipeline's errors against the truth (``err_*``, :func:`~binpick.eval.metrics.pick_errors`), the
+    execution's (:func:`~binpick.eval.attempt.attempt_errors`) and ``why`` (the failure the columns
+    explain, :func:`~binpick.eval.attempt.explain`).
+    """
+    from binpick.eval.attempt import attempt_errors, explain
+    from binpick.eval.metrics import pick_errors
+    from binpick.pipeline import run
+    from binpick.sim import execute
+
+    result = run(scene, cfg, tables=tables, exclude=excluded)
+    row: dict = {"attempt": attempt, "parts_left": len(pile.parts), "excluded": len(excluded)}
+    errors = pick_errors(result, scene)
+    outcome = None
+    if result.ok:
+        gp = result.intermediates.plan
+        outcome = execute(pile, gp, seed=seed, render=render)
+        row.update(
+            lifted=bool(outcome.lifted), collided=bool(outcome.collided_before_close), part=int(outcome.target_id),
+            clearance_mm=float(gp.best.clearance), reason=outcome.reason,
+        )
+        more = attempt_errors(gp.best, scene, outcome, gp.gripper, target_part=int(errors.get("target_part", 0)))
+    else:
+        row.update(lifted=False, collided=False, part=0, clearance_mm=np.nan, reason=result.reason or "no grasp")
+        more = {}
+    row.update({f"err_{k}": float(v) for k, v in errors.items()})
+    row.update(more)
+    row["why"] = explain(row)
+    return Attempt(scene, result, outcome, row)
+
+
+def clear_bin(
+    seed: int,
+    n_objects: int,
+    spec: EvalSpec,
+    *,
+    strategy: str = "ring3d",
+    max_failures: int = 3,
+    stop_before: int | None = None,
+) -> dict:
     """Pick until the bin is empty or ``max_failures`` picks in a row fail; re-image after every pick.
 
     A lifted part leaves the bin; the rest stay where the physics left them. The calibration sets are
-    rendered once: the rig does not move.
+    rendered once: the rig does not move. A grasp that fails is not sent again: until a part is lifted
+    (the pile changes), the planner leaves every failed grasp and its neighbours out.
+
+    Parameters
+    ----------
+    stop_before : int, optional
+        Stop before this attempt (its pile state is still recorded): the start of a replay.
 
     Returns
     -------
     dict
-        ``picked`` parts, ``attempts``, ``clearing_pct`` (share of the parts removed) and ``log``, one dict
-        per attempt: ``attempt`` (from 0), ``parts_left`` (in the bin before it), ``lifted``, ``collided``
-        (before closing), ``part`` (the part picked, 0 without a grasp), ``clearance_mm`` and ``reason``
-        (why it failed: the pick's outcome, or the pipeline's when it found no grasp; empty when lifted).
+        ``picked`` parts, ``attempts``, ``clearing_pct`` (share of the parts removed), ``log``, one row
+        per attempt (:func:`pick_attempt`), and ``states``, the pile before each attempt
+        (:func:`pile_state`, with ``attempt``, ``render_seed`` and the ``excluded`` grasps) from which
+        :func:`replay` repeats that attempt.
     """
-    from binpick.pipeline import Config, Tables, calibrate_photometric, calibrate_stereo, run
-    from binpick.sim import RigSettings, execute, make_pile, remove_part, render_pile
+    from binpick.pipeline import Config, Tables, calibrate_photometric, calibrate_stereo
+    from binpick.sim import RigSettings, make_pile, remove_part, render_pile
 
     settings = RigSettings.from_dict({**RigSettings().to_dict(), **spec.rig_kwargs()})
     pile = make_pile(n_objects, spec.model, seed=seed)
     scene = render_pile(pile, settings, seed=seed, interreflection=False)
     tables = Tables(calibrate_photometric(scene), calibrate_stereo(scene))
     cfg = Config().replace(**{**spec.options, "grasp.strategy": strategy})
-    attempts, picked, failures, k = [], 0, 0, 0
+    attempts, states, picked, failures, k = [], [], 0, 0, 0
+    failed: list = []  # grasps that missed on the pile as it is now
     while pile.parts and failures < max_failures:
-        result = run(scene, cfg, tables=tables)
-        lifted = False
-        row = {"attempt": k, "parts_left": len(pile.parts)}
-        if result.ok:
-            out = execute(pile, result.intermediates.plan, seed=seed + k)
-            lifted = bool(out.lifted)
-            row.update(
-                lifted=lifted, collided=bool(out.collided_before_close), part=int(out.target_id),
-                clearance_mm=float(result.grasp.clearance), reason=out.reason,
-            )
-            pile = remove_part(pile, out.target_id, outcome=out) if lifted else pile
-        else:
-            row.update(lifted=False, collided=False, part=0, clearance_mm=np.nan, reason=result.reason or "no grasp")
-        attempts.append(row)
+        states.append({"attempt": k, "render_seed": seed + k, "excluded": [g.to_dict() for g in failed],
+                       **pile_state(pile)})
+        if stop_before is not None and k >= stop_before:
+            break
+        done = pick_attempt(pile, scene, tables, cfg, attempt=k, seed=seed + k, excluded=tuple(failed))
+        lifted = bool(done.row["lifted"])
+        attempts.append(done.row)
+        if lifted:
+            pile = remove_part(pile, done.outcome.target_id, outcome=done.outcome)
+            failed = []
+        elif done.outcome is not None:
+            # a real cell's pile is where the failed pick left it; the grasp is not sent again
+            pile = moved_to(pile, done.outcome)
+            failed.append(done.result.intermediates.plan.best)
         picked += lifted
         failures = 0 if lifted else failures + 1
         k += 1
@@ -175,4 +289,36 @@ def clear_bin(seed: int, n_objects: int, spec: EvalSpec, *, strategy: str = "rin
         "attempts": len(attempts),
         "clearing_pct": 100.0 * picked / n_objects,
         "log": attempts,
+        "states": states,
     }
+
+
+def replay(seed: int, n_objects: int, spec: EvalSpec, state: dict, *, strategy: str = "ring3d",
+           render: bool = True) -> Attempt:
+    """Repeat one attempt of a clearing run from the pile state recorded before it.
+
+    The calibration is rendered again from the bin's first view (seed ``seed``), as the run did; the
+    attempt's view from ``state`` with its ``render_seed``; the plan avoids the grasps that had failed
+    before it (``state['excluded']``). The same machine and versions give the same attempt.
+
+    Parameters
+    ----------
+    state : dict
+        One of :func:`clear_bin`'s ``states``.
+    render : bool
+        Render the execution's frames for the report.
+    """
+    from binpick.grasp import Grasp
+    from binpick.pipeline import Config, Tables, calibrate_photometric, calibrate_stereo
+    from binpick.sim import RigSettings, make_pile, render_pile
+
+    settings = RigSettings.from_dict({**RigSettings().to_dict(), **spec.rig_kwargs()})
+    first = render_pile(make_pile(n_objects, spec.model, seed=seed), settings, seed=seed, interreflection=False)
+    tables = Tables(calibrate_photometric(first), calibrate_stereo(first))
+    pile = pile_from_state(state)
+    k = int(state["attempt"])
+    scene = first if k == 0 else render_pile(pile, settings, seed=int(state["render_seed"]), calibration=False,
+                                             interreflection=False)
+    cfg = Config().replace(**{**spec.options, "grasp.strategy": strategy})
+    excluded = tuple(Grasp.from_dict(g) for g in state.get("excluded", []))
+    return pick_attempt(pile, scene, tables, cfg, attempt=k, seed=seed + k, excluded=excluded, render=render)

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from dataclasses import dataclass, field
 from typing import Literal
 
@@ -19,6 +20,7 @@ from binpick.grasp.configurations import (
     mesh_configurations,
     torus_configurations,
 )
+from binpick.grasp.exclusion import near_grasps
 from binpick.grasp.gripper import Gripper
 from binpick.grasp.placement import exclude_target, locate
 from binpick.objects.model import PartModel
@@ -233,6 +235,9 @@ def plan(
     exclude_own: bool = True,
     hand_sweep: float = 100.0,
     palm_height: float = 20.0,
+    exclude: Sequence[Grasp] = (),
+    exclude_radius: float = 6.0,
+    exclude_angle: float = np.radians(25.0),
 ) -> GraspPlan:
     """A collision-free grasp of the target with the greatest finger clearance.
 
@@ -278,6 +283,10 @@ def plan(
         The hand above the fingers, swept back along the approach this far, must stay above the
         elevation map too (:func:`binpick.grasp.hand_clearance`), mm; ``hand_sweep=0`` checks the
         fingers alone, as the paper did.
+    exclude : sequence of Grasp
+        Grasps that failed on this pile: they and their neighbours (within ``exclude_radius`` mm and
+        ``exclude_angle`` radians, :func:`binpick.grasp.exclusion.near_grasps`) are not considered, so a
+        plan after a miss is another grasp or none.
 
     Returns
     -------
@@ -339,6 +348,11 @@ def plan(
     if len(world) == 0:
         msg = f"no legal grasp configuration approaches from above within {np.degrees(max_tilt):.0f}° of vertical"
         return GraspPlan(None, empty, msg, pose, gripper)
+    if len(exclude):
+        world = world.subset(~near_grasps(world, exclude, radius=exclude_radius, angle=exclude_angle))
+        if len(world) == 0:
+            msg = f"every configuration is one of the {len(exclude)} grasps that failed here or their neighbours"
+            return GraspPlan(None, empty, msg, pose, gripper)
     if strategy == "simple":
         z = np.round(world.position[:, 2], 9)
         world = world.subset(np.array([int(np.argmax(z))]))
