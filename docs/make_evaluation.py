@@ -1,8 +1,12 @@
 """Write docs/EVALUATION.md from the outputs of ``binpick eval`` (``make evaluation`` runs all of it).
 
-Usage: ``.venv/bin/python docs/make_evaluation.py EVAL_DIR [ONE_TARGET_DIR] [CLEARING_DIR] > docs/EVALUATION.md``
-(a folder with ``clearing.csv`` is the bin-clearing run, one with ``results.csv`` a comparison of strategies;
-a ``NOTE.md`` in a folder is printed under its section).
+Usage: ``.venv/bin/python docs/make_evaluation.py EVAL_DIR... > docs/EVALUATION.md``
+
+A folder with ``results.csv`` is a comparison of strategies, one with ``clearing.csv`` a bin-clearing run.
+The page is made of these folders and of tracked notes only, so the same folders give the same page byte
+for byte: ``docs/evaluation/intro.md`` opens it, ``docs/evaluation/columns.md`` follows the strategy
+tables, ``docs/evaluation/clearing.md`` opens the clearing section, and ``docs/evaluation/NAME.md``, when
+it exists, is printed under the section of the folder named ``NAME``.
 """
 
 from __future__ import annotations
@@ -11,107 +15,151 @@ import shutil
 import sys
 from pathlib import Path
 
-IMG = Path(__file__).resolve().parent / "img"
+DOCS = Path(__file__).resolve().parent
+IMG = DOCS / "img"
+NOTES = DOCS / "evaluation"
 
 
-def main(argv: list[str]) -> int:
+def note(name: str) -> list[str]:
+    """The tracked note ``docs/evaluation/NAME.md`` as lines to print, with a blank line before; none if absent."""
+    path = NOTES / f"{name}.md"
+    return ["", path.read_text().strip()] if path.is_file() else []
+
+
+def strategy_section(ev: Path, k: int) -> list[str]:
+    """A comparison of strategies: its command, its table and its plots."""
     import pandas as pd
 
     from binpick.eval.summary import load, summarise, summary_markdown
 
+    df = load(ev / "results.csv")
+    rows = summarise(df)
+    scenes = df.drop_duplicates(["seed", "objects"])
+    recorded = df.get("options", pd.Series(dtype=str)).dropna()
+    opts = sorted({o for text in recorded for o in str(text).split(",") if o})
+    flags = "".join(f" --set {o}" for o in opts)
+    joined = ",".join(opts)
+    if "segment.max_targets=1" in joined and "segment.stereo_normals=False" in joined:
+        title = "One target per scene from photometric stereo alone, as the paper"
+    elif "segment.max_targets=1" in joined:
+        title = "One target per scene, as the paper (`segment.max_targets=1`)"
+    else:
+        title = "binpick's defaults: up to four target regions tried in turn, stereo normals in shadow"
+    suffix = f"_{k}" if k else ""
+    for name in ("success", "errors", "stage_times"):
+        if (ev / f"{name}.png").is_file():
+            shutil.copy(ev / f"{name}.png", IMG / f"eval_{name}{suffix}.png")
+    first = int(scenes["seed"].min()) if len(scenes) else 0
+    seed_flag = f" --first-seed {first}" if first else ""
+    out = [
+        "",
+        f"## {title}",
+        "",
+        "```",
+        f"binpick eval --scenes {len(scenes)} --objects {','.join(map(str, sorted(df['objects'].unique())))} "
+        f"--strategy {','.join(sorted(df['strategy'].unique()))}{flags}{seed_flag} --out {ev}",
+        "```",
+        "",
+        summary_markdown(rows),
+        "",
+        f"![success by strategy](img/eval_success{suffix}.png)",
+    ]
+    out += note(ev.name)
+    if not k:
+        out += ["", f"![errors](img/eval_errors{suffix}.png)", "", f"![stage times](img/eval_stage_times{suffix}.png)"]
+    return out
+
+
+def clearing_figures(cdir: Path) -> dict:
+    """A clearing run's figures: bins, parts, attempts, empty closes and those the columns do not explain."""
+    import pandas as pd
+
+    c = pd.read_csv(cdir / "clearing.csv")
+    c = c[c["picked"].notna()] if "picked" in c else c.iloc[:0]
+    path = cdir / "clearing_attempts.csv"
+    a = pd.read_csv(path, keep_default_na=False) if path.is_file() else pd.DataFrame()
+    reason = a["reason"].astype(str) if "reason" in a else pd.Series(dtype=str)
+    why = a["why"].astype(str) if "why" in a else pd.Series([""] * len(a), dtype=str)
+    empty = reason.str.startswith("the fingers closed on nothing")
+    return {
+        "model": str(c["model"].iloc[0]) if len(c) else "torus",
+        "strategy": str(c["strategy"].iloc[0]) if len(c) else "ring3d",
+        "objects": int(c["objects"].iloc[0]) if len(c) else 10,
+        "first_seed": int(c["seed"].min()) if len(c) else 0,
+        "last_seed": int(c["seed"].max()) if len(c) else 0,
+        "bins": len(c),
+        "parts": int(c["objects"].sum()),
+        "picked": int(c["picked"].sum()),
+        "attempts": int(c["attempts"].sum()),
+        "empty": int(empty.sum()),
+        "unexplained": int((empty & (why.eq("") | why.str.startswith("unexplained"))).sum()),
+        "attempt_rows": a,
+    }
+
+
+def command(cdir: Path, f: dict) -> str:
+    model = f" --model {f['model']}" if f["model"] != "torus" else ""
+    return (
+        f"binpick eval --clear --scenes {f['bins']} --objects {f['objects']} --strategy {f['strategy']}{model} "
+        f"--first-seed {f['first_seed']} --out {cdir}"
+    )
+
+
+def clearing_section(dirs: list[Path]) -> list[str]:
+    """The clearing runs side by side, then each one's command and its failed attempts, explained."""
+    figs = [(d, clearing_figures(d)) for d in dirs]
+    out = ["", "## Bin clearing", *note("clearing"), ""]
+    out += [
+        "| run | part | strategy | seeds | bins | cleared | attempts a part | empty closes | unexplained |",
+        "|---|---|---|---|---|---|---|---|---|",
+    ]
+    for d, f in figs:
+        rate = 100 * f["picked"] / max(f["parts"], 1)
+        per = f["attempts"] / max(f["picked"], 1)
+        out.append(
+            f"| {d.name} | {f['model']} | {f['strategy']} | {f['first_seed']}–{f['last_seed']} | {f['bins']} | "
+            f"{f['picked']} of {f['parts']} ({rate:.1f} %) | {per:.2f} | {f['empty']} | {f['unexplained']} |"
+        )
+    for d, f in figs:
+        out += ["", f"### {d.name}", "", "```", command(d, f), "```"]
+        out += note(d.name)
+        a = f["attempt_rows"]
+        if not len(a):
+            continue
+        failed = a[a["lifted"].astype(str) != "True"]
+        if not len(failed):
+            out += ["", "Every attempt lifted its part (clearing_attempts.csv)."]
+            continue
+        out += ["", f"The {len(failed)} attempts that failed (clearing_attempts.csv; `why` from its columns):"]
+        for r in failed.to_dict("records"):
+            touched = "the hand touched a neighbour or the bin before closing; " if str(r["collided"]) == "True" else ""
+            why = f" — {r['why']}" if r.get("why") else ""
+            left = int(r["parts_left"])
+            out.append(
+                f"- bin {r['seed']}, attempt {r['attempt']} ({left} part{'s' if left > 1 else ''} left): "
+                f"{touched}{r['reason']}{why}"
+            )
+    return out
+
+
+def main(argv: list[str]) -> int:
     if not argv:
         print(__doc__, file=sys.stderr)
         return 2
-    results = [Path(a) for a in argv if (Path(a) / "results.csv").is_file()]
-    clearing = [Path(a) for a in argv if (Path(a) / "clearing.csv").is_file()]
-    out = [
-        "# Evaluation",
-        "",
-        "Every figure below is measured, by the commands shown, on simulated piles: each scene is rendered "
-        "(Mitsuba 3, 640 × 480, 16 samples per pixel, sensor noise on), the pipeline plans a grasp with each "
-        "strategy, and the grasp is executed by a parallel-jaw hand in MuJoCo (approach along the planned "
-        "direction from 100 mm back, close, lift 100 mm, hold 1 s). A pick succeeds when the target stays "
-        "between the fingers and no other part comes with it. Regenerate everything with `make evaluation` "
-        "(`EVAL_SCENES=200 make evaluation` for the issue's 200 piles; the runs resume where they stopped).",
-    ]
+    dirs = [Path(a) for a in argv]
+    missing = [str(d) for d in dirs if not (d / "results.csv").is_file() and not (d / "clearing.csv").is_file()]
+    if missing:
+        print(f"make_evaluation: no results.csv or clearing.csv in {', '.join(missing)}", file=sys.stderr)
+        return 2
+    results = [d for d in dirs if (d / "results.csv").is_file()]
+    clearing = [d for d in dirs if (d / "clearing.csv").is_file()]
+    out = ["# Evaluation", *note("intro")]
     for k, ev in enumerate(results):
-        df = load(ev / "results.csv")
-        rows = summarise(df)
-        scenes = df.drop_duplicates(["seed", "objects"])
-        recorded = df.get("options", pd.Series(dtype=str)).dropna()
-        opts = sorted({o for text in recorded for o in str(text).split(",") if o})
-        flags = "".join(f" --set {o}" for o in opts)
-        joined = ",".join(opts)
-        if "segment.max_targets=1" in joined and "segment.stereo_normals=False" in joined:
-            title = "One target per scene from photometric stereo alone, as the paper"
-        elif "segment.max_targets=1" in joined:
-            title = "One target per scene, as the paper (`segment.max_targets=1`)"
-        else:
-            title = "binpick's defaults: up to four target regions tried in turn, stereo normals in shadow"
-        suffix = f"_{k}" if k else ""
-        for name in ("success", "errors", "stage_times"):
-            if (ev / f"{name}.png").is_file():
-                shutil.copy(ev / f"{name}.png", IMG / f"eval_{name}{suffix}.png")
-        out += [
-            "",
-            f"## {title}",
-            "",
-            "```",
-            f"binpick eval --scenes {len(scenes)} --objects {','.join(map(str, sorted(df['objects'].unique())))} "
-            f"--strategy {','.join(sorted(df['strategy'].unique()))}{flags} --out {ev}",
-            "```",
-            "",
-            summary_markdown(rows),
-            "",
-            f"![success by strategy](img/eval_success{suffix}.png)",
-        ]
-        if (ev / "NOTE.md").is_file():  # provenance of a run made by another version
-            out += ["", (ev / "NOTE.md").read_text().strip()]
-        if not k:
-            out += [
-                "",
-                f"![errors](img/eval_errors{suffix}.png)",
-                "",
-                f"![stage times](img/eval_stage_times{suffix}.png)",
-            ]
-    out += [
-        "",
-        "Columns: success — the part was lifted and held; collision — the hand touched a neighbour or the bin "
-        "before closing; no target — no region passed target selection; no grasp — a target, but every legal "
-        "configuration collides in the elevation map. The attitude and centre-height errors are those of the "
-        "part the chosen target region shows, against ground truth; latency is the pipeline without rendering "
-        "and calibration, on a machine busy with the other worker.",
-    ]
-    for cdir in clearing:
-        c = pd.read_csv(cdir / "clearing.csv")
-        c = c[c["picked"].notna()]
-        rate = 100 * c["picked"].sum() / max(c["objects"].sum(), 1)
-        out += [
-            "",
-            "## Bin clearing",
-            "",
-            "```",
-            f"binpick eval --clear --scenes {len(c)} --objects {int(c['objects'].iloc[0]) if len(c) else 10} "
-            f"--strategy {c['strategy'].iloc[0] if len(c) else 'ring3d'} --out {cdir}",
-            "```",
-            "",
-            f"Pick, remove the lifted part, re-render, replan, until the bin is empty or three picks in a row fail: "
-            f"**{int(c['picked'].sum())} of {int(c['objects'].sum())} parts** cleared over {len(c)} bins "
-            f"({rate:.1f} %), in {int(c['attempts'].sum())} attempts.",
-        ]
-        if (cdir / "clearing_attempts.csv").is_file():
-            a = pd.read_csv(cdir / "clearing_attempts.csv", keep_default_na=False)
-            failed = a[a["lifted"].astype(str) != "True"]
-            out += ["", f"The {len(failed)} attempts that failed (clearing_attempts.csv):" if len(failed) else
-                    "No attempt failed (clearing_attempts.csv)."]
-            touched = "the hand touched a neighbour or the bin before closing; "
-            out += [
-                f"- bin {r.seed}, attempt {r.attempt} ({r.parts_left} part{'s' if int(r.parts_left) > 1 else ''} "
-                f"left): {touched if str(r.collided) == 'True' else ''}{r.reason}"
-                for r in failed.itertuples()
-            ]
-        if (cdir / "NOTE.md").is_file():
-            out += ["", (cdir / "NOTE.md").read_text().strip()]
+        out += strategy_section(ev, k)
+    if results:
+        out += note("columns")
+    if clearing:
+        out += clearing_section(clearing)
     print("\n".join(out))
     return 0
 

@@ -48,3 +48,38 @@ def test_every_failed_grasp_stays_excluded_until_none_is_left():
         failed.append(p.best)
     assert not p and "grasps that failed" in p.reason
     assert 12 <= len(failed) <= 24  # of 72: each miss takes its neighbours out with it
+
+
+def test_the_closing_support_check_refuses_a_grasp_whose_closing_line_misses_the_part():
+    from binpick.grasp import Configurations
+    from binpick.grasp.support import closing_support
+
+    pose = torus_pose()  # flat, centre (100, 100), tube centre line 30 mm out at z = 10
+    e = elevation(torus_grid(pose))
+    on_tube = [130.0, 100.0, 10.0]
+    # the same class 2 grasp across the tube, then moved 9 mm outwards (the line leaves the tube on one
+    # side), then 12 mm up
+    c = Configurations(np.array([on_tube, [139.0, 100.0, 10.0], [130.0, 100.0, 22.0]]),
+                       np.tile([0.0, 0.0, -1.0], (3, 1)), np.tile([1.0, 0.0, 0.0], (3, 1)), np.full(3, 20.0))
+    s = closing_support(c, e)
+    assert s[0] == 1.0
+    assert s[1] <= 0.25  # outside the tube the map shows the floor, far below the line
+    assert s[2] == 0.0  # 12 mm up the line runs over the tube's top (z = 20): nothing to close on
+    # the planner, given a pose 12 mm off the part, returns no grasp whose line misses what was measured
+    wrong = bp.geometry.RigidTransform(pose.rotation, pose.translation + np.array([12.0, 0.0, 0.0]))
+    p = plan(None, None, e, TORUS, strategy="ring2d", pose=wrong, exclude_own=False)
+    sup = p.scored.support
+    assert sup is not None and (sup < 0.5).any() and (sup == 1.0).any()
+    if p:
+        assert closing_support(p.scored.configurations.subset([_index_of(p)]), e)[0] >= 0.5
+    # the simple strategy's one configuration (the highest point of the placed model) here misses the part
+    simple_pose = bp.geometry.RigidTransform(pose.rotation, pose.translation + np.array([0.0, 0.0, 12.0]))
+    q = plan(None, None, e, TORUS, strategy="simple", pose=simple_pose, exclude_own=False)
+    assert not q and "leaves the measured surface" in q.reason
+    assert plan(None, None, e, TORUS, strategy="simple", pose=simple_pose, exclude_own=False, min_support=0.0)
+
+
+def _index_of(p) -> int:
+    c = p.scored.configurations
+    return int(np.argmin(np.linalg.norm(c.position - p.best.position, axis=1)
+                         + np.linalg.norm(c.closing - p.best.closing, axis=1)))

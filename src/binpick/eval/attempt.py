@@ -163,8 +163,8 @@ def explain(row: dict) -> str:
 
     The first cause that the columns show, in the order a pick goes: the hand went for another part
     than the target; the planned closing line misses the part as it lay (the pose was wrong); the part
-    moved before the hand came (the pile was still settling); the approach pushed it away; the fingers
-    closed on air although it was between them.
+    moved before the hand came (the pile was still settling); the approach pushed it away. An empty
+    close that none of these explains says ``unexplained: ...``.
     """
 
     def num(key: str) -> float:
@@ -191,4 +191,4 @@ def explain(row: dict) -> str:
             f"the approach pushed the part {num('moved_approach_mm'):.1f} mm, "
             f"turned it {num('turned_approach_deg'):.0f}°, out from between the fingers"
         )
-    return f"{num('between_fingers_mm'):.1f} mm of the part between the fingers, yet they closed on nothing"
+    return f"unexplained: {num('between_fingers_mm'):.1f} mm of the part between the fingers as they began to close"

@@ -23,6 +23,7 @@ from binpick.grasp.configurations import (
 from binpick.grasp.exclusion import near_grasps
 from binpick.grasp.gripper import Gripper
 from binpick.grasp.placement import exclude_target, locate
+from binpick.grasp.support import closing_support
 from binpick.objects.model import PartModel
 from binpick.prism.maps import ElevationMap
 from binpick.segment.regions import Region
@@ -118,11 +119,15 @@ class Scored:
     clearance : (M,) ndarray
         mm; positive when collision-free.
     strategy : str
+    support : (M,) ndarray or None
+        Share of each closing segment under the measured surface, on its worse side
+        (:func:`binpick.grasp.support.closing_support`); None when not checked.
     """
 
     configurations: Configurations
     clearance: NDArray[np.float64]
     strategy: str
+    support: NDArray[np.float64] | None = None
 
     def __len__(self) -> int:
         return len(self.clearance)
@@ -140,6 +145,7 @@ class Scored:
             "position_mm": c.position.tolist(), "approach": c.approach.tolist(), "closing": c.closing.tolist(),
             "opening_mm": c.opening.tolist(), "clearance_mm": self.clearance.tolist(),
             "params": {k: v.tolist() for k, v in c.params.items()},
+            **({} if self.support is None else {"support": self.support.tolist()}),
         }
 
 
@@ -238,6 +244,7 @@ def plan(
     exclude: Sequence[Grasp] = (),
     exclude_radius: float = 6.0,
     exclude_angle: float = np.radians(25.0),
+    min_support: float = 0.5,
 ) -> GraspPlan:
     """A collision-free grasp of the target with the greatest finger clearance.
 
@@ -287,6 +294,10 @@ def plan(
         Grasps that failed on this pile: they and their neighbours (within ``exclude_radius`` mm and
         ``exclude_angle`` radians, :func:`binpick.grasp.exclusion.near_grasps`) are not considered, so a
         plan after a miss is another grasp or none.
+    min_support : float
+        Share of the closing segment, on each side of the grasp point, that must lie under the measured
+        surface (:func:`binpick.grasp.support.closing_support`): a grasp whose closing line leaves the
+        part as the elevation map shows it would close on air. 0 turns the check off.
 
     Returns
     -------
@@ -362,8 +373,18 @@ def plan(
                               palm_height=palm_height)
         # a hand that would hit something on its way in collides, however free its fingertips are
         clearance = np.where(hand < 0, np.minimum(clearance, hand), clearance)
-    scored = Scored(world, clearance, strategy)
-    i = _best_index(clearance, world.approach)
+    support = closing_support(world, elevation)
+    held = support >= min_support
+    scored = Scored(world, clearance, strategy, support)
+    free = clearance > 0
+    if free.any() and not (free & held).any():
+        msg = (
+            f"the closing line of each of the {int(free.sum())} collision-free configurations leaves the measured "
+            f"surface (at most {support[free].max():.0%} of a side under it, {min_support:.0%} needed): the part "
+            "is not where its model was placed"
+        )
+        return GraspPlan(None, scored, msg, pose, gripper)
+    i = _best_index(np.where(held, clearance, -np.inf) if held.any() else clearance, world.approach)
     if clearance[i] <= 0:
         g = scored.grasp(i)
         angles = [(k, v) for k, v in g.params.items() if k in ("alpha", "beta", "theta")]
