@@ -70,33 +70,6 @@ def strategy_section(ev: Path, k: int) -> list[str]:
     return out
 
 
-def clearing_figures(cdir: Path) -> dict:
-    """A clearing run's figures: bins, parts, attempts, empty closes and those the columns do not explain."""
-    import pandas as pd
-
-    c = pd.read_csv(cdir / "clearing.csv")
-    c = c[c["picked"].notna()] if "picked" in c else c.iloc[:0]
-    path = cdir / "clearing_attempts.csv"
-    a = pd.read_csv(path, keep_default_na=False) if path.is_file() else pd.DataFrame()
-    reason = a["reason"].astype(str) if "reason" in a else pd.Series(dtype=str)
-    why = a["why"].astype(str) if "why" in a else pd.Series([""] * len(a), dtype=str)
-    empty = reason.str.startswith("the fingers closed on nothing")
-    return {
-        "model": str(c["model"].iloc[0]) if len(c) else "torus",
-        "strategy": str(c["strategy"].iloc[0]) if len(c) else "ring3d",
-        "objects": int(c["objects"].iloc[0]) if len(c) else 10,
-        "first_seed": int(c["seed"].min()) if len(c) else 0,
-        "last_seed": int(c["seed"].max()) if len(c) else 0,
-        "bins": len(c),
-        "parts": int(c["objects"].sum()),
-        "picked": int(c["picked"].sum()),
-        "attempts": int(c["attempts"].sum()),
-        "empty": int(empty.sum()),
-        "unexplained": int((empty & (why.eq("") | why.str.startswith("unexplained"))).sum()),
-        "attempt_rows": a,
-    }
-
-
 def command(cdir: Path, f: dict) -> str:
     model = f" --model {f['model']}" if f["model"] != "torus" else ""
     return (
@@ -107,6 +80,8 @@ def command(cdir: Path, f: dict) -> str:
 
 def clearing_section(dirs: list[Path]) -> list[str]:
     """The clearing runs side by side, then each one's command and its failed attempts, explained."""
+    from binpick.eval.summary import clearing_figures
+
     figs = [(d, clearing_figures(d)) for d in dirs]
     out = ["", "## Bin clearing", *note("clearing"), ""]
     out += [
@@ -114,11 +89,10 @@ def clearing_section(dirs: list[Path]) -> list[str]:
         "|---|---|---|---|---|---|---|---|---|",
     ]
     for d, f in figs:
-        rate = 100 * f["picked"] / max(f["parts"], 1)
-        per = f["attempts"] / max(f["picked"], 1)
         out.append(
             f"| {d.name} | {f['model']} | {f['strategy']} | {f['first_seed']}–{f['last_seed']} | {f['bins']} | "
-            f"{f['picked']} of {f['parts']} ({rate:.1f} %) | {per:.2f} | {f['empty']} | {f['unexplained']} |"
+            f"{f['picked']} of {f['parts']} ({f['cleared_pct']:.1f} %) | {f['attempts_per_part']:.2f} | "
+            f"{f['empty']} | {f['unexplained']} |"
         )
     for d, f in figs:
         out += ["", f"### {d.name}", "", "```", command(d, f), "```"]

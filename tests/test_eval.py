@@ -144,8 +144,33 @@ def test_a_cleared_bin_logs_every_attempt_and_resumes_without_redoing_it(tmp_pat
         left -= ok
     # It stopped because the bin was empty or three attempts in a row failed.
     assert left == 0 or lifted[-3:] == [False] * 3
+    # the pile before each attempt is kept, for a replay
+    from binpick.eval.runner import read_states
+
+    assert [s["attempt"] for s in read_states(out, 0, 2)] == list(range(len(log)))
     # Resumed: the bin is not redone; attempts of a bin whose row never came (interrupted) are dropped.
     _append(out / ATTEMPTS_FILE, [{**log[0], "seed": "7"}])
     run_eval(1, [2], out, TINY, workers=1, clearing=True)
     assert read_rows(out / CLEARING_FILE) == [bin_row]
     assert read_rows(out / ATTEMPTS_FILE) == log
+
+
+def test_an_executed_attempt_carries_its_errors_against_the_truth():
+    from binpick.eval.scenario import clear_bin, pile_from_state, pile_state
+
+    # one part, images just large enough that the pipeline finds a grasp (at 160 x 120 it finds none)
+    small = EvalSpec(strategies=("ring3d",), width=320, height=240, spp=4)
+    r = clear_bin(0, 1, small, max_failures=1)
+    (a,) = r["log"]
+    assert a["part"] == 1, a["reason"]
+    for col in ("err_target_part", "err_attitude_deg", "err_position_mm", "closing_section_mm", "closing_miss_mm",
+                "moved_settle_mm", "moved_approach_mm", "turned_approach_deg", "between_fingers_mm"):
+        assert np.isfinite(a[col]), col
+    assert a["picked_part"] == 1 and a["grasp_on_target"] == 1
+    if a["lifted"]:  # a part that came up lay on the closing line and between the fingers as they closed
+        assert a["closing_section_mm"] > 0 and a["between_fingers_mm"] > 0 and a["why"] == ""
+    else:
+        assert a["why"] or not a["reason"].startswith("the fingers closed on nothing")
+    # the pile state a replay starts from gives back the pile
+    (state,) = r["states"]
+    assert pile_state(pile_from_state(state)).items() <= state.items()

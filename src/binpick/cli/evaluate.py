@@ -148,15 +148,13 @@ def run(args: argparse.Namespace) -> int:
     finally:
         bar.close()
     if args.clear:
-        import pandas as pd
+        from binpick.eval.summary import clearing_figures
 
-        df = pd.read_csv(results)
-        ok = df[df["picked"].notna()] if "picked" in df else df.iloc[:0]
-        rate = 100 * ok["picked"].sum() / max(ok["objects"].sum(), 1)
+        f = clearing_figures(args.out)
         text = (
-            f"bin clearing, {args.strategy.split(',')[0]}: {int(ok['picked'].sum())} of "
-            f"{int(ok['objects'].sum())} parts picked over {len(ok)} bins ({rate:.1f} %), "
-            f"{ok['attempts'].sum() if len(ok) else 0} attempts (each in clearing_attempts.csv)"
+            f"bin clearing, {args.strategy.split(',')[0]}: {f['picked']} of {f['parts']} parts picked over "
+            f"{f['bins']} bins ({f['cleared_pct']:.1f} %), {f['attempts']} attempts, {f['empty']} empty closes "
+            f"({f['unexplained']} unexplained); each attempt and why it failed in clearing_attempts.csv"
         )
         (args.out / "clearing.md").write_text(text + "\n")
         print(text)

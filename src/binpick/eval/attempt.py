@@ -17,7 +17,10 @@ from binpick.io.scene import Scene
 from binpick.objects import PartModel, from_spec
 from binpick.objects.distance import surface_distance
 
-__all__ = ["attempt_errors", "closing_section", "explain", "rotation_angle"]
+__all__ = ["EMPTY_CLOSE", "attempt_errors", "closing_section", "explain", "finger_lines", "rotation_angle"]
+
+EMPTY_CLOSE = "the fingers closed on nothing"
+"""How an execution's ``reason`` begins when the fingers shut on air (:func:`binpick.sim.execute`)."""
 
 _STEP = 0.25  # mm between samples along a closing line: a tenth of the narrowest section that matters
 
@@ -175,7 +178,7 @@ def explain(row: dict) -> str:
 
     if str(row.get("lifted", "")).lower() == "true":
         return ""
-    if not str(row.get("reason", "")).startswith("the fingers closed on nothing"):
+    if not str(row.get("reason", "")).startswith(EMPTY_CLOSE):
         return ""
     if num("grasp_on_target") == 0:
         return "the grasp was nearer another part than the target region's"

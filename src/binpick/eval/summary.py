@@ -6,7 +6,9 @@ from pathlib import Path
 
 import numpy as np
 
-__all__ = ["load", "summarise", "summary_markdown", "write_plots"]
+from binpick.eval.attempt import EMPTY_CLOSE
+
+__all__ = ["clearing_figures", "load", "summarise", "summary_markdown", "write_plots"]
 
 
 def load(path: str | Path):
@@ -18,6 +20,46 @@ def load(path: str | Path):
         # a scene that raised has only its error: it counts as no pick
         df[c] = df[c].astype(str).str.lower().eq("true") if c in df else False
     return df
+
+
+def clearing_figures(out: str | Path) -> dict:
+    """A clearing run's totals from ``out/clearing.csv`` and ``out/clearing_attempts.csv``.
+
+    Returns
+    -------
+    dict
+        ``model``, ``strategy``, ``objects``, ``first_seed``, ``last_seed``, ``bins``, ``parts``, ``picked``,
+        ``cleared_pct``, ``attempts``, ``attempts_per_part`` (attempts over parts picked), ``empty`` (executed
+        grasps that closed on air), ``unexplained`` (of those, the ones whose columns show no cause,
+        :func:`binpick.eval.attempt.explain`) and ``attempt_rows`` (the attempts, a DataFrame of strings).
+    """
+    import pandas as pd
+
+    out = Path(out)
+    c = pd.read_csv(out / "clearing.csv")
+    c = c[c["picked"].notna()] if "picked" in c else c.iloc[:0]
+    path = out / "clearing_attempts.csv"
+    a = pd.read_csv(path, keep_default_na=False) if path.is_file() else pd.DataFrame()
+    reason = a["reason"].astype(str) if "reason" in a else pd.Series([""] * len(a), dtype=str)
+    why = a["why"].astype(str) if "why" in a else pd.Series([""] * len(a), dtype=str)
+    empty = reason.str.startswith(EMPTY_CLOSE)
+    picked, parts, attempts = int(c["picked"].sum()), int(c["objects"].sum()), int(c["attempts"].sum())
+    return {
+        "model": str(c["model"].iloc[0]) if len(c) else "torus",
+        "strategy": str(c["strategy"].iloc[0]) if len(c) else "ring3d",
+        "objects": int(c["objects"].iloc[0]) if len(c) else 10,
+        "first_seed": int(c["seed"].min()) if len(c) else 0,
+        "last_seed": int(c["seed"].max()) if len(c) else 0,
+        "bins": len(c),
+        "parts": parts,
+        "picked": picked,
+        "cleared_pct": 100.0 * picked / max(parts, 1),
+        "attempts": attempts,
+        "attempts_per_part": attempts / max(picked, 1),
+        "empty": int(empty.sum()),
+        "unexplained": int((empty & (why.eq("") | why.str.startswith("unexplained"))).sum()),
+        "attempt_rows": a,
+    }
 
 
 def summarise(df) -> list[dict]:
