@@ -83,3 +83,35 @@ def _index_of(p) -> int:
     c = p.scored.configurations
     return int(np.argmin(np.linalg.norm(c.position - p.best.position, axis=1)
                          + np.linalg.norm(c.closing - p.best.closing, axis=1)))
+
+
+def test_a_region_holding_two_parts_side_by_side_places_the_part_on_one_of_them():
+    from _synthetic_piles import SIZE
+    from binpick.geometry import Camera
+    from binpick.grasp.synthetic import render_heights
+
+    # two flat doughnuts touching on the floor, seen as one region: its centroid lies between them
+    a, b = torus_pose(xy=np.array([70.0, 100.0])), torus_pose(xy=np.array([130.0, 100.0]))
+    meshes = []
+    for pose in (a, b):
+        m = TORUS.mesh.copy()
+        m.apply_transform(pose.matrix())
+        meshes.append(m)
+    grid = render_heights(meshes, np.zeros(2), 1.0, (SIZE, SIZE))
+    cam = Camera.looking_at([100.0, 100.0, 600.0], [100.0, 100.0, 0.0], width=320, height=240, fov_x_deg=40)
+    ys, xs = np.mgrid[0:SIZE, 0:SIZE]
+    cells = np.column_stack([xs.ravel(), ys.ravel(), grid.ravel()])[grid.ravel() > 0]
+    cuv = np.rint(cam.project(cells)).astype(int)
+    mask = np.zeros((240, 320), dtype=bool)
+    mask[cuv[:, 1], cuv[:, 0]] = True
+    region = bp.segment.regions.Region(1, mask, int(mask.sum()), -1, cam.project(cells).mean(axis=0),
+                                       np.array([0, 0, 319, 239]))
+    att = bp.egi.attitude.Attitude(cam.pose.rotation @ a.rotation, 1.0)
+    e = elevation(grid)
+    between = bp.grasp.locate(region, att, e, TORUS, cam, refine=False, search=False)
+    assert min(np.linalg.norm(between.translation - p.translation) for p in (a, b)) > 20.0
+    placed = bp.grasp.locate(region, att, e, TORUS, cam)
+    assert min(np.linalg.norm(placed.translation - p.translation) for p in (a, b)) < 2.0
+    # and the grasp planned there closes across a tube that is there
+    p = plan(region, att, e, TORUS, strategy="ring3d", camera=cam)
+    assert p and p.scored.support[_index_of(p)] >= 0.5

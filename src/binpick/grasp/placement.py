@@ -18,7 +18,7 @@ from binpick.objects.model import PartModel
 from binpick.prism.maps import ElevationMap
 from binpick.segment.regions import Region
 
-__all__ = ["exclude_target", "locate", "model_heights", "part_surfaces"]
+__all__ = ["exclude_target", "explained", "locate", "model_heights", "part_surfaces"]
 
 
 def _cell_centres(origin: NDArray, step: float, shape: tuple[int, int]) -> tuple[NDArray, NDArray]:
@@ -158,6 +158,7 @@ def locate(
     *,
     iterations: int = 4,
     refine: bool = True,
+    search: bool = True,
 ) -> RigidTransform:
     """The target's object-to-world pose from its region, attitude and the elevation map.
 
@@ -183,6 +184,9 @@ def locate(
         Then fit the placed model to the elevation points over the region (robust least squares of the
         points' distances to its surface, over the centre and a small rotation): a partly hidden part's
         visible centroid is not the image of its centre, and the stereo points say where it is.
+    search : bool
+        When the part so placed explains less than 60 % of the region's points (the region holds a
+        neighbour too), place it instead where it explains the most (a search over centres in the region).
 
     Returns
     -------
@@ -230,9 +234,58 @@ def locate(
             break
         zc = float(np.median(pts[ok, 2] - rel[ok]))
     centre = eye + ray * (zc - eye[2]) / ray[2]
+    if search:
+        centre, pts = _best_explained(model, rot, centre, pts)
     if refine and len(pts) >= 12:
         rot, centre = fit_to_points(model, rot, centre, pts)
     return RigidTransform(rot, centre)
+
+
+def explained(model: PartModel, rotation: NDArray[np.float64], centre: NDArray[np.float64],
+              points: NDArray[np.float64], *, tol: float = 2.0) -> NDArray[np.bool_]:
+    """Which measured points (world, mm) the placed part's top surface explains: within ``tol`` mm of its height."""
+    rel = model_heights(model, rotation, points[:, :2] - np.asarray(centre)[:2])
+    return np.isfinite(rel) & (np.abs(points[:, 2] - (centre[2] + rel)) <= tol)
+
+
+def _best_explained(
+    model: PartModel, rot: NDArray[np.float64], centre: NDArray[np.float64], pts: NDArray[np.float64], *,
+    min_share: float = 0.6, tol: float = 2.0, max_points: int = 400,
+) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+    """The centre that explains most of the region's points, and the points near it.
+
+    The centroid's line of sight places a part whose region is the part alone. A region that also holds
+    a neighbour lying against it (two doughnuts flat side by side, one region) has its centroid between
+    them, where the model explains little of what was measured and a grasp closes on air. Then the
+    centres of a lattice over the region (a quarter of the part's radius apart) are tried, each at the
+    height that best explains the points (as :func:`locate`), and the one that explains the most points
+    is kept if it explains clearly more; the points it does not explain are left out of the fit.
+    """
+    rng = np.random.default_rng(0)
+    sample = pts if len(pts) <= max_points else pts[rng.choice(len(pts), max_points, replace=False)]
+    here = explained(model, rot, centre, sample, tol=tol)
+    if here.mean() >= min_share:
+        return centre, pts
+    step = model.bounding_radius / 4
+    lo, hi = sample[:, :2].min(axis=0), sample[:, :2].max(axis=0)
+    gx, gy = np.meshgrid(np.arange(lo[0], hi[0] + step, step), np.arange(lo[1], hi[1] + step, step))
+    cands = np.column_stack([gx.ravel(), gy.ravel()])
+    # every candidate's offsets to every point in one ray cast: (C, P)
+    rel = model_heights(model, rot, (sample[None, :, :2] - cands[:, None, :]).reshape(-1, 2)).reshape(len(cands), -1)
+    resid = sample[None, :, 2] - rel
+    ok = np.isfinite(rel)
+    enough = ok.sum(axis=1) >= 12
+    z = np.zeros(len(cands))
+    z[enough] = np.nanmedian(np.where(ok, resid, np.nan)[enough], axis=1)
+    n = np.where(enough, np.sum(ok & (np.abs(resid - z[:, None]) <= tol), axis=1), 0)
+    k = int(np.argmax(n))
+    best, best_n = centre, int(here.sum())
+    if n[k] > best_n:
+        best, best_n = np.array([cands[k, 0], cands[k, 1], z[k]]), int(n[k])
+    if best is centre or best_n < 1.2 * here.sum():
+        return centre, pts
+    near = np.linalg.norm(pts[:, :2] - best[:2], axis=1) <= model.bounding_radius + tol
+    return best, pts[near]
 
 
 def fit_to_points(
