@@ -40,13 +40,21 @@ test: $(STAMP)
 figures: demo
 	$(VENV)/bin/python docs/make_figures.py
 
-# docs/EVALUATION.md: strategies compared over simulated piles, picks executed in MuJoCo (Dask).
+# docs/EVALUATION.md: strategies compared over simulated piles, picks executed in MuJoCo (Dask), and bins
+# cleared on the seeds the planner was developed on (7100...) and on fresh ones (7200..., cylinders 7300...).
+# The page is written from the eval/ folders and the notes in docs/evaluation/ only; the runs resume.
 EVAL_SCENES ?= 30
+EVAL_BINS ?= $(shell [ $(EVAL_SCENES) -lt 20 ] && echo $(EVAL_SCENES) || echo 20)
+EVAL_CYLINDER_BINS ?= $(shell [ $(EVAL_SCENES) -lt 10 ] && echo $(EVAL_SCENES) || echo 10)
+EVAL_DIRS := eval/piles10 eval/piles10-paper eval/clear-tori-dev eval/clear-tori-fresh eval/clear-cylinders-fresh
 evaluation: $(STAMP)
 	$(VENV)/bin/binpick eval --scenes $(EVAL_SCENES) --objects 10 --strategy simple,ring2d,ring3d --out eval/piles10
 	$(VENV)/bin/binpick eval --scenes $(EVAL_SCENES) --objects 10 --strategy simple,ring2d,ring3d --set segment.max_targets=1 --set segment.stereo_normals=false --out eval/piles10-paper
-	$(VENV)/bin/binpick eval --clear --scenes 10 --objects 10 --strategy ring3d --out eval/clearing10
-	$(VENV)/bin/python docs/make_evaluation.py eval/piles10 eval/piles10-paper eval/clearing10 > docs/EVALUATION.md
+	$(VENV)/bin/binpick eval --clear --scenes $(EVAL_BINS) --objects 10 --strategy ring3d --first-seed 7100 --out eval/clear-tori-dev
+	$(VENV)/bin/binpick eval --clear --scenes $(EVAL_BINS) --objects 10 --strategy ring3d --first-seed 7200 --out eval/clear-tori-fresh
+	$(VENV)/bin/binpick eval --clear --scenes $(EVAL_CYLINDER_BINS) --objects 10 --model cylinder --strategy antipodal --first-seed 7300 --out eval/clear-cylinders-fresh
+	$(VENV)/bin/python docs/make_evaluation.py $(EVAL_DIRS) > docs/EVALUATION.md.tmp
+	mv docs/EVALUATION.md.tmp docs/EVALUATION.md
 
 lint: $(STAMP)
 	$(VENV)/bin/ruff check src tests

@@ -100,7 +100,10 @@ def clearing_section(dirs: list[Path]) -> list[str]:
         a = f["attempt_rows"]
         if not len(a):
             continue
-        failed = a[a["lifted"].astype(str) != "True"]
+        failed = a[a["lifted"].astype(str) != "True"].copy()
+        # in bin and attempt order, whatever order the bins finished in
+        failed = failed.assign(_s=failed["seed"].astype(int), _a=failed["attempt"].astype(int))
+        failed = failed.sort_values(["_s", "_a"])
         if not len(failed):
             out += ["", "Every attempt lifted its part (clearing_attempts.csv)."]
             continue
