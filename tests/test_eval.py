@@ -174,3 +174,20 @@ def test_an_executed_attempt_carries_its_errors_against_the_truth():
     # the pile state a replay starts from gives back the pile
     (state,) = r["states"]
     assert pile_state(pile_from_state(state)).items() <= state.items()
+
+
+def test_replay_arguments_are_checked_before_anything_runs(tmp_path, capsys):
+    from binpick.cli import main
+
+    assert main(["eval", "--out", str(tmp_path / "c"), "--replay", "7101:2"]) == 2
+    assert "add --clear" in capsys.readouterr().err
+    with pytest.raises(SystemExit):
+        main(["eval", "--clear", "--out", str(tmp_path / "c"), "--replay", "seven"])
+    assert "SEED or SEED:ATTEMPT" in capsys.readouterr().err
+    # a bin the folder holds, recorded with another setup, is refused with what to give
+    out = tmp_path / "c"
+    out.mkdir()
+    (out / "clearing.csv").write_text("seed,objects,strategy,model,setup,picked,attempts\n5,10,ring3d,torus,abc,1,1\n")
+    assert main(["eval", "--clear", "--out", str(out), "--replay", "5:0"]) == 2
+    assert "another setup" in capsys.readouterr().err
+    assert not (out / "replay").exists()
