@@ -115,3 +115,12 @@ def test_a_region_holding_two_parts_side_by_side_places_the_part_on_one_of_them(
     # and the grasp planned there closes across a tube that is there
     p = plan(region, att, e, TORUS, strategy="ring3d", camera=cam)
     assert p and p.scored.support[_index_of(p)] >= 0.5
+
+
+def test_a_part_placed_into_the_floor_is_refused():
+    pose = torus_pose()
+    e = elevation(torus_grid(pose))
+    sunk = bp.geometry.RigidTransform(pose.rotation, pose.translation - np.array([0.0, 0.0, 12.0]))
+    p = plan(None, None, e, TORUS, strategy="ring2d", pose=sunk)
+    assert not p and "below the bin floor" in p.reason
+    assert plan(None, None, e, TORUS, strategy="ring2d", pose=pose)

@@ -17,7 +17,9 @@ from binpick.io.scene import Scene
 from binpick.objects import PartModel, from_spec
 from binpick.objects.distance import surface_distance
 
-__all__ = ["EMPTY_CLOSE", "attempt_errors", "closing_section", "explain", "finger_lines", "rotation_angle"]
+__all__ = [
+    "EMPTY_CLOSE", "attempt_errors", "closing_section", "explain", "finger_lines", "planned_hand", "rotation_angle",
+]
 
 EMPTY_CLOSE = "the fingers closed on nothing"
 """How an execution's ``reason`` begins when the fingers shut on air (:func:`binpick.sim.execute`)."""
@@ -81,6 +83,13 @@ def finger_lines(hand: RigidTransform, gripper: Gripper, *, depths: int = 5, wid
     return hand.apply(local)
 
 
+def planned_hand(grasp: Grasp) -> NDArray[np.float64]:
+    """Hand-to-world rotation of a grasp as planned: x along the closing line, z back along the approach."""
+    z = -np.asarray(grasp.approach, dtype=np.float64)
+    x = np.asarray(grasp.closing, dtype=np.float64)
+    return np.stack([x, np.cross(z, x), z], axis=1)
+
+
 def rotation_angle(a: NDArray[np.float64], b: NDArray[np.float64]) -> float:
     """Angle of the rotation between two rotation matrices, radians."""
     c = (np.trace(np.asarray(a).T @ np.asarray(b)) - 1.0) / 2.0
@@ -122,8 +131,9 @@ def attempt_errors(
     dict
         ``picked_part`` (the part the hand went for: the one nearest the grasp), ``grasp_on_target`` (1
         when that is the target region's part); against the picked part as imaged:
-        ``closing_section_mm`` (its section on the planned closing line between the open fingers; 0 means
-        the line misses it) and ``closing_miss_mm`` (how far the line passes from it); from the execution:
+        ``closing_section_mm`` (its longest section on a closing line over the open fingers' faces as
+        planned, the tips at the grasp's work plane; 0 means the fingers would close on air) and
+        ``closing_miss_mm`` (how far those lines pass from it); from the execution:
         ``moved_settle_mm`` (how far the part moved between the images and the hand's start),
         ``moved_approach_mm`` and ``turned_approach_deg`` (during the approach), ``between_fingers_mm``
         (the longest section of the part on any closing line over the fingers' faces as they began to
@@ -143,7 +153,8 @@ def attempt_errors(
     model, pose = truth
     half_open = float(np.clip(grasp.opening / 2 + gripper.clearance_margin, gripper.min_opening / 2,
                               gripper.max_opening / 2))
-    section, miss = closing_section(model, pose, grasp.position[None], grasp.closing, half_open)
+    planned = RigidTransform(planned_hand(grasp), grasp.position)
+    section, miss = closing_section(model, pose, finger_lines(planned, gripper), grasp.closing, half_open)
     out["closing_section_mm"] = section
     out["closing_miss_mm"] = miss
     snaps = {s.phase: s for s in getattr(outcome, "snapshots", ())}
@@ -184,7 +195,7 @@ def explain(row: dict) -> str:
         return "the grasp was nearer another part than the target region's"
     if num("closing_section_mm") == 0:
         return (
-            f"the planned closing line misses the part by {num('closing_miss_mm'):.1f} mm "
+            f"the planned fingers close {num('closing_miss_mm'):.1f} mm beside the part "
             f"(centre {num('err_position_mm'):.1f} mm, attitude {num('err_attitude_deg'):.1f}° off)"
         )
     if num("moved_settle_mm") > 2:

@@ -245,6 +245,8 @@ def plan(
     exclude_radius: float = 6.0,
     exclude_angle: float = np.radians(25.0),
     min_support: float = 0.5,
+    floor: float | None = 0.0,
+    floor_tol: float = 5.0,
 ) -> GraspPlan:
     """A collision-free grasp of the target with the greatest finger clearance.
 
@@ -298,6 +300,9 @@ def plan(
         Share of the closing segment, on each side of the grasp point, that must lie under the measured
         surface (:func:`binpick.grasp.support.closing_support`): a grasp whose closing line leaves the
         part as the elevation map shows it would close on air. 0 turns the check off.
+    floor, floor_tol : float
+        World height of the bin floor, mm: a pose whose part reaches more than ``floor_tol`` below it is
+        refused (a region of the floor or a wall, placed as a part sunk into it). None turns this off.
 
     Returns
     -------
@@ -339,6 +344,14 @@ def plan(
             msg = "plan needs either pose=RigidTransform(...) or target, attitude and camera to locate the part"
             raise InputError(msg)
         pose = locate(target, attitude, elevation, model, camera)
+    if floor is not None:
+        lowest = float(np.min(pose.apply(model.mesh.vertices)[:, 2]))
+        if lowest < floor - floor_tol:
+            msg = (
+                f"the part placed here would reach {floor - lowest:.0f} mm below the bin floor: the target region "
+                "is not a part lying on it"
+            )
+            return GraspPlan(None, Scored(Configurations.empty(), np.zeros(0), strategy), msg, pose, gripper)
     if _is_torus(model) and (pose.rotation @ [0.0, 0.0, 1.0])[2] < 0:
         pose = RigidTransform(pose.rotation @ _FLIP, pose.translation)
     filled = fill_unknown(elevation.grid)
