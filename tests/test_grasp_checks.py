@@ -87,8 +87,8 @@ def _index_of(p) -> int:
 
 def test_a_region_holding_two_parts_side_by_side_places_the_part_on_one_of_them():
     from _synthetic_piles import SIZE
+    from binpick.bench.constructed_piles import render_heights
     from binpick.geometry import Camera
-    from binpick.grasp.synthetic import render_heights
 
     # two flat doughnuts touching on the floor, seen as one region: its centroid lies between them
     a, b = torus_pose(xy=np.array([70.0, 100.0])), torus_pose(xy=np.array([130.0, 100.0]))

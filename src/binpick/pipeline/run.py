@@ -5,7 +5,7 @@ from __future__ import annotations
 import dataclasses
 import os
 import time
-from collections.abc import Callable
+from collections.abc import Callable, Sequence
 from concurrent.futures import ThreadPoolExecutor
 from pathlib import Path
 
@@ -134,6 +134,7 @@ def run(
     tables: Tables | None = None,
     progress: Progress | None = None,
     calibration: dict | None = None,
+    exclude: Sequence[grasp_mod.Grasp] = (),
 ) -> PickResult:
     """Find a part in the pile, its attitude and height, and a collision-free grasp.
 
@@ -155,6 +156,9 @@ def run(
         The cell's camera and robot calibration (``calibration.json``, :mod:`binpick.pipeline.cameras`);
         for a bundle folder, its own ``calibration.json`` when it has one. Its cameras replace the
         bundle's; its robot base gives the grasp in the base frame (``result.robot``).
+    exclude : sequence of Grasp
+        Grasps that failed on this pile: the planner leaves them and their neighbours out
+        (:func:`binpick.grasp.plan`'s ``exclude``).
 
     Returns
     -------
@@ -258,7 +262,7 @@ def run(
 
     elev_bin = with_bin_walls(elev, scene.meta.get("bin"))
     protos = egi_mod.prototypes(model)
-    context = _Context(images, tables, cam_p, elev_bin, model, protos, cfg, timings, say)
+    context = _Context(images, tables, cam_p, elev_bin, model, protos, cfg, timings, say, tuple(exclude))
     tried = _try_targets(candidates, needle, None, context)
     if not any(a["plan"] for a in tried) and cfg.segment.stereo_normals:
         # parts along a wall lie in its shadow under one light: let stereo's surface stand in there
@@ -345,6 +349,7 @@ class _Context:
     cfg: Config
     timings: dict[str, float]
     say: Progress
+    exclude: tuple = ()
 
 
 def _try_targets(candidates: list, needle: NeedleMap, completion: NeedleMap | None, ctx: _Context) -> list[dict]:
@@ -405,6 +410,7 @@ def _attempt(target, needle: NeedleMap, completion: NeedleMap | None, ctx: _Cont
         strategy=_strategy(cfg, model),
         camera=camera,
         friction=cfg.grasp.friction,
+        exclude=ctx.exclude,
     )
     add("grasp", t0)
     if not gp:
