@@ -151,6 +151,7 @@ def render(
     surfaces: Sequence[Surface],
     *,
     lights: np.ndarray | None = None,
+    lamps: Sequence[tuple[np.ndarray, float]] = (),
     projector: dict | None = None,
     spp: int = 64,
     max_depth: int = 4,
@@ -166,6 +167,9 @@ def render(
     lights : (L, 3) ndarray, optional
         Distant lights: unit world directions towards each light; irradiance π (so a Lambertian
         surface of albedo ρ facing the light has radiance ρ).
+    lamps : sequence of (position, intensity)
+        Point lamps: world position (mm) and radiant intensity; a surface ``d`` mm away facing the lamp
+        receives irradiance ``intensity / d²``.
     projector : dict, optional
         ``{'texture': (h, w) float array in [0, 1], 'eye', 'target' (world mm), 'fov_deg'}``; the
         irradiance at 1 m on axis is 1.
@@ -195,6 +199,12 @@ def render(
             "type": "directional",
             "direction": (-np.asarray(d)).tolist(),
             "irradiance": {"type": "rgb", "value": float(np.pi)},
+        }
+    for k, (pos, power) in enumerate(lamps):
+        scene[f"lamp{k}"] = {
+            "type": "point",
+            "position": [float(x) for x in pos],
+            "intensity": {"type": "rgb", "value": float(power)},
         }
     if projector is not None:
         tex = np.ascontiguousarray(np.repeat(np.asarray(projector["texture"], dtype=np.float32)[..., None], 3, 2))

@@ -14,7 +14,17 @@ from binpick.io.scene import Scene
 from binpick.objects import PartModel
 from binpick.sim.mitsuba_scene import PlyCache, Surface, render
 from binpick.sim.pile import Pile, make_pile
-from binpick.sim.rig import RigSettings, light_directions, photometric_camera, projector_pose, stereo_cameras
+from binpick.sim.rig import (
+    RigSettings,
+    light_directions,
+    light_positions,
+    photometric_camera,
+    projector_pose,
+    resolve_preset,
+    sphere_centres,
+    stereo_cameras,
+    vignette,
+)
 from binpick.sim.sensor import expose
 from binpick.sim.world import BIN_ALBEDO, WorldGeometry, bin_meshes
 
@@ -89,7 +99,7 @@ def render_pile(
         Images (uint16 or uint8 DN), cameras, lights, projector, calibration description, true
         poses and ``truth`` arrays.
     """
-    s = settings or RigSettings()
+    s = resolve_preset(settings or RigSettings(), seed)
     tick = progress or (lambda _label: None)
     rng = np.random.default_rng([seed, 1])
     noise_rng = np.random.default_rng([seed, 2]) if s.noise else None
@@ -124,8 +134,11 @@ def render_pile(
         lights_w = light_directions(s)
         scene = Scene(cameras={"photometric": cam_p, "stereo/left": left, "stereo/right": right})
 
-        def dig(img: np.ndarray, white: float) -> np.ndarray:
-            return expose(img, white=white, bits=s.bits, full_well=s.full_well, read_noise=s.read_noise, rng=noise_rng)
+        def dig(img: np.ndarray, white: float, response_gamma: float = 1.0) -> np.ndarray:
+            return expose(img, white=white, bits=s.bits, full_well=s.full_well, read_noise=s.read_noise, rng=noise_rng,
+                          response_gamma=response_gamma)
+
+        photo = _PhotometricLights(s)
 
         # photometric set, and its truth
         tv = world.camera_view(cam_p)
@@ -134,18 +147,19 @@ def render_pile(
         hit = np.isfinite(pts).all(1)
         shadows, inter, frac = [], [], []
         for k, L in enumerate(lights_w):
-            full = render(cam_p, surfaces, lights=L[None], spp=s.spp, max_depth=s.max_depth, seed=seed * 101 + k)
+            full = photo.render(k, cam_p, surfaces, spp=s.spp, max_depth=s.max_depth, seed=seed * 101 + k)
             tick(f"photometric/{k}")
             # same seed and spp: the camera rays and the direct-light samples are then the very ones of
             # the full render, so the difference is the interreflected light alone
             if interreflection:
-                direct = render(cam_p, surfaces, lights=L[None], spp=s.spp, max_depth=2, seed=seed * 101 + k)
+                direct = photo.render(k, cam_p, surfaces, spp=s.spp, max_depth=2, seed=seed * 101 + k)
                 tick(f"photometric/{k} direct")
-            scene.add_image(f"photometric/{k}", dig(full, 1.0), "photometric")
+            scene.add_image(f"photometric/{k}", dig(full * photo.vignette, 1.0, s.response_gamma), "photometric")
             sh = np.zeros(len(pts), dtype=bool)
-            lit = hit & (nw @ L > 0)
+            towards = photo.towards(k, pts)
+            lit = hit & ((nw * towards).sum(1) > 0)
             sh[hit] = True
-            sh[lit] = world.occluded(pts[lit], np.broadcast_to(L, (int(lit.sum()), 3)), normals=nw[lit])
+            sh[lit] = world.occluded(pts[lit], towards[lit], normals=nw[lit])
             shadows.append(sh.reshape(cam_p.height, cam_p.width))
             if interreflection:
                 ind = _indirect(full, direct)
@@ -160,35 +174,44 @@ def render_pile(
             {"direction": (cam_p.pose.rotation @ L).tolist(), "direction_world": L.tolist(), "irradiance": float(np.pi)}
             for L in lights_w
         ]
+        if s.lights == "near":
+            for light, pos, power in zip(scene.lights, light_positions(s), s.light_powers, strict=True):
+                light.update(kind="near", position=cam_p.world_to_camera(pos[None])[0].tolist(),
+                             position_world=pos.tolist(), power=float(power))
 
         if calibration:
-            # photometric calibration: a sphere of the parts' material in the empty bin
+            # photometric calibration: spheres of the parts' material in the empty bin
             rc = s.calibration_sphere_radius
             from binpick.objects import sphere as sphere_model
 
             sph = sphere_model(rc)
-            to_w = np.eye(4)
-            to_w[:3, 3] = (0.0, 0.0, rc)
+            centres = sphere_centres(s)
             cal_surf = [x for x in surfaces[: len(bin_meshes(pile.bin))]]
-            cal_surf.append(
-                Surface(plys.get(sph.mesh, smooth=True), to_w, s.albedo, s.material == "glossy", s.roughness)
-            )
-            for k, L in enumerate(lights_w):
-                img = render(cam_p, cal_surf, lights=L[None], spp=s.spp, max_depth=s.max_depth, seed=seed * 103 + k)
-                scene.add_image(f"calibration/photometric/{k}", dig(img, 1.0), "photometric")
+            cal_geo_parts = [(m, 0, False) for m in bin_meshes(pile.bin)]
+            sphere_albedo = s.albedo * s.sphere_albedo_ratio
+            for j, c in enumerate(centres):
+                to_w = np.eye(4)
+                to_w[:3, 3] = c
+                cal_surf.append(
+                    Surface(plys.get(sph.mesh, smooth=True), to_w, sphere_albedo, s.material == "glossy", s.roughness)
+                )
+                cal_geo_parts.append((_placed(sph.mesh, to_w), j + 1, True))
+            for k in range(len(lights_w)):
+                img = photo.render(k, cam_p, cal_surf, spp=s.spp, max_depth=s.max_depth, seed=seed * 103 + k)
+                img = img * photo.vignette * s.calibration_exposure
+                scene.add_image(f"calibration/photometric/{k}", dig(img, 1.0, s.response_gamma), "photometric")
                 tick(f"calibration/photometric/{k}")
-            cal_geo = WorldGeometry(
-                [*((m, 0, False) for m in bin_meshes(pile.bin)), (_placed(sph.mesh, to_w), 1, True)]
-            )
-            cv = cal_geo.camera_view(cam_p)
+            cv = WorldGeometry(cal_geo_parts).camera_view(cam_p)
             truth["calibration/photometric/normals"] = cv["normals"]
-            truth["calibration/photometric/mask"] = cv["instances"] == 1
+            truth["calibration/photometric/mask"] = cv["instances"] >= 1
             scene.calibration["photometric"] = {
                 "object": "sphere",
-                "center": [0.0, 0.0, rc],
+                "center": centres[0].tolist(),
+                "centers": centres.tolist(),
                 "radius": rc,
-                "albedo": s.albedo,
+                "albedo": sphere_albedo,
                 "material": s.material,
+                "response": {"gamma": s.response_gamma, "white_level": int(0.9 * (2**s.bits - 1))},
             }
 
         # stereo pair under the projector
@@ -247,6 +270,32 @@ def render_pile(
         "render_seconds": round(time.perf_counter() - t0, 2),
     }
     return scene
+
+
+class _PhotometricLights:
+    """The rig's three photometric lights, distant or near, and the photometric camera's vignetting."""
+
+    def __init__(self, s: RigSettings) -> None:
+        self.near = s.lights == "near"
+        self.directions = light_directions(s)
+        self.positions = light_positions(s)
+        self.powers = np.asarray(s.light_powers, dtype=np.float64)
+        self.vignette = vignette(s).astype(np.float32) if s.vignetting > 0 else np.float32(1.0)
+
+    def render(self, k: int, cam: Camera, surfaces: Sequence[Surface], **kw) -> np.ndarray:
+        """Light ``k`` alone; irradiance π times its power at the bin's centre, facing the light."""
+        if self.near:
+            d2 = float(self.positions[k] @ self.positions[k])
+            return render(cam, surfaces, lamps=[(self.positions[k], np.pi * d2 * self.powers[k])], **kw)
+        return render(cam, surfaces, lights=self.directions[k][None], **kw) * np.float32(self.powers[k])
+
+    def towards(self, k: int, points: np.ndarray) -> np.ndarray:
+        """``(N, 3)`` unit world vectors from ``points`` towards light ``k`` (NaN points give NaN)."""
+        if not self.near:
+            return np.broadcast_to(self.directions[k], points.shape)
+        d = self.positions[k] - points
+        with np.errstate(invalid="ignore"):
+            return d / np.linalg.norm(d, axis=1, keepdims=True)
 
 
 def _indirect(full: np.ndarray, direct: np.ndarray) -> np.ndarray:

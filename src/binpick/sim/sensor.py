@@ -1,4 +1,4 @@
-"""The sensor: photon shot noise, read noise and quantisation of a linear radiance image."""
+"""The sensor: photon shot noise, read noise, the camera's response curve and quantisation of a radiance image."""
 
 from __future__ import annotations
 
@@ -15,6 +15,7 @@ def expose(
     full_well: float,
     read_noise: float,
     rng: np.random.Generator | None,
+    response_gamma: float = 1.0,
 ) -> np.ndarray:
     """Digitise a linear image.
 
@@ -32,6 +33,9 @@ def expose(
         Standard deviation of the read noise, electrons.
     rng : numpy.random.Generator or None
         None turns noise off (only quantisation remains).
+    response_gamma : float
+        The response curve: the converter's value is ``0.9 top (e / full_well)^(1 / response_gamma)``
+        for ``e`` electrons (1 is a linear sensor).
 
     Returns
     -------
@@ -41,5 +45,8 @@ def expose(
     electrons = np.clip(np.asarray(radiance, dtype=np.float64), 0, None) * (full_well / white)
     if rng is not None:
         electrons = rng.poisson(electrons).astype(np.float64) + rng.normal(0.0, read_noise, electrons.shape)
-    dn = np.clip(np.rint(electrons * (0.9 * top / full_well)), 0, top)
+    x = np.clip(electrons, 0, None) / full_well
+    if response_gamma != 1.0:
+        x = x ** (1.0 / response_gamma)
+    dn = np.clip(np.rint(x * (0.9 * top)), 0, top)
     return dn.astype(np.uint8 if bits == 8 else np.uint16)
