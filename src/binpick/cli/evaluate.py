@@ -24,6 +24,8 @@ def _options(pairs: list[str]) -> dict:
 
     out: dict = {}
     for pair in pairs:
+        if pair.startswith("rig."):  # a RigSettings field: see rig_options
+            continue
         key, sep, text = pair.partition("=")
         if not sep:
             msg = f"--set takes OPTION=VALUE, got {pair!r}"
@@ -40,6 +42,13 @@ def _options(pairs: list[str]) -> dict:
     return out
 
 
+def rig_options(pairs: list[str]) -> dict:
+    """The ``rig.FIELD=VALUE`` pairs of ``--set`` as RigSettings overrides (``binpick.cli.sim.rig_settings``)."""
+    from binpick.cli.sim import rig_settings
+
+    return rig_settings([p for p in pairs if p.startswith("rig.")])
+
+
 def add_parser(sub: argparse._SubParsersAction) -> None:
     p = sub.add_parser(
         "eval",
@@ -50,7 +59,8 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
         "(a folder made with other options, rendering or binpick defaults is refused).",
         epilog="examples:\n  binpick eval --scenes 20 --objects 10 --out eval10\n"
         "  binpick eval --scenes 200 --objects 5,10,15 --strategy simple,ring2d,ring3d --out eval\n"
-        "  binpick eval --scenes 50 --scheduler tcp://10.0.0.5:8786 --out eval",
+        "  binpick eval --scenes 50 --scheduler tcp://10.0.0.5:8786 --out eval\n"
+        "  binpick eval --scenes 4 --strategy ring3d --set rig.preset=realistic --out eval-realistic",
         formatter_class=argparse.RawDescriptionHelpFormatter,
     )
     p.add_argument("--scenes", type=int, default=20, help="scenes per pile size (default 20)")
@@ -68,7 +78,8 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
         action="append",
         default=[],
         metavar="OPTION=VALUE",
-        help="a pipeline option for every scene, e.g. --set segment.max_targets=1 (repeatable)",
+        help="a pipeline option for every scene, e.g. --set segment.max_targets=1, or a rig setting of the "
+        "simulator, e.g. --set rig.preset=realistic (repeatable)",
     )
     p.add_argument("--scheduler", help="address of a running Dask scheduler (default: a LocalCluster)")
     p.add_argument("--workers", type=int, help="LocalCluster workers (default: one per core)")
@@ -103,6 +114,7 @@ def run(args: argparse.Namespace) -> int:
         height=args.height,
         spp=args.spp,
         options=_options(args.set),
+        rig=rig_options(args.set),
     )
     bar = tqdm(desc="scenes", unit="scene", dynamic_ncols=True)
 

@@ -25,6 +25,13 @@ def add_rig_arguments(p: argparse.ArgumentParser) -> None:
     g.add_argument("--material", choices=("matte", "glossy"), default="matte", help="part material (default matte)")
     g.add_argument("--bits", type=int, choices=(8, 12, 16), default=16, help="sensor bit depth (default 16)")
     g.add_argument("--no-noise", action="store_true", help="turn the sensor noise off (quantisation stays)")
+    g.add_argument(
+        "--rig",
+        action="append",
+        default=[],
+        metavar="FIELD=VALUE",
+        help="any binpick.sim.RigSettings field, e.g. --rig preset=realistic or --rig lights=near (repeatable)",
+    )
 
 
 def rig_kwargs(args: argparse.Namespace) -> dict:
@@ -35,7 +42,46 @@ def rig_kwargs(args: argparse.Namespace) -> dict:
         "material": args.material,
         "bits": args.bits,
         "noise": not args.no_noise,
+        **rig_settings(getattr(args, "rig", [])),
     }
+
+
+def rig_settings(pairs: list[str]) -> dict:
+    """``['preset=realistic', 'rig.light_distances=800,900,1000']`` -> RigSettings overrides, typed as the
+    defaults are (a tuple field takes a comma list); the ``rig.`` prefix is optional.
+
+    Raises
+    ------
+    InputError
+        Not FIELD=VALUE, an unknown field, a value of the wrong type, or settings the rig refuses.
+    """
+    from binpick.errors import InputError
+    from binpick.sim import RigSettings
+
+    defaults = RigSettings()
+    out: dict = {}
+    for pair in pairs:
+        key, sep, text = pair.partition("=")
+        name = key.strip().removeprefix("rig.")
+        if not sep or name not in RigSettings.__dataclass_fields__ or name == "extra":
+            msg = f"expected a rig setting FIELD=VALUE with a field of binpick.sim.RigSettings, got {pair!r}"
+            raise InputError(msg)
+        default = getattr(defaults, name)
+        try:
+            if isinstance(default, bool):
+                out[name] = text.strip().lower() in ("1", "true", "yes")
+            elif isinstance(default, tuple):
+                kind = type(default[0]) if default else float
+                out[name] = tuple(kind(x) for x in text.split(",") if x.strip())
+            elif default is None:
+                out[name] = None if text.strip().lower() == "none" else int(text)
+            else:
+                out[name] = type(default)(text)
+        except ValueError:
+            msg = f"rig setting {name} takes a value like {default!r}, got {text!r}"
+            raise InputError(msg) from None
+    RigSettings.from_dict({**defaults.to_dict(), **out})  # refuse bad values before anything is rendered
+    return out
 
 
 def models(args: argparse.Namespace) -> list[str]:
@@ -55,7 +101,8 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
         "calibration sets (Mitsuba 3), and write a bundle with ground truth.",
         epilog="examples:\n  binpick sim --out scene0\n"
         "  binpick sim --seed 4 --objects 15 --model torus,cylinder --out mix4\n"
-        "  binpick sim --width 160 --height 120 --spp 8 --out small",
+        "  binpick sim --width 160 --height 120 --spp 8 --out small\n"
+        "  binpick sim --rig preset=realistic --out real0",
         formatter_class=argparse.RawDescriptionHelpFormatter,
     )
     add_rig_arguments(p)
