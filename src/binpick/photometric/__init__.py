@@ -8,13 +8,15 @@ region)`` a finer table for the detailed pass inside a target region. ``least_sq
 
 from binpick.photometric.lstsq import LightEstimate, estimate_lights, least_squares
 from binpick.photometric.needle import NeedleMap, Reason, angular_error
-from binpick.photometric.sphere import SphereFit, calibrate_sphere, find_sphere
+from binpick.photometric.nearlight import NearLights, fit_near_lights
+from binpick.photometric.sphere import SphereFit, calibrate_sphere, find_sphere, find_spheres
 from binpick.photometric.table import MODES, LookupTable, calibrate
 
 __all__ = [
     "MODES",
     "LightEstimate",
     "LookupTable",
+    "NearLights",
     "NeedleMap",
     "Reason",
     "SphereFit",
@@ -23,5 +25,7 @@ __all__ = [
     "calibrate_sphere",
     "estimate_lights",
     "find_sphere",
+    "find_spheres",
+    "fit_near_lights",
     "least_squares",
 ]

@@ -25,6 +25,9 @@ dark, saturation : (3,) float32 ndarray
     A channel below ``dark`` is shadow, one at or above ``saturation`` is saturated.
 albedo_free : bool
     Index by the triple itself (False) or by its normalised coordinates ``(a, b) / (a + b + c)`` (True).
+transform : (H * W, 9) float32 ndarray, optional
+    Per pixel, a row-major 3 × 3 map applied to the triple after the shadow and saturation checks and
+    before indexing (the near-light maps of :mod:`binpick.photometric.nearlight`); None or (0, 9): none.
 
 Returns
 -------
@@ -48,6 +51,7 @@ _OK, _MASKED, _SHADOW, _SATURATED, _IMPOSSIBLE = (
     int(Reason.OK), int(Reason.MASKED), int(Reason.SHADOW), int(Reason.SATURATED), int(Reason.IMPOSSIBLE),
 )
 
+_NO_MAP = np.zeros((0, 9), dtype=np.float32)
 LookupResult = tuple[NDArray[np.float32], NDArray[np.bool_], NDArray[np.float32], NDArray[np.uint8]]
 
 
@@ -74,13 +78,20 @@ def lookup_numpy(
     dark: NDArray[np.float32],
     saturation: NDArray[np.float32],
     albedo_free: bool,
+    transform: NDArray[np.float32] | None = None,
 ) -> LookupResult:
     """The reference lookup in plain numpy (see the module docstring for the arguments)."""
     images = np.asarray(images, dtype=np.float32)
     lo, inv_step = np.asarray(lo, dtype=np.float32), np.asarray(inv_step, dtype=np.float32)
     _, h, w = images.shape
     reason = np.full((h, w), _OK, dtype=np.uint8)
-    coords, mag = _cell_coordinates(images, albedo_free)
+    mapped = images
+    if transform is not None and transform.shape[0]:
+        t = np.asarray(transform, dtype=np.float32).reshape(h, w, 9)
+        a, b, c = images
+        # the kernel's order of operations, so that both round alike
+        mapped = np.stack([(t[..., 3 * i] * a + t[..., 3 * i + 1] * b) + t[..., 3 * i + 2] * c for i in range(3)])
+    coords, mag = _cell_coordinates(mapped, albedo_free)
     flat = np.zeros((h, w), dtype=np.int64)
     inside = np.ones((h, w), dtype=bool)
     for k, x in enumerate(coords):
@@ -90,6 +101,7 @@ def lookup_numpy(
         flat = flat * bins[k] + np.clip(np.nan_to_num(q), 0, bins[k] - 1).astype(np.int64)
     cell = np.where(inside, index[flat], -1)
     reason[cell < 0] = _IMPOSSIBLE
+    reason[~(mag > 0)] = _IMPOSSIBLE
     reason[(images < dark[:, None, None]).any(0)] = _SHADOW
     reason[(images >= saturation[:, None, None]).any(0)] = _SATURATED
     if mask.size:
@@ -105,7 +117,8 @@ def lookup_numpy(
 # error_model="numpy": no zero-division check per pixel (a lit triple's sum is positive)
 @numba.njit(cache=True, nogil=True, error_model="numpy")
 def _lookup_kernel(
-    images, mask, index, cells, lo, inv_step, bins, dark, saturation, albedo_free, out_n, out_v, out_a, out_r,
+    images, mask, index, cells, lo, inv_step, bins, dark, saturation, albedo_free, transform,
+    out_n, out_v, out_a, out_r,
 ):  # pragma: no cover - compiled; agreement with lookup_numpy is tested
     _, h, w = images.shape
     n = h * w
@@ -114,6 +127,8 @@ def _lookup_kernel(
     on, ov, oa, orr = out_n.reshape(n, 3), out_v.reshape(n), out_a.reshape(n), out_r.reshape(n)
     use_mask = mask.shape[0] > 0
     mk = mask.reshape(-1)
+    use_map = transform.shape[0] > 0
+    zero = np.float32(0.0)
     nan = np.float32(np.nan)
     one = np.float32(1.0)
     three = bins.shape[0] == 3
@@ -137,8 +152,17 @@ def _lookup_kernel(
         elif a < d0 or b < d1 or c < d2:
             r = _SHADOW
         else:
+            if use_map:
+                tp = transform[p]
+                a, b, c = (
+                    (tp[0] * a + tp[1] * b) + tp[2] * c,
+                    (tp[3] * a + tp[4] * b) + tp[5] * c,
+                    (tp[6] * a + tp[7] * b) + tp[8] * c,
+                )
             if albedo_free:
                 m = a + b + c
+                if not m > zero:
+                    m = zero
                 inv = one / m
                 x0 = (a * inv - l0) * s0
                 x1 = (b * inv - l1) * s1
@@ -148,7 +172,7 @@ def _lookup_kernel(
                 x0 = (a - l0) * s0
                 x1 = (b - l1) * s1
                 x2 = (c - l2) * s2
-            if x0 < 0 or x1 < 0 or x2 < 0 or x0 >= b0 or x1 >= b1 or x2 >= b2:
+            if not (m > zero) or x0 < 0 or x1 < 0 or x2 < 0 or x0 >= b0 or x1 >= b1 or x2 >= b2:
                 r = _IMPOSSIBLE
             else:
                 cell = index[(int(x0) * b1 + int(x1)) * b2 + int(x2)]
@@ -181,6 +205,7 @@ def lookup_numba(
     dark: NDArray[np.float32],
     saturation: NDArray[np.float32],
     albedo_free: bool,
+    transform: NDArray[np.float32] | None = None,
 ) -> LookupResult:
     """The compiled lookup, one core (see the module docstring for the arguments)."""
     _, h, w = images.shape
@@ -191,6 +216,7 @@ def lookup_numba(
     _lookup_kernel(
         np.ascontiguousarray(images, dtype=np.float32), np.ascontiguousarray(mask, dtype=np.bool_), index, cells,
         np.asarray(lo, dtype=np.float32), np.asarray(inv_step, dtype=np.float32), bins, dark, saturation,
-        bool(albedo_free), out_n, out_v, out_a, out_r,
+        bool(albedo_free), _NO_MAP if transform is None else np.ascontiguousarray(transform, dtype=np.float32),
+        out_n, out_v, out_a, out_r,
     )
     return out_n, out_v, out_a, out_r

@@ -19,6 +19,8 @@ from scipy import ndimage
 from binpick._validate import as_image_stack
 from binpick.errors import CalibrationError, InputError
 from binpick.geometry import Camera
+from binpick.photometric.nearlight import NearLights, fit_near_lights, pixel_maps, point_maps
+from binpick.photometric.response import check_response, linear_level, linearise
 from binpick.photometric.table import (
     DEFAULT_MAX_BYTES,
     LookupTable,
@@ -26,12 +28,14 @@ from binpick.photometric.table import (
     _bilinear,
     _calibrate_samples,
     _check_not_black,
+    _exposures,
+    _is_integer,
     _pixel_points,
     _saturation,
     _subpixel_points,
 )
 
-__all__ = ["SphereFit", "calibrate_sphere", "find_sphere"]
+__all__ = ["SphereFit", "calibrate_sphere", "find_sphere", "find_spheres"]
 
 _RANSAC_ITERATIONS = 300
 _MIN_RADIUS_PX = 6.0
@@ -125,6 +129,29 @@ def find_sphere(images: ArrayLike | Sequence[ArrayLike], *, camera: Camera | Non
     CalibrationError
         No sphere-like blob: too small, its outline not a circle, or cut by the image border.
     """
+    return find_spheres(images, camera=camera, count=1)[0]
+
+
+def find_spheres(
+    images: ArrayLike | Sequence[ArrayLike], *, camera: Camera | None = None, count: int | None = None
+) -> list[SphereFit]:
+    """Find every calibration sphere in the images: the bright blobs whose outlines fit circles.
+
+    The largest blob must be a sphere (as in :func:`find_sphere`); other blobs of at least a quarter
+    of its area are kept when they pass the same tests, largest first.
+
+    Parameters
+    ----------
+    images : (K, H, W) array_like
+    camera : Camera, optional
+    count : int, optional
+        At most this many spheres.
+
+    Raises
+    ------
+    InputError, CalibrationError
+        As :func:`find_sphere`, for the largest blob.
+    """
     imgs = as_image_stack(images)
     h, w = imgs.shape[1:]
     _check_not_black(imgs, None)
@@ -132,7 +159,19 @@ def find_sphere(images: ArrayLike | Sequence[ArrayLike], *, camera: Camera | Non
         msg = f"camera is {camera.width}x{camera.height} but the images are {w}x{h}; give the camera of these images"
         raise InputError(msg)
     brightest = imgs.max(0)
-    blob, background = _brightest_blob(brightest)
+    blobs, background = _bright_blobs(brightest)
+    fits: list[SphereFit] = []
+    for i, blob in enumerate(blobs[: count if count is not None else len(blobs)]):
+        try:
+            fits.append(_fit_blob(brightest, blob, background, camera))
+        except CalibrationError:
+            if i == 0:
+                raise
+    return fits
+
+
+def _fit_blob(brightest: NDArray[np.float32], blob: NDArray[np.bool_], background: float,
+              camera: Camera | None) -> SphereFit:
     outline = _outline(blob)
     if outline.shape[0] < 20:
         msg = _refusal("the brightest blob is too small to be a sphere (outline of fewer than 20 points)")
@@ -157,50 +196,128 @@ def calibrate_sphere(
     supersample: int = 2,
     margin: float = 1.5,
     max_bytes: int = DEFAULT_MAX_BYTES,
+    sphere_radius: float | None = None,
+    near: bool | None = None,
+    response_gamma: float = 1.0,
+    white_level: float | None = None,
+    exposure: float | ArrayLike | None = None,
 ) -> LookupTable:
     """A lookup table from images of a sphere, which is found in the images (Ikeuchi et al. 1986, sec. 2.1).
+
+    With the sphere at two or more places (several spheres in the images, a camera with its pose and
+    the spheres' radius), the lamps are fitted as near point lights and every triple, of the spheres
+    and of the scenes, is carried to one reference point before indexing
+    (:mod:`binpick.photometric.nearlight`).
 
     Parameters
     ----------
     images : (3, H, W) array_like, any integer or float dtype
-        A sphere of the parts' material under the three lights, against a darker background.
+        Spheres of the parts' material under the three lights, against a darker background.
     camera : Camera, optional
         The camera's intrinsics make the normals perspective-correct, in that camera's frame;
         without it the view is taken as orthographic.
-    mode, bins, dark, saturation, tolerance, max_bytes
+    mode, bins, dark, saturation, tolerance, max_bytes, response_gamma, white_level, exposure
         As for :func:`binpick.photometric.calibrate`.
     supersample : int
         ``supersample²`` samples per pixel, brightness interpolated bilinearly and normals exact.
     margin : float
         Pixels within ``margin`` of the limb are left out (they mix sphere and background).
+    sphere_radius : float, optional
+        The spheres' radius, mm: with a camera, it places them in space (near lights need it).
+    near : bool, optional
+        Fit near lights (True), assume distant lights and use the largest sphere only (False), or
+        fit near lights when two or more spheres, a camera and ``sphere_radius`` are there (None).
 
     Returns
     -------
     LookupTable
-        Its ``provenance['sphere']`` records the fit.
+        Its ``provenance['sphere']`` records the fit (``provenance['spheres']`` every sphere's), and
+        ``provenance['near_lights']`` the lamps.
 
     Raises
     ------
     InputError
-        Not three images, non-finite values, an all-black image.
+        Not three images, non-finite values, an all-black image; near lights asked for without a
+        camera or a sphere radius.
     CalibrationError
-        No sphere-like blob in the images, or too few pixels lit by all three lights.
+        No sphere-like blob in the images, too few pixels lit by all three lights, or near lights
+        asked for with only one sphere.
     """
-    imgs = as_image_stack(images, count=3)
-    fit = find_sphere(imgs, camera=camera)
+    gamma, white = check_response(response_gamma, white_level)
+    imgs = linearise(as_image_stack(images, count=3), gamma, white, integer=_is_integer(images))
+    if near and (camera is None or sphere_radius is None):
+        msg = "near lights need the camera (with its pose) and sphere_radius (mm) to place the spheres in space"
+        raise InputError(msg)
+    fits = find_spheres(imgs, camera=camera)
+    if near and len(fits) < 2:
+        msg = f"near lights need the calibration sphere at two or more places; found {len(fits)} sphere"
+        raise CalibrationError(msg)
+    use_near = bool(near) or (near is None and len(fits) >= 2 and camera is not None and sphere_radius is not None)
+    if not use_near:
+        fits = fits[:1]
     h, w = imgs.shape[1:]
-    inner = fit.inner_mask((h, w), margin=margin)
-    points = _pixel_points(inner) if supersample == 1 else _subpixel_points(inner, supersample)
-    normals, on = fit.normals_at(points)
-    points, normals = points[on], normals[on]
-    triples = _bilinear(imgs, points)
-    sphere = {"center": fit.center.tolist(), "radius_px": fit.radius, "inlier_fraction": fit.inlier_fraction,
-              "perspective": camera is not None}
+    union = np.zeros((h, w), bool)
+    parts: list[tuple] = []
+    for fit in fits:
+        inner = fit.inner_mask((h, w), margin=margin)
+        points = _pixel_points(inner) if supersample == 1 else _subpixel_points(inner, supersample)
+        normals, on = fit.normals_at(points)
+        px_normals, px_on = fit.normals_at(_pixel_points(inner))
+        union |= inner
+        parts.append((fit, inner, points[on], normals[on], px_normals[px_on], _pixel_points(inner)[px_on]))
+    sat = linear_level(_saturation(images, saturation), gamma, white)
+    source: dict = {"source": "calibrate_sphere", "supersample": supersample, "sphere": _fit_record(fits[0], camera)}
+    if len(fits) > 1:
+        source["spheres"] = [_fit_record(f, camera) for f in fits]
+    raw, mapped, nrm, px_mapped, px_nrm = [], [], [], [], []
+    transform = None
+    lights = _near_lights(imgs, parts, camera, sphere_radius) if use_near else None
+    for fit, _inner, points, normals, pxn, pxp in parts:
+        tri = _bilinear(imgs, points)
+        tri_px = _bilinear(imgs, pxp)
+        raw.append(tri)
+        nrm.append(normals)
+        px_nrm.append(pxn)
+        if lights is None:
+            mapped.append(tri)
+            px_mapped.append(tri_px)
+        else:
+            centre = _centre_mm(fit, sphere_radius)
+            mapped.append(np.einsum("nij,nj->ni", point_maps(lights, centre + sphere_radius * normals), tri))
+            px_mapped.append(np.einsum("nij,nj->ni", point_maps(lights, centre + sphere_radius * pxn), tri_px))
+    if lights is not None:
+        transform = pixel_maps(lights, camera)
+        source["near_lights"] = {**lights.to_dict(), "camera": camera.to_dict()}
     return _calibrate_samples(
-        imgs, inner, triples, normals, mode=mode, bins=bins, dark=dark,
-        saturation=_saturation(images, saturation), tolerance=tolerance, max_bytes=max_bytes,
-        source={"source": "calibrate_sphere", "supersample": supersample, "sphere": sphere},
+        imgs, union, np.concatenate(mapped), np.concatenate(nrm), mode=mode, bins=bins, dark=dark,
+        saturation=sat, tolerance=tolerance, max_bytes=max_bytes, source=source,
+        scatter=(np.concatenate(px_mapped), np.concatenate(px_nrm)), raw_triples=np.concatenate(raw),
+        transform=transform, response=(gamma, white), exposure=_exposures(exposure),
     )
+
+
+def _fit_record(fit: SphereFit, camera: Camera | None) -> dict:
+    return {"center": fit.center.tolist(), "radius_px": fit.radius, "inlier_fraction": fit.inlier_fraction,
+            "perspective": camera is not None}
+
+
+def _centre_mm(fit: SphereFit, radius: float) -> NDArray[np.float64]:
+    """The sphere's centre in the camera frame, mm: along its direction, where the cone's half-angle fits ``radius``."""
+    return fit.direction * (radius / np.sin(fit.half_angle))
+
+
+def _near_lights(imgs: NDArray[np.float32], parts: list[tuple], camera: Camera, radius: float) -> NearLights:
+    """Lamps fitted to the light vectors each sphere measures at its centre."""
+    from binpick.photometric.lstsq import estimate_lights
+
+    h, w = imgs.shape[1:]
+    centres, vectors = [], []
+    for fit, inner, *_ in parts:
+        nmap, on = fit.normal_map((h, w))
+        est = estimate_lights(imgs, normals=np.where(on[..., None], nmap, 0.0), mask=inner & on)
+        centres.append(_centre_mm(fit, radius))
+        vectors.append(est.vectors)
+    return fit_near_lights(np.array(centres), np.array(vectors), plane_normal=camera.pose.rotation[:, 2])
 
 
 def _refusal(why: str) -> str:
@@ -210,8 +327,9 @@ def _refusal(why: str) -> str:
     )
 
 
-def _brightest_blob(b: NDArray[np.float32]) -> tuple[NDArray[np.bool_], float]:
-    """The largest connected region clearly brighter than the background, holes filled, and the background level."""
+def _bright_blobs(b: NDArray[np.float32]) -> tuple[list[NDArray[np.bool_]], float]:
+    """The connected regions clearly brighter than the background (holes filled), largest first, those of
+    at least a quarter of the largest's area; and the background level."""
     from skimage.filters import threshold_otsu
 
     if float(b.max()) <= float(b.min()):
@@ -229,7 +347,9 @@ def _brightest_blob(b: NDArray[np.float32]) -> tuple[NDArray[np.bool_], float]:
         msg = _refusal("nothing stands out from the background")
         raise CalibrationError(msg)
     sizes = np.bincount(labels.ravel())[1:]
-    return ndimage.binary_fill_holes(labels == (1 + int(np.argmax(sizes)))), bg_level
+    order = np.argsort(-sizes, kind="stable")
+    keep = [int(i) for i in order if sizes[i] >= 0.25 * sizes[order[0]]]
+    return [ndimage.binary_fill_holes(labels == (1 + i)) for i in keep], bg_level
 
 
 def _outline(blob: NDArray[np.bool_]) -> NDArray[np.float64]:

@@ -36,17 +36,17 @@ from binpick._validate import as_image_stack, check_shape
 from binpick.errors import CalibrationError, InputError
 from binpick.photometric._kernels import lookup_numba
 from binpick.photometric.needle import NeedleMap
+from binpick.photometric.response import check_response, linear_level, linearise
 
 __all__ = ["DEFAULT_MAX_BYTES", "MODES", "TABLE_VERSION", "LookupTable", "calibrate"]
 
 Mode = Literal["brightness", "albedo_free"]
 MODES: tuple[str, ...] = ("brightness", "albedo_free")
-TABLE_VERSION = 1
+TABLE_VERSION = 2
 DEFAULT_MAX_BYTES = 64 * 2**20
 _MIN_SAMPLES = 50
-# A noise vector of C independent coordinates, each of standard deviation σ, is longer than
-# 2.5 σ √C with probability below 0.2 % (C = 2 or 3): the part of the tolerance due to noise.
-_NOISE_SIGMAS = 2.5
+_SCATTER_NEIGHBOURS = 8
+_SCATTER_PERCENTILE = 99.5
 _NEIGHBOURS = 8
 _BANDWIDTH_SIGMAS = 1.0
 _CELLS_PER_TOLERANCE = 1.0  # default cell edge = the tolerance; the fine table's is a third
@@ -91,6 +91,16 @@ class LookupTable:
         The calibration samples (triples and normals) that :meth:`refine` rebuilds from.
     provenance : dict
         JSON-serialisable record of how the table was made (source, version, settings).
+    transform : (H · W, 9) float32 ndarray or None
+        Per pixel, the 3 × 3 map that carries a triple into the table's reference frame (near lights,
+        :func:`binpick.photometric.nearlight.pixel_maps`); None under distant lights.
+    response_gamma, white_level : float
+        The camera's response curve (:mod:`binpick.photometric.response`); images are linearised
+        before the lookup. ``(1, 0)`` for a linear camera, units kept.
+    exposure : (3,) float64 ndarray or None
+        The calibration images' exposures, when given; :meth:`apply` then takes the scene's.
+    fine : LookupTable or None
+        The finer table of the detailed pass, prepared at calibration (:meth:`refine` returns it).
     """
 
     mode: str
@@ -107,6 +117,11 @@ class LookupTable:
     samples: NDArray[np.float32]
     sample_normals: NDArray[np.float32]
     provenance: dict = field(default_factory=dict)
+    transform: NDArray[np.float32] | None = field(default=None, repr=False)
+    response_gamma: float = 1.0
+    white_level: float = 0.0
+    exposure: NDArray[np.float64] | None = None
+    fine: LookupTable | None = field(default=None, repr=False)
     _cells: NDArray[np.float32] = field(init=False, repr=False)
     _lo32: NDArray[np.float32] = field(init=False, repr=False)
     _inv_step32: NDArray[np.float32] = field(init=False, repr=False)
@@ -136,7 +151,13 @@ class LookupTable:
         """Share of cells holding a normal."""
         return float(self.normals.shape[0] / self.index.size)
 
-    def apply(self, images: ArrayLike | Sequence[ArrayLike], mask: ArrayLike | None = None) -> NeedleMap:
+    def apply(
+        self,
+        images: ArrayLike | Sequence[ArrayLike],
+        mask: ArrayLike | None = None,
+        *,
+        exposure: float | ArrayLike | None = None,
+    ) -> NeedleMap:
         """The needle map of a scene: one quantisation and one table lookup per pixel.
 
         Parameters
@@ -146,6 +167,10 @@ class LookupTable:
         mask : (H, W) array_like of bool, optional
             Pixels to look up; the rest get ``Reason.MASKED``. Use it with a :meth:`refine` table
             for the detailed pass inside a target region.
+        exposure : float or (3,) array_like, optional
+            The scene images' exposures, in the units of the calibration's ``exposure``; the images
+            are scaled by the calibration's over these. Without it, an exposure difference is a
+            common gain, which ``'albedo_free'`` tables ignore.
 
         Returns
         -------
@@ -158,8 +183,26 @@ class LookupTable:
         ------
         InputError
             Not three images, non-finite values, another image size than the calibration's, a
-            mask of another size, or an all-black image.
+            mask of another size, an all-black image, or an exposure the table cannot compare
+            (not one or three positive numbers, or a table calibrated without one).
         """
+        imgs, saturation = self._linear(images, exposure)
+        h, w = imgs.shape[1:]
+        m = np.zeros((0, 0), dtype=bool) if mask is None else _as_mask(mask, (h, w), name="mask")
+        n, v, a, r = lookup_numba(
+            np.ascontiguousarray(imgs), m, self.index.reshape(-1), self._cells, self._lo32, self._inv_step32,
+            np.asarray(self.index.shape, dtype=np.int64), self.dark, saturation, self.mode == "albedo_free",
+            self.transform,
+        )
+        if not v.any():
+            # Only when nothing was found is it worth the pass that tells a black image apart.
+            _check_not_black(imgs, m if m.size else None)
+        return NeedleMap(n, v, a, r)
+
+    def _linear(
+        self, images: ArrayLike | Sequence[ArrayLike], exposure: float | ArrayLike | None
+    ) -> tuple[NDArray[np.float32], NDArray[np.float32]]:
+        """The images checked, linearised and brought to the calibration's exposure; the saturation level."""
         imgs = as_image_stack(images, count=3)
         h, w = imgs.shape[1:]
         if (h, w) != tuple(self.image_shape):
@@ -169,15 +212,22 @@ class LookupTable:
                 f"to one camera and lighting set-up: calibrate again with images of the same size"
             )
             raise InputError(msg)
-        m = np.zeros((0, 0), dtype=bool) if mask is None else _as_mask(mask, (h, w), name="mask")
-        n, v, a, r = lookup_numba(
-            np.ascontiguousarray(imgs), m, self.index.reshape(-1), self._cells, self._lo32, self._inv_step32,
-            np.asarray(self.index.shape, dtype=np.int64), self.dark, self.saturation, self.mode == "albedo_free",
-        )
-        if not v.any():
-            # Only when nothing was found is it worth the pass that tells a black image apart.
-            _check_not_black(imgs, m if m.size else None)
-        return NeedleMap(n, v, a, r)
+        imgs = linearise(imgs, self.response_gamma, self.white_level, integer=_is_integer(images))
+        if exposure is None:
+            return imgs, self.saturation
+        e = np.asarray(exposure, dtype=np.float64)
+        e = np.full(3, float(e)) if e.ndim == 0 else e
+        if e.shape != (3,) or not (np.isfinite(e).all() and (e > 0).all()):
+            msg = f"exposure must be a positive number or three (one per image), got {exposure!r}"
+            raise InputError(msg)
+        if self.exposure is None:
+            msg = (
+                "the scene's exposure is given but this table was calibrated without one; calibrate with "
+                "exposure=... (the calibration images' exposures), or leave the scene's out"
+            )
+            raise InputError(msg)
+        gain = (self.exposure / e).astype(np.float32)
+        return imgs * gain[:, None, None], self.saturation * gain
 
     def refine(
         self,
@@ -189,9 +239,9 @@ class LookupTable:
     ) -> LookupTable:
         """A finer table for the detailed pass inside ``region`` (Ikeuchi et al. 1986, sec. 2.4 step 5).
 
-        The new table spans only the brightness range met inside the region, with as many cells as
-        the memory budget allows, so its cells are finer than this table's. Apply it with
-        ``fine.apply(images, mask=region)``.
+        The table prepared at calibration (``fine``) when there is one; else a new table that spans
+        only the brightness range met inside the region, with as many cells as the memory budget
+        allows, so its cells are finer than this table's. Apply it with ``fine.apply(images, mask=region)``.
 
         Parameters
         ----------
@@ -211,14 +261,18 @@ class LookupTable:
         InputError
             Bad images or region, or a region with no lit, unsaturated pixel.
         """
-        imgs = as_image_stack(images, count=3)
+        imgs, saturation = self._linear(images, None)
         h, w = imgs.shape[1:]
         reg = _as_mask(region, (h, w), name="region")
         tri = imgs[:, reg].T
-        lit = (tri >= self.dark).all(1) & (tri < self.saturation).all(1)
+        lit = (tri >= self.dark).all(1) & (tri < saturation).all(1)
         if not lit.any():
             msg = "region has no pixel lit in all three images and unsaturated; give a region on the part"
             raise InputError(msg)
+        if self.fine is not None and bins is None:
+            return self.fine
+        if self.transform is not None:
+            tri = np.einsum("nij,nj->ni", self.transform[reg.reshape(-1)].reshape(-1, 3, 3), tri)
         coords = _index_coordinates(tri[lit].astype(np.float64), self.mode)
         reach = self.tolerance + 0.5 * float(np.linalg.norm(self.step))
         hi_parent = self.lo + self.step * np.asarray(self.index.shape)
@@ -237,17 +291,22 @@ class LookupTable:
             lo, hi, _check_bins(nb, len(lo), max_bytes), self.tolerance, _bandwidth(self.noise),
         )
         prov = {**self.provenance, "refined": {"bins": list(fine[0].shape), "region_pixels": int(reg.sum())}}
-        return replace(self, index=fine[0], normals=fine[1], magnitude=fine[2], lo=lo, step=fine[3], provenance=prov)
+        return replace(self, index=fine[0], normals=fine[1], magnitude=fine[2], lo=lo, step=fine[3], provenance=prov,
+                       fine=None)
 
     def save(self, path: str | Path) -> Path:
         """Write the table and its provenance to a ``.npz`` file; returns the path written."""
         p = Path(path)
         if p.suffix != ".npz":
             p = p.with_suffix(p.suffix + ".npz")
+        fine = {} if self.fine is None else {
+            "fine_index": self.fine.index, "fine_normals": self.fine.normals, "fine_magnitude": self.fine.magnitude,
+            "fine_lo": self.fine.lo, "fine_step": self.fine.step,
+        }
         np.savez_compressed(
             p, index=self.index, normals=self.normals, magnitude=self.magnitude, lo=self.lo, step=self.step,
             dark=self.dark, saturation=self.saturation, noise=self.noise, samples=self.samples,
-            sample_normals=self.sample_normals, provenance=np.array(json.dumps(self._header())),
+            sample_normals=self.sample_normals, provenance=np.array(json.dumps(self._header())), **fine,
         )
         return p
 
@@ -276,15 +335,25 @@ class LookupTable:
         if int(head.get("version", 0)) > TABLE_VERSION:
             msg = f"{p} is a version {head['version']} table; this binpick reads up to {TABLE_VERSION}: upgrade"
             raise CalibrationError(msg)
-        return cls(
+        fine = {k.removeprefix("fine_"): arrays.pop(k) for k in list(arrays) if k.startswith("fine_")}
+        prov = head["provenance"]
+        table = cls(
             mode=head["mode"], tolerance=float(head["tolerance"]), image_shape=tuple(head["image_shape"]),
-            provenance=head["provenance"], **arrays,
+            provenance=prov, transform=_transform_of(prov),
+            response_gamma=float(head.get("response_gamma", 1.0)), white_level=float(head.get("white_level", 0.0)),
+            exposure=None if head.get("exposure") is None else np.asarray(head["exposure"], dtype=np.float64),
+            **arrays,
         )
+        if fine:
+            object.__setattr__(table, "fine", replace(table, **fine))
+        return table
 
     def _header(self) -> dict:
         return {
             "version": TABLE_VERSION, "mode": self.mode, "tolerance": self.tolerance,
             "image_shape": list(self.image_shape), "provenance": self.provenance,
+            "response_gamma": self.response_gamma, "white_level": self.white_level,
+            "exposure": None if self.exposure is None else self.exposure.tolist(),
         }
 
 
@@ -300,6 +369,9 @@ def calibrate(
     tolerance: float | None = None,
     supersample: int = 1,
     max_bytes: int = DEFAULT_MAX_BYTES,
+    response_gamma: float = 1.0,
+    white_level: float | None = None,
+    exposure: float | ArrayLike | None = None,
 ) -> LookupTable:
     """A lookup table from images of any object of known shape (Ikeuchi et al. 1986, sec. 2.1).
 
@@ -325,13 +397,21 @@ def calibrate(
     saturation : float or (3,) array_like, optional
         Sensor ceiling; by default the integer dtype's maximum, none for float images.
     tolerance : float, optional
-        Fill radius in index units; by default 2.5 noise standard deviations (summed over the
-        coordinates) or the samples' 95th-percentile spacing, whichever is larger.
+        Fill radius in index units; by default the calibration set's own scatter: the 99.5th
+        percentile of each pixel's distance, in index units, from the mean of the pixels of nearly
+        the same normal (noise, quantisation, texture and model error alike), or the samples'
+        95th-percentile spacing, whichever is larger.
     supersample : int
         Take ``supersample²`` samples per pixel, images and normals bilinearly interpolated, so
         that the samples lie densely on the calibration surface.
     max_bytes : int
         Memory budget of the table, bytes (default 64 MiB).
+    response_gamma, white_level : float
+        The camera's response curve (:mod:`binpick.photometric.response`): images are linearised
+        as ``(v / white_level)^response_gamma`` here and in :meth:`LookupTable.apply`.
+    exposure : float or (3,) array_like, optional
+        The calibration images' exposures (any unit), for scenes whose exposures are known
+        (``LookupTable.apply(..., exposure=...)``).
 
     Returns
     -------
@@ -345,7 +425,8 @@ def calibrate(
     CalibrationError
         Too few pixels lit in all three images to calibrate from.
     """
-    imgs = as_image_stack(images, count=3)
+    gamma, white = check_response(response_gamma, white_level)
+    imgs = linearise(as_image_stack(images, count=3), gamma, white, integer=_is_integer(images))
     h, w = imgs.shape[1:]
     msk = _as_mask(mask, (h, w), name="mask")
     nrm = np.asarray(normals, dtype=np.float64)
@@ -376,8 +457,11 @@ def calibrate(
         pn = _bilinear(np.moveaxis(nrm, -1, 0), points)
         pn /= np.linalg.norm(pn, axis=1, keepdims=True)
     return _calibrate_samples(
-        imgs, msk, tri, pn, mode=mode, bins=bins, dark=dark, saturation=_saturation(images, saturation),
+        imgs, msk, tri, pn, mode=mode, bins=bins, dark=dark,
+        saturation=linear_level(_saturation(images, saturation), gamma, white),
         tolerance=tolerance, max_bytes=max_bytes, source={"source": "calibrate", "supersample": supersample},
+        scatter=(imgs[:, msk].T.astype(np.float64), inside / length[:, None]),
+        response=(gamma, white), exposure=_exposures(exposure),
     )
 
 
@@ -398,8 +482,18 @@ def _calibrate_samples(
     tolerance: float | None,
     max_bytes: int,
     source: dict,
+    scatter: tuple[NDArray[np.float64], NDArray[np.float64]] | None = None,
+    raw_triples: NDArray[np.float64] | None = None,
+    transform: NDArray[np.float32] | None = None,
+    response: tuple[float, float] = (1.0, 0.0),
+    exposure: NDArray[np.float64] | None = None,
 ) -> LookupTable:
-    """Build a table from calibration samples (triples and normals at sample points)."""
+    """Build a table from calibration samples (triples and normals at sample points).
+
+    ``imgs`` are linear; ``triples`` are in the table's reference frame (mapped, under near lights),
+    ``raw_triples`` as measured (for the shadow and saturation tests; default ``triples``);
+    ``scatter`` holds one triple (reference frame) and normal per pixel for the tolerance.
+    """
     if mode not in MODES:
         msg = f"mode must be one of {MODES}, got {mode!r}"
         raise InputError(msg)
@@ -409,7 +503,10 @@ def _calibrate_samples(
     _check_not_black(imgs, pixel_mask)
     noise_raw = _laplacian_noise(imgs, pixel_mask)
     dk = _dark_level(imgs, pixel_mask, noise_raw) if dark is None else _per_channel(dark, "dark")
-    lit = (triples >= dk).all(1) & (triples < saturation).all(1)
+    raw = triples if raw_triples is None else raw_triples
+    lit = (raw >= dk).all(1) & (raw < saturation).all(1)
+    if mode == "albedo_free":
+        lit &= triples.sum(1) > 0
     if lit.sum() < _MIN_SAMPLES:
         msg = (
             f"only {int(lit.sum())} calibration samples are lit in all three images (need {_MIN_SAMPLES}); "
@@ -425,34 +522,79 @@ def _calibrate_samples(
             lit_px = pixel_mask & (imgs >= dk[:, None, None]).all(0)
             sums = imgs.sum(0)
             noise = _laplacian_noise((imgs[:2] / np.where(lit_px, sums, 1)).astype(np.float32), lit_px)
-    tol = float(tolerance) if tolerance is not None else _default_tolerance(coords, noise)
+    if tolerance is not None:
+        tol = float(tolerance)
+    else:
+        st, sn = (tri, nrm) if scatter is None else scatter
+        keep = (st >= dk).all(1) & (st < saturation).all(1) & (st.sum(1) > 0)
+        tol = _default_tolerance(coords, _index_coordinates(st[keep], mode), sn[keep])
     if not np.isfinite(tol) or tol < 0:
         msg = f"tolerance must be a non-negative number of index units, got {tolerance}"
         raise InputError(msg)
     c = coords.shape[1]
     if mode == "brightness":
-        # Below the dark level a pixel is shadow before any lookup, so the grid starts there.
+        # Below the dark level a pixel is shadow before any lookup, so the grid starts there; under
+        # near lights the mapped triples may lie below it.
         lo = dk.astype(np.float64)
+        if transform is not None:
+            lo = np.minimum(lo, coords.min(0) - tol)
         hi = coords.max(0) + tol + 1e-6 * (coords.max(0) - lo + 1)
     else:
         lo = np.maximum(coords.min(0) - tol, 0.0)
         hi = np.minimum(coords.max(0) + tol, 1.0) + 1e-9
-    nb = bins if bins is not None else _default_bins(
-        hi - lo, tol, max_bytes, per_tolerance=_cells_per_tolerance(mode)
-    )
+    per_tol = _cells_per_tolerance(mode)
+    nb = bins if bins is not None else _default_bins(hi - lo, tol, max_bytes, per_tolerance=per_tol)
     nb = _check_bins(nb, c, max_bytes)
-    index, pal_n, pal_m, step = _build(coords, nrm, _magnitude(tri, mode), lo, hi, nb, tol, _bandwidth(noise))
+    mag = _magnitude(tri, mode)
+    index, pal_n, pal_m, step = _build(coords, nrm, mag, lo, hi, nb, tol, _bandwidth(noise))
     h, w = imgs.shape[1:]
     prov = {
         **source, "mode": mode, "image_shape": [h, w], "sample_count": int(lit.sum()),
         "dark": dk.tolist(), "saturation": [None if not np.isfinite(s) else float(s) for s in saturation],
         "tolerance": tol, "noise": noise.tolist(), "bins": list(index.shape), "version": TABLE_VERSION,
     }
-    return LookupTable(
+    table = LookupTable(
         mode=mode, index=index, normals=pal_n, magnitude=pal_m, lo=lo, step=step, tolerance=tol,
         dark=dk.astype(np.float32), saturation=saturation.astype(np.float32), noise=noise, image_shape=(h, w),
         samples=tri.astype(np.float32), sample_normals=nrm.astype(np.float32), provenance=prov,
+        transform=transform, response_gamma=response[0], white_level=response[1], exposure=exposure,
     )
+    if mode == "albedo_free" and bins is None:
+        # the detailed pass's table, prepared now: the 2-D table is small enough to be fine everywhere
+        fb = _check_bins(_default_bins(hi - lo, tol, max_bytes, per_tolerance=_FINE_CELLS_PER_TOLERANCE[mode]),
+                         c, max_bytes)
+        fi, fn, fm, fs = _build(coords, nrm, mag, lo, hi, fb, tol, _bandwidth(noise))
+        fine_prov = {**prov, "refined": {"bins": list(fi.shape), "prepared": True}}
+        object.__setattr__(table, "fine", replace(table, index=fi, normals=fn, magnitude=fm, step=fs,
+                                                  provenance=fine_prov))
+    return table
+
+
+def _exposures(exposure: float | ArrayLike | None) -> NDArray[np.float64] | None:
+    if exposure is None:
+        return None
+    e = np.asarray(exposure, dtype=np.float64)
+    e = np.full(3, float(e)) if e.ndim == 0 else e
+    if e.shape != (3,) or not (np.isfinite(e).all() and (e > 0).all()):
+        msg = f"exposure must be a positive number or three (one per image), got {exposure!r}"
+        raise InputError(msg)
+    return e
+
+
+def _is_integer(images: object) -> bool:
+    first = images[0] if isinstance(images, (list, tuple)) else images
+    return bool(np.issubdtype(np.asarray(first).dtype, np.integer))
+
+
+def _transform_of(provenance: dict) -> NDArray[np.float32] | None:
+    """The per-pixel near-light maps a saved table's provenance describes (None under distant lights)."""
+    near = provenance.get("near_lights")
+    if not near:
+        return None
+    from binpick.geometry import Camera
+    from binpick.photometric.nearlight import NearLights, pixel_maps
+
+    return pixel_maps(NearLights.from_dict(near), Camera.from_dict(near["camera"]))
 
 
 def _build(
@@ -579,14 +721,27 @@ def _check_bins(bins: int, c: int, max_bytes: int) -> int:
     return b
 
 
-def _default_tolerance(coords: NDArray[np.float64], noise: NDArray[np.float64]) -> float:
-    """Tolerance from the calibration's own noise, at least the samples' spacing."""
-    noise_part = _NOISE_SIGMAS * float(np.sqrt(np.sum(noise**2)))
+def _default_tolerance(
+    coords: NDArray[np.float64], scatter_coords: NDArray[np.float64], scatter_normals: NDArray[np.float64]
+) -> float:
+    """Tolerance from the calibration set's own scatter, at least the samples' spacing.
+
+    Each pixel's index coordinates are compared with the mean of its nearest pixels in normal
+    (their orientations differ by about a pixel's worth, so their means differ from the pixel's
+    only by its scatter); the 99.5th percentile of these distances, scaled for the neighbours'
+    own scatter, is what a triple of a calibrated orientation can stray by.
+    """
     rng = np.random.default_rng(0)
     probe = coords if len(coords) <= 20000 else coords[rng.choice(len(coords), 20000, replace=False)]
     d, _ = cKDTree(coords).query(probe, k=2)
     spacing = float(np.percentile(d[:, 1], 95))
-    return max(noise_part, spacing)
+    k = _SCATTER_NEIGHBOURS
+    if len(scatter_coords) <= k:
+        return spacing
+    _, j = cKDTree(scatter_normals).query(scatter_normals, k=k + 1)
+    mean = scatter_coords[j[:, 1:]].mean(1)
+    r = np.linalg.norm(scatter_coords - mean, axis=1) / np.sqrt(1 + 1 / k)
+    return max(spacing, float(np.percentile(r, _SCATTER_PERCENTILE)))
 
 
 def _laplacian_noise(images: NDArray[np.float32], mask: NDArray[np.bool_]) -> NDArray[np.float64]:
