@@ -3,22 +3,36 @@
 Cases
 -----
 ``diligent/ball``, ``diligent/cat``
-    DiLiGenT, three lights (048, 049, 096): the table calibrated on the *other* object, applied to
-    this one, against least squares with DiLiGenT's lights. The two objects differ in albedo, so
-    the table is the albedo-free one. ``median_deg`` and ``mean_deg`` are over the object's pixels
-    that both methods solve; ``valid_pct`` is the share of the object each method solves.
+    DiLiGenT, three lights (048, 049, 096): the table calibrated on the *other* object (albedo-free,
+    the pipeline's mode; ``supersample=2`` as :func:`~binpick.photometric.calibrate_sphere`), applied
+    to this one, against least squares with DiLiGenT's lights. ``valid_pct`` is the share of the
+    pixels lit by all three lights that each method solves: the true normal faces every light and
+    no image is below a quarter of the brightness that the pixel's brightest-per-cosine light and
+    the true normal predict (a cast shadow's). ``valid_object_pct`` is the share of the whole object.
+    ``median_deg`` and ``mean_deg`` are over the lit pixels that both methods solve.
 ``speed/640x480``, ``speed/2048x1536``
-    ``mpx_per_s`` of ``table.apply`` and of ``least_squares``, best of several runs, one core.
+    ``mpx_per_s`` of ``table.apply`` (the pipeline's mode; ``table_near`` with a per-pixel near-light
+    map) and of ``least_squares``, best of several runs, one core.
+``detail/640x480``
+    ``seconds`` of the detailed pass over one target region of ~10k pixels: ``table.refine`` then
+    ``apply`` inside the region, against ``least_squares`` inside it.
 ``sim/matte``, ``sim/glossy``
-    :func:`scene_records` on the first rendered pile of each material (:mod:`binpick.bench.scenes`):
-    :func:`sim_records` with the table in the pipeline's mode (``Config().photometric.mode``) against
-    least squares with the scene's true light directions, scored over the parts' pixels. "Bad" pixels,
-    left out of the angular errors and the truth of the detection figures, are those in a true shadow
-    under any light or in the simulator's interreflection mask (interreflected light at least 2 % of
-    the direct light under any light) -- which, in a bin, covers most of the parts.
-``sim/matte/interreflection10``, ``sim/glossy/interreflection10``
-    The same scene with the looser mask: a true shadow, or interreflected light more than 10 % of the
-    pixel's brightness (``truth['photometric/indirect_fraction'] > 0.1``) under any light.
+    The first rendered pile of each material (:mod:`binpick.bench.scenes`), on the ideal rig: the table
+    as the pipeline calibrates it (:func:`binpick.pipeline.calibrate_photometric`) against least squares
+    with the scene's true light directions. Errors and ``valid_pct`` over the parts' pixels not in a
+    true shadow under any light (mutual illumination included). ``precision``, ``recall``, ``f1``: the
+    flags (shadow or impossible) against the true shadow-or-interreflection pixels (interreflected
+    light at least 2 % of the direct under any light); ``precision_shadow``: the share of the flags
+    that are true shadows.
+``sim/realistic/matte``, ``sim/realistic/glossy``
+    The same piles under the ``realistic`` rig (:func:`binpick.sim.rig.resolve_preset`: near lamps,
+    vignetting, response curve, calibration exposure and sphere albedo off, three spheres off-centre,
+    8 or 12 bits), the table as the pipeline calibrates it, against least squares on the linearised
+    images with lights fitted (:func:`~binpick.photometric.estimate_lights`) on the calibration sphere
+    nearest the image's centre.
+``sim/<...>/interreflection10``
+    Errors and detection with a looser truth: true shadows, or interreflected light more than 10 % of the
+    pixel's brightness under any light, are left out and are the flags' truth.
 """
 
 from __future__ import annotations
@@ -26,6 +40,7 @@ from __future__ import annotations
 import sys
 import time
 from collections.abc import Callable, Iterator
+from dataclasses import replace
 from pathlib import Path
 
 import numpy as np
@@ -33,23 +48,38 @@ from numpy.typing import ArrayLike, NDArray
 
 from binpick.bench import record
 from binpick.bench.data import find_data, missing_note
-from binpick.geometry import Camera
 from binpick.io.scene import PHOTOMETRIC_ROLES, Scene
 from binpick.photometric import (
+    LookupTable,
     NeedleMap,
     Reason,
     angular_error,
     calibrate,
     calibrate_sphere,
     estimate_lights,
+    find_spheres,
     least_squares,
 )
+from binpick.photometric.response import linearise
 
-__all__ = ["diligent_folder", "records", "scene_records", "sim_records"]
+__all__ = ["diligent_folder", "diligent_lit", "realistic_specs", "records", "scene_records", "sim_records"]
 
 BENCH = "photometric"
 SPEED_SIZES = ((640, 480), (2048, 1536))
 _DETECTED = (Reason.SHADOW, Reason.IMPOSSIBLE)
+
+
+def realistic_specs(*, quick: bool = False) -> list:
+    """The ``sim/realistic/...`` scenes: the bench's first matte and glossy piles under the realistic rig."""
+    from binpick.bench.scenes import SceneSpec, bench_specs
+
+    out, seen = [], set()
+    for spec in bench_specs(quick=quick):
+        if spec.kind == "pile" and spec.material not in seen:
+            seen.add(spec.material)
+            out.append(SceneSpec(spec.kind, spec.material, spec.seed, spec.n_objects, spec.model, spec.width,
+                                 spec.height, spec.spp, spec.noise, {**spec.rig, "preset": "realistic"}))
+    return out
 
 
 def records(*, quick: bool = False) -> Iterator[dict]:
@@ -61,6 +91,7 @@ def records(*, quick: bool = False) -> Iterator[dict]:
         yield from _diligent(root)
     for w, h in SPEED_SIZES:
         yield from _speed(w, h, repeats=3 if quick else 10)
+    yield from _detail(640, 480, repeats=3 if quick else 10)
     from binpick.bench.scenes import scenes
 
     done: set[str] = set()
@@ -68,6 +99,8 @@ def records(*, quick: bool = False) -> Iterator[dict]:
         if spec.material not in done:
             done.add(spec.material)
             yield from scene_records(scene, f"sim/{spec.material}")
+    for spec, scene in scenes(specs=realistic_specs(quick=quick)):
+        yield from scene_records(scene, f"sim/realistic/{spec.material}")
 
 
 def diligent_folder() -> Path | None:
@@ -78,75 +111,80 @@ def diligent_folder() -> Path | None:
 def sim_records(
     case: str,
     images: ArrayLike,
-    sphere_images: ArrayLike,
+    table: LookupTable,
     normals: ArrayLike,
     shadow: ArrayLike,
     interreflection: ArrayLike,
     *,
+    lights: ArrayLike,
     mask: ArrayLike | None = None,
-    camera: Camera | None = None,
-    lights: ArrayLike | None = None,
-    mode: str = "brightness",
+    linear: ArrayLike | None = None,
+    score_interreflection: bool = True,
 ) -> list[dict]:
-    """Figures of one simulated scene: the table against least squares, and impossible-triple detection.
+    """Figures of one simulated scene: the table against least squares, and the flags' detection.
 
     Parameters
     ----------
     case : str
-        ``'sim/matte'`` or ``'sim/glossy'`` (any name is recorded as given).
+        ``'sim/matte'``, ``'sim/realistic/glossy'``... (any name is recorded as given).
     images : (3, H, W) array_like
-        The scene under the three lights.
-    sphere_images : (3, H, W) array_like
-        The calibration sphere (same material) under the same lights and camera.
+        The scene under the three lights, as read.
+    table : LookupTable
+        The table to score.
     normals : (H, W, 3) array_like
         True normals, camera frame; NaN where there is no surface.
     shadow : (H, W) or (3, H, W) array_like of bool
         True shadow (any light, attached or cast).
     interreflection : (H, W) array_like of bool
-        Pixels whose brightness mutual illumination changes appreciably.
+        Pixels whose brightness mutual illumination changes appreciably: the flags' truth with ``shadow``.
+    lights : (3, 3) array_like
+        Light vectors for least squares.
     mask : (H, W) array_like of bool, optional
         Pixels to score; by default wherever ``normals`` is finite.
-    camera : Camera, optional
-        For the perspective-correct calibration sphere.
-    lights : (3, 3) array_like, optional
-        Light vectors for least squares; by default estimated from the sphere.
-    mode : {'brightness', 'albedo_free'}
-        The table's kind (:func:`~binpick.photometric.calibrate_sphere`).
+    linear : (3, H, W) array_like, optional
+        The images linearised, for least squares (default ``images``).
+    score_interreflection : bool
+        Score the errors over the interreflection pixels too (False leaves them out).
 
     Returns
     -------
     list of dict
-        ``median_deg``, ``mean_deg`` (over true well-lit pixels both methods solve), and
-        ``precision``, ``recall``, ``f1`` of flagging (shadow or impossible) against the true
-        shadow-or-interreflection pixels, for methods ``table`` and ``least_squares``.
+        ``median_deg``, ``mean_deg``, ``valid_pct`` (over the scored pixels not in a true shadow, errors
+        where both methods solve), and ``precision``, ``recall``, ``f1``, ``precision_shadow`` of the
+        flags, for methods ``table`` and ``least_squares``.
     """
     truth = np.asarray(normals, dtype=np.float64)
     where = np.isfinite(truth).all(-1) if mask is None else np.asarray(mask, dtype=bool)
     sh = np.asarray(shadow, dtype=bool)
-    bad = (sh.any(0) if sh.ndim == 3 else sh) | np.asarray(interreflection, dtype=bool)
-    table = calibrate_sphere(sphere_images, camera=camera, mode=mode)  # type: ignore[arg-type]
-    lv = estimate_lights(sphere_images, camera=camera).vectors if lights is None else lights
-    maps = {"table": table.apply(images), "least_squares": least_squares(images, lv, dark=table.dark)}
-    out = _error_records(case, maps, truth, where & ~bad)
+    sh = sh.any(0) if sh.ndim == 3 else sh
+    bad = sh | np.asarray(interreflection, dtype=bool)
+    maps = {"table": table.apply(images),
+            "least_squares": least_squares(images if linear is None else linear, lights, dark=table.dark)}
+    out = _error_records(case, maps, truth, where & ~(sh if score_interreflection else bad))
     for method, nm in maps.items():
-        flagged = np.isin(nm.reason, _DETECTED)
-        tp = float((flagged & bad & where).sum())
-        precision = tp / max(float((flagged & where).sum()), 1.0)
+        flagged = np.isin(nm.reason, _DETECTED) & where
+        tp = float((flagged & bad).sum())
+        precision = tp / max(float(flagged.sum()), 1.0)
         recall = tp / max(float((bad & where).sum()), 1.0)
         f1 = 2 * precision * recall / max(precision + recall, 1e-12)
-        scores = (("precision", precision), ("recall", recall), ("f1", f1))
+        shadow_precision = float((flagged & sh).sum()) / max(float(flagged.sum()), 1.0)
+        scores = (("precision", precision), ("recall", recall), ("f1", f1), ("precision_shadow", shadow_precision))
         out += [record(BENCH, case, method, m, v) for m, v in scores]
     return out
 
 
 def scene_records(scene: Scene, case: str) -> list[dict]:
-    """:func:`sim_records` of a rendered scene, under the simulator's 2 % interreflection mask (``case``) and
-    under interreflection above 10 % of the brightness (``case + '/interreflection10'``).
+    """:func:`sim_records` of a rendered scene (``case``), and with interreflection above 10 % of the
+    brightness left out (``case + '/interreflection10'``).
+
+    The table is the pipeline's (:func:`binpick.pipeline.calibrate_photometric`). Least squares takes the
+    scene's true light directions under distant lights, and under near lights the lights fitted on the
+    calibration sphere nearest the image's centre, on the images linearised by the bundle's response.
 
     Parameters
     ----------
     scene : Scene
-        From :func:`binpick.sim.make_scene`: photometric images, the calibration sphere, and truth.
+        From :func:`binpick.sim.make_scene`: photometric images, the calibration spheres, and truth.
     case : str
         E.g. ``'sim/matte'``.
 
@@ -155,25 +193,39 @@ def scene_records(scene: Scene, case: str) -> list[dict]:
     list of dict
         Both cases' figures (see :func:`sim_records`), scored over the parts' pixels.
     """
-    from binpick.pipeline import Config
+    from binpick.pipeline import calibrate_photometric
 
     t = scene.truth
+    images = scene.stack(PHOTOMETRIC_ROLES)
+    table = calibrate_photometric(scene)
+    linear = linearise(images, table.response_gamma, table.white_level, integer=True)
+    if any(light.get("kind") == "near" for light in scene.lights):
+        lights = _fitted_lights(scene, table)
+    else:
+        lights = np.array([light["direction"] for light in scene.lights], dtype=np.float64)
     common = {
-        "images": scene.stack(PHOTOMETRIC_ROLES),
-        "sphere_images": scene.stack(f"calibration/photometric/{k}" for k in range(3)),
-        "normals": t["photometric/normals"],
-        "shadow": t["photometric/shadow"],
+        "images": images, "table": table, "linear": linear, "lights": lights,
+        "normals": t["photometric/normals"], "shadow": t["photometric/shadow"],
         "mask": t["photometric/instances"] > 0,
-        "camera": scene.cameras["photometric"],
-        "lights": np.array([light["direction"] for light in scene.lights], dtype=np.float64),
-        "mode": Config().photometric.mode,
     }
     inter2 = np.asarray(t["photometric/interreflection"], dtype=bool).any(0)
     inter10 = (np.asarray(t["photometric/indirect_fraction"], dtype=np.float32) > 0.1).any(0)
     return [
         *sim_records(case, interreflection=inter2, **common),
-        *sim_records(f"{case}/interreflection10", interreflection=inter10, **common),
+        *sim_records(f"{case}/interreflection10", interreflection=inter10, score_interreflection=False, **common),
     ]
+
+
+def _fitted_lights(scene: Scene, table: LookupTable) -> NDArray[np.float64]:
+    """Least squares' lights: fitted on the calibration sphere nearest the image's centre, linearised images."""
+    cam = scene.cameras["photometric"]
+    sphere = linearise(scene.stack(f"calibration/photometric/{k}" for k in range(3)), table.response_gamma,
+                       table.white_level, integer=True)
+    fits = find_spheres(sphere, camera=cam)
+    fit = min(fits, key=lambda f: float(np.hypot(f.center[0] - cam.cx, f.center[1] - cam.cy)))
+    h, w = sphere.shape[1:]
+    nmap, on = fit.normal_map((h, w))
+    return estimate_lights(sphere, normals=np.where(on[..., None], nmap, 0.0), mask=fit.inner_mask((h, w)) & on).vectors
 
 
 def _error_records(case: str, maps: dict[str, NeedleMap], truth: NDArray, where: NDArray[np.bool_]) -> list[dict]:
@@ -197,25 +249,69 @@ def _diligent(root: Path) -> Iterator[dict]:
 
     ball, cat = load_diligent(root / "ballPNG"), load_diligent(root / "catPNG")
     for obj, other in ((ball, cat), (cat, ball)):
-        table = calibrate(other.images, other.normals, other.mask, mode="albedo_free")
+        table = calibrate(other.images, other.normals, other.mask, mode="albedo_free", supersample=2)
         maps = {
             "table": table.apply(obj.images, mask=obj.mask),
             "least_squares": least_squares(obj.images, obj.lights, mask=obj.mask),
         }
-        yield from _error_records(f"diligent/{obj.name.removesuffix('PNG')}", maps, obj.normals, obj.mask)
+        case = f"diligent/{obj.name.removesuffix('PNG')}"
+        yield from _error_records(case, maps, obj.normals, diligent_lit(obj.images, obj.normals, obj.lights, obj.mask))
+        for method, nm in maps.items():
+            yield record(BENCH, case, method, "valid_object_pct", 100.0 * float(nm.valid[obj.mask].mean()))
+
+
+def diligent_lit(images: ArrayLike, normals: ArrayLike, lights: ArrayLike, mask: ArrayLike) -> NDArray[np.bool_]:
+    """``(H, W)`` pixels lit by all three lights: the true normal faces each, and no image falls below a
+    quarter of what the true normal and the pixel's largest brightness per cosine predict (a cast shadow)."""
+    imgs = np.asarray(images, dtype=np.float64)
+    cos = np.moveaxis(np.nan_to_num(np.asarray(normals, dtype=np.float64)) @ np.asarray(lights, dtype=np.float64).T,
+                      -1, 0)
+    faces = (cos > 0).all(0)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        albedo = np.where(cos > 0.05, imgs / cos, 0.0).max(0)
+    return np.asarray(mask, dtype=bool) & faces & (imgs >= 0.25 * albedo * cos).all(0)
 
 
 def _speed(w: int, h: int, *, repeats: int) -> Iterator[dict]:
+    from binpick.pipeline import Config
+
     scene, sphere, lights = _speed_scene(w, h)
-    table = calibrate_sphere(sphere)
+    table = calibrate_sphere(sphere, mode=Config().photometric.mode)  # type: ignore[arg-type]
+    near = replace(table, transform=_near_maps(w, h), fine=None)
     runs: dict[str, Callable[[], object]] = {
         "table": lambda: table.apply(scene),
+        "table_near": lambda: near.apply(scene),
         "least_squares": lambda: least_squares(scene, lights),
     }
     for method, fn in runs.items():
         fn()  # compile and warm the caches
         best = min(_seconds(fn) for _ in range(repeats))
         yield record(BENCH, f"speed/{w}x{h}", method, "mpx_per_s", w * h / 1e6 / best)
+
+
+def _detail(w: int, h: int, *, repeats: int) -> Iterator[dict]:
+    """The detailed pass over one region (a sphere of the speed scene), table against least squares."""
+    from binpick.pipeline import Config
+
+    scene, sphere, lights = _speed_scene(w, h)
+    table = calibrate_sphere(sphere, mode=Config().photometric.mode)  # type: ignore[arg-type]
+    v, u = np.mgrid[0:h, 0:w]
+    region = np.hypot(u - w / 2, v - h / 2) < np.sqrt(10000 / np.pi)
+    runs: dict[str, Callable[[], object]] = {
+        "table": lambda: table.refine(scene, region).apply(scene, mask=region),
+        "least_squares": lambda: least_squares(scene, lights, mask=region),
+    }
+    for method, fn in runs.items():
+        fn()
+        best = min(_seconds(fn) for _ in range(repeats))
+        yield record(BENCH, f"detail/{w}x{h}", method, "seconds", best)
+
+
+def _near_maps(w: int, h: int) -> NDArray[np.float32]:
+    """Per-pixel 3 × 3 maps of the size of a near-light table's (their values do not change the time)."""
+    rng = np.random.default_rng(1)
+    m = np.tile(np.eye(3, dtype=np.float32).reshape(1, 9), (w * h, 1))
+    return (m + rng.normal(0, 0.01, m.shape)).astype(np.float32)
 
 
 def _seconds(fn: Callable[[], object]) -> float:

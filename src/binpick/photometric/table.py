@@ -47,12 +47,18 @@ DEFAULT_MAX_BYTES = 64 * 2**20
 _MIN_SAMPLES = 50
 _SCATTER_NEIGHBOURS = 8
 _SCATTER_PERCENTILE = 99.5
+_RESOLUTION_MEDIANS = 3.0
+_OUTLIER_MEDIANS = 4.0
 _NEIGHBOURS = 8
 _BANDWIDTH_SIGMAS = 1.0
 _CELLS_PER_TOLERANCE = 1.0  # default cell edge = the tolerance; the fine table's is a third
-# The 2-D albedo-free table is small, so its cells can be finer than the tolerance: a quarter of it
-# takes the quantisation error below the noise (rendered matte pile: median 1.70 deg -> 1.12 deg).
+# The 2-D albedo-free table is small, so its cells can be finer than the resolution scale: a quarter
+# of it takes the quantisation error below the noise.
 _CELLS_PER_TOLERANCE_SIMPLEX = 4.0
+# At most this many cells a coordinate in 2-D: a 256² int32 index (256 kB) stays in a core's L2, where
+# the lookup is as fast as least squares; a cell is then about 0.003 in simplex units (a few tenths of a
+# degree), below the noise of 8- to 16-bit images. The detailed pass's table may be twice as fine.
+_MAX_BINS_2D = 256
 # The fine tables of refine: three times finer in 3-D; in 2-D half as fine again as the (already fine)
 # default, since cells below about a sixth of the tolerance gain nothing and slow the build.
 _FINE_CELLS_PER_TOLERANCE = {"brightness": 3.0, "albedo_free": 6.0}
@@ -281,8 +287,9 @@ class LookupTable:
         if np.any(hi <= lo):
             msg = "the region's brightness lies outside this table's range: nothing to refine"
             raise InputError(msg)
+        resolution = float(self.provenance.get("resolution", self.tolerance))
         nb = bins if bins is not None else _default_bins(
-            hi - lo, self.tolerance, max_bytes, per_tolerance=_FINE_CELLS_PER_TOLERANCE[self.mode]
+            hi - lo, resolution, max_bytes, per_tolerance=_FINE_CELLS_PER_TOLERANCE[self.mode]
         )
         fine = _build(
             _index_coordinates(self.samples.astype(np.float64), self.mode),
@@ -522,12 +529,14 @@ def _calibrate_samples(
             lit_px = pixel_mask & (imgs >= dk[:, None, None]).all(0)
             sums = imgs.sum(0)
             noise = _laplacian_noise((imgs[:2] / np.where(lit_px, sums, 1)).astype(np.float32), lit_px)
+    st, sn = (tri, nrm) if scatter is None else scatter
+    keep = (st >= dk).all(1) & (st < saturation).all(1) & (st.sum(1) > 0)
+    inliers, scatter_tol, resolution = _scatter(coords, nrm, _index_coordinates(st[keep], mode), sn[keep])
+    if inliers.sum() >= _MIN_SAMPLES:
+        tri, nrm, coords = tri[inliers], nrm[inliers], coords[inliers]
+    tol = scatter_tol if tolerance is None else float(tolerance)
     if tolerance is not None:
-        tol = float(tolerance)
-    else:
-        st, sn = (tri, nrm) if scatter is None else scatter
-        keep = (st >= dk).all(1) & (st < saturation).all(1) & (st.sum(1) > 0)
-        tol = _default_tolerance(coords, _index_coordinates(st[keep], mode), sn[keep])
+        resolution = tol
     if not np.isfinite(tol) or tol < 0:
         msg = f"tolerance must be a non-negative number of index units, got {tolerance}"
         raise InputError(msg)
@@ -543,7 +552,7 @@ def _calibrate_samples(
         lo = np.maximum(coords.min(0) - tol, 0.0)
         hi = np.minimum(coords.max(0) + tol, 1.0) + 1e-9
     per_tol = _cells_per_tolerance(mode)
-    nb = bins if bins is not None else _default_bins(hi - lo, tol, max_bytes, per_tolerance=per_tol)
+    nb = bins if bins is not None else _default_bins(hi - lo, resolution, max_bytes, per_tolerance=per_tol)
     nb = _check_bins(nb, c, max_bytes)
     mag = _magnitude(tri, mode)
     index, pal_n, pal_m, step = _build(coords, nrm, mag, lo, hi, nb, tol, _bandwidth(noise))
@@ -551,7 +560,8 @@ def _calibrate_samples(
     prov = {
         **source, "mode": mode, "image_shape": [h, w], "sample_count": int(lit.sum()),
         "dark": dk.tolist(), "saturation": [None if not np.isfinite(s) else float(s) for s in saturation],
-        "tolerance": tol, "noise": noise.tolist(), "bins": list(index.shape), "version": TABLE_VERSION,
+        "tolerance": tol, "resolution": resolution, "noise": noise.tolist(), "bins": list(index.shape),
+        "version": TABLE_VERSION,
     }
     table = LookupTable(
         mode=mode, index=index, normals=pal_n, magnitude=pal_m, lo=lo, step=step, tolerance=tol,
@@ -561,7 +571,7 @@ def _calibrate_samples(
     )
     if mode == "albedo_free" and bins is None:
         # the detailed pass's table, prepared now: the 2-D table is small enough to be fine everywhere
-        fb = _check_bins(_default_bins(hi - lo, tol, max_bytes, per_tolerance=_FINE_CELLS_PER_TOLERANCE[mode]),
+        fb = _check_bins(_default_bins(hi - lo, resolution, max_bytes, per_tolerance=_FINE_CELLS_PER_TOLERANCE[mode]),
                          c, max_bytes)
         fi, fn, fm, fs = _build(coords, nrm, mag, lo, hi, fb, tol, _bandwidth(noise))
         fine_prov = {**prov, "refined": {"bins": list(fi.shape), "prepared": True}}
@@ -610,8 +620,10 @@ def _build(
     """Fill the grid over ``[lo, hi)`` from samples; returns (index, normals, magnitude, step).
 
     Samples are first pooled per cell (mean normal, mean magnitude, count); every cell whose centre
-    lies within ``tolerance`` plus half a cell's diagonal of a pooled sample gets the normalised,
-    count- and Gaussian-distance-weighted (``bandwidth``) mean normal of its nearest pooled samples.
+    lies within a few cells and the bandwidth of a pooled sample gets the normalised, count- and
+    Gaussian-distance-weighted (``bandwidth``) mean normal of its nearest pooled samples; the cells
+    beyond, up to ``tolerance`` plus half a cell's diagonal, take the nearest of those cells' values
+    (a Euclidean distance transform over the grid).
     """
     c = coords.shape[1]
     dims = (bins,) * c
@@ -629,7 +641,8 @@ def _build(
     nsum = np.stack([pooled(normals[:, k]) for k in range(3)], 1)
     msum = pooled(magnitude)
     half_diag = 0.5 * float(np.linalg.norm(step))
-    reach = tolerance + half_diag
+    outer = tolerance + half_diag
+    reach = min(outer, 3 * half_diag + bandwidth)
     # Candidate cells: those near an occupied cell, found by offsetting the occupied cells.
     r = np.ceil(reach / step).astype(np.int64)
     grids = np.meshgrid(*[np.arange(-k, k + 1) for k in r], indexing="ij")
@@ -671,6 +684,11 @@ def _build(
     n = n[filled] / length[filled, None]
     mag = wm[filled] / wc[filled]
     index.reshape(-1)[cand[filled]] = np.arange(int(filled.sum()), dtype=np.int32)
+    if outer > reach and filled.any():
+        dist, near = ndimage.distance_transform_edt(index < 0, sampling=step, return_indices=True)
+        # a cell's nearest sample lies about `reach` beyond the edge of the cells filled so far
+        grow = (index < 0) & (dist <= outer - reach + half_diag)
+        index[grow] = index[tuple(k[grow] for k in near)]
     return index, n.astype(np.float32), mag.astype(np.float32), step
 
 
@@ -703,6 +721,8 @@ def _default_bins(extent: NDArray[np.float64], tolerance: float, max_bytes: int,
     c = len(extent)
     # The int32 index takes 3/4 of the budget; the filled cells' normals and magnitudes the rest.
     budget = int(np.floor((0.75 * max_bytes / 4) ** (1.0 / c)))
+    if c == 2:
+        budget = min(budget, int(_MAX_BINS_2D * per_tolerance / _CELLS_PER_TOLERANCE_SIMPLEX))
     wanted = int(np.ceil(float(np.max(extent)) * per_tolerance / max(tolerance, 1e-12)))
     return max(16, min(budget, wanted))
 
@@ -721,27 +741,40 @@ def _check_bins(bins: int, c: int, max_bytes: int) -> int:
     return b
 
 
-def _default_tolerance(
-    coords: NDArray[np.float64], scatter_coords: NDArray[np.float64], scatter_normals: NDArray[np.float64]
-) -> float:
-    """Tolerance from the calibration set's own scatter, at least the samples' spacing.
+def _scatter(
+    coords: NDArray[np.float64],
+    normals: NDArray[np.float64],
+    pixel_coords: NDArray[np.float64],
+    pixel_normals: NDArray[np.float64],
+) -> tuple[NDArray[np.bool_], float, float]:
+    """The calibration set's own scatter: which samples to keep, the tolerance and the resolution scale.
 
-    Each pixel's index coordinates are compared with the mean of its nearest pixels in normal
-    (their orientations differ by about a pixel's worth, so their means differ from the pixel's
-    only by its scatter); the 99.5th percentile of these distances, scaled for the neighbours'
-    own scatter, is what a triple of a calibrated orientation can stray by.
+    Each pixel's index coordinates are compared with the median of its nearest pixels in normal
+    (their orientations differ by about a pixel's worth, so they differ from the pixel's only by its
+    scatter). Samples further than ``_OUTLIER_MEDIANS`` median scatters from the median of their
+    nearest pixels are dropped (cast shadows and mutual illumination on the calibration object, its
+    blemishes). The tolerance is the 99.5th percentile of the kept pixels' scatter (what a triple of a
+    calibrated orientation can stray by), at least the samples' 95th-percentile spacing; the resolution
+    scale, which sets the cells' size, three times the median (about 3.5 noise standard deviations
+    for Gaussian noise in 2-D).
     """
     rng = np.random.default_rng(0)
     probe = coords if len(coords) <= 20000 else coords[rng.choice(len(coords), 20000, replace=False)]
     d, _ = cKDTree(coords).query(probe, k=2)
     spacing = float(np.percentile(d[:, 1], 95))
     k = _SCATTER_NEIGHBOURS
-    if len(scatter_coords) <= k:
-        return spacing
-    _, j = cKDTree(scatter_normals).query(scatter_normals, k=k + 1)
-    mean = scatter_coords[j[:, 1:]].mean(1)
-    r = np.linalg.norm(scatter_coords - mean, axis=1) / np.sqrt(1 + 1 / k)
-    return max(spacing, float(np.percentile(r, _SCATTER_PERCENTILE)))
+    keep = np.ones(len(coords), bool)
+    if len(pixel_coords) <= k:
+        return keep, spacing, spacing
+    tree = cKDTree(pixel_normals)
+    _, j = tree.query(pixel_normals, k=k + 1)
+    r = np.linalg.norm(pixel_coords - np.median(pixel_coords[j[:, 1:]], axis=1), axis=1)
+    scale = float(np.median(r))
+    limit = _OUTLIER_MEDIANS * scale
+    _, js = tree.query(normals, k=k)
+    keep = np.linalg.norm(coords - np.median(pixel_coords[js], axis=1), axis=1) <= limit
+    tol = max(spacing, float(np.percentile(r[r <= limit], _SCATTER_PERCENTILE)))
+    return keep, tol, max(spacing, _RESOLUTION_MEDIANS * scale)
 
 
 def _laplacian_noise(images: NDArray[np.float32], mask: NDArray[np.bool_]) -> NDArray[np.float64]:

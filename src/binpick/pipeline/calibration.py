@@ -26,7 +26,11 @@ class Tables:
 
 
 def calibrate_photometric(scene: Scene, config: Config | None = None) -> LookupTable:
-    """The lookup table from the bundle's calibration sphere (``calibration/photometric/0..2``).
+    """The lookup table from the bundle's calibration spheres (``calibration/photometric/0..2``).
+
+    The bundle's ``calibration.photometric`` gives the spheres' ``radius`` (mm), which with two or more
+    spheres in the images fits near lights (``photometric.near_lights``), and the camera's
+    ``response`` (``{'gamma', 'white_level'}``; linear without it).
 
     Raises
     ------
@@ -44,7 +48,14 @@ def calibrate_photometric(scene: Scene, config: Config | None = None) -> LookupT
         )
         raise BundleError(msg)
     cam = scene.cameras.get("photometric")
-    return calibrate_sphere(scene.stack(PHOTOMETRIC_CAL), camera=cam, mode=cfg.photometric.mode)  # type: ignore[arg-type]
+    info = scene.calibration.get("photometric", {})
+    response = info.get("response", {})
+    gamma = float(response.get("gamma", 1.0))
+    return calibrate_sphere(
+        scene.stack(PHOTOMETRIC_CAL), camera=cam, mode=cfg.photometric.mode,  # type: ignore[arg-type]
+        sphere_radius=info.get("radius"), near=None if cfg.photometric.near_lights else False,
+        response_gamma=gamma, white_level=response.get("white_level") if gamma != 1.0 else None,
+    )
 
 
 def calibrate_stereo(scene: Scene) -> HeightTable:

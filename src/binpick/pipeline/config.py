@@ -67,6 +67,13 @@ class PhotometricConfig:
         default=True,
         metadata=doc("Run the detailed pass over the target region with a finer table (sec. 2.4 step 5)."),
     )
+    near_lights: bool = field(
+        default=True,
+        metadata=doc(
+            "Fit the lamps as near point lights when the calibration images show the sphere at two or more "
+            "places, and correct each pixel for their direction and fall-off; off takes the lights as distant."
+        ),
+    )
 
     def __post_init__(self) -> None:
         _check_choices(self, "photometric")
