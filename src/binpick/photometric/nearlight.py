@@ -17,6 +17,7 @@ explain them, with a gain per sphere (vignetting and albedo differ between the s
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from dataclasses import dataclass
 
 import numpy as np
@@ -82,6 +83,8 @@ def fit_near_lights(
     vectors: ArrayLike,
     *,
     plane_normal: ArrayLike,
+    shading: Sequence[tuple[NDArray[np.float64], NDArray[np.float64]]] | None = None,
+    radius: float | None = None,
 ) -> NearLights:
     """Point lamps from the light vectors measured at two or more sphere centres.
 
@@ -94,6 +97,12 @@ def fit_near_lights(
     plane_normal : (3,) array_like
         Normal of the plane the parts lie on (the floor's), camera frame; the plane passes through
         the centres' mean.
+    shading : sequence of ((N, 3), (N, 3)) ndarray pairs, optional
+        Per sphere, its pixels' normals and triples: each lamp is then refined on the spheres' shading
+        itself (a lamp's direction and distance change across a sphere, which one light vector per
+        sphere averages away).
+    radius : float, optional
+        The spheres' radius, mm (with ``shading``).
 
     Returns
     -------
@@ -137,7 +146,10 @@ def fit_near_lights(
     if not np.isfinite(sol.x).all():
         msg = "the near-light fit did not converge; check that every sphere is lit by all three lamps"
         raise CalibrationError(msg)
-    p, logphi, _ = unpack(sol.x)
+    p, logphi, gain = unpack(sol.x)
+    if shading is not None and radius is not None:
+        for k in range(3):
+            p[k], logphi[k] = _refine_lamp(p[k], logphi[k], gain, c, shading, radius, k)
     far = np.linalg.norm(p - c.mean(0), axis=1) > _FAR_MM
     if far.any():  # ill-conditioned: the lamp is as good as distant
         dirs = u.mean(0)[far]
@@ -151,6 +163,51 @@ def fit_near_lights(
     reference = np.array([0.0, 0.0, float(n @ point) / n[2]]) if abs(n[2]) > 1e-6 else point
     rms_deg = float(np.degrees(np.sqrt(np.mean(np.arccos(cos) ** 2))))
     return NearLights(p, np.exp(logphi), point, n, reference, rms_deg)
+
+
+def _refine_lamp(
+    position: NDArray[np.float64],
+    logphi: float,
+    gain: NDArray[np.float64],
+    centres: NDArray[np.float64],
+    shading: Sequence[tuple[NDArray[np.float64], NDArray[np.float64]]],
+    radius: float,
+    k: int,
+) -> tuple[NDArray[np.float64], float]:
+    """Lamp ``k``'s position and log power that best explain the spheres' pixels under it.
+
+    Each pixel ``X = c + R n`` has the brightness ``e^g Φ max(n · (P - X), 0) / |P - X|³``; pixels well
+    lit by the lamp's first estimate take part, each sphere's residuals relative to its median
+    brightness, with a robust loss that leaves the specular highlight out.
+    """
+    xs, ns, ys, gs, ws = [], [], [], [], []
+    for (normals, triples), c, g in zip(shading, centres, gain, strict=True):
+        x = c + radius * normals
+        d = position - x
+        cos = (normals * d).sum(1) / np.linalg.norm(d, axis=1)
+        use = (cos > 0.2) & (triples[:, k] > 0)
+        if use.sum() < 10:
+            continue
+        xs.append(x[use])
+        ns.append(normals[use])
+        ys.append(triples[use, k])
+        gs.append(np.full(int(use.sum()), g))
+        ws.append(np.full(int(use.sum()), 1.0 / float(np.median(triples[use, k]))))
+    if len(xs) < 2:
+        return position, logphi
+    x, n, y, g, w = (np.concatenate(a) for a in (xs, ns, ys, gs, ws))
+
+    def residuals(q: NDArray[np.float64]) -> NDArray[np.float64]:
+        d = q[:3] - x
+        r = np.linalg.norm(d, axis=1)
+        model = np.exp(g + q[3]) * np.clip((n * d).sum(1), 0, None) / r**3
+        return (y - model) * w
+
+    sol = optimize.least_squares(residuals, np.concatenate([position, [logphi]]), loss="soft_l1", f_scale=0.02,
+                                 x_scale="jac", max_nfev=200)
+    if not np.isfinite(sol.x).all() or np.linalg.norm(sol.x[:3] - centres.mean(0)) > _FAR_MM:
+        return position, logphi
+    return sol.x[:3], float(sol.x[3])
 
 
 def point_maps(lights: NearLights, points: ArrayLike) -> NDArray[np.float64]:

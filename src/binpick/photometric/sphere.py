@@ -311,13 +311,15 @@ def _near_lights(imgs: NDArray[np.float32], parts: list[tuple], camera: Camera, 
     from binpick.photometric.lstsq import estimate_lights
 
     h, w = imgs.shape[1:]
-    centres, vectors = [], []
-    for fit, inner, *_ in parts:
+    centres, vectors, shading = [], [], []
+    for fit, inner, *_, px_normals, px_points in parts:
         nmap, on = fit.normal_map((h, w))
         est = estimate_lights(imgs, normals=np.where(on[..., None], nmap, 0.0), mask=inner & on)
         centres.append(_centre_mm(fit, radius))
         vectors.append(est.vectors)
-    return fit_near_lights(np.array(centres), np.array(vectors), plane_normal=camera.pose.rotation[:, 2])
+        shading.append((px_normals, _bilinear(imgs, px_points)))
+    return fit_near_lights(np.array(centres), np.array(vectors), plane_normal=camera.pose.rotation[:, 2],
+                           shading=shading, radius=radius)
 
 
 def _refusal(why: str) -> str:

@@ -770,7 +770,8 @@ def _scatter(
     _, j = tree.query(pixel_normals, k=k + 1)
     r = np.linalg.norm(pixel_coords - np.median(pixel_coords[j[:, 1:]], axis=1), axis=1)
     scale = float(np.median(r))
-    limit = _OUTLIER_MEDIANS * scale
+    # at least twice the spacing: without noise, the curvature between neighbours is all the scatter
+    limit = max(_OUTLIER_MEDIANS * scale, 2 * spacing)
     _, js = tree.query(normals, k=k)
     keep = np.linalg.norm(coords - np.median(pixel_coords[js], axis=1), axis=1) <= limit
     tol = max(spacing, float(np.percentile(r[r <= limit], _SCATTER_PERCENTILE)))
