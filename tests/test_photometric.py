@@ -144,9 +144,12 @@ def test_albedo_free_same_normals_at_two_albedos() -> None:
     assert np.median(b.albedo[both]) == pytest.approx(1.0, rel=0.02)
 
 
-def test_albedo_free_cells_finer_than_the_tolerance(matte_torus: syn.Scene) -> None:
+def test_albedo_free_cells_finer_than_the_resolution(matte_torus: syn.Scene) -> None:
     coarse = pm.calibrate_sphere(syn.sphere(noise=NOISE, seed=1).images, mode="albedo_free")
-    assert np.all(coarse.step <= coarse.tolerance / 3.5)  # a quarter of it by default
+    resolution = coarse.provenance["resolution"]  # three median scatters of the calibration set
+    assert resolution <= coarse.tolerance
+    # a quarter of it by default, within 256 cells a coordinate (the index in L2)
+    assert np.all(coarse.step <= resolution / 3.5) or (max(coarse.bins) == 256 and np.all(coarse.step <= resolution / 2))
     lit = _lit(matte_torus)
     one_cell = pm.calibrate_sphere(
         syn.sphere(noise=NOISE, seed=1).images, mode="albedo_free",

@@ -6,6 +6,7 @@ import numpy as np
 from matplotlib.figure import Figure
 
 import _synthetic_photometric as syn
+import binpick.photometric as pm
 from binpick.bench import photometric as bench
 from binpick.report.needles import needle_diagram, normal_map_figure, normal_map_rgb
 
@@ -42,8 +43,10 @@ def test_sim_records_on_synthetic_scene() -> None:
     inter[40:80, 30:60] = True
     inter &= scene.mask & ~scene.shadow.any(0) & ~scene.attached.any(0)
     images[1][inter] += 0.15
-    recs = bench.sim_records("sim/matte", images, calib.images, scene.normals, scene.shadow | scene.attached, inter,
-                             mask=scene.mask)
+    table = pm.calibrate_sphere(calib.images)
+    lights = pm.estimate_lights(calib.images).vectors
+    recs = bench.sim_records("sim/matte", images, table, scene.normals, scene.shadow | scene.attached, inter,
+                             lights=lights, mask=scene.mask)
     got = {(r["method"], r["metric"]): r["value"] for r in recs}
     assert {r["case"] for r in recs} == {"sim/matte"} and {r["bench"] for r in recs} == {"photometric"}
     for method in ("table", "least_squares"):
