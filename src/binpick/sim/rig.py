@@ -177,7 +177,8 @@ class RigSettings:
             msg = f"rig.lights must be one of {', '.join(LIGHTS)}; got {self.lights!r}"
             raise InputError(msg)
         if len(self.light_distances) != 3 or min(self.light_distances) <= self.camera_height * 0.1:
-            msg = f"light_distances takes three distances of at least {self.camera_height * 0.1:.0f} mm, got {self.light_distances}"
+            least = self.camera_height * 0.1
+            msg = f"light_distances takes three distances of at least {least:.0f} mm, got {self.light_distances}"
             raise InputError(msg)
         if len(self.light_powers) != 3 or min(self.light_powers) <= 0:
             msg = f"light_powers takes three positive numbers, got {self.light_powers}"
@@ -228,7 +229,8 @@ def sphere_centres(s: RigSettings) -> np.ndarray:
 def vignette(s: RigSettings) -> np.ndarray:
     """``(H, W)`` relative brightness of the photometric camera's lens: ``1 - vignetting r²``, r = 1 at a corner."""
     v, u = np.mgrid[0 : s.height, 0 : s.width].astype(np.float64)
-    r2 = ((u - (s.width - 1) / 2) ** 2 + (v - (s.height - 1) / 2) ** 2) / (((s.width - 1) / 2) ** 2 + ((s.height - 1) / 2) ** 2)
+    cu, cv = (s.width - 1) / 2, (s.height - 1) / 2
+    r2 = ((u - cu) ** 2 + (v - cv) ** 2) / (cu**2 + cv**2)
     return 1.0 - s.vignetting * r2
 
 
