@@ -146,7 +146,7 @@ def render_pile(
         nw = tv.pop("_world_normals").reshape(-1, 3)
         hit = np.isfinite(pts).all(1)
         shadows, inter, frac = [], [], []
-        for k, L in enumerate(lights_w):
+        for k in range(len(lights_w)):
             full = photo.render(k, cam_p, surfaces, spp=s.spp, max_depth=s.max_depth, seed=seed * 101 + k)
             tick(f"photometric/{k}")
             # same seed and spp: the camera rays and the direct-light samples are then the very ones of
