@@ -62,24 +62,33 @@ from binpick.photometric import (
 )
 from binpick.photometric.response import linearise
 
-__all__ = ["diligent_folder", "diligent_lit", "realistic_specs", "records", "scene_records", "sim_records"]
+__all__ = [
+    "diligent_folder", "diligent_lit", "first_piles", "realistic_specs", "records", "scene_records", "sim_records",
+]
 
 BENCH = "photometric"
 SPEED_SIZES = ((640, 480), (2048, 1536))
 _DETECTED = (Reason.SHADOW, Reason.IMPOSSIBLE)
 
 
-def realistic_specs(*, quick: bool = False) -> list:
-    """The ``sim/realistic/...`` scenes: the bench's first matte and glossy piles under the realistic rig."""
-    from binpick.bench.scenes import SceneSpec, bench_specs
+def first_piles(*, quick: bool = False) -> list:
+    """The ``sim/matte`` and ``sim/glossy`` scenes: the bench's first pile of each material."""
+    from binpick.bench.scenes import bench_specs
 
     out, seen = [], set()
     for spec in bench_specs(quick=quick):
         if spec.kind == "pile" and spec.material not in seen:
             seen.add(spec.material)
-            out.append(SceneSpec(spec.kind, spec.material, spec.seed, spec.n_objects, spec.model, spec.width,
-                                 spec.height, spec.spp, spec.noise, {**spec.rig, "preset": "realistic"}))
+            out.append(spec)
     return out
+
+
+def realistic_specs(*, quick: bool = False) -> list:
+    """The ``sim/realistic/...`` scenes: :func:`first_piles` under the realistic rig."""
+    from binpick.bench.scenes import SceneSpec
+
+    return [SceneSpec(s.kind, s.material, s.seed, s.n_objects, s.model, s.width, s.height, s.spp, s.noise,
+                      {**s.rig, "preset": "realistic"}) for s in first_piles(quick=quick)]
 
 
 def records(*, quick: bool = False) -> Iterator[dict]:
@@ -94,11 +103,9 @@ def records(*, quick: bool = False) -> Iterator[dict]:
     yield from _detail(640, 480, repeats=3 if quick else 10)
     from binpick.bench.scenes import scenes
 
-    done: set[str] = set()
-    for spec, scene in scenes(quick=quick, kind="pile"):
-        if spec.material not in done:
-            done.add(spec.material)
-            yield from scene_records(scene, f"sim/{spec.material}")
+    # the first pile of each material only: a scene is rendered when it is reached
+    for spec, scene in scenes(specs=first_piles(quick=quick)):
+        yield from scene_records(scene, f"sim/{spec.material}")
     for spec, scene in scenes(specs=realistic_specs(quick=quick)):
         yield from scene_records(scene, f"sim/realistic/{spec.material}")
 
