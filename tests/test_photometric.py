@@ -149,7 +149,8 @@ def test_albedo_free_cells_finer_than_the_resolution(matte_torus: syn.Scene) -> 
     resolution = coarse.provenance["resolution"]  # three median scatters of the calibration set
     assert resolution <= coarse.tolerance
     # a quarter of it by default, within 256 cells a coordinate (the index in L2)
-    assert np.all(coarse.step <= resolution / 3.5) or (max(coarse.bins) == 256 and np.all(coarse.step <= resolution / 2))
+    capped = max(coarse.bins) == 256 and np.all(coarse.step <= resolution / 2)
+    assert np.all(coarse.step <= resolution / 3.5) or capped
     lit = _lit(matte_torus)
     one_cell = pm.calibrate_sphere(
         syn.sphere(noise=NOISE, seed=1).images, mode="albedo_free",

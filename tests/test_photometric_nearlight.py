@@ -53,7 +53,7 @@ def render(spheres: list[tuple[float, float, float, float]], distance: float, *,
         for dv in (*off, 0.0):
             if (du == 0.0) != (dv == 0.0):
                 continue
-            uv = CAM.pixel_grid().reshape(-1, 2) + (du, dv)
+            uv = CAM.pixel_grid().reshape(-1, 2) + np.array([du, dv])
             rays = CAM.pixel_rays(uv)
             rays /= np.linalg.norm(rays, axis=1, keepdims=True)
             best = np.full(len(rays), np.inf)
