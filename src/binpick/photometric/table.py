@@ -394,10 +394,12 @@ def calibrate(
     mode : {'brightness', 'albedo_free'}
         Index by the triple (same albedo as the calibration object) or by the normalised triple.
     bins : int, optional
-        Cells per index coordinate; by default cells as wide as the tolerance in ``'brightness'`` mode
-        (finer 3-D cells cost memory and speed: see :meth:`LookupTable.refine` for the fine pass) and
-        a quarter of it in ``'albedo_free'`` mode (the 2-D table stays small, and the finer cells take
-        the quantisation error below the noise's), and no more than fit in ``max_bytes``.
+        Cells per index coordinate; by default cells as wide as the resolution scale (three median
+        scatters of the calibration set, see ``tolerance``) in ``'brightness'`` mode (finer 3-D cells
+        cost memory and speed: see :meth:`LookupTable.refine` for the fine pass) and a quarter of it
+        in ``'albedo_free'`` mode, at most 256 a coordinate (the index then stays in a core's L2), and
+        no more than fit in ``max_bytes``. An albedo-free table built with the default also prepares
+        the detailed pass's table (``fine``).
     dark : float or (3,) array_like, optional
         Shadow level per channel. By default the calibration object's darkest level (its attached
         shadows) plus three times its noise, or 2 % of its range if that is larger.
@@ -405,9 +407,10 @@ def calibrate(
         Sensor ceiling; by default the integer dtype's maximum, none for float images.
     tolerance : float, optional
         Fill radius in index units; by default the calibration set's own scatter: the 99.5th
-        percentile of each pixel's distance, in index units, from the mean of the pixels of nearly
+        percentile of each pixel's distance, in index units, from the median of the pixels of nearly
         the same normal (noise, quantisation, texture and model error alike), or the samples'
-        95th-percentile spacing, whichever is larger.
+        95th-percentile spacing, whichever is larger. Samples further than four median scatters from
+        their neighbours are left out of the table either way.
     supersample : int
         Take ``supersample²`` samples per pixel, images and normals bilinearly interpolated, so
         that the samples lie densely on the calibration surface.
