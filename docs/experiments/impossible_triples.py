@@ -3,8 +3,10 @@
 Run: ``.venv/bin/python docs/experiments/impossible_triples.py`` (uses the cached bench scenes of
 ``binpick.bench.scenes``; renders them first if absent). For the matte piles (seeds 0, 2) and glossy piles
 (seeds 3, 4) it prints precision, recall and F1 against shadow-or-10 %-interreflection over the parts'
-pixels for: the albedo-free table's flags; the true shadow mask alone (an oracle); and the table's flags
-plus a spatial test, relative albedo above ``ratio`` times its ``win`` × ``win`` neighbourhood mean.
+pixels for: the pipeline's table's flags (:func:`binpick.pipeline.calibrate_photometric`, albedo-free,
+its tolerance from the calibration set's scatter); the true shadow mask alone (an oracle); and the
+table's flags plus a spatial test, relative albedo above ``ratio`` times its ``win`` × ``win``
+neighbourhood mean.
 """
 
 from __future__ import annotations
@@ -14,8 +16,8 @@ import numpy as np
 
 from binpick.bench.scenes import bench_specs, load
 from binpick.io.scene import PHOTOMETRIC_ROLES
-from binpick.photometric import calibrate_sphere
 from binpick.photometric.needle import Reason
+from binpick.pipeline import calibrate_photometric
 
 
 def _score(flag: np.ndarray, bad: np.ndarray, where: np.ndarray, name: str) -> None:
@@ -30,8 +32,7 @@ def main() -> None:
     for spec in specs:
         s = load(spec)
         t = s.truth
-        sphere = s.stack(f"calibration/photometric/{k}" for k in range(3))
-        table = calibrate_sphere(sphere, camera=s.cameras["photometric"], mode="albedo_free")
+        table = calibrate_photometric(s)
         nm = table.apply(s.stack(PHOTOMETRIC_ROLES))
         where = t["photometric/instances"] > 0
         shadow = np.asarray(t["photometric/shadow"], bool).any(0)
