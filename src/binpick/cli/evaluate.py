@@ -24,6 +24,8 @@ def _options(pairs: list[str]) -> dict:
 
     out: dict = {}
     for pair in pairs:
+        if pair.startswith("rig."):  # a RigSettings field: see rig_options
+            continue
         key, sep, text = pair.partition("=")
         if not sep:
             msg = f"--set takes OPTION=VALUE, got {pair!r}"
@@ -47,6 +49,11 @@ def _replay_target(text: str) -> tuple[int, int | None]:
     except ValueError:
         msg = f"expected SEED or SEED:ATTEMPT (integers), got {text!r}"
         raise argparse.ArgumentTypeError(msg) from None
+def rig_options(pairs: list[str]) -> dict:
+    """The ``rig.FIELD=VALUE`` pairs of ``--set`` as RigSettings overrides (``binpick.cli.sim.rig_settings``)."""
+    from binpick.cli.sim import rig_settings
+
+    return rig_settings([p for p in pairs if p.startswith("rig.")])
 
 
 def add_parser(sub: argparse._SubParsersAction) -> None:
@@ -61,7 +68,8 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
         "  binpick eval --scenes 200 --objects 5,10,15 --strategy simple,ring2d,ring3d --out eval\n"
         "  binpick eval --scenes 50 --scheduler tcp://10.0.0.5:8786 --out eval\n"
         "  binpick eval --clear --scenes 20 --objects 10 --strategy ring3d --first-seed 7200 --out clear\n"
-        "  binpick eval --clear --objects 10 --strategy ring3d --out clear --replay 7201:4",
+        "  binpick eval --clear --objects 10 --strategy ring3d --out clear --replay 7201:4\n"
+        "  binpick eval --scenes 4 --strategy ring3d --set rig.preset=realistic --out eval-realistic",
         formatter_class=argparse.RawDescriptionHelpFormatter,
     )
     p.add_argument("--scenes", type=int, default=20, help="scenes per pile size (default 20)")
@@ -79,7 +87,8 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
         action="append",
         default=[],
         metavar="OPTION=VALUE",
-        help="a pipeline option for every scene, e.g. --set segment.max_targets=1 (repeatable)",
+        help="a pipeline option for every scene, e.g. --set segment.max_targets=1, or a rig setting of the "
+        "simulator, e.g. --set rig.preset=realistic (repeatable)",
     )
     p.add_argument("--scheduler", help="address of a running Dask scheduler (default: a LocalCluster)")
     p.add_argument("--workers", type=int, help="LocalCluster workers (default: one per core)")
@@ -123,6 +132,7 @@ def run(args: argparse.Namespace) -> int:
         height=args.height,
         spp=args.spp,
         options=_options(args.set),
+        rig=rig_options(args.set),
     )
     if args.replay is not None:
         return _replay(args, spec, strategies[0])
