@@ -17,7 +17,8 @@ def add_rig_arguments(p: argparse.ArgumentParser) -> None:
     g.add_argument(
         "--model",
         default="torus",
-        help="torus, cylinder, box, sphere, a mesh file, or a comma list to mix them (default torus)",
+        help="torus, cylinder, box, sphere, a catalogue part (bracket, nut, bushing, tee, gear, shaft), "
+        "a part file (STL, OBJ, PLY, STEP), or a comma list to mix them (default torus)",
     )
     g.add_argument("--width", type=int, default=640, help="image width in pixels (default 640)")
     g.add_argument("--height", type=int, default=480, help="image height in pixels (default 480)")
@@ -55,10 +56,19 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
         "calibration sets (Mitsuba 3), and write a bundle with ground truth.",
         epilog="examples:\n  binpick sim --out scene0\n"
         "  binpick sim --seed 4 --objects 15 --model torus,cylinder --out mix4\n"
-        "  binpick sim --width 160 --height 120 --spp 8 --out small",
+        "  binpick sim --width 160 --height 120 --spp 8 --out small\n"
+        "  binpick sim --model bracket.stl --units inch --out brackets\n"
+        "  binpick sim --model bracket,nut,bushing --objects 9 --out mixed",
         formatter_class=argparse.RawDescriptionHelpFormatter,
     )
     add_rig_arguments(p)
+    # part files' length unit (issue 35)
+    p.add_argument(
+        "--units",
+        choices=("mm", "cm", "m", "inch"),
+        default="mm",
+        help="length unit of the --model part files (default mm); a part under 2 mm or over 2 m across warns",
+    )
     p.add_argument("--out", required=True, type=Path, help="bundle folder to write")
     p.add_argument("--force", action="store_true", help="replace --out if it exists")
     p.set_defaults(func=run)
@@ -75,7 +85,9 @@ def run(args: argparse.Namespace) -> int:
     t0 = time.perf_counter()
     tick, close = bar(n_images(), "rendering")
     try:
-        scene = make_scene(args.seed, args.objects, models(args), progress=tick, **rig_kwargs(args))
+        scene = make_scene(
+            args.seed, args.objects, models(args), progress=tick, units=args.units, **rig_kwargs(args)
+        )
     finally:
         close()
     save_bundle(scene, args.out, overwrite=args.force)

@@ -23,7 +23,7 @@ from binpick.geometry.transforms import axis_angle
 from binpick.objects.model import PartModel
 from binpick.objects.symmetry import Symmetry
 
-__all__ = ["PrototypeTable", "fibonacci_sphere", "prototypes"]
+__all__ = ["PrototypeTable", "fibonacci_sphere", "fold_views", "prototypes"]
 
 log = logging.getLogger(__name__)
 
@@ -141,7 +141,16 @@ class PrototypeTable:
         d = np.asarray(directions, dtype=np.float64).reshape(-1, 3)
         b = len(d)
         if self.kind == "general":
-            return np.argmax(d @ self.views.T, axis=1), np.broadcast_to(np.eye(3), (b, 3, 3)).copy()
+            group = np.stack(self.symmetry.group)  # (G, 3, 3)
+            if len(group) == 1:
+                return np.argmax(d @ self.views.T, axis=1), np.broadcast_to(np.eye(3), (b, 3, 3)).copy()
+            # the view seen from d is a stored one (folded into the group's fundamental domain) turned by g:
+            # d = g v, v = gᵀ d; the nearest over every g wins
+            back = np.einsum("gji,bj->bgi", group, d)  # (B, G, 3): gᵀ d
+            dots = back @ self.views.T  # (B, G, V)
+            flat = dots.reshape(b, -1).argmax(axis=1)
+            gi, vi = np.divmod(flat, len(self.views))
+            return vi.astype(np.int64), group[gi].copy()
         if self.kind == "spherical":
             s = np.stack([_rotation_between(self.views[0], x) for x in d]) if b else np.zeros((0, 3, 3))
             return np.zeros(b, dtype=np.int64), s
@@ -188,7 +197,22 @@ def _views(model: PartModel, n_views: int | None) -> tuple[ViewKind, NDArray[np.
         n = 31 if n_views is None else n_views
         th = np.linspace(0, top, n)
         return "revolution", np.cos(th)[:, None] * a + np.sin(th)[:, None] * e
-    return "general", fibonacci_sphere(320 if n_views is None else n_views)
+    n = 320 if n_views is None else n_views
+    if len(sym.group) == 1:
+        return "general", fibonacci_sphere(n)
+    return "general", fold_views(fibonacci_sphere(n * len(sym.group)), sym.group)
+
+
+_REF = np.array([0.2673, 0.5345, 0.8018])  # a direction on no symmetry axis of a common part
+
+
+def fold_views(views: NDArray[np.float64], group: tuple[NDArray[np.float64], ...]) -> NDArray[np.float64]:
+    """The views inside the group's fundamental domain: those that, of their orbit ``{g v}``, lie nearest
+    to a fixed reference direction (a Dirichlet domain). Every direction is a symmetry's image of one."""
+    g = np.stack(group)
+    orbit = np.einsum("gij,vj->vgi", g, views) @ _REF  # (V, G)
+    ident = int(np.argmin([np.abs(x - np.eye(3)).max() for x in group]))
+    return views[orbit.argmax(axis=1) == ident]
 
 
 def prototypes(
@@ -214,7 +238,9 @@ def prototypes(
     n_views : int, optional
         Viewing directions. A part with an axis of revolution needs them only along one meridian
         (default 31, every 3° over 0..90° with the up/down flip); a sphere needs one; any other part
-        gets ``n_views`` (default 320, about 11° apart) spread over the sphere.
+        gets ``n_views`` (default 320, about 11° apart) spread over the sphere, folded into the
+        fundamental domain of its finite symmetry group: ``n_views × order`` directions spread over the
+        sphere, of which those in the domain (about ``n_views``) are kept.
     n_rays : int
         Rays across the part's bounding diameter per view.
     min_cos : float
@@ -246,6 +272,8 @@ def prototypes(
         "min_cos": min_cos,
         "format": _FORMAT,
     }
+    if kind == "general" and len(model.symmetry.group) > 1:  # the folded views depend on the group
+        params["symmetry"] = hashlib.sha256(json.dumps(model.symmetry.to_dict()).encode()).hexdigest()[:8]
     key = hashlib.sha256(json.dumps(params, sort_keys=True).encode()).hexdigest()[:12]
     path = cache_dir("egi") / f"{model.name}_{model.mesh_hash}_{key}.npz" if cache else None
     if path is not None and path.exists():

@@ -3,16 +3,22 @@
 from __future__ import annotations
 
 from binpick.errors import InputError
-from binpick.objects.meshpart import check_mesh, convex_decomposition, from_file, from_mesh
+from binpick.objects.catalogue import ALIASES, CATALOGUE, catalogue_names, catalogue_part
+from binpick.objects.meshpart import MESH_SUFFIXES, check_mesh, convex_decomposition, from_file, from_mesh
 from binpick.objects.model import CollisionGeom, PartModel
 from binpick.objects.primitives import box, cylinder, sphere, torus, torus_mesh
 from binpick.objects.symmetry import Symmetry
+from binpick.objects.units import UNITS, UnitsWarning
 
 __all__ = [
+    "UNITS",
     "CollisionGeom",
     "PartModel",
     "Symmetry",
+    "UnitsWarning",
     "box",
+    "catalogue_names",
+    "catalogue_part",
     "check_mesh",
     "convex_decomposition",
     "cylinder",
@@ -28,15 +34,24 @@ __all__ = [
 _BUILTIN = {"torus": torus, "cylinder": cylinder, "box": box, "sphere": sphere}
 
 
-def get(name: str | PartModel) -> PartModel:
-    """A part model by name (``'torus'``, ``'cylinder'``, ``'box'``, ``'sphere'``) or a mesh file path."""
+def get(name: str | PartModel, *, units: str = "mm") -> PartModel:
+    """A part model by name (``'torus'``, ``'cylinder'``, ``'box'``, ``'sphere'``, a catalogue part such as
+    ``'bracket'``) or a part file's path.
+
+    ``units`` is the file's length unit (``'mm'``, ``'cm'``, ``'m'``, ``'inch'``); see :func:`from_file`.
+    """
     if isinstance(name, PartModel):
         return name
     if name in _BUILTIN:
         return _BUILTIN[name]()
-    if name.lower().endswith((".stl", ".obj", ".ply", ".off", ".glb")):
-        return from_file(name)
-    msg = f"unknown part model {name!r}; use one of {sorted(_BUILTIN)} or a path to an STL/OBJ/PLY mesh"
+    if name in CATALOGUE or name in ALIASES:
+        return catalogue_part(name)
+    if name.lower().endswith(MESH_SUFFIXES):
+        return from_file(name, units=units)
+    msg = (
+        f"unknown part model {name!r}; use one of {sorted(_BUILTIN)}, a catalogue part "
+        f"({', '.join(CATALOGUE)}) or a path to an STL/OBJ/PLY/STEP file"
+    )
     raise InputError(msg)
 
 
@@ -48,8 +63,10 @@ def from_spec(spec: dict) -> PartModel:
         if "path" not in s:
             msg = f"mesh part spec {spec} has no 'path'"
             raise InputError(msg)
-        return from_file(s["path"])
+        return from_file(s["path"], units=s.get("units", "mm"), scale=float(s.get("scale", 1.0)))
+    if kind == "catalogue":
+        return catalogue_part(s["name"])
     if kind not in _BUILTIN:
-        msg = f"unknown part kind {kind!r} in spec {spec}; use one of {sorted(_BUILTIN)} or 'mesh'"
+        msg = f"unknown part kind {kind!r} in spec {spec}; use one of {sorted(_BUILTIN)}, 'catalogue' or 'mesh'"
         raise InputError(msg)
     return _BUILTIN[kind](**s)

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 import logging
 from pathlib import Path
 
@@ -10,10 +11,15 @@ import trimesh
 
 from binpick._cache import cache_dir
 from binpick.errors import MeshError
+from binpick.objects.intersections import self_intersections
 from binpick.objects.model import CollisionGeom, PartModel, mesh_hash
-from binpick.objects.symmetry import Symmetry
+from binpick.objects.step import STEP_SUFFIXES, load_step
+from binpick.objects.symmetry_search import find_symmetry
+from binpick.objects.units import check_size, unit_scale
 
-__all__ = ["check_mesh", "convex_decomposition", "from_file", "from_mesh"]
+__all__ = ["MESH_SUFFIXES", "check_mesh", "convex_decomposition", "from_file", "from_mesh"]
+
+MESH_SUFFIXES = (".stl", ".obj", ".ply", ".off", ".glb", *STEP_SUFFIXES)
 
 log = logging.getLogger(__name__)
 
@@ -25,7 +31,7 @@ def check_mesh(mesh: trimesh.Trimesh, *, name: str = "mesh") -> None:
     ------
     MeshError
         Empty; non-finite vertices; degenerate (zero-area) faces; not watertight (holes: open edges);
-        inconsistent winding; non-positive volume.
+        inconsistent winding; non-positive volume; self-intersecting (triangles that cross each other).
     """
     if len(mesh.faces) == 0 or len(mesh.vertices) == 0:
         msg = f"{name} has no triangles; give a closed triangle mesh (STL, OBJ or PLY)"
@@ -53,6 +59,14 @@ def check_mesh(mesh: trimesh.Trimesh, *, name: str = "mesh") -> None:
         raise MeshError(msg)
     if mesh.volume <= 0:
         msg = f"{name} encloses volume {mesh.volume:.3g} mm^3 <= 0 (normals point inwards?); invert its faces"
+        raise MeshError(msg)
+    crossing = self_intersections(mesh)
+    if len(crossing):
+        where = np.round(mesh.triangles_center[crossing[0, 0]], 2).tolist()
+        msg = (
+            f"{name} intersects itself: {len(crossing)} pairs of triangles cross (the first near {where} mm); "
+            "merge the overlapping bodies into one solid (a boolean union in CAD, or trimesh.boolean.union)"
+        )
         raise MeshError(msg)
 
 
@@ -82,42 +96,81 @@ def convex_decomposition(mesh: trimesh.Trimesh, *, threshold: float = 0.05, seed
 
 
 def from_mesh(
-    mesh: trimesh.Trimesh, *, name: str = "mesh", center: bool = True, source: str | None = None
+    mesh: trimesh.Trimesh,
+    *,
+    name: str = "mesh",
+    center: bool = True,
+    source: str | None = None,
+    symmetry_tol: float = 0.01,
+    params: dict | None = None,
+    collision: list[np.ndarray] | None = None,
 ) -> PartModel:
-    """A part from a watertight trimesh (mm). ``center`` moves the centre of mass to the origin."""
+    """A part from a watertight trimesh (mm). ``center`` moves the centre of mass to the origin.
+
+    The part's symmetry is found from the mesh (:func:`~binpick.objects.symmetry_search.find_symmetry`,
+    within ``symmetry_tol`` of the bounding diagonal); attitudes are compared modulo it. ``params``
+    go into the model's :attr:`~PartModel.params` (and so its spec). ``collision`` gives the physics
+    shape as convex pieces' vertices in the mesh's frame; without it the mesh is split by CoACD.
+    """
     check_mesh(mesh, name=name)
     mesh = mesh.copy()
-    if center:
-        mesh.apply_translation(-mesh.center_mass)
-    pieces = convex_decomposition(mesh)
+    shift = -np.asarray(mesh.center_mass) if center else np.zeros(3)
+    mesh.apply_translation(shift)
+    if collision is None:
+        pieces = convex_decomposition(mesh)
+    else:
+        pieces = [np.asarray(p, dtype=np.float64) + shift for p in collision]
     geoms = tuple(CollisionGeom("mesh", np.zeros(3), vertices=p) for p in pieces)
-    params: dict = {"name": name}
+    params = {"name": name, **(params or {})}
     if source is not None:
         params["path"] = source
     euler = 1 if mesh.euler_number == 2 else 0
-    return PartModel(name, params, mesh, Symmetry.none(), geoms, euler_number=euler)
+    sym = find_symmetry(mesh, tol=symmetry_tol)
+    return PartModel(name, params, mesh, sym, geoms, euler_number=euler)
 
 
-def from_file(path: str | Path, *, scale: float = 1.0) -> PartModel:
-    """Load a watertight STL, OBJ or PLY mesh (units: mm after ``scale``) as a part.
+def from_file(path: str | Path, *, units: str = "mm", scale: float = 1.0) -> PartModel:
+    """Load a watertight STL, OBJ, PLY or STEP part file as a part, in mm.
+
+    Parameters
+    ----------
+    path : str or Path
+        STEP (``.step``, ``.stp``) needs the optional build123d (``pip install 'binpick[cad]'``).
+    units : {'mm', 'cm', 'm', 'inch'}
+        The file's length unit. A part under 2 mm or over 2 m across once read warns
+        (:class:`~binpick.objects.units.UnitsWarning`) naming the unit it is likely in.
+    scale : float
+        A further factor (e.g. a drawing's scale).
 
     Raises
     ------
     MeshError
         The file is missing or unreadable, or the mesh fails :func:`check_mesh`.
+    InputError
+        Unknown unit.
     """
+    factor = unit_scale(units) * float(scale)
     p = Path(path)
     if not p.is_file():
         msg = f"mesh file {p} does not exist"
         raise MeshError(msg)
-    try:
-        mesh = trimesh.load(p, force="mesh", process=True)
-    except Exception as e:
-        msg = f"cannot read mesh {p}: {e}"
-        raise MeshError(msg) from e
+    if p.suffix.lower() in STEP_SUFFIXES:
+        mesh = load_step(p)
+    else:
+        try:
+            mesh = trimesh.load(p, force="mesh", process=True)
+        except Exception as e:
+            msg = f"cannot read mesh {p}: {e}"
+            raise MeshError(msg) from e
     if not isinstance(mesh, trimesh.Trimesh):
         msg = f"{p} holds no triangle mesh"
         raise MeshError(msg)
-    if scale != 1.0:
-        mesh.apply_scale(scale)
-    return from_mesh(mesh, name=p.stem, source=str(p.resolve()))
+    if factor != 1.0:
+        mesh.apply_scale(factor)
+    if len(mesh.vertices):
+        check_size(float(np.ptp(mesh.vertices, axis=0).max()), units, name=p.name)
+    model = from_mesh(mesh, name=p.stem, source=str(p.resolve()))
+    if units != "mm" or scale != 1.0:
+        extra = {"units": units} if scale == 1.0 else {"units": units, "scale": float(scale)}
+        model = dataclasses.replace(model, params={**model.params, **extra})
+    return model

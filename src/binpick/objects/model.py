@@ -92,6 +92,8 @@ class PartModel:
 
     def spec(self) -> dict:
         """JSON description from which :func:`binpick.objects.from_spec` rebuilds the model."""
+        if "catalogue" in self.params:
+            return {"kind": "catalogue", "name": self.params["catalogue"]}
         return {"kind": self.name if self.name in ("torus", "cylinder", "box", "sphere") else "mesh", **self.params}
 
     def __repr__(self) -> str:

@@ -308,6 +308,7 @@ def make_scene(
     progress: Progress | None = None,
     calibration: bool = True,
     interreflection: bool = True,
+    units: str = "mm",
     **rig: object,
 ) -> Scene:
     """A pile of ``n_objects`` parts, settled in MuJoCo and rendered with Mitsuba 3, with ground truth.
@@ -323,6 +324,8 @@ def make_scene(
     progress : callable, optional
     calibration, interreflection : bool
         As in :func:`render_pile`.
+    units : {'mm', 'cm', 'm', 'inch'}
+        Length unit of the part files named in ``model``.
     **rig
         Overrides of :class:`RigSettings` fields (``width=160, height=120, spp=8``).
 
@@ -341,5 +344,10 @@ def make_scene(
             raise InputError(msg)
         d.update(rig)
         s = RigSettings.from_dict(d)
+    if units != "mm":  # part files in another unit: load them here, scaled to mm
+        from binpick.objects import get as get_model
+
+        names = [model] if isinstance(model, (str, PartModel)) else list(model)
+        model = [get_model(m, units=units) for m in names]
     pile = make_pile(n_objects, model, seed=seed)
     return render_pile(pile, s, seed=seed, progress=progress, calibration=calibration, interreflection=interreflection)
