@@ -4,6 +4,7 @@
 from binpick.egi.attitude import Attitude
 from binpick.egi.gaussian_image import EGI, histogram
 from binpick.egi.matching import Classification, classify, match, match_brute_force
+from binpick.egi.surface_fit import SurfaceFit, fit_surface, hypotheses
 from binpick.egi.table import PrototypeTable, prototypes
 
 __all__ = [
@@ -11,8 +12,11 @@ __all__ = [
     "Attitude",
     "Classification",
     "PrototypeTable",
+    "SurfaceFit",
     "classify",
+    "fit_surface",
     "histogram",
+    "hypotheses",
     "match",
     "match_brute_force",
     "prototypes",

@@ -16,11 +16,11 @@ from binpick.grasp.clearance import fill_unknown, finger_clearance, hand_clearan
 from binpick.grasp.configurations import (
     Configurations,
     fingers_enter_part,
-    mesh_configurations,
     torus_configurations,
 )
 from binpick.grasp.gripper import Gripper
 from binpick.grasp.placement import exclude_target, locate
+from binpick.objects.legal_grasps import legal_grasps
 from binpick.objects.model import PartModel
 from binpick.prism.maps import ElevationMap
 from binpick.segment.regions import Region
@@ -190,7 +190,7 @@ def _object_configurations(
     seed: int,
 ) -> Configurations:
     if strategy == "antipodal" or (strategy == "simple" and not _is_torus(model)):
-        return mesh_configurations(model.mesh, gripper, friction=friction, seed=seed)
+        return legal_grasps(model, gripper, friction=friction, seed=seed)  # mesh_configurations, cached
     if not _is_torus(model):
         msg = f"strategy {strategy!r} models the part as a doughnut; {model.name!r} is not a torus: use 'antipodal'"
         raise InputError(msg)
