@@ -6,6 +6,14 @@ the other parts), ``sim/pile/raycast`` (ten tori dropped at random, no physics),
 (torus, cylinder and box mixed). The normal maps are ray cast (:mod:`binpick.egi._raycast`), i.e. ideal
 ground-truth normals; :func:`pile_records` takes any arrays, e.g. the simulator's, for ``sim/pile``.
 
+``catalogue/<part>/pile``, ``catalogue/mixed``
+    Piles of a catalogue part (or of bracket, nut and bushing mixed) settled in MuJoCo, ray cast from the
+    rig's camera at 640 × 480: true normals, depth with Gaussian noise (stereo's error), the bin floor
+    behind. Targets are the three parts nearest the camera with their true visible pixels (the attitude
+    stage alone). Methods ``egi`` (the EGI match) and ``egi_icp`` (its hypotheses settled by the
+    surface, :func:`binpick.egi.fit_surface`); on the mixed piles the class too
+    (:func:`binpick.egi.recognize`).
+
 On the rendered scenes of :mod:`binpick.bench.scenes` (:func:`scene_records`):
 
 ``sim/pile``, ``sim/single/needle``
@@ -33,7 +41,7 @@ from binpick.io.scene import PHOTOMETRIC_ROLES, Scene
 from binpick.objects import PartModel, box, cylinder, torus
 from binpick.photometric import NeedleMap
 
-__all__ = ["pile_records", "records", "scene_inputs", "scene_records"]
+__all__ = ["catalogue_records", "catalogue_views", "pile_records", "records", "scene_inputs", "scene_records"]
 
 BENCH = "egi"
 _SMALL = Camera(160, 120, 220.0, 220.0, 79.5, 59.5)
@@ -185,6 +193,7 @@ def records(*, quick: bool = False) -> Iterator[dict]:
         _raycast_piles(torus(), 3 if quick else 12, 10, 3), torus(), case="sim/pile/raycast", camera=_PILE
     )
     yield from _catalogue(3 if quick else 10, 4)
+    yield from catalogue_records(n_piles=1 if quick else 6)
     from binpick.bench.scenes import scenes
 
     for kind, case in (("pile", "sim/pile"), ("single", "sim/single")):
@@ -256,3 +265,121 @@ def scene_records(rendered: Sequence[Scene], case: str, *, source: str = "needle
         ((n, i, r) for n, i, r, _, _ in inputs), from_spec(rendered[0].parts[0]["model"]), case=case,
         camera=rendered[0].cameras["photometric"], heights=[x[3] for x in inputs], max_areas=[x[4] for x in inputs],
     )
+
+
+MIXED = ("bracket", "nut", "bushing")
+
+
+def catalogue_views(
+    names: Sequence[str], n_piles: int, *, n_parts: int = 6, seed: int = 0, noise_mm: float = 0.5, top: int = 3,
+    min_area: int = 300,
+) -> Iterator[dict]:
+    """Targets on ray-cast piles of catalogue parts (see the module docstring), one dict each.
+
+    Yields
+    ------
+    dict
+        ``model`` (PartModel), ``rotation`` and ``translation`` (true object-to-camera pose), ``mask``,
+        ``normals`` (H, W, 3), ``points`` (the mask's noisy surface points, camera frame), ``depth``
+        (noisy camera-frame depth of every pixel, the floor where no part is), ``camera``.
+    """
+    from binpick.objects import get
+    from binpick.sim.pile import make_pile
+    from binpick.sim.rig import RigSettings, photometric_camera
+
+    cam = photometric_camera(RigSettings())
+    rays = cam.pixel_rays(cam.pixel_grid())
+    down = rays @ cam.pose.rotation  # world directions (camera-to-world rotation is the transpose)
+    floor = -cam.center[2] / down[..., 2]  # camera-frame depth of the floor z = 0 (rays have z = 1)
+    models = [get(n) for n in names]
+    for k in range(n_piles):
+        rng = np.random.default_rng([seed, k])
+        pile = make_pile(n_parts, models, seed=seed + k)
+        poses = [cam.pose @ p.pose for p in pile.parts]
+        img = render_normals([(pile.models[p.model], q) for p, q in zip(pile.parts, poses, strict=True)], cam)
+        depth = np.where(img.ids > 0, img.depth, floor) + rng.normal(0, noise_mm, floor.shape)
+        ids = [i for i in range(1, len(pile.parts) + 1) if np.sum(img.ids == i) >= min_area]
+        ids.sort(key=lambda i: float(np.median(img.depth[img.ids == i])))
+        for i in ids[:top]:
+            mask = img.ids == i
+            yield {
+                "model": pile.models[pile.parts[i - 1].model], "rotation": poses[i - 1].rotation,
+                "translation": poses[i - 1].translation, "mask": mask, "normals": img.normals,
+                "points": rays[mask] * depth[mask][:, None], "depth": depth, "camera": cam,
+            }
+
+
+def _settle(view: dict, model: PartModel, table: egi_mod.PrototypeTable) -> tuple:
+    e = egi_mod.histogram(NeedleMap.from_normals(view["normals"]), view["mask"], camera=view["camera"])
+    t0 = time.perf_counter()
+    att = egi_mod.match(e, table)
+    t_egi = time.perf_counter() - t0
+    t0 = time.perf_counter()
+    att4 = egi_mod.match(e, table, n_refine=4)
+    hyps = egi_mod.hypotheses([att4.rotation] + [c[0] for c in att4.candidates], model, e.viewer)
+    fit = egi_mod.fit_surface(model, hyps, view["points"], camera=view["camera"], depth=view["depth"])
+    return e, att, t_egi, fit, time.perf_counter() - t0
+
+
+def _figures(case: str, errors: dict, seconds: dict, centre: list) -> Iterator[dict]:
+    for method in errors:
+        e = np.degrees(np.asarray(errors[method], dtype=np.float64))
+        if len(e) == 0:
+            continue
+        yield record(BENCH, case, method, "attitude_median_deg", float(np.median(e)))
+        yield record(BENCH, case, method, "attitude_p90_deg", float(np.percentile(e, 90)))
+        yield record(BENCH, case, method, "seconds", float(np.median(seconds[method])))
+    if centre:
+        yield record(BENCH, case, "egi_icp", "centre_median_mm", float(np.median(centre)))
+        yield record(BENCH, case, "egi_icp", "centre_p90_mm", float(np.percentile(centre, 90)))
+    yield record(BENCH, case, "egi_icp", "targets", float(len(centre)))
+
+
+def catalogue_records(*, n_piles: int = 6, parts: Sequence[str] | None = None, mixed: bool = True,
+                      seed: int = 10) -> Iterator[dict]:
+    """Attitude (and on mixed piles, class) figures on ray-cast piles of the catalogue parts."""
+    from binpick.objects import catalogue_names, get
+
+    for name in parts if parts is not None else catalogue_names():
+        model = get(name)
+        table = egi_mod.prototypes(model)
+        errors: dict[str, list[float]] = {"egi": [], "egi_icp": []}
+        seconds: dict[str, list[float]] = {"egi": [], "egi_icp": []}
+        centre: list[float] = []
+        for view in catalogue_views([name], n_piles, seed=seed):
+            _, att, t_egi, fit, t_icp = _settle(view, model, table)
+            errors["egi"].append(model.symmetry.attitude_error(view["rotation"], att.rotation))
+            errors["egi_icp"].append(model.symmetry.attitude_error(view["rotation"], fit.rotation))
+            seconds["egi"].append(t_egi)
+            seconds["egi_icp"].append(t_icp)
+            centre.append(float(np.linalg.norm(fit.translation - view["translation"])))
+        yield from _figures(f"catalogue/{name}/pile", errors, seconds, centre)
+    if mixed:
+        yield from _mixed_records(n_piles, seed)
+
+
+def _mixed_records(n_piles: int, seed: int) -> Iterator[dict]:
+    from binpick.objects import get
+
+    cat = {n: (get(n), egi_mod.prototypes(get(n))) for n in MIXED}
+    right = total = 0
+    errors: dict[str, list[float]] = {"egi_icp": []}
+    seconds: dict[str, list[float]] = {"egi_icp": []}
+    centre: list[float] = []
+    for view in catalogue_views(MIXED, n_piles, n_parts=9, seed=seed + 100):
+        cam, mask = view["camera"], view["mask"]
+        e = egi_mod.histogram(NeedleMap.from_normals(view["normals"]), mask, camera=cam)
+        z = float(np.median(view["points"][:, 2]))
+        t0 = time.perf_counter()
+        rec = egi_mod.recognize(
+            e, cat, area_mm2=e.total_area * (z / cam.fx) * (z / cam.fy), points=view["points"], camera=cam,
+            depth=view["depth"],
+        )
+        seconds["egi_icp"].append(time.perf_counter() - t0)
+        total += 1
+        if rec.name == view["model"].name:
+            right += 1
+            errors["egi_icp"].append(view["model"].symmetry.attitude_error(view["rotation"], rec.fit.rotation))
+            centre.append(float(np.linalg.norm(rec.fit.translation - view["translation"])))
+    yield record(BENCH, "catalogue/mixed", "egi_icp", "class_correct_pct", 100.0 * right / max(total, 1))
+    yield from _figures("catalogue/mixed", errors, seconds, centre)

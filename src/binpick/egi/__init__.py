@@ -3,7 +3,8 @@
 
 from binpick.egi.attitude import Attitude
 from binpick.egi.gaussian_image import EGI, histogram
-from binpick.egi.matching import Classification, classify, match, match_brute_force
+from binpick.egi.matching import Classification, classify, match, match_brute_force, polish
+from binpick.egi.recognition import Recognition, recognize
 from binpick.egi.surface_fit import SurfaceFit, fit_surface, hypotheses
 from binpick.egi.table import PrototypeTable, prototypes
 
@@ -12,6 +13,7 @@ __all__ = [
     "Attitude",
     "Classification",
     "PrototypeTable",
+    "Recognition",
     "SurfaceFit",
     "classify",
     "fit_surface",
@@ -19,5 +21,7 @@ __all__ = [
     "hypotheses",
     "match",
     "match_brute_force",
+    "polish",
     "prototypes",
+    "recognize",
 ]

@@ -16,7 +16,7 @@ from binpick.egi.gaussian_image import EGI
 from binpick.egi.table import PrototypeTable
 from binpick.errors import InputError
 
-__all__ = ["Classification", "classify", "match", "match_brute_force", "super_fibonacci"]
+__all__ = ["Classification", "classify", "match", "match_brute_force", "polish", "super_fibonacci"]
 
 # (sphere level of the point sets, kernel concentration) for ranking candidates and for refining them.
 _COARSE = (1, 12.0)
@@ -277,6 +277,28 @@ def match(
             cands.append(_Candidate(int(i), _frame(a, v) @ f_p.T))
     ranked = _rank(cands, table, coarse)
     return _finish(ranked, egi, table, fine, n_refine=n_refine, max_evals=max_evals, step=0.08)
+
+
+def polish(egi: EGI, prototypes: PrototypeTable, rotation: NDArray[np.float64], *, max_evals: int = 80,
+           step: float = 0.03) -> Attitude:
+    """The EGI match refined from a given attitude (e.g. the stereo surface's): Nelder–Mead over the
+    rotation against the fine score, starting at ``rotation`` with a small simplex (``step`` radians), so
+    that it stays in that attitude's basin.
+
+    Returns
+    -------
+    Attitude
+        Falsy with the reason when ``egi`` is.
+    """
+    _check(egi, prototypes)
+    if not egi:
+        return _failed(egi.reason)
+    r0 = np.asarray(rotation, dtype=np.float64)
+    idx, s = prototypes.canonical((r0.T @ egi.viewer)[None])
+    _, fine = _observed(egi)
+    level, kappa = _FINE
+    c = _refine(_Candidate(int(idx[0]), r0 @ s[0]), prototypes, fine, level, kappa, max_evals, step)
+    return Attitude(c.rotation, float(c.score), ())
 
 
 def _anisotropy(inertia: NDArray) -> float:

@@ -43,7 +43,7 @@ class SurfaceFit:
     index : int
         Which hypothesis it started from.
     costs : tuple of float
-        Every hypothesis's cost, in the order given.
+        Every hypothesis's cost, in the order given (then those of the retry, if there was one).
     reason : str
         Empty, or why nothing was fitted (then the object is falsy).
     """
@@ -124,6 +124,22 @@ def _visible(pc: NDArray, nrm_c: NDArray, view: NDArray, cell: float) -> NDArray
     return p[height >= top[key] - cell]
 
 
+@cache
+def _cube_rotations() -> list[NDArray[np.float64]]:
+    """The 24 rotations of the cube (signed permutation matrices of determinant 1), identity first."""
+    import itertools
+
+    out = []
+    for perm in itertools.permutations(range(3)):
+        for signs in itertools.product((1.0, -1.0), repeat=3):
+            m = np.zeros((3, 3))
+            m[np.arange(3), perm] = signs
+            if np.linalg.det(m) > 0:
+                out.append(m)
+    out.sort(key=lambda m: -np.trace(m))
+    return out
+
+
 def _icp(
     obs: NDArray, r: NDArray, t: NDArray, pts: NDArray, nrm: NDArray, tree: cKDTree, iterations: int, trim: float
 ) -> tuple[NDArray, NDArray, float]:
@@ -193,6 +209,7 @@ def fit_surface(
     margin: float = 3.0,
     max_points: int = 1500,
     n_best: int = 5,
+    retry_cost: float | None = 1.0,
 ) -> SurfaceFit:
     """ICP of the part's mesh on measured surface points from each hypothesis; the best fit.
 
@@ -220,6 +237,10 @@ def fit_surface(
         Observed points used at most (evenly thinned).
     n_best : int
         Hypotheses taken on after the first four steps.
+    retry_cost : float or None
+        When the best cost exceeds this (mm²; a right fit under 0.5 mm of noise costs about 0.3-0.5), the
+        search is run again (twice at most) from the best fit turned by each of the cube's 24 rotations, in the
+        object frame and in the camera frame: none of the hypotheses was near.
 
     Returns
     -------
@@ -258,21 +279,35 @@ def fit_surface(
             c += cap**2 * _free_space(r, t, pts, nrm, camera, depth, margin)
         return c
 
-    # a few steps from every hypothesis, then the best few to the end
-    starts = []
-    for r0 in rotations:
-        r0 = np.asarray(r0, dtype=np.float64)
-        seen = _visible(pts @ r0.T, nrm @ r0.T, view, cell)
-        t0 = centre - (np.median(seen, axis=0) if len(seen) else np.zeros(3))
-        r, t, rms = _icp(obs, r0, t0, pts, nrm, tree, min(4, iterations), trim)
-        starts.append((r, t, rms, cost_of(r, t)))
-    costs = [c for *_, c in starts]
-    best = None
-    for k in np.argsort(costs)[:n_best]:
-        r, t, rms = _icp(obs, starts[k][0], starts[k][1], pts, nrm, tree, iterations, trim)
-        c = cost_of(r, t)
-        costs[k] = c
-        if best is None or c < best[2]:
-            best = (r, t, c, rms, int(k))
+    def search(starts_r: Sequence[NDArray]) -> tuple[list[float], tuple]:
+        # a few steps from every hypothesis, then the best few to the end
+        starts = []
+        for r0 in starts_r:
+            r0 = np.asarray(r0, dtype=np.float64)
+            seen = _visible(pts @ r0.T, nrm @ r0.T, view, cell)
+            t0 = centre - (np.median(seen, axis=0) if len(seen) else np.zeros(3))
+            r, t, _ = _icp(obs, r0, t0, pts, nrm, tree, min(4, iterations), trim)
+            starts.append((r, t, cost_of(r, t)))
+        costs = [c for *_, c in starts]
+        best = None
+        for k in np.argsort(costs)[:n_best]:
+            r, t, rms = _icp(obs, starts[k][0], starts[k][1], pts, nrm, tree, iterations, trim)
+            c = cost_of(r, t)
+            costs[k] = c
+            if best is None or c < best[2]:
+                best = (r, t, c, rms, int(k))
+        return costs, best
+
+    costs, best = search(rotations)
+    for _ in range(2 if retry_cost is not None else 0):
+        if best[2] <= retry_cost:
+            break
+        r_b = best[0]
+        cube = _cube_rotations()
+        more = [r_b @ g for g in cube[1:]] + [g @ r_b for g in cube[1:]]
+        more_costs, again = search(more)
+        if again[2] < best[2]:
+            best = (*again[:4], len(rotations) + again[4])
+        costs = costs + more_costs
     r, t, cost, rms, k = best
     return SurfaceFit(r, t, cost, rms, k, tuple(costs))

@@ -124,7 +124,9 @@ def from_mesh(
     params = {"name": name, **(params or {})}
     if source is not None:
         params["path"] = source
-    euler = 1 if mesh.euler_number == 2 else 0
+    # a solid without through-holes (genus 0) shows a simply connected silhouette; one with them shows
+    # its holes from some views only
+    euler = 1 if mesh.euler_number == 2 else None
     sym = find_symmetry(mesh, tol=symmetry_tol)
     return PartModel(name, params, mesh, sym, geoms, euler_number=euler)
 

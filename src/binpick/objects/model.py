@@ -69,8 +69,10 @@ class PartModel:
     symmetry : Symmetry
     collision : tuple of CollisionGeom
         Convex pieces for physics.
-    euler_number : int
+    euler_number : int or None
         Euler number of the part's silhouette seen face-on (torus 0, others 1); segmentation uses it.
+        None for a part whose through-holes show from some views and not from others (a nut, a
+        bracket): then a target region of any Euler number qualifies.
     """
 
     name: str
@@ -78,7 +80,7 @@ class PartModel:
     mesh: trimesh.Trimesh
     symmetry: Symmetry
     collision: tuple[CollisionGeom, ...]
-    euler_number: int = 1
+    euler_number: int | None = 1
 
     @cached_property
     def mesh_hash(self) -> str:
