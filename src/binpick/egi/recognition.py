@@ -61,6 +61,7 @@ def recognize(
     depth: NDArray[np.float64] | None = None,
     area_margin: float = 1.2,
     n_refine: int = 4,
+    retry_cost: float = 1.0,
 ) -> Recognition:
     """The catalogue part that explains a region best.
 
@@ -69,7 +70,8 @@ def recognize(
        (:attr:`PartModel.euler_number`) and the region's differs; if every entry is ruled out, all stay.
     2. Each remaining entry's attitude is matched by EGI (:func:`match`).
     3. With stereo ``points``, each entry's hypotheses are fitted to them (:func:`fit_surface`) and the
-       lowest cost wins: the surface tells a nut from a bushing where their visible EGIs agree. Without
+       lowest cost wins: the surface tells a nut from a bushing where their visible EGIs agree. Fits
+       that are poor (``retry_cost``) but within twice the best are searched wider first. Without
        points, the highest EGI score wins.
 
     Parameters
@@ -85,6 +87,8 @@ def recognize(
     area_margin : float
     n_refine : int
         As in :func:`match`.
+    retry_cost : float
+        As in :func:`fit_surface`, for the entries within twice the best cost.
 
     Returns
     -------
@@ -103,20 +107,37 @@ def recognize(
         gates[name] = (area_ok, euler_ok)
     names = [n for n, (a, e) in gates.items() if a and e] or list(catalogue)
     scores: dict = {}
+    tried: dict = {}
     best = None
     for name in names:
         model, table = catalogue[name]
         att = match(egi, table, n_refine=n_refine)
         fit = None
+        hyps = None
         cost = np.inf
         if points is not None and att:
             hyps = hypotheses([att.rotation] + [c[0] for c in att.candidates], model, egi.viewer)
-            fit = fit_surface(model, hyps, points, camera=camera, depth=depth)
+            # every entry without the wide retry; the winner then with it
+            fit = fit_surface(model, hyps, points, camera=camera, depth=depth, retry_cost=None)
             cost = fit.cost if fit else np.inf
         scores[name] = {"egi": float(att.score), "area_ok": gates[name][0], "euler_ok": gates[name][1],
                         "cost": float(cost)}
+        tried[name] = (att, fit, hyps)
         key = (cost, -att.score) if points is not None else (0.0, -att.score)
         if best is None or key < best[0]:
-            best = (key, name, att, fit)
-    _, name, att, fit = best
+            best = (key, name, att, fit, hyps if points is not None and att else None)
+    if points is not None:
+        # the entries whose fit is poor but within twice the best are searched wider, then compared again
+        low = min(v["cost"] for v in scores.values())
+        for name, (att, fit, hyps) in tried.items():
+            if fit is None or not fit or not retry_cost < fit.cost <= 2 * low:
+                continue
+            again = fit_surface(catalogue[name][0], [fit.rotation, *hyps], points, camera=camera, depth=depth,
+                                retry_cost=retry_cost)
+            if again and again.cost < fit.cost:
+                tried[name] = (att, again, hyps)
+                scores[name]["cost"] = float(again.cost)
+        name = min(tried, key=lambda n: (scores[n]["cost"], -scores[n]["egi"]))
+        return Recognition(name, tried[name][0], tried[name][1], scores)
+    _, name, att, fit, _ = best
     return Recognition(name, att, fit, scores)

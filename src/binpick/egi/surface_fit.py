@@ -141,14 +141,19 @@ def _cube_rotations() -> list[NDArray[np.float64]]:
 
 
 def _icp(
-    obs: NDArray, r: NDArray, t: NDArray, pts: NDArray, nrm: NDArray, tree: cKDTree, iterations: int, trim: float
+    obs: NDArray, r: NDArray, t: NDArray, pts: NDArray, nrm: NDArray, tree: cKDTree, iterations: int, trim: float,
+    reach: float = 15.0,
 ) -> tuple[NDArray, NDArray, float]:
-    """Point-to-plane ICP of the observed points ``obs`` (camera frame) on the model's samples."""
+    """Point-to-plane ICP of the observed points ``obs`` (camera frame) on the model's samples; points
+    further than ``reach`` mm from every sample are left out (and the tree's search stops there)."""
     rms = np.inf
     for _ in range(iterations):
         q = (obs - t) @ r  # observed points in the object frame
-        d, j = tree.query(q)
-        keep = d <= np.quantile(d, trim)
+        d, j = tree.query(q, distance_upper_bound=reach)
+        near = np.isfinite(d)
+        if near.sum() < 20:
+            break
+        keep = near & (d <= np.quantile(d[near], trim))
         qk, pk, nk = q[keep], pts[j[keep]], nrm[j[keep]]
         res = np.einsum("ij,ij->i", qk - pk, nk)
         rms = float(np.sqrt(np.mean(res**2)))
@@ -207,7 +212,7 @@ def fit_surface(
     trim: float = 0.8,
     cap: float = 3.0,
     margin: float = 3.0,
-    max_points: int = 1500,
+    max_points: int = 800,
     n_best: int = 5,
     retry_cost: float | None = 1.0,
 ) -> SurfaceFit:
@@ -273,7 +278,7 @@ def fit_surface(
     view = -centre / np.linalg.norm(centre)
     cell = np.sqrt(model.mesh.area / n_samples) * 2
     def cost_of(r: NDArray, t: NDArray) -> float:
-        d, _ = tree.query((obs - t) @ r)
+        d, _ = tree.query((obs - t) @ r, distance_upper_bound=cap)
         c = float(np.mean(np.minimum(d, cap) ** 2))
         if camera is not None and depth is not None:
             c += cap**2 * _free_space(r, t, pts, nrm, camera, depth, margin)

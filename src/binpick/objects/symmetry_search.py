@@ -41,11 +41,14 @@ class _Fit:
         return float(np.percentile(d, q))
 
     def within(self, r: NDArray[np.float64], limit: float) -> bool:
-        """``misfit(r) <= limit``, most turns that are no symmetry refused on a tenth of the probes."""
-        d, _ = self.tree.query(self.probe[:: 10] @ r.T)
-        if np.percentile(d, 80) > limit:
+        """``misfit(r) <= limit``, most turns that are no symmetry refused on a tenth of the probes; the
+        tree's search stops at ``limit`` (a far point costs as much as a near one)."""
+        bound = 1.001 * limit
+        d, _ = self.tree.query(self.probe[:: 10] @ r.T, distance_upper_bound=bound)
+        if np.mean(d > limit) > 0.2:  # the 80th percentile beyond the limit
             return False
-        return self.misfit(r) <= limit
+        d, _ = self.tree.query(self.probe @ r.T, distance_upper_bound=bound)
+        return bool(np.mean(d > limit) <= 0.01)  # the 99th percentile within it
 
 
 def rotation_misfit(mesh: trimesh.Trimesh, rotation: NDArray[np.float64], *, n_samples: int = 3000,

@@ -9,18 +9,23 @@ same part.
 
 from __future__ import annotations
 
-from dataclasses import replace
+from collections.abc import Mapping
+from dataclasses import dataclass, replace
 
 import numpy as np
 from numpy.typing import NDArray
-from scipy.ndimage import binary_dilation
+from scipy.ndimage import binary_dilation, label
 
+from binpick import egi as egi_mod
+from binpick.egi.attitude import Attitude
 from binpick.geometry.camera import Camera
+from binpick.geometry.transforms import RigidTransform
 from binpick.objects.model import PartModel
+from binpick.photometric.needle import NeedleMap
 from binpick.segment.regionmap import Regions, euler_number
 from binpick.segment.regions import Region
 
-__all__ = ["camera_points", "grow_to_part"]
+__all__ = ["Settled", "camera_points", "grow_to_part", "settle_part"]
 
 
 def camera_points(camera: Camera, heights: NDArray[np.float64]) -> NDArray[np.float64]:
@@ -42,12 +47,16 @@ def grow_to_part(
     *,
     max_step: float = 4.0,
     gap: int = 2,
+    foreground: NDArray[np.bool_] | None = None,
 ) -> Region:
     """The target region with every neighbouring region on the same part.
 
     A neighbour (within ``gap`` pixels) joins when the median height difference across the shared
     boundary is under ``max_step`` mm and the union stays within the part's image diameter (its bounding
-    sphere at the target's depth); neighbours are taken nearest in height first, repeatedly.
+    sphere at the target's depth); neighbours are taken nearest in height first, repeatedly. With a
+    ``foreground`` mask (pixels above the floor and off any height step), its connected component
+    through the target is taken first when it fits the part's image diameter: faces too small to be
+    regions of their own join too.
 
     Returns
     -------
@@ -63,6 +72,13 @@ def grow_to_part(
     diameter_px = 2 * model.bounding_radius * max(camera.fx, camera.fy) / z
     labels = regions.labels
     joined = {target.label}
+    if foreground is not None:
+        comp, _ = label(np.asarray(foreground, dtype=bool) | mask)
+        union = np.isin(comp, np.unique(comp[mask])) & (comp > 0)
+        vv, uu = np.nonzero(union)
+        if len(uu) and max(np.ptp(uu), np.ptp(vv)) <= diameter_px:
+            mask = union
+            joined |= {int(x) for x in np.unique(labels[mask]) if x > 0} | {-1}
     while True:
         ring = binary_dilation(mask, iterations=gap) & ~mask
         best = None
@@ -72,7 +88,9 @@ def grow_to_part(
             other = labels == lab
             near_other = ring & other
             near_mask = binary_dilation(other, iterations=gap) & mask
-            step = abs(np.nanmedian(h[near_other]) - np.nanmedian(h[near_mask])) if near_other.any() else np.inf
+            known_o, known_m = h[near_other], h[near_mask]
+            known_o, known_m = known_o[np.isfinite(known_o)], known_m[np.isfinite(known_m)]
+            step = abs(np.median(known_o) - np.median(known_m)) if len(known_o) and len(known_m) else np.inf
             if not np.isfinite(step) or step > max_step:
                 continue
             union = mask | other
@@ -97,3 +115,70 @@ def grow_to_part(
         centroid=np.array([uu.mean(), vv.mean()]),
         bbox=np.array([u0, v0, u1, v1], dtype=np.int64),
     )
+
+
+@dataclass(frozen=True)
+class Settled:
+    """A target's part, attitude and pose from its EGI and the stereo surface.
+
+    Attributes
+    ----------
+    model : PartModel
+        The part recognised (the only one when the catalogue has one entry).
+    target : Region
+        The target grown over the part's other faces (the EGI's pixels).
+    egi : EGI
+    attitude : Attitude
+        Object-to-camera rotation of the surface fit (score: the EGI match's); falsy when nothing fitted.
+    pose : RigidTransform or None
+        Object-to-world pose (the surface fit's translation).
+    recognition : Recognition
+    """
+
+    model: PartModel
+    target: Region
+    egi: egi_mod.EGI
+    attitude: Attitude
+    pose: RigidTransform | None
+    recognition: egi_mod.Recognition
+
+
+def settle_part(
+    target: Region,
+    regions: Regions,
+    needle: NeedleMap,
+    heights: NDArray[np.float64],
+    foreground: NDArray[np.bool_],
+    camera: Camera,
+    catalogue: Mapping[str, tuple[PartModel, egi_mod.PrototypeTable]],
+    *,
+    max_step: float = 4.0,
+) -> Settled:
+    """Which catalogue part the target shows, its attitude and its pose.
+
+    The target is grown over its part's faces (:func:`grow_to_part`, by regions for the EGI and through
+    the ``foreground`` for the measured points), then :func:`binpick.egi.recognize` matches every entry
+    by EGI and settles each by ICP on the points; the best fit wins.
+    """
+    big = max((m for m, _ in catalogue.values()), key=lambda m: m.bounding_radius)
+    grown = grow_to_part(target, regions, heights, big, camera, max_step=max_step)
+    wide = grow_to_part(grown, regions, heights, big, camera, max_step=max_step, foreground=foreground)
+    e = egi_mod.histogram(needle, grown.mask, camera=camera)
+    pts = camera_points(camera, heights)
+    depth = pts[..., 2]
+    obs = pts[wide.mask]
+    obs = obs[np.isfinite(obs).all(axis=1)]
+    z = float(np.median(obs[:, 2])) if len(obs) else float("nan")
+    area = e.total_area * (z / camera.fx) * (z / camera.fy) if np.isfinite(z) else None
+    rec = egi_mod.recognize(e, catalogue, area_mm2=area, euler_number=grown.euler_number,
+                            points=obs if len(obs) >= 20 else None, camera=camera, depth=depth)
+    model = catalogue[rec.name][0] if rec else big
+    if not rec:
+        return Settled(model, grown, e, rec.attitude, None, rec)
+    fit = rec.fit
+    if fit is None or not fit:
+        return Settled(model, grown, e, rec.attitude, None, rec)
+    cam_to_world = camera.pose.inverse()
+    pose = cam_to_world @ RigidTransform(fit.rotation, fit.translation)
+    att = Attitude(fit.rotation, rec.attitude.score, rec.attitude.candidates)
+    return Settled(model, grown, e, att, pose, rec)
