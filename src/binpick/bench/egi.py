@@ -12,7 +12,8 @@ ground-truth normals; :func:`pile_records` takes any arrays, e.g. the simulator'
     behind. Targets are the three parts nearest the camera with their true visible pixels (the attitude
     stage alone). Methods ``egi`` (the EGI match) and ``egi_icp`` (its hypotheses settled by the
     surface, :func:`binpick.egi.fit_surface`); on the mixed piles the class too
-    (:func:`binpick.egi.recognize`).
+    (:func:`binpick.egi.recognize`: by EGI score and area alone for ``egi``, by the surface fit for
+    ``egi_icp``).
 
 On the rendered scenes of :mod:`binpick.bench.scenes` (:func:`scene_records`):
 
@@ -362,7 +363,7 @@ def _mixed_records(n_piles: int, seed: int) -> Iterator[dict]:
     from binpick.objects import get
 
     cat = {n: (get(n), egi_mod.prototypes(get(n))) for n in MIXED}
-    right = total = 0
+    right = total = right_egi = 0
     errors: dict[str, list[float]] = {"egi_icp": []}
     seconds: dict[str, list[float]] = {"egi_icp": []}
     centre: list[float] = []
@@ -376,10 +377,13 @@ def _mixed_records(n_piles: int, seed: int) -> Iterator[dict]:
             depth=view["depth"],
         )
         seconds["egi_icp"].append(time.perf_counter() - t0)
+        area = e.total_area * (z / cam.fx) * (z / cam.fy)
+        right_egi += egi_mod.recognize(e, cat, area_mm2=area).name == view["model"].name  # no surface
         total += 1
         if rec.name == view["model"].name:
             right += 1
             errors["egi_icp"].append(view["model"].symmetry.attitude_error(view["rotation"], rec.fit.rotation))
             centre.append(float(np.linalg.norm(rec.fit.translation - view["translation"])))
+    yield record(BENCH, "catalogue/mixed", "egi", "class_correct_pct", 100.0 * right_egi / max(total, 1))
     yield record(BENCH, "catalogue/mixed", "egi_icp", "class_correct_pct", 100.0 * right / max(total, 1))
     yield from _figures("catalogue/mixed", errors, seconds, centre)

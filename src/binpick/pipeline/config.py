@@ -12,6 +12,7 @@ from typing import Any, Literal
 from binpick.errors import InputError
 
 __all__ = [
+    "AttitudeConfig",
     "Config",
     "GraspConfig",
     "PhotometricConfig",
@@ -25,6 +26,7 @@ __all__ = [
 PhotometricMode = Literal["brightness", "albedo_free"]
 StereoMatcher = Literal["full", "fast"]
 GraspStrategy = Literal["auto", "simple", "ring2d", "ring3d", "antipodal"]
+SurfaceFit = Literal["auto", "on", "off"]
 
 
 def doc(*text: str) -> dict[str, str]:
@@ -234,13 +236,35 @@ class GraspConfig:
 
 
 @dataclass(frozen=True)
+class AttitudeConfig:
+    """Attitude beyond the EGI match: the stereo surface settles it (issue 35)."""
+
+    surface_fit: SurfaceFit = field(
+        default="auto",
+        metadata=doc(
+            "Grow the target over its part's faces and settle the EGI's attitude hypotheses (and, with several "
+            "models, the part's class) by ICP of the mesh on the stereo surface: on, off, or auto (on for every "
+            "part but the torus and the sphere, and for a mix of models)."
+        ),
+    )
+    max_step: float = field(
+        default=4.0,
+        metadata=doc("Largest height step (mm) across the boundary of two regions of the same part."),
+    )
+
+    def __post_init__(self) -> None:
+        _check_choices(self, "attitude")
+
+
+@dataclass(frozen=True)
 class Config:
     """Everything :func:`binpick.pipeline.run` can be told."""
 
     model: str = field(
         default="auto",
         metadata=doc(
-            "The part: 'torus', 'cylinder', 'box', a mesh path, or 'auto' (from the bundle's parts, else torus)."
+            "The part: 'torus', 'cylinder', 'box', a catalogue part ('bracket', 'nut', ...), a mesh path, a comma "
+            "list of them (a mixed bin: each target's class is recognised), or 'auto' (the bundle's parts, else torus)."
         ),
     )
     concurrent: bool = field(
@@ -251,6 +275,7 @@ class Config:
     stereo: StereoConfig = field(default_factory=StereoConfig)
     segment: SegmentConfig = field(default_factory=SegmentConfig)
     grasp: GraspConfig = field(default_factory=GraspConfig)
+    attitude: AttitudeConfig = field(default_factory=AttitudeConfig)
 
     def to_dict(self) -> dict[str, Any]:
         return dataclasses.asdict(self)

@@ -23,21 +23,39 @@ from binpick.photometric import NeedleMap
 from binpick.pipeline.calibration import Tables, calibrate_photometric, calibrate_stereo, load_tables
 from binpick.pipeline.config import Config
 from binpick.pipeline.hybrid import complete_needle_map, mask_background
+from binpick.pipeline.part_fit import settle_part
 from binpick.pipeline.result import Attitude, Intermediates, PickResult, Target
 from binpick.prism import ElevationMap
 
-__all__ = ["height_steps", "max_part_area", "pixel_heights", "resolve_model", "run", "with_bin_walls"]
+__all__ = [
+    "height_steps",
+    "max_part_area",
+    "pixel_heights",
+    "resolve_catalogue",
+    "resolve_model",
+    "run",
+    "with_bin_walls",
+]
 
 Progress = Callable[[str], None]
 
 
 def resolve_model(config: Config, scene: Scene) -> PartModel:
-    """The part model the configuration names; 'auto' takes the bundle's first part, else the torus."""
+    """The part model the configuration names; 'auto' takes the bundle's first part, else the torus. Of a
+    mix, the largest (it bounds a target's area)."""
+    return max(resolve_catalogue(config, scene), key=lambda m: m.bounding_radius)
+
+
+def resolve_catalogue(config: Config, scene: Scene) -> list[PartModel]:
+    """Every part model the configuration names (a comma list is a mix); 'auto' takes the bundle's
+    distinct parts, else the torus."""
     if config.model != "auto":
-        return objects.get(config.model)
-    if scene.parts:
-        return objects.from_spec(scene.parts[0]["model"])
-    return objects.torus()
+        return [objects.get(m.strip()) for m in config.model.split(",") if m.strip()]
+    specs = []
+    for p in scene.parts:
+        if p["model"] not in specs:
+            specs.append(p["model"])
+    return [objects.from_spec(s) for s in specs] if specs else [objects.torus()]
 
 
 def pixel_heights(camera: Camera, elevation: ElevationMap, *, iterations: int = 3) -> np.ndarray:
@@ -167,7 +185,8 @@ def run(
         if cam not in scene.cameras:
             msg = f"the bundle has no {cam!r} camera; add its intrinsics and pose to scene.json"
             raise BundleError(msg)
-    model = resolve_model(cfg, scene)
+    catalogue = resolve_catalogue(cfg, scene)
+    model = max(catalogue, key=lambda m: m.bounding_radius)
     timings: dict[str, float] = {}
     calib: dict[str, str] = {}
 
@@ -242,21 +261,32 @@ def run(
     # and where the measured height jumps, one part lies over another even if their normals agree
     background = (heights_px < cfg.segment.floor_height) | height_steps(heights_px, cfg.segment.max_height_step)
     area_cap = max_part_area(model, cam_p, elev)
-    regions, candidates = _targets(mask_background(needle, background), model, heights_px, area_cap, cfg)
+    # a mix of parts: a target of any Euler number (the class is found afterwards)
+    rank_model = model if len(catalogue) == 1 else None
+    regions, candidates = _targets(mask_background(needle, background), rank_model, heights_px, area_cap, cfg)
     timings["segmentation"] = time.perf_counter() - t0
     inter.regions, inter.pixel_heights, inter.needle_source = regions, heights_px, "photometric"
 
     elev_bin = with_bin_walls(elev, scene.meta.get("bin"))
     protos = egi_mod.prototypes(model)
     context = _Context(images, tables, cam_p, elev_bin, model, protos, cfg, timings, say)
+    if _surface_fit(cfg, catalogue):
+        context = dataclasses.replace(
+            context, settle=_Settle({m.name: (m, egi_mod.prototypes(m)) for m in catalogue}, regions, heights_px,
+                                    ~background & np.isfinite(heights_px))
+        )
     tried = _try_targets(candidates, needle, None, context)
     if not any(a["plan"] for a in tried) and cfg.segment.stereo_normals:
         # parts along a wall lie in its shadow under one light: let stereo's surface stand in there
         say("needle map completed by stereo")
         t0 = time.perf_counter()
         completed, filled = complete_needle_map(needle, prism.surface_normals(elev, cam_p))
-        regions2, candidates2 = _targets(mask_background(completed, background), model, heights_px, area_cap, cfg)
+        regions2, candidates2 = _targets(
+            mask_background(completed, background), rank_model, heights_px, area_cap, cfg
+        )
         timings["stereo_normals"] = time.perf_counter() - t0
+        if context.settle is not None:
+            context = dataclasses.replace(context, settle=dataclasses.replace(context.settle, regions=regions2))
         tried2 = _try_targets(candidates2, needle, completed, context)
         if any(a["plan"] for a in tried2) or not tried:
             regions, candidates, tried = regions2, candidates2, tried2
@@ -264,7 +294,7 @@ def run(
             inter.needle_source = "photometric+stereo"
     if not candidates:
         # only now ask the paper's rule why nothing qualified
-        target = segment.select_target(regions, model, heights=heights_px, max_area=area_cap)
+        target = segment.select_target(regions, rank_model, heights=heights_px, max_area=area_cap)
         inter.target = target
         why = target.reason if not target else "the regions that qualify are longer than the part"
         result.reason = f"no target region: {why}"
@@ -273,6 +303,9 @@ def run(
     chosen = next((a for a in tried if a["plan"]), tried[0])
     timings["latency"] = time.perf_counter() - t_start
     target = chosen["target"]
+    if chosen.get("model") is not None:  # the class recognised in a mix
+        result.model = chosen["model"].spec()
+        inter.model = chosen["model"]
     inter.target, inter.needle_target, inter.egi = target, chosen["needle"], chosen["egi"]
     inter.attitude, inter.plan = chosen["attitude"], chosen["plan"]
     inter.targets_tried = [a["target"].label for a in tried]
@@ -308,7 +341,7 @@ def run(
 
 
 def _targets(
-    needle: NeedleMap, model: PartModel, heights_px: np.ndarray, area_cap: int, cfg: Config
+    needle: NeedleMap, model: PartModel | None, heights_px: np.ndarray, area_cap: int, cfg: Config
 ) -> tuple[segment.Regions, list]:
     """The needle map's regions and the target candidates among them, best first."""
     regions = segment.segment(needle, max_turn_deg=cfg.segment.max_turn_deg, min_area=cfg.segment.min_area)
@@ -331,6 +364,24 @@ class _Context:
     cfg: Config
     timings: dict[str, float]
     say: Progress
+    settle: _Settle | None = None
+
+
+@dataclasses.dataclass(frozen=True)
+class _Settle:
+    """What the surface fit of a target needs (:func:`binpick.pipeline.part_fit.settle_part`)."""
+
+    catalogue: dict
+    regions: segment.Regions
+    heights: np.ndarray
+    foreground: np.ndarray
+
+
+def _surface_fit(cfg: Config, catalogue: list[PartModel]) -> bool:
+    mode = cfg.attitude.surface_fit
+    if mode != "auto":
+        return mode == "on"
+    return len(catalogue) > 1 or catalogue[0].name not in ("torus", "sphere")
 
 
 def _try_targets(candidates: list, needle: NeedleMap, completion: NeedleMap | None, ctx: _Context) -> list[dict]:
@@ -380,6 +431,19 @@ def _attempt(target, needle: NeedleMap, completion: NeedleMap | None, ctx: _Cont
             f"the region does not look like the part: EGI match score {attitude.score:.2f} < {cfg.segment.min_score}"
         )
         return out
+    pose = None
+    if ctx.settle is not None:
+        say("surface fit")
+        t0 = time.perf_counter()
+        st = ctx.settle
+        settled = settle_part(
+            target, st.regions, out["needle"], st.heights, st.foreground, camera, st.catalogue,
+            max_step=cfg.attitude.max_step,
+        )
+        add("surface_fit", t0)
+        if settled.pose is not None:
+            model, pose, attitude = settled.model, settled.pose, settled.attitude
+            out.update(egi=settled.egi, attitude=attitude, model=model, grown=settled.target)
     say("grasp planning")
     t0 = time.perf_counter()
     gp = out["plan"] = grasp_mod.plan(
@@ -390,6 +454,7 @@ def _attempt(target, needle: NeedleMap, completion: NeedleMap | None, ctx: _Cont
         _gripper(cfg),
         strategy=_strategy(cfg, model),
         camera=camera,
+        pose=pose,
         friction=cfg.grasp.friction,
     )
     add("grasp", t0)

@@ -319,7 +319,8 @@ def make_scene(
         Seeds the pile and the rendering: the same seed gives the same bytes.
     n_objects : int
     model : str, PartModel or sequence
-        ``'torus'`` (default, the paper's doughnut), ``'cylinder'``, ``'box'``, a mesh path, or a mix.
+        ``'torus'`` (default, the paper's doughnut), ``'cylinder'``, ``'box'``, a catalogue part
+        (``'bracket'``), a mesh path, or a mix (a sequence, or names joined by commas).
     settings : RigSettings, optional
     progress : callable, optional
     calibration, interreflection : bool
@@ -344,6 +345,8 @@ def make_scene(
             raise InputError(msg)
         d.update(rig)
         s = RigSettings.from_dict(d)
+    if isinstance(model, str) and "," in model:  # a mix named as one string ('bracket,nut,bushing')
+        model = [m.strip() for m in model.split(",") if m.strip()]
     if units != "mm":  # part files in another unit: load them here, scaled to mm
         from binpick.objects import get as get_model
 

@@ -1,0 +1,73 @@
+"""A machined part's target grown over its faces, its class and pose from the surface (pipeline.part_fit)."""
+
+import numpy as np
+import pytest
+
+import binpick as bp
+from binpick.egi._raycast import render_normals
+from binpick.geometry import RigidTransform, axis_angle
+from binpick.io.scene import Scene
+from binpick.photometric import NeedleMap
+from binpick.pipeline.part_fit import camera_points, grow_to_part, settle_part
+from binpick.pipeline.run import resolve_catalogue, resolve_model
+from binpick.sim.rig import RigSettings, photometric_camera
+
+CAM = photometric_camera(RigSettings())  # 640 x 480: a nut is some 800 pixels
+
+
+def _world_heights(depth):
+    rays = CAM.pixel_rays(CAM.pixel_grid()) * depth[..., None]
+    return CAM.camera_to_world(rays)[..., 2]
+
+
+@pytest.fixture(scope="module")
+def nut_view():
+    nut = bp.objects.get("nut")
+    pose_w = RigidTransform(axis_angle((1, 0.4, 0), 0.9), [10.0, -5.0, 14.0])  # tilted: top and two sides show
+    img = render_normals([(nut, CAM.pose @ pose_w)], CAM)
+    floor = -CAM.center[2] / (CAM.pixel_rays(CAM.pixel_grid()) @ CAM.pose.rotation)[..., 2]
+    depth = np.where(img.ids > 0, img.depth, floor)
+    heights = _world_heights(depth)
+    needle = NeedleMap.from_normals(np.where((img.ids > 0)[..., None], img.normals, np.nan))
+    regions = bp.segment.segment(needle, min_area=10)
+    return nut, pose_w, img, heights, needle, regions
+
+
+def test_camera_points_meet_the_heights(nut_view):
+    _, _, img, heights, _, _ = nut_view
+    pts = camera_points(CAM, heights)
+    m = img.ids > 0
+    np.testing.assert_allclose(pts[..., 2][m], img.depth[m], atol=1e-3)
+
+
+def test_the_target_grows_over_the_parts_faces(nut_view):
+    nut, _, img, heights, _, regions = nut_view
+    assert len(regions) >= 2  # the creases cut the nut into faces
+    first = max(regions, key=lambda r: r.area)
+    grown = grow_to_part(first, regions, heights, nut, CAM)
+    part = img.ids == 1
+    assert first.area < 0.8 * part.sum()
+    assert grown.area > 0.75 * part.sum() and np.all(part[grown.mask])
+
+
+def test_settle_part_finds_the_class_and_the_pose(nut_view):
+    nut, pose_w, img, heights, needle, regions = nut_view
+    cat = {n: (bp.objects.get(n), bp.egi.prototypes(bp.objects.get(n), n_views=60, n_rays=48))
+           for n in ("nut", "bushing")}
+    first = max(regions, key=lambda r: r.area)
+    rng = np.random.default_rng(0)
+    noisy = heights + np.where(img.ids > 0, rng.normal(0, 0.3, heights.shape), 0)
+    st = settle_part(first, regions, needle, noisy, img.ids > 0, CAM, cat)
+    assert st.model.name == "nut"
+    assert np.degrees(nut.symmetry.attitude_error(pose_w.rotation, st.pose.rotation)) < 3.0
+    assert np.linalg.norm(st.pose.translation - pose_w.translation) < 1.0
+
+
+def test_a_mix_of_models_is_resolved():
+    cfg = bp.pipeline.Config(model="bracket,nut")
+    assert [m.name for m in resolve_catalogue(cfg, Scene())] == ["bracket", "nut"]
+    assert resolve_model(cfg, Scene()).name == "bracket"  # the largest bounds a target's area
+    mixed = Scene(parts=[{"id": k, "model": {"kind": "catalogue", "name": n}} for k, n in
+                         enumerate(["nut", "bushing", "nut"], 1)])
+    assert [m.name for m in resolve_catalogue(bp.pipeline.Config(), mixed)] == ["nut", "bushing"]
+    assert [m.name for m in resolve_catalogue(bp.pipeline.Config(), Scene())] == ["torus"]
