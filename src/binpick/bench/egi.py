@@ -7,6 +7,9 @@ the other parts), ``sim/pile/raycast`` (ten tori dropped at random, no physics),
 ground-truth normals; :func:`pile_records` takes any arrays, e.g. the simulator's, for ``sim/pile``.
 
 ``catalogue/<part>/pile``, ``catalogue/mixed``
+    The whole pipeline on rendered piles, picks executed in MuJoCo (:func:`catalogue_pick_records`; not
+    in :func:`records`, which stays quick enough to run often).
+``catalogue/<part>/pile/raycast``, ``catalogue/mixed/raycast``
     Piles of a catalogue part (or of bracket, nut and bushing mixed) settled in MuJoCo, ray cast from the
     rig's camera at 640 × 480: true normals, depth with Gaussian noise (stereo's error), the bin floor
     behind. Targets are the three parts nearest the camera with their true visible pixels (the attitude
@@ -42,7 +45,15 @@ from binpick.io.scene import PHOTOMETRIC_ROLES, Scene
 from binpick.objects import PartModel, box, cylinder, torus
 from binpick.photometric import NeedleMap
 
-__all__ = ["catalogue_records", "catalogue_views", "pile_records", "records", "scene_inputs", "scene_records"]
+__all__ = [
+    "catalogue_pick_records",
+    "catalogue_records",
+    "catalogue_views",
+    "pile_records",
+    "records",
+    "scene_inputs",
+    "scene_records",
+]
 
 BENCH = "egi"
 _SMALL = Camera(160, 120, 220.0, 220.0, 79.5, 59.5)
@@ -354,7 +365,7 @@ def catalogue_records(*, n_piles: int = 6, parts: Sequence[str] | None = None, m
             seconds["egi"].append(t_egi)
             seconds["egi_icp"].append(t_icp)
             centre.append(float(np.linalg.norm(fit.translation - view["translation"])))
-        yield from _figures(f"catalogue/{name}/pile", errors, seconds, centre)
+        yield from _figures(f"catalogue/{name}/pile/raycast", errors, seconds, centre)
     if mixed:
         yield from _mixed_records(n_piles, seed)
 
@@ -384,6 +395,58 @@ def _mixed_records(n_piles: int, seed: int) -> Iterator[dict]:
             right += 1
             errors["egi_icp"].append(view["model"].symmetry.attitude_error(view["rotation"], rec.fit.rotation))
             centre.append(float(np.linalg.norm(rec.fit.translation - view["translation"])))
-    yield record(BENCH, "catalogue/mixed", "egi", "class_correct_pct", 100.0 * right_egi / max(total, 1))
-    yield record(BENCH, "catalogue/mixed", "egi_icp", "class_correct_pct", 100.0 * right / max(total, 1))
-    yield from _figures("catalogue/mixed", errors, seconds, centre)
+    case = "catalogue/mixed/raycast"
+    yield record(BENCH, case, "egi", "class_correct_pct", 100.0 * right_egi / max(total, 1))
+    yield record(BENCH, case, "egi_icp", "class_correct_pct", 100.0 * right / max(total, 1))
+    yield from _figures(case, errors, seconds, centre)
+
+
+def catalogue_pick_records(
+    models: Sequence[str], n_scenes: int, *, n_objects: int = 8, first_seed: int = 0, spp: int = 16,
+    methods: Sequence[str] = ("egi", "egi_icp"),
+) -> Iterator[dict]:
+    """The whole pipeline on rendered piles of catalogue parts, each pick executed in MuJoCo.
+
+    Each scene is rendered once (640 × 480, ``spp`` samples) and planned with the surface fit off
+    (``egi``) and on (``egi_icp``); the case is ``catalogue/<part>/pile``, or ``catalogue/mixed`` for
+    several models. Figures: ``pick_success_pct`` (the part lifted), ``attitude_median_deg`` and
+    ``attitude_p90_deg`` of the chosen target (modulo its symmetry), ``centre_median_mm``,
+    ``class_correct_pct`` (the class of the target recognised; mixed only) and ``seconds`` (median
+    latency without calibration).
+    """
+    from binpick.eval.metrics import pick_errors
+    from binpick.pipeline import Config, Tables, calibrate_photometric, calibrate_stereo, run
+    from binpick.sim import execute, make_scene
+
+    case = "catalogue/mixed" if len(models) > 1 else f"catalogue/{models[0]}/pile"
+    rows: dict[str, list[dict]] = {m: [] for m in methods}
+    for seed in range(first_seed, first_seed + n_scenes):
+        scene = make_scene(seed, n_objects, list(models), interreflection=False, spp=spp)
+        tables = Tables(calibrate_photometric(scene), calibrate_stereo(scene))
+        for method in methods:
+            cfg = Config(model=",".join(models)).replace(**{
+                "attitude.surface_fit": "on" if method == "egi_icp" else "off", "grasp.strategy": "antipodal"})
+            result = run(scene, cfg, tables=tables)
+            err = pick_errors(result, scene)
+            row = {"lifted": False, "seconds": result.timings.get("latency", np.nan), **err}
+            k = int(err.get("target_part", 0))
+            truth = next((p["model"] for p in scene.parts if p["id"] == k), None)
+            row["class_ok"] = truth is not None and truth == result.model
+            if result.ok:
+                out = execute(scene, result.intermediates["plan"], target_id=k or None, seed=seed)
+                row["lifted"] = bool(out.lifted)
+            rows[method].append(row)
+    for method, rs in rows.items():
+        n = max(len(rs), 1)
+        yield record(BENCH, case, method, "pick_success_pct", 100.0 * sum(r["lifted"] for r in rs) / n)
+        att = [r["attitude_deg"] for r in rs if "attitude_deg" in r]
+        if att:
+            yield record(BENCH, case, method, "attitude_median_deg", float(np.median(att)))
+            yield record(BENCH, case, method, "attitude_p90_deg", float(np.percentile(att, 90)))
+        cen = [r["position_mm"] for r in rs if "position_mm" in r]
+        if cen:
+            yield record(BENCH, case, method, "centre_median_mm", float(np.median(cen)))
+        if len(models) > 1:
+            yield record(BENCH, case, method, "class_correct_pct", 100.0 * sum(r["class_ok"] for r in rs) / n)
+        yield record(BENCH, case, method, "seconds", float(np.nanmedian([r["seconds"] for r in rs])))
+        yield record(BENCH, case, method, "scenes", float(len(rs)))
