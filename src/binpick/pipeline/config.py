@@ -27,6 +27,7 @@ PhotometricMode = Literal["brightness", "albedo_free"]
 StereoMatcher = Literal["full", "fast"]
 GraspStrategy = Literal["auto", "simple", "ring2d", "ring3d", "antipodal"]
 SurfaceFit = Literal["auto", "on", "off"]
+LengthUnit = Literal["mm", "cm", "m", "inch"]
 
 
 def doc(*text: str) -> dict[str, str]:
@@ -266,6 +267,10 @@ class Config:
             "The part: 'torus', 'cylinder', 'box', a catalogue part ('bracket', 'nut', ...), a mesh path, a comma "
             "list of them (a mixed bin: each target's class is recognised), or 'auto' (the bundle's parts, else torus)."
         ),
+    )
+    units: LengthUnit = field(
+        default="mm",
+        metadata=doc("Length unit of a part file named in model (a bundle's parts carry their own)."),
     )
     concurrent: bool = field(
         default=True,

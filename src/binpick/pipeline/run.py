@@ -50,7 +50,7 @@ def resolve_catalogue(config: Config, scene: Scene) -> list[PartModel]:
     """Every part model the configuration names (a comma list is a mix); 'auto' takes the bundle's
     distinct parts, else the torus."""
     if config.model != "auto":
-        return [objects.get(m.strip()) for m in config.model.split(",") if m.strip()]
+        return [objects.get(m.strip(), units=config.units) for m in config.model.split(",") if m.strip()]
     specs = []
     for p in scene.parts:
         if p["model"] not in specs:
