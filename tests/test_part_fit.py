@@ -71,3 +71,12 @@ def test_a_mix_of_models_is_resolved():
                          enumerate(["nut", "bushing", "nut"], 1)])
     assert [m.name for m in resolve_catalogue(bp.pipeline.Config(), mixed)] == ["nut", "bushing"]
     assert [m.name for m in resolve_catalogue(bp.pipeline.Config(), Scene())] == ["torus"]
+
+
+def test_a_mix_named_with_counts_is_drawn_in_proportion():
+    from binpick.sim.scene import expand_mix
+
+    assert expand_mix("bracket,nut:2") == ["bracket", "nut", "nut"]
+    assert expand_mix(["torus", "shaft:3"]) == ["torus", "shaft", "shaft", "shaft"]
+    assert expand_mix("/parts/c:/x.stl") == "/parts/c:/x.stl" and expand_mix("nut") == "nut"
+    assert expand_mix("nut:2") == ["nut", "nut"]

@@ -18,7 +18,7 @@ def add_rig_arguments(p: argparse.ArgumentParser) -> None:
         "--model",
         default="torus",
         help="torus, cylinder, box, sphere, a catalogue part (bracket, nut, bushing, tee, gear, shaft), "
-        "a part file (STL, OBJ, PLY, STEP), or a comma list to mix them (default torus)",
+        "a part file (STL, OBJ, PLY, STEP), or a comma list to mix them, name:N weighing one (default torus)",
     )
     g.add_argument("--width", type=int, default=640, help="image width in pixels (default 640)")
     g.add_argument("--height", type=int, default=480, help="image height in pixels (default 480)")
@@ -58,7 +58,8 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
         "  binpick sim --seed 4 --objects 15 --model torus,cylinder --out mix4\n"
         "  binpick sim --width 160 --height 120 --spp 8 --out small\n"
         "  binpick sim --model bracket.stl --units inch --out brackets\n"
-        "  binpick sim --model bracket,nut,bushing --objects 9 --out mixed",
+        "  binpick sim --model bracket,nut,bushing --objects 9 --out mixed\n"
+        "  binpick sim --model bracket,nut:2 --objects 9 --out mostly_nuts",
         formatter_class=argparse.RawDescriptionHelpFormatter,
     )
     add_rig_arguments(p)

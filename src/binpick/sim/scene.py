@@ -18,7 +18,7 @@ from binpick.sim.rig import RigSettings, light_directions, photometric_camera, p
 from binpick.sim.sensor import expose
 from binpick.sim.world import BIN_ALBEDO, WorldGeometry, bin_meshes
 
-__all__ = ["INTERREFLECTION_THRESHOLD", "make_scene", "render_pile"]
+__all__ = ["INTERREFLECTION_THRESHOLD", "expand_mix", "make_scene", "render_pile"]
 
 log = logging.getLogger(__name__)
 
@@ -299,6 +299,19 @@ def _true_disparity(world: WorldGeometry, left: Camera, right: Camera, points: n
     }
 
 
+def expand_mix(model: str | PartModel | Sequence[str | PartModel]) -> str | PartModel | list[str | PartModel]:
+    """A mix as the list the pile draws from in turn: ``'bracket,nut:2'`` is ``['bracket', 'nut', 'nut']``
+    (names joined by commas, ``name:N`` counted N times); a single model as it is."""
+    if isinstance(model, PartModel):
+        return model
+    names = [m.strip() for m in model.split(",") if m.strip()] if isinstance(model, str) else list(model)
+    out: list[str | PartModel] = []
+    for m in names:
+        base, _, count = m.rpartition(":") if isinstance(m, str) else ("", "", "")
+        out += [base] * int(count) if count.isdigit() and int(count) > 0 else [m]
+    return out[0] if isinstance(model, str) and len(out) == 1 else out
+
+
 def make_scene(
     seed: int = 0,
     n_objects: int = 10,
@@ -320,7 +333,8 @@ def make_scene(
     n_objects : int
     model : str, PartModel or sequence
         ``'torus'`` (default, the paper's doughnut), ``'cylinder'``, ``'box'``, a catalogue part
-        (``'bracket'``), a mesh path, or a mix (a sequence, or names joined by commas).
+        (``'bracket'``), a mesh path, or a mix (a sequence, or names joined by commas); ``'nut:2'`` in
+        a mix draws that part twice as often as a part without a count.
     settings : RigSettings, optional
     progress : callable, optional
     calibration, interreflection : bool
@@ -345,8 +359,7 @@ def make_scene(
             raise InputError(msg)
         d.update(rig)
         s = RigSettings.from_dict(d)
-    if isinstance(model, str) and "," in model:  # a mix named as one string ('bracket,nut,bushing')
-        model = [m.strip() for m in model.split(",") if m.strip()]
+    model = expand_mix(model)
     if units != "mm":  # part files in another unit: load them here, scaled to mm
         from binpick.objects import get as get_model
 
