@@ -433,7 +433,7 @@ def catalogue_pick_records(
             truth = next((p["model"] for p in scene.parts if p["id"] == k), None)
             row["class_ok"] = truth is not None and truth == result.model
             if result.ok:
-                out = execute(scene, result.intermediates["plan"], target_id=k or None, seed=seed)
+                out = execute(scene, result.intermediates.plan, target_id=k or None, seed=seed)
                 row["lifted"] = bool(out.lifted)
             rows[method].append(row)
     for method, rs in rows.items():
