@@ -36,7 +36,7 @@ def test_the_flip_an_egi_cannot_see_is_settled_by_the_surface(bracket):
     fit = bp.egi.fit_surface(bracket, [*turns, near], points, camera=CAM, depth=depth)
     assert fit.index == 3
     assert np.degrees(bracket.symmetry.attitude_error(r, fit.rotation)) < 1.0
-    assert np.linalg.norm(fit.translation - t) < 0.5
+    assert np.linalg.norm(fit.translation - t) < 1.5  # a pixel here is 1 mm across
     assert fit.cost < min(c for k, c in enumerate(fit.costs) if k != 3) / 2
 
 

@@ -124,6 +124,9 @@ def _visible(pc: NDArray, nrm_c: NDArray, view: NDArray, cell: float) -> NDArray
     return p[height >= top[key] - cell]
 
 
+_GRID = np.stack(np.meshgrid(*[np.array([-3.0, 0.0, 3.0])] * 3, indexing="ij"), -1).reshape(-1, 3)
+
+
 @cache
 def _cube_rotations() -> list[NDArray[np.float64]]:
     """The 24 rotations of the cube (signed permutation matrices of determinant 1), identity first."""
@@ -140,6 +143,23 @@ def _cube_rotations() -> list[NDArray[np.float64]]:
     return out
 
 
+def _shift(obs: NDArray, r: NDArray, t: NDArray, pts: NDArray, tree: cKDTree, steps: int = 5,
+           reach: float = 15.0) -> NDArray:
+    """The translation moved by the median offset of the observed points from their nearest samples, a few
+    times: point-to-point pairs pull along flat faces too, where point-to-plane pairs let the part slide."""
+    for _ in range(steps):
+        q = (obs - t) @ r
+        d, j = tree.query(q, distance_upper_bound=reach)
+        near = np.isfinite(d)
+        if near.sum() < 20:
+            break
+        step = np.median((q[near] - pts[j[near]]) @ r.T, axis=0)
+        t = t + step
+        if np.linalg.norm(step) < 0.05:
+            break
+    return t
+
+
 def _icp(
     obs: NDArray, r: NDArray, t: NDArray, pts: NDArray, nrm: NDArray, tree: cKDTree, iterations: int, trim: float,
     reach: float = 15.0,
@@ -147,6 +167,7 @@ def _icp(
     """Point-to-plane ICP of the observed points ``obs`` (camera frame) on the model's samples; points
     further than ``reach`` mm from every sample are left out (and the tree's search stops there)."""
     rms = np.inf
+    r_prev, t_prev = r, t
     for _ in range(iterations):
         q = (obs - t) @ r  # observed points in the object frame
         d, j = tree.query(q, distance_upper_bound=reach)
@@ -156,14 +177,19 @@ def _icp(
         keep = near & (d <= np.quantile(d[near], trim))
         qk, pk, nk = q[keep], pts[j[keep]], nrm[j[keep]]
         res = np.einsum("ij,ij->i", qk - pk, nk)
-        rms = float(np.sqrt(np.mean(res**2)))
+        err = float(np.sqrt(np.mean(res**2)))
+        if err > rms:  # the last step made the fit worse (a plane sliding, a wrong match): undo it, stop
+            r, t = r_prev, t_prev
+            break
+        rms = err
         jac = np.concatenate([np.cross(qk, nk), nk], axis=1)
         try:
-            x = np.linalg.solve(jac.T @ jac + 1e-6 * np.eye(6), -jac.T @ res)
+            x = np.linalg.solve(jac.T @ jac + 1e-3 * len(res) * np.eye(6), -jac.T @ res)
         except np.linalg.LinAlgError:
             break
         rd = axis_angle(x[:3], np.linalg.norm(x[:3])) if np.linalg.norm(x[:3]) > 1e-12 else np.eye(3)
         # object-frame update q' = Rd q + v of the observed points: the part turns the other way
+        r_prev, t_prev = r, t
         r_new = r @ rd.T
         t = t - r_new @ x[3:]
         r = r_new
@@ -291,12 +317,18 @@ def fit_surface(
             r0 = np.asarray(r0, dtype=np.float64)
             seen = _visible(pts @ r0.T, nrm @ r0.T, view, cell)
             t0 = centre - (np.median(seen, axis=0) if len(seen) else np.zeros(3))
+            t0 = _shift(obs, r0, t0, pts, tree)
             r, t, _ = _icp(obs, r0, t0, pts, nrm, tree, min(4, iterations), trim)
             starts.append((r, t, cost_of(r, t)))
         costs = [c for *_, c in starts]
         best = None
         for k in np.argsort(costs)[:n_best]:
             r, t, rms = _icp(obs, starts[k][0], starts[k][1], pts, nrm, tree, iterations, trim)
+            # ICP on flat faces and smoothed heights stops a few mm off along them: the best of a grid of
+            # shifts by the whole cost (free space included), then ICP again
+            shifts = [t + d for d in _GRID]
+            t = shifts[int(np.argmin([cost_of(r, x) for x in shifts]))]
+            r, t, rms = _icp(obs, r, t, pts, nrm, tree, iterations, trim)
             c = cost_of(r, t)
             costs[k] = c
             if best is None or c < best[2]:
