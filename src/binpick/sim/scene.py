@@ -28,7 +28,7 @@ from binpick.sim.rig import (
 from binpick.sim.sensor import expose
 from binpick.sim.world import BIN_ALBEDO, WorldGeometry, bin_meshes
 
-__all__ = ["INTERREFLECTION_THRESHOLD", "make_scene", "render_pile"]
+__all__ = ["INTERREFLECTION_THRESHOLD", "expand_mix", "make_scene", "render_pile"]
 
 log = logging.getLogger(__name__)
 
@@ -346,6 +346,19 @@ def _true_disparity(world: WorldGeometry, left: Camera, right: Camera, points: n
     }
 
 
+def expand_mix(model: str | PartModel | Sequence[str | PartModel]) -> str | PartModel | list[str | PartModel]:
+    """A mix as the list the pile draws from in turn: ``'bracket,nut:2'`` is ``['bracket', 'nut', 'nut']``
+    (names joined by commas, ``name:N`` counted N times); a single model as it is."""
+    if isinstance(model, PartModel):
+        return model
+    names = [m.strip() for m in model.split(",") if m.strip()] if isinstance(model, str) else list(model)
+    out: list[str | PartModel] = []
+    for m in names:
+        base, _, count = m.rpartition(":") if isinstance(m, str) else ("", "", "")
+        out += [base] * int(count) if count.isdigit() and int(count) > 0 else [m]
+    return out[0] if isinstance(model, str) and len(out) == 1 else out
+
+
 def make_scene(
     seed: int = 0,
     n_objects: int = 10,
@@ -356,6 +369,7 @@ def make_scene(
     calibration: bool = True,
     interreflection: bool = True,
     boards: bool = False,
+    units: str = "mm",
     **rig: object,
 ) -> Scene:
     """A pile of ``n_objects`` parts, settled in MuJoCo and rendered with Mitsuba 3, with ground truth.
@@ -366,11 +380,15 @@ def make_scene(
         Seeds the pile and the rendering: the same seed gives the same bytes.
     n_objects : int
     model : str, PartModel or sequence
-        ``'torus'`` (default, the paper's doughnut), ``'cylinder'``, ``'box'``, a mesh path, or a mix.
+        ``'torus'`` (default, the paper's doughnut), ``'cylinder'``, ``'box'``, a catalogue part
+        (``'bracket'``), a mesh path, or a mix (a sequence, or names joined by commas); ``'nut:2'`` in
+        a mix draws that part twice as often as a part without a count.
     settings : RigSettings, optional
     progress : callable, optional
     calibration, interreflection, boards : bool
         As in :func:`render_pile`.
+    units : {'mm', 'cm', 'm', 'inch'}
+        Length unit of the part files named in ``model``.
     **rig
         Overrides of :class:`RigSettings` fields (``width=160, height=120, spp=8``).
 
@@ -389,6 +407,12 @@ def make_scene(
             raise InputError(msg)
         d.update(rig)
         s = RigSettings.from_dict(d)
+    model = expand_mix(model)
+    if units != "mm":  # part files in another unit: load them here, scaled to mm
+        from binpick.objects import get as get_model
+
+        names = [model] if isinstance(model, (str, PartModel)) else list(model)
+        model = [get_model(m, units=units) for m in names]
     pile = make_pile(n_objects, model, seed=seed)
     return render_pile(
         pile, s, seed=seed, progress=progress, calibration=calibration, interreflection=interreflection, boards=boards

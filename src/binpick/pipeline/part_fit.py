@@ -1,0 +1,184 @@
+"""A machined part's whole visible surface and its pose from the stereo surface: the target region grown
+over its neighbours on the same part, its measured points, and the attitude settled by ICP.
+
+Segmentation cuts a needle map at every crease, so a part with sharp edges (a nut, a bracket) comes out
+as one region per face; one face's EGI cannot fix the attitude. Neighbouring regions whose heights
+continue across the shared boundary, and that together fit in the part's image size, are taken as the
+same part.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Mapping
+from dataclasses import dataclass, replace
+
+import numpy as np
+from numpy.typing import NDArray
+from scipy.ndimage import binary_dilation, label
+
+from binpick import egi as egi_mod
+from binpick.egi.attitude import Attitude
+from binpick.geometry.camera import Camera
+from binpick.geometry.transforms import RigidTransform
+from binpick.objects.model import PartModel
+from binpick.photometric.needle import NeedleMap
+from binpick.segment.regionmap import Regions, euler_number
+from binpick.segment.regions import Region
+
+__all__ = ["Settled", "camera_points", "grow_to_part", "settle_part"]
+
+
+def camera_points(camera: Camera, heights: NDArray[np.float64]) -> NDArray[np.float64]:
+    """``(H, W, 3)`` camera-frame points where each pixel's ray meets the measured world ``heights`` (NaN
+    where unknown), mm."""
+    rays = camera.pixel_rays(camera.pixel_grid())
+    down = rays @ camera.pose.rotation  # world directions of the rays (R^T d)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        s = (np.asarray(heights, dtype=np.float64) - camera.center[2]) / down[..., 2]
+    return rays * s[..., None]
+
+
+def grow_to_part(
+    target: Region,
+    regions: Regions,
+    heights: NDArray[np.float64],
+    model: PartModel,
+    camera: Camera,
+    *,
+    max_step: float = 4.0,
+    gap: int = 2,
+    foreground: NDArray[np.bool_] | None = None,
+) -> Region:
+    """The target region with every neighbouring region on the same part.
+
+    A neighbour (within ``gap`` pixels) joins when the median height difference across the shared
+    boundary is under ``max_step`` mm and the union stays within the part's image diameter (its bounding
+    sphere at the target's depth); neighbours are taken nearest in height first, repeatedly. With a
+    ``foreground`` mask (pixels above the floor and off any height step), its connected component
+    through the target is taken first when it fits the part's image diameter: faces too small to be
+    regions of their own join too.
+
+    Returns
+    -------
+    Region
+        The union (label of the target), its area, Euler number, centroid and box recomputed.
+    """
+    h = np.asarray(heights, dtype=np.float64)
+    mask = target.mask.copy()
+    pts = camera_points(camera, h)
+    z = np.nanmedian(pts[..., 2][mask]) if np.isfinite(pts[..., 2][mask]).any() else np.nan
+    if not np.isfinite(z):
+        return target
+    diameter_px = 2 * model.bounding_radius * max(camera.fx, camera.fy) / z
+    labels = regions.labels
+    joined = {target.label}
+    if foreground is not None:
+        comp, _ = label(np.asarray(foreground, dtype=bool) | mask)
+        union = np.isin(comp, np.unique(comp[mask])) & (comp > 0)
+        vv, uu = np.nonzero(union)
+        if len(uu) and max(np.ptp(uu), np.ptp(vv)) <= diameter_px:
+            mask = union
+            joined |= {int(x) for x in np.unique(labels[mask]) if x > 0} | {-1}
+    while True:
+        ring = binary_dilation(mask, iterations=gap) & ~mask
+        best = None
+        for lab in np.unique(labels[ring]):
+            if lab <= 0 or lab in joined:
+                continue
+            other = labels == lab
+            near_other = ring & other
+            near_mask = binary_dilation(other, iterations=gap) & mask
+            known_o, known_m = h[near_other], h[near_mask]
+            known_o, known_m = known_o[np.isfinite(known_o)], known_m[np.isfinite(known_m)]
+            step = abs(np.median(known_o) - np.median(known_m)) if len(known_o) and len(known_m) else np.inf
+            if not np.isfinite(step) or step > max_step:
+                continue
+            union = mask | other
+            vv, uu = np.nonzero(union)
+            if max(np.ptp(uu), np.ptp(vv)) > diameter_px:
+                continue
+            if best is None or step < best[0]:
+                best = (step, lab, union)
+        if best is None:
+            break
+        _, lab, mask = best
+        joined.add(int(lab))
+    if len(joined) == 1:
+        return target
+    vv, uu = np.nonzero(mask)
+    u0, u1, v0, v1 = int(uu.min()), int(uu.max()), int(vv.min()), int(vv.max())
+    return replace(
+        target,
+        mask=mask,
+        area=len(uu),
+        euler_number=euler_number(mask[v0 : v1 + 1, u0 : u1 + 1], min_hole_area=16),
+        centroid=np.array([uu.mean(), vv.mean()]),
+        bbox=np.array([u0, v0, u1, v1], dtype=np.int64),
+    )
+
+
+@dataclass(frozen=True)
+class Settled:
+    """A target's part, attitude and pose from its EGI and the stereo surface.
+
+    Attributes
+    ----------
+    model : PartModel
+        The part recognised (the only one when the catalogue has one entry).
+    target : Region
+        The target grown over the part's other faces (the EGI's pixels).
+    egi : EGI
+    attitude : Attitude
+        Object-to-camera rotation of the surface fit (score: the EGI match's); falsy when nothing fitted.
+    pose : RigidTransform or None
+        Object-to-world pose (the surface fit's translation).
+    recognition : Recognition
+    """
+
+    model: PartModel
+    target: Region
+    egi: egi_mod.EGI
+    attitude: Attitude
+    pose: RigidTransform | None
+    recognition: egi_mod.Recognition
+
+
+def settle_part(
+    target: Region,
+    regions: Regions,
+    needle: NeedleMap,
+    heights: NDArray[np.float64],
+    foreground: NDArray[np.bool_],
+    camera: Camera,
+    catalogue: Mapping[str, tuple[PartModel, egi_mod.PrototypeTable]],
+    *,
+    max_step: float = 4.0,
+) -> Settled:
+    """Which catalogue part the target shows, its attitude and its pose.
+
+    The target is grown over its part's faces (:func:`grow_to_part`, by regions for the EGI and through
+    the ``foreground`` for the measured points), then :func:`binpick.egi.recognize` matches every entry
+    by EGI and settles each by ICP on the points; the best fit wins.
+    """
+    big = max((m for m, _ in catalogue.values()), key=lambda m: m.bounding_radius)
+    grown = grow_to_part(target, regions, heights, big, camera, max_step=max_step)
+    wide = grow_to_part(grown, regions, heights, big, camera, max_step=max_step, foreground=foreground)
+    e = egi_mod.histogram(needle, grown.mask, camera=camera)
+    pts = camera_points(camera, heights)
+    depth = pts[..., 2]
+    obs = pts[wide.mask]
+    obs = obs[np.isfinite(obs).all(axis=1)]
+    z = float(np.median(obs[:, 2])) if len(obs) else float("nan")
+    area = e.total_area * (z / camera.fx) * (z / camera.fy) if np.isfinite(z) else None
+    rec = egi_mod.recognize(e, catalogue, area_mm2=area, euler_number=grown.euler_number,
+                            points=obs if len(obs) >= 20 else None, camera=camera, depth=depth)
+    model = catalogue[rec.name][0] if rec else big
+    if not rec:
+        return Settled(model, grown, e, rec.attitude, None, rec)
+    fit = rec.fit
+    if fit is None or not fit:
+        return Settled(model, grown, e, rec.attitude, None, rec)
+    cam_to_world = camera.pose.inverse()
+    pose = cam_to_world @ RigidTransform(fit.rotation, fit.translation)
+    att = Attitude(fit.rotation, rec.attitude.score, rec.attitude.candidates)
+    return Settled(model, grown, e, att, pose, rec)
