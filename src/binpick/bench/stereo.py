@@ -3,37 +3,31 @@
 Cases
 -----
 ``middlebury/tsukuba``, ``middlebury/venus``
-    bad-2 (% of non-occluded pixels with known truth whose disparity is off by more than 2 px, pixels
-    with no estimate counted bad) and seconds. Skipped, with a note on stderr, when the shared data
-    folder is absent.
+    Real pairs (Scharstein and Szeliski 2002): bad-2 (% of non-occluded pixels with known truth whose
+    disparity is off by more than 2 px, pixels with no estimate counted bad), valid share and seconds.
+    Skipped, with a note on stderr, when the shared data folder is absent.
 ``speed/640x480/d128``
     Seconds (best of five) for a dense 640 × 480 pair with 128 disparities, a random texture warped
     by a smooth disparity field, and bad-2 against that field (every left pixel whose point the right
     image holds: a slanted surface seen by both cameras, without occlusions).
-``sim/pile``
-    :func:`scene_records` on the rendered piles of :mod:`binpick.bench.scenes` (the first matte pile
-    is ``sim/pile``, every other pile ``sim/pile/<material>/seed<k>``): :func:`pile_records` with PRISM
+``sim/pile``, ``sim/pile/dots``, ``sim/pile/speckle``, ``sim/pile/none``
+    One rendered pile of ten matte tori (:mod:`binpick.bench.scenes`) under each projector of
+    ``RigSettings.projector`` (``sim/pile``: the paper's random texture): :func:`pile_records` with PRISM
     on the raw pair (vertical search 1 px, its height tables from the scene's calibration plates, the
     pipeline's disparity range) and the peers on the pair rectified from the true camera models
     (:class:`Rectification`), their disparities mapped back to the raw left image. Truth: the true
     disparity and world height of every left pixel whose surface point the right camera sees.
 
 Methods: ``prism`` (``binpick.prism.match`` defaults, ``vertical_range=0`` on rectified pairs like the
-peers), ``prism_filled`` (the same with ``fill=True``: every pixel gets a disparity), ``prism_rounds1``
-(one round of the warped match, ``rounds=1``: what growing matches into slanted surfaces costs and gives;
-speed and ``sim/...`` cases), ``prism_fast`` (:func:`binpick.prism.match_fast`'s defaults: the paper's core in
-a few passes of one kernel per scale and one gradient step; on the simulated piles raw, with the height tables),
-``prism_fast_signs`` (the same without the gradient step, ``refine=False``), ``prism_fast_bin`` (``sim/...``
-only: ``prism_fast`` with the bin's disparity as ``background``), ``prism_bin``
-(``sim/...`` only: the defaults with the bin's disparity as ``background``, :func:`binpick.prism.bin_disparity`),
-``prism_rectified`` (``sim/...`` only: the defaults on the pair rectified for the peers, as they see it, mapped
-back as theirs are), ``prism_vertical1`` (speed only: a vertical search of 1 px), ``opencv_bm`` (block 15) and
-``opencv_sgbm`` (block 5, P1 = 8·25, P2 = 32·25, uniqueness 10, speckle 100/2, LR 1).
+peers), ``prism_bin`` (``sim/...`` only: the same with the bin's disparity as ``background``,
+:func:`binpick.prism.bin_disparity`, as the pipeline calls it), ``prism_sgm`` and ``prism_sgm_bin`` (the
+same two with ``method='semiglobal'``), ``opencv_bm`` (block 15) and ``opencv_sgbm`` (block 5,
+P1 = 8·25, P2 = 32·25, uniqueness 10, speckle 100/2, LR 1).
 All methods run on the same 8-bit images; times include everything each method does, but not the
 calibrations they are given (PRISM's height tables, ``prism_bin``'s bin disparity: made once per rig).
-Every case's ``seconds`` are followed by ``time_ratio_bm``: each method's time over StereoBM's in the run.
-Each timed call starts after 20 ms idle, so that no method is timed beside the threads of the one before
-(``_SETTLE_S``).
+Every case's ``seconds`` are followed by ``time_ratio_sgbm``: each method's time over StereoSGBM's in the
+run. Each timed call starts after 20 ms idle, so that no method is timed beside the threads of the one
+before (``_SETTLE_S``).
 """
 
 from __future__ import annotations
@@ -54,7 +48,7 @@ from binpick.bench import record
 from binpick.bench.data import find_data, missing_note
 from binpick.geometry import Camera
 from binpick.io.scene import Scene
-from binpick.prism import HeightTable, bin_disparity, match, match_fast, search_range
+from binpick.prism import HeightTable, bin_disparity, match, search_range
 
 __all__ = [
     "Rectification", "bad2_pct", "opencv_bm", "opencv_sgbm", "pile_records", "records", "scene_records",
@@ -62,7 +56,7 @@ __all__ = [
 ]
 
 BENCH = "stereo"
-_ON_RECTIFIED = ("opencv_bm", "opencv_sgbm", "prism_rectified")  # given the cameras, on the rectified pair
+_ON_RECTIFIED = ("opencv_bm", "opencv_sgbm")  # given the cameras, on the rectified pair
 _T = TypeVar("_T")
 
 
@@ -116,19 +110,6 @@ def _prism(
             vertical_range=vertical_range, fill=fill, heights=table, **options,
         )
         return np.where(dm.valid, dm.disparity, np.nan).astype(np.float32)
-
-    return run
-
-
-def _prism_fast(
-    table: HeightTable | None = None, *, refine: bool = True, background: NDArray[np.float32] | None = None
-) -> Callable[..., NDArray[np.float32]]:
-    def run(left: ArrayLike, right: ArrayLike, *, min_disparity: int, max_disparity: int) -> NDArray[np.float32]:
-        dm = match_fast(
-            left, right, min_disparity=min_disparity, max_disparity=max_disparity, heights=table, refine=refine,
-            background=background,
-        )
-        return dm.disparity  # NaN where not valid
 
     return run
 
@@ -194,8 +175,7 @@ def _timed_together(
 
 def _methods() -> dict[str, Callable[..., NDArray[np.float32]]]:
     return {
-        "prism": _prism(False, 0), "prism_filled": _prism(True, 0), "prism_fast": _prism_fast(),
-        "prism_fast_signs": _prism_fast(refine=False),
+        "prism": _prism(False, 0), "prism_sgm": _prism(False, 0, method="semiglobal"),
         "opencv_bm": opencv_bm, "opencv_sgbm": opencv_sgbm,
     }
 
@@ -238,21 +218,21 @@ def _speed_pair(
 
 def records(*, quick: bool = False) -> Iterator[dict]:
     """All stereo figures; ``quick`` times once at 320 × 240 with 64 disparities. Each case's ``seconds``
-    are followed by ``time_ratio_bm``, every method's seconds over StereoBM's in the same run."""
+    are followed by ``time_ratio_sgbm``, every method's seconds over StereoSGBM's in the same run."""
     yield from _with_time_ratios(_figures(quick))
 
 
 def _with_time_ratios(recs: Iterable[dict]) -> Iterator[dict]:
-    """The records, each case's followed by ``time_ratio_bm`` of every timed method (a case's records come
+    """The records, each case's followed by ``time_ratio_sgbm`` of every timed method (a case's records come
     together)."""
     case: list[dict] = []
     for r in chain(recs, [None]):  # lazily: `binpick bench --json` prints each case as it is measured
         if case and (r is None or r["case"] != case[0]["case"]):
             yield from case
             secs = {c["method"]: c["value"] for c in case if c["metric"] == "seconds"}
-            if (bm := secs.get("opencv_bm", 0.0)) > 0:
+            if (sgbm := secs.get("opencv_sgbm", 0.0)) > 0:
                 for method, sec in secs.items():
-                    yield record(BENCH, case[0]["case"], method, "time_ratio_bm", sec / bm)
+                    yield record(BENCH, case[0]["case"], method, "time_ratio_sgbm", sec / sgbm)
             case = []
         if r is not None:
             case.append(r)
@@ -270,23 +250,37 @@ def _figures(quick: bool) -> Iterator[dict]:
             timed = _timed_together(_calls(methods, left, right, 0, dmax), repeats)
             for mname, (d, sec) in timed.items():
                 yield record(BENCH, case, mname, "bad2_pct", bad2_pct(d, gt, mask))
+                yield record(BENCH, case, mname, "valid_pct", 100.0 * float(np.isfinite(d[mask]).mean()))
                 yield record(BENCH, case, mname, "seconds", sec)
     else:
         print(missing_note("middlebury2001"), file=sys.stderr)
     w, h, nd = (320, 240, 64) if quick else (640, 480, 128)
     left, right, truth = _speed_pair(w, h, nd)
     case = f"speed/{w}x{h}/d{nd}"
-    speed = dict(methods)
-    speed["prism_vertical1"] = _prism(False, 1)
-    speed["prism_rounds1"] = _prism(False, 0, rounds=1)
-    for mname, (d, sec) in _timed_together(_calls(speed, left, right, 0, nd), repeats).items():
-        yield record(BENCH, case, mname, "bad2_pct", bad2_pct(d, truth, np.isfinite(truth)))
+    known = np.isfinite(truth)
+    for mname, (d, sec) in _timed_together(_calls(methods, left, right, 0, nd), repeats).items():
+        yield record(BENCH, case, mname, "bad2_pct", bad2_pct(d, truth, known))
+        yield record(BENCH, case, mname, "valid_pct", 100.0 * float(np.isfinite(d[known]).mean()))
         yield record(BENCH, case, mname, "seconds", sec)
-    from binpick.bench.scenes import scenes
-
-    for k, (spec, scene) in enumerate(scenes(quick=quick, kind="pile")):
-        case = "sim/pile" if k == 0 else f"sim/pile/{spec.material}/seed{spec.seed}"
+    for projector, scene in projector_scenes(quick=quick):
+        case = "sim/pile" if projector == "random" else f"sim/pile/{projector}"
         yield from scene_records(scene, case, repeats=repeats)
+
+
+PROJECTOR_CASES = ("random", "dots", "speckle", "none")
+
+
+def projector_scenes(*, quick: bool = False) -> Iterator[tuple[str, Scene]]:
+    """The first matte bench pile (:func:`binpick.bench.scenes.bench_specs`) under each projector of
+    :data:`PROJECTOR_CASES`, rendered (and cached) when reached."""
+    from dataclasses import replace
+
+    from binpick.bench.scenes import bench_specs, load
+
+    base = next(s for s in bench_specs(quick=quick) if s.kind == "pile" and s.material == "matte")
+    for projector in PROJECTOR_CASES:
+        rig = {**base.rig, "projector": projector} if projector != "random" else base.rig
+        yield projector, load(replace(base, rig=rig))
 
 
 class Rectification:
@@ -432,8 +426,7 @@ def pile_records(
         The pair's camera models. Given, the peers run on the rectified pair (:class:`Rectification`,
         the remap included in their seconds), over the rectified disparities of the table's plate
         heights widened as PRISM's range is (-4, +8 px), and their figures are taken in the raw left
-        image, heights by triangulation; so does ``prism_rectified``, PRISM's defaults on the same
-        rectified pair without a vertical search or tables (what PRISM gives where the peers do).
+        image, heights by triangulation.
     backdrop : (H, W) array_like, optional
         The bin's disparity (:func:`binpick.prism.bin_disparity`); given, ``prism_bin`` runs PRISM's
         defaults with it as ``background``.
@@ -451,17 +444,16 @@ def pile_records(
     th = np.asarray(true_height, dtype=np.float64)
     known = np.isfinite(td)
     methods: dict[str, Callable[..., NDArray[np.float32]]] = {
-        "prism": _prism(False, vertical_range, table), "prism_filled": _prism(True, vertical_range, table),
-        "prism_rounds1": _prism(False, vertical_range, table, rounds=1), "prism_fast": _prism_fast(table),
-        "prism_fast_signs": _prism_fast(table, refine=False),
+        "prism": _prism(False, vertical_range, table),
+        "prism_sgm": _prism(False, vertical_range, table, method="semiglobal"),
         "opencv_bm": opencv_bm, "opencv_sgbm": opencv_sgbm,
     }
     if backdrop is not None:
         methods["prism_bin"] = _prism(False, vertical_range, table, background=np.asarray(backdrop))
-        methods["prism_fast_bin"] = _prism_fast(table, background=np.asarray(backdrop))
+        methods["prism_sgm_bin"] = _prism(
+            False, vertical_range, table, background=np.asarray(backdrop), method="semiglobal"
+        )
     rect = Rectification(*cameras) if cameras is not None else None
-    if rect is not None:
-        methods["prism_rectified"] = _prism(False, 0)
     calls = _calls(methods, left, right, min_disparity, max_disparity)
     if rect is not None:
         lo, hi = search_range(*rect.disparity_range(table.plate_heights))

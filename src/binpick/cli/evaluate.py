@@ -40,6 +40,30 @@ def _options(pairs: list[str]) -> dict:
     return out
 
 
+def rig_options(pairs: list[str]) -> tuple[dict, list[str]]:
+    """``rig.NAME=VALUE`` pairs as :class:`~binpick.sim.RigSettings` overrides (typed as the defaults are),
+    and the other pairs, untouched."""
+    from binpick.sim import RigSettings
+
+    defaults = RigSettings().to_dict()
+    rig: dict = {}
+    rest = []
+    for pair in pairs:
+        key, sep, text = pair.partition("=")
+        if not key.startswith("rig."):
+            rest.append(pair)
+            continue
+        name = key[4:]
+        if not sep or name not in defaults or isinstance(defaults[name], list | dict):
+            msg = f"--set {pair!r}: rig options take rig.NAME=VALUE with NAME a scalar field of binpick.sim.RigSettings"
+            raise InputError(msg)
+        kind = type(defaults[name])
+        rig[name] = text.lower() in ("1", "true", "yes") if kind is bool else kind(text)
+    if rig:
+        RigSettings.from_dict({**defaults, **rig})  # refuse bad values before any scene is rendered
+    return rig, rest
+
+
 def add_parser(sub: argparse._SubParsersAction) -> None:
     p = sub.add_parser(
         "eval",
@@ -50,7 +74,8 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
         "(a folder made with other options, rendering or binpick defaults is refused).",
         epilog="examples:\n  binpick eval --scenes 20 --objects 10 --out eval10\n"
         "  binpick eval --scenes 200 --objects 5,10,15 --strategy simple,ring2d,ring3d --out eval\n"
-        "  binpick eval --scenes 50 --scheduler tcp://10.0.0.5:8786 --out eval",
+        "  binpick eval --scenes 50 --scheduler tcp://10.0.0.5:8786 --out eval\n"
+        "  binpick eval --scenes 4 --strategy ring3d --set rig.projector=dots --out eval_dots",
         formatter_class=argparse.RawDescriptionHelpFormatter,
     )
     p.add_argument("--scenes", type=int, default=20, help="scenes per pile size (default 20)")
@@ -68,7 +93,8 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
         action="append",
         default=[],
         metavar="OPTION=VALUE",
-        help="a pipeline option for every scene, e.g. --set segment.max_targets=1 (repeatable)",
+        help="a pipeline option for every scene, e.g. --set segment.max_targets=1, or a simulator one, "
+        "e.g. --set rig.projector=dots (repeatable)",
     )
     p.add_argument("--scheduler", help="address of a running Dask scheduler (default: a LocalCluster)")
     p.add_argument("--workers", type=int, help="LocalCluster workers (default: one per core)")
@@ -96,13 +122,15 @@ def run(args: argparse.Namespace) -> int:
     if bad or not strategies:
         msg = f"unknown strategy {bad}; choose from {', '.join(STRATEGIES)}"
         raise InputError(msg)
+    rig, pipeline_options = rig_options(args.set)
     spec = EvalSpec(
         strategies=strategies,
         model=args.model,
         width=args.width,
         height=args.height,
         spp=args.spp,
-        options=_options(args.set),
+        rig=rig,
+        options=_options(pipeline_options),
     )
     bar = tqdm(desc="scenes", unit="scene", dynamic_ncols=True)
 

@@ -25,6 +25,11 @@ def add_rig_arguments(p: argparse.ArgumentParser) -> None:
     g.add_argument("--material", choices=("matte", "glossy"), default="matte", help="part material (default matte)")
     g.add_argument("--bits", type=int, choices=(8, 12, 16), default=16, help="sensor bit depth (default 16)")
     g.add_argument("--no-noise", action="store_true", help="turn the sensor noise off (quantisation stays)")
+    g.add_argument(
+        "--projector", choices=("random", "dots", "speckle", "none"), default="random",
+        help="the stereo pair's projector: random binary texture, laser dots, laser speckle, or flood light "
+        "(default random)",
+    )
 
 
 def rig_kwargs(args: argparse.Namespace) -> dict:
@@ -35,6 +40,7 @@ def rig_kwargs(args: argparse.Namespace) -> dict:
         "material": args.material,
         "bits": args.bits,
         "noise": not args.no_noise,
+        "projector": args.projector,
     }
 
 
@@ -55,7 +61,8 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
         "calibration sets (Mitsuba 3), and write a bundle with ground truth.",
         epilog="examples:\n  binpick sim --out scene0\n"
         "  binpick sim --seed 4 --objects 15 --model torus,cylinder --out mix4\n"
-        "  binpick sim --width 160 --height 120 --spp 8 --out small",
+        "  binpick sim --width 160 --height 120 --spp 8 --out small\n"
+        "  binpick sim --projector dots --out dots0",
         formatter_class=argparse.RawDescriptionHelpFormatter,
     )
     add_rig_arguments(p)

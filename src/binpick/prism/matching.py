@@ -32,6 +32,7 @@ if TYPE_CHECKING:
 __all__ = ["match"]
 
 Subpixel = Literal["parabola", "equiangular"]
+Method = Literal["semiglobal", "rounds"]
 _WARPED_AGREEMENT = 0.15  # more agreement asked of the match on the warped pair than min_agreement
 _PLANE_RADIUS = 20  # px: the window of the plane fits that fill a warp's holes
 _WARP_CHANGE = 0.1  # px: a warp that moved less on average under a pixel's patch leaves its match as it was
@@ -130,7 +131,7 @@ def match(
     min_agreement: float = 0.6,
     min_distinctiveness: float = 0.02,
     subpixel: Subpixel = "equiangular",
-    refine: int = 4,
+    refine: int | None = None,
     rounds: int | None = None,
     guide_rounds: int | None = None,
     left_right_check: bool = True,
@@ -140,6 +141,8 @@ def match(
     heights: HeightTable | None = None,
     grid_shape: tuple[int, int] = (36, 26),
     background: ArrayLike | None = None,
+    method: Method = "rounds",
+    semiglobal: SemiGlobal | None = None,
 ) -> DisparityMap:
     """Dense disparity of a stereo pair by ∇²G sign correlation, coarse guiding fine.
 
@@ -167,9 +170,11 @@ def match(
         Least margin of the peak's agreement over the best other peak.
     subpixel : {'equiangular', 'parabola'}
         Fit through the agreement at the peak and its two neighbours (see Notes).
-    refine : int
+    refine : int, optional
         Iterations of gradient refinement of the sub-pixel match on the finest ∇²G images (0: signs only);
-        a match the first two move by a pixel or more is dropped unless the refinement converged.
+        a match the first two move by a pixel or more is dropped unless the refinement converged. Default
+        4 for ``method='rounds'``, 0 for ``'semiglobal'`` (on the Middlebury pairs the refinement drops good
+        matches: tsukuba bad-2 5.4 % without it, 6.5 % with it).
     rounds : int, optional
         Most rounds of the match on the warped pair that grow matches into slanted surfaces (see Notes);
         1 matches the warped pair once. Default 5, or 2 with a ``background``.
@@ -291,6 +296,13 @@ def match(
     if not float(guide_rounds).is_integer() or guide_rounds < 0:
         msg = f"guide_rounds must be a whole number >= 0, got {guide_rounds}"
         raise InputError(msg)
+    if method not in ("semiglobal", "rounds"):
+        msg = f"method must be 'semiglobal' or 'rounds', got {method!r}"
+        raise InputError(msg)
+    refine = (4 if method == "rounds" else 0) if refine is None else refine
+    if not float(refine).is_integer() or refine < 0:
+        msg = f"refine must be a whole number >= 0, got {refine}"
+        raise InputError(msg)
     dmin, dmax = int(min_disparity), int(max_disparity)
     widths = tuple(float(x) for x in widths)
     if (reason := _texture_reason(lf, rf)) is not None:
@@ -304,6 +316,15 @@ def match(
     )
     vguide = _vertical_guide(heights, (h, w)) if heights is not None else None
     backdrop = _backdrop(background, (h, w)) if background is not None else None
+    if method == "semiglobal":
+        lv = _semiglobal(
+            lf, rf, dmin, dmax, vertical_range=int(vertical_range), refine=int(refine),
+            lr_tolerance=float(left_right_tolerance), vguide=vguide, backdrop=backdrop,
+            settings=semiglobal or SemiGlobal(),
+        )
+        return _finish(
+            lv, (h, w), left_right_check=left_right_check, speckle_size=speckle_size, fill=fill, grid_shape=grid_shape
+        )
     lv = _match_levels(lf, rf, dmin, dmax, vguide=vguide, backdrop=backdrop, **opts)
     return _finish(
         lv, (h, w), left_right_check=left_right_check, speckle_size=speckle_size, fill=fill, grid_shape=grid_shape
@@ -1028,3 +1049,150 @@ def _vertical_guide(table: HeightTable, shape: tuple[int, int]) -> _VerticalGuid
         msg = f"height table was calibrated on {tuple(table.image_shape)} images, the pair is {shape}"
         raise InputError(msg)
     return _VerticalGuide(table)
+
+
+@dataclass(frozen=True)
+class SemiGlobal:
+    """The thresholds of the semi-global matcher (``match(..., method='semiglobal')``).
+
+    Attributes
+    ----------
+    sigma : float
+        σ of the ∇²G operator whose signs make the descriptors, pixels of each scale.
+    p1, p2 : int
+        Penalties of a 1 px disparity change and of a larger one along a path, in descriptor bits (of 63).
+    tau : float
+        The change of the left image between neighbours, in grey levels of 255 over the pair's range, that
+        halves ``p2`` (depth changes where intensity does).
+    coarse_range : int
+        The coarsest scale is the first, halving from full resolution, whose disparity range is at most
+        this many pixels (or a quarter of full resolution); it searches its whole range.
+    band : int
+        Each finer scale searches the coarser answer's range over a 3 × 3 neighbourhood, doubled, widened
+        by ``band`` pixels each way...
+    candidates : int
+        ...in a band of this many disparities (centred on the pixel's own guide where that range is wider).
+    slant_break : float
+        Where the coarser answer changes by at most this much over 3 × 3 pixels the band is centred on it and
+        the right image warped by it (a smooth surface, slanted or not); elsewhere the band is whole pixels.
+    uniqueness : float
+        A winner is kept where every candidate more than 1 px from it costs at least ``1 + uniqueness``
+        times as much.
+    refine_sigma : float
+        σ of the ∇²G images of the final gradient refinement, full-resolution pixels.
+    """
+
+    sigma: float = 1.2
+    p1: int = 12
+    p2: int = 128
+    tau: float = 16.0
+    coarse_range: int = 40
+    band: int = 2
+    candidates: int = 12
+    slant_break: float = 3.0
+    uniqueness: float = 0.02
+    refine_sigma: float = 2.0
+
+
+def _semiglobal(
+    left: NDArray[np.float32],
+    right: NDArray[np.float32],
+    dmin: int,
+    dmax: int,
+    *,
+    vertical_range: int,
+    refine: int,
+    lr_tolerance: float,
+    vguide: _VerticalGuide | None,
+    backdrop: _Backdrop | None,
+    settings: SemiGlobal,
+) -> _Level | None:
+    """Coarse-guides-fine semi-global matching of ∇²G sign descriptors (see ``match``'s Notes)."""
+    from binpick.prism.aggregation import aggregate, right_winners, winners
+    from binpick.prism.cost import DESCRIPTOR_BITS, band_costs, sign_descriptors, warped_costs
+
+    s = settings
+    h, w = left.shape
+    lo_i = min(float(left.min()), float(right.min()))
+    grey = 255.0 / max(max(float(left.max()), float(right.max())) - lo_i, 1e-12)
+    factor = 1
+    while factor < 4 and (dmax - dmin) / factor > s.coarse_range and min(h, w) // (2 * factor) >= 32:
+        factor *= 2
+    guide: NDArray[np.float32] | None = None
+    lev: _Level | None = None
+    while factor >= 1:
+        lf, rf = _reduce(left, factor), _reduce(right, factor)
+        hl, wl = lf.shape
+        lo_all, hi_all = math.floor(dmin / factor), math.ceil(dmax / factor)
+        dl = sign_descriptors(laplacian_of_gaussian(lf, s.sigma) > 0)
+        if guide is None:  # the coarsest scale: the whole range, on the right image as it is
+            n = hi_all - lo_all + 1
+            base = np.full((hl, wl), lo_all, np.float32)
+            center = np.full((hl, wl), 0.5 * (dmin + dmax), np.float32)
+        else:  # a finer one: a band around the coarser answer, on the right image warped by it
+            g = _resize(guide, (hl, wl)) * 2.0  # the coarser scale's disparities, in this scale's pixels
+            n = min(s.candidates, hi_all - lo_all + 1)
+            base = _semiglobal_band(g, s.band, n, s.slant_break, lo_all, hi_all)
+            center = g * factor
+        if backdrop is not None:  # nothing lies behind the backdrop: no band starts more than 1 px behind it
+            bd, seen, _ = backdrop.at((hl, wl), factor)
+            base = np.where(seen, np.maximum(base, bd - 1.0), base)
+            base = np.clip(base, lo_all, hi_all - n + 1).astype(np.float32)
+        if vguide is not None:
+            offsets = (vguide.predict(center, factor) / factor).astype(np.float32)
+        else:
+            offsets = np.zeros((hl, wl), np.float32)
+        if guide is None:
+            lo = base.astype(np.int32)
+            cost = band_costs(dl, sign_descriptors(laplacian_of_gaussian(rf, s.sigma) > 0), lo, n,
+                              np.rint(offsets).astype(np.int32), vertical_range)
+        else:  # the vertical table's prediction is taken as it is: no search around it
+            lo = np.rint(base).astype(np.int32)
+            cost = warped_costs(dl, laplacian_of_gaussian(rf, s.sigma), base, n, offsets,
+                                0 if vguide is not None else vertical_range)
+        total = aggregate(cost, lo, (lf - lo_i) * grey, s.p1, s.p2, s.tau)
+        j, off, best, second = winners(total, np.zeros((hl, wl), np.int32))
+        d_whole = base + j
+        back = right_winners(total, base)
+        xr = np.rint(np.arange(wl, dtype=np.float32)[None, :] - d_whole).astype(np.int64)
+        inside = (xr >= 0) & (xr < wl)
+        dback = np.take_along_axis(back, np.clip(xr, 0, wl - 1), 1)
+        consistent = inside & (np.abs(dback - d_whole) <= max(1.0, lr_tolerance))
+        valid = consistent & (second >= (1.0 + s.uniqueness) * best)
+        raw = np.take_along_axis(cost, j[..., None], 2)[..., 0]
+        agreement = (1.0 - raw.astype(np.float32) / DESCRIPTOR_BITS).astype(np.float32)
+        distinct = ((second - best) / np.maximum(best, 1)).astype(np.float32)
+        d = (d_whole + off).astype(np.float32)
+        if factor > 1:
+            filled = fill_background(np.where(valid, d, np.nan).astype(np.float32), valid) if valid.any() else None
+            guide = filled if filled is not None else np.full((hl, wl), 0.5 * (lo_all + hi_all), np.float32)
+            factor //= 2
+            continue
+        lev = _Level(
+            np.where(valid, d, np.nan).astype(np.float32), np.where(valid, offsets, np.nan).astype(np.float32),
+            agreement, distinct, valid, consistent=consistent,
+        )
+        break
+    if lev is None or not lev.valid.any():
+        return None
+    if refine > 0:
+        lev = _refine(left, right, lev, sigma=s.refine_sigma, window=s.refine_sigma * 1.5, iterations=refine,
+                      vertical=vertical_range > 0 or vguide is not None, left_gradients=backdrop is not None)
+    return lev
+
+
+def _semiglobal_band(
+    guide: NDArray[np.float32], band: int, n: int, slant_break: float, lo_all: int, hi_all: int
+) -> NDArray[np.float32]:
+    """The first disparity of each pixel's ``n`` candidates. Where the guide's range over 3 × 3 is at most
+    ``slant_break`` (a smooth surface), the band is centred on the guide itself, fractional (its warp then
+    follows the surface); elsewhere (an edge) it is whole, the range widened by ``band`` and centred in the
+    ``n``, or ``n`` centred on the pixel's own guide where that range is wider."""
+    kernel = np.ones((3, 3), np.uint8)
+    g = np.ascontiguousarray(guide, dtype=np.float32)
+    gmin, gmax = cv2.erode(g, kernel), cv2.dilate(g, kernel)
+    lo = np.floor(gmin) - band
+    span = np.ceil(gmax) + band - lo + 1
+    edge = np.where(span > n, np.rint(g) - n // 2, lo - (n - span) // 2)
+    base = np.where(gmax - gmin <= slant_break, g - (n - 1) / 2.0, edge)
+    return np.clip(base, lo_all, hi_all - n + 1).astype(np.float32)

@@ -167,8 +167,9 @@ def render(
         Distant lights: unit world directions towards each light; irradiance π (so a Lambertian
         surface of albedo ρ facing the light has radiance ρ).
     projector : dict, optional
-        ``{'texture': (h, w) float array in [0, 1], 'eye', 'target' (world mm), 'fov_deg'}``; the
-        irradiance at 1 m on axis is 1.
+        ``{'texture': (h, w) float array in [0, 1], 'eye', 'target' (world mm), 'fov_deg'}`` and
+        optionally ``'filter'`` (``'nearest'``, the default, or ``'bilinear'``); the irradiance at 1 m on
+        axis is 1.
     spp, max_depth, seed : int
 
     Returns
@@ -200,7 +201,10 @@ def render(
         tex = np.ascontiguousarray(np.repeat(np.asarray(projector["texture"], dtype=np.float32)[..., None], 3, 2))
         scene["projector"] = {
             "type": "projector",
-            "irradiance": {"type": "bitmap", "bitmap": mi.Bitmap(tex), "filter_type": "nearest", "raw": True},
+            "irradiance": {
+                "type": "bitmap", "bitmap": mi.Bitmap(tex), "filter_type": projector.get("filter", "nearest"),
+                "raw": True,
+            },
             "scale": 1e6,
             "fov": float(projector["fov_deg"]),
             "to_world": mi.ScalarTransform4f().look_at(

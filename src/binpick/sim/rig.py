@@ -4,6 +4,7 @@ stereo pair under a random-texture projector. All geometry in world mm (bin floo
 from __future__ import annotations
 
 from dataclasses import asdict, dataclass, field
+from typing import Literal
 
 import numpy as np
 
@@ -65,6 +66,16 @@ class RigSettings:
         Radius of the photometric calibration sphere, mm.
     plate_heights : tuple of float
         Heights of the stereo calibration plate, mm.
+    projector : {'random', 'dots', 'speckle', 'none'}
+        The stereo pair's projector (:mod:`binpick.sim.projector`): the paper's random binary texture,
+        sparse laser dots with defocus, laser speckle, or flood light (the surfaces' own texture only).
+    projector_focus_mm, projector_aperture_mm : float
+        ``dots``: the distance from the projector at which its dots are sharp, and its lens's aperture
+        (the defocus disc is ``aperture · |1/z − 1/z_focus|`` radians).
+    dot_fill, dot_px : float
+        ``dots``: share of the image the dots cover, and a dot's width (FWHM) in image pixels.
+    speckle_grain_px : float
+        ``speckle``: the speckle grain, image pixels.
     """
 
     width: int = 640
@@ -90,6 +101,13 @@ class RigSettings:
     noise: bool = True
     calibration_sphere_radius: float = 40.0
     plate_heights: tuple[float, ...] = (0.0, 30.0, 60.0, 90.0, 120.0, 150.0)
+    # the stereo projector (binpick.sim.projector)
+    projector: Literal["random", "dots", "speckle", "none"] = "random"
+    projector_focus_mm: float = 900.0
+    projector_aperture_mm: float = 20.0
+    dot_fill: float = 0.10
+    dot_px: float = 2.5
+    speckle_grain_px: float = 2.0
     extra: dict = field(default_factory=dict)
 
     def __post_init__(self) -> None:
@@ -110,6 +128,22 @@ class RigSettings:
             raise InputError(msg)
         if self.max_depth < 2:
             msg = f"max_depth must be at least 2 (direct light), got {self.max_depth}"
+            raise InputError(msg)
+        self._check_projector()
+
+    def _check_projector(self) -> None:
+        from binpick.sim.projector import PROJECTORS
+
+        if self.projector not in PROJECTORS:
+            msg = f"projector must be one of {', '.join(PROJECTORS)}, got {self.projector!r}"
+            raise InputError(msg)
+        if not 0 < self.dot_fill < 0.5 or self.dot_px <= 0 or self.speckle_grain_px <= 0:
+            msg = (f"dot_fill must lie in (0, 0.5) and dot_px, speckle_grain_px be positive; got {self.dot_fill}, "
+                   f"{self.dot_px}, {self.speckle_grain_px}")
+            raise InputError(msg)
+        if self.projector_focus_mm <= 0 or self.projector_aperture_mm < 0:
+            msg = (f"projector_focus_mm must be positive and projector_aperture_mm not negative; got "
+                   f"{self.projector_focus_mm}, {self.projector_aperture_mm}")
             raise InputError(msg)
 
     def to_dict(self) -> dict:

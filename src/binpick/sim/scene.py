@@ -6,12 +6,14 @@ from __future__ import annotations
 import logging
 import time
 from collections.abc import Callable, Sequence
+from dataclasses import replace
 
 import numpy as np
 
 from binpick.geometry.camera import Camera
 from binpick.io.scene import Scene
 from binpick.objects import PartModel
+from binpick.sim import projector
 from binpick.sim.mitsuba_scene import PlyCache, Surface, render
 from binpick.sim.pile import Pile, make_pile
 from binpick.sim.rig import RigSettings, light_directions, photometric_camera, projector_pose, stereo_cameras
@@ -48,9 +50,46 @@ def _render_camera(cam: Camera, surfaces: Sequence[Surface], **kw) -> np.ndarray
     return cv2.remap(img, mx, my, cv2.INTER_LINEAR, borderMode=cv2.BORDER_CONSTANT, borderValue=0)
 
 
-def _texture(s: RigSettings, seed: int) -> np.ndarray:
-    w, h = s.texture_size
-    return (np.random.default_rng([seed, 7]).random((h, w)) > 0.5).astype(np.float32)
+def _projector(s: RigSettings, seed: int) -> dict:
+    """The projector of :func:`render_pile`'s stereo images: pose, bitmap and filter (``binpick.sim.projector``)."""
+    eye, target, pfov = projector_pose(s)
+    shape = projector.texture_shape(s.width, s.fov_deg, pfov, s.height / s.width)
+    tex, filt = projector.pattern(
+        s.projector, shape, random_cells=s.texture_size, fill=s.dot_fill, dot_px=s.dot_px,
+        grain_px=s.speckle_grain_px, seed=seed,
+    )
+    return {"texture": tex, "filter": filt, "eye": eye, "target": target, "fov_deg": pfov}
+
+
+def _defocus(s: RigSettings, proj: dict, points: np.ndarray) -> np.ndarray:
+    """Defocus blur (image px) of the dots falling on ``points`` (world mm, NaN where none)."""
+    axis = np.asarray(proj["target"], float) - proj["eye"]
+    dist = (np.asarray(points, np.float64) - proj["eye"]) @ (axis / np.linalg.norm(axis))
+    focal = 0.5 * s.width / np.tan(np.radians(s.fov_deg) / 2)
+    return projector.defocus_px(dist, focus_mm=s.projector_focus_mm, aperture_mm=s.projector_aperture_mm,
+                                focal_px=focal)
+
+
+def _render_projected(
+    cam: Camera, surfaces: Sequence[Surface], proj: dict, s: RigSettings, points: np.ndarray | float, **kw
+) -> np.ndarray:
+    """Render under ``proj``; a ``dots`` projector out of focus is rendered at each blur level and blended
+    by the blur at each pixel's surface point (``points``: world mm per pixel, or one distance-free plate
+    height's points broadcast)."""
+    if s.projector != "dots" or s.projector_aperture_mm == 0:
+        return _render_camera(cam, surfaces, projector=proj, **kw)
+    sigma = _defocus(s, proj, points)
+    if np.ndim(sigma) == 0 or np.nanmax(sigma) - np.nanmin(sigma) < 1e-3:
+        one = float(np.nanmean(sigma))
+        return _render_camera(cam, surfaces, projector={**proj, "texture": projector.blurred(proj["texture"], one)},
+                              **kw)
+    levels = projector.blur_levels(float(np.nanmax(sigma)))
+    weights = projector.defocus_weights(sigma, levels)
+    out = np.zeros((cam.height, cam.width), np.float32)
+    for lev, w in zip(levels, weights, strict=True):
+        tex = projector.blurred(proj["texture"], float(lev))
+        out += w * _render_camera(cam, surfaces, projector={**proj, "texture": tex}, **kw)
+    return out
 
 
 def render_pile(
@@ -192,14 +231,15 @@ def render_pile(
             }
 
         # stereo pair under the projector
-        eye, target, pfov = projector_pose(s)
-        proj = {"texture": _texture(s, seed), "eye": eye, "target": target, "fov_deg": pfov}
+        proj = _projector(s, seed)
+        eye, target, pfov = proj["eye"], proj["target"], proj["fov_deg"]
         white_s = 1.0  # the projector's irradiance is 1 at 1 m on its axis, like the lights' π / π
+        lv = world.camera_view(left)
         for name, cam in (("left", left), ("right", right)):
-            img = _render_camera(cam, surfaces, projector=proj, spp=s.spp, max_depth=s.max_depth, seed=seed * 107)
+            seen = lv["points"] if name == "left" else world.camera_view(right)["points"]
+            img = _render_projected(cam, surfaces, proj, s, seen, spp=s.spp, max_depth=s.max_depth, seed=seed * 107)
             scene.add_image(f"stereo/{name}", dig(img, white_s), f"stereo/{name}")
             tick(f"stereo/{name}")
-        lv = world.camera_view(left)
         lv.pop("_world_normals")
         for key, v in lv.items():
             truth[f"stereo/left/{key}"] = v
@@ -211,18 +251,23 @@ def render_pile(
             "texture_size": list(s.texture_size),
             "texture_seed": [int(seed), 7],
         }
+        scene.projector |= _projector_record(s, seed, proj)
 
         if calibration:
-            # stereo calibration: a flat plate at known heights, alone under the projector
+            # stereo calibration: a flat plate at known heights, alone under the projector; in flood light a
+            # plain plate shows nothing to match, so it is imaged under the random texture, as a cell would
+            # calibrate with a plate printed with one
             plate = _plate_mesh()
+            plate_proj = proj if s.projector != "none" else _projector(replace(s, projector="random"), seed)
             heights = [float(h) for h in s.plate_heights]
             for k, hgt in enumerate(heights):
                 to_w = np.eye(4)
                 to_w[2, 3] = hgt
                 ps = [Surface(plys.get(plate, smooth=False), to_w, s.albedo, False, s.roughness, False)]
                 for name, cam in (("left", left), ("right", right)):
-                    img = _render_camera(
-                        cam, ps, projector=proj, spp=max(8, s.spp // 4), max_depth=2, seed=seed * 109 + k
+                    img = _render_projected(
+                        cam, ps, plate_proj, s, np.array([0.0, 0.0, hgt]), spp=max(8, s.spp // 4), max_depth=2,
+                        seed=seed * 109 + k,
                     )
                     scene.add_image(f"calibration/stereo/{k}/{name}", dig(img, white_s), f"stereo/{name}")
                     tick(f"calibration/stereo/{k}/{name}")
@@ -247,6 +292,19 @@ def render_pile(
         "render_seconds": round(time.perf_counter() - t0, 2),
     }
     return scene
+
+
+def _projector_record(s: RigSettings, seed: int, proj: dict) -> dict:
+    """What a bundle records of the projector beyond its pose: the pattern and its parameters."""
+    rec: dict = {"pattern": s.projector, "calibration_pattern": "random" if s.projector == "none" else s.projector}
+    if s.projector == "dots":
+        rec |= {"dot_fill": s.dot_fill, "dot_px": s.dot_px, "focus_mm": s.projector_focus_mm,
+                "aperture_mm": s.projector_aperture_mm, "pattern_seed": [int(seed), 8]}
+    elif s.projector == "speckle":
+        rec |= {"grain_px": s.speckle_grain_px, "pattern_seed": [int(seed), 9]}
+    if s.projector in ("dots", "speckle"):
+        rec["bitmap_size"] = [int(proj["texture"].shape[1]), int(proj["texture"].shape[0])]
+    return rec
 
 
 def _indirect(full: np.ndarray, direct: np.ndarray) -> np.ndarray:
