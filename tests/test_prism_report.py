@@ -51,12 +51,11 @@ def test_pile_records_on_a_synthetic_plate() -> None:
     rig = plate_rig(width=160, height=120, seed=2, distortion=0.0, roll_deg=0.0)
     recs = list(pile_records(*plate_case(rig), min_disparity=-40, max_disparity=40, vertical_range=4))
     got = {(r["method"], r["metric"]): r["value"] for r in recs}
-    assert {m for m, _ in got} == {
-        "prism", "prism_filled", "prism_rounds1", "prism_fast", "prism_fast_signs", "opencv_bm", "opencv_sgbm"
-    }
+    assert {m for m, _ in got} == {"prism", "prism_sgm", "opencv_bm", "opencv_sgbm"}
     assert all(r["bench"] == "stereo" and r["case"] == "sim/pile" for r in recs)
     assert got[("prism", "height_median_mm")] < 1.0
-    assert got[("prism_filled", "bad2_pct")] < 15.0
+    assert got[("prism_sgm", "height_median_mm")] < 1.5
+    assert {metric for _, metric in got} == {"bad2_pct", "valid_pct", "seconds", "height_median_mm", "height_p95_mm"}
 
 
 def test_bench_records_quick() -> None:
@@ -67,32 +66,32 @@ def test_bench_records_quick() -> None:
     assert "speed/320x240/d64" in cases
     assert ("middlebury/tsukuba" in cases) == MIDDLEBURY.is_dir()
     methods = {r["method"] for r in recs if r["case"] == "speed/320x240/d64"}
-    assert {"prism", "opencv_bm", "opencv_sgbm"} <= methods
+    assert {"prism", "prism_sgm", "opencv_bm", "opencv_sgbm"} <= methods
     speed = {(r["method"], r["metric"]): r["value"] for r in recs if r["case"] == "speed/320x240/d64"}
     assert speed[("prism", "bad2_pct")] < speed[("opencv_bm", "bad2_pct")]
-    assert speed[("prism_fast", "bad2_pct")] < speed[("opencv_bm", "bad2_pct")]
-    # every timed case carries its methods' time over StereoBM's in the same run
+    assert speed[("prism_sgm", "bad2_pct")] < speed[("opencv_bm", "bad2_pct")]
+    assert {"sim/pile", "sim/pile/dots", "sim/pile/speckle", "sim/pile/none"} <= cases
+    # every timed case carries its methods' time over StereoSGBM's in the same run
     for case in cases:
         got = {(r["method"], r["metric"]): r["value"] for r in recs if r["case"] == case}
-        assert got[("opencv_bm", "time_ratio_bm")] == 1.0
-        ratio = got[("prism", "seconds")] / got[("opencv_bm", "seconds")]
-        assert got[("prism", "time_ratio_bm")] == pytest.approx(ratio)
+        assert got[("opencv_sgbm", "time_ratio_sgbm")] == 1.0
+        ratio = got[("prism", "seconds")] / got[("opencv_sgbm", "seconds")]
+        assert got[("prism", "time_ratio_sgbm")] == pytest.approx(ratio)
     assert all(np.isfinite(r["value"]) for r in recs)
 
 
-def test_given_the_cameras_prism_also_runs_on_the_peers_rectified_pair() -> None:
-    # a rolled, distorted pair: the peers and prism_rectified see it rectified, prism raw with its tables
+def test_given_the_cameras_the_peers_run_on_the_rectified_pair() -> None:
+    # a rolled, distorted pair: the peers see it rectified, prism raw with its tables
     rig = plate_rig(width=160, height=120, seed=3)
     case = plate_case(rig)
     lo, hi = case[-1].search_range
     recs = list(pile_records(*case, min_disparity=lo, max_disparity=hi, vertical_range=1,
                              cameras=(rig.left, rig.right)))
     got = {(r["method"], r["metric"]): r["value"] for r in recs}
-    assert "prism_rectified" in {m for m, _ in got}
-    # mapped back into the raw left image as the peers' maps are: the plate's disparity, and its height as
-    # near as the peers' through the same triangulation (0.2 % bad-2 and 1.0 mm here; StereoBM 28 % and 1.6 mm)
-    assert got[("prism_rectified", "bad2_pct")] < min(5.0, got[("opencv_bm", "bad2_pct")])
-    assert got[("prism_rectified", "height_median_mm")] < min(1.5, got[("opencv_bm", "height_median_mm")])
+    # mapped back into the raw left image: the plate's disparity within 2 px nearly everywhere for SGBM,
+    # which it could not find on the raw, rolled pair
+    assert got[("opencv_sgbm", "bad2_pct")] < 10.0
+    assert got[("prism", "bad2_pct")] < 5.0 and got[("prism", "height_median_mm")] < 1.0
 
 
 def test_time_ratios_follow_each_case_as_it_is_measured() -> None:
@@ -100,7 +99,7 @@ def test_time_ratios_follow_each_case_as_it_is_measured() -> None:
     from binpick.bench.stereo import _with_time_ratios
 
     def measured():
-        yield record("stereo", "a", "opencv_bm", "seconds", 0.01)
+        yield record("stereo", "a", "opencv_sgbm", "seconds", 0.01)
         yield record("stereo", "a", "prism", "seconds", 0.2)
         yield record("stereo", "b", "prism", "bad2_pct", 1.0)
         raise RuntimeError("case b is still being measured")
@@ -108,7 +107,7 @@ def test_time_ratios_follow_each_case_as_it_is_measured() -> None:
     out = _with_time_ratios(measured())
     first = [next(out) for _ in range(4)]  # case a and its ratios, before case b is done
     ratios = [(r["method"], r["metric"]) for r in first[2:]]
-    assert ratios == [("opencv_bm", "time_ratio_bm"), ("prism", "time_ratio_bm")]
+    assert ratios == [("opencv_sgbm", "time_ratio_sgbm"), ("prism", "time_ratio_sgbm")]
     assert first[3]["value"] == pytest.approx(20.0)
     with pytest.raises(RuntimeError, match="still being measured"):
         next(out)

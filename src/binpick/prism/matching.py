@@ -172,9 +172,9 @@ def match(
         Fit through the agreement at the peak and its two neighbours (see Notes).
     refine : int, optional
         Iterations of gradient refinement of the sub-pixel match on the finest ∇²G images (0: signs only);
-        a match the first two move by a pixel or more is dropped unless the refinement converged. Default
-        4 for ``method='rounds'``, 0 for ``'semiglobal'`` (on the Middlebury pairs the refinement drops good
-        matches: tsukuba bad-2 5.4 % without it, 6.5 % with it).
+        a match the first two move by a pixel or more is dropped unless the refinement converged (with
+        ``method='semiglobal'`` it keeps its semi-global match instead, and takes the refined one only
+        within half a pixel of it). Default 4.
     rounds : int, optional
         Most rounds of the match on the warped pair that grow matches into slanted surfaces (see Notes);
         1 matches the warped pair once. Default 5, or 2 with a ``background``.
@@ -299,7 +299,7 @@ def match(
     if method not in ("semiglobal", "rounds"):
         msg = f"method must be 'semiglobal' or 'rounds', got {method!r}"
         raise InputError(msg)
-    refine = (4 if method == "rounds" else 0) if refine is None else refine
+    refine = 4 if refine is None else refine
     if not float(refine).is_integer() or refine < 0:
         msg = f"refine must be a whole number >= 0, got {refine}"
         raise InputError(msg)
@@ -1175,9 +1175,15 @@ def _semiglobal(
         break
     if lev is None or not lev.valid.any():
         return None
-    if refine > 0:
-        lev = _refine(left, right, lev, sigma=s.refine_sigma, window=s.refine_sigma * 1.5, iterations=refine,
-                      vertical=vertical_range > 0 or vguide is not None, left_gradients=backdrop is not None)
+    if refine > 0:  # polished where the refinement stays near the match; the match kept where it does not
+        polished = _refine(left, right, lev, sigma=s.refine_sigma, window=s.refine_sigma * 1.5,
+                           iterations=refine, vertical=vertical_range > 0 or vguide is not None,
+                           left_gradients=backdrop is not None)
+        near = polished.valid & (np.abs(polished.disparity - lev.disparity) < 0.5)
+        lev = replace(
+            lev, disparity=np.where(near, polished.disparity, lev.disparity).astype(np.float32),
+            vertical=np.where(near, polished.vertical, lev.vertical).astype(np.float32),
+        )
     return lev
 
 

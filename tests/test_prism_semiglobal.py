@@ -1,0 +1,209 @@
+"""The semi-global PRISM matcher (``binpick.prism.match(..., method='semiglobal')``): its kernels against
+their numpy twins, and the matcher on synthetic laser-dot pairs, swapped, textureless and bad input."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+from scipy import ndimage
+
+import binpick as bp
+from binpick.errors import InputError
+from binpick.prism import aggregation, cost
+from binpick.prism.matching import SemiGlobal
+from binpick.sim.projector import dots_pattern
+
+SHAPE = (120, 160)
+
+
+def laser_dot_pair(seed: int = 0, shape: tuple[int, int] = SHAPE, noise: float = 0.01):
+    """A pair under sparse laser dots (about 10 % of the image, 2.5 px wide, brightness jitter) on a
+    surface of smooth disparity 5 .. 11 px, and the true left disparity.
+
+    Left ``(u, v)`` shows pattern point ``(u, v)``; right pixel ``x`` shows the point ``u`` with
+    ``u - d(u, v) = x`` (fixed-point iteration), so the right image is the surface seen from the right.
+    """
+    h, w = shape
+    pattern = dots_pattern((2 * h, 2 * w + 64), fill=0.10, dot_px=2.5, seed=seed)  # 2 texels a pixel
+    v, u = np.mgrid[0:h, 0:w].astype(np.float64)
+    d = 8.0 + 2.0 * np.sin(2 * np.pi * u / w) * np.cos(np.pi * v / h) + 1.0 * (v / h)
+    at = lambda f, uu: ndimage.map_coordinates(f, [v, uu], order=1, mode="nearest")  # noqa: E731
+    src = u.copy()
+    for _ in range(30):  # u with u - d(u) = x, for every right pixel x
+        src = u + at(d, src)
+    sample = lambda uu: ndimage.map_coordinates(pattern, [2 * v, 2 * uu], order=3, mode="nearest")  # noqa: E731
+    rng = np.random.default_rng(seed + 1)
+    left = sample(u) + noise * rng.standard_normal(shape)
+    right = sample(src) + noise * rng.standard_normal(shape)
+    return left.astype(np.float32), right.astype(np.float32), d
+
+
+def _sgm(left, right, lo=0, hi=16, **kw):
+    return bp.prism.match(left, right, min_disparity=lo, max_disparity=hi, vertical_range=0, method="semiglobal",
+                          **kw)
+
+
+# --- kernels and their numpy twins ------------------------------------------------------------------
+
+
+@pytest.fixture(scope="module")
+def volume():
+    rng = np.random.default_rng(5)
+    h, w, n = 17, 29, 6
+    dl = cost.sign_descriptors_numpy(rng.random((h, w)) > 0.5)
+    dr = cost.sign_descriptors_numpy(rng.random((h, w)) > 0.5)
+    lo = rng.integers(-3, 5, (h, w)).astype(np.int32)
+    return rng, dl, dr, lo, n
+
+
+def test_descriptors_agree_and_hold_each_window():
+    rng = np.random.default_rng(0)
+    s = rng.random((13, 21)) > 0.5
+    got = cost.sign_descriptors_numba(s)
+    assert np.array_equal(got, cost.sign_descriptors_numpy(s))
+    # each window's centre, row 3 and column 4 from its corner, is bit 3 * 9 + 4
+    assert np.array_equal((got >> np.uint64(3 * 9 + 4)) & np.uint64(1), s.astype(np.uint64))
+
+
+def test_band_costs_and_offsets_agree(volume):
+    rng, dl, dr, lo, n = volume
+    off = rng.integers(-1, 2, lo.shape).astype(np.int32)
+    c = cost.band_costs_numba(dl, dr, lo, n, off, 1)
+    assert np.array_equal(c, cost.band_costs_numpy(dl, dr, lo, n, off, 1))
+    assert c.max() <= cost.FAR and (c < cost.FAR).any()
+    disp = (lo + rng.integers(0, n, lo.shape)).astype(np.int32)
+    assert np.array_equal(cost.best_offsets_numba(dl, dr, disp, off, 1), cost.best_offsets_numpy(dl, dr, disp, off, 1))
+
+
+def test_warped_costs_agree_and_a_whole_warp_is_the_shift(volume):
+    rng, dl, _dr, lo, n = volume
+    log = rng.standard_normal(lo.shape).astype(np.float32)
+    base = (lo + rng.random(lo.shape)).astype(np.float32)
+    off = (rng.random(lo.shape) - 0.5).astype(np.float32)
+    got = cost.warped_costs_numba(dl, log, base, n, off, 1)
+    assert np.array_equal(got, cost.warped_costs_numpy(dl, log, base, n, off, 1))
+    # warped by a constant whole shift, the warped costs are the banded costs of the shifted signs
+    k = np.full(lo.shape, 2, np.int32)
+    shifted = cost.warped_costs_numba(dl, log, k.astype(np.float32), n, np.zeros_like(off), 0)
+    banded = cost.band_costs_numba(dl, cost.sign_descriptors_numba(log > 0), k, n, np.zeros_like(k), 0)
+    inner = np.s_[4:-4, 4 + 2 + n : -4]  # away from the borders the two replicate differently
+    assert np.array_equal(shifted[inner], banded[inner])
+
+
+def test_aggregation_and_winners_agree(volume):
+    rng, dl, dr, lo, n = volume
+    c = cost.band_costs_numpy(dl, dr, lo, n, np.zeros_like(lo), 0)
+    image = (255 * rng.random(lo.shape)).astype(np.float32)
+    total = aggregation.aggregate_numba(c, lo, image, 7, 60, 8.0)
+    assert np.array_equal(total, aggregation.aggregate_numpy(c, lo, image, 7, 60, 8.0))
+    for a, b in zip(aggregation.winners_numba(total, lo), aggregation.winners_numpy(total, lo), strict=True):
+        np.testing.assert_array_equal(a, b)
+    base = (lo + rng.random(lo.shape)).astype(np.float32)
+    np.testing.assert_array_equal(aggregation.right_winners_numba(total, base),
+                                  aggregation.right_winners_numpy(total, base))
+
+
+def test_aggregation_of_one_line_is_the_recurrence():
+    # one row, two candidates of the same band: by hand, the path left to right
+    c = np.array([[[0, 9], [9, 0], [9, 0]]], np.uint8)
+    lo = np.zeros((1, 3), np.int32)
+    flat = np.zeros((1, 3), np.float32)
+    got = aggregation.aggregate_numpy(c, lo, flat, 2, 5, 8.0)
+    # L→: [0, 9], then [9 + min(0, 9 + 2, 0 + 5) - 0, 0 + min(9, 0 + 2, 5) - 0] = [9, 2],
+    #     then [9 + min(9, 2 + 2, 2 + 5) - 2, 0 + min(2, 9 + 2, 7) - 2] = [11, 0]
+    # L←: [9, 0], then [9 + min(9, 0 + 2, 5) - 0, 0 + 0 - 0] = [11, 0], then [0 + min(11, 2, 5), 9 + 0] = [2, 9]
+    # the six vertical and diagonal paths of a single row see each pixel alone: 6 × C
+    expected = np.array([[0, 9], [9, 2], [11, 0]]) + np.array([[2, 9], [11, 0], [9, 0]]) + 6 * c[0]
+    np.testing.assert_array_equal(got[0], expected)
+
+
+# --- the matcher -------------------------------------------------------------------------------------
+
+
+@pytest.fixture(scope="module")
+def dots():
+    return laser_dot_pair(0)
+
+
+def _textured(image: np.ndarray) -> np.ndarray:
+    """Pixels with a dot within their 7 × 9 window (the descriptor's): texture to match."""
+    return ndimage.maximum_filter(image, size=(7, 9)) > 0.25
+
+
+@pytest.mark.parametrize("method", ["semiglobal", "rounds"])
+def test_a_laser_dot_pair_is_recovered_within_half_a_pixel(dots, method):
+    left, right, d = dots
+    dm = bp.prism.match(left, right, min_disparity=0, max_disparity=16, vertical_range=0, method=method)
+    inner = np.zeros(left.shape, bool)
+    inner[8:-8, 20:-8] = True  # the left margin shows points the right image does not
+    textured = _textured(left) & inner
+    assert textured.mean() > 0.5
+    ok = dm.valid & (np.abs(dm.disparity - d) <= 0.5)
+    assert ok[textured].mean() >= 0.95, f"{100 * ok[textured].mean():.1f} % within 0.5 px ({method})"
+
+
+def test_swapping_the_pair_negates_disparity_semiglobal(dots):
+    left, right, _d = dots
+    fwd = _sgm(left, right)
+    back = _sgm(right, left, -16, 0)
+    v, u = np.nonzero(fwd.valid)
+    x = np.rint(u - fwd.disparity[v, u]).astype(int)
+    ok = (x >= 0) & (x < left.shape[1])
+    v, u, x = v[ok], u[ok], x[ok]
+    seen = back.valid[v, x]
+    assert seen.mean() > 0.9
+    err = np.abs(back.disparity[v, x][seen] + fwd.disparity[v, u][seen])
+    assert np.median(err) < 0.25 and (err < 1).mean() > 0.95
+    assert np.nanmedian(back.disparity) < 0 < np.nanmedian(fwd.disparity)
+
+
+@pytest.mark.parametrize("value", [0, 200])
+def test_a_textureless_pair_gives_all_invalid_with_a_reason_semiglobal(value):
+    flat = np.full(SHAPE, value, np.uint8)
+    dm = _sgm(flat, flat)
+    assert not dm.valid.any() and np.isnan(dm.disparity).all() and "textureless" in dm.reason
+
+
+@pytest.mark.parametrize(
+    ("change", "words"),
+    [
+        (lambda left, right: (left, right[:, :-1]), "differ in size"),
+        (lambda left, right: (np.where(np.arange(left.size).reshape(left.shape) == 7, np.nan, left), right),
+         "non-finite"),
+        (lambda left, right: (left.astype(np.complex64), right), "dtype|complex|real"),
+        (lambda left, right: (np.stack([left] * 3, -1), np.stack([right] * 3, -1)), "colour"),
+        (lambda left, right: (left[:10, :10], right[:10, :10]), "too small"),
+    ],
+)
+def test_bad_images_give_a_specific_error(dots, change, words):
+    left, right, _ = dots
+    a, b = change(left, right)
+    with pytest.raises(InputError, match=words):
+        _sgm(a, b, 0, 4)
+
+
+@pytest.mark.parametrize(
+    ("kwargs", "words"),
+    [
+        ({"min_disparity": 5, "max_disparity": 5}, "empty disparity range"),
+        ({"min_disparity": 0, "max_disparity": 400}, "as wide as the image"),
+        ({"method": "census"}, "method must be"),
+        ({"refine": -1}, "refine"),
+    ],
+)
+def test_bad_options_give_a_specific_error(dots, kwargs, words):
+    left, right, _ = dots
+    opts = {"min_disparity": 0, "max_disparity": 16, "method": "semiglobal", **kwargs}
+    with pytest.raises(InputError, match=words):
+        bp.prism.match(left, right, **opts)
+
+
+def test_thresholds_are_one_frozen_dataclass(dots):
+    import dataclasses
+
+    s = SemiGlobal()
+    with pytest.raises(dataclasses.FrozenInstanceError):
+        s.p1 = 3  # type: ignore[misc]
+    left, right, _d = dots
+    smooth = _sgm(left, right, semiglobal=dataclasses.replace(s, p2=400))
+    assert smooth.valid.mean() > 0.5  # a stiffer prior still matches
