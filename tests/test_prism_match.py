@@ -275,7 +275,7 @@ def test_pixels_on_the_background_are_settled_and_a_part_in_front_of_it_keeps_it
         assert within["part in front"][wall].mean() >= 0.99, seed
 
 
-def test_the_floor_spread_beside_a_bright_part_falls_back_to_the_backdrop(monkeypatch) -> None:
+def test_the_floor_spread_beside_a_bright_part_falls_back_to_the_backdrop() -> None:
     # Matched without a background, the floor above and below a bright box takes the box's disparity
     # (its contour gives the patches their signs). Measured before writing the test, seeds 0-3: with the
     # centred window only, 62-75 % of those pixels fall back to the floor's disparity (of the box's pixels
@@ -285,13 +285,11 @@ def test_the_floor_spread_beside_a_bright_part_falls_back_to_the_backdrop(monkey
     from binpick.prism._settle import fall_back_to_backdrop
     from binpick.prism.fields import warp_right
 
-    monkeypatch.setattr("binpick.prism.matching._BRING_FORWARD", False)
-
     rows = np.zeros((120, 160), bool)
     rows[30:40] = rows[80:90] = True  # beside the box, and seen by both cameras
     for seed in (0, 1, 2, 3):
         left, right, d = bright_box_pair(seed)
-        dm = bp.prism.match(left, right, min_disparity=0, max_disparity=32, vertical_range=0)
+        dm = bp.prism.match(left, right, min_disparity=0, max_disparity=32, vertical_range=0, bring_forward=False)
         floor = np.full(d.shape, 6.0, np.float32)
         back = {
             shift: fall_back_to_backdrop(
@@ -361,21 +359,21 @@ def test_a_strip_in_front_narrower_than_the_coarse_patches_is_found_by_the_hole_
             assert wrong[~strip].mean() < 0.04, seed
 
 
-def test_a_strip_s_edges_matched_behind_are_brought_forward(monkeypatch) -> None:
+def test_a_strip_s_edges_matched_behind_are_brought_forward() -> None:
     # The strip of the test above: the pixels along its edges whose patches hold more floor than strip are
     # matched to the floor. Measured before writing the test (seeds 0-3, with and without the floor as the
     # background): without the bring-forward 58-62 % of the strip within 1 px and 22-31 % matched behind
     # it (means 60.2 and 26.6 %), with it 62-74 and 15-20 % (means 69.3 and 18.0 %); the floor's wrong
     # matches 1.1-2.4 % before, 1.0-2.2 % after.
     def shares(forward: bool) -> tuple[float, float, float]:
-        monkeypatch.setattr("binpick.prism.matching._BRING_FORWARD", forward)
         ok, behind, wrong = [], [], []
         for seed in (0, 1, 2, 3):
             left, right, d = bright_box_pair(seed, gain=1.0, top=24, box=(50, 70, 30, 140))
             strip = d > 10
             for background in (None, np.full(d.shape, 6.0)):
                 dm = bp.prism.match(
-                    left, right, min_disparity=0, max_disparity=48, vertical_range=0, background=background
+                    left, right, min_disparity=0, max_disparity=48, vertical_range=0, background=background,
+                    bring_forward=forward,
                 )
                 ok.append((dm.valid & (np.abs(dm.disparity - d) <= 1))[strip].mean())
                 behind.append((dm.valid & (dm.disparity < d - 1))[strip].mean())

@@ -59,12 +59,13 @@ def test_pile_records_on_a_synthetic_plate() -> None:
 
 
 def test_bench_records_quick() -> None:
-    from binpick.bench.stereo import MIDDLEBURY, records
+    from binpick.bench.data import find_data
+    from binpick.bench.stereo import records
 
     recs = list(records(quick=True))
     cases = {r["case"] for r in recs}
     assert "speed/320x240/d64" in cases
-    assert ("middlebury/tsukuba" in cases) == MIDDLEBURY.is_dir()
+    assert ("middlebury/tsukuba" in cases) == (find_data("middlebury2001", needs=("tsukuba", "venus")) is not None)
     methods = {r["method"] for r in recs if r["case"] == "speed/320x240/d64"}
     assert {"prism", "prism_sgm", "opencv_bm", "opencv_sgbm"} <= methods
     speed = {(r["method"], r["metric"]): r["value"] for r in recs if r["case"] == "speed/320x240/d64"}

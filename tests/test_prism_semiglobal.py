@@ -207,3 +207,26 @@ def test_thresholds_are_one_frozen_dataclass(dots):
     left, right, _d = dots
     smooth = _sgm(left, right, semiglobal=dataclasses.replace(s, p2=400))
     assert smooth.valid.mean() > 0.5  # a stiffer prior still matches
+
+
+def _middlebury_root():
+    from binpick.bench.data import find_data
+
+    return find_data("middlebury2001", needs=("tsukuba", "venus"))
+
+
+@pytest.mark.skipif(_middlebury_root() is None, reason="Middlebury 2001 data not found (BINPICK_DATA)")
+@pytest.mark.parametrize(("name", "dmax", "most"), [("tsukuba", 16, 6.0), ("venus", 20, 4.5)])
+def test_real_pairs_bad2(name, dmax, most):
+    # measured 5.2 and 3.6 % (StereoSGBM in binpick bench stereo: 4.0 and 5.9 %)
+    import imageio.v3 as iio
+
+    d = _middlebury_root() / name
+    grey = lambda a: a if a.ndim == 2 else a[..., :3].mean(2)  # noqa: E731
+    left, right = grey(iio.imread(d / "imL.png")), grey(iio.imread(d / "imR.png"))
+    scale = float((d / "info.txt").read_text().split()[0])
+    gt = grey(iio.imread(d / "groundtruth.png")).astype(np.float64) / scale
+    mask = (grey(iio.imread(d / "nonocc.png")) == 255) & (gt > 0)
+    dm = _sgm(left, right, 0, dmax)
+    bad = ~(np.abs(np.where(dm.valid, dm.disparity, np.nan) - gt) <= 2.0)
+    assert 100 * bad[mask].mean() < most

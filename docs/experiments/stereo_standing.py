@@ -9,8 +9,8 @@ tall in the left image. The coarse scales' patches (64 and 32 px) see the lying 
 it, so the finest scale's bands never reach its disparity; in the evaluation the hand met it (seed 176's
 palm, seed 79's finger, before the pick there succeeded by another grasp). ``binpick.prism.match``
 searches the pixels left without a consistent match over the whole range at the finest scale
-(``matching._HOLE_SEARCH``, switched off here for one row), then brings forward the matches behind a
-neighbour's near a step where a small window of the intensities says so (``matching._BRING_FORWARD``,
+(``hole_search=``, switched off here for one row), then brings forward the matches behind a
+neighbour's near a step where a small window of the intensities says so (``bring_forward=``,
 switched off for another: patches straddling the top's edges match what lies behind). For each pile it
 prints, over the standing ring's pixels that both cameras see, the share within 2 px of the true
 disparity, without an estimate, and more than 2 px behind the truth (matched to what lies behind it), and
@@ -21,7 +21,6 @@ from __future__ import annotations
 
 import numpy as np
 
-import binpick.prism.matching as matching
 from binpick.bench.stereo import bad2_pct, true_disparity
 from binpick.eval.scenario import EvalSpec
 from binpick.pipeline import calibrate_stereo
@@ -41,9 +40,8 @@ def main() -> None:
         bin_d = bin_disparity(sc.cameras["stereo/left"], sc.cameras["stereo/right"], sc.meta["bin"])
         lo, hi = table.search_range
         for searched, forward in ((False, False), (True, False), (True, True)):
-            matching._HOLE_SEARCH, matching._BRING_FORWARD = searched, forward
             dm = match(sc.images["stereo/left"], sc.images["stereo/right"], min_disparity=lo, max_disparity=hi,
-                       heights=table, background=bin_d)
+                       heights=table, background=bin_d, hole_search=searched, bring_forward=forward)
             d = np.where(dm.valid, dm.disparity, np.nan)
             err = d[ring] - td[ring]
             print(
@@ -53,7 +51,6 @@ def main() -> None:
                 f"{np.mean(np.isnan(err)) * 100:5.1f} % unknown, {np.mean(err < -2) * 100:5.1f} % behind; "
                 f"the pile's bad-2 {bad2_pct(d, td, np.isfinite(td)):.2f} %"
             )
-    matching._HOLE_SEARCH = matching._BRING_FORWARD = True
 
 
 if __name__ == "__main__":

@@ -23,7 +23,7 @@ __all__ = [
 ]
 
 PhotometricMode = Literal["brightness", "albedo_free"]
-StereoMatcher = Literal["full", "fast"]
+StereoMatcher = Literal["full", "semiglobal", "fast"]
 GraspStrategy = Literal["auto", "simple", "ring2d", "ring3d", "antipodal"]
 
 
@@ -105,9 +105,11 @@ class StereoConfig:
     matcher: StereoMatcher = field(
         default="full",
         metadata=doc(
-            "'full': binpick.prism.match (rounds, hole search, fall-back, bring-forward); 'fast': "
+            "'full': binpick.prism.match (rounds, hole search, fall-back, bring-forward); 'semiglobal': "
+            "binpick.prism.match(method='semiglobal'), ∇²G sign costs aggregated semi-globally, coarse guiding "
+            "fine (ahead on real pairs, behind 'full' on the simulator's piles); 'fast': "
             "binpick.prism.match_fast, the paper's core alone, faster and less accurate ('binpick bench stereo' "
-            "measures both; rounds and guide_rounds do not apply to it)."
+            "measures them; rounds and guide_rounds apply to 'full' alone)."
         ),
     )
     bin_backdrop: bool = field(

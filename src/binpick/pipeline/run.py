@@ -216,6 +216,7 @@ def run(
                 rounds=cfg.stereo.rounds,
                 guide_rounds=cfg.stereo.guide_rounds,
                 background=backdrop,
+                method="semiglobal" if cfg.stereo.matcher == "semiglobal" else "rounds",
             )
         t1 = time.perf_counter()
         elev = tables.heights.elevation(disp, grid_step=cfg.stereo.grid_step, camera=left)

@@ -76,9 +76,6 @@ _ZNCC_LEAST = 0.9
 # matches 2 px in front tested: bad-2 1.87 -> 1.46 / 1.17 / 1.23 % with 1 / 2 / 3 px (floor 3.32 -> 1.77 %
 # at 2, parts 1.25 -> 1.51 %); eight held-out piles 1.83 -> 1.13 % at 2. Windows of 3 or 7 px did worse.
 _ZNCC_SHIFT = 2
-# The holes left after the rounds are searched over the whole range at the finest scale (see Notes): a
-# module switch for the experiments that measure what it gives.
-_HOLE_SEARCH = True
 # A match more than _FORWARD_JUMP px behind the most forward one within _FORWARD_REACH px (half the patch: as far as a
 # patch straddling an edge reaches) is tried at that disparity and _FORWARD_OFFSETS around it, and brought forward
 # where the intensities' shifted windows correlate better there by more than _FORWARD_MARGIN (see Notes); only pixels
@@ -92,7 +89,6 @@ _HOLE_SEARCH = True
 # and only matches off the bin as the forward ones (its rim's own step left out), 0.897 % (0.448). Both were tried to
 # thin out the tested pixels (a quarter of the image, their bounding box all of it) so that the warps and scores
 # could be cropped to them.
-_BRING_FORWARD = True
 _FORWARD_REACH = 8
 _FORWARD_JUMP = 2.0
 _FORWARD_STEP = 5
@@ -143,6 +139,8 @@ def match(
     background: ArrayLike | None = None,
     method: Method = "rounds",
     semiglobal: SemiGlobal | None = None,
+    hole_search: bool = True,
+    bring_forward: bool = True,
 ) -> DisparityMap:
     """Dense disparity of a stereo pair by ∇²G sign correlation, coarse guiding fine.
 
@@ -210,6 +208,22 @@ def match(
         pixel; the refinement then takes the left image's gradients (``_refine``). On the five bench piles
         the mean bad-2 falls from 4.88 to 0.96 % in two thirds of the time
         (``docs/experiments/stereo_settle.py``; ``binpick bench stereo``, ``prism_bin``).
+
+    method : {'rounds', 'semiglobal'}
+        ``'rounds'``: the patches' sign correlation, grown into slanted surfaces by rounds of warped matches
+        (see Notes). ``'semiglobal'``: the ∇²G signs of each pixel's 7 × 9 window as a census-like binary
+        descriptor, the Hamming cost aggregated along eight paths (Hirschmüller 2008) inside the band the
+        coarser scale guides each finer one to, the finer scales matched on the right ∇²G warped by the
+        coarser answer (Rothermel et al. 2012's hierarchical form); ``widths``, ``patch``, ``band``,
+        ``min_agreement``, ``min_distinctiveness``, ``subpixel``, ``rounds``, ``guide_rounds``,
+        ``hole_search`` and ``bring_forward`` do not apply to it. On Middlebury tsukuba and venus its bad-2 is
+        5.2 and 3.6 % (``pytest tests/test_prism_semiglobal.py -k real_pairs`` checks below 6 and 4.5 %).
+    semiglobal : SemiGlobal, optional
+        The semi-global matcher's thresholds (default ``SemiGlobal()``).
+    hole_search : bool
+        ``'rounds'``: search the pixels still without a match over the whole range at the finest scale.
+    bring_forward : bool
+        ``'rounds'``: bring forward the matches behind a neighbour's near a step where the intensities say so.
 
     Returns
     -------
@@ -312,7 +326,7 @@ def match(
         widths=widths, factors=factors, patch=patch, band=band, vertical_range=int(vertical_range),
         min_agreement=min_agreement, min_distinctiveness=min_distinctiveness, subpixel=subpixel,
         refine=int(refine), rounds=int(rounds), guide_rounds=int(guide_rounds),
-        lr_tolerance=float(left_right_tolerance),
+        lr_tolerance=float(left_right_tolerance), hole_search=bool(hole_search), bring_forward=bool(bring_forward),
     )
     vguide = _vertical_guide(heights, (h, w)) if heights is not None else None
     backdrop = _backdrop(background, (h, w)) if background is not None else None
@@ -476,6 +490,8 @@ def _match_levels(
     lr_tolerance: float,
     vguide: _VerticalGuide | None,
     backdrop: _Backdrop | None = None,
+    hole_search: bool = True,
+    bring_forward: bool = True,
 ) -> _Level | None:
     """Coarse-guides-fine over all scales; the finest level's result, in full-resolution pixels."""
     guide_d: NDArray[np.float32] | None = None
@@ -573,13 +589,13 @@ def _match_levels(
         result = _with_settled(result, settled)
         assert level_backdrop is not None
         result = _fallen_back(left, right, result, settled, level_backdrop)
-    if _HOLE_SEARCH and len(widths) > 1:
+    if hole_search and len(widths) > 1:
         result = _searched_holes(
             result, dl, dr, (lo_all, hi_all), vguide, 0.5 * (dmin + dmax), 0 if vguide is not None else ev,
             backdrop=level_backdrop, min_agreement=min_agreement,
             min_distinctiveness=min_distinctiveness, kind=kind, tolerance=lr_tolerance,
         )
-    if _BRING_FORWARD:
+    if bring_forward:
         result = _brought_forward(left, right, result, vguide)
     if refine > 0:
         result = _refine(
