@@ -1,12 +1,13 @@
 """PRISM binocular stereo (Nishihara 1984; Ikeuchi et al. 1986, sec. 2.2).
 
-``match`` finds the disparity of a stereo pair by binary correlation of ∇²G signs at three scales, the
-coarse guiding the fine (``match_fast``: the same core in a few passes of one kernel per scale, a little
-under OpenCV StereoBM's time on a 640 × 480 pair with 128 disparities — 0.85-1.05 of it in five benchmark
-runs — and up to 1.7 times it on smaller ranges and images); ``calibrate_heights`` measures the tables that
-turn disparity into height from a flat plate at known heights; ``HeightTable.elevation`` makes the elevation
-map.
-``keep_freed_memory`` asks glibc's malloc to keep what it frees, which the fast matcher's speed depends on.
+``match`` finds the disparity of a stereo pair from the signs of its ∇²G images, coarse guiding fine:
+``method='rounds'`` by binary correlation of patches grown into slanted surfaces by rounds of warped
+matches, ``method='semiglobal'`` by census-like sign descriptors whose Hamming cost is aggregated along
+eight paths inside each finer scale's band (``docs/stereo.md`` compares them); ``match_fast`` is the
+paper's core in a few passes of one kernel per scale. ``calibrate_heights`` measures the tables that turn
+disparity into height from a flat plate at known heights; ``HeightTable.elevation`` makes the elevation
+map. ``keep_freed_memory`` asks glibc's malloc to keep what it frees, which the fast matcher's speed
+depends on.
 """
 
 from binpick._allocator import keep_freed_memory
@@ -15,7 +16,7 @@ from binpick.prism.fast import match_fast
 from binpick.prism.filters import laplacian_of_gaussian, pack_signs
 from binpick.prism.heights import DEFAULT_PLATE_HEIGHTS, HeightTable, calibrate_heights, load_heights, search_range
 from binpick.prism.maps import DisparityMap, ElevationMap
-from binpick.prism.matching import match
+from binpick.prism.matching import SemiGlobal, match
 from binpick.prism.normals import surface_normals
 
 __all__ = [
@@ -23,6 +24,7 @@ __all__ = [
     "DisparityMap",
     "ElevationMap",
     "HeightTable",
+    "SemiGlobal",
     "bin_disparity",
     "calibrate_heights",
     "keep_freed_memory",

@@ -40,55 +40,32 @@ _MOVE_CAP = 4.0  # px: a pixel's move counts up to this much in that average
 _MIN_GAIN = 2.5e-3  # fraction of the pixels: a round of propagation that changes fewer is the last
 _SETTLED = 0.5  # px: a match that a round moves by less has not changed
 # px: half width of the residual disparities searched on the warped pair where there was no match yet
-# (pixels matched so far search band + 2). A plane carried into a hole is off by several pixels a few
-# patches in; ±12 lets a round grow further than ±4 did (three matte bench piles, bad-2 9.9 -> 8.6 %;
-# two glossy, 11.5 -> 8.0 %).
+# (pixels matched so far search band + 2): a plane carried into a hole is off by several pixels a few
+# patches in.
 _RESIDUAL_BAND = 12
-# px of the middle scale (twice as many at full resolution): the same on the middle scale's rounds. On the
-# five bench piles ±12/16/18 gave bad-2 5.07/4.88/4.65 % (one glossy pile swinging 7.95/6.86/5.80), on
-# eight other piles 4.67/4.63/4.57: little between them.
-_GUIDE_BAND = 16
+_GUIDE_BAND = 16  # px of the middle scale (twice as many at full resolution): the same on its rounds
 _BACK_CANDIDATES = 5  # disparities of the left-right check's search around the negated residual
 _BASIN = 2  # refinement iterations (±0.5 px each) after which a match must lie within 1 px of the sign match
 _CONVERGED = 0.1  # px: a last refinement step this small means the refinement converged
-# σ: the refinement's Gaussian windows are cut there, not at OpenCV's 4 σ (five bench piles: bad-2 5.11 ->
-# 5.12 %, the sub-pixel error's median the same; 3 % less time).
-_WINDOW_CUT = 3.0
-# The rounds' defaults without a background and with one. With the bin known, the pixels it explains are
-# settled before the rounds (see Notes), which are left the parts: on the five bench piles bad-2 is 0.95 %
-# with 5 and 8 rounds, 0.96 % with 2 and 0, in 0.235 against 0.140 s (docs/experiments/stereo_settle.py at
-# e9f9301; 1.82 and 1.87 % before the fall-back's shifted windows).
+_WINDOW_CUT = 3.0  # σ: the refinement's Gaussian windows are cut there (as good as OpenCV's 4 σ, and faster)
+# The rounds' defaults without a background and with one: with the bin known, the pixels it explains are
+# settled before the rounds (see Notes), which are left the parts (docs/experiments/stereo_settle.py).
 _ROUNDS = {False: (5, 8), True: (2, 0)}
 _ON_BACKDROP_BAND = 2  # px: the residuals searched around the backdrop
 _ON_BACKDROP = 1.0  # px: a match this close to the backdrop lies on it
 # A match more than _FRONT px in front of the backdrop falls back to it when a _ZNCC_WINDOW-pixel window of
-# the intensities correlates better there, and by more than _ZNCC_LEAST. On the five bench piles: floor
-# bad 4.20 -> 3.34 %, parts 1.19 -> 1.23 % (a prototype with windows of 3 and 5 and no least: floor 1.94
-# and 2.51, parts 3.39 and 1.71 %). With the shifted windows below, testing every match more than 1 px in
-# front rather than 2: five bench piles 1.17 -> 0.96 % (floor 1.77 -> 1.34, parts 1.51 -> 1.54), eight
-# held-out 1.13 -> 0.92 %. The pixels it gains (without the refinement, 650-1,000 a pile, nearly all floor)
-# had no estimate before: matched 1-2 px in front of the floor, the checks after the match dropped them.
+# the intensities correlates better there, and by more than _ZNCC_LEAST; each hypothesis is scored by its
+# best window that holds the pixel, up to _ZNCC_SHIFT px off-centre, so that a floor pixel beside a part
+# finds a window clear of the part's edge.
 _FRONT = 1.0
 _ZNCC_WINDOW = 5
 _ZNCC_LEAST = 0.9
-# px: each hypothesis is scored by its best window that holds the pixel, up to this far off-centre, so that
-# a floor pixel beside a part finds a window clear of the part's edge (shiftable windows). Five bench piles,
-# matches 2 px in front tested: bad-2 1.87 -> 1.46 / 1.17 / 1.23 % with 1 / 2 / 3 px (floor 3.32 -> 1.77 %
-# at 2, parts 1.25 -> 1.51 %); eight held-out piles 1.83 -> 1.13 % at 2. Windows of 3 or 7 px did worse.
 _ZNCC_SHIFT = 2
-# A match more than _FORWARD_JUMP px behind the most forward one within _FORWARD_REACH px (half the patch: as far as a
-# patch straddling an edge reaches) is tried at that disparity and _FORWARD_OFFSETS around it, and brought forward
-# where the intensities' shifted windows correlate better there by more than _FORWARD_MARGIN (see Notes); only pixels
-# within _FORWARD_REACH of a step (more than _FORWARD_JUMP across _FORWARD_STEP x _FORWARD_STEP pixels) are tried,
-# which leaves out the bin's slanted walls. Given the bin, five bench piles bad-2 0.936 -> 0.863 % (see Notes). A /tmp
-# prototype (the hypotheses warped by the forward match at the tested pixels only) gave 0.886 %, eight held-out 0.845;
-# there half-pixel steps (nine offsets) gave 0.886 / 0.842 % in twice the time and no margin 0.958 % (the floor's
-# pixels more than 2 px in front 0.807 -> 0.836 %). Before the step test, three offsets of 1 px or of 2 px gave 0.876
-# / 0.882 % against 0.865 with these five, the forward match alone 0.927 %. Tried since (/tmp, five piles given the
-# bin, 0.858 % with these): testing only where the bin is known, 0.880 % (parts' pixels behind 0.384 -> 0.413 %),
-# and only matches off the bin as the forward ones (its rim's own step left out), 0.897 % (0.448). Both were tried to
-# thin out the tested pixels (a quarter of the image, their bounding box all of it) so that the warps and scores
-# could be cropped to them.
+# A match more than _FORWARD_JUMP px behind the most forward one within _FORWARD_REACH px (half the patch: as
+# far as a patch straddling an edge reaches) is tried at that disparity and _FORWARD_OFFSETS around it, and
+# brought forward where the intensities' shifted windows correlate better there by more than _FORWARD_MARGIN;
+# only pixels within _FORWARD_REACH of a step (more than _FORWARD_JUMP across _FORWARD_STEP x _FORWARD_STEP
+# pixels) are tried, which leaves out the bin's slanted walls (docs/experiments/stereo_standing.py).
 _FORWARD_REACH = 8
 _FORWARD_JUMP = 2.0
 _FORWARD_STEP = 5
@@ -198,17 +175,7 @@ def match(
         Cells ``(nx, ny)`` of the coarse grid output, the paper's 36 × 26 by default.
     background : (H, W) array_like, optional
         Disparity of what nothing in the scene lies behind, pixels, NaN where unknown — a calibrated bin's
-        floor, walls and rim (:func:`binpick.prism.bin_disparity`). Every pixel where it is known is
-        first matched on the right image warped by it, over ±2 px of residual; a match within 1 px of
-        it that passes the rounds' tests settles the pixel, which the rounds then leave as it is. The
-        guide of each finer scale and the warps of the rounds are raised to it wherever they lie behind
-        it by more than a pixel of their scale. Last, a match more than 1 px in front of it falls back
-        to it where a 5 × 5 window of the intensities correlates better there, and by more than 0.9 (the
-        floor beside a bright part), each hypothesis scored by its best window within 2 px that holds the
-        pixel; the refinement then takes the left image's gradients (``_refine``). On the five bench piles
-        the mean bad-2 falls from 4.88 to 0.96 % in two thirds of the time
-        (``docs/experiments/stereo_settle.py``; ``binpick bench stereo``, ``prism_bin``).
-
+        floor, walls and rim (:func:`binpick.prism.bin_disparity`). See Notes.
     method : {'rounds', 'semiglobal'}
         ``'rounds'``: the patches' sign correlation, grown into slanted surfaces by rounds of warped matches
         (see Notes). ``'semiglobal'``: the ∇²G signs of each pixel's 7 × 9 window as a census-like binary
@@ -241,53 +208,25 @@ def match(
 
     Notes
     -----
-    Departures from the paper, which produced a 36 × 26 grid with a single module that estimated the
-    distance to the nearby correlation peak: binpick correlates every pixel (dense) over a band of
-    disparities, by XOR and popcount of packed sign bits, and locates the peak to a fraction of a pixel.
-    Near its peak the sign agreement of ∇²G-filtered texture falls off linearly, not quadratically
-    (agreement is ``1/2 + arcsin(ρ)/π`` of the filtered images' correlation ``ρ``), so the default
-    sub-pixel fit is the equiangular (V-shaped) one; ``'parabola'`` is kept for comparison.
+    ``'rounds'`` departs from the paper, which produced a 36 × 26 grid with a single module that estimated
+    the distance to the nearby correlation peak: every pixel is correlated (dense) over a band of
+    disparities, by XOR and popcount of packed sign bits, and the peak is located to a fraction of a pixel
+    by the equiangular fit (sign agreement falls off linearly near its peak: ``1/2 + arcsin(ρ)/π`` of the
+    filtered images' correlation ``ρ``). With ``refine > 0`` the match is polished by Lucas-Kanade steps
+    on the finest ∇²G values. Square patches lose surfaces slanted in depth, so the finest scale (and,
+    ``guide_rounds``, each middle one) is matched again on the right image warped by the smoothed answer,
+    over ±12 px of residual, in rounds whose holes are filled from planes fitted around them; the left-right
+    check matches the warped right image back. Given a ``background``, each pixel where it is known is
+    first matched on the right image warped by it over ±2 px, and a match within 1 px that passes the tests
+    settles the pixel; the guides and warps are raised to it where they lie behind it; a match more than
+    1 px in front of it falls back to it where a 5 × 5 window of the intensities, shifted up to 2 px,
+    correlates better there by more than 0.9. The pixels still without a match are searched once more
+    over the whole range at the finest scale (``hole_search``), and matches behind the most forward one
+    within half a patch, near a step, are brought forward where shifted 5 × 5 windows correlate better
+    there by more than 0.05 (``bring_forward``). Islands of fewer than ``speckle_size`` matches are dropped.
+    The experiments behind these choices are in ``docs/experiments/stereo_*.py``.
 
-    Sign correlation alone locates a 16-pixel patch to about 0.1 px. With ``refine > 0`` the match is
-    then polished by gradient (Lucas-Kanade) steps on the finest ∇²G *values* — a departure from the
-    paper, which used the signs only — bringing random-dot pairs to a few hundredths of a pixel.
-
-    Also a departure: square patches lose surfaces slanted in depth (the bin's walls, the sides of the
-    parts), whose patches shear and stretch between the views. So the finest scale is matched once more
-    on the right image warped by the smoothed first answer, over ±12 px of residual disparity, and the
-    left-right check matches the warped right image back to the left one around the residual. This
-    is done in ``rounds``: the holes of each round's field are filled from planes fitted to the matches
-    around them, so the next warp follows a slanted surface a little further in from its matched edge.
-    The middle scales grow their matches the same way (``guide_rounds``) before they guide the next: at
-    half resolution a round costs a quarter and reaches twice as far, so the finest scale starts from a
-    guide that already follows most of a wall and needs fewer rounds of its own (on the first matte
-    bench pile, bad-2 on the bin's walls is 53.5 % after one round at the finest scale alone, 23.0 % after
-    one that follows the middle scale's rounds, 3.7 % with the defaults).
-    A ``background`` known to be what the scene lies on (a calibrated bin) does the walls' work without
-    rounds: warped by it, the right image's view of a wall lines up with the left's, so its pixels are
-    matched in one search (:func:`binpick.prism._settle.settle_on_backdrop`), and the rounds' defaults
-    drop to two at the finest scale and none on the middle one, since only the parts are left to them (five
-    bench piles: bad-2 on the walls 6.99 -> 0.18 %; 0.95 % overall with 5 and 8 rounds, 0.96 % with 2 and 0).
-    Coarse guiding fine misses what is much narrower than the coarse patches and far in front of what
-    surrounds it — the top of a ring standing on edge among lying ones, whose 64- and 32-pixel patches see
-    only the floor: the finest scale's bands never reach it. So the pixels still without a match after
-    the rounds (and, given a ``background``, the fall-back) are searched once more at the finest scale
-    over the whole range — given a ``background``, only where it is known and not behind it — and a match
-    is kept where it passes the same tests and a left-right check over the whole range from the right pixel
-    it lands on (``_searched_holes``). On two evaluation piles with such a ring, 0.6 and 6.6 % of its
-    pixels were within 2 px before, 66 and 57 % after (``docs/experiments/stereo_standing.py``); on the
-    five bench piles given the bin bad-2 0.960 -> 0.936 %, on eight held-out ones 0.917 -> 0.879 %, and on
-    Middlebury tsukuba and venus 14.6 -> 13.1 % and 11.1 -> 9.8 % (``binpick bench stereo``).
-    A patch straddling a part's edge can also agree better with what lies behind, so a band along the
-    edge is matched behind it — the error a collision check cannot afford. Each match more than 2 px
-    behind the most forward one within half a patch, near a step in the map, is tried at that disparity
-    and 1 and 2 px around it, and brought forward where the intensities' shifted 5 × 5 windows correlate
-    better there by more than 0.05 (:func:`binpick.prism._settle.bring_forward`, ``_brought_forward``).
-    Given the bin, five bench piles bad-2 0.936 -> 0.863 %, eight held-out 0.879 -> 0.832 %, the parts'
-    pixels more than 2 px behind 0.551 -> 0.387 and 0.441 -> 0.381 %, the standing rings' 18.3 -> 6.2 and
-    23.1 -> 8.8 % (within 2 px 66 -> 80 and 57 -> 70 %); without it the bench piles 4.27 -> 4.30 %, the
-    parts behind 0.28 -> 0.14 %; tsukuba 13.1 -> 13.0, venus 9.8 -> 9.7 % (``/tmp`` A/B in one process).
-    Islands of fewer than ``speckle_size`` matches are then dropped as mismatches.
+    ``'semiglobal'`` is described under ``method``; ``docs/stereo.md`` compares the two.
 
     Examples
     --------
