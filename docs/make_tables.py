@@ -59,6 +59,8 @@ TABLES: dict[str, Table] = {
         (
             ("prism", "PRISM"),
             ("prism_bin", "PRISM, bin known"),
+            ("prism_sgm", "PRISM semi-global"),
+            ("prism_sgm_bin", "PRISM semi-global, bin known"),
             ("prism_fast", "PRISM fast"),
             ("prism_fast_bin", "PRISM fast, bin known"),
             ("opencv_bm", "OpenCV BM"),
