@@ -11,14 +11,12 @@ cached on first use; PRISM on the raw pair with the scene's height tables, SGBM 
 bench runs it). Prints bad-2 / no-estimate % over all pixels with a true disparity, the bin's and the
 parts', the median and 95th-percentile height error, and seconds (one call after a warming one).
 
-Current answer (random and dots projectors; a shared, heavily loaded 2-core machine, so seconds are
-relative only): given the bin, bad-2 is 0.90 % (rounds) against 5.5 % (semiglobal) on the random texture
-and 1.06 against 5.6 % under laser dots; SGBM 21.0 and 19.6 %. The semi-global matcher's errors are
-pixels without an estimate along the parts' edges (4.4 % of the parts' pixels, against 0.5 % wrong) and
-thin lines along the walls, which the rounds matcher's hole search, fall-back and bring-forward recover.
-Without the bin the semi-global matcher's coarsest scale misses the steep walls: 21.7 % on the random
-texture (its bin pixels 25.3 %, its parts' 5.0 %). Median height error 0.39 mm (rounds 0.31, SGBM 0.55). It takes about ten
-times SGBM's time on these piles and on Middlebury (``binpick bench stereo``, ``time_ratio_sgbm``).
+Current answer (``binpick bench stereo``, ``docs/bench/stereo.jsonl``): given the bin, bad-2 is 0.86 %
+(rounds) against 5.31 % (semiglobal) on the random texture and 1.06 against 5.62 % under laser dots; SGBM
+20.90 and 19.57 %. Without the bin the semi-global matcher's coarsest scale misses the bin's steep walls
+(21.40 and 21.11 %; rounds 3.65 and 3.65 %). Given the bin its errors are mostly pixels without an
+estimate along the parts' edges and thin lines along the walls, which the rounds matcher's hole search,
+fall-back and bring-forward recover; this script's split by bin and parts says how many.
 """
 
 from __future__ import annotations
