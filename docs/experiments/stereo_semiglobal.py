@@ -16,7 +16,9 @@ Current answer (``binpick bench stereo``, ``docs/bench/stereo.jsonl``): given th
 20.90 and 19.57 %. Without the bin the semi-global matcher's coarsest scale misses the bin's steep walls
 (21.40 and 21.11 %; rounds 3.65 and 3.65 %). Given the bin its errors are mostly pixels without an
 estimate along the parts' edges and thin lines along the walls, which the rounds matcher's hole search,
-fall-back and bring-forward recover; this script's split by bin and parts says how many.
+fall-back and bring-forward recover. Under speckle (this script): rounds 3.88 %, given the bin 0.87 %;
+semiglobal 21.94 %, given the bin 6.13 % (its bin's pixels 6.40 %, 4.16 % of them without an estimate; its
+parts' 4.86 %, 4.10 % without one); SGBM 22.47 %.
 """
 
 from __future__ import annotations
