@@ -196,7 +196,7 @@ def test_the_fast_matcher_option_runs_the_pipeline_on_match_fast(lone_torus_640,
     bp.pipeline.run(lone_torus_640, Config().replace(**{"stereo.matcher": "fast"}))
     assert backdrops[-1] is not None  # and the bin, as the full matcher takes it
     assert result.ok, result.reason
-    with pytest.raises(InputError, match=r"stereo\.matcher must be one of full, fast"):
+    with pytest.raises(InputError, match=r"stereo\.matcher must be one of full, semiglobal, fast"):
         Config().replace(**{"stereo.matcher": "sgbm"})
 
 
