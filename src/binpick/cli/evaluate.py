@@ -69,7 +69,8 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
         "  binpick eval --scenes 50 --scheduler tcp://10.0.0.5:8786 --out eval\n"
         "  binpick eval --clear --scenes 20 --objects 10 --strategy ring3d --first-seed 7200 --out clear\n"
         "  binpick eval --clear --objects 10 --strategy ring3d --out clear --replay 7201:4\n"
-        "  binpick eval --scenes 4 --strategy ring3d --set rig.preset=realistic --out eval-realistic",
+        "  binpick eval --scenes 4 --strategy ring3d --set rig.preset=realistic --out eval-realistic\n"
+        "  binpick eval --scenes 4 --strategy ring3d --set rig.projector=dots --out eval_dots",
         formatter_class=argparse.RawDescriptionHelpFormatter,
     )
     p.add_argument("--scenes", type=int, default=20, help="scenes per pile size (default 20)")
@@ -88,7 +89,7 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
         default=[],
         metavar="OPTION=VALUE",
         help="a pipeline option for every scene, e.g. --set segment.max_targets=1, or a rig setting of the "
-        "simulator, e.g. --set rig.preset=realistic (repeatable)",
+        "simulator, e.g. --set rig.preset=realistic or --set rig.projector=dots (repeatable)",
     )
     p.add_argument("--scheduler", help="address of a running Dask scheduler (default: a LocalCluster)")
     p.add_argument("--workers", type=int, help="LocalCluster workers (default: one per core)")

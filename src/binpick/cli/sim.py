@@ -27,6 +27,11 @@ def add_rig_arguments(p: argparse.ArgumentParser) -> None:
     g.add_argument("--bits", type=int, choices=(8, 12, 16), default=16, help="sensor bit depth (default 16)")
     g.add_argument("--no-noise", action="store_true", help="turn the sensor noise off (quantisation stays)")
     g.add_argument(
+        "--projector", choices=("random", "dots", "speckle", "none"), default="random",
+        help="the stereo pair's projector: random binary texture, laser dots, laser speckle, or flood light "
+        "(default random)",
+    )
+    g.add_argument(
         "--rig",
         action="append",
         default=[],
@@ -43,6 +48,7 @@ def rig_kwargs(args: argparse.Namespace) -> dict:
         "material": args.material,
         "bits": args.bits,
         "noise": not args.no_noise,
+        "projector": args.projector,
         **rig_settings(getattr(args, "rig", [])),
     }
 
@@ -110,7 +116,8 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
         "  binpick sim --rig preset=realistic --out real0\n"
         "  binpick sim --model bracket.stl --units inch --out brackets\n"
         "  binpick sim --model bracket,nut,bushing --objects 9 --out mixed\n"
-        "  binpick sim --model bracket,nut:2 --objects 9 --out mostly_nuts",
+        "  binpick sim --model bracket,nut:2 --objects 9 --out mostly_nuts\n"
+        "  binpick sim --projector dots --out dots0",
         formatter_class=argparse.RawDescriptionHelpFormatter,
     )
     add_rig_arguments(p)

@@ -32,6 +32,7 @@ if TYPE_CHECKING:
 __all__ = ["match"]
 
 Subpixel = Literal["parabola", "equiangular"]
+Method = Literal["semiglobal", "rounds"]
 _WARPED_AGREEMENT = 0.15  # more agreement asked of the match on the warped pair than min_agreement
 _PLANE_RADIUS = 20  # px: the window of the plane fits that fill a warp's holes
 _WARP_CHANGE = 0.1  # px: a warp that moved less on average under a pixel's patch leaves its match as it was
@@ -39,59 +40,32 @@ _MOVE_CAP = 4.0  # px: a pixel's move counts up to this much in that average
 _MIN_GAIN = 2.5e-3  # fraction of the pixels: a round of propagation that changes fewer is the last
 _SETTLED = 0.5  # px: a match that a round moves by less has not changed
 # px: half width of the residual disparities searched on the warped pair where there was no match yet
-# (pixels matched so far search band + 2). A plane carried into a hole is off by several pixels a few
-# patches in; ±12 lets a round grow further than ±4 did (three matte bench piles, bad-2 9.9 -> 8.6 %;
-# two glossy, 11.5 -> 8.0 %).
+# (pixels matched so far search band + 2): a plane carried into a hole is off by several pixels a few
+# patches in.
 _RESIDUAL_BAND = 12
-# px of the middle scale (twice as many at full resolution): the same on the middle scale's rounds. On the
-# five bench piles ±12/16/18 gave bad-2 5.07/4.88/4.65 % (one glossy pile swinging 7.95/6.86/5.80), on
-# eight other piles 4.67/4.63/4.57: little between them.
-_GUIDE_BAND = 16
+_GUIDE_BAND = 16  # px of the middle scale (twice as many at full resolution): the same on its rounds
 _BACK_CANDIDATES = 5  # disparities of the left-right check's search around the negated residual
 _BASIN = 2  # refinement iterations (±0.5 px each) after which a match must lie within 1 px of the sign match
 _CONVERGED = 0.1  # px: a last refinement step this small means the refinement converged
-# σ: the refinement's Gaussian windows are cut there, not at OpenCV's 4 σ (five bench piles: bad-2 5.11 ->
-# 5.12 %, the sub-pixel error's median the same; 3 % less time).
-_WINDOW_CUT = 3.0
-# The rounds' defaults without a background and with one. With the bin known, the pixels it explains are
-# settled before the rounds (see Notes), which are left the parts: on the five bench piles bad-2 is 0.95 %
-# with 5 and 8 rounds, 0.96 % with 2 and 0, in 0.235 against 0.140 s (docs/experiments/stereo_settle.py at
-# e9f9301; 1.82 and 1.87 % before the fall-back's shifted windows).
+_WINDOW_CUT = 3.0  # σ: the refinement's Gaussian windows are cut there (as good as OpenCV's 4 σ, and faster)
+# The rounds' defaults without a background and with one: with the bin known, the pixels it explains are
+# settled before the rounds (see Notes), which are left the parts (docs/experiments/stereo_settle.py).
 _ROUNDS = {False: (5, 8), True: (2, 0)}
 _ON_BACKDROP_BAND = 2  # px: the residuals searched around the backdrop
 _ON_BACKDROP = 1.0  # px: a match this close to the backdrop lies on it
 # A match more than _FRONT px in front of the backdrop falls back to it when a _ZNCC_WINDOW-pixel window of
-# the intensities correlates better there, and by more than _ZNCC_LEAST. On the five bench piles: floor
-# bad 4.20 -> 3.34 %, parts 1.19 -> 1.23 % (a prototype with windows of 3 and 5 and no least: floor 1.94
-# and 2.51, parts 3.39 and 1.71 %). With the shifted windows below, testing every match more than 1 px in
-# front rather than 2: five bench piles 1.17 -> 0.96 % (floor 1.77 -> 1.34, parts 1.51 -> 1.54), eight
-# held-out 1.13 -> 0.92 %. The pixels it gains (without the refinement, 650-1,000 a pile, nearly all floor)
-# had no estimate before: matched 1-2 px in front of the floor, the checks after the match dropped them.
+# the intensities correlates better there, and by more than _ZNCC_LEAST; each hypothesis is scored by its
+# best window that holds the pixel, up to _ZNCC_SHIFT px off-centre, so that a floor pixel beside a part
+# finds a window clear of the part's edge.
 _FRONT = 1.0
 _ZNCC_WINDOW = 5
 _ZNCC_LEAST = 0.9
-# px: each hypothesis is scored by its best window that holds the pixel, up to this far off-centre, so that
-# a floor pixel beside a part finds a window clear of the part's edge (shiftable windows). Five bench piles,
-# matches 2 px in front tested: bad-2 1.87 -> 1.46 / 1.17 / 1.23 % with 1 / 2 / 3 px (floor 3.32 -> 1.77 %
-# at 2, parts 1.25 -> 1.51 %); eight held-out piles 1.83 -> 1.13 % at 2. Windows of 3 or 7 px did worse.
 _ZNCC_SHIFT = 2
-# The holes left after the rounds are searched over the whole range at the finest scale (see Notes): a
-# module switch for the experiments that measure what it gives.
-_HOLE_SEARCH = True
-# A match more than _FORWARD_JUMP px behind the most forward one within _FORWARD_REACH px (half the patch: as far as a
-# patch straddling an edge reaches) is tried at that disparity and _FORWARD_OFFSETS around it, and brought forward
-# where the intensities' shifted windows correlate better there by more than _FORWARD_MARGIN (see Notes); only pixels
-# within _FORWARD_REACH of a step (more than _FORWARD_JUMP across _FORWARD_STEP x _FORWARD_STEP pixels) are tried,
-# which leaves out the bin's slanted walls. Given the bin, five bench piles bad-2 0.936 -> 0.863 % (see Notes). A /tmp
-# prototype (the hypotheses warped by the forward match at the tested pixels only) gave 0.886 %, eight held-out 0.845;
-# there half-pixel steps (nine offsets) gave 0.886 / 0.842 % in twice the time and no margin 0.958 % (the floor's
-# pixels more than 2 px in front 0.807 -> 0.836 %). Before the step test, three offsets of 1 px or of 2 px gave 0.876
-# / 0.882 % against 0.865 with these five, the forward match alone 0.927 %. Tried since (/tmp, five piles given the
-# bin, 0.858 % with these): testing only where the bin is known, 0.880 % (parts' pixels behind 0.384 -> 0.413 %),
-# and only matches off the bin as the forward ones (its rim's own step left out), 0.897 % (0.448). Both were tried to
-# thin out the tested pixels (a quarter of the image, their bounding box all of it) so that the warps and scores
-# could be cropped to them.
-_BRING_FORWARD = True
+# A match more than _FORWARD_JUMP px behind the most forward one within _FORWARD_REACH px (half the patch: as
+# far as a patch straddling an edge reaches) is tried at that disparity and _FORWARD_OFFSETS around it, and
+# brought forward where the intensities' shifted windows correlate better there by more than _FORWARD_MARGIN;
+# only pixels within _FORWARD_REACH of a step (more than _FORWARD_JUMP across _FORWARD_STEP x _FORWARD_STEP
+# pixels) are tried, which leaves out the bin's slanted walls (docs/experiments/stereo_standing.py).
 _FORWARD_REACH = 8
 _FORWARD_JUMP = 2.0
 _FORWARD_STEP = 5
@@ -130,7 +104,7 @@ def match(
     min_agreement: float = 0.6,
     min_distinctiveness: float = 0.02,
     subpixel: Subpixel = "equiangular",
-    refine: int = 4,
+    refine: int | None = None,
     rounds: int | None = None,
     guide_rounds: int | None = None,
     left_right_check: bool = True,
@@ -140,6 +114,10 @@ def match(
     heights: HeightTable | None = None,
     grid_shape: tuple[int, int] = (36, 26),
     background: ArrayLike | None = None,
+    method: Method = "rounds",
+    semiglobal: SemiGlobal | None = None,
+    hole_search: bool = True,
+    bring_forward: bool = True,
 ) -> DisparityMap:
     """Dense disparity of a stereo pair by ∇²G sign correlation, coarse guiding fine.
 
@@ -167,9 +145,11 @@ def match(
         Least margin of the peak's agreement over the best other peak.
     subpixel : {'equiangular', 'parabola'}
         Fit through the agreement at the peak and its two neighbours (see Notes).
-    refine : int
+    refine : int, optional
         Iterations of gradient refinement of the sub-pixel match on the finest ∇²G images (0: signs only);
-        a match the first two move by a pixel or more is dropped unless the refinement converged.
+        a match the first two move by a pixel or more is dropped unless the refinement converged (with
+        ``method='semiglobal'`` it keeps its semi-global match instead, and takes the refined one only
+        within half a pixel of it). Default 4.
     rounds : int, optional
         Most rounds of the match on the warped pair that grow matches into slanted surfaces (see Notes);
         1 matches the warped pair once. Default 5, or 2 with a ``background``.
@@ -195,16 +175,22 @@ def match(
         Cells ``(nx, ny)`` of the coarse grid output, the paper's 36 × 26 by default.
     background : (H, W) array_like, optional
         Disparity of what nothing in the scene lies behind, pixels, NaN where unknown — a calibrated bin's
-        floor, walls and rim (:func:`binpick.prism.bin_disparity`). Every pixel where it is known is
-        first matched on the right image warped by it, over ±2 px of residual; a match within 1 px of
-        it that passes the rounds' tests settles the pixel, which the rounds then leave as it is. The
-        guide of each finer scale and the warps of the rounds are raised to it wherever they lie behind
-        it by more than a pixel of their scale. Last, a match more than 1 px in front of it falls back
-        to it where a 5 × 5 window of the intensities correlates better there, and by more than 0.9 (the
-        floor beside a bright part), each hypothesis scored by its best window within 2 px that holds the
-        pixel; the refinement then takes the left image's gradients (``_refine``). On the five bench piles
-        the mean bad-2 falls from 4.88 to 0.96 % in two thirds of the time
-        (``docs/experiments/stereo_settle.py``; ``binpick bench stereo``, ``prism_bin``).
+        floor, walls and rim (:func:`binpick.prism.bin_disparity`). See Notes.
+    method : {'rounds', 'semiglobal'}
+        ``'rounds'``: the patches' sign correlation, grown into slanted surfaces by rounds of warped matches
+        (see Notes). ``'semiglobal'``: the ∇²G signs of each pixel's 7 × 9 window as a census-like binary
+        descriptor, the Hamming cost aggregated along eight paths (Hirschmüller 2008) inside the band the
+        coarser scale guides each finer one to, the finer scales matched on the right ∇²G warped by the
+        coarser answer (Rothermel et al. 2012's hierarchical form); ``widths``, ``patch``, ``band``,
+        ``min_agreement``, ``min_distinctiveness``, ``subpixel``, ``rounds``, ``guide_rounds``,
+        ``hole_search`` and ``bring_forward`` do not apply to it. On Middlebury tsukuba and venus its bad-2 is
+        5.2 and 3.6 % (``pytest tests/test_prism_semiglobal.py -k real_pairs`` checks below 6 and 4.5 %).
+    semiglobal : SemiGlobal, optional
+        The semi-global matcher's thresholds (default ``SemiGlobal()``).
+    hole_search : bool
+        ``'rounds'``: search the pixels still without a match over the whole range at the finest scale.
+    bring_forward : bool
+        ``'rounds'``: bring forward the matches behind a neighbour's near a step where the intensities say so.
 
     Returns
     -------
@@ -222,53 +208,25 @@ def match(
 
     Notes
     -----
-    Departures from the paper, which produced a 36 × 26 grid with a single module that estimated the
-    distance to the nearby correlation peak: binpick correlates every pixel (dense) over a band of
-    disparities, by XOR and popcount of packed sign bits, and locates the peak to a fraction of a pixel.
-    Near its peak the sign agreement of ∇²G-filtered texture falls off linearly, not quadratically
-    (agreement is ``1/2 + arcsin(ρ)/π`` of the filtered images' correlation ``ρ``), so the default
-    sub-pixel fit is the equiangular (V-shaped) one; ``'parabola'`` is kept for comparison.
+    ``'rounds'`` departs from the paper, which produced a 36 × 26 grid with a single module that estimated
+    the distance to the nearby correlation peak: every pixel is correlated (dense) over a band of
+    disparities, by XOR and popcount of packed sign bits, and the peak is located to a fraction of a pixel
+    by the equiangular fit (sign agreement falls off linearly near its peak: ``1/2 + arcsin(ρ)/π`` of the
+    filtered images' correlation ``ρ``). With ``refine > 0`` the match is polished by Lucas-Kanade steps
+    on the finest ∇²G values. Square patches lose surfaces slanted in depth, so the finest scale (and,
+    ``guide_rounds``, each middle one) is matched again on the right image warped by the smoothed answer,
+    over ±12 px of residual, in rounds whose holes are filled from planes fitted around them; the left-right
+    check matches the warped right image back. Given a ``background``, each pixel where it is known is
+    first matched on the right image warped by it over ±2 px, and a match within 1 px that passes the tests
+    settles the pixel; the guides and warps are raised to it where they lie behind it; a match more than
+    1 px in front of it falls back to it where a 5 × 5 window of the intensities, shifted up to 2 px,
+    correlates better there by more than 0.9. The pixels still without a match are searched once more
+    over the whole range at the finest scale (``hole_search``), and matches behind the most forward one
+    within half a patch, near a step, are brought forward where shifted 5 × 5 windows correlate better
+    there by more than 0.05 (``bring_forward``). Islands of fewer than ``speckle_size`` matches are dropped.
+    The experiments behind these choices are in ``docs/experiments/stereo_*.py``.
 
-    Sign correlation alone locates a 16-pixel patch to about 0.1 px. With ``refine > 0`` the match is
-    then polished by gradient (Lucas-Kanade) steps on the finest ∇²G *values* — a departure from the
-    paper, which used the signs only — bringing random-dot pairs to a few hundredths of a pixel.
-
-    Also a departure: square patches lose surfaces slanted in depth (the bin's walls, the sides of the
-    parts), whose patches shear and stretch between the views. So the finest scale is matched once more
-    on the right image warped by the smoothed first answer, over ±12 px of residual disparity, and the
-    left-right check matches the warped right image back to the left one around the residual. This
-    is done in ``rounds``: the holes of each round's field are filled from planes fitted to the matches
-    around them, so the next warp follows a slanted surface a little further in from its matched edge.
-    The middle scales grow their matches the same way (``guide_rounds``) before they guide the next: at
-    half resolution a round costs a quarter and reaches twice as far, so the finest scale starts from a
-    guide that already follows most of a wall and needs fewer rounds of its own (on the first matte
-    bench pile, bad-2 on the bin's walls is 53.5 % after one round at the finest scale alone, 23.0 % after
-    one that follows the middle scale's rounds, 3.7 % with the defaults).
-    A ``background`` known to be what the scene lies on (a calibrated bin) does the walls' work without
-    rounds: warped by it, the right image's view of a wall lines up with the left's, so its pixels are
-    matched in one search (:func:`binpick.prism._settle.settle_on_backdrop`), and the rounds' defaults
-    drop to two at the finest scale and none on the middle one, since only the parts are left to them (five
-    bench piles: bad-2 on the walls 6.99 -> 0.18 %; 0.95 % overall with 5 and 8 rounds, 0.96 % with 2 and 0).
-    Coarse guiding fine misses what is much narrower than the coarse patches and far in front of what
-    surrounds it — the top of a ring standing on edge among lying ones, whose 64- and 32-pixel patches see
-    only the floor: the finest scale's bands never reach it. So the pixels still without a match after
-    the rounds (and, given a ``background``, the fall-back) are searched once more at the finest scale
-    over the whole range — given a ``background``, only where it is known and not behind it — and a match
-    is kept where it passes the same tests and a left-right check over the whole range from the right pixel
-    it lands on (``_searched_holes``). On two evaluation piles with such a ring, 0.6 and 6.6 % of its
-    pixels were within 2 px before, 66 and 57 % after (``docs/experiments/stereo_standing.py``); on the
-    five bench piles given the bin bad-2 0.960 -> 0.936 %, on eight held-out ones 0.917 -> 0.879 %, and on
-    Middlebury tsukuba and venus 14.6 -> 13.1 % and 11.1 -> 9.8 % (``binpick bench stereo``).
-    A patch straddling a part's edge can also agree better with what lies behind, so a band along the
-    edge is matched behind it — the error a collision check cannot afford. Each match more than 2 px
-    behind the most forward one within half a patch, near a step in the map, is tried at that disparity
-    and 1 and 2 px around it, and brought forward where the intensities' shifted 5 × 5 windows correlate
-    better there by more than 0.05 (:func:`binpick.prism._settle.bring_forward`, ``_brought_forward``).
-    Given the bin, five bench piles bad-2 0.936 -> 0.863 %, eight held-out 0.879 -> 0.832 %, the parts'
-    pixels more than 2 px behind 0.551 -> 0.387 and 0.441 -> 0.381 %, the standing rings' 18.3 -> 6.2 and
-    23.1 -> 8.8 % (within 2 px 66 -> 80 and 57 -> 70 %); without it the bench piles 4.27 -> 4.30 %, the
-    parts behind 0.28 -> 0.14 %; tsukuba 13.1 -> 13.0, venus 9.8 -> 9.7 % (``/tmp`` A/B in one process).
-    Islands of fewer than ``speckle_size`` matches are then dropped as mismatches.
+    ``'semiglobal'`` is described under ``method``; ``docs/stereo.md`` compares the two.
 
     Examples
     --------
@@ -291,6 +249,13 @@ def match(
     if not float(guide_rounds).is_integer() or guide_rounds < 0:
         msg = f"guide_rounds must be a whole number >= 0, got {guide_rounds}"
         raise InputError(msg)
+    if method not in ("semiglobal", "rounds"):
+        msg = f"method must be 'semiglobal' or 'rounds', got {method!r}"
+        raise InputError(msg)
+    refine = 4 if refine is None else refine
+    if not float(refine).is_integer() or refine < 0:
+        msg = f"refine must be a whole number >= 0, got {refine}"
+        raise InputError(msg)
     dmin, dmax = int(min_disparity), int(max_disparity)
     widths = tuple(float(x) for x in widths)
     if (reason := _texture_reason(lf, rf)) is not None:
@@ -300,10 +265,19 @@ def match(
         widths=widths, factors=factors, patch=patch, band=band, vertical_range=int(vertical_range),
         min_agreement=min_agreement, min_distinctiveness=min_distinctiveness, subpixel=subpixel,
         refine=int(refine), rounds=int(rounds), guide_rounds=int(guide_rounds),
-        lr_tolerance=float(left_right_tolerance),
+        lr_tolerance=float(left_right_tolerance), hole_search=bool(hole_search), bring_forward=bool(bring_forward),
     )
     vguide = _vertical_guide(heights, (h, w)) if heights is not None else None
     backdrop = _backdrop(background, (h, w)) if background is not None else None
+    if method == "semiglobal":
+        lv = _semiglobal(
+            lf, rf, dmin, dmax, vertical_range=int(vertical_range), refine=int(refine),
+            lr_tolerance=float(left_right_tolerance), vguide=vguide, backdrop=backdrop,
+            settings=semiglobal or SemiGlobal(),
+        )
+        return _finish(
+            lv, (h, w), left_right_check=left_right_check, speckle_size=speckle_size, fill=fill, grid_shape=grid_shape
+        )
     lv = _match_levels(lf, rf, dmin, dmax, vguide=vguide, backdrop=backdrop, **opts)
     return _finish(
         lv, (h, w), left_right_check=left_right_check, speckle_size=speckle_size, fill=fill, grid_shape=grid_shape
@@ -455,6 +429,8 @@ def _match_levels(
     lr_tolerance: float,
     vguide: _VerticalGuide | None,
     backdrop: _Backdrop | None = None,
+    hole_search: bool = True,
+    bring_forward: bool = True,
 ) -> _Level | None:
     """Coarse-guides-fine over all scales; the finest level's result, in full-resolution pixels."""
     guide_d: NDArray[np.float32] | None = None
@@ -552,13 +528,13 @@ def _match_levels(
         result = _with_settled(result, settled)
         assert level_backdrop is not None
         result = _fallen_back(left, right, result, settled, level_backdrop)
-    if _HOLE_SEARCH and len(widths) > 1:
+    if hole_search and len(widths) > 1:
         result = _searched_holes(
             result, dl, dr, (lo_all, hi_all), vguide, 0.5 * (dmin + dmax), 0 if vguide is not None else ev,
             backdrop=level_backdrop, min_agreement=min_agreement,
             min_distinctiveness=min_distinctiveness, kind=kind, tolerance=lr_tolerance,
         )
-    if _BRING_FORWARD:
+    if bring_forward:
         result = _brought_forward(left, right, result, vguide)
     if refine > 0:
         result = _refine(
@@ -1028,3 +1004,156 @@ def _vertical_guide(table: HeightTable, shape: tuple[int, int]) -> _VerticalGuid
         msg = f"height table was calibrated on {tuple(table.image_shape)} images, the pair is {shape}"
         raise InputError(msg)
     return _VerticalGuide(table)
+
+
+@dataclass(frozen=True)
+class SemiGlobal:
+    """The thresholds of the semi-global matcher (``match(..., method='semiglobal')``).
+
+    Attributes
+    ----------
+    sigma : float
+        σ of the ∇²G operator whose signs make the descriptors, pixels of each scale.
+    p1, p2 : int
+        Penalties of a 1 px disparity change and of a larger one along a path, in descriptor bits (of 63).
+    tau : float
+        The change of the left image between neighbours, in grey levels of 255 over the pair's range, that
+        halves ``p2`` (depth changes where intensity does).
+    coarse_range : int
+        The coarsest scale is the first, halving from full resolution, whose disparity range is at most
+        this many pixels (or a quarter of full resolution); it searches its whole range.
+    band : int
+        Each finer scale searches the coarser answer's range over a 3 × 3 neighbourhood, doubled, widened
+        by ``band`` pixels each way...
+    candidates : int
+        ...in a band of this many disparities (centred on the pixel's own guide where that range is wider).
+    slant_break : float
+        Where the coarser answer changes by at most this much over 3 × 3 pixels the band is centred on it and
+        the right image warped by it (a smooth surface, slanted or not); elsewhere the band is whole pixels.
+    uniqueness : float
+        A winner is kept where every candidate more than 1 px from it costs at least ``1 + uniqueness``
+        times as much.
+    refine_sigma : float
+        σ of the ∇²G images of the final gradient refinement, full-resolution pixels.
+    """
+
+    sigma: float = 1.2
+    p1: int = 12
+    p2: int = 128
+    tau: float = 16.0
+    coarse_range: int = 40
+    band: int = 2
+    candidates: int = 12
+    slant_break: float = 3.0
+    uniqueness: float = 0.02
+    refine_sigma: float = 2.0
+
+
+def _semiglobal(
+    left: NDArray[np.float32],
+    right: NDArray[np.float32],
+    dmin: int,
+    dmax: int,
+    *,
+    vertical_range: int,
+    refine: int,
+    lr_tolerance: float,
+    vguide: _VerticalGuide | None,
+    backdrop: _Backdrop | None,
+    settings: SemiGlobal,
+) -> _Level | None:
+    """Coarse-guides-fine semi-global matching of ∇²G sign descriptors (see ``match``'s Notes)."""
+    from binpick.prism.aggregation import aggregate, right_winners, winners
+    from binpick.prism.cost import DESCRIPTOR_BITS, band_costs, sign_descriptors, warped_costs
+
+    s = settings
+    h, w = left.shape
+    lo_i = min(float(left.min()), float(right.min()))
+    grey = 255.0 / max(max(float(left.max()), float(right.max())) - lo_i, 1e-12)
+    factor = 1
+    while factor < 4 and (dmax - dmin) / factor > s.coarse_range and min(h, w) // (2 * factor) >= 32:
+        factor *= 2
+    guide: NDArray[np.float32] | None = None
+    lev: _Level | None = None
+    while factor >= 1:
+        lf, rf = _reduce(left, factor), _reduce(right, factor)
+        hl, wl = lf.shape
+        lo_all, hi_all = math.floor(dmin / factor), math.ceil(dmax / factor)
+        dl = sign_descriptors(laplacian_of_gaussian(lf, s.sigma) > 0)
+        if guide is None:  # the coarsest scale: the whole range, on the right image as it is
+            n = hi_all - lo_all + 1
+            base = np.full((hl, wl), lo_all, np.float32)
+            center = np.full((hl, wl), 0.5 * (dmin + dmax), np.float32)
+        else:  # a finer one: a band around the coarser answer, on the right image warped by it
+            g = _resize(guide, (hl, wl)) * 2.0  # the coarser scale's disparities, in this scale's pixels
+            n = min(s.candidates, hi_all - lo_all + 1)
+            base = _semiglobal_band(g, s.band, n, s.slant_break, lo_all, hi_all)
+            center = g * factor
+        if backdrop is not None:  # nothing lies behind the backdrop: no band starts more than 1 px behind it
+            bd, seen, _ = backdrop.at((hl, wl), factor)
+            base = np.where(seen, np.maximum(base, bd - 1.0), base)
+            base = np.clip(base, lo_all, hi_all - n + 1).astype(np.float32)
+        if vguide is not None:
+            offsets = (vguide.predict(center, factor) / factor).astype(np.float32)
+        else:
+            offsets = np.zeros((hl, wl), np.float32)
+        if guide is None:
+            lo = base.astype(np.int32)
+            cost = band_costs(dl, sign_descriptors(laplacian_of_gaussian(rf, s.sigma) > 0), lo, n,
+                              np.rint(offsets).astype(np.int32), vertical_range)
+        else:  # the vertical table's prediction is taken as it is: no search around it
+            lo = np.rint(base).astype(np.int32)
+            cost = warped_costs(dl, laplacian_of_gaussian(rf, s.sigma), base, n, offsets,
+                                0 if vguide is not None else vertical_range)
+        total = aggregate(cost, lo, (lf - lo_i) * grey, s.p1, s.p2, s.tau)
+        j, off, best, second = winners(total, np.zeros((hl, wl), np.int32))
+        d_whole = base + j
+        back = right_winners(total, base)
+        xr = np.rint(np.arange(wl, dtype=np.float32)[None, :] - d_whole).astype(np.int64)
+        inside = (xr >= 0) & (xr < wl)
+        dback = np.take_along_axis(back, np.clip(xr, 0, wl - 1), 1)
+        consistent = inside & (np.abs(dback - d_whole) <= max(1.0, lr_tolerance))
+        valid = consistent & (second >= (1.0 + s.uniqueness) * best)
+        raw = np.take_along_axis(cost, j[..., None], 2)[..., 0]
+        agreement = (1.0 - raw.astype(np.float32) / DESCRIPTOR_BITS).astype(np.float32)
+        distinct = ((second - best) / np.maximum(best, 1)).astype(np.float32)
+        d = (d_whole + off).astype(np.float32)
+        if factor > 1:
+            filled = fill_background(np.where(valid, d, np.nan).astype(np.float32), valid) if valid.any() else None
+            guide = filled if filled is not None else np.full((hl, wl), 0.5 * (lo_all + hi_all), np.float32)
+            factor //= 2
+            continue
+        lev = _Level(
+            np.where(valid, d, np.nan).astype(np.float32), np.where(valid, offsets, np.nan).astype(np.float32),
+            agreement, distinct, valid, consistent=consistent,
+        )
+        break
+    if lev is None or not lev.valid.any():
+        return None
+    if refine > 0:  # polished where the refinement stays near the match; the match kept where it does not
+        polished = _refine(left, right, lev, sigma=s.refine_sigma, window=s.refine_sigma * 1.5,
+                           iterations=refine, vertical=vertical_range > 0 or vguide is not None,
+                           left_gradients=backdrop is not None)
+        near = polished.valid & (np.abs(polished.disparity - lev.disparity) < 0.5)
+        lev = replace(
+            lev, disparity=np.where(near, polished.disparity, lev.disparity).astype(np.float32),
+            vertical=np.where(near, polished.vertical, lev.vertical).astype(np.float32),
+        )
+    return lev
+
+
+def _semiglobal_band(
+    guide: NDArray[np.float32], band: int, n: int, slant_break: float, lo_all: int, hi_all: int
+) -> NDArray[np.float32]:
+    """The first disparity of each pixel's ``n`` candidates. Where the guide's range over 3 × 3 is at most
+    ``slant_break`` (a smooth surface), the band is centred on the guide itself, fractional (its warp then
+    follows the surface); elsewhere (an edge) it is whole, the range widened by ``band`` and centred in the
+    ``n``, or ``n`` centred on the pixel's own guide where that range is wider."""
+    kernel = np.ones((3, 3), np.uint8)
+    g = np.ascontiguousarray(guide, dtype=np.float32)
+    gmin, gmax = cv2.erode(g, kernel), cv2.dilate(g, kernel)
+    lo = np.floor(gmin) - band
+    span = np.ceil(gmax) + band - lo + 1
+    edge = np.where(span > n, np.rint(g) - n // 2, lo - (n - span) // 2)
+    base = np.where(gmax - gmin <= slant_break, g - (n - 1) / 2.0, edge)
+    return np.clip(base, lo_all, hi_all - n + 1).astype(np.float32)
