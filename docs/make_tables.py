@@ -39,65 +39,43 @@ def _rows(cases: tuple[str, ...], metrics: tuple[str, ...]) -> tuple[tuple[str, 
 TABLES: dict[str, Table] = {
     "photometric": Table(
         "photometric.jsonl",
-        _rows(
-            ("sim/realistic/matte", "sim/realistic/glossy", "sim/matte", "sim/glossy", "diligent/cat", "diligent/ball"),
-            ("median_deg", "mean_deg", "valid_pct"),
-        )
-        + _rows(("sim/matte/interreflection10", "sim/glossy/interreflection10"), ("precision", "f1"))
-        + _rows(("speed/640x480", "speed/2048x1536"), ("mpx_per_s",))
+        _rows(("sim/realistic/matte", "sim/realistic/glossy", "sim/matte", "sim/glossy"), ("median_deg", "valid_pct"))
+        + _rows(("diligent/cat", "diligent/ball"), ("mean_deg", "valid_pct"))
+        + _rows(("speed/640x480",), ("mpx_per_s",))
         + _rows(("detail/640x480",), ("seconds",)),
         (("table", "lookup table"), ("least_squares", "least squares")),
     ),
     "stereo": Table(
         "stereo.jsonl",
-        _rows(("middlebury/tsukuba", "middlebury/venus"), ("bad2_pct", "time_ratio_sgbm", "time_ratio_bm"))
+        _rows(("middlebury/tsukuba", "middlebury/venus"), ("bad2_pct", "time_ratio_sgbm"))
         + _rows(
             ("sim/pile", "sim/pile/dots", "sim/pile/speckle", "sim/pile/none"),
-            ("bad2_pct", "valid_pct", "height_median_mm", "height_p95_mm", "time_ratio_sgbm", "time_ratio_bm"),
+            ("bad2_pct", "height_median_mm", "time_ratio_sgbm"),
         )
-        + _rows(("speed/640x480/d128",), ("bad2_pct", "seconds", "time_ratio_sgbm", "time_ratio_bm")),
+        + _rows(("speed/640x480/d128",), ("bad2_pct", "time_ratio_sgbm")),
         (
             ("prism", "PRISM"),
             ("prism_bin", "PRISM, bin known"),
             ("prism_sgm", "PRISM semi-global"),
             ("prism_sgm_bin", "PRISM semi-global, bin known"),
-            ("prism_fast", "PRISM fast"),
-            ("prism_fast_bin", "PRISM fast, bin known"),
             ("opencv_bm", "OpenCV BM"),
             ("opencv_sgbm", "OpenCV SGBM"),
         ),
     ),
     "egi": Table(
         "egi.jsonl",
-        _rows(("sim/single", "sim/pile"), ("median_deg", "p90_deg", "seconds"))
-        + _rows(("sim/pile",), ("target_ok_pct",))
-        + _rows(("sim/catalogue",), ("accuracy_pct",)),
-        (("constrained", "constrained match"), ("brute_force", "brute force"), ("binpick", "binpick")),
+        _rows(("sim/single", "sim/pile"), ("median_deg", "p90_deg", "seconds")),
+        (("constrained", "constrained match"), ("brute_force", "brute force")),
     ),
-    "grasp": Table(
+    "grasp": Table(  # not in the README: docs/bench/grasp.jsonl holds its records
         "grasp.jsonl",
-        _rows(("sim/pile", "sim/pile/constructed"), ("found_pct", "collision_free_pct", "clearance_mm")),
+        _rows(("sim/pile",), ("found_pct", "collision_free_pct", "clearance_mm")),
         (("simple", "simple (paper)"), ("ring2d", "ring2d"), ("ring3d", "ring3d")),
     ),
     "pipeline": Table(
         "pipeline.jsonl",
-        _rows(
-            tuple(
-                f"sim/640x480/{s}"
-                for s in (
-                    "photometric",
-                    "stereo",
-                    "elevation",
-                    "segmentation",
-                    "detailed_needle_map",
-                    "egi",
-                    "grasp",
-                    "latency",
-                )
-            ),
-            ("seconds",),
-        )
-        + _rows(("sim/pile",), ("success_pct", "attitude_median_deg", "position_median_mm", "pick_success_pct")),
+        _rows(("sim/640x480/latency",), ("seconds",))
+        + _rows(("sim/pile",), ("attitude_median_deg", "position_median_mm", "pick_success_pct")),
         (("concurrent", "branches concurrent"), ("sequential", "sequential"), ("binpick", "binpick")),
     ),
 }
@@ -146,8 +124,8 @@ def render(name: str) -> str:
 def rewrite(text: str) -> str:
     """``text`` with every marked table made anew."""
     for name in TABLES:
-        pattern = re.compile(rf"(<!-- table:{name} -->\n).*?(\n<!-- /table:{name} -->)", re.S)
-        text = pattern.sub(lambda m, n=name: m.group(1) + render(n) + m.group(2), text)
+        pattern = re.compile(rf"(<!-- table:{name} -->\n).*?(<!-- /table:{name} -->)", re.S)
+        text = pattern.sub(lambda m, n=name: m.group(1) + render(n) + "\n" + m.group(2), text)
     return text
 
 
