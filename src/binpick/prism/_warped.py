@@ -17,7 +17,7 @@ pass, so a scale costs a few passes over ``(2 radius + 1) × H × W`` small inte
 Each compiled function has a numpy twin with the same signature and result (STYLE.md rule 4). Images
 smaller than ``_PARALLEL_PIXELS`` run on one thread: starting the threads costs more than they save; but
 the sweep, whose work grows with the band, runs from ``_SWEEP_PARALLEL_PIXELS`` in ``_SMALL_CHUNKS`` chunks
-(the coarsest scale's 160 × 120 at 640 × 480: about 3 % of a call saved, paired rounds, /tmp).
+(the coarsest scale's 160 × 120 at 640 × 480).
 """
 
 from __future__ import annotations

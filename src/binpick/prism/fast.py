@@ -50,15 +50,12 @@ __all__ = ["match_fast"]
 # 1.99 / 1.97 / 2.22 %, the five bench piles' 15.2 / 15.3 / 16.1 / 18.2 % (docs/experiments/stereo_fast.py).
 _WARPED_AGREEMENT = 0.10
 # Side of the box filters, applied twice (about a Gaussian of σ = side / 2.5, at half its cost here): the guide
-# of a scale's next pass, on the field reduced by 2 (σ ≈ 2 px there, 4 px of the scale: Gaussians of 2 and 1 px
-# did worse on the piles and the speed pair, 6 no better; /tmp), the refinement's start (after a 3 × 3
-# median; 4 and 3 took the five bench piles' median height error 0.413 to 0.432 and 0.457 mm) and its window
-# (7, 5 and 4: 0.413, 0.397 and 0.425 mm, bad-2 16.05, 16.02 and 16.06 %; /tmp).
+# of a scale's next pass, on the field reduced by 2 (σ ≈ 2 px there, 4 px of the scale), the refinement's
+# start (after a 3 × 3 median) and its window; docs/experiments/stereo_fast.py measures the choices.
 _GUIDE_BOX = 5
 _START_BOX = 5
 _WINDOW_BOX = 5
-# The refinement's ∇²G Gaussian is cut at 2 σ (7 taps where 3 σ takes 11): the five bench piles' median
-# height error 0.418 mm either way, bad-2 16.08 / 16.10 % (/tmp, at 212dcb0).
+# The refinement's ∇²G Gaussian is cut at 2 σ (7 taps where 3 σ takes 11): as accurate on the bench piles.
 _REFINE_CUT = 2.0
 
 
@@ -175,8 +172,7 @@ def match_fast(
     the ∇²G values (σ half the finest operator's) from the smoothed sign match, with the right image
     carried by the match rounded to whole pixels and the rest to first order, no interpolation (vertically
     too, by the table's offsets). On the five bench piles it takes the median height error from 1.24 to
-    0.40 mm (``docs/experiments/stereo_fast.py``; on three of them the median disparity error 0.23 -> 0.07
-    px, /tmp, with the earlier 7-pixel window).
+    0.40 mm (``docs/experiments/stereo_fast.py``).
 
     Examples
     --------
@@ -283,8 +279,7 @@ def match_fast(
 
 def _warp(field: NDArray[np.float32], patch: int) -> tuple[NDArray[np.int32], NDArray[np.float32]]:
     """The whole-pixel warp of a field and the disparity its residuals add to: the warp averaged under the
-    patch (where it steps by a pixel inside a patch, the peak lies between its two values; three bench
-    piles' median error 0.34 -> 0.23 px against the warp itself, before the refinement; /tmp), as
+    patch (where it steps by a pixel inside a patch, the peak lies between its two values), as
     OpenCV's box filter gives it to the bit (:func:`binpick.prism._warped.rounded_warp`)."""
     return rounded_warp(field, patch)
 
@@ -312,9 +307,8 @@ def _settled(
 
 def _guide(disparity: NDArray[np.float32], valid: NDArray[np.bool_]) -> NDArray[np.float32]:
     """The field a scale's next pass, or the next scale, is warped by: the matches filled along the rows,
-    blurred on the field reduced by 2 (two 5-pixel boxes there) and enlarged back. Against two 11-pixel boxes
-    at the scale's own resolution: a third of the cost, and bad-2 on the five bench piles 16.18 -> 16.06 %, on
-    the speed pair 1.69 -> 1.61 % (/tmp, at 1bd5658)."""
+    blurred on the field reduced by 2 (two 5-pixel boxes there) and enlarged back: a third of the cost of two
+    11-pixel boxes at the scale's own resolution, and as accurate."""
     filled = fill_nearest(disparity, valid)
     h, w = filled.shape
     if min(h, w) < 2 * _GUIDE_BOX:  # too small to reduce: the same blur at full resolution
@@ -391,8 +385,8 @@ def _finest_offsets(
 ) -> NDArray[np.float32]:
     """The table's vertical offsets for the finest scale, full-resolution px: the middle scale's, at its last
     answer, interpolated (the table's polynomials at every full-resolution pixel cost a millisecond a call;
-    the offsets change by a small fraction of a pixel per pixel of disparity). On the five bench piles bad-2
-    16.18 % and the median height error 0.417 / 0.418 mm either way (``/tmp``). With one scale, the table's
+    the offsets change by a small fraction of a pixel per pixel of disparity; as accurate on the bench piles).
+    With one scale, the table's
     own at ``field``."""
     if coarser is None:
         return vguide.predict(field, 1)
