@@ -74,14 +74,14 @@ def test_rig_settings_refuse_unknown_projectors_and_bad_parameters():
         RigSettings(projector="dots", dot_fill=0.9)
 
 
-def test_eval_routesrig_options_to_the_simulator():
+def test_eval_routes_rig_options_to_the_simulator():
     from binpick.cli.evaluate import rig_options
 
-    rig, rest = rig_options(["rig.projector=dots", "segment.max_targets=1", "rig.dot_fill=0.08"])
-    assert rig == {"projector": "dots", "dot_fill": 0.08} and rest == ["segment.max_targets=1"]
+    rig = rig_options(["rig.projector=dots", "segment.max_targets=1", "rig.dot_fill=0.08"])
+    assert rig == {"projector": "dots", "dot_fill": 0.08}
     with pytest.raises(InputError, match="projector must be one of"):
         rig_options(["rig.projector=laser"])
-    with pytest.raises(InputError, match=r"rig\.NAME=VALUE"):
+    with pytest.raises(InputError, match="FIELD=VALUE"):
         rig_options(["rig.nonsense=1"])
 
 
