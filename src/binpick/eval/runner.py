@@ -13,6 +13,7 @@ from pathlib import Path
 from binpick.errors import InputError
 from binpick.eval.environment import environment, record_environment
 from binpick.eval.scenario import EvalSpec, clear_bin, evaluate_scene, options_text, setup_key
+from binpick.io.atomic import write_text_atomic
 
 __all__ = ["ATTEMPTS_FILE", "CLEARING_FILE", "RESULTS_FILE", "done_tasks", "read_rows", "read_states", "run_eval",
            "states_path"]
@@ -41,9 +42,7 @@ def read_states(out: Path, seed: int, objects: int) -> list[dict]:
 def _write_states(out: Path, seed: int, objects: int, states: list[dict]) -> None:
     path = states_path(out, seed, objects)
     path.parent.mkdir(parents=True, exist_ok=True)
-    tmp = path.with_suffix(".tmp")
-    tmp.write_text("".join(json.dumps(s) + "\n" for s in states))
-    os.replace(tmp, path)
+    write_text_atomic(path, "".join(json.dumps(s) + "\n" for s in states))
 
 
 def read_rows(path: Path) -> list[dict]:

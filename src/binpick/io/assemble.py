@@ -15,13 +15,13 @@ from __future__ import annotations
 import json
 import os
 import re
-import tempfile
 from pathlib import Path
 
 import numpy as np
 
 from binpick.errors import BundleError
 from binpick.geometry.transforms import RigidTransform
+from binpick.io.atomic import write_json_atomic
 from binpick.io.camera_files import read_camera_file
 from binpick.io.images import read_image
 from binpick.io.scene import PHOTOMETRIC_ROLES, SCHEMA_VERSION, STEREO_ROLES, Scene
@@ -143,15 +143,7 @@ def init_bundle(folder: str | os.PathLike, *, overwrite: bool = False) -> Path:
             "posed": sorted(set(poses) & set(cameras)),
         },
     }
-    fd, tmp = tempfile.mkstemp(prefix=".scene.", dir=root)
-    try:
-        with os.fdopen(fd, "w") as fh:
-            json.dump(doc, fh, indent=1)
-        os.replace(tmp, sj)
-    except BaseException:
-        Path(tmp).unlink(missing_ok=True)
-        raise
-    return sj
+    return write_json_atomic(sj, doc)
 
 
 def check_bundle(scene: Scene, folder: str | os.PathLike) -> list[tuple[str, bool, str]]:

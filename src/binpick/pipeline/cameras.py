@@ -18,7 +18,6 @@ from __future__ import annotations
 import json
 import os
 import re
-import tempfile
 from pathlib import Path
 
 import numpy as np
@@ -37,6 +36,7 @@ from binpick.calib import (
 from binpick.errors import BundleError, CalibrationError
 from binpick.geometry.camera import Camera
 from binpick.geometry.transforms import RigidTransform, rotation_angle
+from binpick.io.atomic import write_json_atomic
 from binpick.io.scene import Scene
 
 __all__ = [
@@ -228,16 +228,7 @@ def calibrate_hand_eye(scene: Scene, calibration: dict) -> dict:
 
 def write_calibration(bundle: str | os.PathLike, doc: dict) -> Path:
     """Write ``calibration.json`` into the bundle atomically (a temporary file renamed into place)."""
-    path = calibration_path(bundle)
-    fd, tmp = tempfile.mkstemp(prefix=".calibration.", dir=path.parent)
-    try:
-        with os.fdopen(fd, "w") as fh:
-            json.dump(doc, fh, indent=1)
-        os.replace(tmp, path)
-    except BaseException:
-        Path(tmp).unlink(missing_ok=True)
-        raise
-    return path
+    return write_json_atomic(calibration_path(bundle), doc)
 
 
 def load_calibration(bundle: str | os.PathLike) -> dict | None:

@@ -11,13 +11,13 @@ import json
 import os
 import re
 import secrets
-import tempfile
 import threading
 from collections import OrderedDict
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
+from binpick.io.atomic import write_json_atomic
 from binpick.service.errors import RequestError
 
 __all__ = ["ID_PATTERN", "PickStore", "StoredPick", "new_id"]
@@ -107,11 +107,4 @@ class PickStore:
     def _write(self, pick_id: str, answer: dict) -> None:
         path = self._path(pick_id)
         assert path is not None
-        fd, tmp = tempfile.mkstemp(prefix=f".{pick_id}.", suffix=".json", dir=path.parent)
-        try:
-            with os.fdopen(fd, "w", encoding="utf-8") as f:
-                json.dump(answer, f, indent=1)
-            os.replace(tmp, path)
-        except BaseException:
-            Path(tmp).unlink(missing_ok=True)
-            raise
+        write_json_atomic(path, answer)
