@@ -5,8 +5,7 @@ import pytest
 from scipy.ndimage import binary_erosion
 
 import binpick as bp
-from binpick.sim.mitsuba_scene import PlyCache, Surface
-from binpick.sim.scene import _render_camera
+from binpick.sim.mitsuba_scene import PlyCache, Surface, render_camera
 from binpick.sim.world import WorldGeometry
 
 
@@ -83,7 +82,7 @@ def test_rendered_silhouettes_match_the_truth_through_a_distorted_lens(small_sce
             wm = model.mesh.copy()
             wm.apply_transform(pose.matrix())
             geo.append((wm, p["id"], True))
-        img = _render_camera(cam, surfs, lights=np.array([[0, 0, 1.0]]), spp=16, max_depth=2)
+        img = render_camera(cam, surfs, lights=np.array([[0, 0, 1.0]]), spp=16, max_depth=2)
     finally:
         plys.close()
     truth = WorldGeometry(geo).camera_view(cam)["instances"] > 0

@@ -44,10 +44,6 @@ def _smooth(model: PartModel) -> bool:
     return model.name in SMOOTH_PARTS
 
 
-def _render_camera(cam: Camera, surfaces: Sequence[Surface], **kw) -> np.ndarray:
-    return render_camera(cam, surfaces, **kw)
-
-
 def _projector(s: RigSettings, seed: int) -> dict:
     """The projector of :func:`render_pile`'s stereo images: pose, bitmap and filter (``binpick.sim.projector``)."""
     eye, target, pfov = projector_pose(s)
@@ -75,18 +71,18 @@ def _render_projected(
     by the blur at each pixel's surface point (``points``: world mm per pixel, or one distance-free plate
     height's points broadcast)."""
     if s.projector != "dots" or s.projector_aperture_mm == 0:
-        return _render_camera(cam, surfaces, projector=proj, **kw)
+        return render_camera(cam, surfaces, projector=proj, **kw)
     sigma = _defocus(s, proj, points)
     if np.ndim(sigma) == 0 or np.nanmax(sigma) - np.nanmin(sigma) < 1e-3:
         one = float(np.nanmean(sigma))
-        return _render_camera(cam, surfaces, projector={**proj, "texture": projector.blurred(proj["texture"], one)},
+        return render_camera(cam, surfaces, projector={**proj, "texture": projector.blurred(proj["texture"], one)},
                               **kw)
     levels = projector.blur_levels(float(np.nanmax(sigma)))
     weights = projector.defocus_weights(sigma, levels)
     out = np.zeros((cam.height, cam.width), np.float32)
     for lev, w in zip(levels, weights, strict=True):
         tex = projector.blurred(proj["texture"], float(lev))
-        out += w * _render_camera(cam, surfaces, projector={**proj, "texture": tex}, **kw)
+        out += w * render_camera(cam, surfaces, projector={**proj, "texture": tex}, **kw)
     return out
 
 
