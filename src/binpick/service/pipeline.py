@@ -16,6 +16,7 @@ from binpick.errors import BinpickError, BundleError
 from binpick.io.scene import Scene
 from binpick.pipeline import Config, PickResult, Tables, load_tables, resolve_model
 from binpick.pipeline import run as run_pipeline
+from binpick.pipeline.cameras import apply_calibration, load_calibration
 from binpick.service.payload import PICK_ROLES, ImageSpec
 
 __all__ = ["PickPipeline"]
@@ -36,6 +37,9 @@ class PickPipeline:
     config : Config
     calibration : dict
         Where the tables came from (``load_tables``'s source).
+    cell : dict or None
+        The bundle's ``calibration.json`` (calibrated cameras, the robot's base), applied to ``scene`` and
+        given to every pick, so that answers carry the grasp in the robot's frame.
     bundle : Path or None
     warm_seconds : float
         The untimed first run at start (kernels compiled, EGI prototypes built); NaN when not warmed.
@@ -45,6 +49,7 @@ class PickPipeline:
     tables: Tables
     config: Config = field(default_factory=Config)
     calibration: dict = field(default_factory=dict)
+    cell: dict | None = None
     bundle: Path | None = None
     warm_seconds: float = float("nan")
 
@@ -60,7 +65,8 @@ class PickPipeline:
         from binpick.io import load_bundle
 
         cfg = config or Config()
-        scene = load_bundle(path)
+        cell = load_calibration(path)
+        scene = apply_calibration(load_bundle(path), cell)
         for cam in ("photometric", "stereo/left", "stereo/right"):
             if cam not in scene.cameras:
                 msg = f"{path}: the bundle has no {cam!r} camera; a pick service needs the cell's three cameras"
@@ -72,7 +78,7 @@ class PickPipeline:
                 raise
             msg = f"{path}/tables: a saved table cannot be read ({type(e).__name__}: {e}); rerun 'binpick calibrate'"
             raise BundleError(msg) from None
-        return cls(scene=scene, tables=tables, config=cfg, calibration=source, bundle=Path(path))
+        return cls(scene=scene, tables=tables, config=cfg, calibration=source, cell=cell, bundle=Path(path))
 
     def specs(self) -> dict[str, ImageSpec]:
         """The size and dtype each of the five images must have."""
@@ -97,7 +103,7 @@ class PickPipeline:
     def pick(self, images: Mapping[str, np.ndarray]) -> tuple[PickResult, Scene]:
         """Run the pipeline on one request's images (checked already against :meth:`specs`)."""
         scene = self.request_scene(images)
-        result = run_pipeline(scene, self.config, tables=self.tables)
+        result = run_pipeline(scene, self.config, tables=self.tables, calibration=self.cell)
         result.calibration = dict(self.calibration)
         return result, scene
 
