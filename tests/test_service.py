@@ -270,3 +270,22 @@ def test_a_taken_port_and_broken_tables_are_one_line(served_bundle, tmp_path):
     (broken / "tables" / "stereo.npz").write_bytes(data[: len(data) // 3])
     with pytest.raises(BinpickError, match="tables"):
         PickPipeline.from_bundle(broken)
+
+
+def test_the_bundles_robot_calibration_reaches_every_pick(served_bundle, images, tmp_path):
+    import shutil
+
+    from binpick.pipeline.cameras import CALIBRATION_SCHEMA, write_calibration
+
+    cell = shutil.copytree(served_bundle, tmp_path / "cell")
+    world_from_base = np.eye(4)
+    world_from_base[:3, 3] = [500.0, -200.0, 0.0]
+    write_calibration(cell, {"schema": CALIBRATION_SCHEMA, "robot": {"world_from_base": world_from_base.tolist()}})
+    p = PickPipeline.from_bundle(cell)
+    assert p.cell is not None
+    result, _ = p.pick(images)
+    assert result.ok, result.reason
+    g = result.to_dict()["grasp"]
+    base = np.asarray(g["pose_base"]["matrix"])
+    world = np.asarray(g["pose_world"]["matrix"])
+    np.testing.assert_allclose(base[:3, 3], world[:3, 3] - [500.0, -200.0, 0.0], atol=1e-9)
