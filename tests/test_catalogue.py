@@ -49,6 +49,8 @@ def test_legal_grasps_fit_the_gripper_and_are_cached():
     widths = set(np.round(c.opening).astype(int).tolist())
     assert 12 in widths  # across the faces (12 mm thick)
     again = legal_grasps(nut, g)
-    np.testing.assert_array_equal(again.position, c.position)
+    assert again is c and not c.position.flags.writeable  # kept in memory, shared read-only
+    fresh = legal_grasps(nut, g, cache=False)
+    np.testing.assert_array_equal(fresh.position, c.position)
     narrow = legal_grasps(nut, bp.grasp.Gripper(max_opening=16.0))
     assert narrow.opening.max() + 8 <= 16.0 and len(narrow) < len(c)

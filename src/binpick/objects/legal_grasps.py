@@ -19,6 +19,9 @@ if TYPE_CHECKING:
 __all__ = ["legal_grasps"]
 
 _FORMAT = 1
+# The configurations already read or searched in this process, by cache file name: the planner asks for
+# them on every target, and a service plans many.
+_LOADED: dict[str, Configurations] = {}
 
 
 def legal_grasps(
@@ -29,7 +32,7 @@ def legal_grasps(
     :func:`binpick.grasp.mesh_configurations` on the part's mesh (contact pairs whose normals lie on the
     line between them, widths within the gripper's opening, rotations about the line where neither
     finger enters the part), cached in ``cache_dir('grasps')`` by the mesh hash, the gripper and the
-    search's options.
+    search's options, and kept in memory once read.
 
     Parameters
     ----------
@@ -47,15 +50,23 @@ def legal_grasps(
 
     options = {"gripper": gripper.to_dict(), "friction": float(friction), "seed": int(seed), "format": _FORMAT}
     key = hashlib.sha256(json.dumps(options, sort_keys=True).encode()).hexdigest()[:12]
-    path = cache_dir("grasps") / f"{model.mesh_hash}_{key}.npz" if cache else None
+    name = f"{model.mesh_hash}_{key}.npz"
+    if cache and name in _LOADED:
+        return _LOADED[name]
+    path = cache_dir("grasps") / name if cache else None
     if path is not None and path.exists():
         with np.load(path) as z:
             params = {k[2:]: z[k] for k in z.files if k.startswith("p_")}
-            return Configurations(z["position"], z["approach"], z["closing"], z["opening"], params)
-    c = mesh_configurations(model.mesh, gripper, friction=friction, seed=seed)
-    if path is not None:
-        tmp = path.with_suffix(f".{os.getpid()}.tmp.npz")
-        np.savez(tmp, position=c.position, approach=c.approach, closing=c.closing, opening=c.opening,
-                 **{f"p_{k}": v for k, v in c.params.items()})
-        tmp.replace(path)
+            c = Configurations(z["position"], z["approach"], z["closing"], z["opening"], params)
+    else:
+        c = mesh_configurations(model.mesh, gripper, friction=friction, seed=seed)
+        if path is not None:
+            tmp = path.with_suffix(f".{os.getpid()}.tmp.npz")
+            np.savez(tmp, position=c.position, approach=c.approach, closing=c.closing, opening=c.opening,
+                     **{f"p_{k}": v for k, v in c.params.items()})
+            tmp.replace(path)
+    if cache:
+        for a in (c.position, c.approach, c.closing, c.opening, *c.params.values()):
+            a.setflags(write=False)  # shared by every later call: a caller that writes into it must copy
+        _LOADED[name] = c
     return c
