@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import dataclasses
+import functools
 import tomllib
 import typing
 from dataclasses import dataclass, field, fields
@@ -41,6 +42,7 @@ def option_doc(f: dataclasses.Field) -> str:
     return str(f.metadata.get("doc", ""))
 
 
+@functools.cache
 def choices(cls: type, name: str) -> tuple[str, ...] | None:
     """The allowed values of a ``Literal`` field of a configuration dataclass, or None for a free field."""
     t = typing.get_type_hints(cls)[name]
