@@ -67,11 +67,6 @@ TABLES: dict[str, Table] = {
         _rows(("sim/single", "sim/pile"), ("median_deg", "p90_deg", "seconds")),
         (("constrained", "constrained match"), ("brute_force", "brute force")),
     ),
-    "grasp": Table(  # not in the README: docs/bench/grasp.jsonl holds its records
-        "grasp.jsonl",
-        _rows(("sim/pile",), ("found_pct", "collision_free_pct", "clearance_mm")),
-        (("simple", "simple (paper)"), ("ring2d", "ring2d"), ("ring3d", "ring3d")),
-    ),
     "pipeline": Table(
         "pipeline.jsonl",
         _rows(("sim/640x480/latency",), ("seconds",))

@@ -29,7 +29,7 @@ def test_readme_is_a_guide_of_at_most_300_lines():
 @pytest.mark.parametrize("path", USER_DOCS, ids=lambda p: p.name)
 def test_user_documents_carry_no_commit_hashes_or_diary(path):
     text = path.read_text(encoding="utf-8")
-    hashes = [h for h in HEX.findall(text) if not h.isdigit() and re.search(r"[a-f]", h) and re.search(r"\d", h)]
+    hashes = [h for h in HEX.findall(text) if re.search(r"[a-f]", h) and re.search(r"\d", h)]
     assert not hashes, f"{path.name} names commits: {hashes[:5]}"
     diary = DIARY.findall(text)
     assert not diary, f"{path.name} carries a diary phrase: {diary[:5]}"
