@@ -87,7 +87,7 @@ def test_the_report_is_made_on_request(client, answer):
 
 def test_health_and_metrics(client, answer):
     h = client.get("/health").json()
-    assert h["status"] == "ok" and h["images"]["stereo/left"]["width"] == 160 and h["frames"] == ["world"]
+    assert h["status"] == "ok" and h["images"]["stereo/left"]["width"] == 160 and h["frames"] == ["world", "camera"]
     text = client.get("/metrics").text
     n = int(re.search(r'binpick_requests_total\{method="POST",route="/pick",status="200"\} (\d+)', text).group(1))
     assert n >= 1
@@ -133,10 +133,45 @@ def test_an_uploads_file_name_is_never_a_path(client, images, tmp_path, monkeypa
 
 
 def test_unknown_frames_and_formats_are_refused_before_any_work(client, images):
-    r = client.post("/pick?frame=base", files=_files(images))
-    assert r.status_code == 422 and "frame 'base'" in r.json()["error"]
-    r = client.post("/pick?pose_format=quaternion", files=_files(images))
-    assert r.status_code == 422
+    r = client.post("/pick?frame=base", files=_files(images))  # the bundle has no hand-eye calibration
+    assert r.status_code == 422 and "frame 'base'" in r.json()["error"] and "hand-eye" in r.json()["error"]
+    r = client.post("/pick?frame=flange", files=_files(images))
+    assert r.status_code == 422 and "frame 'flange'" in r.json()["error"]
+    r = client.post("/pick?pose_format=quaternions", files=_files(images))
+    assert r.status_code == 422 and "pose_format" in r.json()["error"]
+
+
+def test_the_grasp_pose_comes_in_the_frame_and_format_asked(served_bundle, images, tmp_path):
+    import shutil
+
+    from scipy.spatial.transform import Rotation
+
+    from binpick.geometry.poses import parse_pose
+    from binpick.pipeline.cameras import CALIBRATION_SCHEMA, write_calibration
+
+    cell = shutil.copytree(served_bundle, tmp_path / "cell")
+    world_from_base = np.eye(4)
+    world_from_base[:3, :3] = Rotation.from_euler("z", 90, degrees=True).as_matrix()
+    world_from_base[:3, 3] = [500.0, -200.0, 30.0]
+    write_calibration(cell, {"schema": CALIBRATION_SCHEMA, "robot": {"world_from_base": world_from_base.tolist()}})
+    p = PickPipeline.from_bundle(cell)
+    with TestClient(create_app(p, ServiceSettings(data_dir=tmp_path / "d")), raise_server_exceptions=False) as c:
+        assert c.get("/health").json()["frames"] == ["base", "world", "camera"]
+        base = c.post("/pick?frame=base&pose_format=quaternion", files=_files(images)).json()
+        world = c.post("/pick?frame=world&pose_format=vectors", files=_files(images)).json()
+        default = c.post("/pick", files=_files(images)).json()
+    assert base["ok"] and base["frame"] == "base" and base["pose_format"] == "quaternion"
+    pose = base["grasp"]["pose"]
+    assert pose["frame"] == "base" and set(pose) == {"frame", "format", "position", "quaternion_xyzw"}
+    m = parse_pose(pose, "quaternion")
+    w = world["grasp"]["pose"]
+    # the base pose taken back to the world is the grasp the world answer gives in vectors
+    np.testing.assert_allclose((world_from_base @ m)[:3, 3], w["position_mm"], atol=1e-6)
+    np.testing.assert_allclose((world_from_base @ m)[:3, 2], w["approach"], atol=1e-9)
+    np.testing.assert_allclose(w["position_mm"], world["grasp"]["position_mm"], atol=1e-9)
+    # unasked, the answer is in the server's robot.frame (base) and robot.pose_format (matrix)
+    assert default["frame"] == "base" and default["grasp"]["pose"]["format"] == "matrix"
+    np.testing.assert_allclose(default["grasp"]["pose"]["matrix"], m, atol=1e-6)
 
 
 def test_a_token_is_required_when_set(pipeline, images):

@@ -124,8 +124,8 @@ class PickClient:
         self,
         images: Scene | Mapping[str, np.ndarray],
         *,
-        frame: str = "world",
-        pose_format: str = "vectors",
+        frame: str | None = None,
+        pose_format: str | None = None,
         encoding: Literal["npz", "png"] = "npz",
     ) -> dict:
         """Send the five images; the pick as ``result.json`` has it, with ``id``.
@@ -134,8 +134,8 @@ class PickClient:
         ----------
         images : Scene or mapping of role to (H, W) uint8 or uint16 ndarray
             ``photometric/0..2``, ``stereo/left``, ``stereo/right``.
-        frame, pose_format : str
-            As the service offers them (``GET /health`` lists them).
+        frame, pose_format : str, optional
+            As the service offers them (``GET /health`` lists them); None: the server's defaults.
         encoding : {'npz', 'png'}
             One uncompressed ``.npz`` body, or five PNG files in a multipart form.
 
@@ -144,7 +144,7 @@ class PickClient:
         ServiceError
             The service refused the request (its status and one-line reason) or could not be reached.
         """
-        params = {"frame": frame, "pose_format": pose_format}
+        params = {k: v for k, v in (("frame", frame), ("pose_format", pose_format)) if v is not None}
         if encoding == "npz":
             body = encode_npz(images)
             r = self._request("POST", "/pick", params=params, content=body,

@@ -194,16 +194,21 @@ def _replay(args: argparse.Namespace, spec, strategy: str) -> int:
     seed, attempt = args.replay
     objects = args.objects[0]
     bins = [r for r in read_rows(args.out / CLEARING_FILE) if int(r["seed"]) == seed and int(r["objects"]) == objects]
+    states = read_states(args.out, seed, objects)
     if bins and bins[0].get("setup") != setup_key(spec):
-        msg = (
-            f"bin {seed} in {args.out} was cleared with another setup ({bins[0].get('setup')}); give the "
-            "--model, --width, --height, --spp and --set options of that run"
+        other = (
+            f"bin {seed} in {args.out} was cleared with another setup ({bins[0].get('setup')}: other "
+            "--model/--width/--height/--spp/--set options, or binpick's defaults changed)"
         )
-        raise InputError(msg)
+        if not states:
+            msg = f"{other} and its pile states are not kept; give the options of that run"
+            raise InputError(msg)
+        # the recorded pile is the truth of that moment whatever planned it: replaying it with today's
+        # setup is how one checks that a change mends the attempt
+        print(f"{other}; replaying its recorded pile with this setup", file=sys.stderr)
     tried = [r for r in read_rows(args.out / ATTEMPTS_FILE) if int(r["seed"]) == seed and int(r["objects"]) == objects]
     if attempt is None:
         attempt = next((int(r["attempt"]) for r in tried if r["lifted"] != "True"), 0)
-    states = read_states(args.out, seed, objects)
     if not states:  # a bin not cleared here (or before pile states were kept): clear it up to the attempt
         print(f"bin {seed} has no pile states in {args.out}; clearing it up to attempt {attempt} first",
               file=sys.stderr)

@@ -6,6 +6,9 @@ import argparse
 import json
 import sys
 from pathlib import Path
+from typing import get_args
+
+from binpick.pipeline.config import PoseFormatName, RobotFrame
 
 EPILOG = """examples:
   binpick pick --url http://127.0.0.1:8734 scene0
@@ -26,8 +29,12 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
     p.add_argument("bundle", type=Path, help="bundle folder whose five images are sent")
     p.add_argument("--url", default="http://127.0.0.1:8734", help="the service (default: http://127.0.0.1:8734)")
     p.add_argument("--token", help="sent as 'Authorization: Bearer TOKEN' (default: $BINPICK_TOKEN)")
-    p.add_argument("--frame", default="world", help="frame of the answer's poses (default: world)")
-    p.add_argument("--pose-format", default="vectors", help="pose format of the answer (default: vectors)")
+    p.add_argument("--frame", choices=get_args(RobotFrame), default=None,
+                   help="frame of the grasp's pose: base (the robot's, when the bundle is hand-eye calibrated), "
+                        "world or camera (default: the server's)")
+    p.add_argument("--pose-format", choices=("vectors", *get_args(PoseFormatName)), default=None,
+                   help="form of the grasp's pose: vectors (position, approach, closing) or a 4x4 matrix, quaternion "
+                        "(xyzw), rotation vector or ZYX Euler angles with the position (default: the server's)")
     p.add_argument("--png", action="store_true", help="send five PNG files rather than one .npz")
     p.add_argument("--json", action="store_true", help="print the service's answer as JSON")
     p.add_argument("--out", type=Path, help="also write the answer to this JSON file")
@@ -47,6 +54,10 @@ def summary(answer: dict) -> str:
     if answer.get("ok") and g:
         lines.append(f"  grasp     at {_vec(g.get('position_mm'))} mm, approach {_vec(g.get('approach'))}, "
                      f"opening {g.get('opening_mm', float('nan')):.1f} mm")
+        pose = g.get("pose") or {}
+        values = ", ".join(f"{k} {_vec(v)}" for k, v in pose.items() if k not in ("frame", "format", "matrix"))
+        if pose:
+            lines.append(f"  pose      {pose.get('frame')} frame, {pose.get('format')}: {values or 'matrix in --json'}")
     else:
         lines.append(f"  nothing to pick: {answer.get('reason')}")
     st = answer.get("server_timings", {})

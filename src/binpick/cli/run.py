@@ -5,8 +5,10 @@ from __future__ import annotations
 import argparse
 import sys
 from pathlib import Path
+from typing import get_args
 
 from binpick.cli._options import add_config_arguments, config_from_args
+from binpick.pipeline.config import PoseFormatName, RobotFrame
 
 
 def add_parser(sub: argparse._SubParsersAction) -> None:
@@ -30,14 +32,14 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
     p.add_argument(
         "--frame",
         dest="robot.frame",
-        choices=("base", "world", "camera"),
+        choices=get_args(RobotFrame),
         default=None,
         help="frame of the grasp's 'pose' in result.json (as --robot.frame)",
     )
     p.add_argument(
         "--pose-format",
         dest="robot.pose_format",
-        choices=("matrix", "quaternion", "rotvec", "euler-zyx"),
+        choices=get_args(PoseFormatName),
         default=None,
         help="format of the grasp's 'pose' in result.json (as --robot.pose_format)",
     )

@@ -29,7 +29,7 @@ from starlette.exceptions import HTTPException as StarletteHTTPException
 from binpick import __version__
 from binpick.errors import BinpickError
 from binpick.service.errors import RequestError
-from binpick.service.frames import FRAMES, POSE_FORMATS, express
+from binpick.service.frames import POSE_FORMATS
 from binpick.service.metrics import Metrics
 from binpick.service.payload import PICK_ROLES, decode_image, decode_npz, field_role
 from binpick.service.pipeline import PickPipeline
@@ -114,6 +114,7 @@ def create_app(pipeline: PickPipeline, settings: ServiceSettings | None = None) 
     """
     cfg = settings or ServiceSettings()
     specs = pipeline.specs()
+    cell = pipeline.frames()
     max_bytes = int(cfg.max_request_mb * 1024 * 1024)
     metrics = Metrics()
     store = PickStore(cfg.keep, cfg.data_dir)
@@ -238,13 +239,15 @@ def create_app(pipeline: PickPipeline, settings: ServiceSettings | None = None) 
             429: {"description": "queue full: retry after the Retry-After header's seconds"},
         },
     )
-    async def pick(request: Request, frame: str = "world", pose_format: str = "vectors") -> JSONResponse:
+    async def pick(request: Request, frame: str | None = None, pose_format: str | None = None) -> JSONResponse:
         """The pick as ``result.json`` has it, plus ``id``, ``frame``, ``pose_format`` and ``server_timings``.
 
-        ``frame``: one of the server's frames (``world``: bin floor z = 0, z up, mm). ``pose_format``:
-        ``vectors`` (position, approach and closing directions).
+        ``frame``: ``base`` (the robot's, when the bundle has a hand-eye calibration), ``world`` (bin floor
+        z = 0, z up, mm) or ``camera``; ``pose_format``: ``vectors`` (position, approach and closing),
+        ``matrix``, ``quaternion`` (xyzw), ``rotvec`` or ``euler-zyx``. The grasp's ``pose`` is the tool
+        centre point's in them; unset, the server's ``robot.frame`` and ``robot.pose_format``.
         """
-        express({}, frame=frame, pose_format=pose_format)  # refuse an unknown frame before any work
+        cell.check(frame, pose_format)  # refuse a frame or format this cell cannot give before any work
         t_read = time.perf_counter()
         images = await read_images(request)
         t_decoded = time.perf_counter()
@@ -258,7 +261,7 @@ def create_app(pipeline: PickPipeline, settings: ServiceSettings | None = None) 
         except BinpickError as e:
             raise RequestError(422, f"the pipeline refused the images: {e}") from None
         pick_id = new_id()
-        answer = express(result.to_dict(), frame=frame, pose_format=pose_format)
+        answer = cell.express(result.to_dict(), frame=frame, pose_format=pose_format)
         answer = {"id": pick_id, **answer}
         answer["server_timings"] = {
             "read_decode_s": t_decoded - t_read, "queue_wait_s": waited, "pipeline_s": ran,
@@ -300,7 +303,7 @@ def create_app(pipeline: PickPipeline, settings: ServiceSettings | None = None) 
             "bundle": pipeline.bundle.name if pipeline.bundle is not None else None,
             "model": pipeline.model_spec(),
             "images": {r: {"width": s.width, "height": s.height, "dtype": s.dtype} for r, s in specs.items()},
-            "frames": list(FRAMES),
+            "frames": list(cell.frames),
             "pose_formats": list(POSE_FORMATS),
             "workers": cfg.workers,
             "queue": {"waiting": pool.waiting, "running": pool.running, "capacity": cfg.queue_size},

@@ -17,6 +17,7 @@ from binpick.io.scene import Scene
 from binpick.pipeline import Config, PickResult, Tables, load_tables, resolve_model
 from binpick.pipeline import run as run_pipeline
 from binpick.pipeline.cameras import apply_calibration, load_calibration
+from binpick.service.frames import CellFrames
 from binpick.service.payload import PICK_ROLES, ImageSpec
 
 __all__ = ["PickPipeline"]
@@ -123,6 +124,16 @@ class PickPipeline:
         self.pick({r: self.scene.images[r] for r in PICK_ROLES})
         self.warm_seconds = time.perf_counter() - t0
         return self.warm_seconds
+
+    def frames(self) -> CellFrames:
+        """The cell's frames (the robot's base when calibrated, the photometric camera) and answer defaults."""
+        base = (self.cell or {}).get("robot", {}).get("world_from_base")
+        return CellFrames(
+            world_from_base=None if base is None else np.asarray(base, float),
+            camera=self.scene.cameras["photometric"].pose,
+            frame=self.config.robot.frame,
+            pose_format=self.config.robot.pose_format,
+        )
 
     def model_spec(self) -> dict:
         """The part model the pipeline looks for."""
