@@ -158,7 +158,7 @@ def test_a_part_seen_by_stereo_alone_is_still_planned(torus_by_the_wall):
 
 
 def test_bin_walls_cover_every_cell_that_reaches_past_the_inner_face():
-    from binpick.pipeline.run import with_bin_walls
+    from binpick.pipeline.bin_walls import with_bin_walls
     from binpick.prism import ElevationMap
 
     # Cell centres at y = ..., -151.97, -149.97, -147.97, ...: the one at -149.97 is on the floor by
@@ -213,3 +213,29 @@ def test_the_bin_backdrop_option_matches_with_the_bin(lone_torus_640, monkeypatc
     no_bin = dataclasses.replace(lone_torus_640, meta={k: v for k, v in lone_torus_640.meta.items() if k != "bin"})
     bp.pipeline.run(no_bin)
     assert seen[-1] is None  # a bundle without the bin is matched without it
+
+
+def test_wall_pixels_are_the_walls_seen_and_not_a_part_standing_in_front_of_one():
+    from binpick.geometry.camera import Camera
+    from binpick.pipeline.bin_walls import wall_pixels
+    from binpick.prism import ElevationMap
+
+    bin_spec = {"size": [400.0, 300.0, 150.0], "wall": 10.0}
+    cam = Camera.looking_at((60.0, 0.0, 700.0), (60.0, 0.0, 0.0), width=160, height=120, fov_x_deg=45.0)
+    # the floor, and a block 100 mm high standing 10-25 mm from the +x wall, over the wall's lower part
+    x = -220.0 + 2.0 * np.arange(221)
+    y = -170.0 + 2.0 * np.arange(171)
+    grid = np.zeros((y.size, x.size), np.float32)
+    block = (x[None, :] > 175.0) & (x[None, :] < 190.0) & (np.abs(y[:, None]) < 20.0)
+    grid[block] = 100.0
+    elev = ElevationMap.from_grid(grid, (x[0], y[0]), 2.0)
+    wall = wall_pixels(cam, elev, bin_spec)
+    u, v = cam.project(np.array([[199.9, 0.0, 60.0], [199.9, 100.0, 60.0], [0.0, 0.0, 0.0], [182.0, 0.0, 100.0]])).T
+    px = lambda k: (int(round(v[k])), int(round(u[k])))  # noqa: E731
+    assert wall[px(1)]  # the +x wall's inner face, nothing in front
+    assert not wall[px(2)]  # the floor
+    assert not wall[px(3)]  # the block's top, though its pixel's ray goes on into the wall:
+    floor = ElevationMap.from_grid(np.zeros_like(grid), (x[0], y[0]), 2.0)
+    assert wall_pixels(cam, floor, bin_spec)[px(3)]  # without the block it sees the wall
+    assert wall.any() and not wall.all()
+    assert not wall_pixels(cam, elev, None).any()

@@ -20,6 +20,7 @@ from binpick.io.bundle import load_bundle
 from binpick.io.scene import PHOTOMETRIC_ROLES, STEREO_ROLES, Scene
 from binpick.objects import PartModel
 from binpick.photometric import NeedleMap
+from binpick.pipeline.bin_walls import wall_pixels, with_bin_walls
 from binpick.pipeline.calibration import Tables, calibrate_photometric, calibrate_stereo, load_tables
 from binpick.pipeline.cameras import apply_calibration, load_calibration
 from binpick.pipeline.config import Config
@@ -36,7 +37,6 @@ __all__ = [
     "resolve_catalogue",
     "resolve_model",
     "run",
-    "with_bin_walls",
 ]
 
 Progress = Callable[[str], None]
@@ -75,27 +75,6 @@ def pixel_heights(camera: Camera, elevation: ElevationMap, *, iterations: int = 
         h = elevation.sample(xy)
         z = np.where(np.isfinite(h), h, z)
     return np.where(np.isfinite(h), z, np.nan).astype(np.float32)
-
-
-def with_bin_walls(elevation: ElevationMap, bin_spec: dict | None) -> ElevationMap:
-    """The elevation map with the bin's walls, when the bundle knows the bin (``meta['bin']``).
-
-    Stereo rarely measures a wall's thin top, and an unknown cell takes the height of its known
-    neighbours, here the floor; a hand coming in at a tilt would then be planned through the wall.
-    Every cell that reaches past the bin's inner floor is raised to the wall height: a cell is looked
-    up for any point within half a step of its centre, so a cell whose centre is on the floor but whose
-    extent crosses a wall's inner face is wall too (else a palm may be planned up to a step into it).
-    """
-    if not bin_spec:
-        return elevation
-    lx, ly, h = (float(v) for v in bin_spec["size"])
-    ny, nx = elevation.grid.shape
-    half = 0.5 * elevation.step
-    x = elevation.origin[0] + np.arange(nx) * elevation.step
-    y = elevation.origin[1] + np.arange(ny) * elevation.step
-    outside = (np.abs(x)[None, :] + half > lx / 2) | (np.abs(y)[:, None] + half > ly / 2)
-    grid = np.where(outside, np.fmax(elevation.grid, h), elevation.grid).astype(np.float32)
-    return dataclasses.replace(elevation, grid=grid)
 
 
 def height_steps(heights: np.ndarray, max_step: float) -> np.ndarray:
@@ -275,6 +254,8 @@ def run(
     # the hybrid use of the two sensors: what stereo puts on the bin floor is background, not a part,
     # and where the measured height jumps, one part lies over another even if their normals agree
     background = (heights_px < cfg.segment.floor_height) | height_steps(heights_px, cfg.segment.max_height_step)
+    # the bin's walls are the cell's, not parts: a part leaning on one would join the wall's region
+    background |= wall_pixels(cam_p, elev, scene.meta.get("bin"))
     area_cap = max_part_area(model, cam_p, elev)
     # a mix of parts: a target of any Euler number (the class is found afterwards)
     rank_model = model if len(catalogue) == 1 else None
