@@ -93,3 +93,20 @@ def test_geodesic_sphere_bad_input():
         GeodesicSphere(9)
     with pytest.raises(InputError, match="non-zero"):
         GeodesicSphere(1).cell(np.zeros((2, 3)))
+
+
+def test_grid_rays_are_the_pixel_rays_made_once_read_only_and_not_pickled():
+    import pickle
+
+    from binpick.geometry.camera import Camera
+
+    cam = Camera.looking_at((10, 0, 700), (0, 0, 0), width=40, height=30, fov_x_deg=45,
+                            distortion=(0.05, -0.01, 0.001, 0.0, 0.0))
+    world = cam.grid_rays("world")
+    np.testing.assert_allclose(world, cam.pose.inverse().apply_vectors(cam.pixel_rays(cam.pixel_grid())))
+    np.testing.assert_allclose(cam.grid_rays(), cam.pixel_rays(cam.pixel_grid()))
+    assert cam.grid_rays("world") is world and not world.flags.writeable
+    back = pickle.loads(pickle.dumps(cam))
+    assert "_rays" not in back.__dict__ and back.to_dict() == cam.to_dict()
+    with pytest.raises(InputError, match="frame"):
+        cam.grid_rays("robot")

@@ -231,7 +231,7 @@ def test_wall_pixels_are_the_walls_seen_and_not_a_part_standing_in_front_of_one(
     elev = ElevationMap.from_grid(grid, (x[0], y[0]), 2.0)
     wall = wall_pixels(cam, elev, bin_spec)
     u, v = cam.project(np.array([[199.9, 0.0, 60.0], [199.9, 100.0, 60.0], [0.0, 0.0, 0.0], [182.0, 0.0, 100.0]])).T
-    px = lambda k: (int(round(v[k])), int(round(u[k])))  # noqa: E731
+    px = lambda k: (round(float(v[k])), round(float(u[k])))  # noqa: E731
     assert wall[px(1)]  # the +x wall's inner face, nothing in front
     assert not wall[px(2)]  # the floor
     assert not wall[px(3)]  # the block's top, though its pixel's ray goes on into the wall:

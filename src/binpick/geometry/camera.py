@@ -160,6 +160,27 @@ class Camera:
         rays = self.pixel_rays(uv) * np.asarray(depth, dtype=np.float64)[..., None]
         return self.camera_to_world(rays)
 
+    def __getstate__(self) -> dict:
+        """Pickled without :meth:`grid_rays`'s cache (megabytes a camera, made again where needed)."""
+        return {k: v for k, v in self.__dict__.items() if k != "_rays"}
+
+    def grid_rays(self, frame: str = "camera") -> NDArray[np.float64]:
+        """``(H, W, 3)`` ray directions of every pixel: z = 1 in the camera frame (``frame='camera'``) or
+        those turned into the world (``'world'``). Made once per camera and read-only: the undistortion
+        of a full image is a pipeline stage's worth of time."""
+        cache = self.__dict__.setdefault("_rays", {})
+        if frame not in cache:
+            if frame == "camera":
+                rays = self.pixel_rays(self.pixel_grid())
+            elif frame == "world":
+                rays = self.pose.inverse().apply_vectors(self.grid_rays("camera"))
+            else:
+                msg = f"frame must be 'camera' or 'world', got {frame!r}"
+                raise InputError(msg)
+            rays.setflags(write=False)
+            cache[frame] = rays
+        return cache[frame]
+
     def pixel_grid(self) -> NDArray[np.float64]:
         """``(H, W, 2)`` array of pixel coordinates ``(u, v)``."""
         v, u = np.mgrid[0 : self.height, 0 : self.width].astype(np.float64)

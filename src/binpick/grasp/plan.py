@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import json
 from collections.abc import Sequence
 from dataclasses import dataclass, field
 from typing import Literal
@@ -202,6 +203,24 @@ def _object_configurations(
     if not _is_torus(model):
         msg = f"strategy {strategy!r} models the part as a doughnut; {model.name!r} is not a torus: use 'antipodal'"
         raise InputError(msg)
+    b = None if betas is None else tuple(float(x) for x in np.asarray(betas, dtype=np.float64).ravel())
+    key = (json.dumps(model.spec(), sort_keys=True, default=str), gripper, strategy, n_alpha, b)
+    if key not in _TORUS_CONFIGURATIONS:
+        if len(_TORUS_CONFIGURATIONS) >= 32:
+            _TORUS_CONFIGURATIONS.pop(next(iter(_TORUS_CONFIGURATIONS)))
+        _TORUS_CONFIGURATIONS[key] = _torus_configurations(model, gripper, strategy, n_alpha, b)
+    return _TORUS_CONFIGURATIONS[key]
+
+
+# the torus's legal configurations in its own frame by (part, hand, strategy, sampling): the same for
+# every pick of one part and hand, so made once (the finger-in-part test is a tenth of a pick otherwise)
+_TORUS_CONFIGURATIONS: dict[tuple, Configurations] = {}
+
+
+def _torus_configurations(
+    model: PartModel, gripper: Gripper, strategy: str, n_alpha: int, betas: tuple[float, ...] | None
+) -> Configurations:
+    """The torus's legal configurations in its own frame, their arrays read-only (they are shared)."""
     r_big, r = model.params["major_radius"], model.params["minor_radius"]
     if strategy == "simple":
         c = torus_configurations(r_big, r, gripper, n_alpha=n_alpha, classes=(2,))
@@ -212,7 +231,10 @@ def _object_configurations(
         c = torus_configurations(r_big, r, gripper, n_alpha=n_alpha, betas=b)
     # The legal rotation is limited by the part's shape: a finger must not enter the doughnut itself
     # (a wide inner finger does not fit in the hole).
-    return c.subset(~fingers_enter_part(model.mesh, c, gripper))
+    c = c.subset(~fingers_enter_part(model.mesh, c, gripper))
+    for a in (c.position, c.approach, c.closing, c.opening, *c.params.values()):
+        a.setflags(write=False)
+    return c
 
 
 def _best_index(clearance: NDArray[np.float64], approach: NDArray[np.float64]) -> int:

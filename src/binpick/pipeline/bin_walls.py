@@ -93,7 +93,7 @@ def _rays_into_bin(camera_json: str, lx: float, ly: float, h: float) -> tuple[ND
     not change from pick to pick: computed once each."""
     camera = Camera.from_dict(json.loads(camera_json))
     c = np.asarray(camera.center, dtype=np.float64)
-    r = camera.pose.inverse().apply_vectors(camera.pixel_rays(camera.pixel_grid()))
+    r = camera.grid_rays("world")
     with np.errstate(divide="ignore", invalid="ignore"):
         t_top = (h - c[2]) / r[..., 2]
         t_floor = -c[2] / r[..., 2]

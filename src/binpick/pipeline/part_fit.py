@@ -31,7 +31,7 @@ __all__ = ["Settled", "camera_points", "grow_to_part", "settle_part"]
 def camera_points(camera: Camera, heights: NDArray[np.float64]) -> NDArray[np.float64]:
     """``(H, W, 3)`` camera-frame points where each pixel's ray meets the measured world ``heights`` (NaN
     where unknown), mm."""
-    rays = camera.pixel_rays(camera.pixel_grid())
+    rays = camera.grid_rays()
     down = rays @ camera.pose.rotation  # world directions of the rays (R^T d)
     with np.errstate(divide="ignore", invalid="ignore"):
         s = (np.asarray(heights, dtype=np.float64) - camera.center[2]) / down[..., 2]

@@ -66,7 +66,7 @@ def pixel_heights(camera: Camera, elevation: ElevationMap, *, iterations: int = 
     Fixed-point iteration from the median height: the ray's world XY at height z, the elevation there,
     again. ``(H, W)`` float32, NaN where the elevation map knows nothing.
     """
-    rays = camera.pose.inverse().apply_vectors(camera.pixel_rays(camera.pixel_grid()))
+    rays = camera.grid_rays("world")
     c = camera.center
     z = np.full(rays.shape[:2], np.nanmedian(elevation.grid) if np.isfinite(elevation.grid).any() else 0.0)
     for _ in range(iterations):
