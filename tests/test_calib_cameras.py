@@ -6,7 +6,8 @@ import json
 import numpy as np
 import pytest
 
-from binpick.calib import ChArUcoBoard, detect_board
+from binpick.calib import ChArUcoBoard, Detection, detect_board, mean_of_frames
+from binpick.errors import InputError
 from binpick.io.scene import Scene
 from binpick.sim.boards import BoardSettings, add_board_sets
 from binpick.sim.rig import RigSettings, photometric_camera, stereo_cameras
@@ -19,6 +20,7 @@ SMALL = BoardSettings(
     hand_eye_views=5,
     distance_mm=(650.0, 820.0),
     spp=4,
+    floor_frames=2,
 )
 
 
@@ -35,7 +37,7 @@ def board_scene() -> Scene:
 def test_board_is_detected_where_it_was_rendered(board_scene):
     cam = board_scene.cameras["photometric"]
     floor = np.asarray(board_scene.calibration["cameras"]["floor"]["board_to_world"])
-    det = detect_board(board_scene.images["calibration/board/floor/photometric"], SMALL.board)
+    det = detect_board(board_scene.images["calibration/board/floor/photometric/0"], SMALL.board)
     assert len(det) == SMALL.board.n_corners  # the whole board, at 320 x 240
     world = det.object_points @ floor[:3, :3].T + floor[:3, 3]
     err = np.linalg.norm(det.uv - cam.project(world), axis=1)
@@ -55,7 +57,8 @@ def test_cameras_are_calibrated_from_the_boards(board_scene):
         assert e["rms_px"] <= 0.3, (name, e)
         assert e["floor_mm"] < 1.5, (name, e)  # where a pixel lands on the floor, the calibrated camera's world pose
     assert err["baseline_mm"] < 1.5  # the baseline scales with the focal lengths: 1 % of 150 mm
-    assert abs(doc["cameras"]["stereo/left"]["distortion"][0] - (-0.02)) < 0.01  # the stereo lenses' k1
+    for name in ("stereo/left", "stereo/right"):  # the stereo lenses' k1, loosely fixed by 7 views at 320 x 240
+        assert abs(doc["cameras"][name]["distortion"][0] - (-0.02)) < 0.015, name
 
 
 def test_world_pose_from_the_floor_board(board_scene):
@@ -66,7 +69,8 @@ def test_world_pose_from_the_floor_board(board_scene):
     floor = np.asarray(board_scene.calibration["cameras"]["floor"]["board_to_world"])
     dets, poses = {}, {}
     for name, cam in board_scene.cameras.items():
-        dets[name] = detect_board(board_scene.images[f"calibration/board/floor/{name}"], SMALL.board)
+        frames = [board_scene.images[f"calibration/board/floor/{name}/{k}"] for k in range(SMALL.floor_frames)]
+        dets[name] = mean_of_frames([detect_board(f, SMALL.board) for f in frames])
         poses[name], rms = camera_world_pose(dets[name], cam.K, cam.distortion, floor, view=name)
         assert rms < 0.3
     left, right = board_scene.cameras["stereo/left"], board_scene.cameras["stereo/right"]
@@ -90,6 +94,21 @@ def test_world_pose_from_the_floor_board(board_scene):
         )
         np.testing.assert_allclose(est.project(grid), uv, atol=0.3, err_msg=name)
         assert np.degrees(rotation_angle(m[:3, :3] @ cam.pose.rotation.T)) < 1.0, name
+
+
+def test_frames_of_a_still_board_are_averaged_corner_by_corner():
+    board = ChArUcoBoard()
+    obj = board.corners()
+    ids = np.arange(len(obj), dtype=np.int32)
+    uv = np.column_stack([ids * 2.0, ids * 3.0])
+    a = Detection(ids, uv + 0.2, obj, (640, 480))
+    b = Detection(ids[1:], uv[1:] - 0.1, obj[1:], (640, 480))  # corner 0 not found in this frame
+    m = mean_of_frames([a, b])
+    np.testing.assert_array_equal(m.ids, ids[1:])
+    np.testing.assert_allclose(m.uv, uv[1:] + 0.05)
+    np.testing.assert_allclose(m.object_points, obj[1:])
+    with pytest.raises(InputError):
+        mean_of_frames([a, Detection(ids, uv, obj, (320, 240))])
 
 
 def test_calibrate_cli_writes_calibration_json_that_run_reads(board_scene, tmp_path, capsys):
@@ -133,3 +152,20 @@ def test_hand_eye_names_a_view_without_the_board(board_scene, tmp_path, capsys):
     capsys.readouterr()
     assert main(["calibrate", "hand-eye", str(bundle)]) == 2
     assert "not detected in calibration/hand_eye/2" in capsys.readouterr().err
+
+
+def test_a_floor_frame_without_the_board_is_named(board_scene, tmp_path, capsys):
+    from binpick.cli import main
+    from binpick.io import save_bundle
+
+    scene = Scene(
+        cameras=dict(board_scene.cameras),
+        images=dict(board_scene.images),
+        image_cameras=dict(board_scene.image_cameras),
+        calibration=json.loads(json.dumps(board_scene.calibration)),
+    )
+    role = "calibration/board/floor/stereo/right/1"
+    scene.images[role] = np.zeros_like(scene.images[role])
+    bundle = save_bundle(scene, tmp_path / "cell")
+    assert main(["calibrate", "cameras", str(bundle)]) == 2
+    assert f"not detected in {role}" in capsys.readouterr().err

@@ -4,7 +4,7 @@ the robot's base is (eye-to-hand, the board on the flange). Functions on arrays;
 read and written in :mod:`binpick.pipeline.cameras`."""
 
 from binpick.calib.board import DICTIONARIES, ChArUcoBoard
-from binpick.calib.detect import Detection, detect_board
+from binpick.calib.detect import Detection, detect_board, mean_of_frames
 from binpick.calib.handeye import HandEye, check_rotation_variety, solve_hand_eye
 from binpick.calib.intrinsics import CameraCalibration, calibrate_intrinsics
 from binpick.calib.stereo import StereoCalibration, calibrate_pair
@@ -23,6 +23,7 @@ __all__ = [
     "camera_world_pose",
     "check_rotation_variety",
     "detect_board",
+    "mean_of_frames",
     "rig_world_pose",
     "solve_hand_eye",
 ]

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from dataclasses import dataclass
 
 import numpy as np
@@ -9,8 +10,9 @@ from numpy.typing import ArrayLike, NDArray
 
 from binpick._validate import as_image
 from binpick.calib.board import ChArUcoBoard
+from binpick.errors import InputError
 
-__all__ = ["Detection", "detect_board", "to_uint8"]
+__all__ = ["Detection", "detect_board", "mean_of_frames", "to_uint8"]
 
 
 @dataclass(frozen=True)
@@ -88,3 +90,28 @@ def detect_board(image: ArrayLike, board: ChArUcoBoard) -> Detection:
     ids = ids[order]
     uv = corners.reshape(-1, 2).astype(np.float64)[order]
     return Detection(ids, uv, board.corners()[ids], size)
+
+
+def mean_of_frames(frames: Sequence[Detection]) -> Detection:
+    """One detection from several frames of a board that did not move: the corners found in every
+    frame, each at its mean position (each frame's sensor noise is its own, so the mean of ``K`` frames
+    has ``1/sqrt(K)`` of one frame's noise).
+
+    Raises
+    ------
+    InputError
+        No frames, or frames of different image sizes.
+    """
+    if not frames:
+        msg = "mean_of_frames needs at least one detection"
+        raise InputError(msg)
+    if len({d.image_size for d in frames}) != 1:
+        msg = f"the frames have different image sizes {sorted({d.image_size for d in frames})}"
+        raise InputError(msg)
+    ids = frames[0].ids
+    for d in frames[1:]:
+        ids = np.intersect1d(ids, d.ids)
+    ids = ids.astype(np.int32)
+    uv = np.mean([d.uv[np.searchsorted(d.ids, ids)] for d in frames], axis=0).reshape(-1, 2)
+    obj = frames[0].object_points[np.searchsorted(frames[0].ids, ids)].reshape(-1, 3)
+    return Detection(ids, uv, obj, frames[0].image_size)

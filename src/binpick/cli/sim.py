@@ -100,7 +100,7 @@ def n_images(n_plates: int = 6) -> int:
     return 6 + 3 + 2 + 2 * n_plates
 
 
-BOARD_IMAGES = 15 + 2 * 15 + 3 + 15  # binpick.sim.boards.BoardSettings' default views
+BOARD_IMAGES = 15 + 2 * 15 + 3 * 4 + 15  # binpick.sim.boards.BoardSettings' default views and floor frames
 
 
 def add_parser(sub: argparse._SubParsersAction) -> None:

@@ -45,6 +45,8 @@ _ROLE_PATTERNS = [
     (r"calibration_board_stereo_(\d+)_(left|right)", "calibration/board/stereo/{0}/{1}", "stereo/{1}"),
     (r"calibration_board_floor_photometric", "calibration/board/floor/photometric", "photometric"),
     (r"calibration_board_floor_stereo_(left|right)", "calibration/board/floor/stereo/{0}", "stereo/{0}"),
+    (r"calibration_board_floor_photometric_(\d+)", "calibration/board/floor/photometric/{0}", "photometric"),
+    (r"calibration_board_floor_stereo_(left|right)_(\d+)", "calibration/board/floor/stereo/{0}/{1}", "stereo/{0}"),
     (r"calibration_hand_eye_(\d+)", "calibration/hand_eye/{0}", "photometric"),
 ]
 

@@ -30,9 +30,11 @@ from binpick.calib import (
     calibrate_pair,
     camera_world_pose,
     detect_board,
+    mean_of_frames,
     rig_world_pose,
     solve_hand_eye,
 )
+from binpick.calib.intrinsics import MIN_CORNERS
 from binpick.errors import BundleError, CalibrationError
 from binpick.geometry.camera import Camera
 from binpick.geometry.transforms import RigidTransform, rotation_angle
@@ -82,6 +84,27 @@ def _detect(scene: Scene, roles: dict[int, str], board: ChArUcoBoard) -> dict[in
     return {k: detect_board(scene.images[role], board) for k, role in roles.items()}
 
 
+def _floor_view(scene: Scene, camera: str, board: ChArUcoBoard) -> tuple[Detection, str]:
+    """The floor board's corners seen by ``camera``: one image ``calibration/board/floor/<camera>``, or
+    the mean of the frames ``calibration/board/floor/<camera>/<k>``; and the role(s) for messages."""
+    role = f"calibration/board/floor/{camera}"
+    frames = [role] if role in scene.images else list(_roles(scene, re.escape(role) + r"/(\d+)").values())
+    if not frames:
+        msg = f"the bundle has no {role!r} image (or {role}/<k> frames): the board on the bin floor seen by {camera}"
+        raise BundleError(msg)
+    dets = []
+    for r in frames:
+        d = detect_board(scene.images[r], board)
+        if len(d) < MIN_CORNERS:
+            msg = (
+                f"the board is not detected in {r} ({len(d)} corners, {MIN_CORNERS} needed); "
+                "check that the whole board is in view, lit and in focus"
+            )
+            raise CalibrationError(msg)
+        dets.append(d)
+    return mean_of_frames(dets), role if len(frames) == 1 else f"{role}/0..{len(frames) - 1}"
+
+
 def calibrate_cameras(scene: Scene) -> dict:
     """Each camera's intrinsics and distortion, the stereo pair's extrinsics, and each camera's world pose.
 
@@ -114,11 +137,7 @@ def calibrate_cameras(scene: Scene) -> dict:
         if not sets[name]:
             continue
         cal = calibrate_intrinsics({sets[name][k]: d for k, d in dets[name].items()})
-        role = f"calibration/board/floor/{name}"
-        if role not in scene.images:
-            msg = f"the bundle has no {role!r} image: the board on the bin floor seen by {name}"
-            raise BundleError(msg)
-        det = detect_board(scene.images[role], board)
+        det, role = _floor_view(scene, name, board)
         world_to_cam, wrms = camera_world_pose(det, cal.K, cal.distortion, world_from_board, view=role)
         w, h = cal.image_size
         cam = Camera(

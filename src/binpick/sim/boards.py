@@ -5,7 +5,8 @@ Image roles a board set adds to a scene (DESIGN.md's bundle):
 
 - ``calibration/board/photometric/<k>``: the board held in view of the photometric camera;
 - ``calibration/board/stereo/<k>/left`` and ``.../right``: held where both stereo cameras see it;
-- ``calibration/board/floor/<camera>``: lying on the bin floor at a recorded world pose, one image per camera;
+- ``calibration/board/floor/<camera>/<k>``: lying on the bin floor at a recorded world pose, a few frames
+  per camera (their corners are averaged: each frame's noise is its own);
 - ``calibration/hand_eye/<k>``: held by the robot's flange, seen by the photometric camera, with the
   flange pose the controller reports (with its noise) in ``scene.calibration['hand_eye']``.
 """
@@ -60,6 +61,13 @@ class BoardSettings:
         Fraction of the board's corners that must fall inside every camera's image.
     spp : int
         Path-tracing samples per pixel (the board is lit directly; this sets the anti-aliasing).
+    sampler : str
+        Mitsuba's pixel sampler. A stratified one integrates each pixel over its area as a sensor does;
+        independent samples leave each edge pixel a Monte Carlo error of several per cent of the
+        print's contrast at 16 spp, which moves the corners by about 0.1 px, several times a real
+        sensor's photon noise.
+    floor_frames : int
+        Frames of the board on the floor, per camera.
     texels_per_mm : float
         Resolution of the print's texture.
     floor_z_mm : float
@@ -80,6 +88,8 @@ class BoardSettings:
     tilt_deg: tuple[float, float] = (10.0, 40.0)
     min_visible: float = 0.5
     spp: int = 16
+    sampler: str = "multijitter"
+    floor_frames: int = 4
     texels_per_mm: float = 4.0
     floor_z_mm: float = 0.2
     base_xyz_mm: tuple[float, float, float] = (-650.0, 120.0, -250.0)
@@ -255,7 +265,13 @@ def add_board_sets(
     def shoot(role: str, camera: str, world_from_board: NDArray[np.float64]) -> None:
         surf = [*background, board_surface(s.board, world_from_board, s.texels_per_mm)]
         img = render_camera(
-            scene.cameras[camera], surf, lights=lights, spp=s.spp, max_depth=2, seed=seed * 113 + count[0]
+            scene.cameras[camera],
+            surf,
+            lights=lights,
+            spp=s.spp,
+            max_depth=2,
+            seed=seed * 113 + count[0],
+            sampler=s.sampler,
         )
         count[0] += 1
         dn = expose(
@@ -276,7 +292,8 @@ def add_board_sets(
         shoot(f"calibration/board/stereo/{k}/right", "stereo/right", wb)
     floor = floor_board_pose(s.board, s.floor_z_mm)
     for name in ("photometric", "stereo/left", "stereo/right"):
-        shoot(f"calibration/board/floor/{name}", name, floor)
+        for k in range(s.floor_frames):
+            shoot(f"calibration/board/floor/{name}/{k}", name, floor)
     # the hand-eye views show the whole board: one pose per view, from its corners alone
     held = held_board_poses([cam_p], replace(s, min_visible=max(s.min_visible, 0.95)), s.hand_eye_views, rng)
     true, reported = reported_flange_poses(held, s, rng)
@@ -285,7 +302,11 @@ def add_board_sets(
     scene.calibration["cameras"] = {
         "board": s.board.to_dict(),
         "views": {"photometric": s.camera_views, "stereo": s.stereo_views},
-        "floor": {"board_to_world": floor.tolist(), "cameras": ["photometric", "stereo/left", "stereo/right"]},
+        "floor": {
+            "board_to_world": floor.tolist(),
+            "cameras": ["photometric", "stereo/left", "stereo/right"],
+            "frames": s.floor_frames,
+        },
     }
     scene.calibration["hand_eye"] = {
         "board": s.board.to_dict(),

@@ -115,7 +115,7 @@ def camera_to_world_matrix(cam: Camera) -> np.ndarray:
     return m
 
 
-def _sensor(cam: Camera, spp: int, seed: int) -> dict:
+def _sensor(cam: Camera, spp: int, seed: int, sampler: str = "independent") -> dict:
     mi = _mi()
     fov = float(np.degrees(2 * np.arctan(cam.width / (2 * cam.fx))))
     return {
@@ -134,7 +134,7 @@ def _sensor(cam: Camera, spp: int, seed: int) -> dict:
             "pixel_format": "luminance",
             "rfilter": {"type": "box"},
         },
-        "sampler": {"type": "independent", "sample_count": int(spp), "seed": int(seed)},
+        "sampler": {"type": sampler, "sample_count": int(spp), "seed": int(seed)},
     }
 
 
@@ -167,6 +167,7 @@ def render(
     spp: int = 64,
     max_depth: int = 4,
     seed: int = 0,
+    sampler: str = "independent",
 ) -> np.ndarray:
     """Path-trace one linear grey image.
 
@@ -186,6 +187,9 @@ def render(
         optionally ``'filter'`` (``'nearest'``, the default, or ``'bilinear'``); the irradiance at 1 m on
         axis is 1.
     spp, max_depth, seed : int
+    sampler : str
+        Mitsuba's sampler: ``'independent'``, or a stratified one (``'multijitter'``, ``'stratified'``,
+        ``'ldsampler'``) whose few samples a pixel integrate a sharp edge much as a sensor pixel does.
 
     Returns
     -------
@@ -196,7 +200,7 @@ def render(
     scene: dict = {
         "type": "scene",
         "integrator": {"type": "path", "max_depth": int(max_depth)},
-        "sensor": _sensor(camera, spp, seed),
+        "sensor": _sensor(camera, spp, seed, sampler),
     }
     for k, s in enumerate(surfaces):
         to_world = mi.ScalarTransform4f(np.asarray(s.to_world).tolist())
