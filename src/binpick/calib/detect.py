@@ -12,7 +12,9 @@ from binpick._validate import as_image
 from binpick.calib.board import ChArUcoBoard
 from binpick.errors import InputError
 
-__all__ = ["Detection", "detect_board", "mean_of_frames", "to_uint8"]
+__all__ = ["REFINE_PX", "Detection", "detect_board", "mean_of_frames", "to_uint8"]
+
+REFINE_PX = 0.01  # the corner refinement's last step, px
 
 
 @dataclass(frozen=True)
@@ -81,7 +83,12 @@ def detect_board(image: ArrayLike, board: ChArUcoBoard) -> Detection:
     b = board.opencv()
     params = cv2.aruco.CharucoParameters()
     params.minMarkers = 2  # a corner counts when both its neighbouring markers are seen
-    corners, ids, _, _ = cv2.aruco.CharucoDetector(b, params).detectBoard(im)
+    # the corners' sub-pixel refinement iterates until a step is under this (OpenCV's default, 0.1 px, stops
+    # it short: a camera's world pose from the floor board moves by some 0.2 mm at 1 m)
+    detector = cv2.aruco.DetectorParameters()
+    detector.cornerRefinementMinAccuracy = REFINE_PX
+    detector.cornerRefinementMaxIterations = 100
+    corners, ids, _, _ = cv2.aruco.CharucoDetector(b, params, detector).detectBoard(im)
     size = (int(im.shape[1]), int(im.shape[0]))
     if ids is None or len(ids) == 0:
         return Detection(np.zeros(0, np.int32), np.zeros((0, 2)), np.zeros((0, 3)), size)

@@ -70,7 +70,8 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
         "  binpick eval --clear --scenes 20 --objects 10 --strategy ring3d --first-seed 7200 --out clear\n"
         "  binpick eval --clear --objects 10 --strategy ring3d --out clear --replay 7201:4\n"
         "  binpick eval --scenes 4 --strategy ring3d --set rig.preset=realistic --out eval-realistic\n"
-        "  binpick eval --scenes 4 --strategy ring3d --set rig.projector=dots --out eval_dots",
+        "  binpick eval --scenes 4 --strategy ring3d --set rig.projector=dots --out eval_dots\n"
+        "  binpick eval --scenes 5 --objects 10 --strategy ring3d --calibrated --out eval-cal",
         formatter_class=argparse.RawDescriptionHelpFormatter,
     )
     p.add_argument("--scenes", type=int, default=20, help="scenes per pile size (default 20)")
@@ -110,6 +111,14 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
             "attempt) from the pile recorded before it, and write its report to OUT/replay/SEED-ATTEMPT"
         ),
     )
+    p.add_argument(
+        "--calibrated",
+        action="store_true",
+        help=(
+            "render each pile's ChArUco board sets, plan with the cameras calibrated from them and the robot "
+            "base from its hand-eye views, and execute the grasp as the robot takes it (docs/calibration.md)"
+        ),
+    )
     p.add_argument("--out", type=Path, required=True, help="output folder (results.csv, summary, plots)")
     p.set_defaults(func=run)
 
@@ -134,7 +143,11 @@ def run(args: argparse.Namespace) -> int:
         spp=args.spp,
         options=_options(args.set),
         rig=rig_options(args.set),
+        calibrated=args.calibrated,
     )
+    if args.calibrated and (args.clear or args.replay is not None):
+        msg = "--calibrated evaluates single picks; it does not take --clear or --replay"
+        raise InputError(msg)
     if args.replay is not None:
         return _replay(args, spec, strategies[0])
     bar = tqdm(desc="scenes", unit="scene", dynamic_ncols=True)
@@ -173,6 +186,11 @@ def run(args: argparse.Namespace) -> int:
     df = load(results)
     rows = summarise(df)
     table = summary_markdown(rows)
+    if args.calibrated:
+        table += (
+            "\n\ncameras calibrated from each pile's rendered boards, the robot base from its hand-eye views "
+            "(results.csv: cameras, robot_base, cal_*)"
+        )
     (args.out / "summary.md").write_text(table + "\n")
     (args.out / "summary.json").write_text(json.dumps(rows, indent=1))
     write_plots(df, args.out)

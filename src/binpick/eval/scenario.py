@@ -45,7 +45,10 @@ def setup_key(spec: EvalSpec) -> str:
 
     config = Config().replace(**spec.options).to_dict()
     config.get("grasp", {}).pop("strategy", None)  # each row's own
-    text = json.dumps({"model": spec.model, "rig": spec.rig_kwargs(), "config": config}, sort_keys=True, default=str)
+    setup = {"model": spec.model, "rig": spec.rig_kwargs(), "config": config}
+    if spec.calibrated:  # only then, so that the fingerprints of runs with the simulator's cameras stand
+        setup["calibrated"] = True
+    text = json.dumps(setup, sort_keys=True, default=str)
     return hashlib.sha256(text.encode()).hexdigest()[:12]
 
 
@@ -75,6 +78,9 @@ class EvalSpec:
     rig: dict = field(default_factory=dict)
     options: dict = field(default_factory=dict)
     """Pipeline options by dotted name (``{"segment.max_targets": 1}``), as ``binpick run`` flags."""
+    calibrated: bool = False
+    """Plan with cameras calibrated from each pile's rendered boards and the robot base from its hand-eye
+    views, and execute as the robot takes the grasp (:mod:`binpick.eval.calibrated`)."""
 
     def rig_kwargs(self) -> dict:
         return {"width": self.width, "height": self.height, "spp": self.spp, **self.rig}
@@ -89,20 +95,26 @@ def evaluate_scene(seed: int, n_objects: int, spec: EvalSpec) -> list[dict]:
     with ``why`` it failed) and the stage times. Plain values only, so rows go straight into a table.
     """
     from binpick.eval.attempt import attempt_errors, explain
+    from binpick.eval.calibrated import calibrated_scene, executed_grasp, view_columns
     from binpick.eval.metrics import pick_errors
     from binpick.pipeline import Config, Tables, calibrate_photometric, calibrate_stereo, run
     from binpick.sim import execute, make_scene
 
     t0 = time.perf_counter()
-    scene = make_scene(seed, n_objects, spec.model, interreflection=False, **spec.rig_kwargs())
+    scene = make_scene(
+        seed, n_objects, spec.model, interreflection=False, boards=spec.calibrated, **spec.rig_kwargs()
+    )
     render_s = time.perf_counter() - t0
     cfg0 = Config().replace(**spec.options) if spec.options else Config()
-    tables = Tables(calibrate_photometric(scene, cfg0), calibrate_stereo(scene))
+    # --calibrated: the pipeline sees the cameras a real cell would have; the truth stays the simulator's
+    view, cal = calibrated_scene(scene) if spec.calibrated else (scene, None)
+    seen = view_columns(scene, cal)
+    tables = Tables(calibrate_photometric(view, cfg0), calibrate_stereo(view))
     setup = setup_key(spec)
     rows = []
     for strategy in spec.strategies:
         cfg = cfg0.replace(**{"grasp.strategy": strategy})
-        result = run(scene, cfg, tables=tables)
+        result = run(view, cfg, tables=tables, calibration=cal)
         errors = pick_errors(result, scene)
         row: dict = {
             "seed": seed,
@@ -115,13 +127,15 @@ def evaluate_scene(seed: int, n_objects: int, spec: EvalSpec) -> list[dict]:
             "render_s": render_s,
             "options": options_text(spec.options),
             "setup": setup,
+            **seen,
         }
         row.update({f"err_{k}": float(v) for k, v in errors.items()})
         row.update({f"t_{k}": float(v) for k, v in result.timings.items()})
         if result.ok:
             plan = result.intermediates.plan
             target_id = int(errors.get("target_part", 0)) or None
-            out = execute(scene, plan, target_id=target_id, seed=seed)
+            grasp = executed_grasp(plan.best, cal, scene)  # as planned, unless a calibrated robot base misplaces it
+            out = execute(scene, grasp, gripper=plan.gripper, target_id=target_id, seed=seed)
             row.update(
                 lifted=bool(out.lifted),
                 collided=bool(out.collided_before_close),
@@ -129,7 +143,7 @@ def evaluate_scene(seed: int, n_objects: int, spec: EvalSpec) -> list[dict]:
                 pick_reason=out.reason,
                 clearance_mm=float(plan.best.clearance),
             )
-            more = attempt_errors(plan.best, scene, out, plan.gripper, target_part=int(errors.get("target_part", 0)))
+            more = attempt_errors(grasp, scene, out, plan.gripper, target_part=int(errors.get("target_part", 0)))
             row.update({k: v for k, v in more.items() if k != "picked_part"})
         else:
             row.update(lifted=False, collided=False, picked_part=0, pick_reason="no grasp", clearance_mm=np.nan)

@@ -15,6 +15,7 @@ in ``scene.json``.
 
 from __future__ import annotations
 
+import dataclasses
 import json
 import os
 import re
@@ -47,6 +48,7 @@ __all__ = [
     "apply_calibration",
     "calibrate_cameras",
     "calibrate_hand_eye",
+    "calibrated_scene",
     "calibration_errors",
     "calibration_path",
     "load_calibration",
@@ -176,15 +178,20 @@ def calibrate_cameras(scene: Scene) -> dict:
             "rms_px": st.rms_px,
             "views": len(st.views),
         }
-        # the pair's world poses fitted together, the pair's extrinsics held: two directions fix the tilt
+        # the intrinsics the pair refined, and the pair's world poses fitted together with its extrinsics
+        # held: two directions fix the tilt
         pair = ("stereo/left", "stereo/right")
+        refined = {"stereo/left": (st.left_K, st.left_distortion), "stereo/right": (st.right_K, st.right_distortion)}
         poses, rms = rig_world_pose(
             {n: floors[n] for n in pair},
-            {n: (cals[n].K, cals[n].distortion) for n in pair},
+            refined,
             {"stereo/left": np.eye(4), "stereo/right": st.right_from_left},
             world_from_board,
         )
         for n in pair:
+            k, dist = refined[n]
+            cams[n].update(fx=float(k[0, 0]), fy=float(k[1, 1]), cx=float(k[0, 2]), cy=float(k[1, 2]))
+            cams[n]["distortion"] = dist.tolist()
             cams[n]["pose"] = RigidTransform.from_matrix(poses[n]).to_dict()
             cams[n]["world_rms_px"] = rms
     return out
@@ -293,6 +300,22 @@ def apply_calibration(scene: Scene, calibration: dict | None) -> Scene:
             raise BundleError(msg)
         scene.cameras[name] = cam
     return scene
+
+
+def calibrated_scene(scene: Scene) -> tuple[Scene, dict]:
+    """The bundle as a real cell sees it: a copy whose cameras are calibrated from its board sets, and
+    the calibration (``calibration.json``'s content, with ``robot`` when the bundle has a hand-eye set).
+    ``scene`` itself (its cameras, images and truth) is left as it is.
+
+    Raises
+    ------
+    BundleError, CalibrationError
+        As :func:`calibrate_cameras` and :func:`calibrate_hand_eye`.
+    """
+    doc = calibrate_cameras(scene)
+    if "hand_eye" in scene.calibration:
+        doc["robot"] = calibrate_hand_eye(scene, doc)
+    return apply_calibration(dataclasses.replace(scene, cameras=dict(scene.cameras)), doc), doc
 
 
 def calibration_errors(truth: dict[str, Camera], calibration: dict, *, truth_arrays: dict | None = None) -> dict:

@@ -1,0 +1,63 @@
+"""``binpick eval --calibrated``: the pipeline plans with the calibration, the grasp is executed through the
+calibrated robot base, and the rows say so (the calibration itself: tests/test_calib_cameras.py)."""
+
+import dataclasses
+
+import numpy as np
+
+from binpick.eval import EvalSpec
+from binpick.geometry.poses import pose_matrix
+
+TINY = EvalSpec(strategies=("ring3d",), width=320, height=240, spp=16, rig={"noise": False}, calibrated=True)
+TRUE_BASE = pose_matrix(np.eye(3), [-650.0, 120.0, -250.0])
+
+
+def test_a_calibrated_eval_executes_through_the_calibrated_base(monkeypatch, lone_torus_scene):
+    import binpick.eval.calibrated
+    import binpick.pipeline
+    import binpick.sim
+    from binpick.eval.scenario import evaluate_scene
+
+    execute, run = binpick.sim.execute, binpick.pipeline.run
+    calls: dict = {}
+
+    def make_scene(seed, n_objects, model, *, boards=False, **kw):
+        # the shared lone torus (its seed, size and rendering); no board sets: the calibration is given below
+        calls["boards"] = boards
+        assert (seed, n_objects, model) == (1, 1, "torus") and kw["width"] == 320
+        return dataclasses.replace(
+            lone_torus_scene, truth={**lone_torus_scene.truth, "calibration/world_from_base": TRUE_BASE}
+        )
+
+    def calibrated_scene(scene):
+        # the cameras as the simulator has them, the base found 3 mm off along world x
+        doc = {
+            "cameras": {n: c.to_dict() for n, c in scene.cameras.items()},
+            "robot": {"world_from_base": (pose_matrix(np.eye(3), [3.0, 0.0, 0.0]) @ TRUE_BASE).tolist()},
+        }
+        calls["view"] = scene
+        return scene, doc
+
+    def spy(scene, grasp, **kw):
+        calls["executed"] = grasp
+        return execute(scene, grasp, **kw)
+
+    def planned(scene, cfg, **kw):
+        calls["calibration"] = kw.get("calibration")
+        calls["result"] = run(scene, cfg, **kw)
+        return calls["result"]
+
+    monkeypatch.setattr(binpick.sim, "make_scene", make_scene)
+    monkeypatch.setattr(binpick.sim, "execute", spy)
+    monkeypatch.setattr(binpick.pipeline, "run", planned)
+    monkeypatch.setattr(binpick.eval.calibrated, "calibrated_scene", calibrated_scene)
+    row = evaluate_scene(1, 1, TINY)[0]  # a lone torus
+    assert calls["boards"] is True
+    assert row["cameras"] == "calibrated" and row["robot_base"] == "hand-eye"
+    assert abs(row["cal_base_mm"] - 3.0) < 1e-9 and row["cal_camera_mm"] < 1e-9
+    assert row["grasp_found"], row["reason"]
+    result = calls["result"]
+    assert calls["calibration"]["robot"] and result.robot["base_frame"] == "robot"
+    # the robot is sent to the grasp in the base frame it believes in; from where it truly stands, 3 mm short
+    np.testing.assert_allclose(calls["executed"].position, result.grasp.position - [3.0, 0.0, 0.0], atol=1e-9)
+    np.testing.assert_allclose(calls["executed"].approach, result.grasp.approach, atol=1e-12)
