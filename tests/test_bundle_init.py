@@ -55,7 +55,9 @@ def test_image_roles_from_file_names():
     assert image_role("calibration_board_floor_stereo_right_3") == (
         "calibration/board/floor/stereo/right/3", "stereo/right"
     )
-    assert image_role("calibration_board_floor_photometric_0") == ("calibration/board/floor/photometric/0", "photometric")
+    assert image_role("calibration_board_floor_photometric_0") == (
+        "calibration/board/floor/photometric/0", "photometric"
+    )
     assert image_role("calibration_hand_eye_12") == ("calibration/hand_eye/12", "photometric")
     assert image_role("holiday_photo") is None
 

@@ -63,7 +63,7 @@ def to_uint8(image: ArrayLike) -> NDArray[np.uint8]:
     return np.clip(a * (255.0 / top), 0, 255).round().astype(np.uint8)
 
 
-def detect_board(image: ArrayLike, board: ChArUcoBoard) -> Detection:
+def detect_board(image: ArrayLike, board: ChArUcoBoard, *, refine_px: float = REFINE_PX) -> Detection:
     """The board's inner corners seen in ``image``.
 
     Parameters
@@ -71,6 +71,9 @@ def detect_board(image: ArrayLike, board: ChArUcoBoard) -> Detection:
     image : (H, W) array_like
         Any integer or float dtype (linear 16-bit sensor images included).
     board : ChArUcoBoard
+    refine_px : float
+        The corner refinement stops when a step is smaller than this (OpenCV's default, 0.1 px, stops
+        it short: a camera's world pose from the floor board moves by some 0.2 mm at 1 m).
 
     Returns
     -------
@@ -83,10 +86,8 @@ def detect_board(image: ArrayLike, board: ChArUcoBoard) -> Detection:
     b = board.opencv()
     params = cv2.aruco.CharucoParameters()
     params.minMarkers = 2  # a corner counts when both its neighbouring markers are seen
-    # the corners' sub-pixel refinement iterates until a step is under this (OpenCV's default, 0.1 px, stops
-    # it short: a camera's world pose from the floor board moves by some 0.2 mm at 1 m)
     detector = cv2.aruco.DetectorParameters()
-    detector.cornerRefinementMinAccuracy = REFINE_PX
+    detector.cornerRefinementMinAccuracy = refine_px
     detector.cornerRefinementMaxIterations = 100
     corners, ids, _, _ = cv2.aruco.CharucoDetector(b, params, detector).detectBoard(im)
     size = (int(im.shape[1]), int(im.shape[0]))
