@@ -57,8 +57,10 @@ def test_cameras_are_calibrated_from_the_boards(board_scene):
         assert e["rms_px"] <= 0.3, (name, e)
         assert e["floor_mm"] < 1.5, (name, e)  # where a pixel lands on the floor, the calibrated camera's world pose
     assert err["baseline_mm"] < 1.5  # the baseline scales with the focal lengths: 1 % of 150 mm
-    for name in ("stereo/left", "stereo/right"):  # the stereo lenses' k1, loosely fixed by 7 views at 320 x 240
-        assert abs(doc["cameras"][name]["distortion"][0] - (-0.02)) < 0.015, name
+    for name in ("stereo/left", "stereo/right"):
+        # the stereo lenses' barrel k1 = -0.02: 7 views at 320 x 240 fix it to some 0.02 (docs/calibration.md has
+        # the full-size figures)
+        assert -0.045 < doc["cameras"][name]["distortion"][0] < 0.0, name
 
 
 def test_world_pose_from_the_floor_board(board_scene):
