@@ -138,8 +138,8 @@ def test_calibrate_cli_writes_calibration_json_that_run_reads(board_scene, tmp_p
     assert "schema" in capsys.readouterr().err
 
 
-def test_hand_eye_names_a_view_without_the_board(board_scene, tmp_path, capsys):
-    from binpick.cli import main
+def _blanked(board_scene: Scene, role: str, folder):
+    """The board scene saved to ``folder`` with the image of ``role`` black (no board in it)."""
     from binpick.io import save_bundle
 
     scene = Scene(
@@ -148,8 +148,14 @@ def test_hand_eye_names_a_view_without_the_board(board_scene, tmp_path, capsys):
         image_cameras=dict(board_scene.image_cameras),
         calibration=json.loads(json.dumps(board_scene.calibration)),
     )
-    scene.images["calibration/hand_eye/2"] = np.zeros_like(scene.images["calibration/hand_eye/2"])
-    bundle = save_bundle(scene, tmp_path / "cell")
+    scene.images[role] = np.zeros_like(scene.images[role])
+    return save_bundle(scene, folder)
+
+
+def test_hand_eye_names_a_view_without_the_board(board_scene, tmp_path, capsys):
+    from binpick.cli import main
+
+    bundle = _blanked(board_scene, "calibration/hand_eye/2", tmp_path / "cell")
     assert main(["calibrate", "cameras", str(bundle)]) == 0
     capsys.readouterr()
     assert main(["calibrate", "hand-eye", str(bundle)]) == 2
@@ -158,16 +164,8 @@ def test_hand_eye_names_a_view_without_the_board(board_scene, tmp_path, capsys):
 
 def test_a_floor_frame_without_the_board_is_named(board_scene, tmp_path, capsys):
     from binpick.cli import main
-    from binpick.io import save_bundle
 
-    scene = Scene(
-        cameras=dict(board_scene.cameras),
-        images=dict(board_scene.images),
-        image_cameras=dict(board_scene.image_cameras),
-        calibration=json.loads(json.dumps(board_scene.calibration)),
-    )
     role = "calibration/board/floor/stereo/right/1"
-    scene.images[role] = np.zeros_like(scene.images[role])
-    bundle = save_bundle(scene, tmp_path / "cell")
+    bundle = _blanked(board_scene, role, tmp_path / "cell")
     assert main(["calibrate", "cameras", str(bundle)]) == 2
     assert f"not detected in {role}" in capsys.readouterr().err
