@@ -31,12 +31,12 @@ def test_numba_matches_numpy_on_random_input(albedo_free: bool, with_mask: bool)
     normals = rng.normal(size=(p, 3)).astype(np.float32)
     normals /= np.linalg.norm(normals, axis=1, keepdims=True)
     reciprocal = rng.uniform(0.5, 2, p).astype(np.float32)  # of the calibration brightness
-    images = rng.uniform(-0.1, 1.2, (3, 37, 53)).astype(np.float32)
+    images = rng.uniform(-0.1, 1.2, (3, 61, 71)).astype(np.float32)  # more pixels than a block
     images[:, 0, :5] = np.float32(1.0)  # on the saturation level exactly
     images[:, 1, :5] = np.float32(0.05)  # on the dark level exactly
     lo = np.full(c, 0.05 if not albedo_free else 0.1)
     inv_step = bins / (1.0 - lo) if not albedo_free else bins / 0.5
-    mask = rng.uniform(size=(37, 53)) < 0.8 if with_mask else np.zeros((0, 0), bool)
+    mask = rng.uniform(size=(61, 71)) < 0.8 if with_mask else np.zeros((0, 0), bool)
     cells = np.concatenate([normals, reciprocal[:, None]], 1)
     args = (images, mask, index, cells, lo, inv_step, bins,
             np.full(3, 0.05, np.float32), np.full(3, 1.0, np.float32), albedo_free)

@@ -116,7 +116,7 @@ def test_near_lamps_are_fitted(near_table: LookupTable) -> None:
     true = CAM.world_to_camera(_lamps(600.0)[0])
     # within 5 % of the lamps' 600 mm (the spheres' centres are placed from their image alone)
     assert np.linalg.norm(fitted - true, axis=1).max() < 30.0
-    assert near_table.transform is not None and near_table.transform.shape == (160 * 120, 9)
+    assert near_table.transform is not None and near_table.transform.shape == (9, 160 * 120)
 
 
 def test_near_light_scene_is_solved_within_its_aim(near_table: LookupTable, near_parts: NearScene) -> None:
@@ -253,9 +253,9 @@ def test_eight_bit_calibration_is_not_mostly_impossible() -> None:
 @pytest.mark.parametrize("albedo_free", [False, True])
 def test_numba_matches_numpy_with_maps(albedo_free: bool, near_table: LookupTable) -> None:
     rng = np.random.default_rng(3)
-    h, w = 31, 43
+    h, w = 61, 71  # more pixels than a block of the kernel
     images = rng.uniform(0.0, 1.2, (3, h, w)).astype(np.float32)
-    maps = (np.eye(3).reshape(1, 9) + rng.normal(0, 0.2, (h * w, 9))).astype(np.float32)
+    maps = np.ascontiguousarray((np.eye(3).reshape(1, 9) + rng.normal(0, 0.2, (h * w, 9))).T, dtype=np.float32)
     c = 2 if albedo_free else 3
     bins = np.array([13, 11, 7][:c], dtype=np.int64)
     index = np.where(rng.uniform(size=int(np.prod(bins))) < 0.3, -1, rng.integers(0, 40, int(np.prod(bins))))

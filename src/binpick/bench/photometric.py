@@ -317,7 +317,7 @@ def _detail(w: int, h: int, *, repeats: int) -> Iterator[dict]:
 def _near_maps(w: int, h: int) -> NDArray[np.float32]:
     """Per-pixel 3 × 3 maps of the size of a near-light table's (their values do not change the time)."""
     rng = np.random.default_rng(1)
-    m = np.tile(np.eye(3, dtype=np.float32).reshape(1, 9), (w * h, 1))
+    m = np.tile(np.eye(3, dtype=np.float32).reshape(9, 1), (1, w * h))
     return (m + rng.normal(0, 0.01, m.shape)).astype(np.float32)
 
 

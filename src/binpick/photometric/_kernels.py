@@ -2,7 +2,9 @@
 
 Two implementations with the same signature (STYLE.md rule 4): :func:`lookup_numpy`, the plain
 reference, and :func:`lookup_numba`, the single-threaded compiled kernel that ``LookupTable.apply``
-uses. ``tests/test_photometric_kernels.py`` checks that they agree on random input.
+uses. ``tests/test_photometric_kernels.py`` checks that they agree on random input. The compiled one
+works on blocks of pixels in passes: the maps (near lights), each pixel's cell or the reason it has
+none, without branches so that it compiles to vector code, then the gather of the cells.
 
 Arguments of both
 -----------------
@@ -16,18 +18,16 @@ cells : (P, 4) float32 ndarray
     (1 / |triple| or 1 / the triple's sum), side by side so that one cache line serves a pixel.
 lo, inv_step : (C,) float32 ndarray
     Grid origin and reciprocal cell size per index coordinate (C = 3 or 2).
-
-Arithmetic is float32 throughout, in the same order in both, so that both pick the same cell on a
-boundary; a product by a reciprocal stands in for each division.
 bins : (C,) int64 ndarray
     Cells per index coordinate.
 dark, saturation : (3,) float32 ndarray
     A channel below ``dark`` is shadow, one at or above ``saturation`` is saturated.
 albedo_free : bool
     Index by the triple itself (False) or by its normalised coordinates ``(a, b) / (a + b + c)`` (True).
-transform : (H * W, 9) float32 ndarray, optional
-    Per pixel, a row-major 3 × 3 map applied to the triple after the shadow and saturation checks and
-    before indexing (the near-light maps of :mod:`binpick.photometric.nearlight`); None or (0, 9): none.
+transform : (9, H * W) float32 ndarray, optional
+    Per pixel, a 3 × 3 map applied to the triple after the shadow and saturation checks and before
+    indexing (the near-light maps of :mod:`binpick.photometric.nearlight`), planar: row ``3 i + j`` holds
+    element ``(i, j)`` of every pixel's map. None or (9, 0): none.
 
 Returns
 -------
@@ -35,6 +35,9 @@ normals : (H, W, 3) float32, NaN where not valid
 valid : (H, W) bool
 albedo : (H, W) float32, NaN where not valid
 reason : (H, W) uint8, :class:`binpick.photometric.needle.Reason` codes
+
+Arithmetic is float32 throughout, in the same order in both, so that both pick the same cell on a
+boundary; a product by a reciprocal stands in for each division.
 """
 
 from __future__ import annotations
@@ -51,7 +54,8 @@ _OK, _MASKED, _SHADOW, _SATURATED, _IMPOSSIBLE = (
     int(Reason.OK), int(Reason.MASKED), int(Reason.SHADOW), int(Reason.SATURATED), int(Reason.IMPOSSIBLE),
 )
 
-_NO_MAP = np.zeros((0, 9), dtype=np.float32)
+_NO_MAP = np.zeros((9, 0), dtype=np.float32)
+_BLOCK = 2048  # pixels a block: its cells and codes stay in L1 between the passes
 LookupResult = tuple[NDArray[np.float32], NDArray[np.bool_], NDArray[np.float32], NDArray[np.uint8]]
 
 
@@ -86,11 +90,11 @@ def lookup_numpy(
     _, h, w = images.shape
     reason = np.full((h, w), _OK, dtype=np.uint8)
     mapped = images
-    if transform is not None and transform.shape[0]:
-        t = np.asarray(transform, dtype=np.float32).reshape(h, w, 9)
+    if transform is not None and transform.shape[1]:
+        t = np.asarray(transform, dtype=np.float32).reshape(9, h, w)
         a, b, c = images
         # the kernel's order of operations, so that both round alike
-        mapped = np.stack([(t[..., 3 * i] * a + t[..., 3 * i + 1] * b) + t[..., 3 * i + 2] * c for i in range(3)])
+        mapped = np.stack([(t[3 * i] * a + t[3 * i + 1] * b) + t[3 * i + 2] * c for i in range(3)])
     coords, mag = _cell_coordinates(mapped, albedo_free)
     flat = np.zeros((h, w), dtype=np.int64)
     inside = np.ones((h, w), dtype=bool)
@@ -114,6 +118,57 @@ def lookup_numpy(
     return out_n, valid, out_a, reason
 
 
+@numba.njit(cache=True, nogil=True, error_model="numpy", inline="always")
+def _block_codes(
+    r0, r1, r2, a, b, c, albedo_free, lo, inv_step, bins, dark, saturation, flat, mag,
+):  # pragma: no cover - compiled
+    """Pass 1 over a block: each pixel's cell (``flat``), or minus the reason it has none.
+
+    ``r*`` are the triples as measured (for the shadow and saturation tests), ``a, b, c`` as indexed
+    (mapped under near lights; the same arrays otherwise). Each mode is its own loop without branches,
+    so that it compiles to vector code.
+    """
+    zero = np.float32(0.0)
+    one = np.float32(1.0)
+    d0, d1, d2 = dark[0], dark[1], dark[2]
+    t0, t1, t2 = saturation[0], saturation[1], saturation[2]
+    l0, l1 = lo[0], lo[1]
+    s0, s1 = inv_step[0], inv_step[1]
+    b1 = np.int32(bins[1])
+    f0, f1 = np.float32(bins[0]), np.float32(bins[1])
+    m0, m1 = np.float32(bins[0] - 1), np.float32(bins[1] - 1)
+    impossible, shadow, saturated = np.int32(-_IMPOSSIBLE), np.int32(-_SHADOW), np.int32(-_SATURATED)
+    n = flat.shape[0]
+    if albedo_free:
+        for i in range(n):
+            m = a[i] + b[i] + c[i]
+            inv = one / m
+            x0 = (a[i] * inv - l0) * s0
+            x1 = (b[i] * inv - l1) * s1
+            inside = (m > zero) & (x0 >= zero) & (x1 >= zero) & (x0 < f0) & (x1 < f1)
+            # clamped first, so that no NaN or out-of-range value is converted to an integer
+            q = np.int32(min(max(x0, zero), m0)) * b1 + np.int32(min(max(x1, zero), m1))
+            code = saturated if (r0[i] >= t0) | (r1[i] >= t1) | (r2[i] >= t2) else (
+                shadow if (r0[i] < d0) | (r1[i] < d1) | (r2[i] < d2) else impossible)
+            flat[i] = q if inside & (code == impossible) else code
+            mag[i] = m
+    else:
+        l2, s2 = lo[2], inv_step[2]
+        b2, f2, m2 = np.int32(bins[2]), np.float32(bins[2]), np.float32(bins[2] - 1)
+        for i in range(n):
+            m = np.sqrt(a[i] * a[i] + b[i] * b[i] + c[i] * c[i])
+            x0 = (a[i] - l0) * s0
+            x1 = (b[i] - l1) * s1
+            x2 = (c[i] - l2) * s2
+            inside = (m > zero) & (x0 >= zero) & (x1 >= zero) & (x2 >= zero) & (x0 < f0) & (x1 < f1) & (x2 < f2)
+            q = (np.int32(min(max(x0, zero), m0)) * b1 + np.int32(min(max(x1, zero), m1))) * b2 + np.int32(
+                min(max(x2, zero), m2))
+            code = saturated if (r0[i] >= t0) | (r1[i] >= t1) | (r2[i] >= t2) else (
+                shadow if (r0[i] < d0) | (r1[i] < d1) | (r2[i] < d2) else impossible)
+            flat[i] = q if inside & (code == impossible) else code
+            mag[i] = m
+
+
 # error_model="numpy": no zero-division check per pixel (a lit triple's sum is positive)
 @numba.njit(cache=True, nogil=True, error_model="numpy")
 def _lookup_kernel(
@@ -122,76 +177,55 @@ def _lookup_kernel(
 ):  # pragma: no cover - compiled; agreement with lookup_numpy is tested
     _, h, w = images.shape
     n = h * w
-    # one flat loop over pixels and scalars hoisted out of it: the loop body is all the work
+    # blocks of pixels, three passes each: cells and codes, the mask, the gather
     im = images.reshape(3, n)
-    on, ov, oa, orr = out_n.reshape(n, 3), out_v.reshape(n), out_a.reshape(n), out_r.reshape(n)
+    on, ov, oa, orr = out_n.reshape(n * 3), out_v.reshape(n), out_a.reshape(n), out_r.reshape(n)
     use_mask = mask.shape[0] > 0
     mk = mask.reshape(-1)
-    use_map = transform.shape[0] > 0
-    zero = np.float32(0.0)
+    use_map = transform.shape[1] > 0
     nan = np.float32(np.nan)
-    one = np.float32(1.0)
-    three = bins.shape[0] == 3
-    b0, b1 = bins[0], bins[1]
-    b2 = bins[2] if three else 1
-    l0, l1 = lo[0], lo[1]
-    l2 = lo[2] if three else np.float32(0.0)
-    s0, s1 = inv_step[0], inv_step[1]
-    s2 = inv_step[2] if three else np.float32(0.0)
-    d0, d1, d2 = dark[0], dark[1], dark[2]
-    t0, t1, t2 = saturation[0], saturation[1], saturation[2]
-    for p in range(n):
-        a = im[0, p]
-        b = im[1, p]
-        c = im[2, p]
-        r = _OK
-        if use_mask and not mk[p]:
-            r = _MASKED
-        elif a >= t0 or b >= t1 or c >= t2:
-            r = _SATURATED
-        elif a < d0 or b < d1 or c < d2:
-            r = _SHADOW
+    masked = np.int32(-_MASKED)
+    flat = np.empty(_BLOCK, np.int32)
+    mag = np.empty(_BLOCK, np.float32)
+    mapped_a, mapped_b, mapped_c = np.empty(_BLOCK, np.float32), np.empty(_BLOCK, np.float32), np.empty(
+        _BLOCK, np.float32)
+    for start in range(0, n, _BLOCK):
+        size = min(_BLOCK, n - start)
+        r0, r1, r2 = im[0, start:start + size], im[1, start:start + size], im[2, start:start + size]
+        if use_map:
+            x, y, z = mapped_a[:size], mapped_b[:size], mapped_c[:size]
+            for k, out in ((0, x), (3, y), (6, z)):
+                ta, tb, tc = transform[k, start:start + size], transform[k + 1, start:start + size], transform[
+                    k + 2, start:start + size]
+                for i in range(size):
+                    out[i] = (ta[i] * r0[i] + tb[i] * r1[i]) + tc[i] * r2[i]
+            _block_codes(r0, r1, r2, x, y, z, albedo_free, lo, inv_step, bins, dark, saturation, flat[:size],
+                         mag[:size])
         else:
-            if use_map:
-                tp = transform[p]
-                a, b, c = (
-                    (tp[0] * a + tp[1] * b) + tp[2] * c,
-                    (tp[3] * a + tp[4] * b) + tp[5] * c,
-                    (tp[6] * a + tp[7] * b) + tp[8] * c,
-                )
-            if albedo_free:
-                m = a + b + c
-                if not m > zero:
-                    m = zero
-                inv = one / m
-                x0 = (a * inv - l0) * s0
-                x1 = (b * inv - l1) * s1
-                x2 = np.float32(0.0)
+            _block_codes(r0, r1, r2, r0, r1, r2, albedo_free, lo, inv_step, bins, dark, saturation, flat[:size],
+                         mag[:size])
+        if use_mask:
+            for i in range(size):
+                if not mk[start + i]:
+                    flat[i] = masked
+        for i in range(size):
+            p = start + i
+            f = flat[i]
+            cell = index[f] if f >= 0 else np.int32(-1)
+            if cell >= 0:
+                on[3 * p] = cells[cell, 0]
+                on[3 * p + 1] = cells[cell, 1]
+                on[3 * p + 2] = cells[cell, 2]
+                oa[p] = mag[i] * cells[cell, 3]
+                ov[p] = True
+                orr[p] = _OK
             else:
-                m = np.sqrt(a * a + b * b + c * c)
-                x0 = (a - l0) * s0
-                x1 = (b - l1) * s1
-                x2 = (c - l2) * s2
-            if not (m > zero) or x0 < 0 or x1 < 0 or x2 < 0 or x0 >= b0 or x1 >= b1 or x2 >= b2:
-                r = _IMPOSSIBLE
-            else:
-                cell = index[(int(x0) * b1 + int(x1)) * b2 + int(x2)]
-                if cell < 0:
-                    r = _IMPOSSIBLE
-                else:
-                    on[p, 0] = cells[cell, 0]
-                    on[p, 1] = cells[cell, 1]
-                    on[p, 2] = cells[cell, 2]
-                    oa[p] = m * cells[cell, 3]
-                    ov[p] = True
-                    orr[p] = _OK
-                    continue
-        on[p, 0] = nan
-        on[p, 1] = nan
-        on[p, 2] = nan
-        oa[p] = nan
-        ov[p] = False
-        orr[p] = r
+                on[3 * p] = nan
+                on[3 * p + 1] = nan
+                on[3 * p + 2] = nan
+                oa[p] = nan
+                ov[p] = False
+                orr[p] = _IMPOSSIBLE if f >= 0 else -f
 
 
 def lookup_numba(

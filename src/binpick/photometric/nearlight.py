@@ -218,13 +218,14 @@ def point_maps(lights: NearLights, points: ArrayLike) -> NDArray[np.float64]:
 
 
 def pixel_maps(lights: NearLights, camera: Camera) -> NDArray[np.float32]:
-    """``(H · W, 9)`` per-pixel maps (row-major 3 × 3) at the points where the pixels' rays meet the plane."""
+    """``(9, H · W)`` per-pixel maps at the points where the pixels' rays meet the plane: row ``3 i + j`` holds
+    element ``(i, j)`` of every pixel's 3 × 3 map (planar, so that the lookup reads each as a stream)."""
     rays = camera.pixel_rays(camera.pixel_grid().reshape(-1, 2))
     t = float(lights.plane_normal @ lights.plane_point) / (rays @ lights.plane_normal)
     # a ray that misses the plane (or meets it behind the camera) keeps the reference's map
     t = np.where(t > 0, t, float(lights.plane_normal @ lights.plane_point) / lights.plane_normal[2])
     m = point_maps(lights, rays * t[:, None])
-    return np.ascontiguousarray(m.reshape(-1, 9), dtype=np.float32)
+    return np.ascontiguousarray(m.reshape(-1, 9).T, dtype=np.float32)
 
 
 def _triangulate(origins: NDArray[np.float64], directions: NDArray[np.float64]) -> NDArray[np.float64]:

@@ -97,9 +97,10 @@ class LookupTable:
         The calibration samples (triples and normals) that :meth:`refine` rebuilds from.
     provenance : dict
         JSON-serialisable record of how the table was made (source, version, settings).
-    transform : (H · W, 9) float32 ndarray or None
+    transform : (9, H · W) float32 ndarray or None
         Per pixel, the 3 × 3 map that carries a triple into the table's reference frame (near lights,
-        :func:`binpick.photometric.nearlight.pixel_maps`); None under distant lights.
+        :func:`binpick.photometric.nearlight.pixel_maps`; row ``3 i + j`` holds element ``(i, j)``); None
+        under distant lights.
     response_gamma, white_level : float
         The camera's response curve (:mod:`binpick.photometric.response`); images are linearised
         before the lookup. ``(1, 0)`` for a linear camera, units kept.
@@ -278,7 +279,7 @@ class LookupTable:
         if self.fine is not None and bins is None:
             return self.fine
         if self.transform is not None:
-            tri = np.einsum("nij,nj->ni", self.transform[reg.reshape(-1)].reshape(-1, 3, 3), tri)
+            tri = np.einsum("nij,nj->ni", self.transform[:, reg.reshape(-1)].T.reshape(-1, 3, 3), tri)
         coords = _index_coordinates(tri[lit].astype(np.float64), self.mode)
         reach = self.tolerance + 0.5 * float(np.linalg.norm(self.step))
         hi_parent = self.lo + self.step * np.asarray(self.index.shape)
