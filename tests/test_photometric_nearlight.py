@@ -36,6 +36,7 @@ class NearScene:
     images: NDArray[np.float32]
     normals: NDArray[np.float64]
     lit: NDArray[np.bool_]
+    points: NDArray[np.float64]  # camera frame, mm, at pixel centres (NaN off the spheres)
 
 
 def render(spheres: list[tuple[float, float, float, float]], distance: float, *, albedo: float = 0.7,
@@ -49,6 +50,7 @@ def render(spheres: list[tuple[float, float, float, float]], distance: float, *,
     cover = np.zeros((h, w))
     centre_n = np.full((h, w, 3), np.nan)
     centre_lit = np.zeros((h, w), bool)
+    centre_x = np.full((h, w, 3), np.nan)
     for du in (*off, 0.0):
         for dv in (*off, 0.0):
             if (du == 0.0) != (dv == 0.0):
@@ -75,6 +77,7 @@ def render(spheres: list[tuple[float, float, float, float]], distance: float, *,
                 shade[k, hit] = albedo * power[k] * np.clip((nrm[hit] * d).sum(1) / dist, 0, None) / dist**2
             if du == 0.0:
                 centre_n = nrm.reshape(h, w, 3)
+                centre_x = np.where(hit[:, None], x3, np.nan).reshape(h, w, 3)
                 cos = np.stack([((lamps[k] - x3) * nrm).sum(1) for k in range(3)])
                 centre_lit = (hit & (cos > 0.05 * np.linalg.norm(lamps[k] - x3, axis=1)).all(0)).reshape(h, w)
             else:
@@ -84,7 +87,7 @@ def render(spheres: list[tuple[float, float, float, float]], distance: float, *,
     img = gain * acc / 4 + rng.normal(0, noise, acc.shape)
     # pixels wholly on a sphere: their 3 × 3 neighbourhood covered (the limb's pixels mix it with the background)
     whole = ndimage.binary_erosion(cover == 4, structure=np.ones((3, 3), bool))
-    return NearScene(np.clip(img, 0, None).astype(np.float32), centre_n, centre_lit & whole)
+    return NearScene(np.clip(img, 0, None).astype(np.float32), centre_n, centre_lit & whole, centre_x)
 
 
 def _cal(distance: float, **kw) -> NearScene:
@@ -123,6 +126,26 @@ def test_near_light_scene_is_solved_within_its_aim(near_table: LookupTable, near
     valid, median = _solved(near_table, near_parts)
     assert valid >= 0.95
     assert median <= 2.0  # degrees; measured 0.6
+
+
+def test_surface_points_beat_the_spheres_plane(near_table: LookupTable) -> None:
+    # parts from the floor to 70 mm up, the table's plane at the spheres' centres (40 mm): their
+    # surface points (stereo's, in the pipeline) carry each pixel from its own height
+    scene = render([(35.0, 25.0, 35.0, 35.0), (-35.0, 5.0, 14.0, 14.0), (15.0, -45.0, 20.0, 20.0)], 600.0,
+                   albedo=0.55, seed=4)
+    plane = near_table.apply(scene.images)
+    at = near_table.apply(scene.images, points=scene.points)
+    e_plane = syn.errors_deg(plane.normals, scene.normals, scene.lit & plane.valid)
+    e_at = syn.errors_deg(at.normals, scene.normals, scene.lit & at.valid)
+    assert at.valid[scene.lit].mean() >= 0.95
+    assert np.median(e_at) < 0.8 * np.median(e_plane)
+    # unknown points keep the plane's maps; the pipeline's route from heights gives the same points
+    unknown = near_table.apply(scene.images, points=np.full(scene.points.shape, np.nan))
+    assert np.array_equal(unknown.normals, plane.normals, equal_nan=True)
+    world_z = CAM.camera_to_world(scene.points)[..., 2]
+    np.testing.assert_allclose(pm.points_at_heights(CAM, world_z), scene.points, atol=1e-6)
+    with pytest.raises(InputError, match="points"):
+        near_table.apply(scene.images, points=scene.points[:, :, :2])
 
 
 def test_distant_table_fails_under_near_lamps(near_table: LookupTable, near_parts: NearScene) -> None:

@@ -7,7 +7,7 @@ region)`` a finer table for the detailed pass inside a target region. ``least_sq
 """
 
 from binpick.photometric.lstsq import LightEstimate, estimate_lights, least_squares
-from binpick.photometric.nearlight import NearLights, fit_near_lights
+from binpick.photometric.nearlight import NearLights, fit_near_lights, points_at_heights
 from binpick.photometric.needle import NeedleMap, Reason, angular_error
 from binpick.photometric.sphere import SphereFit, calibrate_sphere, find_sphere, find_spheres
 from binpick.photometric.table import MODES, LookupTable, calibrate
@@ -28,4 +28,5 @@ __all__ = [
     "find_spheres",
     "fit_near_lights",
     "least_squares",
+    "points_at_heights",
 ]

@@ -27,7 +27,7 @@ from scipy import optimize
 from binpick.errors import CalibrationError
 from binpick.geometry import Camera
 
-__all__ = ["NearLights", "fit_near_lights", "pixel_maps", "point_maps"]
+__all__ = ["NearLights", "fit_near_lights", "pixel_maps", "point_maps", "points_at_heights"]
 
 _FAR_MM = 1e6  # a lamp this far behaves as a distant light; the fit is kept within it
 
@@ -212,9 +212,27 @@ def _refine_lamp(
 
 def point_maps(lights: NearLights, points: ArrayLike) -> NDArray[np.float64]:
     """``(N, 3, 3)`` maps ``S(X₀) S(X)⁻¹`` carrying a triple seen at each ``(N, 3)`` point to the reference."""
-    s = lights.vectors(points)
+    x = np.asarray(points, dtype=np.float64).reshape(-1, 3)
     s0 = lights.vectors(lights.reference[None])[0]
-    return s0[None] @ np.linalg.inv(s)
+    # component by component over the points, the inverse by cross products (its columns are those of
+    # the rows, over the determinant): many times faster than batched (N, 3, 3) products and inverses
+    rows = []
+    for k in range(3):
+        d = [lights.positions[k, j] - x[:, j] for j in range(3)]
+        scale = lights.powers[k] / (d[0] * d[0] + d[1] * d[1] + d[2] * d[2]) ** 1.5
+        rows.append([dj * scale for dj in d])
+    (a0, a1, a2), (b0, b1, b2), (c0, c1, c2) = rows
+    cols = [  # b × c, c × a, a × b
+        (b1 * c2 - b2 * c1, b2 * c0 - b0 * c2, b0 * c1 - b1 * c0),
+        (c1 * a2 - c2 * a1, c2 * a0 - c0 * a2, c0 * a1 - c1 * a0),
+        (a1 * b2 - a2 * b1, a2 * b0 - a0 * b2, a0 * b1 - a1 * b0),
+    ]
+    inv_det = 1.0 / (a0 * cols[0][0] + a1 * cols[0][1] + a2 * cols[0][2])
+    out = np.empty((len(x), 3, 3))
+    for i in range(3):
+        for k in range(3):
+            out[:, i, k] = (s0[i, 0] * cols[k][0] + s0[i, 1] * cols[k][1] + s0[i, 2] * cols[k][2]) * inv_det
+    return out
 
 
 def pixel_maps(lights: NearLights, camera: Camera) -> NDArray[np.float32]:
@@ -226,6 +244,27 @@ def pixel_maps(lights: NearLights, camera: Camera) -> NDArray[np.float32]:
     t = np.where(t > 0, t, float(lights.plane_normal @ lights.plane_point) / lights.plane_normal[2])
     m = point_maps(lights, rays * t[:, None])
     return np.ascontiguousarray(m.reshape(-1, 9).T, dtype=np.float32)
+
+
+def points_at_heights(camera: Camera, heights: ArrayLike) -> NDArray[np.float64]:
+    """``(H, W, 3)`` camera-frame points (mm) where each pixel's ray meets the world height ``heights``.
+
+    Parameters
+    ----------
+    camera : Camera
+        With its pose (world z up).
+    heights : (H, W) array_like
+        World height (mm) of the surface each pixel sees, e.g. from stereo; NaN where unknown (the
+        point is then NaN too).
+    """
+    h = np.asarray(heights, dtype=np.float64)
+    rays = camera.pixel_rays(camera.pixel_grid())
+    to_world = camera.pose.inverse()
+    centre = to_world.apply(np.zeros(3))
+    up = to_world.apply_vectors(rays)[..., 2]
+    with np.errstate(divide="ignore", invalid="ignore"):
+        t = (h - centre[2]) / up
+    return np.where((t > 0)[..., None], rays * t[..., None], np.nan)
 
 
 def _triangulate(origins: NDArray[np.float64], directions: NDArray[np.float64]) -> NDArray[np.float64]:

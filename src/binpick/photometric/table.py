@@ -164,6 +164,7 @@ class LookupTable:
         mask: ArrayLike | None = None,
         *,
         exposure: float | ArrayLike | None = None,
+        points: ArrayLike | None = None,
     ) -> NeedleMap:
         """The needle map of a scene: one quantisation and one table lookup per pixel.
 
@@ -178,6 +179,11 @@ class LookupTable:
             The scene images' exposures, in the units of the calibration's ``exposure``; the images
             are scaled by the calibration's over these. Without it, an exposure difference is a
             common gain, which ``'albedo_free'`` tables ignore.
+        points : (H, W, 3) array_like, optional
+            Under near lights, the surface point each pixel sees (camera frame, mm; e.g. stereo's heights
+            through :func:`binpick.photometric.nearlight.points_at_heights`): the pixel's triple is carried
+            to the table's reference from there, not from the plane of the calibration spheres' centres.
+            NaN where unknown (the plane's point is taken). Ignored under distant lights.
 
         Returns
         -------
@@ -190,21 +196,43 @@ class LookupTable:
         ------
         InputError
             Not three images, non-finite values, another image size than the calibration's, a
-            mask of another size, an all-black image, or an exposure the table cannot compare
-            (not one or three positive numbers, or a table calibrated without one).
+            mask of another size, an all-black image, an exposure the table cannot compare
+            (not one or three positive numbers, or a table calibrated without one), or points not
+            ``(H, W, 3)``.
         """
         imgs, saturation = self._linear(images, exposure)
         h, w = imgs.shape[1:]
         m = np.zeros((0, 0), dtype=bool) if mask is None else _as_mask(mask, (h, w), name="mask")
+        transform = self.transform if points is None else self._maps_at(points, m)
         n, v, a, r = lookup_numba(
             np.ascontiguousarray(imgs), m, self.index.reshape(-1), self._cells, self._lo32, self._inv_step32,
             np.asarray(self.index.shape, dtype=np.int64), self.dark, saturation, self.mode == "albedo_free",
-            self.transform,
+            transform,
         )
         if not v.any():
             # Only when nothing was found is it worth the pass that tells a black image apart.
             _check_not_black(imgs, m if m.size else None)
         return NeedleMap(n, v, a, r)
+
+    def _maps_at(self, points: ArrayLike, mask: NDArray[np.bool_]) -> NDArray[np.float32] | None:
+        """The per-pixel maps with those of the pixels (inside ``mask``) whose surface point is known
+        taken at that point."""
+        p = np.asarray(points, dtype=np.float64)
+        check_shape(p, [*self.image_shape, 3], name="points")
+        if self.transform is None:
+            return None
+        from binpick.photometric.nearlight import NearLights, point_maps
+
+        known = np.isfinite(p).all(-1) & (p[..., 2] > 0)
+        if mask.size:
+            known &= mask
+        flat = np.flatnonzero(known)
+        if not flat.size:
+            return self.transform
+        maps = self.transform.copy()
+        lights = NearLights.from_dict(self.provenance["near_lights"])
+        maps[:, flat] = point_maps(lights, p.reshape(-1, 3)[flat]).reshape(-1, 9).T
+        return maps
 
     def _linear(
         self, images: ArrayLike | Sequence[ArrayLike], exposure: float | ArrayLike | None

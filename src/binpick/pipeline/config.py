@@ -80,6 +80,13 @@ class PhotometricConfig:
             "places, and correct each pixel for their direction and fall-off; off takes the lights as distant."
         ),
     )
+    stereo_heights: bool = field(
+        default=True,
+        metadata=doc(
+            "Under near lights, correct each pixel of the detailed pass for the lamps at the height stereo "
+            "measures there, not at the calibration spheres' height."
+        ),
+    )
 
     def __post_init__(self) -> None:
         _check_choices(self, "photometric")

@@ -19,7 +19,7 @@ from binpick.geometry.camera import Camera
 from binpick.io.bundle import load_bundle
 from binpick.io.scene import PHOTOMETRIC_ROLES, STEREO_ROLES, Scene
 from binpick.objects import PartModel
-from binpick.photometric import NeedleMap
+from binpick.photometric import NeedleMap, points_at_heights
 from binpick.pipeline.bin_walls import wall_pixels, with_bin_walls
 from binpick.pipeline.calibration import Tables, calibrate_photometric, calibrate_stereo, load_tables
 from binpick.pipeline.cameras import apply_calibration, load_calibration
@@ -266,6 +266,8 @@ def run(
     elev_bin = with_bin_walls(elev, scene.meta.get("bin"))
     protos = egi_mod.prototypes(model)
     context = _Context(images, tables, cam_p, elev_bin, model, protos, cfg, timings, say, tuple(exclude))
+    if cfg.photometric.stereo_heights and tables.photometric.transform is not None:
+        context = dataclasses.replace(context, points=points_at_heights(cam_p, heights_px))
     if _surface_fit(cfg, catalogue):
         context = dataclasses.replace(
             context, settle=_Settle({m.name: (m, egi_mod.prototypes(m)) for m in catalogue}, regions, heights_px,
@@ -366,6 +368,8 @@ class _Context:
     say: Progress
     exclude: tuple = ()
     settle: _Settle | None = None
+    # the surface point each photometric pixel sees, from stereo's heights (the detailed pass's near lights)
+    points: np.ndarray | None = None
 
 
 @dataclasses.dataclass(frozen=True)
@@ -415,7 +419,9 @@ def _attempt(target, needle: NeedleMap, completion: NeedleMap | None, ctx: _Cont
     t0 = time.perf_counter()
     # a region that stereo alone found may hold no pixel lit by all three lights: nothing to refine
     if cfg.photometric.refine and (target.mask & needle.valid).any():
-        out["needle"] = ctx.tables.photometric.refine(images, target.mask).apply(images, mask=target.mask)
+        out["needle"] = ctx.tables.photometric.refine(images, target.mask).apply(
+            images, mask=target.mask, points=ctx.points
+        )
         if completion is not None:  # the detailed map masks all but the target: only its pixels are filled
             out["needle"] = complete_needle_map(out["needle"], completion.normals)[0]
     add("detailed_needle_map", t0)
