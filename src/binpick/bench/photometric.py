@@ -27,12 +27,16 @@ Cases
 ``sim/realistic/matte``, ``sim/realistic/glossy``
     The same piles under the ``realistic`` rig (:func:`binpick.sim.rig.resolve_preset`: near lamps,
     vignetting, response curve, calibration exposure and sphere albedo off, three spheres off-centre,
-    8 or 12 bits), the table as the pipeline calibrates it, against least squares on the linearised
-    images with lights fitted (:func:`~binpick.photometric.estimate_lights`) on the calibration sphere
-    nearest the image's centre.
+    8 or 12 bits), the table as the pipeline calibrates it and given the surface points of the heights
+    that the pipeline's stereo branch measures (as in its detailed pass; ``table_plane`` without them, as
+    in its first pass), against least squares on the linearised images with lights fitted
+    (:func:`~binpick.photometric.estimate_lights`) on the calibration sphere nearest the image's centre.
 ``sim/<...>/interreflection10``
     Errors and detection with a looser truth: true shadows, or interreflected light more than 10 % of the
     pixel's brightness under any light, are left out and are the flags' truth.
+``sim/<...>/direct``
+    The same with interreflected light above 2 % left out: the pixels lit only by the lamps (in a pile,
+    about a tenth of the parts' lit pixels).
 """
 
 from __future__ import annotations
@@ -59,6 +63,7 @@ from binpick.photometric import (
     estimate_lights,
     find_spheres,
     least_squares,
+    points_at_heights,
 )
 from binpick.photometric.response import linearise
 
@@ -127,6 +132,7 @@ def sim_records(
     mask: ArrayLike | None = None,
     linear: ArrayLike | None = None,
     score_interreflection: bool = True,
+    points: ArrayLike | None = None,
 ) -> list[dict]:
     """Figures of one simulated scene: the table against least squares, and the flags' detection.
 
@@ -152,6 +158,9 @@ def sim_records(
         The images linearised, for least squares (default ``images``).
     score_interreflection : bool
         Score the errors over the interreflection pixels too (False leaves them out).
+    points : (H, W, 3) array_like, optional
+        The surface points that the table's ``apply`` takes (near lights: stereo's); the table without
+        them is then scored too, as method ``table_plane``.
 
     Returns
     -------
@@ -165,8 +174,10 @@ def sim_records(
     sh = np.asarray(shadow, dtype=bool)
     sh = sh.any(0) if sh.ndim == 3 else sh
     bad = sh | np.asarray(interreflection, dtype=bool)
-    maps = {"table": table.apply(images),
+    maps = {"table": table.apply(images, points=points),
             "least_squares": least_squares(images if linear is None else linear, lights, dark=table.dark)}
+    if points is not None:
+        maps["table_plane"] = table.apply(images)
     out = _error_records(case, maps, truth, where & ~(sh if score_interreflection else bad))
     for method, nm in maps.items():
         flagged = np.isin(nm.reason, _DETECTED) & where
@@ -181,12 +192,16 @@ def sim_records(
 
 
 def scene_records(scene: Scene, case: str) -> list[dict]:
-    """:func:`sim_records` of a rendered scene (``case``), and with interreflection above 10 % of the
-    brightness left out (``case + '/interreflection10'``).
+    """:func:`sim_records` of a rendered scene (``case``), with interreflection above 10 % of the
+    brightness left out (``case + '/interreflection10'``), and with any above 2 % left out
+    (``case + '/direct'``: the few pixels lit only by the lamps).
 
-    The table is the pipeline's (:func:`binpick.pipeline.calibrate_photometric`). Least squares takes the
-    scene's true light directions under distant lights, and under near lights the lights fitted on the
-    calibration sphere nearest the image's centre, on the images linearised by the bundle's response.
+    The table is the pipeline's (:func:`binpick.pipeline.calibrate_photometric`); under near lights it is
+    given the surface points of the heights that the pipeline's stereo branch measures
+    (:func:`binpick.pipeline.run.stereo_elevation`, :func:`binpick.pipeline.run.pixel_heights`), as in
+    the pipeline's detailed pass, and is scored without them too (``table_plane``). Least squares takes
+    the scene's true light directions under distant lights, and under near lights the lights fitted on
+    the calibration sphere nearest the image's centre, on the images linearised by the bundle's response.
 
     Parameters
     ----------
@@ -206,12 +221,14 @@ def scene_records(scene: Scene, case: str) -> list[dict]:
     images = scene.stack(PHOTOMETRIC_ROLES)
     table = calibrate_photometric(scene)
     linear = linearise(images, table.response_gamma, table.white_level, integer=True)
+    points = None
     if any(light.get("kind") == "near" for light in scene.lights):
         lights = _fitted_lights(scene, table)
+        points = _stereo_points(scene, table)
     else:
         lights = np.array([light["direction"] for light in scene.lights], dtype=np.float64)
     common = {
-        "images": images, "table": table, "linear": linear, "lights": lights,
+        "images": images, "table": table, "linear": linear, "lights": lights, "points": points,
         "normals": t["photometric/normals"], "shadow": t["photometric/shadow"],
         "mask": t["photometric/instances"] > 0,
     }
@@ -220,7 +237,18 @@ def scene_records(scene: Scene, case: str) -> list[dict]:
     return [
         *sim_records(case, interreflection=inter2, **common),
         *sim_records(f"{case}/interreflection10", interreflection=inter10, score_interreflection=False, **common),
+        *sim_records(f"{case}/direct", interreflection=inter2, score_interreflection=False, **common),
     ]
+
+
+def _stereo_points(scene: Scene, table: LookupTable) -> NDArray[np.float64]:
+    """The surface point each photometric pixel sees, from the heights the pipeline's stereo branch measures."""
+    from binpick.pipeline import Config, Tables, calibrate_stereo
+    from binpick.pipeline.run import pixel_heights, stereo_elevation
+
+    cam = scene.cameras["photometric"]
+    _, elevation, _, _ = stereo_elevation(scene, Tables(table, calibrate_stereo(scene)), Config())
+    return points_at_heights(cam, pixel_heights(cam, elevation))
 
 
 def _fitted_lights(scene: Scene, table: LookupTable) -> NDArray[np.float64]:

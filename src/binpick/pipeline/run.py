@@ -37,6 +37,7 @@ __all__ = [
     "resolve_catalogue",
     "resolve_model",
     "run",
+    "stereo_elevation",
 ]
 
 Progress = Callable[[str], None]
@@ -103,6 +104,39 @@ def max_part_area(model: PartModel, camera: Camera, elevation: ElevationMap) -> 
     z = max(float(camera.center[2]) - top - model.bounding_radius, 1.0)
     r_px = model.bounding_radius * max(camera.fx, camera.fy) / z
     return int(np.ceil(np.pi * r_px**2))
+
+
+def stereo_elevation(scene: Scene, tables: Tables, cfg: Config) -> tuple[np.ndarray, ElevationMap, float, float]:
+    """PRISM's branch of :func:`run`: the disparity map, the elevation map, and the seconds each took."""
+    left = scene.cameras["stereo/left"]
+    t0 = time.perf_counter()
+    lo, hi = tables.heights.search_range
+    dmin = cfg.stereo.min_disparity if cfg.stereo.min_disparity is not None else lo
+    dmax = cfg.stereo.max_disparity if cfg.stereo.max_disparity is not None else hi
+    bin_spec = scene.meta.get("bin")
+    backdrop = None
+    if cfg.stereo.bin_backdrop and bin_spec and "stereo/right" in scene.cameras:
+        backdrop = prism.bin_disparity(left, scene.cameras["stereo/right"], bin_spec)
+    if cfg.stereo.matcher == "fast":
+        disp = prism.match_fast(
+            scene.images["stereo/left"], scene.images["stereo/right"], min_disparity=dmin, max_disparity=dmax,
+            heights=tables.heights, background=backdrop,
+        )
+    else:
+        disp = prism.match(
+            scene.images["stereo/left"],
+            scene.images["stereo/right"],
+            min_disparity=dmin,
+            max_disparity=dmax,
+            heights=tables.heights,
+            rounds=cfg.stereo.rounds,
+            guide_rounds=cfg.stereo.guide_rounds,
+            background=backdrop,
+            method="semiglobal" if cfg.stereo.matcher == "semiglobal" else "rounds",
+        )
+    t1 = time.perf_counter()
+    elev = tables.heights.elevation(disp, grid_step=cfg.stereo.grid_step, camera=left)
+    return disp, elev, t1 - t0, time.perf_counter() - t1
 
 
 def _strategy(config: Config, model: PartModel) -> str:
@@ -195,7 +229,7 @@ def run(
         calib = {"photometric": "given", "stereo": "given"}
     timings["calibration"] = time.perf_counter() - t
 
-    cam_p, left = scene.cameras["photometric"], scene.cameras["stereo/left"]
+    cam_p = scene.cameras["photometric"]
     images = scene.stack(PHOTOMETRIC_ROLES)
     t_start = time.perf_counter()
 
@@ -205,34 +239,7 @@ def run(
         return needle, time.perf_counter() - t0
 
     def stereo_branch() -> tuple:
-        t0 = time.perf_counter()
-        lo, hi = tables.heights.search_range
-        dmin = cfg.stereo.min_disparity if cfg.stereo.min_disparity is not None else lo
-        dmax = cfg.stereo.max_disparity if cfg.stereo.max_disparity is not None else hi
-        bin_spec = scene.meta.get("bin")
-        backdrop = None
-        if cfg.stereo.bin_backdrop and bin_spec and "stereo/right" in scene.cameras:
-            backdrop = prism.bin_disparity(left, scene.cameras["stereo/right"], bin_spec)
-        if cfg.stereo.matcher == "fast":
-            disp = prism.match_fast(
-                scene.images["stereo/left"], scene.images["stereo/right"], min_disparity=dmin, max_disparity=dmax,
-                heights=tables.heights, background=backdrop,
-            )
-        else:
-            disp = prism.match(
-                scene.images["stereo/left"],
-                scene.images["stereo/right"],
-                min_disparity=dmin,
-                max_disparity=dmax,
-                heights=tables.heights,
-                rounds=cfg.stereo.rounds,
-                guide_rounds=cfg.stereo.guide_rounds,
-                background=backdrop,
-                method="semiglobal" if cfg.stereo.matcher == "semiglobal" else "rounds",
-            )
-        t1 = time.perf_counter()
-        elev = tables.heights.elevation(disp, grid_step=cfg.stereo.grid_step, camera=left)
-        return disp, elev, t1 - t0, time.perf_counter() - t1
+        return stereo_elevation(scene, tables, cfg)
 
     say("photometric + stereo")
     if cfg.concurrent:
