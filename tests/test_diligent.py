@@ -85,3 +85,18 @@ def test_missing_folder_names_it(tmp_path) -> None:
     (tmp_path / "ballPNG").mkdir()
     with pytest.raises(InputError, match=r"lacks light_directions\.txt"):
         load_diligent(tmp_path / "ballPNG")
+
+
+@needs_data
+def test_table_from_cat_on_ball_beats_least_squares(ball, cat) -> None:
+    # the bench's case and mode: the ball's normals at the edge of the cat's are where the table's cells
+    # follow the shading's trend (the samples carried by a Lambertian fit), not the samples' inside
+    from binpick.bench.photometric import diligent_lit
+
+    table = pm.calibrate(cat.images, cat.normals, cat.mask, mode="albedo_free", supersample=2)
+    nm = table.apply(ball.images, mask=ball.mask)
+    ls = pm.least_squares(ball.images, ball.lights, mask=ball.mask)
+    lit = diligent_lit(ball.images, ball.normals, ball.lights, ball.mask)
+    both = lit & nm.valid & ls.valid
+    assert nm.valid[lit].mean() >= 0.9  # measured 98.5 %
+    assert _mean_deg(nm, ball.normals, both) < _mean_deg(ls, ball.normals, both)  # measured 4.60 against 4.67

@@ -22,7 +22,7 @@ Two modes:
 from __future__ import annotations
 
 import json
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field, replace
 from pathlib import Path
 from typing import Literal
@@ -653,9 +653,12 @@ def _build(
 
     Samples are first pooled per cell (mean normal, mean magnitude, count); every cell whose centre
     lies within a few cells and the bandwidth of a pooled sample gets the normalised, count- and
-    Gaussian-distance-weighted (``bandwidth``) mean normal of its nearest pooled samples; the cells
-    beyond, up to ``tolerance`` plus half a cell's diagonal, take the nearest of those cells' values
-    (a Euclidean distance transform over the grid).
+    Gaussian-distance-weighted (``bandwidth``) mean normal of its nearest pooled samples, each carried
+    from its place to the cell's centre by as much as a Lambertian model fitted to all the samples
+    turns there (:func:`_lambertian_model`: a local linear fit, so that a cell at the edge of the
+    samples is not pulled towards their inside); the cells beyond, up to ``tolerance`` plus half a
+    cell's diagonal, take the nearest of those cells' values (a Euclidean distance transform over the
+    grid).
     """
     c = coords.shape[1]
     dims = (bins,) * c
@@ -693,6 +696,8 @@ def _build(
     d1, _ = tree.query(centres, k=1, distance_upper_bound=reach)
     cand, centres = cand[np.isfinite(d1)], centres[np.isfinite(d1)]
     k = min(_NEIGHBOURS, cells.size)
+    model = _lambertian_model(coords, normals, magnitude)
+    m_cent = model(centroid) if model is not None else None
     # Gaussian weights over the noise scale make the cell's normal the local mean of the samples
     # (what a noisy calibration supports); measured from the nearest, so that none underflows.
     b = max(bandwidth, half_diag)
@@ -710,6 +715,9 @@ def _build(
         n[sl] = np.einsum("mk,mkc->mc", wgt, nsum[js])
         wm[sl] = (wgt * msum[js]).sum(1)
         wc[sl] = (wgt * counts[js]).sum(1)
+        if model is not None:
+            # each sample's normal carried from its place to the cell's centre as the model turns
+            n[sl] += wc[sl, None] * model(centres[sl]) - np.einsum("mk,mkc->mc", wgt * counts[js], m_cent[js])
     length = np.linalg.norm(n, axis=1)
     # Opposite normals cancelling out means the cell is ambiguous, not a direction.
     filled = length > 1e-6 * wc
@@ -722,6 +730,26 @@ def _build(
         grow = (index < 0) & (dist <= outer - reach + half_diag)
         index[grow] = index[tuple(k[grow] for k in near)]
     return index, n.astype(np.float32), mag.astype(np.float32), step
+
+
+def _lambertian_model(
+    coords: NDArray[np.float64], normals: NDArray[np.float64], magnitude: NDArray[np.float64]
+) -> Callable[[NDArray[np.float64]], NDArray[np.float64]] | None:
+    """The unit normal, as a function of ``(N, C)`` index coordinates, that a 3 × 3 light matrix fitted to
+    the samples (``triple = L n``, least squares) gives; None when the fit is singular. Only its change
+    between nearby coordinates is used, so a glossy material's misfit matters little."""
+    tri = coords if coords.shape[1] == 3 else np.column_stack([coords, 1 - coords.sum(1)]) * magnitude[:, None]
+    lt, *_ = np.linalg.lstsq(normals, tri, rcond=None)
+    if not np.isfinite(lt).all() or np.linalg.cond(lt) > 1e6:
+        return None
+    inv_t = np.linalg.inv(lt.T).T
+
+    def model(c: NDArray[np.float64]) -> NDArray[np.float64]:
+        t = c if c.shape[1] == 3 else np.column_stack([c, 1 - c.sum(1)])
+        g = t @ inv_t
+        return g / np.linalg.norm(g, axis=1, keepdims=True)
+
+    return model
 
 
 def _cells_per_tolerance(mode: str) -> float:
