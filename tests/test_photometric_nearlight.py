@@ -294,3 +294,17 @@ def test_numba_matches_numpy_with_maps(albedo_free: bool, near_table: LookupTabl
         else:
             np.testing.assert_array_equal(x, y)
     assert (ref[3] == 4).any() and (ref[3] == 0).any()
+
+
+def test_masked_apply_is_the_whole_map_inside_the_mask(near_table: LookupTable) -> None:
+    # the detailed pass looks up only the mask's bounding box: the same cells as the whole image's there
+    scene = render([(35.0, 25.0, 35.0, 35.0), (-35.0, 5.0, 14.0, 14.0)], 600.0, albedo=0.55, seed=5)
+    mask = np.zeros(scene.lit.shape, bool)
+    mask[30:80, 70:130] = scene.lit[30:80, 70:130]
+    for points in (None, scene.points):
+        whole = near_table.apply(scene.images, points=points)
+        part = near_table.apply(scene.images, mask=mask, points=points)
+        assert part.valid[mask].mean() > 0.9
+        np.testing.assert_array_equal(part.normals[mask], whole.normals[mask])
+        np.testing.assert_array_equal(part.reason[mask], whole.reason[mask])
+        assert (part.reason[~mask] == pm.Reason.MASKED).all() and np.isnan(part.normals[~mask]).all()

@@ -35,7 +35,7 @@ from scipy.spatial import cKDTree
 from binpick._validate import as_image_stack, check_shape
 from binpick.errors import CalibrationError, InputError
 from binpick.photometric._kernels import lookup_numba
-from binpick.photometric.needle import NeedleMap
+from binpick.photometric.needle import NeedleMap, Reason
 from binpick.photometric.response import check_response, linear_level, linearise
 
 __all__ = ["DEFAULT_MAX_BYTES", "MODES", "TABLE_VERSION", "LookupTable", "calibrate"]
@@ -200,44 +200,64 @@ class LookupTable:
             (not one or three positive numbers, or a table calibrated without one), or points not
             ``(H, W, 3)``.
         """
-        imgs, saturation = self._linear(images, exposure)
-        h, w = imgs.shape[1:]
-        m = np.zeros((0, 0), dtype=bool) if mask is None else _as_mask(mask, (h, w), name="mask")
-        transform = self.transform if points is None else self._maps_at(points, m)
+        h, w = self.image_shape
+        imgs, saturation, m, win = self._linear(images, exposure, mask)
+        # a mask's bounding box only (the detailed pass's target): its pixels linearised, mapped and looked up
+        mc = m[win] if m.size else m
+        transform = self._maps(points, mc, win)
         n, v, a, r = lookup_numba(
-            np.ascontiguousarray(imgs), m, self.index.reshape(-1), self._cells, self._lo32, self._inv_step32,
-            np.asarray(self.index.shape, dtype=np.int64), self.dark, saturation, self.mode == "albedo_free",
-            transform,
+            np.ascontiguousarray(imgs), np.ascontiguousarray(mc), self.index.reshape(-1), self._cells, self._lo32,
+            self._inv_step32, np.asarray(self.index.shape, dtype=np.int64), self.dark, saturation,
+            self.mode == "albedo_free", transform,
         )
         if not v.any():
             # Only when nothing was found is it worth the pass that tells a black image apart.
-            _check_not_black(imgs, m if m.size else None)
-        return NeedleMap(n, v, a, r)
+            _check_not_black(imgs, mc if mc.size else None)
+        if imgs.shape[1:] == (h, w):
+            return NeedleMap(n, v, a, r)
+        full = NeedleMap(np.full((h, w, 3), np.nan, np.float32), np.zeros((h, w), bool),
+                         np.full((h, w), np.nan, np.float32), np.full((h, w), np.uint8(Reason.MASKED)))
+        full.normals[win], full.valid[win], full.albedo[win], full.reason[win] = n, v, a, r
+        return full
 
-    def _maps_at(self, points: ArrayLike, mask: NDArray[np.bool_]) -> NDArray[np.float32] | None:
-        """The per-pixel maps with those of the pixels (inside ``mask``) whose surface point is known
-        taken at that point."""
-        p = np.asarray(points, dtype=np.float64)
-        check_shape(p, [*self.image_shape, 3], name="points")
+    def _maps(
+        self, points: ArrayLike | None, mask: NDArray[np.bool_], win: tuple[slice, slice]
+    ) -> NDArray[np.float32] | None:
+        """The per-pixel maps of the window ``win``, those of its pixels (inside ``mask``, the window's)
+        whose surface point is known taken at that point."""
+        h, w = self.image_shape
+        if points is not None:
+            p = np.asarray(points, dtype=np.float64)
+            check_shape(p, [h, w, 3], name="points")
         if self.transform is None:
             return None
+        maps = self.transform
+        if (win[0].stop - win[0].start, win[1].stop - win[1].start) != (h, w):
+            maps = np.ascontiguousarray(maps.reshape(9, h, w)[:, win[0], win[1]]).reshape(9, -1)
+        if points is None:
+            return maps
         from binpick.photometric.nearlight import NearLights, point_maps
 
-        known = np.isfinite(p).all(-1) & (p[..., 2] > 0)
+        q = np.ascontiguousarray(p[win[0], win[1]]).reshape(-1, 3)
+        # a sum is NaN or infinite when a coordinate is (one pass, not a reduction over an axis of 3)
+        known = np.isfinite(q[:, 0] + q[:, 1] + q[:, 2]) & (q[:, 2] > 0)
         if mask.size:
-            known &= mask
+            known &= mask.reshape(-1)
         flat = np.flatnonzero(known)
         if not flat.size:
-            return self.transform
-        maps = self.transform.copy()
+            return maps
+        maps = maps.copy() if maps is self.transform else maps
         lights = NearLights.from_dict(self.provenance["near_lights"])
-        maps[:, flat] = point_maps(lights, p.reshape(-1, 3)[flat]).reshape(-1, 9).T
+        maps[:, flat] = point_maps(lights, q[flat]).reshape(-1, 9).T
         return maps
 
     def _linear(
-        self, images: ArrayLike | Sequence[ArrayLike], exposure: float | ArrayLike | None
-    ) -> tuple[NDArray[np.float32], NDArray[np.float32]]:
-        """The images checked, linearised and brought to the calibration's exposure; the saturation level."""
+        self, images: ArrayLike | Sequence[ArrayLike], exposure: float | ArrayLike | None,
+        mask: ArrayLike | None = None, *, name: str = "mask",
+    ) -> tuple[NDArray[np.float32], NDArray[np.float32], NDArray[np.bool_], tuple[slice, slice]]:
+        """The images checked; the window of the mask's bounding box (the whole image without a mask, or
+        with an empty one) linearised and brought to the calibration's exposure; the saturation level;
+        the mask checked (``(0, 0)`` for none); the window."""
         imgs = as_image_stack(images, count=3)
         h, w = imgs.shape[1:]
         if (h, w) != tuple(self.image_shape):
@@ -247,9 +267,15 @@ class LookupTable:
                 f"to one camera and lighting set-up: calibrate again with images of the same size"
             )
             raise InputError(msg)
+        m = np.zeros((0, 0), dtype=bool) if mask is None else _as_mask(mask, (h, w), name=name)
+        win = (slice(0, h), slice(0, w))
+        if m.any():
+            rows, cols = np.flatnonzero(m.any(1)), np.flatnonzero(m.any(0))
+            win = (slice(int(rows[0]), int(rows[-1]) + 1), slice(int(cols[0]), int(cols[-1]) + 1))
+            imgs = imgs[:, win[0], win[1]]
         imgs = linearise(imgs, self.response_gamma, self.white_level, integer=_is_integer(images))
         if exposure is None:
-            return imgs, self.saturation
+            return imgs, self.saturation, m, win
         e = np.asarray(exposure, dtype=np.float64)
         e = np.full(3, float(e)) if e.ndim == 0 else e
         if e.shape != (3,) or not (np.isfinite(e).all() and (e > 0).all()):
@@ -262,7 +288,7 @@ class LookupTable:
             )
             raise InputError(msg)
         gain = (self.exposure / e).astype(np.float32)
-        return imgs * gain[:, None, None], self.saturation * gain
+        return imgs * gain[:, None, None], self.saturation * gain, m, win
 
     def refine(
         self,
@@ -296,10 +322,9 @@ class LookupTable:
         InputError
             Bad images or region, or a region with no lit, unsaturated pixel.
         """
-        imgs, saturation = self._linear(images, None)
-        h, w = imgs.shape[1:]
-        reg = _as_mask(region, (h, w), name="region")
-        tri = imgs[:, reg].T
+        imgs, saturation, reg, win = self._linear(images, None, region, name="region")
+        rc = reg[win]
+        tri = imgs[:, rc].T
         lit = (tri >= self.dark).all(1) & (tri < saturation).all(1)
         if not lit.any():
             msg = "region has no pixel lit in all three images and unsaturated; give a region on the part"
@@ -307,7 +332,7 @@ class LookupTable:
         if self.fine is not None and bins is None:
             return self.fine
         if self.transform is not None:
-            tri = np.einsum("nij,nj->ni", self.transform[:, reg.reshape(-1)].T.reshape(-1, 3, 3), tri)
+            tri = np.einsum("nij,nj->ni", self._maps(None, rc, win)[:, rc.reshape(-1)].T.reshape(-1, 3, 3), tri)
         coords = _index_coordinates(tri[lit].astype(np.float64), self.mode)
         reach = self.tolerance + 0.5 * float(np.linalg.norm(self.step))
         hi_parent = self.lo + self.step * np.asarray(self.index.shape)
