@@ -13,7 +13,7 @@ stereo's heights (:func:`binpick.pipeline.run.stereo_elevation`, ``points=``) an
 and writes ``docs/img/photometric_realistic_errors.png`` (least squares, plane, stereo's heights).
 
 Answer (seed 0 matte pile): least squares 14.0°, the table on the spheres' plane (40 mm) 2.25°; no one
-plane does much better (2.20° at 30 mm, 3.31° on the floor), since the parts' surfaces lie from 14 to
+plane does much better (2.18° at 30 mm, 3.30° on the floor), since the parts' surfaces lie from 14 to
 49 mm (5th-95th percentile); at stereo's heights 1.87°, at the true heights 1.87°: stereo's heights
 (median error 0.3 mm on the parts) are as good as exact for this.
 """
