@@ -58,9 +58,10 @@ def main() -> None:
     lin = linearise(images, table.response_gamma, table.white_level, integer=True)
     sphere = linearise(scene.stack(f"calibration/photometric/{k}" for k in range(3)), table.response_gamma,
                        table.white_level, integer=True)
-    fit = min(find_spheres(sphere, camera=cam), key=lambda f: float(np.hypot(f.center[0] - cam.cx, f.center[1] - cam.cy)))
+    fit = min(find_spheres(sphere, camera=cam), key=lambda f: float(np.hypot(*(f.center - [cam.cx, cam.cy]))))
     nmap, on = fit.normal_map(sphere.shape[1:])
-    lights = estimate_lights(sphere, normals=np.where(on[..., None], nmap, 0.0), mask=fit.inner_mask(sphere.shape[1:]) & on)
+    inner = fit.inner_mask(sphere.shape[1:]) & on
+    lights = estimate_lights(sphere, normals=np.where(on[..., None], nmap, 0.0), mask=inner)
     e_ls = errors(least_squares(lin, lights.vectors, dark=table.dark))
     say("least squares (central sphere)", e_ls)
     e_plane = errors(table.apply(images))
@@ -69,7 +70,8 @@ def main() -> None:
     for z in (0.0, 20.0, 30.0):
         point = cam.world_to_camera(np.array([[0.0, 0.0, z]]))[0]
         other = replace(fitted, plane_point=point)
-        say(f"table, plane at {z:.0f} mm", errors(replace(table, transform=pixel_maps(other, cam), fine=None).apply(images)))
+        moved = replace(table, transform=pixel_maps(other, cam), fine=None)
+        say(f"table, plane at {z:.0f} mm", errors(moved.apply(images)))
     _, elevation, _, _ = stereo_elevation(scene, Tables(table, calibrate_stereo(scene)), Config())
     heights = pixel_heights(cam, elevation)
     true_z = t["photometric/points"][..., 2]
