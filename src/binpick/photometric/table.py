@@ -22,7 +22,7 @@ Two modes:
 from __future__ import annotations
 
 import json
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field, replace
 from pathlib import Path
 from typing import Literal
@@ -35,7 +35,7 @@ from scipy.spatial import cKDTree
 from binpick._validate import as_image_stack, check_shape
 from binpick.errors import CalibrationError, InputError
 from binpick.photometric._kernels import lookup_numba
-from binpick.photometric.needle import NeedleMap
+from binpick.photometric.needle import NeedleMap, Reason
 from binpick.photometric.response import check_response, linear_level, linearise
 
 __all__ = ["DEFAULT_MAX_BYTES", "MODES", "TABLE_VERSION", "LookupTable", "calibrate"]
@@ -97,9 +97,10 @@ class LookupTable:
         The calibration samples (triples and normals) that :meth:`refine` rebuilds from.
     provenance : dict
         JSON-serialisable record of how the table was made (source, version, settings).
-    transform : (H · W, 9) float32 ndarray or None
+    transform : (9, H · W) float32 ndarray or None
         Per pixel, the 3 × 3 map that carries a triple into the table's reference frame (near lights,
-        :func:`binpick.photometric.nearlight.pixel_maps`); None under distant lights.
+        :func:`binpick.photometric.nearlight.pixel_maps`; row ``3 i + j`` holds element ``(i, j)``); None
+        under distant lights.
     response_gamma, white_level : float
         The camera's response curve (:mod:`binpick.photometric.response`); images are linearised
         before the lookup. ``(1, 0)`` for a linear camera, units kept.
@@ -163,6 +164,7 @@ class LookupTable:
         mask: ArrayLike | None = None,
         *,
         exposure: float | ArrayLike | None = None,
+        points: ArrayLike | None = None,
     ) -> NeedleMap:
         """The needle map of a scene: one quantisation and one table lookup per pixel.
 
@@ -177,6 +179,11 @@ class LookupTable:
             The scene images' exposures, in the units of the calibration's ``exposure``; the images
             are scaled by the calibration's over these. Without it, an exposure difference is a
             common gain, which ``'albedo_free'`` tables ignore.
+        points : (H, W, 3) array_like, optional
+            Under near lights, the surface point each pixel sees (camera frame, mm; e.g. stereo's heights
+            through :func:`binpick.photometric.nearlight.points_at_heights`): the pixel's triple is carried
+            to the table's reference from there, not from the plane of the calibration spheres' centres.
+            NaN where unknown (the plane's point is taken). Ignored under distant lights.
 
         Returns
         -------
@@ -189,26 +196,68 @@ class LookupTable:
         ------
         InputError
             Not three images, non-finite values, another image size than the calibration's, a
-            mask of another size, an all-black image, or an exposure the table cannot compare
-            (not one or three positive numbers, or a table calibrated without one).
+            mask of another size, an all-black image, an exposure the table cannot compare
+            (not one or three positive numbers, or a table calibrated without one), or points not
+            ``(H, W, 3)``.
         """
-        imgs, saturation = self._linear(images, exposure)
-        h, w = imgs.shape[1:]
-        m = np.zeros((0, 0), dtype=bool) if mask is None else _as_mask(mask, (h, w), name="mask")
+        h, w = self.image_shape
+        imgs, saturation, m, win = self._linear(images, exposure, mask)
+        # a mask's bounding box only (the detailed pass's target): its pixels linearised, mapped and looked up
+        mc = m[win] if m.size else m
+        transform = self._maps(points, mc, win)
         n, v, a, r = lookup_numba(
-            np.ascontiguousarray(imgs), m, self.index.reshape(-1), self._cells, self._lo32, self._inv_step32,
-            np.asarray(self.index.shape, dtype=np.int64), self.dark, saturation, self.mode == "albedo_free",
-            self.transform,
+            np.ascontiguousarray(imgs), np.ascontiguousarray(mc), self.index.reshape(-1), self._cells, self._lo32,
+            self._inv_step32, np.asarray(self.index.shape, dtype=np.int64), self.dark, saturation,
+            self.mode == "albedo_free", transform,
         )
         if not v.any():
             # Only when nothing was found is it worth the pass that tells a black image apart.
-            _check_not_black(imgs, m if m.size else None)
-        return NeedleMap(n, v, a, r)
+            _check_not_black(imgs, mc if mc.size else None)
+        if imgs.shape[1:] == (h, w):
+            return NeedleMap(n, v, a, r)
+        full = NeedleMap(np.full((h, w, 3), np.nan, np.float32), np.zeros((h, w), bool),
+                         np.full((h, w), np.nan, np.float32), np.full((h, w), np.uint8(Reason.MASKED)))
+        full.normals[win], full.valid[win], full.albedo[win], full.reason[win] = n, v, a, r
+        return full
+
+    def _maps(
+        self, points: ArrayLike | None, mask: NDArray[np.bool_], win: tuple[slice, slice]
+    ) -> NDArray[np.float32] | None:
+        """The per-pixel maps of the window ``win``, those of its pixels (inside ``mask``, the window's)
+        whose surface point is known taken at that point."""
+        h, w = self.image_shape
+        if points is not None:
+            p = np.asarray(points, dtype=np.float64)
+            check_shape(p, [h, w, 3], name="points")
+        if self.transform is None:
+            return None
+        maps = self.transform
+        if (win[0].stop - win[0].start, win[1].stop - win[1].start) != (h, w):
+            maps = np.ascontiguousarray(maps.reshape(9, h, w)[:, win[0], win[1]]).reshape(9, -1)
+        if points is None:
+            return maps
+        from binpick.photometric.nearlight import NearLights, point_maps
+
+        q = np.ascontiguousarray(p[win[0], win[1]]).reshape(-1, 3)
+        # a sum is NaN or infinite when a coordinate is (one pass, not a reduction over an axis of 3)
+        known = np.isfinite(q[:, 0] + q[:, 1] + q[:, 2]) & (q[:, 2] > 0)
+        if mask.size:
+            known &= mask.reshape(-1)
+        flat = np.flatnonzero(known)
+        if not flat.size:
+            return maps
+        maps = maps.copy() if maps is self.transform else maps
+        lights = NearLights.from_dict(self.provenance["near_lights"])
+        maps[:, flat] = point_maps(lights, q[flat]).reshape(-1, 9).T
+        return maps
 
     def _linear(
-        self, images: ArrayLike | Sequence[ArrayLike], exposure: float | ArrayLike | None
-    ) -> tuple[NDArray[np.float32], NDArray[np.float32]]:
-        """The images checked, linearised and brought to the calibration's exposure; the saturation level."""
+        self, images: ArrayLike | Sequence[ArrayLike], exposure: float | ArrayLike | None,
+        mask: ArrayLike | None = None, *, name: str = "mask",
+    ) -> tuple[NDArray[np.float32], NDArray[np.float32], NDArray[np.bool_], tuple[slice, slice]]:
+        """The images checked; the window of the mask's bounding box (the whole image without a mask, or
+        with an empty one) linearised and brought to the calibration's exposure; the saturation level;
+        the mask checked (``(0, 0)`` for none); the window."""
         imgs = as_image_stack(images, count=3)
         h, w = imgs.shape[1:]
         if (h, w) != tuple(self.image_shape):
@@ -218,9 +267,15 @@ class LookupTable:
                 f"to one camera and lighting set-up: calibrate again with images of the same size"
             )
             raise InputError(msg)
+        m = np.zeros((0, 0), dtype=bool) if mask is None else _as_mask(mask, (h, w), name=name)
+        win = (slice(0, h), slice(0, w))
+        if m.any():
+            rows, cols = np.flatnonzero(m.any(1)), np.flatnonzero(m.any(0))
+            win = (slice(int(rows[0]), int(rows[-1]) + 1), slice(int(cols[0]), int(cols[-1]) + 1))
+            imgs = imgs[:, win[0], win[1]]
         imgs = linearise(imgs, self.response_gamma, self.white_level, integer=_is_integer(images))
         if exposure is None:
-            return imgs, self.saturation
+            return imgs, self.saturation, m, win
         e = np.asarray(exposure, dtype=np.float64)
         e = np.full(3, float(e)) if e.ndim == 0 else e
         if e.shape != (3,) or not (np.isfinite(e).all() and (e > 0).all()):
@@ -233,7 +288,7 @@ class LookupTable:
             )
             raise InputError(msg)
         gain = (self.exposure / e).astype(np.float32)
-        return imgs * gain[:, None, None], self.saturation * gain
+        return imgs * gain[:, None, None], self.saturation * gain, m, win
 
     def refine(
         self,
@@ -267,10 +322,9 @@ class LookupTable:
         InputError
             Bad images or region, or a region with no lit, unsaturated pixel.
         """
-        imgs, saturation = self._linear(images, None)
-        h, w = imgs.shape[1:]
-        reg = _as_mask(region, (h, w), name="region")
-        tri = imgs[:, reg].T
+        imgs, saturation, reg, win = self._linear(images, None, region, name="region")
+        rc = reg[win]
+        tri = imgs[:, rc].T
         lit = (tri >= self.dark).all(1) & (tri < saturation).all(1)
         if not lit.any():
             msg = "region has no pixel lit in all three images and unsaturated; give a region on the part"
@@ -278,7 +332,7 @@ class LookupTable:
         if self.fine is not None and bins is None:
             return self.fine
         if self.transform is not None:
-            tri = np.einsum("nij,nj->ni", self.transform[reg.reshape(-1)].reshape(-1, 3, 3), tri)
+            tri = np.einsum("nij,nj->ni", self._maps(None, rc, win)[:, rc.reshape(-1)].T.reshape(-1, 3, 3), tri)
         coords = _index_coordinates(tri[lit].astype(np.float64), self.mode)
         reach = self.tolerance + 0.5 * float(np.linalg.norm(self.step))
         hi_parent = self.lo + self.step * np.asarray(self.index.shape)
@@ -624,9 +678,12 @@ def _build(
 
     Samples are first pooled per cell (mean normal, mean magnitude, count); every cell whose centre
     lies within a few cells and the bandwidth of a pooled sample gets the normalised, count- and
-    Gaussian-distance-weighted (``bandwidth``) mean normal of its nearest pooled samples; the cells
-    beyond, up to ``tolerance`` plus half a cell's diagonal, take the nearest of those cells' values
-    (a Euclidean distance transform over the grid).
+    Gaussian-distance-weighted (``bandwidth``) mean normal of its nearest pooled samples, each carried
+    from its place to the cell's centre by as much as a Lambertian model fitted to all the samples
+    turns there (:func:`_lambertian_model`: a local linear fit, so that a cell at the edge of the
+    samples is not pulled towards their inside); the cells beyond, up to ``tolerance`` plus half a
+    cell's diagonal, take the nearest of those cells' values (a Euclidean distance transform over the
+    grid).
     """
     c = coords.shape[1]
     dims = (bins,) * c
@@ -664,6 +721,8 @@ def _build(
     d1, _ = tree.query(centres, k=1, distance_upper_bound=reach)
     cand, centres = cand[np.isfinite(d1)], centres[np.isfinite(d1)]
     k = min(_NEIGHBOURS, cells.size)
+    model = _lambertian_model(coords, normals, magnitude)
+    m_cent = model(centroid) if model is not None else None
     # Gaussian weights over the noise scale make the cell's normal the local mean of the samples
     # (what a noisy calibration supports); measured from the nearest, so that none underflows.
     b = max(bandwidth, half_diag)
@@ -681,6 +740,9 @@ def _build(
         n[sl] = np.einsum("mk,mkc->mc", wgt, nsum[js])
         wm[sl] = (wgt * msum[js]).sum(1)
         wc[sl] = (wgt * counts[js]).sum(1)
+        if model is not None:
+            # each sample's normal carried from its place to the cell's centre as the model turns
+            n[sl] += wc[sl, None] * model(centres[sl]) - np.einsum("mk,mkc->mc", wgt * counts[js], m_cent[js])
     length = np.linalg.norm(n, axis=1)
     # Opposite normals cancelling out means the cell is ambiguous, not a direction.
     filled = length > 1e-6 * wc
@@ -693,6 +755,26 @@ def _build(
         grow = (index < 0) & (dist <= outer - reach + half_diag)
         index[grow] = index[tuple(k[grow] for k in near)]
     return index, n.astype(np.float32), mag.astype(np.float32), step
+
+
+def _lambertian_model(
+    coords: NDArray[np.float64], normals: NDArray[np.float64], magnitude: NDArray[np.float64]
+) -> Callable[[NDArray[np.float64]], NDArray[np.float64]] | None:
+    """The unit normal, as a function of ``(N, C)`` index coordinates, that a 3 × 3 light matrix fitted to
+    the samples (``triple = L n``, least squares) gives; None when the fit is singular. Only its change
+    between nearby coordinates is used, so a glossy material's misfit matters little."""
+    tri = coords if coords.shape[1] == 3 else np.column_stack([coords, 1 - coords.sum(1)]) * magnitude[:, None]
+    lt, *_ = np.linalg.lstsq(normals, tri, rcond=None)
+    if not np.isfinite(lt).all() or np.linalg.cond(lt) > 1e6:
+        return None
+    inv_t = np.linalg.inv(lt.T).T
+
+    def model(c: NDArray[np.float64]) -> NDArray[np.float64]:
+        t = c if c.shape[1] == 3 else np.column_stack([c, 1 - c.sum(1)])
+        g = t @ inv_t
+        return g / np.linalg.norm(g, axis=1, keepdims=True)
+
+    return model
 
 
 def _cells_per_tolerance(mode: str) -> float:

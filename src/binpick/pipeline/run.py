@@ -19,7 +19,7 @@ from binpick.geometry.camera import Camera
 from binpick.io.bundle import load_bundle
 from binpick.io.scene import PHOTOMETRIC_ROLES, STEREO_ROLES, Scene
 from binpick.objects import PartModel
-from binpick.photometric import NeedleMap
+from binpick.photometric import NeedleMap, points_at_heights
 from binpick.pipeline.bin_walls import wall_pixels, with_bin_walls
 from binpick.pipeline.calibration import Tables, calibrate_photometric, calibrate_stereo, load_tables
 from binpick.pipeline.cameras import apply_calibration, load_calibration
@@ -37,6 +37,7 @@ __all__ = [
     "resolve_catalogue",
     "resolve_model",
     "run",
+    "stereo_elevation",
 ]
 
 Progress = Callable[[str], None]
@@ -103,6 +104,39 @@ def max_part_area(model: PartModel, camera: Camera, elevation: ElevationMap) -> 
     z = max(float(camera.center[2]) - top - model.bounding_radius, 1.0)
     r_px = model.bounding_radius * max(camera.fx, camera.fy) / z
     return int(np.ceil(np.pi * r_px**2))
+
+
+def stereo_elevation(scene: Scene, tables: Tables, cfg: Config) -> tuple[np.ndarray, ElevationMap, float, float]:
+    """PRISM's branch of :func:`run`: the disparity map, the elevation map, and the seconds each took."""
+    left = scene.cameras["stereo/left"]
+    t0 = time.perf_counter()
+    lo, hi = tables.heights.search_range
+    dmin = cfg.stereo.min_disparity if cfg.stereo.min_disparity is not None else lo
+    dmax = cfg.stereo.max_disparity if cfg.stereo.max_disparity is not None else hi
+    bin_spec = scene.meta.get("bin")
+    backdrop = None
+    if cfg.stereo.bin_backdrop and bin_spec and "stereo/right" in scene.cameras:
+        backdrop = prism.bin_disparity(left, scene.cameras["stereo/right"], bin_spec)
+    if cfg.stereo.matcher == "fast":
+        disp = prism.match_fast(
+            scene.images["stereo/left"], scene.images["stereo/right"], min_disparity=dmin, max_disparity=dmax,
+            heights=tables.heights, background=backdrop,
+        )
+    else:
+        disp = prism.match(
+            scene.images["stereo/left"],
+            scene.images["stereo/right"],
+            min_disparity=dmin,
+            max_disparity=dmax,
+            heights=tables.heights,
+            rounds=cfg.stereo.rounds,
+            guide_rounds=cfg.stereo.guide_rounds,
+            background=backdrop,
+            method="semiglobal" if cfg.stereo.matcher == "semiglobal" else "rounds",
+        )
+    t1 = time.perf_counter()
+    elev = tables.heights.elevation(disp, grid_step=cfg.stereo.grid_step, camera=left)
+    return disp, elev, t1 - t0, time.perf_counter() - t1
 
 
 def _strategy(config: Config, model: PartModel) -> str:
@@ -195,7 +229,7 @@ def run(
         calib = {"photometric": "given", "stereo": "given"}
     timings["calibration"] = time.perf_counter() - t
 
-    cam_p, left = scene.cameras["photometric"], scene.cameras["stereo/left"]
+    cam_p = scene.cameras["photometric"]
     images = scene.stack(PHOTOMETRIC_ROLES)
     t_start = time.perf_counter()
 
@@ -205,34 +239,7 @@ def run(
         return needle, time.perf_counter() - t0
 
     def stereo_branch() -> tuple:
-        t0 = time.perf_counter()
-        lo, hi = tables.heights.search_range
-        dmin = cfg.stereo.min_disparity if cfg.stereo.min_disparity is not None else lo
-        dmax = cfg.stereo.max_disparity if cfg.stereo.max_disparity is not None else hi
-        bin_spec = scene.meta.get("bin")
-        backdrop = None
-        if cfg.stereo.bin_backdrop and bin_spec and "stereo/right" in scene.cameras:
-            backdrop = prism.bin_disparity(left, scene.cameras["stereo/right"], bin_spec)
-        if cfg.stereo.matcher == "fast":
-            disp = prism.match_fast(
-                scene.images["stereo/left"], scene.images["stereo/right"], min_disparity=dmin, max_disparity=dmax,
-                heights=tables.heights, background=backdrop,
-            )
-        else:
-            disp = prism.match(
-                scene.images["stereo/left"],
-                scene.images["stereo/right"],
-                min_disparity=dmin,
-                max_disparity=dmax,
-                heights=tables.heights,
-                rounds=cfg.stereo.rounds,
-                guide_rounds=cfg.stereo.guide_rounds,
-                background=backdrop,
-                method="semiglobal" if cfg.stereo.matcher == "semiglobal" else "rounds",
-            )
-        t1 = time.perf_counter()
-        elev = tables.heights.elevation(disp, grid_step=cfg.stereo.grid_step, camera=left)
-        return disp, elev, t1 - t0, time.perf_counter() - t1
+        return stereo_elevation(scene, tables, cfg)
 
     say("photometric + stereo")
     if cfg.concurrent:
@@ -266,6 +273,8 @@ def run(
     elev_bin = with_bin_walls(elev, scene.meta.get("bin"))
     protos = egi_mod.prototypes(model)
     context = _Context(images, tables, cam_p, elev_bin, model, protos, cfg, timings, say, tuple(exclude))
+    if cfg.photometric.stereo_heights and tables.photometric.transform is not None:
+        context = dataclasses.replace(context, points=points_at_heights(cam_p, heights_px))
     if _surface_fit(cfg, catalogue):
         context = dataclasses.replace(
             context, settle=_Settle({m.name: (m, egi_mod.prototypes(m)) for m in catalogue}, regions, heights_px,
@@ -366,6 +375,8 @@ class _Context:
     say: Progress
     exclude: tuple = ()
     settle: _Settle | None = None
+    # the surface point each photometric pixel sees, from stereo's heights (the detailed pass's near lights)
+    points: np.ndarray | None = None
 
 
 @dataclasses.dataclass(frozen=True)
@@ -415,7 +426,9 @@ def _attempt(target, needle: NeedleMap, completion: NeedleMap | None, ctx: _Cont
     t0 = time.perf_counter()
     # a region that stereo alone found may hold no pixel lit by all three lights: nothing to refine
     if cfg.photometric.refine and (target.mask & needle.valid).any():
-        out["needle"] = ctx.tables.photometric.refine(images, target.mask).apply(images, mask=target.mask)
+        out["needle"] = ctx.tables.photometric.refine(images, target.mask).apply(
+            images, mask=target.mask, points=ctx.points
+        )
         if completion is not None:  # the detailed map masks all but the target: only its pixels are filled
             out["needle"] = complete_needle_map(out["needle"], completion.normals)[0]
     add("detailed_needle_map", t0)
