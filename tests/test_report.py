@@ -35,7 +35,7 @@ CHROMIUM_FLAGS = (
 def scene():
     import binpick as bp
 
-    return bp.sim.make_scene(3, 4, width=160, height=120, spp=8)
+    return bp.sim.make_scene(1, 4, width=160, height=120, spp=8)  # a pile with scored grasps: both outcomes are drawn
 
 
 @pytest.fixture(scope="module")
