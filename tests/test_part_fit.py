@@ -80,3 +80,35 @@ def test_a_mix_named_with_counts_is_drawn_in_proportion():
     assert expand_mix(["torus", "shaft:3"]) == ["torus", "shaft", "shaft", "shaft"]
     assert expand_mix("/parts/c:/x.stl") == "/parts/c:/x.stl" and expand_mix("nut") == "nut"
     assert expand_mix("nut:2") == ["nut", "nut"]
+
+
+def test_a_bracket_beside_a_nut_with_its_upright_lost_by_stereo_is_not_turned_over():
+    """A bracket standing with its upright towards the camera beside a nut. Stereo's heights are smoothed,
+    so the thin upright is a height step on both sides and the foreground loses it; turned over with the
+    upright hidden, the bracket fits the rest as well. The walls beside the part (``part_points``), the
+    photometric normals where stereo saw nothing (``seen``) and the starts ranked by their points settle it."""
+    from scipy.ndimage import gaussian_filter
+
+    from binpick.pipeline.run import height_steps
+
+    br, nut = bp.objects.get("bracket"), bp.objects.get("nut")
+    pb = RigidTransform(axis_angle((0.3, 1, 0), 0.25) @ axis_angle((0, 0, 1), 0.7),
+                        [-12.0, 6.0, 2.0 - br.mesh.bounds[0][2]])
+    pn = RigidTransform(axis_angle((1, 0, 0), 0.2), [30.0, -22.0, 7.0])
+    img = render_normals([(br, CAM.pose @ pb), (nut, CAM.pose @ pn)], CAM)
+    rays = CAM.pixel_rays(CAM.pixel_grid())
+    floor = -CAM.center[2] / (rays @ CAM.pose.rotation)[..., 2]
+    h = _world_heights(np.where(img.ids > 0, img.depth, floor))
+    h = gaussian_filter(h, 2.0) + np.random.default_rng(0).normal(0, 0.3, h.shape)  # stereo: smoothed, noisy
+    background = (h < 4.0) | height_steps(h, 4.0)
+    assert np.mean(background[img.ids == 1]) > 0.3  # the upright is lost
+    needle = NeedleMap.from_normals(np.where((img.ids > 0)[..., None], img.normals, np.nan))
+    masked = NeedleMap.from_normals(np.where(((img.ids > 0) & ~background)[..., None], img.normals, np.nan))
+    regions = bp.segment.segment(masked, min_area=10)
+    cat = {n: (bp.objects.get(n), bp.egi.prototypes(bp.objects.get(n), n_views=60, n_rays=48))
+           for n in ("bracket", "nut")}
+    target = max((r for r in regions if np.mean(img.ids[r.mask] == 1) > 0.9), key=lambda r: r.area)
+    st = settle_part(target, regions, needle, h, ~background & np.isfinite(h), CAM, cat, seen=needle)
+    assert st.model.name == "bracket"
+    assert np.degrees(br.symmetry.attitude_error(pb.rotation, st.pose.rotation)) < 3.0
+    assert np.linalg.norm(st.pose.translation - pb.translation) < 1.5

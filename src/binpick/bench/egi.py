@@ -195,8 +195,11 @@ def _catalogue(n_each: int, seed: int) -> Iterator[dict]:
     yield record(BENCH, "sim/catalogue", "constrained", "accuracy_pct", 100.0 * right / total)
 
 
-def records(*, quick: bool = False) -> Iterator[dict]:
-    """The benchmark's figures, each measured in this run (docs/architecture.md, Benchmarks)."""
+def records(*, quick: bool = False, rendered: bool = True) -> Iterator[dict]:
+    """The benchmark's figures, each measured in this run (docs/architecture.md, Benchmarks).
+
+    ``rendered=False`` leaves out the cases on rendered scenes (``sim/pile``, ``sim/single/...``), which
+    render their scenes on first use."""
     n = 6 if quick else 30
     yield from _single(torus(), n, 0, "sim/single")
     yield from _single(box(), max(n // 3, 3), 1, "sim/single/box")
@@ -206,6 +209,8 @@ def records(*, quick: bool = False) -> Iterator[dict]:
     )
     yield from _catalogue(3 if quick else 10, 4)
     yield from catalogue_records(n_piles=1 if quick else 6)
+    if not rendered:
+        return
     from binpick.bench.scenes import scenes
 
     for kind, case in (("pile", "sim/pile"), ("single", "sim/single")):

@@ -62,6 +62,7 @@ def recognize(
     area_margin: float = 1.2,
     n_refine: int = 4,
     retry_cost: float = 1.0,
+    seen: NDArray[np.float64] | None = None,
 ) -> Recognition:
     """The catalogue part that explains a region best.
 
@@ -82,7 +83,7 @@ def recognize(
         The region's surface area in mm² (its EGI's ``total_area`` times a pixel's footprint at its depth).
     euler_number : int, optional
         The region's Euler number.
-    points, camera, depth
+    points, camera, depth, seen
         As in :func:`fit_surface`.
     area_margin : float
     n_refine : int
@@ -118,7 +119,7 @@ def recognize(
         if points is not None and att:
             hyps = hypotheses([att.rotation] + [c[0] for c in att.candidates], model, egi.viewer)
             # every entry without the wide retry; the winner then with it
-            fit = fit_surface(model, hyps, points, camera=camera, depth=depth, retry_cost=None)
+            fit = fit_surface(model, hyps, points, camera=camera, depth=depth, retry_cost=None, seen=seen)
             cost = fit.cost if fit else np.inf
         scores[name] = {"egi": float(att.score), "area_ok": gates[name][0], "euler_ok": gates[name][1],
                         "cost": float(cost)}
@@ -133,7 +134,7 @@ def recognize(
             if fit is None or not fit or not retry_cost < fit.cost <= 2 * low:
                 continue
             again = fit_surface(catalogue[name][0], [fit.rotation, *hyps], points, camera=camera, depth=depth,
-                                retry_cost=retry_cost)
+                                retry_cost=retry_cost, seen=seen)
             if again and again.cost < fit.cost:
                 tried[name] = (att, again, hyps)
                 scores[name]["cost"] = float(again.cost)

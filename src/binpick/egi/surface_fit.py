@@ -206,13 +206,18 @@ def _project(camera: Camera, pc: NDArray) -> NDArray:
 
 
 def _free_space(
-    r: NDArray, t: NDArray, pts: NDArray, nrm: NDArray, camera: Camera, depth: NDArray, margin: float
+    r: NDArray, t: NDArray, pts: NDArray, nrm: NDArray, camera: Camera, depth: NDArray, margin: float,
+    seen: NDArray | None = None, cos_max: float = 1.0,
 ) -> float:
     """Share of the placed model's camera-facing samples that stand in front of the measured surface by
-    more than ``margin``: the camera would have seen them, and saw something further away."""
+    more than ``margin``: the camera would have seen them, and saw something further away. With the
+    measured normals ``seen`` ((H, W, 3), NaN unknown), a sample whose pixel shows its normal (within the
+    angle whose cosine is ``cos_max``) was seen whatever the depth says: stereo loses thin walls and
+    edges that photometric stereo sees."""
     pc = pts @ r.T + t
-    facing = np.einsum("ij,ij->i", nrm @ r.T, pc) < 0
-    pc = pc[facing]
+    nc = nrm @ r.T
+    facing = np.einsum("ij,ij->i", nc, pc) < 0
+    pc, nc = pc[facing], nc[facing]
     if len(pc) == 0:
         return 1.0
     uv = np.rint(_project(camera, pc)).astype(np.int64)
@@ -223,7 +228,11 @@ def _free_space(
     known = np.isfinite(z)
     if not known.any():
         return 0.0
-    return float(np.mean(pc[known, 2] < z[known] - margin))
+    ahead = known & (pc[:, 2] < z - margin)
+    if seen is not None and ahead.any():
+        n_seen = seen[uv[ahead, 1], uv[ahead, 0]]
+        ahead[ahead] = ~(np.einsum("ij,ij->i", n_seen, nc[ahead]) >= cos_max)
+    return float(np.sum(ahead) / np.sum(known))
 
 
 def fit_surface(
@@ -241,6 +250,8 @@ def fit_surface(
     max_points: int = 800,
     n_best: int = 5,
     retry_cost: float | None = 1.0,
+    seen: NDArray[np.float64] | None = None,
+    seen_angle: float = 0.6,
 ) -> SurfaceFit:
     """ICP of the part's mesh on measured surface points from each hypothesis; the best fit.
 
@@ -272,6 +283,10 @@ def fit_surface(
         When the best cost exceeds this (mm²; a right fit under 0.5 mm of noise costs about 0.3-0.5), the
         search is run again (twice at most) from the best fit turned by each of the cube's 24 rotations, in the
         object frame and in the camera frame: none of the hypotheses was near.
+    seen : (H, W, 3) ndarray, optional
+        The camera's measured normals (photometric stereo; NaN unknown): a model sample in front of the
+        measured ``depth`` is not counted as free space where its pixel shows the sample's normal within
+        ``seen_angle`` (radians).
 
     Returns
     -------
@@ -300,14 +315,20 @@ def fit_surface(
         # is not free space in front of the floor
         near = minimum_filter(np.where(np.isfinite(depth), depth, np.inf), size=3)
         depth = np.where(np.isfinite(near), near, np.nan)
+    if seen is not None:
+        seen = np.asarray(seen, dtype=np.float64)
+        if depth is None or seen.shape != (*depth.shape, 3):
+            msg = f"seen must be (H, W, 3) normals beside a depth of (H, W), got {seen.shape}"
+            raise InputError(msg)
+    cos_seen = float(np.cos(seen_angle))
     centre = np.median(obs, axis=0)
     view = -centre / np.linalg.norm(centre)
     cell = np.sqrt(model.mesh.area / n_samples) * 2
-    def cost_of(r: NDArray, t: NDArray) -> float:
+    def cost_of(r: NDArray, t: NDArray, free: bool = True) -> float:
         d, _ = tree.query((obs - t) @ r, distance_upper_bound=cap)
         c = float(np.mean(np.minimum(d, cap) ** 2))
-        if camera is not None and depth is not None:
-            c += cap**2 * _free_space(r, t, pts, nrm, camera, depth, margin)
+        if free and camera is not None and depth is not None:
+            c += cap**2 * _free_space(r, t, pts, nrm, camera, depth, margin, seen, cos_seen)
         return c
 
     def search(starts_r: Sequence[NDArray]) -> tuple[list[float], tuple]:
@@ -319,7 +340,9 @@ def fit_surface(
             t0 = centre - (np.median(seen, axis=0) if len(seen) else np.zeros(3))
             t0 = _shift(obs, r0, t0, pts, tree)
             r, t, _ = _icp(obs, r0, t0, pts, nrm, tree, min(4, iterations), trim)
-            starts.append((r, t, cost_of(r, t)))
+            # ranked by the points alone: four steps leave a right start a few mm off, which the free-space
+            # term punishes more than a wrong start that fits
+            starts.append((r, t, cost_of(r, t, free=False)))
         costs = [c for *_, c in starts]
         best = None
         for k in np.argsort(costs)[:n_best]:

@@ -25,7 +25,7 @@ from binpick.photometric.needle import NeedleMap
 from binpick.segment.regionmap import Regions, euler_number
 from binpick.segment.regions import Region
 
-__all__ = ["Settled", "camera_points", "grow_to_part", "settle_part"]
+__all__ = ["Settled", "camera_points", "grow_to_part", "part_points", "settle_part"]
 
 
 def camera_points(camera: Camera, heights: NDArray[np.float64]) -> NDArray[np.float64]:
@@ -117,6 +117,26 @@ def grow_to_part(
     )
 
 
+def part_points(
+    part: NDArray[np.bool_], foreground: NDArray[np.bool_], heights: NDArray[np.float64], *, floor_height: float = 4.0,
+    reach: int = 8,
+) -> NDArray[np.bool_]:
+    """The pixels whose measured points the surface fit takes: the ``part`` mask and, within ``reach``
+    pixels of it, the pixels connected to it that the ``foreground`` leaves out as beside a height step
+    but that stand above ``floor_height`` mm.
+
+    A thin wall standing towards the camera (a bracket's upright) is a height step on both sides, so the
+    foreground loses it; without its points, the part turned over with the wall hidden fits the rest as
+    well as the truth.
+    """
+    part = np.asarray(part, dtype=bool)
+    with np.errstate(invalid="ignore"):
+        steps = binary_dilation(part, iterations=reach) & ~np.asarray(foreground, dtype=bool) & (
+            np.asarray(heights) > floor_height)
+    comp, _ = label(steps | part)
+    return part | (np.isin(comp, np.unique(comp[part])) & steps)
+
+
 @dataclass(frozen=True)
 class Settled:
     """A target's part, attitude and pose from its EGI and the stereo surface.
@@ -153,25 +173,44 @@ def settle_part(
     catalogue: Mapping[str, tuple[PartModel, egi_mod.PrototypeTable]],
     *,
     max_step: float = 4.0,
+    floor_height: float = 4.0,
+    seen: NeedleMap | None = None,
 ) -> Settled:
     """Which catalogue part the target shows, its attitude and its pose.
 
     The target is grown over its part's faces (:func:`grow_to_part`, by regions for the EGI and through
-    the ``foreground`` for the measured points), then :func:`binpick.egi.recognize` matches every entry
-    by EGI and settles each by ICP on the points; the best fit wins.
+    the ``foreground`` for the measured points, with the walls beside it that stereo cut out as height
+    steps: :func:`part_points`), then :func:`binpick.egi.recognize` matches every entry by EGI and
+    settles each by ICP on the points; the best fit wins. ``seen`` is the whole view's needle map
+    (``needle`` may hold the target's pixels only): where it shows a placed part's normal, the part is
+    not in free space in front of the measured surface.
     """
-    big = max((m for m, _ in catalogue.values()), key=lambda m: m.bounding_radius)
-    grown = grow_to_part(target, regions, heights, big, camera, max_step=max_step)
-    wide = grow_to_part(grown, regions, heights, big, camera, max_step=max_step, foreground=foreground)
-    e = egi_mod.histogram(needle, grown.mask, camera=camera)
+    seen_normals = np.where((seen if seen is not None else needle).valid[..., None],
+                            (seen if seen is not None else needle).normals, np.nan)
     pts = camera_points(camera, heights)
     depth = pts[..., 2]
-    obs = pts[wide.mask]
-    obs = obs[np.isfinite(obs).all(axis=1)]
-    z = float(np.median(obs[:, 2])) if len(obs) else float("nan")
-    area = e.total_area * (z / camera.fx) * (z / camera.fy) if np.isfinite(z) else None
-    rec = egi_mod.recognize(e, catalogue, area_mm2=area, euler_number=grown.euler_number,
-                            points=obs if len(obs) >= 20 else None, camera=camera, depth=depth)
+
+    def recognise(size: PartModel, entries: Mapping) -> tuple[Region, egi_mod.EGI, egi_mod.Recognition]:
+        grown = grow_to_part(target, regions, heights, size, camera, max_step=max_step)
+        wide = grow_to_part(grown, regions, heights, size, camera, max_step=max_step, foreground=foreground)
+        e = egi_mod.histogram(needle, grown.mask, camera=camera)
+        obs = pts[part_points(wide.mask, foreground, heights, floor_height=floor_height)]
+        obs = obs[np.isfinite(obs).all(axis=1)]
+        z = float(np.median(obs[:, 2])) if len(obs) else float("nan")
+        area = e.total_area * (z / camera.fx) * (z / camera.fy) if np.isfinite(z) else None
+        rec = egi_mod.recognize(e, entries, area_mm2=area, euler_number=grown.euler_number,
+                                points=obs if len(obs) >= 20 else None, camera=camera, depth=depth,
+                                seen=seen_normals)
+        return grown, e, rec
+
+    big = max((m for m, _ in catalogue.values()), key=lambda m: m.bounding_radius)
+    grown, e, rec = recognise(big, catalogue)
+    if rec and rec.fit and catalogue[rec.name][0].bounding_radius < big.bounding_radius:
+        # the class was found on the target grown to the largest part's size, which may take in a smaller
+        # part's neighbours: its pose is fitted again on the target grown to its own size
+        grown2, e2, rec2 = recognise(catalogue[rec.name][0], {rec.name: catalogue[rec.name]})
+        if rec2 and rec2.fit:
+            grown, e, rec = grown2, e2, replace(rec2, scores=rec.scores)
     model = catalogue[rec.name][0] if rec else big
     if not rec:
         return Settled(model, grown, e, rec.attitude, None, rec)

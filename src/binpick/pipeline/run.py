@@ -439,7 +439,7 @@ def _attempt(target, needle: NeedleMap, completion: NeedleMap | None, ctx: _Cont
         st = ctx.settle
         settled = settle_part(
             target, st.regions, out["needle"], st.heights, st.foreground, camera, st.catalogue,
-            max_step=cfg.attitude.max_step,
+            max_step=cfg.attitude.max_step, floor_height=cfg.segment.floor_height, seen=base,
         )
         add("surface_fit", t0)
         if settled.pose is not None:
