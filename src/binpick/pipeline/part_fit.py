@@ -119,11 +119,11 @@ def grow_to_part(
 
 def part_points(
     part: NDArray[np.bool_], foreground: NDArray[np.bool_], heights: NDArray[np.float64], *, floor_height: float = 4.0,
-    reach: int = 8,
+    reach: int = 8, walls: NDArray[np.bool_] | None = None,
 ) -> NDArray[np.bool_]:
     """The pixels whose measured points the surface fit takes: the ``part`` mask and, within ``reach``
     pixels of it, the pixels connected to it that the ``foreground`` leaves out as beside a height step
-    but that stand above ``floor_height`` mm.
+    but that stand above ``floor_height`` mm and do not see the bin's ``walls``.
 
     A thin wall standing towards the camera (a bracket's upright) is a height step on both sides, so the
     foreground loses it; without its points, the part turned over with the wall hidden fits the rest as
@@ -133,6 +133,8 @@ def part_points(
     with np.errstate(invalid="ignore"):
         steps = binary_dilation(part, iterations=reach) & ~np.asarray(foreground, dtype=bool) & (
             np.asarray(heights) > floor_height)
+    if walls is not None:
+        steps &= ~np.asarray(walls, dtype=bool)
     comp, _ = label(steps | part)
     return part | (np.isin(comp, np.unique(comp[part])) & steps)
 
@@ -175,6 +177,7 @@ def settle_part(
     max_step: float = 4.0,
     floor_height: float = 4.0,
     seen: NeedleMap | None = None,
+    walls: NDArray[np.bool_] | None = None,
 ) -> Settled:
     """Which catalogue part the target shows, its attitude and its pose.
 
@@ -183,7 +186,8 @@ def settle_part(
     steps: :func:`part_points`), then :func:`binpick.egi.recognize` matches every entry by EGI and
     settles each by ICP on the points; the best fit wins. ``seen`` is the whole view's needle map
     (``needle`` may hold the target's pixels only): where it shows a placed part's normal, the part is
-    not in free space in front of the measured surface.
+    not in free space in front of the measured surface. ``walls``: the pixels that see the bin's walls,
+    never taken as the part's.
     """
     seen_normals = np.where((seen if seen is not None else needle).valid[..., None],
                             (seen if seen is not None else needle).normals, np.nan)
@@ -194,7 +198,7 @@ def settle_part(
         grown = grow_to_part(target, regions, heights, size, camera, max_step=max_step)
         wide = grow_to_part(grown, regions, heights, size, camera, max_step=max_step, foreground=foreground)
         e = egi_mod.histogram(needle, grown.mask, camera=camera)
-        obs = pts[part_points(wide.mask, foreground, heights, floor_height=floor_height)]
+        obs = pts[part_points(wide.mask, foreground, heights, floor_height=floor_height, walls=walls)]
         obs = obs[np.isfinite(obs).all(axis=1)]
         z = float(np.median(obs[:, 2])) if len(obs) else float("nan")
         area = e.total_area * (z / camera.fx) * (z / camera.fy) if np.isfinite(z) else None

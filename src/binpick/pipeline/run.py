@@ -255,7 +255,8 @@ def run(
     # and where the measured height jumps, one part lies over another even if their normals agree
     background = (heights_px < cfg.segment.floor_height) | height_steps(heights_px, cfg.segment.max_height_step)
     # the bin's walls are the cell's, not parts: a part leaning on one would join the wall's region
-    background |= wall_pixels(cam_p, elev, scene.meta.get("bin"))
+    walls = wall_pixels(cam_p, elev, scene.meta.get("bin"))
+    background |= walls
     area_cap = max_part_area(model, cam_p, elev)
     # a mix of parts: a target of any Euler number (the class is found afterwards)
     rank_model = model if len(catalogue) == 1 else None
@@ -269,7 +270,7 @@ def run(
     if _surface_fit(cfg, catalogue):
         context = dataclasses.replace(
             context, settle=_Settle({m.name: (m, egi_mod.prototypes(m)) for m in catalogue}, regions, heights_px,
-                                    ~background & np.isfinite(heights_px))
+                                    ~background & np.isfinite(heights_px), walls)
         )
     tried = _try_targets(candidates, needle, None, context)
     if not any(a["plan"] for a in tried) and cfg.segment.stereo_normals:
@@ -376,6 +377,7 @@ class _Settle:
     regions: segment.Regions
     heights: np.ndarray
     foreground: np.ndarray
+    walls: np.ndarray | None = None
 
 
 def _surface_fit(cfg: Config, catalogue: list[PartModel]) -> bool:
@@ -440,6 +442,7 @@ def _attempt(target, needle: NeedleMap, completion: NeedleMap | None, ctx: _Cont
         settled = settle_part(
             target, st.regions, out["needle"], st.heights, st.foreground, camera, st.catalogue,
             max_step=cfg.attitude.max_step, floor_height=cfg.segment.floor_height, seen=base,
+            walls=st.walls,
         )
         add("surface_fit", t0)
         if settled.pose is not None:
