@@ -35,7 +35,10 @@ __all__ = [
 
 # (dv, du) of each path: along the rows both ways, then down and up the columns and the two diagonals
 DIRECTIONS = ((0, 1), (0, -1), (1, -1), (1, 0), (1, 1), (-1, -1), (-1, 0), (-1, 1))
+# the compiled twin's two threads: the four paths that run down (and along the rows to the right), the four up
+_SPLIT = np.array([[(0, 1), (1, -1), (1, 0), (1, 1)], [(0, -1), (-1, -1), (-1, 0), (-1, 1)]], np.int64)
 _BIG = 1 << 20
+_BIG16 = 8000  # the compiled paths' stand-in for _BIG: int16, and above any path cost (p2 < 4000)
 
 
 def aggregate_numpy(
@@ -114,111 +117,119 @@ def _jump(a, b, p1, p2, tau):  # pragma: no cover - compiled
 
 
 @njit(cache=True, nogil=True)
-def _line(cost, lo, image, p1, p2, tau, v0, u0, dv, du, length, buf, cur, out):  # pragma: no cover - compiled
-    n = cost.shape[2]
-    pad = n + 2
-    v, u = np.int64(v0), np.int64(u0)
-    mprev = 0
-    for k in range(length):
-        if k == 0:
-            m = _BIG
-            for j in range(n):
-                x = np.int32(cost[v, u, j])
-                cur[j] = x
-                m = min(m, x)
-        else:
-            shift = lo[v, u] - lo[v - dv, u - du]
-            shift = min(max(shift, -n - 1), n + 1)
-            m = _BIG
-            base = pad + shift
-            c = mprev + _jump(image[v, u], image[v - dv, u - du], p1, p2, tau)
-            for j in range(n):
-                a = buf[base + j]
-                b = min(buf[base + j - 1], buf[base + j + 1]) + p1
-                x = np.int32(cost[v, u, j]) + min(a, min(b, c)) - mprev
-                cur[j] = x
-                m = min(m, x)
-        for j in range(n):
-            buf[pad + j] = cur[j]
-            out[v, u, j] += np.uint16(cur[j])
-        mprev = m
-        v += dv
-        u += du
+def _penalties(image, p1, p2, tau, dv, du):  # pragma: no cover - compiled
+    """``P2`` between each pixel and the one before it on path ``(dv, du)`` (module docstring)."""
+    h, w = image.shape
+    pen = np.zeros((h, w), np.int16)
+    for v in range(max(dv, 0), h + min(dv, 0)):
+        for u in range(max(du, 0), w + min(du, 0)):
+            pen[v, u] = _jump(image[v, u], image[v - dv, u - du], p1, p2, tau)
+    return pen
 
 
 @njit(cache=True, nogil=True)
-def _rows(cost, lo, image, p1, p2, tau, dv, out):  # pragma: no cover - compiled
-    """The three paths that step a row ``dv`` at a time (down-left, down, down-right for dv = 1), row by row."""
+def _row_path(cost, lo, pen, p1, du, out):  # pragma: no cover - compiled
+    """The path along the rows, left to right (``du = 1``) or back, added into ``out``. As
+    :func:`_column_path`, with one previous pixel."""
     h, w, n = cost.shape
     pad = n + 2
-    size = 3 * n + 4
-    prev = np.full((3, w, size), _BIG, np.int32)
-    pmin = np.zeros((3, w), np.int32)
-    cur = np.empty((3, w, n), np.int32)
-    cmin = np.empty((3, w), np.int32)
-    first = 0 if dv > 0 else h - 1
+    big = np.int16(_BIG16)
+    bufs = np.full((3, 3 * n + 4), big, np.int16)  # two that alternate, and a path's start (all big)
+    for v in range(h):
+        mp = np.int16(0)
+        for k in range(w):
+            u = k if du > 0 else w - 1 - k
+            shift = 0 if k == 0 else min(max(lo[v, u] - lo[v, u - du], -n - 1), n + 1)
+            c = cost[v, u]
+            o = out[v, u]
+            nx = bufs[k % 2, pad : pad + n]
+            pr = bufs[2 if k == 0 else (k + 1) % 2, pad + shift - 1 : pad + shift + n + 1]
+            top = np.int16(mp + pen[v, u])
+            m = big
+            for j in range(n):
+                a = pr[j + 1]
+                b = np.int16(min(pr[j], pr[j + 2]) + p1)
+                x = np.int16(np.int16(c[j]) + min(a, min(b, top)) - mp)
+                nx[j] = x
+                m = min(m, x)
+            for j in range(n):
+                o[j] += np.uint16(nx[j])
+            mp = m
+
+
+@njit(cache=True, nogil=True)
+def _column_path(cost, lo, pen, p1, dv, du, out):  # pragma: no cover - compiled
+    """A path that steps a row ``dv`` at a time (and a column ``du``), row by row, added into ``out``.
+
+    Each pixel's previous values sit in a buffer padded with a large value on both sides (its band at
+    ``n + 2``), so that the shift between two pixels' bands is a plain offset into it. A path's first
+    pixel reads an all-large buffer whose least value is 0, with ``P2 = 0`` (:func:`_penalties` leaves it
+    0 there): the recurrence then gives its costs as they are, and one loop, int16 throughout, does every
+    pixel on SIMD lanes."""
+    h, w, n = cost.shape
+    pad = n + 2
+    big = np.int16(_BIG16)
+    prev = np.full((w + 1, 3 * n + 4), big, np.int16)  # row w: a path's start
+    nxt = np.full((w + 1, 3 * n + 4), big, np.int16)
+    pmin = np.zeros(w + 1, np.int16)
+    nmin = np.zeros(w + 1, np.int16)
     for k in range(h):
-        v = first + dv * k
-        for t in range(3):
-            du = t - 1
-            for u in range(w):
-                q = u - du
-                if k == 0 or q < 0 or q >= w:
-                    m = _BIG
-                    for j in range(n):
-                        x = np.int32(cost[v, u, j])
-                        cur[t, u, j] = x
-                        m = min(m, x)
-                else:
-                    shift = lo[v, u] - lo[v - dv, q]
-                    shift = min(max(shift, -n - 1), n + 1)
-                    base = pad + shift
-                    mp = pmin[t, q]
-                    jump = mp + _jump(image[v, u], image[v - dv, q], p1, p2, tau)
-                    m = _BIG
-                    for j in range(n):
-                        a = prev[t, q, base + j]
-                        b = min(prev[t, q, base + j - 1], prev[t, q, base + j + 1]) + p1
-                        x = np.int32(cost[v, u, j]) + min(a, min(b, jump)) - mp
-                        cur[t, u, j] = x
-                        m = min(m, x)
-                cmin[t, u] = m
-        for t in range(3):
-            for u in range(w):
-                for j in range(n):
-                    prev[t, u, pad + j] = cur[t, u, j]
-                    out[v, u, j] += np.uint16(cur[t, u, j])
-                pmin[t, u] = cmin[t, u]
+        v = k if dv > 0 else h - 1 - k
+        for u in range(w):
+            q = u - du
+            start = k == 0 or q < 0 or q >= w
+            qq = w if start else q
+            shift = 0 if start else min(max(lo[v, u] - lo[v - dv, q], -n - 1), n + 1)
+            c = cost[v, u]
+            o = out[v, u]
+            nx = nxt[u, pad : pad + n]
+            pr = prev[qq, pad + shift - 1 : pad + shift + n + 1]
+            mp = pmin[qq]
+            top = np.int16(mp + pen[v, u])
+            m = big
+            for j in range(n):
+                a = pr[j + 1]
+                b = np.int16(min(pr[j], pr[j + 2]) + p1)
+                x = np.int16(np.int16(c[j]) + min(a, min(b, top)) - mp)
+                nx[j] = x
+                m = min(m, x)
+            nmin[u] = m
+            for j in range(n):
+                o[j] += np.uint16(nx[j])
+        prev, nxt = nxt, prev
+        pmin, nmin = nmin, pmin
+
+
+@njit(cache=True, nogil=True)
+def _path(cost, lo, image, p1, p2, tau, dv, du, out):  # pragma: no cover - compiled
+    """One path direction ``(dv, du)`` over the whole image, added into ``out``."""
+    pen = _penalties(image, p1, p2, tau, dv, du)
+    if dv == 0:
+        _row_path(cost, lo, pen, np.int16(p1), du, out)
+    else:
+        _column_path(cost, lo, pen, np.int16(p1), dv, du, out)
 
 
 @njit(cache=True, nogil=True, parallel=True)
-def _aggregate(cost, lo, image, p1, p2, tau, along, down, up):  # pragma: no cover - compiled
-    h, w, n = cost.shape
-    size = 3 * n + 4
-    for v in prange(h):  # the two paths along a row, one thread
-        buf = np.full(size, _BIG, np.int32)
-        cur = np.empty(n, np.int32)
-        _line(cost, lo, image, p1, p2, tau, v, 0, 0, 1, w, buf, cur, along)
-        buf[:] = _BIG
-        _line(cost, lo, image, p1, p2, tau, v, w - 1, 0, -1, w, buf, cur, along)
-    for t in prange(2):  # the three downward paths on one thread, the three upward ones on another
-        if t == 0:
-            _rows(cost, lo, image, p1, p2, tau, 1, down)
-        else:
-            _rows(cost, lo, image, p1, p2, tau, -1, up)
+def _aggregate(cost, lo, image, p1, p2, tau, split, ahead, back):  # pragma: no cover - compiled
+    for t in prange(2):  # four paths on one thread, the four opposite ones on another
+        out = ahead if t == 0 else back
+        for k in range(4):
+            _path(cost, lo, image, p1, p2, tau, split[t, k, 0], split[t, k, 1], out)
 
 
 def aggregate_numba(
     cost: NDArray[np.uint8], lo: NDArray[np.int32], image: NDArray[np.float32], p1: int, p2: int, tau: float
 ) -> NDArray[np.uint16]:
-    """The compiled twin of :func:`aggregate_numpy`: the paths along the rows a row to a thread, then the
-    three downward and the three upward paths on a thread each, row by row, each into its own sums."""
-    along, down, up = (np.zeros(cost.shape, np.uint16) for _ in range(3))
+    """The compiled twin of :func:`aggregate_numpy`: the four paths that run down the image (along the
+    rows left to right, and down) in one pass over the rows, the four that run up in another, on a
+    thread each."""
+    ahead, back = np.zeros(cost.shape, np.uint16), np.zeros(cost.shape, np.uint16)
     _aggregate(np.ascontiguousarray(cost, dtype=np.uint8), np.ascontiguousarray(lo, dtype=np.int32),
-               np.ascontiguousarray(image, dtype=np.float32), np.int32(p1), np.int32(p2), float(tau), along, down, up)
-    along += down
-    along += up
-    return along
+               np.ascontiguousarray(image, dtype=np.float32), np.int32(p1), np.int32(p2), float(tau), _SPLIT, ahead,
+               back)
+    ahead += back
+    return ahead
 
 
 def winners_numpy(
