@@ -65,34 +65,20 @@ def test_descriptors_agree_and_hold_each_window():
     assert np.array_equal((got >> np.uint64(3 * 9 + 4)) & np.uint64(1), s.astype(np.uint64))
 
 
-def test_band_costs_and_offsets_agree(volume):
+def test_band_costs_agree(volume):
     rng, dl, dr, lo, n = volume
     off = rng.integers(-1, 2, lo.shape).astype(np.int32)
-    c = cost.band_costs_numba(dl, dr, lo, n, off, 1)
-    assert np.array_equal(c, cost.band_costs_numpy(dl, dr, lo, n, off, 1))
+    seen = rng.random(lo.shape) > 0.2
+    c = cost.band_costs_numba(dl, dr, lo, n, off, 1, seen)
+    assert np.array_equal(c, cost.band_costs_numpy(dl, dr, lo, n, off, 1, seen))
     assert c.max() <= cost.FAR and (c < cost.FAR).any()
-    disp = (lo + rng.integers(0, n, lo.shape)).astype(np.int32)
-    assert np.array_equal(cost.best_offsets_numba(dl, dr, disp, off, 1), cost.best_offsets_numpy(dl, dr, disp, off, 1))
-
-
-def test_warped_costs_agree_and_a_whole_warp_is_the_shift(volume):
-    rng, dl, _dr, lo, n = volume
-    log = rng.standard_normal(lo.shape).astype(np.float32)
-    base = (lo + rng.random(lo.shape)).astype(np.float32)
-    off = (rng.random(lo.shape) - 0.5).astype(np.float32)
-    got = cost.warped_costs_numba(dl, log, base, n, off, 1)
-    assert np.array_equal(got, cost.warped_costs_numpy(dl, log, base, n, off, 1))
-    # warped by a constant whole shift, the warped costs are the banded costs of the shifted signs
-    k = np.full(lo.shape, 2, np.int32)
-    shifted = cost.warped_costs_numba(dl, log, k.astype(np.float32), n, np.zeros_like(off), 0)
-    banded = cost.band_costs_numba(dl, cost.sign_descriptors_numba(log > 0), k, n, np.zeros_like(k), 0)
-    inner = np.s_[4:-4, 4 + 2 + n : -4]  # away from the borders the two replicate differently
-    assert np.array_equal(shifted[inner], banded[inner])
+    # a right image seen nowhere costs FAR everywhere
+    assert (cost.band_costs_numba(dl, dr, lo, n, off, 1, np.zeros_like(seen)) == cost.FAR).all()
 
 
 def test_aggregation_and_winners_agree(volume):
     rng, dl, dr, lo, n = volume
-    c = cost.band_costs_numpy(dl, dr, lo, n, np.zeros_like(lo), 0)
+    c = cost.band_costs_numpy(dl, dr, lo, n, np.zeros_like(lo), 0, np.ones(lo.shape, bool))
     image = (255 * rng.random(lo.shape)).astype(np.float32)
     total = aggregation.aggregate_numba(c, lo, image, 7, 60, 8.0)
     assert np.array_equal(total, aggregation.aggregate_numpy(c, lo, image, 7, 60, 8.0))

@@ -1027,14 +1027,16 @@ class SemiGlobal:
         by ``band`` pixels each way...
     candidates : int
         ...in a band of this many disparities (centred on the pixel's own guide where that range is wider).
-    slant_break : float
-        Where the coarser answer changes by at most this much over 3 × 3 pixels the band is centred on it and
-        the right image warped by it (a smooth surface, slanted or not); elsewhere the band is whole pixels.
+    warp_sigma : float
+        σ of the Gaussian that smooths the coarser answer into the field each finer scale's right image is
+        warped by, pixels of that scale.
     uniqueness : float
         A winner is kept where every candidate more than 1 px from it costs at least ``1 + uniqueness``
         times as much.
     refine_sigma : float
         σ of the ∇²G images of the final gradient refinement, full-resolution pixels.
+    settle : bool
+        Given a ``background``, first settle the pixels it explains on it, as ``method='rounds'`` does.
     """
 
     sigma: float = 1.2
@@ -1043,10 +1045,12 @@ class SemiGlobal:
     tau: float = 16.0
     coarse_range: int = 40
     band: int = 2
-    candidates: int = 12
-    slant_break: float = 3.0
+    candidates: int = 8
+    warp_sigma: float = 2.0
     uniqueness: float = 0.02
     refine_sigma: float = 2.0
+    settle: bool = True
+    fall_back: bool = True
 
 
 def _semiglobal(
@@ -1062,9 +1066,17 @@ def _semiglobal(
     backdrop: _Backdrop | None,
     settings: SemiGlobal,
 ) -> _Level | None:
-    """Coarse-guides-fine semi-global matching of ∇²G sign descriptors (see ``match``'s Notes)."""
+    """Coarse-guides-fine semi-global matching of ∇²G sign descriptors (see ``match``'s Notes).
+
+    The coarsest scale searches its whole range on the right image as it is. Each finer one warps the
+    right ∇²G image once by a smooth field through the coarser answer, ``right(u - g(u), v + e(u))``, and
+    searches a narrow band of whole residual disparities ``r`` in the warped image: a left pixel ``u``
+    matched to warped pixel ``u - r`` lies at disparity ``r + g(u - r)``, exactly, and a surface slanted
+    in depth is no longer sheared under the descriptor's window. The aggregation runs over the residuals,
+    which a smooth surface keeps nearly constant.
+    """
     from binpick.prism.aggregation import aggregate, right_winners, winners
-    from binpick.prism.cost import DESCRIPTOR_BITS, band_costs, sign_descriptors, warped_costs
+    from binpick.prism.cost import DESCRIPTOR_BITS, band_costs, sign_descriptors
 
     s = settings
     h, w = left.shape
@@ -1078,57 +1090,87 @@ def _semiglobal(
     while factor >= 1:
         lf, rf = _reduce(left, factor), _reduce(right, factor)
         hl, wl = lf.shape
+        uu = np.arange(wl, dtype=np.float32)[None, :]
+        vv = np.arange(hl, dtype=np.float32)[:, None]
         lo_all, hi_all = math.floor(dmin / factor), math.ceil(dmax / factor)
         dl = sign_descriptors(laplacian_of_gaussian(lf, s.sigma) > 0)
+        rlog = laplacian_of_gaussian(rf, s.sigma)
         if guide is None:  # the coarsest scale: the whole range, on the right image as it is
             n = hi_all - lo_all + 1
-            base = np.full((hl, wl), lo_all, np.float32)
+            field = np.zeros((hl, wl), np.float32)
+            lo = np.full((hl, wl), lo_all, np.int32)
             center = np.full((hl, wl), 0.5 * (dmin + dmax), np.float32)
-        else:  # a finer one: a band around the coarser answer, on the right image warped by it
+            seen = np.ones((hl, wl), bool)
+        else:  # a finer one: the right image warped by the coarser answer, a band of residuals around it
             g = _resize(guide, (hl, wl)) * 2.0  # the coarser scale's disparities, in this scale's pixels
+            if backdrop is not None:  # nothing lies behind the backdrop: the guide raised to it
+                bd, known, _ = backdrop.at((hl, wl), factor)
+                g = np.where(known & (g < bd), bd, g).astype(np.float32)
             n = min(s.candidates, hi_all - lo_all + 1)
-            base = _semiglobal_band(g, s.band, n, s.slant_break, lo_all, hi_all)
-            center = g * factor
+            field = cv2.GaussianBlur(g, (0, 0), s.warp_sigma) if s.warp_sigma > 0 else g
+            lo = _residual_band(g, field, s.band, n, lo_all, hi_all)
+            center = field * factor
         if backdrop is not None:  # nothing lies behind the backdrop: no band starts more than 1 px behind it
-            bd, seen, _ = backdrop.at((hl, wl), factor)
-            base = np.where(seen, np.maximum(base, bd - 1.0), base)
-            base = np.clip(base, lo_all, hi_all - n + 1).astype(np.float32)
+            bd, known, _ = backdrop.at((hl, wl), factor)
+            lo = np.where(known, np.maximum(lo, np.floor(bd - 1.0 - field)), lo)
+            lo = np.clip(lo, np.floor(lo_all - field), np.ceil(hi_all - field) - n + 1).astype(np.int32)
         if vguide is not None:
-            offsets = (vguide.predict(center, factor) / factor).astype(np.float32)
+            vfield = (vguide.predict(center, factor) / factor).astype(np.float32)
         else:
-            offsets = np.zeros((hl, wl), np.float32)
+            vfield = np.zeros((hl, wl), np.float32)
         if guide is None:
-            lo = base.astype(np.int32)
-            cost = band_costs(dl, sign_descriptors(laplacian_of_gaussian(rf, s.sigma) > 0), lo, n,
-                              np.rint(offsets).astype(np.int32), vertical_range)
-        else:  # the vertical table's prediction is taken as it is: no search around it
-            lo = np.rint(base).astype(np.int32)
-            cost = warped_costs(dl, laplacian_of_gaussian(rf, s.sigma), base, n, offsets,
-                                0 if vguide is not None else vertical_range)
+            dr = sign_descriptors(rlog > 0)
+            offsets = np.rint(vfield).astype(np.int32)
+        else:
+            mx, my = uu - field, vv + vfield
+            seen = (mx >= 0) & (mx <= wl - 1) & (my >= 0) & (my <= hl - 1)
+            dr = sign_descriptors(cv2.remap(rlog, mx, my, cv2.INTER_LINEAR, borderMode=cv2.BORDER_REPLICATE) > 0)
+            offsets = np.zeros((hl, wl), np.int32)
+        # with a vertical table its prediction is taken as it is past the coarsest scale: no search around it
+        vr = vertical_range if guide is None or vguide is None else 0
+        cost = band_costs(dl, dr, lo, n, offsets, vr, seen)
         total = aggregate(cost, lo, (lf - lo_i) * grey, s.p1, s.p2, s.tau)
-        j, off, best, second = winners(total, np.zeros((hl, wl), np.int32))
-        d_whole = base + j
-        back = right_winners(total, base)
-        xr = np.rint(np.arange(wl, dtype=np.float32)[None, :] - d_whole).astype(np.int64)
+        j, off, best, second = winners(total, lo)
+        back = right_winners(total, lo.astype(np.float32))
+        xr = uu.astype(np.int64) - j
         inside = (xr >= 0) & (xr < wl)
         dback = np.take_along_axis(back, np.clip(xr, 0, wl - 1), 1)
-        consistent = inside & (np.abs(dback - d_whole) <= max(1.0, lr_tolerance))
+        consistent = inside & (np.abs(dback - j) <= max(1.0, lr_tolerance))
         valid = consistent & (second >= (1.0 + s.uniqueness) * best)
-        raw = np.take_along_axis(cost, j[..., None], 2)[..., 0]
+        raw = np.take_along_axis(cost, (j - lo)[..., None], 2)[..., 0]
         agreement = (1.0 - raw.astype(np.float32) / DESCRIPTOR_BITS).astype(np.float32)
         distinct = ((second - best) / np.maximum(best, 1)).astype(np.float32)
-        d = (d_whole + off).astype(np.float32)
+        r = (j + off).astype(np.float32)  # the residual; the disparity adds the field where it lands
+        at = uu - r
+        if guide is None:
+            d = r
+        else:
+            d = r + cv2.remap(field, at, np.broadcast_to(vv, at.shape).astype(np.float32), cv2.INTER_LINEAR,
+                              borderMode=cv2.BORDER_REPLICATE)
         if factor > 1:
             filled = fill_background(np.where(valid, d, np.nan).astype(np.float32), valid) if valid.any() else None
             guide = filled if filled is not None else np.full((hl, wl), 0.5 * (lo_all + hi_all), np.float32)
             factor //= 2
             continue
         lev = _Level(
-            np.where(valid, d, np.nan).astype(np.float32), np.where(valid, offsets, np.nan).astype(np.float32),
+            np.where(valid, d, np.nan).astype(np.float32), np.where(valid, vfield, np.nan).astype(np.float32),
             agreement, distinct, valid, consistent=consistent,
         )
         break
-    if lev is None or not lev.valid.any():
+    if lev is None:
+        return None
+    if backdrop is not None and s.settle:
+        # the pixels the backdrop explains settled on it as the rounds settle them: a patch's sign
+        # correlation on the right image warped by the backdrop
+        sigma = sigma_of_width(8.0)
+        level_backdrop = backdrop.at((h, w), 1)
+        settled = _settled(laplacian_of_gaussian(left, sigma) > 0, right, level_backdrop, vguide, sigma=sigma,
+                           patch=16, kind=EQUIANGULAR, limits=(0.6, 0.02, math.floor(dmin), math.ceil(dmax),
+                                                               lr_tolerance))
+        lev = _with_settled(lev, settled)
+        if s.fall_back:
+            lev = _fallen_back(left, right, lev, settled, level_backdrop)
+    if not lev.valid.any():
         return None
     if refine > 0:  # polished where the refinement stays near the match; the match kept where it does not
         polished = _refine(left, right, lev, sigma=s.refine_sigma, window=s.refine_sigma * 1.5,
@@ -1142,18 +1184,17 @@ def _semiglobal(
     return lev
 
 
-def _semiglobal_band(
-    guide: NDArray[np.float32], band: int, n: int, slant_break: float, lo_all: int, hi_all: int
-) -> NDArray[np.float32]:
-    """The first disparity of each pixel's ``n`` candidates. Where the guide's range over 3 × 3 is at most
-    ``slant_break`` (a smooth surface), the band is centred on the guide itself, fractional (its warp then
-    follows the surface); elsewhere (an edge) it is whole, the range widened by ``band`` and centred in the
-    ``n``, or ``n`` centred on the pixel's own guide where that range is wider."""
+def _residual_band(
+    guide: NDArray[np.float32], field: NDArray[np.float32], band: int, n: int, lo_all: int, hi_all: int
+) -> NDArray[np.int32]:
+    """The first residual disparity of each pixel's ``n`` candidates in the right image warped by ``field``:
+    the guide's range over 3 × 3 pixels (both sides of an edge), widened by ``band`` and centred in the
+    ``n``, or ``n`` centred on the pixel's own guide where that range is wider; kept inside ``lo_all ..
+    hi_all``."""
     kernel = np.ones((3, 3), np.uint8)
     g = np.ascontiguousarray(guide, dtype=np.float32)
-    gmin, gmax = cv2.erode(g, kernel), cv2.dilate(g, kernel)
-    lo = np.floor(gmin) - band
-    span = np.ceil(gmax) + band - lo + 1
-    edge = np.where(span > n, np.rint(g) - n // 2, lo - (n - span) // 2)
-    base = np.where(gmax - gmin <= slant_break, g - (n - 1) / 2.0, edge)
-    return np.clip(base, lo_all, hi_all - n + 1).astype(np.float32)
+    lo = np.floor(cv2.erode(g, kernel) - field) - band
+    span = np.ceil(cv2.dilate(g, kernel) - field) + band - lo + 1
+    first = np.where(span > n, np.rint(g - field) - n // 2, lo - (n - span) // 2)
+    first = np.clip(first, np.floor(lo_all - field), np.ceil(hi_all - field) - n + 1)
+    return first.astype(np.int32)
