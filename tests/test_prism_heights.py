@@ -9,6 +9,11 @@ import binpick as bp
 from _synthetic_stereo import plane_points, plate_disparity, plate_rig, render_plate
 from binpick.errors import CalibrationError, InputError
 
+
+def match(*args, **kwargs):
+    """``binpick.prism.match`` with ``method='rounds'``, the method these tests are about."""
+    return bp.prism.match(*args, **{"method": "rounds", **kwargs})
+
 HEIGHTS = (0.0, 30.0, 60.0, 90.0, 120.0, 150.0)
 HELD_OUT = (45.0, 105.0)
 
@@ -33,14 +38,14 @@ def held_out(rig):
     out = {}
     for z in HELD_OUT:
         left, right = render_plate(rig, z, seed=100 + int(z))
-        out[z] = (left, right, bp.prism.match(left, right, min_disparity=-80, max_disparity=80, vertical_range=8))
+        out[z] = (left, right, match(left, right, min_disparity=-80, max_disparity=80, vertical_range=8))
     return out
 
 
 def test_calibration_plates_map_back_within_0_2_mm(table, plates) -> None:
     assert max(abs(m) for m in table.residuals["median_mm"]) < 0.2
     for (left, right), z in zip(plates[::2], HEIGHTS[::2], strict=True):
-        dm = bp.prism.match(left, right, min_disparity=-80, max_disparity=80, vertical_range=8)
+        dm = match(left, right, min_disparity=-80, max_disparity=80, vertical_range=8)
         el = table.elevation(dm)
         assert abs(np.nanmedian(el.height) - z) < 0.2
 
@@ -70,7 +75,7 @@ def test_elevation_points_lie_on_the_plate(rig, table, held_out) -> None:
 def test_without_camera_only_per_pixel_heights(plates) -> None:
     tab = bp.prism.calibrate_heights(plates, HEIGHTS, spatial_degree=3)
     left, right = plates[2]
-    el = tab.elevation(bp.prism.match(left, right, min_disparity=-80, max_disparity=80, vertical_range=8))
+    el = tab.elevation(match(left, right, min_disparity=-80, max_disparity=80, vertical_range=8))
     assert el.frame == "pixel" and el.points is None and el.grid.shape == (240, 320)
     assert abs(np.nanmedian(el.height) - 60.0) < 0.2
 
@@ -86,10 +91,10 @@ def test_vertical_table_predicts_vertical_disparity(rig, table) -> None:
 def test_matching_guided_by_the_vertical_table(table, held_out) -> None:
     z = HELD_OUT[1]
     left, right, plain = held_out[z]
-    guided = bp.prism.match(left, right, min_disparity=-80, max_disparity=80, vertical_range=1, heights=table)
+    guided = match(left, right, min_disparity=-80, max_disparity=80, vertical_range=1, heights=table)
     assert guided.valid.mean() >= plain.valid.mean() - 0.02
     assert abs(np.nanmedian(table.elevation(guided).height) - z) < 0.5
-    unguided = bp.prism.match(left, right, min_disparity=-80, max_disparity=80, vertical_range=1)
+    unguided = match(left, right, min_disparity=-80, max_disparity=80, vertical_range=1)
     assert guided.valid.mean() > unguided.valid.mean()
 
 

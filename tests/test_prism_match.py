@@ -19,13 +19,18 @@ from _synthetic_stereo import (
 )
 from binpick.errors import InputError
 
+
+def match(*args, **kwargs):
+    """``binpick.prism.match`` with ``method='rounds'``, the method these tests are about."""
+    return bp.prism.match(*args, **{"method": "rounds", **kwargs})
+
 MIDDLEBURY = Path(__file__).resolve().parents[2] / "shared" / "data" / "middlebury2001"
 
 
 @pytest.fixture(scope="module")
 def dots():
     left, right, d, e = random_dot_pair((120, 160), seed=0)
-    return left, right, d, e, bp.prism.match(left, right, min_disparity=0, max_disparity=16)
+    return left, right, d, e, match(left, right, min_disparity=0, max_disparity=16)
 
 
 def _interior(shape: tuple[int, int]) -> np.ndarray:
@@ -63,7 +68,7 @@ def test_given_a_background_the_refinement_on_the_left_gradients_reaches_a_quart
     # With a background the refinement takes the left image's gradients (a fixed normal matrix): the
     # background the pair itself (every pixel settles on it) or 10 px behind it (none does).
     left, right, d, e, _ = dots
-    dm = bp.prism.match(left, right, min_disparity=-12, max_disparity=16, background=d - behind)
+    dm = match(left, right, min_disparity=-12, max_disparity=16, background=d - behind)
     m = _interior(d.shape)
     assert dm.valid[m].mean() > 0.9
     good = m & dm.valid
@@ -74,7 +79,7 @@ def test_given_a_background_the_refinement_on_the_left_gradients_reaches_a_quart
 
 def test_signs_only_is_coarser_but_right(dots) -> None:
     left, right, d, _, _ = dots
-    dm = bp.prism.match(left, right, min_disparity=0, max_disparity=16, refine=0, subpixel="parabola")
+    dm = match(left, right, min_disparity=0, max_disparity=16, refine=0, subpixel="parabola")
     good = _interior(d.shape) & dm.valid
     assert np.median(np.abs(dm.disparity[good] - d[good])) < 0.2
     assert np.mean(np.abs(dm.disparity[good] - d[good]) < 1.0) > 0.99
@@ -82,7 +87,7 @@ def test_signs_only_is_coarser_but_right(dots) -> None:
 
 def test_rectified_pair_without_vertical_search() -> None:
     left, right, d, _ = random_dot_pair((120, 160), seed=1, vertical=False)
-    dm = bp.prism.match(left, right, min_disparity=0, max_disparity=16, vertical_range=0)
+    dm = match(left, right, min_disparity=0, max_disparity=16, vertical_range=0)
     good = _interior(d.shape) & dm.valid
     assert good.sum() > 0.9 * _interior(d.shape).sum()
     assert np.mean(np.abs(dm.disparity[good] - d[good]) <= 0.25) >= 0.99
@@ -92,7 +97,7 @@ def test_rectified_pair_without_vertical_search() -> None:
 @pytest.mark.parametrize("seed", [0, 1])
 def test_a_surface_steeply_slanted_in_depth_is_matched(seed: int) -> None:
     left, right, d, _ = random_dot_pair((120, 160), seed=seed, vertical=False, field=slanted_field)
-    dm = bp.prism.match(left, right, min_disparity=0, max_disparity=80, vertical_range=0)
+    dm = match(left, right, min_disparity=0, max_disparity=80, vertical_range=0)
     m = np.zeros(d.shape, bool)
     m[12:-12, 80:-12] = True  # right of the largest disparity, so the right image sees every pixel
     assert dm.valid[m].mean() > 0.9
@@ -105,7 +110,7 @@ def _wall_within_1px(seed: int, **options: int) -> float:
     left, right, d, _ = random_dot_pair((120, 160), seed=seed, vertical=False, field=wall_field)
     wall = np.zeros(d.shape, bool)
     wall[12:-12, 72:98] = True
-    dm = bp.prism.match(left, right, min_disparity=0, max_disparity=40, vertical_range=0, **options)
+    dm = match(left, right, min_disparity=0, max_disparity=40, vertical_range=0, **options)
     return float((dm.valid & (np.abs(dm.disparity - d) <= 1.0))[wall].mean())
 
 
@@ -126,7 +131,7 @@ def test_growing_the_middle_scale_guides_the_finest_up_a_wide_wall(seed: int) ->
     wall[12:-12, 102:178] = True
     got = {}
     for guide_rounds in (0, 8):
-        dm = bp.prism.match(
+        dm = match(
             left, right, min_disparity=0, max_disparity=80, vertical_range=0, rounds=2, refine=0,
             guide_rounds=guide_rounds,
         )
@@ -152,7 +157,7 @@ def test_swapping_the_pair_negates_disparity(dots) -> None:
 
 def test_fill_gives_every_pixel(dots) -> None:
     left, right, _, _, _ = dots
-    dm = bp.prism.match(left, right, min_disparity=0, max_disparity=16, fill=True)
+    dm = match(left, right, min_disparity=0, max_disparity=16, fill=True)
     assert dm.valid.all() and np.isfinite(dm.disparity).all()
 
 
@@ -175,7 +180,7 @@ def test_fill_gives_every_pixel(dots) -> None:
 def test_bad_options(dots, kwargs: dict, words: str) -> None:
     left, right = dots[0], dots[1]
     with pytest.raises(InputError, match=words):
-        bp.prism.match(left, right, **kwargs)
+        match(left, right, **kwargs)
 
 
 @pytest.mark.parametrize("matcher", ["match", "match_fast"])
@@ -208,14 +213,14 @@ def test_textureless_pair_gives_all_invalid_with_reason(value: int, matcher: str
 
 def test_texture_only_in_one_image_is_not_a_crash(dots) -> None:
     left = dots[0]
-    dm = bp.prism.match(left, np.zeros_like(left), min_disparity=0, max_disparity=16)
+    dm = match(left, np.zeros_like(left), min_disparity=0, max_disparity=16)
     assert not dm.valid.any() and "textureless" in dm.reason
 
 
 def test_integer_images_are_accepted(dots) -> None:
     left, right = dots[0], dots[1]
     to8 = lambda a: np.clip(128 + 40 * a, 0, 255).astype(np.uint8)  # noqa: E731
-    dm = bp.prism.match(to8(left), to8(right), min_disparity=0, max_disparity=16)
+    dm = match(to8(left), to8(right), min_disparity=0, max_disparity=16)
     assert dm.valid.mean() > 0.6
 
 
@@ -234,7 +239,7 @@ def _middlebury(name: str):
 @pytest.mark.skipif(not MIDDLEBURY.is_dir(), reason=f"Middlebury data not found at {MIDDLEBURY}")
 def test_middlebury_tsukuba_bad2() -> None:
     left, right, gt, mask = _middlebury("tsukuba")
-    dm = bp.prism.match(left, right, min_disparity=0, max_disparity=16, vertical_range=0, fill=True)
+    dm = match(left, right, min_disparity=0, max_disparity=16, vertical_range=0, fill=True)
     assert np.nanmedian(dm.disparity[dm.valid]) > 0
     bad2 = 100 * np.mean(~(np.abs(dm.disparity[mask] - gt[mask]) <= 2))
     assert bad2 < 10.0, f"bad-2 {bad2:.1f} %"  # measured 6.9 % (SGBM here: about 4 %)
@@ -245,7 +250,7 @@ def test_a_background_raises_the_guide_onto_a_wall_and_a_loose_one_does_no_harm(
     # Measured before writing the test: wall within 1 px 0.66/0.66/0.63 without, 0.65/0.77/0.68 with the
     # true field as the backdrop; with one 6 px below it, the whole pair 0.68/0.70/0.68 (0.66/0.65/0.65).
     gains, loose = background_gains(
-        lambda left, right, background: bp.prism.match(
+        lambda left, right, background: match(
             left, right, min_disparity=0, max_disparity=80, vertical_range=0, rounds=1, guide_rounds=0, refine=0,
             background=background,
         )
@@ -266,7 +271,7 @@ def test_pixels_on_the_background_are_settled_and_a_part_in_front_of_it_keeps_it
         part[60:140, 200:280] = True
         within = {}
         for name, background in (("none", None), ("true", d), ("part in front", np.where(part, d - 6.0, d))):
-            dm = bp.prism.match(
+            dm = match(
                 left, right, min_disparity=0, max_disparity=80, vertical_range=0, refine=0, background=background
             )
             within[name] = dm.valid & (np.abs(dm.disparity - d) <= 0.5)
@@ -289,7 +294,7 @@ def test_the_floor_spread_beside_a_bright_part_falls_back_to_the_backdrop() -> N
     rows[30:40] = rows[80:90] = True  # beside the box, and seen by both cameras
     for seed in (0, 1, 2, 3):
         left, right, d = bright_box_pair(seed)
-        dm = bp.prism.match(left, right, min_disparity=0, max_disparity=32, vertical_range=0, bring_forward=False)
+        dm = match(left, right, min_disparity=0, max_disparity=32, vertical_range=0, bring_forward=False)
         floor = np.full(d.shape, 6.0, np.float32)
         back = {
             shift: fall_back_to_backdrop(
@@ -329,9 +334,9 @@ def test_bin_disparity_of_a_rig_looking_down() -> None:
 def test_bad_backgrounds_and_bin_specs_are_refused() -> None:
     left, right, _, _ = random_dot_pair((48, 64), seed=0, vertical=False)
     with pytest.raises(InputError, match="background disparity is"):
-        bp.prism.match(left, right, max_disparity=16, background=np.zeros((10, 10)))
+        match(left, right, max_disparity=16, background=np.zeros((10, 10)))
     with pytest.raises(InputError, match="infinite"):
-        bp.prism.match(left, right, max_disparity=16, background=np.full(left.shape, np.inf))
+        match(left, right, max_disparity=16, background=np.full(left.shape, np.inf))
     cam = bp.geometry.Camera.looking_at((0, 0, 1000), (0, 0, 0), width=32, height=24, fov_x_deg=60)
     with pytest.raises(InputError, match="'size'"):
         bp.prism.bin_disparity(cam, cam, {"size": [400, 300]})
@@ -351,7 +356,7 @@ def test_a_strip_in_front_narrower_than_the_coarse_patches_is_found_by_the_hole_
     for seed in (0, 1, 2, 3):
         left, right, d = bright_box_pair(seed, gain=1.0, top=24, box=(50, 70, 30, 140))
         for background in (None, np.full(d.shape, 6.0)):
-            dm = bp.prism.match(left, right, min_disparity=0, max_disparity=48, vertical_range=0, background=background)
+            dm = match(left, right, min_disparity=0, max_disparity=48, vertical_range=0, background=background)
             strip = d > 10
             right_px = dm.valid & (np.abs(dm.disparity - d) <= 1)
             wrong = dm.valid & (np.abs(dm.disparity - d) > 1)
@@ -371,7 +376,7 @@ def test_a_strip_s_edges_matched_behind_are_brought_forward() -> None:
             left, right, d = bright_box_pair(seed, gain=1.0, top=24, box=(50, 70, 30, 140))
             strip = d > 10
             for background in (None, np.full(d.shape, 6.0)):
-                dm = bp.prism.match(
+                dm = match(
                     left, right, min_disparity=0, max_disparity=48, vertical_range=0, background=background,
                     bring_forward=forward,
                 )

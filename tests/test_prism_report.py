@@ -51,10 +51,10 @@ def test_pile_records_on_a_synthetic_plate() -> None:
     rig = plate_rig(width=160, height=120, seed=2, distortion=0.0, roll_deg=0.0)
     recs = list(pile_records(*plate_case(rig), min_disparity=-40, max_disparity=40, vertical_range=4))
     got = {(r["method"], r["metric"]): r["value"] for r in recs}
-    assert {m for m, _ in got} == {"prism", "prism_sgm", "opencv_bm", "opencv_sgbm"}
+    assert {m for m, _ in got} == {"prism", "prism_rounds", "opencv_bm", "opencv_sgbm"}
     assert all(r["bench"] == "stereo" and r["case"] == "sim/pile" for r in recs)
-    assert got[("prism", "height_median_mm")] < 1.0
-    assert got[("prism_sgm", "height_median_mm")] < 1.5
+    assert got[("prism", "height_median_mm")] < 1.5
+    assert got[("prism_rounds", "height_median_mm")] < 1.0
     assert {metric for _, metric in got} == {"bad2_pct", "valid_pct", "seconds", "height_median_mm", "height_p95_mm"}
 
 
@@ -67,10 +67,10 @@ def test_bench_records_quick() -> None:
     assert "speed/320x240/d64" in cases
     assert ("middlebury/tsukuba" in cases) == (find_data("middlebury2001", needs=("tsukuba", "venus")) is not None)
     methods = {r["method"] for r in recs if r["case"] == "speed/320x240/d64"}
-    assert {"prism", "prism_sgm", "opencv_bm", "opencv_sgbm"} <= methods
+    assert {"prism", "prism_rounds", "opencv_bm", "opencv_sgbm"} <= methods
     speed = {(r["method"], r["metric"]): r["value"] for r in recs if r["case"] == "speed/320x240/d64"}
     assert speed[("prism", "bad2_pct")] < speed[("opencv_bm", "bad2_pct")]
-    assert speed[("prism_sgm", "bad2_pct")] < speed[("opencv_bm", "bad2_pct")]
+    assert speed[("prism_rounds", "bad2_pct")] < speed[("opencv_bm", "bad2_pct")]
     assert {"sim/pile", "sim/pile/dots", "sim/pile/speckle", "sim/pile/none"} <= cases
     # every timed case carries its methods' time over StereoSGBM's in the same run
     for case in cases:
@@ -92,7 +92,7 @@ def test_given_the_cameras_the_peers_run_on_the_rectified_pair() -> None:
     # mapped back into the raw left image, the peers' maps are scored where PRISM's are (measured: StereoBM
     # 28 %, SGBM 18 % bad-2 with 72 and 82 % of the plate estimated; PRISM on the raw pair 1.6 and 1.3 %)
     assert 50.0 < got[("opencv_sgbm", "valid_pct")] < 100.0 and got[("opencv_bm", "height_median_mm")] < 3.0
-    for method in ("prism", "prism_sgm"):
+    for method in ("prism", "prism_rounds"):
         assert got[(method, "bad2_pct")] < min(5.0, got[("opencv_sgbm", "bad2_pct")])
         assert got[(method, "height_median_mm")] < 1.5
 

@@ -18,10 +18,11 @@ Cases
     (:class:`Rectification`), their disparities mapped back to the raw left image. Truth: the true
     disparity and world height of every left pixel whose surface point the right camera sees.
 
-Methods: ``prism`` (``binpick.prism.match`` defaults, ``vertical_range=0`` on rectified pairs like the
-peers), ``prism_bin`` (``sim/...`` only: the same with the bin's disparity as ``background``,
-:func:`binpick.prism.bin_disparity`, as the pipeline calls it), ``prism_sgm`` and ``prism_sgm_bin`` (the
-same two with ``method='semiglobal'``), ``opencv_bm`` (block 15) and ``opencv_sgbm`` (block 5,
+Methods: ``prism`` (``binpick.prism.match`` defaults, the semi-global method the pipeline calls,
+``vertical_range=0`` on rectified pairs like the peers), ``prism_bin`` (``sim/...`` only: the same with the
+bin's disparity as ``background``, :func:`binpick.prism.bin_disparity`, as the pipeline calls it),
+``prism_rounds`` and ``prism_rounds_bin`` (the same two with ``method='rounds'``), ``opencv_bm`` (block 15)
+and ``opencv_sgbm`` (block 5,
 P1 = 8·25, P2 = 32·25, uniqueness 10, speckle 100/2, LR 1).
 All methods run on the same 8-bit images; times include everything each method does, but not the
 calibrations they are given (PRISM's height tables, ``prism_bin``'s bin disparity: made once per rig).
@@ -175,7 +176,7 @@ def _timed_together(
 
 def _methods() -> dict[str, Callable[..., NDArray[np.float32]]]:
     return {
-        "prism": _prism(False, 0), "prism_sgm": _prism(False, 0, method="semiglobal"),
+        "prism": _prism(False, 0), "prism_rounds": _prism(False, 0, method="rounds"),
         "opencv_bm": opencv_bm, "opencv_sgbm": opencv_sgbm,
     }
 
@@ -445,13 +446,13 @@ def pile_records(
     known = np.isfinite(td)
     methods: dict[str, Callable[..., NDArray[np.float32]]] = {
         "prism": _prism(False, vertical_range, table),
-        "prism_sgm": _prism(False, vertical_range, table, method="semiglobal"),
+        "prism_rounds": _prism(False, vertical_range, table, method="rounds"),
         "opencv_bm": opencv_bm, "opencv_sgbm": opencv_sgbm,
     }
     if backdrop is not None:
         methods["prism_bin"] = _prism(False, vertical_range, table, background=np.asarray(backdrop))
-        methods["prism_sgm_bin"] = _prism(
-            False, vertical_range, table, background=np.asarray(backdrop), method="semiglobal"
+        methods["prism_rounds_bin"] = _prism(
+            False, vertical_range, table, background=np.asarray(backdrop), method="rounds"
         )
     rect = Rectification(*cameras) if cameras is not None else None
     calls = _calls(methods, left, right, min_disparity, max_disparity)

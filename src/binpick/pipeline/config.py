@@ -116,13 +116,12 @@ class StereoConfig:
         metadata=doc("Spacing of the elevation map's world XY grid, mm."),
     )
     matcher: StereoMatcher = field(
-        default="full",
+        default="semiglobal",
         metadata=doc(
-            "'full': binpick.prism.match (rounds, hole search, fall-back, bring-forward); 'semiglobal': "
-            "binpick.prism.match(method='semiglobal'), ∇²G sign costs aggregated semi-globally, coarse guiding "
-            "fine (ahead on real pairs, behind 'full' on the simulator's piles); 'fast': "
-            "binpick.prism.match_fast, the paper's core alone, faster and less accurate ('binpick bench stereo' "
-            "measures them; rounds and guide_rounds apply to 'full' alone)."
+            "'semiglobal': binpick.prism.match, ∇²G sign costs aggregated semi-globally, coarse guiding fine, the "
+            "bin's pixels settled on it; 'full': binpick.prism.match(method='rounds') (rounds, hole search, "
+            "fall-back, bring-forward); 'fast': binpick.prism.match_fast, the paper's core alone, faster and less "
+            "accurate ('binpick bench stereo' measures them; rounds and guide_rounds apply to 'full' alone)."
         ),
     )
     bin_backdrop: bool = field(

@@ -1,9 +1,9 @@
 """PRISM binocular stereo (Nishihara 1984; Ikeuchi et al. 1986, sec. 2.2).
 
 ``match`` finds the disparity of a stereo pair from the signs of its ∇²G images, coarse guiding fine:
-``method='rounds'`` by binary correlation of patches grown into slanted surfaces by rounds of warped
-matches, ``method='semiglobal'`` by census-like sign descriptors whose Hamming cost is aggregated along
-eight paths inside each finer scale's band (``docs/stereo.md`` compares them); ``match_fast`` is the
+by default (``method='semiglobal'``) by census-like sign descriptors whose Hamming cost is aggregated along
+eight paths inside each finer scale's band, ``method='rounds'`` by binary correlation of patches grown
+into slanted surfaces by rounds of warped matches (``docs/stereo.md`` compares them); ``match_fast`` is the
 paper's core in a few passes of one kernel per scale. ``calibrate_heights`` measures the tables that turn
 disparity into height from a flat plate at known heights; ``HeightTable.elevation`` makes the elevation
 map. ``keep_freed_memory`` asks glibc's malloc to keep what it frees, which the fast matcher's speed

@@ -405,7 +405,10 @@ def calibrate_heights(
         w = shape[1]
         lo = -(w // 4) if min_disparity is None else int(min_disparity)
         hi = w // 4 if max_disparity is None else int(max_disparity)
-        dm = match(lf, rf, min_disparity=lo, max_disparity=hi, vertical_range=vertical_range, **opts)
+        # the plates' tables from the rounds matcher: a flat plate under the random texture is its best case
+        dm = match(
+            lf, rf, min_disparity=lo, max_disparity=hi, vertical_range=vertical_range, **{"method": "rounds", **opts}
+        )
         sub = np.zeros(shape, bool)
         sub[::sample_step, ::sample_step] = True
         m = dm.valid & sub

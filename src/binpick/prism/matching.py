@@ -114,7 +114,7 @@ def match(
     heights: HeightTable | None = None,
     grid_shape: tuple[int, int] = (36, 26),
     background: ArrayLike | None = None,
-    method: Method = "rounds",
+    method: Method = "semiglobal",
     semiglobal: SemiGlobal | None = None,
     hole_search: bool = True,
     bring_forward: bool = True,
@@ -149,7 +149,7 @@ def match(
         Iterations of gradient refinement of the sub-pixel match on the finest ∇²G images (0: signs only);
         a match the first two move by a pixel or more is dropped unless the refinement converged (with
         ``method='semiglobal'`` it keeps its semi-global match instead, and takes the refined one only
-        within half a pixel of it). Default 4.
+        within half a pixel of it). Default 2 with ``method='semiglobal'``, else 4.
     rounds : int, optional
         Most rounds of the match on the warped pair that grow matches into slanted surfaces (see Notes);
         1 matches the warped pair once. Default 5, or 2 with a ``background``.
@@ -176,15 +176,16 @@ def match(
     background : (H, W) array_like, optional
         Disparity of what nothing in the scene lies behind, pixels, NaN where unknown — a calibrated bin's
         floor, walls and rim (:func:`binpick.prism.bin_disparity`). See Notes.
-    method : {'rounds', 'semiglobal'}
+    method : {'semiglobal', 'rounds'}
+        ``'semiglobal'`` (the default): the ∇²G signs of each pixel's 7 × 9 window as a census-like binary
+        descriptor, the Hamming cost aggregated along eight paths (Hirschmüller 2008); the coarsest scale
+        searches the whole range, each finer one the narrow band the coarser answer guides it to, on the
+        right ∇²G warped once by that answer (Rothermel et al. 2012's hierarchical form), so that slanted
+        surfaces line up; given a ``background``, the pixels it explains are settled on it and fall back to
+        it as with ``'rounds'``. ``widths``, ``patch``, ``band``, ``min_agreement``, ``min_distinctiveness``,
+        ``subpixel``, ``rounds``, ``guide_rounds``, ``hole_search`` and ``bring_forward`` do not apply to it.
         ``'rounds'``: the patches' sign correlation, grown into slanted surfaces by rounds of warped matches
-        (see Notes). ``'semiglobal'``: the ∇²G signs of each pixel's 7 × 9 window as a census-like binary
-        descriptor, the Hamming cost aggregated along eight paths (Hirschmüller 2008) inside the band the
-        coarser scale guides each finer one to, the finer scales matched on the right ∇²G warped by the
-        coarser answer (Rothermel et al. 2012's hierarchical form); ``widths``, ``patch``, ``band``,
-        ``min_agreement``, ``min_distinctiveness``, ``subpixel``, ``rounds``, ``guide_rounds``,
-        ``hole_search`` and ``bring_forward`` do not apply to it. On Middlebury tsukuba and venus its bad-2 is
-        5.2 and 3.6 % (``pytest tests/test_prism_semiglobal.py -k real_pairs`` checks below 6 and 4.5 %).
+        (see Notes). ``binpick bench stereo`` compares them (``docs/stereo.md``).
     semiglobal : SemiGlobal, optional
         The semi-global matcher's thresholds (default ``SemiGlobal()``).
     hole_search : bool
@@ -226,7 +227,7 @@ def match(
     there by more than 0.05 (``bring_forward``). Islands of fewer than ``speckle_size`` matches are dropped.
     The experiments behind these choices are in ``docs/experiments/stereo_*.py``.
 
-    ``'semiglobal'`` is described under ``method``; ``docs/stereo.md`` compares the two.
+    ``'semiglobal'`` is described under ``method`` and in ``_semiglobal``; ``docs/stereo.md`` compares the two.
 
     Examples
     --------
@@ -252,7 +253,7 @@ def match(
     if method not in ("semiglobal", "rounds"):
         msg = f"method must be 'semiglobal' or 'rounds', got {method!r}"
         raise InputError(msg)
-    refine = 4 if refine is None else refine
+    refine = (2 if method == "semiglobal" else 4) if refine is None else refine
     if not float(refine).is_integer() or refine < 0:
         msg = f"refine must be a whole number >= 0, got {refine}"
         raise InputError(msg)
