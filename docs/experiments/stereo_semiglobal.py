@@ -11,14 +11,11 @@ cached on first use; PRISM on the raw pair with the scene's height tables, SGBM 
 bench runs it). Prints bad-2 / no-estimate % over all pixels with a true disparity, the bin's and the
 parts', the median and 95th-percentile height error, and seconds (one call after a warming one).
 
-Current answer (``binpick bench stereo``, ``docs/bench/stereo.jsonl``): given the bin, bad-2 is 0.86 %
-(rounds) against 5.31 % (semiglobal) on the random texture and 1.06 against 5.62 % under laser dots; SGBM
-20.90 and 19.57 %. Without the bin the semi-global matcher's coarsest scale misses the bin's steep walls
-(21.40 and 21.11 %; rounds 3.65 and 3.65 %). Given the bin its errors are mostly pixels without an
-estimate along the parts' edges and thin lines along the walls, which the rounds matcher's hole search,
-fall-back and bring-forward recover. Under speckle (this script): rounds 3.88 %, given the bin 0.87 %;
-semiglobal 21.94 %, given the bin 6.13 % (its bin's pixels 6.40 %, 4.16 % of them without an estimate; its
-parts' 4.86 %, 4.10 % without one); SGBM 22.47 %.
+Current answer (``binpick bench stereo``, ``docs/bench/stereo.jsonl``): given the bin, bad-2 is 0.77 %
+(semiglobal, which settles the bin's pixels on it and lets them fall back to it as the rounds matcher does)
+against 0.86 % (rounds) on the random texture, 0.92 against 1.06 % under laser dots and 0.82 against 0.87 %
+under speckle; SGBM 20.90, 19.57 and 22.47 %. Without the bin the semi-global matcher's coarsest scale
+misses the bin's steep walls (18.62, 18.69 and 18.84 %; rounds 3.65, 3.65 and 3.88 %).
 """
 
 from __future__ import annotations
