@@ -56,8 +56,8 @@ TABLES: dict[str, Table] = {
         (
             ("prism", "PRISM"),
             ("prism_bin", "PRISM, bin known"),
-            ("prism_sgm", "PRISM semi-global"),
-            ("prism_sgm_bin", "PRISM semi-global, bin known"),
+            ("prism_rounds", "PRISM rounds"),
+            ("prism_rounds_bin", "PRISM rounds, bin known"),
             ("opencv_bm", "OpenCV BM"),
             ("opencv_sgbm", "OpenCV SGBM"),
         ),
