@@ -116,11 +116,11 @@ class StereoConfig:
         metadata=doc("Spacing of the elevation map's world XY grid, mm."),
     )
     matcher: StereoMatcher = field(
-        default="semiglobal",
+        default="full",
         metadata=doc(
+            "'full': binpick.prism.match(method='rounds') (rounds, hole search, fall-back, bring-forward); "
             "'semiglobal': binpick.prism.match, ∇²G sign costs aggregated semi-globally, coarse guiding fine, the "
-            "bin's pixels settled on it; 'full': binpick.prism.match(method='rounds') (rounds, hole search, "
-            "fall-back, bring-forward); 'fast': binpick.prism.match_fast, the paper's core alone, faster and less "
+            "bin's pixels settled on it; 'fast': binpick.prism.match_fast, the paper's core alone, faster and less "
             "accurate ('binpick bench stereo' measures them; rounds and guide_rounds apply to 'full' alone)."
         ),
     )
