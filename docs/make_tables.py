@@ -48,16 +48,14 @@ TABLES: dict[str, Table] = {
     "stereo": Table(
         "stereo.jsonl",
         _rows(("middlebury/tsukuba", "middlebury/venus"), ("bad2_pct", "time_ratio_sgbm"))
-        + _rows(
-            ("sim/pile", "sim/pile/dots", "sim/pile/speckle", "sim/pile/none"),
-            ("bad2_pct", "height_median_mm", "time_ratio_sgbm"),
-        )
+        + _rows(("sim/pile", "sim/pile/dots"), ("bad2_pct", "height_median_mm", "time_ratio_sgbm"))
+        + _rows(("sim/pile/speckle", "sim/pile/none"), ("bad2_pct", "height_median_mm"))
         + _rows(("speed/640x480/d128",), ("bad2_pct", "time_ratio_sgbm")),
         (
-            ("prism", "PRISM"),
-            ("prism_bin", "PRISM, bin known"),
-            ("prism_rounds", "PRISM rounds"),
-            ("prism_rounds_bin", "PRISM rounds, bin known"),
+            ("prism", "semi-global"),
+            ("prism_bin", "semi-global, bin known"),
+            ("prism_rounds", "rounds"),
+            ("prism_rounds_bin", "rounds, bin known (the pipeline's)"),
             ("opencv_bm", "OpenCV BM"),
             ("opencv_sgbm", "OpenCV SGBM"),
         ),
