@@ -66,20 +66,10 @@ def summary(answer: dict) -> str:
     return "\n".join(lines)
 
 
-def _write_whole(path: Path, text: str) -> None:
-    """Write ``text`` beside ``path`` and rename it into place: no half-written file on failure."""
-    tmp = path.with_name(f".{path.name}.part")
-    try:
-        tmp.write_text(text, encoding="utf-8")
-        tmp.replace(path)
-    except BaseException:
-        tmp.unlink(missing_ok=True)
-        raise
-
-
 def run(args: argparse.Namespace) -> int:
     from binpick.client import PickClient
     from binpick.io import load_bundle
+    from binpick.io.atomic import write_text_atomic
 
     scene = load_bundle(args.bundle)
     with PickClient(args.url, token=args.token, timeout=args.timeout) as client:
@@ -87,9 +77,9 @@ def run(args: argparse.Namespace) -> int:
                              encoding="png" if args.png else "npz")
         report = client.report(answer["id"]) if args.report else None
     if args.out:
-        _write_whole(args.out, json.dumps(answer, indent=1) + "\n")
+        write_text_atomic(args.out, json.dumps(answer, indent=1) + "\n")
     if report is not None:
-        _write_whole(args.report, report)
+        write_text_atomic(args.report, report)
     print(json.dumps(answer, indent=1) if args.json else summary(answer))
     if args.report:
         print(f"wrote {args.report}", file=sys.stderr)
