@@ -61,3 +61,63 @@ def test_a_calibrated_eval_executes_through_the_calibrated_base(monkeypatch, lon
     # the robot is sent to the grasp in the base frame it believes in; from where it truly stands, 3 mm short
     np.testing.assert_allclose(calls["executed"].position, result.grasp.position - [3.0, 0.0, 0.0], atol=1e-9)
     np.testing.assert_allclose(calls["executed"].approach, result.grasp.approach, atol=1e-12)
+
+
+def test_a_calibrated_clearing_plans_every_view_with_the_cell_calibrated_once(monkeypatch, lone_torus_scene):
+    import binpick.eval.calibrated
+    import binpick.pipeline
+    import binpick.sim
+    from binpick.eval.scenario import clear_bin
+
+    execute, run = binpick.sim.execute, binpick.pipeline.run
+    calls: dict = {"boards": [], "calibrated": 0, "executed": [], "planned": []}
+
+    def render_pile(pile, settings, *, boards=False, **kw):
+        # the shared lone torus is this pile's first view (seed 1, one torus); no board sets are rendered
+        calls["boards"].append(boards)
+        return dataclasses.replace(
+            lone_torus_scene, truth={**lone_torus_scene.truth, "calibration/world_from_base": TRUE_BASE}
+        )
+
+    def calibrated_scene(scene):
+        calls["calibrated"] += 1
+        doc = {
+            "cameras": {n: c.to_dict() for n, c in scene.cameras.items()},
+            "robot": {"world_from_base": (pose_matrix(np.eye(3), [3.0, 0.0, 0.0]) @ TRUE_BASE).tolist()},
+        }
+        return scene, doc
+
+    def spy(pile, grasp, **kw):
+        calls["executed"].append(grasp)
+        return execute(pile, grasp, **kw)
+
+    def planned(scene, cfg, **kw):
+        calls["planned"].append((kw.get("calibration"), run(scene, cfg, **kw)))
+        return calls["planned"][-1][1]
+
+    monkeypatch.setattr(binpick.sim, "render_pile", render_pile)
+    monkeypatch.setattr(binpick.sim, "execute", spy)
+    monkeypatch.setattr(binpick.pipeline, "run", planned)
+    monkeypatch.setattr(binpick.eval.calibrated, "calibrated_scene", calibrated_scene)
+    out = clear_bin(1, 1, TINY, max_failures=2)
+    assert calls["boards"][0] is True and not any(calls["boards"][1:])  # boards in the first view only
+    assert calls["calibrated"] == 1 and out["attempts"] == len(calls["planned"]) >= 1
+    assert all(cal is not None and cal["robot"] for cal, _ in calls["planned"])
+    first = out["log"][0]
+    assert first["cameras"] == "calibrated" and abs(first["cal_base_mm"] - 3.0) < 1e-9
+    result = calls["planned"][0][1]
+    assert result.ok, result.reason
+    # the robot takes the grasp 3 mm short along world x, from where its base truly stands
+    np.testing.assert_allclose(calls["executed"][0].position, result.grasp.position - [3.0, 0.0, 0.0], atol=1e-9)
+
+
+def test_a_calibrated_cell_sees_a_later_view_with_its_cameras_and_leaves_the_view_as_it_was(lone_torus_scene):
+    from binpick.eval.calibrated import CalibratedCell
+
+    cam = lone_torus_scene.cameras["photometric"].to_dict()
+    moved = {**cam, "fx": cam["fx"] * 1.01}
+    cell = CalibratedCell({"cameras": {"photometric": moved}}, None)
+    view = cell.view(lone_torus_scene)
+    assert view.cameras["photometric"].to_dict()["fx"] == moved["fx"]
+    assert lone_torus_scene.cameras["photometric"].to_dict()["fx"] == cam["fx"]
+    assert cell.executed(grasp := object()) is grasp  # no robot in the calibration: taken as planned

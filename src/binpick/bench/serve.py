@@ -107,13 +107,13 @@ def load_test(url: str, body: bytes, *, clients: int, requests: int, server_pid:
     dict
         ``latencies`` (s, one per answered request), ``pipeline`` (the server's pipeline seconds),
         ``failed``, ``sent``, ``wall`` (s), ``rss`` (bytes of ``server_pid`` after the ``rss_at``-th and
-        the last answer, when given).
+        the last answer, when given), ``rss_trace`` (bytes of ``server_pid`` after every answer, in order).
     """
     import httpx
     import psutil
 
     lock = threading.Lock()
-    out: dict = {"latencies": [], "pipeline": [], "failed": 0, "sent": 0, "errors": [], "rss": {}}
+    out: dict = {"latencies": [], "pipeline": [], "failed": 0, "sent": 0, "errors": [], "rss": {}, "rss_trace": []}
     proc = psutil.Process(server_pid) if server_pid else None
     t_start = time.monotonic()
 
@@ -140,8 +140,11 @@ def load_test(url: str, body: bytes, *, clients: int, requests: int, server_pid:
                         out["latencies"].append(dt)
                         out["pipeline"].append(answer["server_timings"]["pipeline_s"])
                         done = len(out["latencies"])
-                        if proc is not None and done in (rss_at, requests):
-                            out["rss"][done] = proc.memory_info().rss
+                        if proc is not None:
+                            rss = proc.memory_info().rss
+                            out["rss_trace"].append(rss)
+                            if done in (rss_at, requests):
+                                out["rss"][done] = rss
                     else:
                         out["failed"] += 1
                         if len(out["errors"]) < 5:

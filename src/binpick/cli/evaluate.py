@@ -71,7 +71,8 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
         "  binpick eval --clear --objects 10 --strategy ring3d --out clear --replay 7201:4\n"
         "  binpick eval --scenes 4 --strategy ring3d --set rig.preset=realistic --out eval-realistic\n"
         "  binpick eval --scenes 4 --strategy ring3d --set rig.projector=dots --out eval_dots\n"
-        "  binpick eval --scenes 5 --objects 10 --strategy ring3d --calibrated --out eval-cal",
+        "  binpick eval --scenes 5 --objects 10 --strategy ring3d --calibrated --out eval-cal\n"
+        "  binpick eval --clear --scenes 2 --objects 10 --strategy ring3d --calibrated --out clear-cal",
         formatter_class=argparse.RawDescriptionHelpFormatter,
     )
     p.add_argument("--scenes", type=int, default=20, help="scenes per pile size (default 20)")
@@ -116,7 +117,8 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
         action="store_true",
         help=(
             "render each pile's ChArUco board sets, plan with the cameras calibrated from them and the robot "
-            "base from its hand-eye views, and execute the grasp as the robot takes it (docs/calibration.md)"
+            "base from its hand-eye views, and execute the grasp as the robot takes it (docs/calibration.md); "
+            "with --clear, the cell is calibrated once from each bin's first view"
         ),
     )
     p.add_argument("--out", type=Path, required=True, help="output folder (results.csv, summary, plots)")
@@ -145,9 +147,6 @@ def run(args: argparse.Namespace) -> int:
         rig=rig_options(args.set),
         calibrated=args.calibrated,
     )
-    if args.calibrated and (args.clear or args.replay is not None):
-        msg = "--calibrated evaluates single picks; it does not take --clear or --replay"
-        raise InputError(msg)
     if args.replay is not None:
         return _replay(args, spec, strategies[0])
     bar = tqdm(desc="scenes", unit="scene", dynamic_ncols=True)

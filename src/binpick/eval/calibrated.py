@@ -5,24 +5,62 @@ calibration found and carried out from where the base truly stands."""
 
 from __future__ import annotations
 
+import dataclasses
+from dataclasses import dataclass
+
 import numpy as np
+from numpy.typing import NDArray
 
 from binpick.grasp import Grasp
 from binpick.io.scene import Scene
-from binpick.pipeline.cameras import calibrated_scene, calibration_errors
+from binpick.pipeline.cameras import apply_calibration, calibrated_scene, calibration_errors
 from binpick.pipeline.robot import as_executed
 
-__all__ = ["calibrated_scene", "executed_grasp", "view_columns"]
+__all__ = ["CalibratedCell", "calibrated_scene", "executed_grasp", "view_columns"]
 
 
 def executed_grasp(grasp: Grasp, calibration: dict | None, scene: Scene) -> Grasp:
     """The grasp where the robot takes it: moved by the hand-eye error (:func:`~binpick.pipeline.robot.
     as_executed`) when ``calibration`` has a robot and ``scene``'s truth its true base; else as planned."""
+    return _moved(grasp, calibration, scene.truth.get("calibration/world_from_base"))
+
+
+def _moved(grasp: Grasp, calibration: dict | None, true_base: NDArray[np.float64] | None) -> Grasp:
     robot = (calibration or {}).get("robot")
-    true_base = scene.truth.get("calibration/world_from_base")
     if robot is None or true_base is None:
         return grasp
     return Grasp.from_dict(as_executed(grasp.to_dict(), robot["world_from_base"], true_base))
+
+
+@dataclass(frozen=True)
+class CalibratedCell:
+    """A cell calibrated once, from the board sets of a bin's first view, as a real cell is before a shift:
+    how each later view of the bin is seen (its cameras the calibrated ones) and where a grasp is taken.
+
+    Attributes
+    ----------
+    calibration : dict
+        ``calibration.json``'s content (:func:`~binpick.pipeline.cameras.calibrated_scene`).
+    true_world_from_base : (4, 4) array or None
+        Where the robot base truly stands (the simulator's truth), from which grasps are executed.
+    """
+
+    calibration: dict
+    true_world_from_base: NDArray[np.float64] | None
+
+    @classmethod
+    def from_scene(cls, scene: Scene) -> tuple[Scene, CalibratedCell]:
+        """The calibrated view of ``scene`` (a first view with board sets) and the cell calibrated from it."""
+        view, doc = calibrated_scene(scene)
+        return view, cls(doc, scene.truth.get("calibration/world_from_base"))
+
+    def view(self, scene: Scene) -> Scene:
+        """``scene`` (a later view of the same rig) as the calibrated cell sees it; ``scene`` is left as it is."""
+        return apply_calibration(dataclasses.replace(scene, cameras=dict(scene.cameras)), self.calibration)
+
+    def executed(self, grasp: Grasp) -> Grasp:
+        """The grasp where the robot takes it (:func:`executed_grasp`)."""
+        return _moved(grasp, self.calibration, self.true_world_from_base)
 
 
 def view_columns(scene: Scene, calibration: dict | None) -> dict:

@@ -195,7 +195,7 @@ class Attempt:
 
 
 def pick_attempt(
-    pile, scene, tables, cfg, *, attempt: int, seed: int, excluded: tuple = (), render: bool = False
+    pile, scene, tables, cfg, *, attempt: int, seed: int, excluded: tuple = (), render: bool = False, cell=None
 ) -> Attempt:
     """Plan on the images of ``pile``, execute the grasp on it, measure both against the truth.
 
@@ -207,24 +207,28 @@ def pick_attempt(
     pipeline's errors against the truth (``err_*``, :func:`~binpick.eval.metrics.pick_errors`), the
     execution's (:func:`~binpick.eval.attempt.attempt_errors`) and ``why`` (the failure the columns
     explain, :func:`~binpick.eval.attempt.explain`).
+
+    ``cell`` (a :class:`~binpick.eval.calibrated.CalibratedCell`, with ``scene`` its view): the pipeline
+    plans with its calibration and the grasp is executed where its robot takes it.
     """
     from binpick.eval.attempt import attempt_errors, explain
     from binpick.eval.metrics import pick_errors
     from binpick.pipeline import run
     from binpick.sim import execute
 
-    result = run(scene, cfg, tables=tables, exclude=excluded)
+    result = run(scene, cfg, tables=tables, exclude=excluded, calibration=cell.calibration if cell else None)
     row: dict = {"attempt": attempt, "parts_left": len(pile.parts), "excluded": len(excluded)}
     errors = pick_errors(result, scene)
     outcome = None
     if result.ok:
         gp = result.intermediates.plan
-        outcome = execute(pile, gp, seed=seed, render=render)
+        grasp = cell.executed(gp.best) if cell else gp.best
+        outcome = execute(pile, grasp if cell else gp, gripper=gp.gripper, seed=seed, render=render)
         row.update(
             lifted=bool(outcome.lifted), collided=bool(outcome.collided_before_close), part=int(outcome.target_id),
             clearance_mm=float(gp.best.clearance), reason=outcome.reason,
         )
-        more = attempt_errors(gp.best, scene, outcome, gp.gripper, target_part=int(errors.get("target_part", 0)))
+        more = attempt_errors(grasp, scene, outcome, gp.gripper, target_part=int(errors.get("target_part", 0)))
     else:
         row.update(lifted=False, collided=False, part=0, clearance_mm=np.nan, reason=result.reason or "no grasp")
         more = {}
@@ -247,7 +251,9 @@ def clear_bin(
 
     A lifted part leaves the bin; the rest stay where the physics left them. The calibration sets are
     rendered once: the rig does not move. A grasp that fails is not sent again: until a part is lifted
-    (the pile changes), the planner leaves every failed grasp and its neighbours out.
+    (the pile changes), the planner leaves every failed grasp and its neighbours out. With
+    ``spec.calibrated`` the first view also renders the board sets; the cell is calibrated from them once
+    (:class:`~binpick.eval.calibrated.CalibratedCell`) and every view is planned with that calibration.
 
     Parameters
     ----------
@@ -262,12 +268,14 @@ def clear_bin(
         (:func:`pile_state`, with ``attempt``, ``render_seed`` and the ``excluded`` grasps) from which
         :func:`replay` repeats that attempt.
     """
+    from binpick.eval.calibrated import view_columns
     from binpick.pipeline import Config, Tables, calibrate_photometric, calibrate_stereo
     from binpick.sim import RigSettings, make_pile, remove_part, render_pile
 
     settings = RigSettings.from_dict({**RigSettings().to_dict(), **spec.rig_kwargs()})
     pile = make_pile(n_objects, spec.model, seed=seed)
-    scene = render_pile(pile, settings, seed=seed, interreflection=False)
+    scene, cell = _first_view(render_pile(pile, settings, seed=seed, interreflection=False, **_boards(spec)), spec)
+    seen = view_columns(scene, cell.calibration) if cell else {}
     tables = Tables(calibrate_photometric(scene), calibrate_stereo(scene))
     cfg = Config().replace(**{**spec.options, "grasp.strategy": strategy})
     attempts, states, picked, failures, k = [], [], 0, 0, 0
@@ -277,9 +285,9 @@ def clear_bin(
                        **pile_state(pile)})
         if stop_before is not None and k >= stop_before:
             break
-        done = pick_attempt(pile, scene, tables, cfg, attempt=k, seed=seed + k, excluded=tuple(failed))
+        done = pick_attempt(pile, scene, tables, cfg, attempt=k, seed=seed + k, excluded=tuple(failed), cell=cell)
         lifted = bool(done.row["lifted"])
-        attempts.append(done.row)
+        attempts.append({**done.row, **seen})
         if lifted:
             pile = remove_part(pile, done.outcome.target_id, outcome=done.outcome)
             failed = []
@@ -292,6 +300,7 @@ def clear_bin(
         k += 1
         if pile.parts:
             scene = render_pile(pile, settings, seed=seed + k, calibration=False, interreflection=False)
+            scene = cell.view(scene) if cell else scene
     return {
         "seed": seed,
         "objects": n_objects,
@@ -327,12 +336,27 @@ def replay(seed: int, n_objects: int, spec: EvalSpec, state: dict, *, strategy: 
     from binpick.sim import RigSettings, make_pile, render_pile
 
     settings = RigSettings.from_dict({**RigSettings().to_dict(), **spec.rig_kwargs()})
-    first = render_pile(make_pile(n_objects, spec.model, seed=seed), settings, seed=seed, interreflection=False)
+    first, cell = _first_view(render_pile(make_pile(n_objects, spec.model, seed=seed), settings, seed=seed,
+                                          interreflection=False, **_boards(spec)), spec)
     tables = Tables(calibrate_photometric(first), calibrate_stereo(first))
     pile = pile_from_state(state)
     k = int(state["attempt"])
     scene = first if k == 0 else render_pile(pile, settings, seed=int(state["render_seed"]), calibration=False,
                                              interreflection=False)
+    scene = cell.view(scene) if cell and k else scene
     cfg = Config().replace(**{**spec.options, "grasp.strategy": strategy})
     excluded = tuple(Grasp.from_dict(g) for g in state.get("excluded", []))
-    return pick_attempt(pile, scene, tables, cfg, attempt=k, seed=seed + k, excluded=excluded, render=render)
+    return pick_attempt(pile, scene, tables, cfg, attempt=k, seed=seed + k, excluded=excluded, render=render,
+                        cell=cell)
+
+
+def _boards(spec: EvalSpec) -> dict:
+    # asked only when calibrated, so that a run without boards renders as it always has
+    return {"boards": True} if spec.calibrated else {}
+
+
+def _first_view(scene, spec: EvalSpec):
+    """A bin's first view as the pipeline sees it, and the calibrated cell (None unless ``spec.calibrated``)."""
+    from binpick.eval.calibrated import CalibratedCell
+
+    return CalibratedCell.from_scene(scene) if spec.calibrated else (scene, None)

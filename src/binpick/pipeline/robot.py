@@ -7,14 +7,14 @@ direction, origin the tool centre point (TCP) midway between the contacts."""
 from __future__ import annotations
 
 import numpy as np
-from numpy.typing import ArrayLike
+from numpy.typing import ArrayLike, NDArray
 
 from binpick.geometry.poses import all_formats, format_pose
 from binpick.geometry.tool_frame import approach_offset, flange_pose, tool_pose
 from binpick.geometry.transforms import RigidTransform
 from binpick.pipeline.config import RobotConfig
 
-__all__ = ["TOOL_FRAME", "as_executed", "robot_targets"]
+__all__ = ["TOOL_FRAME", "as_executed", "in_frame", "robot_targets"]
 
 TOOL_FRAME = {
     "z": "approach, from the hand towards the part",
@@ -22,6 +22,33 @@ TOOL_FRAME = {
     "x": "y cross z",
     "origin": "tool centre point, midway between the contacts",
 }
+
+
+def in_frame(
+    world_pose: ArrayLike,
+    frame: str,
+    *,
+    world_from_base: ArrayLike | None = None,
+    camera: RigidTransform | None = None,
+) -> NDArray[np.float64]:
+    """A 4 × 4 pose in the world expressed in ``frame``: ``'world'``, ``'base'`` (the robot's, through
+    ``world_from_base``; the world's own without it) or ``'camera'`` (through ``camera``'s world-to-camera
+    pose).
+
+    Raises
+    ------
+    ValueError
+        ``frame`` is none of those, or ``'camera'`` without a camera.
+    """
+    pose = np.asarray(world_pose, dtype=np.float64)
+    if frame == "world":
+        return pose
+    if frame == "base":
+        return pose if world_from_base is None else np.linalg.inv(np.asarray(world_from_base, float)) @ pose
+    if frame == "camera" and camera is not None:
+        return camera.matrix() @ pose
+    msg = f"cannot express a pose in frame {frame!r}: the frames are world, base and camera (with a camera)"
+    raise ValueError(msg)
 
 
 def robot_targets(
@@ -53,16 +80,11 @@ def robot_targets(
     """
     cfg = config or RobotConfig()
     tcp_world = tool_pose(grasp["position_mm"], grasp["approach"], grasp["closing"])
-    base_from_world = np.eye(4) if world_from_base is None else np.linalg.inv(np.asarray(world_from_base, float))
-    tcp_base = base_from_world @ tcp_world
-    frames = {"base": tcp_base, "world": tcp_world}
+    tcp_base = in_frame(tcp_world, "base", world_from_base=world_from_base)
     frame = cfg.frame
-    if frame == "base" and world_from_base is None:
+    if (frame == "base" and world_from_base is None) or (frame == "camera" and camera is None):
         frame = "world"
-    if camera is not None:
-        frames["camera"] = camera.matrix() @ tcp_world
-    elif frame == "camera":
-        frame = "world"
+    tcp_frame = in_frame(tcp_world, frame, world_from_base=world_from_base, camera=camera)
     return {
         "tool_frame": {**TOOL_FRAME, "tcp_offset_mm": cfg.tcp_offset_mm},
         "base_frame": "robot" if world_from_base is not None else "world",
@@ -71,7 +93,7 @@ def robot_targets(
         "retreat": all_formats(approach_offset(tcp_base, cfg.retreat_mm)),
         "flange_base": all_formats(flange_pose(tcp_base, cfg.tcp_offset_mm)),
         "pose_world": all_formats(tcp_world),
-        "pose": {"frame": frame, "format": cfg.pose_format, **format_pose(frames[frame], cfg.pose_format)},
+        "pose": {"frame": frame, "format": cfg.pose_format, **format_pose(tcp_frame, cfg.pose_format)},
     }
 
 

@@ -18,6 +18,7 @@ from binpick.geometry.poses import POSE_FORMATS as MATRIX_FORMATS
 from binpick.geometry.poses import format_pose
 from binpick.geometry.tool_frame import tool_pose
 from binpick.geometry.transforms import RigidTransform
+from binpick.pipeline.robot import in_frame
 from binpick.service.errors import RequestError
 
 __all__ = ["FRAMES", "POSE_FORMATS", "CellFrames"]
@@ -92,8 +93,4 @@ class CellFrames:
 
     def to_frame(self, world_pose: NDArray[np.float64], frame: str) -> NDArray[np.float64]:
         """A 4 × 4 pose in the world expressed in ``frame``."""
-        if frame == "base":
-            return np.linalg.inv(np.asarray(self.world_from_base, float)) @ world_pose
-        if frame == "camera":
-            return self.camera.matrix() @ world_pose  # type: ignore[union-attr]
-        return world_pose
+        return in_frame(world_pose, frame, world_from_base=self.world_from_base, camera=self.camera)
