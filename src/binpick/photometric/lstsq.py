@@ -11,9 +11,9 @@ from numpy.typing import ArrayLike, NDArray
 from binpick._validate import as_image_stack, check_shape
 from binpick.errors import CalibrationError, InputError
 from binpick.geometry import Camera
+from binpick.photometric.images import as_mask, check_not_black, dark_level, laplacian_noise, per_channel
 from binpick.photometric.needle import NeedleMap, Reason
 from binpick.photometric.sphere import find_sphere
-from binpick.photometric.table import _as_mask, _check_not_black, _dark_level, _laplacian_noise, _per_channel
 
 __all__ = ["LightEstimate", "estimate_lights", "least_squares"]
 
@@ -89,7 +89,7 @@ def least_squares(
     check_shape(dk, [k], name="dark")
     reason[(imgs < dk[:, None, None]).any(0)] = Reason.SHADOW
     if mask is not None:
-        reason[~_as_mask(mask, (h, w), name="mask")] = Reason.MASKED
+        reason[~as_mask(mask, (h, w), name="mask")] = Reason.MASKED
     valid = reason == Reason.OK
     normals[~valid] = np.nan
     albedo[~valid] = np.nan
@@ -174,15 +174,15 @@ def estimate_lights(
             raise InputError(msg)
         nrm = np.asarray(normals, dtype=np.float64)
         check_shape(nrm, [h, w, 3], name="normals")
-        msk = _as_mask(mask, (h, w), name="mask") & np.isfinite(nrm).all(-1)
-    _check_not_black(imgs, msk)
-    noise = _laplacian_noise(imgs, msk)
+        msk = as_mask(mask, (h, w), name="mask") & np.isfinite(nrm).all(-1)
+    check_not_black(imgs, msk)
+    noise = laplacian_noise(imgs, msk)
     if dark is None:
-        dk = _dark_level(imgs, msk, noise)
+        dk = dark_level(imgs, msk, noise)
     elif np.ndim(dark) == 0:
         dk = np.full(k, float(dark), np.float32)
     else:
-        dk = _per_channel(dark, "dark") if k == 3 else np.asarray(dark, np.float32)
+        dk = per_channel(dark, "dark") if k == 3 else np.asarray(dark, np.float32)
     n = nrm[msk]
     dirs, ints, rms, used = np.zeros((k, 3)), np.zeros(k), np.zeros(k), np.zeros(k, np.int64)
     for j in range(k):

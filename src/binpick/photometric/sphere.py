@@ -19,21 +19,18 @@ from scipy import ndimage
 from binpick._validate import as_image_stack
 from binpick.errors import CalibrationError, InputError
 from binpick.geometry import Camera
+from binpick.photometric.images import (
+    bilinear,
+    check_not_black,
+    exposures,
+    is_integer,
+    pixel_points,
+    saturation_level,
+    subpixel_points,
+)
 from binpick.photometric.nearlight import NearLights, fit_near_lights, pixel_maps, point_maps
 from binpick.photometric.response import check_response, linear_level, linearise
-from binpick.photometric.table import (
-    DEFAULT_MAX_BYTES,
-    LookupTable,
-    Mode,
-    _bilinear,
-    _calibrate_samples,
-    _check_not_black,
-    _exposures,
-    _is_integer,
-    _pixel_points,
-    _saturation,
-    _subpixel_points,
-)
+from binpick.photometric.table import DEFAULT_MAX_BYTES, LookupTable, Mode, table_from_samples
 
 __all__ = ["SphereFit", "calibrate_sphere", "find_sphere", "find_spheres"]
 
@@ -108,7 +105,7 @@ class SphereFit:
     def normal_map(self, shape: tuple[int, int]) -> tuple[NDArray[np.float64], NDArray[np.bool_]]:
         """``(H, W, 3)`` normals at pixel centres and the ``(H, W)`` on-sphere mask."""
         h, w = shape
-        n, on = self.normals_at(_pixel_points(np.ones(shape, bool)))
+        n, on = self.normals_at(pixel_points(np.ones(shape, bool)))
         return n.reshape(h, w, 3), on.reshape(h, w)
 
 
@@ -154,7 +151,7 @@ def find_spheres(
     """
     imgs = as_image_stack(images)
     h, w = imgs.shape[1:]
-    _check_not_black(imgs, None)
+    check_not_black(imgs, None)
     if camera is not None and (camera.width, camera.height) != (w, h):
         msg = f"camera is {camera.width}x{camera.height} but the images are {w}x{h}; give the camera of these images"
         raise InputError(msg)
@@ -244,7 +241,7 @@ def calibrate_sphere(
         asked for with only one sphere.
     """
     gamma, white = check_response(response_gamma, white_level)
-    imgs = linearise(as_image_stack(images, count=3), gamma, white, integer=_is_integer(images))
+    imgs = linearise(as_image_stack(images, count=3), gamma, white, integer=is_integer(images))
     if near and (camera is None or sphere_radius is None):
         msg = "near lights need the camera (with its pose) and sphere_radius (mm) to place the spheres in space"
         raise InputError(msg)
@@ -260,12 +257,12 @@ def calibrate_sphere(
     parts: list[tuple] = []
     for fit in fits:
         inner = fit.inner_mask((h, w), margin=margin)
-        points = _pixel_points(inner) if supersample == 1 else _subpixel_points(inner, supersample)
+        points = pixel_points(inner) if supersample == 1 else subpixel_points(inner, supersample)
         normals, on = fit.normals_at(points)
-        px_normals, px_on = fit.normals_at(_pixel_points(inner))
+        px_normals, px_on = fit.normals_at(pixel_points(inner))
         union |= inner
-        parts.append((fit, inner, points[on], normals[on], px_normals[px_on], _pixel_points(inner)[px_on]))
-    sat = linear_level(_saturation(images, saturation), gamma, white)
+        parts.append((fit, inner, points[on], normals[on], px_normals[px_on], pixel_points(inner)[px_on]))
+    sat = linear_level(saturation_level(images, saturation), gamma, white)
     source: dict = {"source": "calibrate_sphere", "supersample": supersample, "sphere": _fit_record(fits[0], camera)}
     if len(fits) > 1:
         source["spheres"] = [_fit_record(f, camera) for f in fits]
@@ -273,8 +270,8 @@ def calibrate_sphere(
     transform = None
     lights = _near_lights(imgs, parts, camera, sphere_radius) if use_near else None
     for fit, _inner, points, normals, pxn, pxp in parts:
-        tri = _bilinear(imgs, points)
-        tri_px = _bilinear(imgs, pxp)
+        tri = bilinear(imgs, points)
+        tri_px = bilinear(imgs, pxp)
         raw.append(tri)
         nrm.append(normals)
         px_nrm.append(pxn)
@@ -288,11 +285,11 @@ def calibrate_sphere(
     if lights is not None:
         transform = pixel_maps(lights, camera)
         source["near_lights"] = {**lights.to_dict(), "camera": camera.to_dict()}
-    return _calibrate_samples(
+    return table_from_samples(
         imgs, union, np.concatenate(mapped), np.concatenate(nrm), mode=mode, bins=bins, dark=dark,
         saturation=sat, tolerance=tolerance, max_bytes=max_bytes, source=source,
         scatter=(np.concatenate(px_mapped), np.concatenate(px_nrm)), raw_triples=np.concatenate(raw),
-        transform=transform, response=(gamma, white), exposure=_exposures(exposure),
+        transform=transform, response=(gamma, white), exposure=exposures(exposure),
     )
 
 
@@ -317,7 +314,7 @@ def _near_lights(imgs: NDArray[np.float32], parts: list[tuple], camera: Camera, 
         est = estimate_lights(imgs, normals=np.where(on[..., None], nmap, 0.0), mask=inner & on)
         centres.append(_centre_mm(fit, radius))
         vectors.append(est.vectors)
-        shading.append((px_normals, _bilinear(imgs, px_points)))
+        shading.append((px_normals, bilinear(imgs, px_points)))
     return fit_near_lights(np.array(centres), np.array(vectors), plane_normal=camera.pose.rotation[:, 2],
                            shading=shading, radius=radius)
 
@@ -379,10 +376,10 @@ def _limb_points(b: NDArray[np.float32], fit: SphereFit, background: float) -> N
     direction = np.stack([np.cos(theta), np.sin(theta)], 1)
     radii = fit.radius + np.arange(-2.5, 2.5001, 0.05)
     pts = fit.center + radii[None, :, None] * direction[:, None, :]
-    prof = _bilinear(b[None], pts.reshape(-1, 2)).reshape(n, len(radii))
+    prof = bilinear(b[None], pts.reshape(-1, 2)).reshape(n, len(radii))
     # The brightness at the limb, extrapolated from two fully covered points (shading varies fast there).
-    inner = _bilinear(b[None], fit.center + (fit.radius - 2.5) * direction)[:, 0]
-    rim = _bilinear(b[None], fit.center + (fit.radius - 1.5) * direction)[:, 0]
+    inner = bilinear(b[None], fit.center + (fit.radius - 2.5) * direction)[:, 0]
+    rim = bilinear(b[None], fit.center + (fit.radius - 1.5) * direction)[:, 0]
     rim = np.maximum(rim + 1.5 * (rim - inner), 0.5 * rim)
     level = 0.5 * (rim + background)
     above = prof >= level[:, None]

@@ -35,10 +35,23 @@ from scipy.spatial import cKDTree
 from binpick._validate import as_image_stack, check_shape
 from binpick.errors import CalibrationError, InputError
 from binpick.photometric._kernels import lookup_numba
+from binpick.photometric.images import (
+    as_mask,
+    bilinear,
+    check_not_black,
+    dark_level,
+    exposures,
+    is_integer,
+    laplacian_noise,
+    per_channel,
+    pixel_points,
+    saturation_level,
+    subpixel_points,
+)
 from binpick.photometric.needle import NeedleMap, Reason
 from binpick.photometric.response import check_response, linear_level, linearise
 
-__all__ = ["DEFAULT_MAX_BYTES", "MODES", "TABLE_VERSION", "LookupTable", "calibrate"]
+__all__ = ["DEFAULT_MAX_BYTES", "MODES", "TABLE_VERSION", "LookupTable", "calibrate", "table_from_samples"]
 
 Mode = Literal["brightness", "albedo_free"]
 MODES: tuple[str, ...] = ("brightness", "albedo_free")
@@ -212,7 +225,7 @@ class LookupTable:
         )
         if not v.any():
             # Only when nothing was found is it worth the pass that tells a black image apart.
-            _check_not_black(imgs, mc if mc.size else None)
+            check_not_black(imgs, mc if mc.size else None)
         if imgs.shape[1:] == (h, w):
             return NeedleMap(n, v, a, r)
         full = NeedleMap(np.full((h, w, 3), np.nan, np.float32), np.zeros((h, w), bool),
@@ -267,13 +280,13 @@ class LookupTable:
                 f"to one camera and lighting set-up: calibrate again with images of the same size"
             )
             raise InputError(msg)
-        m = np.zeros((0, 0), dtype=bool) if mask is None else _as_mask(mask, (h, w), name=name)
+        m = np.zeros((0, 0), dtype=bool) if mask is None else as_mask(mask, (h, w), name=name)
         win = (slice(0, h), slice(0, w))
         if m.any():
             rows, cols = np.flatnonzero(m.any(1)), np.flatnonzero(m.any(0))
             win = (slice(int(rows[0]), int(rows[-1]) + 1), slice(int(cols[0]), int(cols[-1]) + 1))
             imgs = imgs[:, win[0], win[1]]
-        imgs = linearise(imgs, self.response_gamma, self.white_level, integer=_is_integer(images))
+        imgs = linearise(imgs, self.response_gamma, self.white_level, integer=is_integer(images))
         if exposure is None:
             return imgs, self.saturation, m, win
         e = np.asarray(exposure, dtype=np.float64)
@@ -490,9 +503,9 @@ def calibrate(
         Too few pixels lit in all three images to calibrate from.
     """
     gamma, white = check_response(response_gamma, white_level)
-    imgs = linearise(as_image_stack(images, count=3), gamma, white, integer=_is_integer(images))
+    imgs = linearise(as_image_stack(images, count=3), gamma, white, integer=is_integer(images))
     h, w = imgs.shape[1:]
-    msk = _as_mask(mask, (h, w), name="mask")
+    msk = as_mask(mask, (h, w), name="mask")
     nrm = np.asarray(normals, dtype=np.float64)
     check_shape(nrm, [h, w, 3], name="normals")
     inside = nrm[msk]
@@ -512,20 +525,20 @@ def calibrate(
         )
         raise InputError(msg)
     if supersample == 1:
-        points = _pixel_points(msk)
+        points = pixel_points(msk)
         tri = imgs[:, msk].T.astype(np.float64)
         pn = inside / length[:, None]
     else:
-        points = _subpixel_points(msk, supersample)
-        tri = _bilinear(imgs, points)
-        pn = _bilinear(np.moveaxis(nrm, -1, 0), points)
+        points = subpixel_points(msk, supersample)
+        tri = bilinear(imgs, points)
+        pn = bilinear(np.moveaxis(nrm, -1, 0), points)
         pn /= np.linalg.norm(pn, axis=1, keepdims=True)
-    return _calibrate_samples(
+    return table_from_samples(
         imgs, msk, tri, pn, mode=mode, bins=bins, dark=dark,
-        saturation=linear_level(_saturation(images, saturation), gamma, white),
+        saturation=linear_level(saturation_level(images, saturation), gamma, white),
         tolerance=tolerance, max_bytes=max_bytes, source={"source": "calibrate", "supersample": supersample},
         scatter=(imgs[:, msk].T.astype(np.float64), inside / length[:, None]),
-        response=(gamma, white), exposure=_exposures(exposure),
+        response=(gamma, white), exposure=exposures(exposure),
     )
 
 
@@ -533,7 +546,7 @@ def calibrate(
 # Shared with calibrate_sphere
 
 
-def _calibrate_samples(
+def table_from_samples(
     imgs: NDArray[np.float32],
     pixel_mask: NDArray[np.bool_],
     triples: NDArray[np.float64],
@@ -564,9 +577,9 @@ def _calibrate_samples(
     if not pixel_mask.any():
         msg = "the calibration mask is empty; give the pixels of the calibration object"
         raise InputError(msg)
-    _check_not_black(imgs, pixel_mask)
-    noise_raw = _laplacian_noise(imgs, pixel_mask)
-    dk = _dark_level(imgs, pixel_mask, noise_raw) if dark is None else _per_channel(dark, "dark")
+    check_not_black(imgs, pixel_mask)
+    noise_raw = laplacian_noise(imgs, pixel_mask)
+    dk = dark_level(imgs, pixel_mask, noise_raw) if dark is None else per_channel(dark, "dark")
     raw = triples if raw_triples is None else raw_triples
     lit = (raw >= dk).all(1) & (raw < saturation).all(1)
     if mode == "albedo_free":
@@ -585,7 +598,7 @@ def _calibrate_samples(
         with np.errstate(divide="ignore", invalid="ignore"):
             lit_px = pixel_mask & (imgs >= dk[:, None, None]).all(0)
             sums = imgs.sum(0)
-            noise = _laplacian_noise((imgs[:2] / np.where(lit_px, sums, 1)).astype(np.float32), lit_px)
+            noise = laplacian_noise((imgs[:2] / np.where(lit_px, sums, 1)).astype(np.float32), lit_px)
     st, sn = (tri, nrm) if scatter is None else scatter
     keep = (st >= dk).all(1) & (st < saturation).all(1) & (st.sum(1) > 0)
     inliers, scatter_tol, resolution = _scatter(coords, nrm, _index_coordinates(st[keep], mode), sn[keep])
@@ -637,20 +650,6 @@ def _calibrate_samples(
     return table
 
 
-def _exposures(exposure: float | ArrayLike | None) -> NDArray[np.float64] | None:
-    if exposure is None:
-        return None
-    e = np.asarray(exposure, dtype=np.float64)
-    e = np.full(3, float(e)) if e.ndim == 0 else e
-    if e.shape != (3,) or not (np.isfinite(e).all() and (e > 0).all()):
-        msg = f"exposure must be a positive number or three (one per image), got {exposure!r}"
-        raise InputError(msg)
-    return e
-
-
-def _is_integer(images: object) -> bool:
-    first = images[0] if isinstance(images, (list, tuple)) else images
-    return bool(np.issubdtype(np.asarray(first).dtype, np.integer))
 
 
 def _transform_of(provenance: dict) -> NDArray[np.float32] | None:
@@ -863,101 +862,10 @@ def _scatter(
     return keep, tol, max(spacing, _RESOLUTION_MEDIANS * scale)
 
 
-def _laplacian_noise(images: NDArray[np.float32], mask: NDArray[np.bool_]) -> NDArray[np.float64]:
-    """Per-channel noise σ from the residual of each pixel against its four neighbours' mean.
-
-    For independent noise of σ the residual has σ·√(5/4); the median absolute deviation keeps edges
-    and highlights from inflating it.
-    """
-    inner = ndimage.binary_erosion(mask, structure=ndimage.generate_binary_structure(2, 1))
-    out = np.zeros(images.shape[0])
-    if inner.sum() < 10:
-        return out
-    for k, im in enumerate(images.astype(np.float64)):
-        nb = (np.roll(im, 1, 0) + np.roll(im, -1, 0) + np.roll(im, 1, 1) + np.roll(im, -1, 1)) / 4
-        r = (im - nb)[inner]
-        out[k] = 1.4826 * np.median(np.abs(r - np.median(r))) / np.sqrt(1.25)
-    return out
 
 
-def _dark_level(
-    imgs: NDArray[np.float32], mask: NDArray[np.bool_], noise: NDArray[np.float64]
-) -> NDArray[np.float32]:
-    """The calibration object's attached-shadow level plus a margin, per channel."""
-    v = imgs[:, mask].astype(np.float64)
-    p1, p99 = np.percentile(v, 1, axis=1), np.percentile(v, 99, axis=1)
-    return (p1 + np.maximum(3 * noise, 0.02 * (p99 - p1))).astype(np.float32)
 
 
-def _per_channel(x: float | ArrayLike, name: str) -> NDArray[np.float32]:
-    a = np.asarray(x, dtype=np.float64)
-    if a.ndim == 0:
-        a = np.full(3, float(a))
-    if a.shape != (3,) or np.isnan(a).any():
-        msg = f"{name} must be a number or 3 numbers (one per image), got {x!r}"
-        raise InputError(msg)
-    return a.astype(np.float32)
 
 
-def _saturation(images: object, saturation: float | ArrayLike | None) -> NDArray[np.float32]:
-    if saturation is not None:
-        return _per_channel(saturation, "saturation")
-    first = images[0] if isinstance(images, (list, tuple)) else images
-    dtype = np.asarray(first).dtype
-    top = float(np.iinfo(dtype).max) if np.issubdtype(dtype, np.integer) else np.inf
-    return np.full(3, top, dtype=np.float32)
 
-
-def _as_mask(mask: ArrayLike, shape: tuple[int, int], *, name: str) -> NDArray[np.bool_]:
-    m = np.asarray(mask)
-    if m.ndim == 3 and m.shape[-1] in (3, 4):
-        msg = f"{name} has shape {m.shape}; give one channel, e.g. {name}[..., 0] > 0"
-        raise InputError(msg)
-    check_shape(m, list(shape), name=name)
-    if m.dtype != bool:
-        if not (np.issubdtype(m.dtype, np.integer) or np.issubdtype(m.dtype, np.floating)):
-            msg = f"{name} has dtype {m.dtype}; give a bool array"
-            raise InputError(msg)
-        m = m > 0
-    return np.ascontiguousarray(m)
-
-
-def _check_not_black(imgs: NDArray[np.float32], mask: NDArray[np.bool_] | None) -> None:
-    for k in range(imgs.shape[0]):
-        top = float(imgs[k][mask].max()) if mask is not None and mask.any() else float(imgs[k].max())
-        if top <= 0:
-            where = " inside the mask" if mask is not None else ""
-            msg = f"image {k} is all black{where}; check that light {k} was on and the exposure"
-            raise InputError(msg)
-
-
-def _pixel_points(mask: NDArray[np.bool_]) -> NDArray[np.float64]:
-    """``(N, 2)`` pixel centres ``(u, v)`` of the mask, in the order of ``image[mask]``."""
-    v, u = np.nonzero(mask)
-    return np.stack([u, v], 1).astype(np.float64)
-
-
-def _subpixel_points(mask: NDArray[np.bool_], s: int) -> NDArray[np.float64]:
-    """``s × s`` points tiling each pixel whose 3×3 neighbourhood is in the mask, ``(N, 2)`` ``(u, v)``."""
-    if s < 1 or int(s) != s:
-        msg = f"supersample must be a positive integer, got {s}"
-        raise InputError(msg)
-    inner = ndimage.binary_erosion(mask, structure=np.ones((3, 3), bool))
-    centres = _pixel_points(inner)
-    off = (np.arange(s) + 0.5) / s - 0.5
-    ou, ov = np.meshgrid(off, off)
-    return (centres[:, None, :] + np.stack([ou.ravel(), ov.ravel()], 1)[None]).reshape(-1, 2)
-
-
-def _bilinear(stack: NDArray, points: NDArray[np.float64]) -> NDArray[np.float64]:
-    """Sample a ``(C, H, W)`` stack at ``(N, 2)`` points ``(u, v)``; returns ``(N, C)``."""
-    _, h, w = stack.shape
-    u = np.clip(points[:, 0], 0, w - 1.000001)
-    v = np.clip(points[:, 1], 0, h - 1.000001)
-    u0, v0 = np.floor(u).astype(np.int64), np.floor(v).astype(np.int64)
-    fu, fv = (u - u0)[:, None], (v - v0)[:, None]
-    s = np.moveaxis(stack, 0, -1).astype(np.float64)
-    return (
-        s[v0, u0] * (1 - fu) * (1 - fv) + s[v0, u0 + 1] * fu * (1 - fv)
-        + s[v0 + 1, u0] * (1 - fu) * fv + s[v0 + 1, u0 + 1] * fu * fv
-    )
