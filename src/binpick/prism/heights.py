@@ -4,7 +4,9 @@ Ikeuchi et al. 1986, sec. 2.2: "Two conversion tables are used. One gives absolu
 function of horizontal disparity. The other table gives vertical disparity as a function of horizontal
 disparity. Together they allow cameras with large, but stable, geometric distortion to be used. Both
 mappings depend on position in the image." Both are measured here from images of a flat textured plate
-at known heights.
+at known heights (:func:`calibrate_heights`); :class:`VerticalGuide` gives the matchers the vertical
+offset a table predicts. :func:`plane_points` and :func:`polyval` are compiled kernels beside their
+numpy twins.
 """
 
 from __future__ import annotations
@@ -16,16 +18,13 @@ from dataclasses import dataclass, field
 from typing import Any
 
 import numpy as np
+from numba import njit, prange
 from numpy.typing import ArrayLike, NDArray
 
 from binpick._validate import as_image
 from binpick.errors import CalibrationError, InputError
 from binpick.geometry import Camera
-from binpick.prism._kernels import plane_points, polyval, polyval_numpy
 from binpick.prism.maps import DisparityMap, ElevationMap
-from binpick.prism.matching import match
-
-__all__ = ["DEFAULT_PLATE_HEIGHTS", "HeightTable", "calibrate_heights", "load_heights", "search_range"]
 
 DEFAULT_PLATE_HEIGHTS = (0.0, 30.0, 60.0, 90.0, 120.0, 150.0)
 
@@ -35,7 +34,10 @@ def search_range(lo: float, hi: float) -> tuple[int, int]:
     it (a surface a little under the lowest plate) and 8 above (parts standing above the highest)."""
     return int(np.floor(lo)) - 4, int(np.ceil(hi)) + 8
 
+
 _FORMAT = 1
+
+
 _GRIDS_KEPT = 8  # spatial grids a table keeps (2.5 MB a polynomial term at 640 × 480)
 
 
@@ -370,6 +372,8 @@ def calibrate_heights(
     InputError
         Images of different sizes or bad pixel values.
     """
+    from binpick.prism.matching import match  # matching reads the tables: imported when first called
+
     pairs = list(plate_pairs)
     heights = np.asarray(plate_heights, dtype=np.float64).ravel()
     if len(pairs) != heights.size:
@@ -500,3 +504,162 @@ def _fit_vertical(
         mad = 1.4826 * np.median(np.abs(r[keep])) + 1e-9
         keep = np.isfinite(e) & (np.abs(r) < 4.0 * mad)
     return coef.reshape(degree + 1, p)
+
+
+def plane_points_numpy(camera: Camera, height: NDArray[np.float32]) -> NDArray[np.float64]:
+    """World points where the camera's pixel rays meet the planes ``z = height``.
+
+    Parameters
+    ----------
+    camera : Camera
+        Of the image size of ``height``; its rays are undistorted by :meth:`Camera.pixel_rays`.
+    height : (H, W) float32 ndarray
+        World z of each pixel's plane, mm; NaN where unknown.
+
+    Returns
+    -------
+    (H, W, 3) float64 ndarray
+        World XYZ, mm; NaN where the height is unknown.
+    """
+    rays = camera.pixel_rays(camera.pixel_grid())  # camera frame, z = 1, undistorted
+    world_dirs = rays @ camera.pose.rotation  # R^T r
+    c = camera.center
+    with np.errstate(divide="ignore", invalid="ignore"):
+        t = (height.astype(np.float64) - c[2]) / world_dirs[..., 2]
+    return c + t[..., None] * world_dirs
+
+
+@njit(cache=True, nogil=True)
+def _plane_points_numba(height, fx, fy, cx, cy, dist, rot, c, iterations, out):  # pragma: no cover - compiled
+    h, w = height.shape
+    k1, k2, p1, p2, k3 = dist[0], dist[1], dist[2], dist[3], dist[4]
+    for v in range(h):
+        yd = (v - cy) / fy
+        for u in range(w):
+            z = height[v, u]
+            if np.isnan(z):
+                out[v, u, 0] = np.nan
+                out[v, u, 1] = np.nan
+                out[v, u, 2] = np.nan
+                continue
+            xd = (u - cx) / fx
+            x = xd
+            y = yd
+            for _ in range(iterations):  # Camera.undistort's fixed point, pixel by pixel, until it stands
+                r2 = x * x + y * y
+                radial = 1 + r2 * (k1 + r2 * (k2 + r2 * k3))
+                dx = 2 * p1 * x * y + p2 * (r2 + 2 * x * x)
+                dy = p1 * (r2 + 2 * y * y) + 2 * p2 * x * y
+                xn, yn = (xd - dx) / radial, (yd - dy) / radial
+                if xn == x and yn == y:
+                    break
+                x, y = xn, yn
+            # world direction R^T (x, y, 1)
+            d0 = rot[0, 0] * x + rot[1, 0] * y + rot[2, 0]
+            d1 = rot[0, 1] * x + rot[1, 1] * y + rot[2, 1]
+            d2 = rot[0, 2] * x + rot[1, 2] * y + rot[2, 2]
+            t = (np.float64(z) - c[2]) / d2
+            out[v, u, 0] = c[0] + t * d0
+            out[v, u, 1] = c[1] + t * d1
+            out[v, u, 2] = c[2] + t * d2
+
+
+def plane_points_numba(camera: Camera, height: NDArray[np.float32]) -> NDArray[np.float64]:
+    """The compiled twin of :func:`plane_points_numpy` (same signature, same result to rounding)."""
+    h, w = height.shape
+    out = np.empty((h, w, 3), dtype=np.float64)
+    iterations = 20 if camera.has_distortion else 0
+    _plane_points_numba(
+        np.ascontiguousarray(height, dtype=np.float32), float(camera.fx), float(camera.fy), float(camera.cx),
+        float(camera.cy), np.ascontiguousarray(camera.distortion, dtype=np.float64),
+        np.ascontiguousarray(camera.pose.rotation, dtype=np.float64),
+        np.ascontiguousarray(camera.center, dtype=np.float64), iterations, out,
+    )
+    return out
+
+
+plane_points = plane_points_numba
+
+
+def polyval_numpy(
+    coef: NDArray[np.float64], d: NDArray[np.float64], center: float, scale: float
+) -> NDArray[np.float64]:
+    """``sum_j coef[j] t^j`` at every pixel, ``t = (d - center) / scale`` (0 where ``d`` is not finite).
+
+    Parameters
+    ----------
+    coef : (R, H, W) float64 ndarray
+        Each pixel's coefficients, constant term first.
+    d : (H, W) float64 ndarray
+        Disparity, px.
+    center, scale : float
+        The normalisation of ``d``.
+
+    Returns
+    -------
+    (H, W) float64 ndarray
+        By Horner's rule, highest power first.
+    """
+    t = np.nan_to_num((d - center) / scale)
+    out = np.zeros(d.shape)
+    for j in range(coef.shape[0] - 1, -1, -1):
+        out *= t
+        out += coef[j]
+    return out
+
+
+@njit(cache=True, nogil=True, parallel=True)
+def _polyval_numba(coef, d, center, scale, chunks, out):  # pragma: no cover - compiled
+    """Horner's rule a row at a time, each step over the whole row: a loop over the coefficients inside the
+    one over the pixels stays scalar (0.70 against 0.23 ms at 640 x 480)."""
+    r, h, w = coef.shape
+    big = 1.7976931348623157e308
+    for c in prange(chunks):
+        t = np.empty(w, np.float64)
+        for v in range(c * h // chunks, (c + 1) * h // chunks):
+            dv, acc = d[v], out[v]
+            for u in range(w):  # nan_to_num's: NaN to 0, infinities to the largest floats
+                x = (dv[u] - center) / scale
+                x = x if np.isfinite(x) else (0.0 if np.isnan(x) else (big if x > 0 else -big))
+                t[u] = x
+                acc[u] = 0.0
+            for j in range(r - 1, -1, -1):
+                cj = coef[j, v]
+                for u in range(w):
+                    acc[u] = acc[u] * t[u] + cj[u]
+
+
+def polyval_numba(
+    coef: NDArray[np.float64], d: NDArray[np.float64], center: float, scale: float
+) -> NDArray[np.float64]:
+    """The compiled twin of :func:`polyval_numpy` (same signature, same result)."""
+    out = np.empty(d.shape, np.float64)
+    _polyval_numba(
+        np.ascontiguousarray(coef, dtype=np.float64), np.ascontiguousarray(d, dtype=np.float64), float(center),
+        float(scale), max(1, min(8, d.shape[0])), out,
+    )
+    return out
+
+
+polyval = polyval_numba
+
+
+@dataclass(frozen=True)
+class VerticalGuide:
+    """Vertical offset predicted by a height table from full-resolution disparity and position."""
+
+    table: HeightTable
+
+    def predict(self, disparity: NDArray, factor: int) -> NDArray[np.float32]:
+        """Full-resolution vertical offset at each pixel of a level reduced by ``factor``."""
+        h, w = disparity.shape
+        u = (np.arange(w, dtype=np.float64) + 0.5) * factor - 0.5  # a row and a column: a grid
+        v = (np.arange(h, dtype=np.float64)[:, None] + 0.5) * factor - 0.5
+        return self.table.vertical(disparity, u, v).astype(np.float32)
+
+
+def checked_vertical_guide(table: HeightTable, shape: tuple[int, int]) -> VerticalGuide:
+    if tuple(table.image_shape) != tuple(shape):
+        msg = f"height table was calibrated on {tuple(table.image_shape)} images, the pair is {shape}"
+        raise InputError(msg)
+    return VerticalGuide(table)

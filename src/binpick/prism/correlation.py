@@ -1,38 +1,348 @@
-"""Kernels of the warped rounds: the search (forward and back peaks from one sweep) and the merge.
+"""Binary correlation of packed ∇²G sign patches: the kernels of the rounds method and of settling on a backdrop.
 
-On the warped pair every pixel searches a band of *residual* disparities around zero, the same few
-dozen for the whole image, and has no vertical offset. That lets the agreement of every patch at every
-residual be kept as running sums down the columns of per-row XOR popcounts — a 16-pixel row window is
-one ``uint16``, and the CPU counts sixteen of them at once — instead of a popcount of the whole
-``16 × 16`` patch per candidate. Both searches read the same sums: the back match of right pixel ``u'``
-at disparity ``d'`` is the forward match of left pixel ``u' - d'`` at residual ``-d'``.
+* :func:`band_peaks` (:func:`band_peaks_numba`, :func:`band_peaks_numpy`): the correlation peak of each
+  pixel over its own band of candidates, its sub-pixel position (:data:`EQUIANGULAR` or :data:`PARABOLA`),
+  agreement and distinctiveness, without storing the volume (:func:`correlate_numpy`, the reference's).
+* :func:`residual_peaks` (:func:`residual_peaks_numba`, :func:`residual_peaks_numpy`): on a warped pair,
+  where every pixel searches the same residuals, the agreement of every patch at every residual as running
+  sums down the columns of per-row XOR popcounts; forward and back peaks from one sweep.
+* :func:`round_bands` (:func:`round_bands_numba`, :func:`round_bands_numpy`): which pixels a round searches,
+  over which residuals.
+* :func:`merge_round` (:func:`merge_round_numba`, :func:`merge_round_numpy`): a round's matches turned into
+  disparities, tested, and merged with the matches kept from before, in one pass over the pixels.
+* :func:`popcount`: the CPU's population count inside compiled code.
 
-* :func:`residual_peaks` (:func:`residual_peaks_numba`) and its reference :func:`residual_peaks_numpy`,
-  which is two calls of :func:`binpick.prism._kernels.band_peaks_numpy` on packed descriptors: the same
-  signature, the same result.
-* :func:`round_bands` (:func:`round_bands_numba`) and :func:`round_bands_numpy`: which pixels a round
-  searches, and over which residuals.
-* :func:`merge_round` (:func:`merge_round_numba`) and its reference :func:`merge_round_numpy`: a round's
-  matches turned into disparities, tested, and merged with the matches kept from before, in one pass
-  over the pixels instead of some thirty whole-image numpy operations.
+Each compiled function has a numpy twin with the same signature and result; the tests check them.
 """
 
 from __future__ import annotations
 
+from typing import Literal
+
 import cv2
 import numpy as np
 from numba import njit, prange
+from numba.extending import intrinsic
 from numpy.typing import NDArray
 
-from binpick.prism._kernels import PARABOLA, _popcount, _subpixel_one, band_peaks_numpy, pack_rows_numpy, row_windows
+from binpick.prism.filters import pack_rows_numpy, row_windows
 
-__all__ = [
-    "merge_round", "merge_round_numba", "merge_round_numpy", "residual_peaks", "residual_peaks_numba",
-    "residual_peaks_numpy", "round_bands", "round_bands_numba", "round_bands_numpy",
-]
+Subpixel = Literal["parabola", "equiangular"]
+EQUIANGULAR = 0
+
+
+PARABOLA = 1
+
+WARPED_AGREEMENT = 0.15  # more agreement asked of the match on the warped pair than min_agreement
+SETTLED = 0.5  # px: a match that a round moves by less has not changed
+BACK_CANDIDATES = 5  # disparities of the left-right check's search around the negated residual
+
 
 _F32 = NDArray[np.float32]
+
+
+_Peaks = tuple[_F32, _F32, _F32, _F32, NDArray[np.bool_]]
+
+
+@intrinsic
+def popcount(typingctx, x):
+    """The CPU's population count of an unsigned integer of any width (LLVM ``ctpop``)."""
+    sig = x(x)
+
+    def codegen(context, builder, signature, args):
+        return builder.ctpop(args[0])
+
+    return sig, codegen
+
+
+def popcount_numpy(x: NDArray[np.uint64]) -> NDArray[np.int64]:
+    """Population count of every ``uint64`` along the last axis, summed."""
+    b = np.unpackbits(np.ascontiguousarray(x).view(np.uint8).reshape(*x.shape[:-1], -1), axis=-1)
+    return b.sum(axis=-1, dtype=np.int64)
+
+
+def correlate_numpy(
+    left: NDArray[np.uint64],
+    right: NDArray[np.uint64],
+    d_lo: NDArray[np.int32],
+    n_d: int,
+    e_lo: NDArray[np.int32],
+    n_e: int,
+) -> NDArray[np.int16]:
+    """Sign agreement of every left patch with right patches at a band of disparities and vertical offsets.
+
+    Parameters
+    ----------
+    left, right : (H, W, K) uint64 ndarray
+        Packed sign descriptors (:func:`binpick.prism.filters.pack_signs`) of the left and right image.
+    d_lo : (H, W) int32 ndarray
+        First candidate disparity of each left pixel; candidates are ``d_lo + i`` for ``i < n_d``.
+    n_d : int
+        Number of candidate disparities.
+    e_lo : (H, W) int32 ndarray
+        First candidate vertical offset of each pixel; candidates are ``e_lo + j`` for ``j < n_e``.
+    n_e : int
+        Number of candidate vertical offsets.
+
+    Returns
+    -------
+    (H, W, n_e, n_d) int16 ndarray
+        Number of agreeing sign bits (0 .. 64 K) of left ``(u, v)`` and right ``(u - d, v + e)``;
+        -1 where the right pixel falls outside the image.
+    """
+    h, w, k = left.shape
+    out = np.full((h, w, n_e, n_d), -1, dtype=np.int16)
+    vv, uu = np.mgrid[0:h, 0:w]
+    for j in range(n_e):
+        vr = vv + e_lo + j
+        for i in range(n_d):
+            ur = uu - (d_lo + i)
+            ok = (vr >= 0) & (vr < h) & (ur >= 0) & (ur < w)
+            pc = popcount_numpy(left[ok] ^ right[vr[ok], ur[ok]])
+            out[ok, j, i] = (64 * k - pc).astype(np.int16)
+    return out
+
+
+def band_peaks_numpy(
+    left: NDArray[np.uint64],
+    right: NDArray[np.uint64],
+    d_lo: NDArray[np.int32],
+    d_n: NDArray[np.int32],
+    e_lo: NDArray[np.int32],
+    n_e: int,
+    d_first: int,
+    d_last: int,
+    kind: int,
+) -> _Peaks:
+    """The correlation peak of every pixel over its own band of candidates.
+
+    Parameters
+    ----------
+    left, right : (H, W, K) uint64 ndarray
+        Packed sign descriptors.
+    d_lo, d_n : (H, W) int32 ndarray
+        Each pixel's candidate disparities ``d_lo .. d_lo + d_n - 1``; a pixel with ``d_n = 0`` is not
+        searched (no candidate: NaN, not interior).
+    e_lo : (H, W) int32 ndarray
+        Each pixel's first candidate vertical offset.
+    n_e : int
+        Number of candidate vertical offsets.
+    d_first, d_last : int
+        A peak at a disparity outside ``d_first .. d_last`` is not interior (it may lie outside the range).
+    kind : {0, 1}
+        Sub-pixel fit: :data:`EQUIANGULAR` (V-shaped) or :data:`PARABOLA`.
+
+    Returns
+    -------
+    disparity, vertical : (H, W) float32 ndarray
+        Sub-pixel peak position (the vertical offset by a parabola); NaN where there is no candidate.
+    agreement : (H, W) float32 ndarray
+        Fraction of agreeing signs at the peak (0.5 = chance).
+    distinctiveness : (H, W) float32 ndarray
+        Peak agreement minus that of the best other local maximum over disparity (or of the lowest
+        candidate, if there is no other maximum).
+    interior : (H, W) bool ndarray
+        The peak has both disparity neighbours inside the band and lies within ``d_first .. d_last``.
+    """
+    h, w, k = left.shape
+    nbits = 64 * k
+    n_d = max(1, int(d_n.max()))
+    c = correlate_numpy(left, right, d_lo, n_d, e_lo, n_e).astype(np.float64)
+    inband = np.arange(n_d)[None, None, :] < d_n[:, :, None]
+    c[~np.broadcast_to(inband[:, :, None, :], c.shape)] = -1
+    c[c < 0] = -np.inf
+    flat = c.reshape(h, w, -1)
+    kbest = flat.argmax(axis=2)  # first maximum in (e, d) order, as the compiled kernel
+    j, i = np.divmod(kbest, n_d)
+    vv, uu = np.mgrid[0:h, 0:w]
+    best = flat[vv, uu, kbest]
+    found = np.isfinite(best)
+    cm = np.where(i > 0, c[vv, uu, j, np.maximum(i - 1, 0)], -np.inf)
+    cp = np.where(i < n_d - 1, c[vv, uu, j, np.minimum(i + 1, n_d - 1)], -np.inf)
+    d_int = d_lo + i
+    interior = found & np.isfinite(cm) & np.isfinite(cp) & (d_int >= d_first) & (d_int <= d_last)
+    dd = np.where(interior, _subpixel_numpy(cm, best, cp, kind), 0.0)
+    em = np.where(j > 0, c[vv, uu, np.maximum(j - 1, 0), i], -np.inf)
+    ep = np.where(j < n_e - 1, c[vv, uu, np.minimum(j + 1, n_e - 1), i], -np.inf)
+    v_in = found & np.isfinite(em) & np.isfinite(ep)
+    de = np.where(v_in, _subpixel_numpy(em, best, ep, PARABOLA), 0.0)
+    curve = c.max(axis=2)
+    pad = np.full((h, w, 1), -np.inf)
+    lft = np.concatenate([pad, curve[:, :, :-1]], axis=2)
+    rgt = np.concatenate([curve[:, :, 1:], pad], axis=2)
+    local = (curve >= lft) & (curve >= rgt) & np.isfinite(curve)
+    near = np.abs(np.arange(n_d)[None, None, :] - i[:, :, None]) <= 1
+    others = np.where(local & ~near, curve, -np.inf).max(axis=2)
+    lowest = np.where(np.isfinite(curve), curve, np.inf).min(axis=2)
+    second = np.where(np.isfinite(others), others, lowest)
+    agreement = np.where(found, best / nbits, 0.0).astype(np.float32)
+    distinct = np.where(found, (best - second) / nbits, 0.0).astype(np.float32)
+    disparity = np.where(found, d_int + dd, np.nan).astype(np.float32)
+    vertical = np.where(found, e_lo + j + de, np.nan).astype(np.float32)
+    return disparity, vertical, agreement, distinct, interior
+
+
+def _subpixel_numpy(cm: NDArray, c0: NDArray, cp: NDArray, kind: int) -> NDArray[np.float64]:
+    with np.errstate(divide="ignore", invalid="ignore"):
+        if kind == PARABOLA:
+            den = 2.0 * (2.0 * c0 - cm - cp)
+        else:
+            den = 2.0 * np.maximum(c0 - cm, c0 - cp)
+        off = np.where(den > 0, (cp - cm) / den, 0.0)
+    return np.clip(np.nan_to_num(off), -0.5, 0.5)
+
+
+@njit(cache=True, nogil=True, inline="always")
+def subpixel_one(cm, c0, cp, kind):  # pragma: no cover - compiled
+    if kind == 1:
+        den = 2.0 * (2.0 * c0 - cm - cp)
+    else:
+        den = 2.0 * max(c0 - cm, c0 - cp)
+    if den <= 0:
+        return 0.0
+    off = (cp - cm) / den
+    return min(0.5, max(-0.5, off))
+
+
+@njit(cache=True, nogil=True, inline="always")
+def _disagreeing(left, v, u, rr, ur, k):  # pragma: no cover - compiled
+    """Disagreeing sign bits of left pixel ``(v, u)`` and pixel ``ur`` of the right row ``rr``."""
+    if k == 4:  # the default 16-pixel patch, unrolled: a fifth faster than the loop
+        return (
+            popcount(left[v, u, 0] ^ rr[ur, 0]) + popcount(left[v, u, 1] ^ rr[ur, 1])
+            + popcount(left[v, u, 2] ^ rr[ur, 2]) + popcount(left[v, u, 3] ^ rr[ur, 3])
+        )
+    pc = np.uint64(0)
+    for q in range(k):
+        pc += popcount(left[v, u, q] ^ rr[ur, q])
+    return pc
+
+
+@njit(cache=True, nogil=True)
+def _band_peaks_row(
+    left, right, v, d_lo, d_n, e_lo, n_e, d_first, d_last, kind, cost, curve, o_d, o_e, o_a, o_s, o_in
+):  # pragma: no cover - compiled
+    """Row ``v`` of :func:`band_peaks`; ``cost`` holds ``n_e × max(d_n)`` and ``curve`` ``max(d_n)`` entries.
+
+    A function of its own, not the body of the ``prange`` loop: numba optimises it as well as serial code
+    (the loop body inlined into the parallel region ran a quarter slower).
+    """
+    h, w, k = left.shape
+    nbits = 64 * k
+    for u in range(w):
+        nd = d_n[v, u]
+        best = -1
+        bi = 0
+        bj = 0
+        if nd > 0:  # a pixel not searched skips it all: the loops below cost ~10 ns a pixel even empty
+            dl = d_lo[v, u]
+            el = e_lo[v, u]
+            # Candidates whose right pixel u - dl - i lies in the image.
+            i0 = min(nd, max(0, u - dl - w + 1))
+            i1 = max(i0, min(nd, u - dl + 1))
+            for j in range(n_e):
+                vr = v + el + j
+                row = j * nd
+                if vr < 0 or vr >= h:
+                    for i in range(nd):
+                        cost[row + i] = -1
+                    continue
+                for i in range(i0):
+                    cost[row + i] = -1
+                for i in range(i1, nd):
+                    cost[row + i] = -1
+                rr = right[vr]
+                for i in range(i0, i1):
+                    c = nbits - np.int32(_disagreeing(left, v, u, rr, u - dl - i, k))
+                    cost[row + i] = c
+                    if c > best:
+                        best = c
+                        bi = i
+                        bj = j
+        if best < 0:
+            o_d[v, u] = np.nan
+            o_e[v, u] = np.nan
+            o_a[v, u] = 0.0
+            o_s[v, u] = 0.0
+            o_in[v, u] = False
+            continue
+        at = bj * nd + bi
+        cm = cost[at - 1] if bi > 0 else -1
+        cp = cost[at + 1] if bi < nd - 1 else -1
+        dint = dl + bi
+        inside = cm >= 0 and cp >= 0 and dint >= d_first and dint <= d_last
+        dd = subpixel_one(float(cm), float(best), float(cp), kind) if inside else 0.0
+        em = cost[at - nd] if bj > 0 else -1
+        ep = cost[at + nd] if bj < n_e - 1 else -1
+        de = subpixel_one(float(em), float(best), float(ep), 1) if (em >= 0 and ep >= 0) else 0.0
+        for i in range(nd):
+            m = cost[i]
+            for j in range(1, n_e):
+                m = max(m, cost[j * nd + i])
+            curve[i] = m
+        other = -1
+        lowest = nbits + 1
+        for i in range(nd):
+            ci = curve[i]
+            if ci < 0:
+                continue
+            if ci < lowest:
+                lowest = ci
+            if abs(i - bi) <= 1:
+                continue
+            lft = curve[i - 1] if i > 0 else -1
+            rgt = curve[i + 1] if i < nd - 1 else -1
+            if ci >= lft and ci >= rgt and ci > other:
+                other = ci
+        second = other if other >= 0 else lowest
+        o_d[v, u] = dint + dd
+        o_e[v, u] = el + bj + de
+        o_a[v, u] = best / nbits
+        o_s[v, u] = (best - second) / nbits
+        o_in[v, u] = inside
+
+
+@njit(cache=True, nogil=True, parallel=True)
+def _band_peaks_numba(
+    left, right, d_lo, d_n, e_lo, n_e, d_first, d_last, kind, n_max, o_d, o_e, o_a, o_s, o_in
+):  # pragma: no cover - compiled
+    for v in prange(left.shape[0]):  # rows are independent
+        cost = np.empty(n_e * n_max, dtype=np.int32)  # cost[j * nd + i]: offset e_lo + j, disparity d_lo + i
+        curve = np.empty(n_max, dtype=np.int32)
+        _band_peaks_row(
+            left, right, v, d_lo, d_n, e_lo, n_e, d_first, d_last, kind, cost, curve, o_d, o_e, o_a, o_s, o_in
+        )
+
+
+def band_peaks_numba(
+    left: NDArray[np.uint64],
+    right: NDArray[np.uint64],
+    d_lo: NDArray[np.int32],
+    d_n: NDArray[np.int32],
+    e_lo: NDArray[np.int32],
+    n_e: int,
+    d_first: int,
+    d_last: int,
+    kind: int,
+) -> _Peaks:
+    """The compiled twin of :func:`band_peaks_numpy` (same signature, same result)."""
+    h, w, _ = left.shape
+    outs = [np.empty((h, w), np.float32) for _ in range(4)] + [np.empty((h, w), np.bool_)]
+    d_n = np.ascontiguousarray(d_n, dtype=np.int32)
+    _band_peaks_numba(
+        np.ascontiguousarray(left), np.ascontiguousarray(right),
+        np.ascontiguousarray(d_lo, dtype=np.int32), d_n, np.ascontiguousarray(e_lo, dtype=np.int32),
+        int(n_e), int(d_first), int(d_last), int(kind), max(1, int(d_n.max())), *outs,
+    )
+    return outs[0], outs[1], outs[2], outs[3], outs[4]
+
+
+band_peaks = band_peaks_numba
+
+
 _Sweep = tuple[_F32, _F32, _F32, NDArray[np.bool_], _F32]
+
+
 _WORD = {8: np.uint8, 16: np.uint16, 32: np.uint32}
 
 
@@ -59,7 +369,7 @@ def residual_peaks_numpy(
     d_first, d_last : int
         A peak outside ``d_first .. d_last`` is not interior (forward and back alike).
     kind : {0, 1}
-        Sub-pixel fit of the forward peak (:data:`~binpick.prism._kernels.EQUIANGULAR` or ``PARABOLA``);
+        Sub-pixel fit of the forward peak (:data:`~binpick.prism.correlation.EQUIANGULAR` or ``PARABOLA``);
         the back peak is fitted by a parabola.
     patch : {8, 16, 32}
         Side of the correlation patch, pixels.
@@ -73,7 +383,7 @@ def residual_peaks_numpy(
     residual : (H, W) float32 ndarray
         Sub-pixel forward peak, pixels; NaN where there is no candidate.
     agreement, distinctiveness : (H, W) float32 ndarray
-        As :func:`~binpick.prism._kernels.band_peaks_numpy` gives them.
+        As :func:`~binpick.prism.correlation.band_peaks_numpy` gives them.
     interior : (H, W) bool ndarray
         The forward peak has both neighbours in its band and lies within ``d_first .. d_last``.
     back_disparity : (H, W) float32 ndarray
@@ -180,7 +490,7 @@ def _row_peaks(
             dint = -(r_min + bk[u])
             below, above = cp[u], cm[u]
         inside = below >= 0 and above >= 0 and d_first <= dint <= d_last
-        dd = _subpixel_one(float(below), float(b), float(above), kind) if inside else 0.0
+        dd = subpixel_one(float(below), float(b), float(above), kind) if inside else 0.0
         second = other[u] if other[u] >= 0 else lowest[u]
         o_d[v, u] = dint + dd
         o_a[v, u] = b / nbits
@@ -204,7 +514,7 @@ def _sweep_rows(
             b = wr[y, pad - r : pad - r + w]
             s = sums[k, pad : pad + w]
             for u in range(w):
-                s[u] = np.int16(s[u] + np.int16(_popcount(a[u] ^ b[u])))
+                s[u] = np.int16(s[u] + np.int16(popcount(a[u] ^ b[u])))
     scratch = [np.empty(w, np.int16) for _ in range(8)]
     klo = np.empty(w, np.int16)
     khi = np.empty(w, np.int16)
@@ -219,8 +529,8 @@ def _sweep_rows(
                 b0 = wr[v - 1, pad - r : pad - r + w]
                 s = sums[k, pad : pad + w]
                 for u in range(w):
-                    enter = np.int16(_popcount(a1[u] ^ b1[u]))
-                    leave = np.int16(_popcount(a0[u] ^ b0[u]))
+                    enter = np.int16(popcount(a1[u] ^ b1[u]))
+                    leave = np.int16(popcount(a0[u] ^ b0[u]))
                     s[u] = np.int16(s[u] + np.int16(enter - leave))
         lov, nv = lo[v], n[v]
         for u in range(w):  # residual r in [lo, lo + n) with the right pixel u - r in the image
@@ -282,8 +592,6 @@ def residual_peaks_numba(
 
 residual_peaks = residual_peaks_numba
 
-
-# --- the pixels a round searches ------------------------------------------------------------------
 
 _Bands = tuple[NDArray[np.bool_], NDArray[np.int32], NDArray[np.int32]]
 
@@ -377,8 +685,6 @@ def round_bands_numba(
 
 round_bands = round_bands_numba
 
-
-# --- merging a round's matches ---------------------------------------------------------------------
 
 _Merged = tuple[_F32, _F32, _F32, _F32, NDArray[np.bool_], NDArray[np.bool_], NDArray[np.bool_], int, int]
 

@@ -1,14 +1,12 @@
-"""Per-pixel algebra of the Lucas-Kanade refinement with a vertical offset, one pass per step.
+"""Gradient (Lucas-Kanade) refinement of sub-pixel matches on ∇²G images, with a vertical offset.
 
-Between the image warps and the Gaussian window sums (OpenCV's), the refinement forms five products
-of the gradients and the residual, and solves a 2 × 2 system per pixel; as numpy expressions that is
-some thirty whole-image operations an iteration.
-
-* :func:`lk_products` (:func:`lk_products_numba`) and :func:`lk_products_numpy`;
-* :func:`lk_step` (:func:`lk_step_numba`) and :func:`lk_step_numpy`;
-* :func:`windowed_step` (:func:`windowed_step_numba`) and :func:`windowed_step_numpy`: the fast matcher's
-  one step, on the right image carried by the match rounded to whole pixels (a gather, no interpolation),
-  its products (:func:`rounded_products_numpy`) summed over triangular windows and the step taken
+* :func:`refine_level`: the rounds' and semi-global methods' refinement of a scale's matches.
+* :func:`lk_products` (:func:`lk_products_numba`, :func:`lk_products_numpy`) and :func:`lk_step`
+  (:func:`lk_step_numba`, :func:`lk_step_numpy`): the five products of the gradients and the residual, and
+  the 2 × 2 solve per pixel, one pass each.
+* :func:`windowed_step` (:func:`windowed_step_numba`, :func:`windowed_step_numpy`): the fast method's one
+  step, on the right image carried by the match rounded to whole pixels (a gather, no interpolation), its
+  products (:func:`rounded_products_numpy`) summed over triangular windows and the step taken
   (:func:`rounded_step_numpy`) in one pass.
 
 Each pair has the same signature and the same float32 result.
@@ -16,18 +14,126 @@ Each pair has the same signature and the same float32 result.
 
 from __future__ import annotations
 
+import math
+
+import cv2
 import numpy as np
 from numba import njit, prange
 from numpy.typing import NDArray
 
-from binpick.prism._borders import reflected
+from binpick.prism.fields import fill_nearest
+from binpick.prism.filters import along_row, laplacian_of_gaussian, reflected
+from binpick.prism.maps import Level
 
-__all__ = [
-    "lk_products", "lk_products_numba", "lk_products_numpy", "lk_step", "lk_step_numba", "lk_step_numpy",
-    "rounded_products_numpy", "rounded_step_numpy", "windowed_step", "windowed_step_numba", "windowed_step_numpy",
-]
+_BASIN = 2  # refinement iterations (±0.5 px each) after which a match must lie within 1 px of the sign match
+
+
+_CONVERGED = 0.1  # px: a last refinement step this small means the refinement converged
+
+
+_WINDOW_CUT = 3.0  # σ: the refinement's Gaussian windows are cut there (as good as OpenCV's 4 σ, and faster)
+
+
+def refine_level(
+    left: NDArray[np.float32],
+    right: NDArray[np.float32],
+    lev: Level,
+    *,
+    sigma: float,
+    window: float,
+    iterations: int,
+    vertical: bool,
+    left_gradients: bool = False,
+) -> Level:
+    """Gradient (Lucas-Kanade) refinement of the sub-pixel match on the ∇²G values themselves.
+
+    The sign match is first smoothed where it is smooth (a 5 × 5 median, then a Gaussian wherever that
+    changes it by less than half a pixel, so discontinuities stay sharp): a warp by a noisy field
+    scrambles the window and cannot be corrected by it. Each iteration warps the right ∇²G image by the
+    current ``(d, e)`` and solves, per pixel, the Gaussian-weighted least squares for the correction.
+    A match that moves by a pixel or more from the sign match in the first two iterations is dropped,
+    unless the last iteration moves it by less than 0.1 px (it converged).
+
+    With ``left_gradients`` the equations take the gradients of the *left* ∇²G image instead of the warped
+    right one's (the inverse compositional form of Baker and Matthews, for a translation): their window
+    sums are made once, and each iteration warps one image and sums two products, not three and five.
+    ``match`` uses it given a ``background``, where the bin's pixels start from their settled match: on
+    five bench piles and eight held-out ones bad-2 1.881 -> 1.867 and 1.860 -> 1.829 %, the median error
+    0.063 -> 0.061 px on both. Without one it is worse on the bin's walls, which start from the rounds'
+    matches (five piles 4.88 -> 5.18 %), so the forward form stays there.
+    """
+    lg = laplacian_of_gaussian(left, sigma)
+    rg = laplacian_of_gaussian(right, sigma)
+    src = lg if left_gradients else rg
+    gx = cv2.Sobel(src, cv2.CV_32F, 1, 0, ksize=1, scale=0.5)
+    gy = cv2.Sobel(src, cv2.CV_32F, 0, 1, ksize=1, scale=0.5) if vertical else gx
+    h, w = left.shape
+    uu = np.arange(w, dtype=np.float32)[None, :]
+    vv = np.arange(h, dtype=np.float32)[:, None]
+
+    def blur(a: NDArray[np.float32], s: float) -> NDArray[np.float32]:
+        k = 2 * math.ceil(_WINDOW_CUT * s) + 1
+        return cv2.GaussianBlur(a, (k, k), s, borderType=cv2.BORDER_REFLECT_101)
+
+    d0 = fill_nearest(np.nan_to_num(lev.disparity), lev.valid)
+    e0 = fill_nearest(np.nan_to_num(lev.vertical), lev.valid) if vertical else np.zeros_like(d0)
+
+    def smooth(f: NDArray[np.float32]) -> NDArray[np.float32]:
+        med = cv2.medianBlur(np.ascontiguousarray(f, dtype=np.float32), 5)
+        g = blur(med, 3.0)
+        return np.where(np.abs(g - med) < 0.5, g, med)
+
+    d = smooth(d0)
+    e = smooth(e0) if vertical else e0
+    fixed = None
+    if left_gradients:  # the normal matrix is the left image's own: its window sums are made once
+        fixed = tuple(blur(p, window) for p in ((gx * gx, gy * gy, gx * gy) if vertical else (gx * gx,)))
+    near = lev.valid
+    for it in range(iterations):
+        if it == _BASIN:
+            near = near & (np.abs(d - d0) < 1.0) & (np.abs(e - e0) < 1.0)
+        d_prev, e_prev = d, e
+        mx, my = uu - d, vv + e
+        rw = cv2.remap(rg, mx, my, cv2.INTER_CUBIC, borderMode=cv2.BORDER_REFLECT_101)
+        if left_gradients:
+            # L(x + Δ) ≈ L + ∇L·Δ against the warped right image, Δ = (δd, -δe): the forward form's
+            # equations with the left gradients in place of the warped right image's.
+            ax, ay = gx, gy
+        else:
+            ax = cv2.remap(gx, mx, my, cv2.INTER_LINEAR, borderMode=cv2.BORDER_REFLECT_101)
+            ay = cv2.remap(gy, mx, my, cv2.INTER_LINEAR, borderMode=cv2.BORDER_REFLECT_101) if vertical else ax
+        if vertical and fixed is not None:
+            r = lg - rw
+            d, e = lk_step(d, e, fixed[0], blur(ax * r, window), fixed[1], fixed[2], blur(ay * r, window))
+        elif vertical:
+            d, e = lk_step(d, e, *(blur(p, window) for p in lk_products(lg, rw, ax, ay)))
+        else:
+            r = lg - rw  # r ≈ -ax δd
+            sxx = fixed[0] if fixed is not None else blur(ax * ax, window)
+            sxr = blur(ax * r, window)
+            dd = np.where(sxx > 1e-30, -sxr / np.maximum(sxx, 1e-30), 0.0)
+            d = d + np.clip(dd, -0.5, 0.5)
+    if iterations <= _BASIN:
+        near = near & (np.abs(d - d0) < 1.0) & (np.abs(e - e0) < 1.0)
+    # A match the first iterations move by a pixel or more from the sign match is dropped unless the
+    # refinement converged there. Keeping the sign match instead gives more matches but wrong ones (on
+    # the five bench piles 1.8 % more of the pixels get a disparity, 29 % of those off by more than 2 px,
+    # the map's other estimates 3 %: an elevation map for collision checks is better off not knowing).
+    # The converged ones are nearly as good as the rest (same piles: 0.3–0.8 % of the pixels, 3–6 % of
+    # them off by more than 2 px), and with the two further iterations the piles' maps have both fewer
+    # holes (4.8 -> 4.0 % of the pixels) and fewer wrong matches (2.9 -> 2.7 %) than after two.
+    converged = (np.abs(d - d_prev) < _CONVERGED) & (np.abs(e - e_prev) < _CONVERGED)
+    valid = near | (lev.valid & converged)
+    e_out = e if vertical else np.nan_to_num(lev.vertical)
+    return Level(
+        np.where(valid, d, np.nan).astype(np.float32), np.where(valid, e_out, np.nan).astype(np.float32),
+        lev.agreement, lev.distinctiveness, valid, lev.signs, lev.consistent,
+    )
+
 
 _F32 = NDArray[np.float32]
+
+
 _STEP = np.float32(0.5)  # px: the most an iteration moves a match, in either direction
 
 
@@ -128,11 +234,9 @@ def lk_step_numba(
 
 
 lk_products = lk_products_numba
+
+
 lk_step = lk_step_numba
-
-
-
-# --- the fast matcher's step: the right image carried by the rounded match ---------------------------
 
 
 def rounded_products_numpy(left: _F32, right: _F32, d: _F32, e: _F32 | None) -> tuple[_F32, _F32]:
@@ -343,29 +447,6 @@ def _down_columns(rows, rows2, first, v, h, k, acc, acc2):  # pragma: no cover -
         acc2[u] += kt * a2[u]
 
 
-@njit(cache=True, nogil=True)
-def _along_row(cols, k, pad, out):  # pragma: no cover - compiled
-    """``out`` the symmetric filter ``k`` of ``cols`` along the row, its ends reflected; ``pad`` a scratch row."""
-    w = cols.size
-    r = k.size // 2
-    mid = pad[r : r + w]
-    for u in range(w):
-        mid[u] = cols[u]
-    for j in range(1, r + 1):
-        pad[r - j] = cols[reflected(-j, w)]
-        pad[r + w - 1 + j] = cols[reflected(w - 1 + j, w)]
-    out[:] = 0
-    for t in range(r):
-        kt = k[t]
-        a = pad[t : t + w]
-        b = pad[2 * r - t : 2 * r - t + w]
-        for u in range(w):
-            out[u] += kt * (a[u] + b[u])
-    kt = k[r]
-    for u in range(w):
-        out[u] += kt * mid[u]
-
-
 @njit(cache=True, nogil=True, parallel=True)
 def _windowed_step(left, right, m, e, vertical, start, valid, ks, k, out):  # pragma: no cover - compiled
     h, w = left.shape
@@ -387,14 +468,14 @@ def _windowed_step(left, right, m, e, vertical, start, valid, ks, k, out):  # pr
         at = np.empty(w, np.int32)
         for v in range(lo, hi):
             _down_column(m, 0, v, h, ks, acc)
-            _along_row(acc, ks, pad, d[v - lo])
+            along_row(acc, ks, pad, d[v - lo])
             _product_row(left, right, d[v - lo], e, vertical, v, at, gr[v - lo], gg[v - lo])
         sr = np.empty(w, np.float32)
         sg = np.empty(w, np.float32)
         for v in range(v0, v1):
             _down_columns(gr, gg, lo, v, h, k, acc, acc2)
-            _along_row(acc, k, pad, sr)
-            _along_row(acc2, k, pad, sg)
+            along_row(acc, k, pad, sr)
+            along_row(acc2, k, pad, sg)
             dv, sv, ok, ov = d[v - lo], start[v], valid[v], out[v]
             for u in range(w):  # every select of values loaded before it (a load in a branch stays scalar)
                 x = dv[u] - sr[u] / max(sg[u], eps)

@@ -1,0 +1,709 @@
+"""``match(..., method='semiglobal')``: ∇²G sign descriptors, their Hamming cost aggregated along eight paths.
+
+Each pixel's descriptor is the ∇²G signs of the ``7 × 9`` window around it, 63 bits in one ``uint64``
+(a census-like binary descriptor of the band-passed image); the cost of a left pixel at disparity ``d`` is
+the number of bits in which it differs from right pixel ``(u - d, v + e)``, minimised over the vertical
+offsets searched. Each pixel searches its own band of ``N`` disparities from ``lo[v, u]``: the band a
+coarser scale guides it to, on the right image warped by the coarser answer (Rothermel et al. 2012's
+hierarchical form). Along each path direction ``r`` the aggregated cost is (Hirschmüller 2008)
+
+    ``L_r(p, d) = C(p, d) + min(L_r(q, d), L_r(q, d ± 1) + P1, min_k L_r(q, k) + P2) - min_k L_r(q, k)``
+
+with ``q = p - r``, ``L_r(q, d)`` read in ``q``'s own band, and ``P2`` falling where the image changes
+between ``q`` and ``p``: ``P2(p, q) = max(P1, P2 τ / (τ + |I(p) - I(q)|))``. The winner at each pixel is
+the disparity matched, placed to a fraction of a pixel by a fit through its neighbours; the right image's
+winners, for the left-right check, are read from the same volume.
+
+* :class:`SemiGlobal`, the thresholds; :func:`match_semiglobal`, the method;
+* :func:`sign_descriptors`, :func:`band_costs`, :func:`aggregate`, :func:`winners`, :func:`right_winners`,
+  each a numba kernel beside its numpy twin (``*_numba``, ``*_numpy``) with the same signature and result.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, replace
+
+import cv2
+import numpy as np
+from numba import njit, prange
+from numpy.typing import NDArray
+
+from binpick.prism.backdrop import Backdrop, fallen_back, settled_by_backdrop, with_settled
+from binpick.prism.correlation import EQUIANGULAR, popcount, popcount_numpy
+from binpick.prism.fields import fill_background, resize_field
+from binpick.prism.filters import laplacian_of_gaussian, reduce_image, sigma_of_width
+from binpick.prism.heights import VerticalGuide
+from binpick.prism.maps import Level
+from binpick.prism.refinement import refine_level
+
+_ROWS, _COLS = 7, 9
+
+
+DESCRIPTOR_BITS = _ROWS * _COLS  # 63
+
+
+FAR = DESCRIPTOR_BITS  # the cost of a candidate whose right pixel lies outside the image
+
+
+def sign_descriptors_numpy(signs: NDArray[np.bool_]) -> NDArray[np.uint64]:
+    """Each pixel's ``7 × 9`` window of signs as the bits of one ``uint64`` (row-major, the window's first
+    sign the lowest bit; borders replicated).
+
+    Parameters
+    ----------
+    signs : (H, W) bool ndarray
+
+    Returns
+    -------
+    (H, W) uint64 ndarray
+    """
+    h, w = signs.shape
+    ry, rx = _ROWS // 2, _COLS // 2
+    p = np.pad(signs, ((ry, ry), (rx, rx)), mode="edge").astype(np.uint64)
+    out = np.zeros((h, w), np.uint64)
+    bit = 0
+    for dy in range(_ROWS):
+        for dx in range(_COLS):
+            out |= p[dy : dy + h, dx : dx + w] << np.uint64(bit)
+            bit += 1
+    return out
+
+
+@njit(cache=True, nogil=True, parallel=True)
+def _descriptors(signs, out):  # pragma: no cover - compiled
+    h, w = signs.shape
+    ry, rx = _ROWS // 2, _COLS // 2
+    rows = np.empty((h, w), np.uint64)  # each pixel's 9 signs along its row
+    for v in prange(h):
+        for u in range(w):
+            acc = np.uint64(0)
+            for dx in range(_COLS):
+                x = min(max(u + dx - rx, 0), w - 1)
+                if signs[v, x]:
+                    acc |= np.uint64(1) << np.uint64(dx)
+            rows[v, u] = acc
+    for v in prange(h):
+        for u in range(w):
+            acc = np.uint64(0)
+            for dy in range(_ROWS):
+                y = min(max(v + dy - ry, 0), h - 1)
+                acc |= rows[y, u] << np.uint64(dy * _COLS)
+            out[v, u] = acc
+
+
+def sign_descriptors_numba(signs: NDArray[np.bool_]) -> NDArray[np.uint64]:
+    """The compiled twin of :func:`sign_descriptors_numpy`."""
+    out = np.empty(signs.shape, np.uint64)
+    _descriptors(np.ascontiguousarray(signs, dtype=np.bool_), out)
+    return out
+
+
+def band_costs_numpy(
+    left: NDArray[np.uint64], right: NDArray[np.uint64], lo: NDArray[np.int32], n: int,
+    offsets: NDArray[np.int32], vertical_range: int, seen: NDArray[np.bool_],
+) -> NDArray[np.uint8]:
+    """Hamming costs of each left pixel over its band of disparities.
+
+    Parameters
+    ----------
+    left, right : (H, W) uint64 ndarray
+        Descriptors (:func:`sign_descriptors_numpy`).
+    lo : (H, W) int32 ndarray
+        The first disparity of each pixel's band.
+    n : int
+        Candidates per band: disparities ``lo .. lo + n - 1``.
+    offsets : (H, W) int32 ndarray
+        The predicted vertical offset of each pixel: offsets ``offsets ± vertical_range`` are searched.
+    vertical_range : int
+    seen : (H, W) bool ndarray
+        The right pixels that hold a point of the right image (a warped image's are not all).
+
+    Returns
+    -------
+    (H, W, n) uint8 ndarray
+        The least Hamming distance over the offsets searched; :data:`FAR` where the right pixel lies
+        outside the image or is not ``seen`` at every offset.
+    """
+    h, w = left.shape
+    vv, uu = np.mgrid[0:h, 0:w]
+    out = np.full((h, w, n), FAR, np.uint8)
+    for j in range(n):
+        ur = uu - (lo + j)
+        for e in range(-vertical_range, vertical_range + 1):
+            vr = vv + offsets + e
+            inside = (ur >= 0) & (ur < w) & (vr >= 0) & (vr < h)
+            inside[inside] = seen[vr[inside], ur[inside]]
+            c = np.full((h, w), FAR, np.int64)
+            c[inside] = popcount_numpy(left[inside] ^ right[vr[inside], ur[inside]])
+            out[..., j] = np.minimum(out[..., j], c)
+    return out
+
+
+@njit(cache=True, nogil=True, parallel=True)
+def _band_costs(left, right, lo, n, offsets, vr, seen, out):  # pragma: no cover - compiled
+    h, w = left.shape
+    for v in prange(h):
+        for u in range(w):
+            dl = left[v, u]
+            for j in range(n):
+                out[v, u, j] = FAR
+            for e in range(-vr, vr + 1):
+                y = v + offsets[v, u] + e
+                if y < 0 or y >= h:
+                    continue
+                for j in range(n):
+                    x = u - lo[v, u] - j
+                    if x >= 0 and x < w and seen[y, x]:
+                        c = popcount(dl ^ right[y, x])
+                        if c < out[v, u, j]:
+                            out[v, u, j] = c
+
+
+def band_costs_numba(
+    left: NDArray[np.uint64], right: NDArray[np.uint64], lo: NDArray[np.int32], n: int,
+    offsets: NDArray[np.int32], vertical_range: int, seen: NDArray[np.bool_],
+) -> NDArray[np.uint8]:
+    """The compiled twin of :func:`band_costs_numpy`."""
+    out = np.empty((*left.shape, n), np.uint8)
+    c = np.ascontiguousarray
+    _band_costs(c(left), c(right), c(lo, dtype=np.int32), int(n), c(offsets, dtype=np.int32), int(vertical_range),
+                c(seen, dtype=np.bool_), out)
+    return out
+
+
+sign_descriptors = sign_descriptors_numba
+
+
+band_costs = band_costs_numba
+
+
+# (dv, du) of each path: along the rows both ways, then down and up the columns and the two diagonals
+DIRECTIONS = ((0, 1), (0, -1), (1, -1), (1, 0), (1, 1), (-1, -1), (-1, 0), (-1, 1))
+
+
+# the compiled twin's two threads: the four paths that run down (and along the rows to the right), the four up
+_SPLIT = np.array([[(0, 1), (1, -1), (1, 0), (1, 1)], [(0, -1), (-1, -1), (-1, 0), (-1, 1)]], np.int64)
+
+
+_BIG = 1 << 20
+
+
+_BIG16 = 8000  # the compiled paths' stand-in for _BIG: int16, and above any path cost (p2 < 4000)
+
+
+def aggregate_numpy(
+    cost: NDArray[np.uint8], lo: NDArray[np.int32], image: NDArray[np.float32], p1: int, p2: int, tau: float
+) -> NDArray[np.uint16]:
+    """The sum over :data:`DIRECTIONS` of the path costs ``L_r`` (module docstring).
+
+    Parameters
+    ----------
+    cost : (H, W, N) uint8 ndarray
+        Each pixel's costs over its band.
+    lo : (H, W) int32 ndarray
+        The first disparity of each pixel's band.
+    image : (H, W) float32 ndarray
+        The left image (grey levels), whose changes lower ``P2``.
+    p1, p2 : int
+        The penalties of a 1 px change of disparity and of a larger one, ``0 < p1 <= p2``.
+    tau : float
+        The intensity change (grey levels) that halves ``P2``.
+
+    Returns
+    -------
+    (H, W, N) uint16 ndarray
+    """
+    h, w, n = cost.shape
+    out = np.zeros((h, w, n), np.int64)
+    idx = np.arange(n)
+    for dv, du in DIRECTIONS:
+        # a path's pixels advance a row (or, along the rows, a column) a step: every path of a direction
+        # steps together, vectorised over the other axis
+        horizontal = dv == 0
+        c_all = cost.transpose(1, 0, 2) if horizontal else cost
+        lo_all = lo.T if horizontal else lo
+        im_all = (image.T if horizontal else image).astype(np.float64)
+        step = du if horizontal else dv
+        shift_q = 0 if horizontal else du  # the previous pixel of column u lies in column u - du
+        steps = range(c_all.shape[0]) if step > 0 else range(c_all.shape[0] - 1, -1, -1)
+        acc = out.transpose(1, 0, 2) if horizontal else out
+        prev = prev_lo = prev_min = prev_im = None
+        m = c_all.shape[1]
+        cols = np.arange(m)
+        for s in steps:
+            c = c_all[s].astype(np.int64)  # (m, n)
+            lo_s = lo_all[s].astype(np.int64)
+            im_s = im_all[s]
+            if prev is None:
+                cur = c
+            else:
+                q = cols - shift_q
+                has = (q >= 0) & (q < m)
+                qc = np.clip(q, 0, m - 1)
+                pv, pl, pm = prev[qc], prev_lo[qc], prev_min[qc]
+                jump = _jump_penalty(np.abs(im_s - prev_im[qc]), p1, p2, tau)
+                jq = idx[None, :] + (lo_s - pl)[:, None]  # candidate j here is candidate jq there
+
+                def at(k: NDArray, pv: NDArray = pv) -> NDArray:
+                    ok = (k >= 0) & (k < n)
+                    return np.where(ok, np.take_along_axis(pv, np.clip(k, 0, n - 1), 1), _BIG)
+
+                best = np.minimum(at(jq), np.minimum(at(jq - 1), at(jq + 1)) + p1)
+                best = np.minimum(best, pm[:, None] + jump[:, None])
+                cur = np.where(has[:, None], c + best - pm[:, None], c)
+            acc[s] += cur
+            prev, prev_lo, prev_min, prev_im = cur, lo_s, cur.min(1), im_s
+    return out.astype(np.uint16)
+
+
+def _jump_penalty(change: NDArray, p1: int, p2: int, tau: float) -> NDArray[np.int64]:
+    """``P2`` lowered by the intensity ``change`` (module docstring), whole units as the kernels take it."""
+    return np.maximum(p1, np.floor(p2 * tau / (tau + change))).astype(np.int64)
+
+
+@njit(cache=True, nogil=True)
+def _jump(a, b, p1, p2, tau):  # pragma: no cover - compiled
+    return max(p1, np.int32(np.floor(p2 * tau / (tau + abs(np.float64(a) - np.float64(b))))))
+
+
+@njit(cache=True, nogil=True)
+def _penalties(image, p1, p2, tau, dv, du):  # pragma: no cover - compiled
+    """``P2`` between each pixel and the one before it on path ``(dv, du)`` (module docstring)."""
+    h, w = image.shape
+    pen = np.zeros((h, w), np.int16)
+    for v in range(max(dv, 0), h + min(dv, 0)):
+        for u in range(max(du, 0), w + min(du, 0)):
+            pen[v, u] = _jump(image[v, u], image[v - dv, u - du], p1, p2, tau)
+    return pen
+
+
+@njit(cache=True, nogil=True)
+def _row_path(cost, lo, pen, p1, du, out):  # pragma: no cover - compiled
+    """The path along the rows, left to right (``du = 1``) or back, added into ``out``. As
+    :func:`_column_path`, with one previous pixel."""
+    h, w, n = cost.shape
+    pad = n + 2
+    big = np.int16(_BIG16)
+    bufs = np.full((3, 3 * n + 4), big, np.int16)  # two that alternate, and a path's start (all big)
+    for v in range(h):
+        mp = np.int16(0)
+        for k in range(w):
+            u = k if du > 0 else w - 1 - k
+            shift = 0 if k == 0 else min(max(lo[v, u] - lo[v, u - du], -n - 1), n + 1)
+            c = cost[v, u]
+            o = out[v, u]
+            nx = bufs[k % 2, pad : pad + n]
+            pr = bufs[2 if k == 0 else (k + 1) % 2, pad + shift - 1 : pad + shift + n + 1]
+            top = np.int16(mp + pen[v, u])
+            m = big
+            for j in range(n):
+                a = pr[j + 1]
+                b = np.int16(min(pr[j], pr[j + 2]) + p1)
+                x = np.int16(np.int16(c[j]) + min(a, min(b, top)) - mp)
+                nx[j] = x
+                m = min(m, x)
+            for j in range(n):
+                o[j] += np.uint16(nx[j])
+            mp = m
+
+
+@njit(cache=True, nogil=True)
+def _column_path(cost, lo, pen, p1, dv, du, out):  # pragma: no cover - compiled
+    """A path that steps a row ``dv`` at a time (and a column ``du``), row by row, added into ``out``.
+
+    Each pixel's previous values sit in a buffer padded with a large value on both sides (its band at
+    ``n + 2``), so that the shift between two pixels' bands is a plain offset into it. A path's first
+    pixel reads an all-large buffer whose least value is 0, with ``P2 = 0`` (:func:`_penalties` leaves it
+    0 there): the recurrence then gives its costs as they are, and one loop, int16 throughout, does every
+    pixel on SIMD lanes."""
+    h, w, n = cost.shape
+    pad = n + 2
+    big = np.int16(_BIG16)
+    prev = np.full((w + 1, 3 * n + 4), big, np.int16)  # row w: a path's start
+    nxt = np.full((w + 1, 3 * n + 4), big, np.int16)
+    pmin = np.zeros(w + 1, np.int16)
+    nmin = np.zeros(w + 1, np.int16)
+    for k in range(h):
+        v = k if dv > 0 else h - 1 - k
+        for u in range(w):
+            q = u - du
+            start = k == 0 or q < 0 or q >= w
+            qq = w if start else q
+            shift = 0 if start else min(max(lo[v, u] - lo[v - dv, q], -n - 1), n + 1)
+            c = cost[v, u]
+            o = out[v, u]
+            nx = nxt[u, pad : pad + n]
+            pr = prev[qq, pad + shift - 1 : pad + shift + n + 1]
+            mp = pmin[qq]
+            top = np.int16(mp + pen[v, u])
+            m = big
+            for j in range(n):
+                a = pr[j + 1]
+                b = np.int16(min(pr[j], pr[j + 2]) + p1)
+                x = np.int16(np.int16(c[j]) + min(a, min(b, top)) - mp)
+                nx[j] = x
+                m = min(m, x)
+            nmin[u] = m
+            for j in range(n):
+                o[j] += np.uint16(nx[j])
+        prev, nxt = nxt, prev
+        pmin, nmin = nmin, pmin
+
+
+@njit(cache=True, nogil=True)
+def _path(cost, lo, image, p1, p2, tau, dv, du, out):  # pragma: no cover - compiled
+    """One path direction ``(dv, du)`` over the whole image, added into ``out``."""
+    pen = _penalties(image, p1, p2, tau, dv, du)
+    if dv == 0:
+        _row_path(cost, lo, pen, np.int16(p1), du, out)
+    else:
+        _column_path(cost, lo, pen, np.int16(p1), dv, du, out)
+
+
+@njit(cache=True, nogil=True, parallel=True)
+def _aggregate(cost, lo, image, p1, p2, tau, split, ahead, back):  # pragma: no cover - compiled
+    for t in prange(2):  # four paths on one thread, the four opposite ones on another
+        out = ahead if t == 0 else back
+        for k in range(4):
+            _path(cost, lo, image, p1, p2, tau, split[t, k, 0], split[t, k, 1], out)
+
+
+def aggregate_numba(
+    cost: NDArray[np.uint8], lo: NDArray[np.int32], image: NDArray[np.float32], p1: int, p2: int, tau: float
+) -> NDArray[np.uint16]:
+    """The compiled twin of :func:`aggregate_numpy`: the four paths that run down the image (along the
+    rows left to right, and down) in one pass over the rows, the four that run up in another, on a
+    thread each."""
+    ahead, back = np.zeros(cost.shape, np.uint16), np.zeros(cost.shape, np.uint16)
+    _aggregate(np.ascontiguousarray(cost, dtype=np.uint8), np.ascontiguousarray(lo, dtype=np.int32),
+               np.ascontiguousarray(image, dtype=np.float32), np.int32(p1), np.int32(p2), float(tau), _SPLIT, ahead,
+               back)
+    ahead += back
+    return ahead
+
+
+def winners_numpy(
+    total: NDArray[np.uint16], lo: NDArray[np.int32]
+) -> tuple[NDArray[np.int32], NDArray[np.float32], NDArray[np.int32], NDArray[np.int32]]:
+    """Each pixel's winning candidate, its sub-pixel offset and the costs that test it.
+
+    Parameters
+    ----------
+    total : (H, W, N) uint16 ndarray
+        The aggregated volume.
+    lo : (H, W) int32 ndarray
+
+    Returns
+    -------
+    disparity : (H, W) int32 ndarray
+        The winning whole-pixel disparity, ``lo + j`` (the first of equal costs).
+    offset : (H, W) float32 ndarray
+        Sub-pixel offset in ``[-0.5, 0.5]`` of the equiangular (V-shaped) fit through the winner and its
+        neighbours (0 at a band's edge).
+    best, second : (H, W) int32 ndarray
+        The winner's aggregated cost and the least cost of the candidates more than 1 apart from it
+        (``2**20`` when there is none).
+    """
+    n = total.shape[2]
+    t = total.astype(np.int64)
+    j = np.argmin(t, axis=2)
+    best = np.take_along_axis(t, j[..., None], 2)[..., 0]
+    idx = np.arange(n)[None, None, :]
+    far = np.abs(idx - j[..., None]) > 1
+    second = np.where(far, t, _BIG).min(2)
+    inner = (j > 0) & (j < n - 1)
+    jm, jp = np.clip(j - 1, 0, n - 1), np.clip(j + 1, 0, n - 1)
+    cm = np.take_along_axis(t, jm[..., None], 2)[..., 0].astype(np.float64)
+    cp = np.take_along_axis(t, jp[..., None], 2)[..., 0].astype(np.float64)
+    c0 = best.astype(np.float64)
+    slope = np.maximum(cm, cp) - c0
+    with np.errstate(invalid="ignore", divide="ignore"):
+        off = np.where(slope > 0, 0.5 * (cm - cp) / slope, 0.0)
+    off = np.where(inner, np.clip(off, -0.5, 0.5), 0.0)
+    return (lo + j).astype(np.int32), off.astype(np.float32), best.astype(np.int32), second.astype(np.int32)
+
+
+@njit(cache=True, nogil=True, parallel=True)
+def _winners(total, lo, disp, off, best, second):  # pragma: no cover - compiled
+    h, w, n = total.shape
+    for v in prange(h):
+        for u in range(w):
+            jb = 0
+            cb = np.int32(total[v, u, 0])
+            for j in range(1, n):
+                c = np.int32(total[v, u, j])
+                if c < cb:
+                    cb = c
+                    jb = j
+            s = _BIG
+            for j in range(n):
+                if abs(j - jb) > 1:
+                    s = min(s, np.int32(total[v, u, j]))
+            o = 0.0
+            if jb > 0 and jb < n - 1:
+                cm = np.float64(total[v, u, jb - 1])
+                cp = np.float64(total[v, u, jb + 1])
+                slope = max(cm, cp) - cb
+                if slope > 0:
+                    o = min(max(0.5 * (cm - cp) / slope, -0.5), 0.5)
+            disp[v, u] = lo[v, u] + jb
+            off[v, u] = o
+            best[v, u] = cb
+            second[v, u] = s
+
+
+def winners_numba(
+    total: NDArray[np.uint16], lo: NDArray[np.int32]
+) -> tuple[NDArray[np.int32], NDArray[np.float32], NDArray[np.int32], NDArray[np.int32]]:
+    """The compiled twin of :func:`winners_numpy`."""
+    h, w, _ = total.shape
+    disp, off = np.empty((h, w), np.int32), np.empty((h, w), np.float32)
+    best, second = np.empty((h, w), np.int32), np.empty((h, w), np.int32)
+    _winners(np.ascontiguousarray(total), np.ascontiguousarray(lo, dtype=np.int32), disp, off, best, second)
+    return disp, off, best, second
+
+
+def right_winners_numpy(total: NDArray[np.uint16], base: NDArray[np.float32]) -> NDArray[np.float32]:
+    """The winning disparity of each right pixel (module docstring): candidate ``j`` of left pixel
+    ``(u, v)`` is disparity ``base + j`` and lands on right pixel ``rint(u - base - j)``; of equal costs the
+    first met (left to right, then by candidate). NaN where no band reaches a right pixel."""
+    h, w, n = total.shape
+    out = np.full((h, w), np.nan, np.float32)
+    for v in range(h):
+        best = np.full(w, _BIG, np.int64)
+        for u in range(w):
+            for j in range(n):
+                d = np.float32(base[v, u]) + np.float32(j)
+                x = int(np.rint(np.float32(u) - d))
+                if 0 <= x < w and int(total[v, u, j]) < best[x]:
+                    best[x] = int(total[v, u, j])
+                    out[v, x] = d
+    return out
+
+
+@njit(cache=True, nogil=True, parallel=True)
+def _right_winners(total, base, out):  # pragma: no cover - compiled
+    h, w, n = total.shape
+    for v in prange(h):
+        best = np.full(w, _BIG, np.int32)
+        for u in range(w):
+            out[v, u] = np.nan
+        for u in range(w):
+            for j in range(n):
+                d = np.float32(base[v, u]) + np.float32(j)
+                x = np.int64(np.rint(np.float32(u) - d))
+                if x >= 0 and x < w:
+                    c = np.int32(total[v, u, j])
+                    if c < best[x]:
+                        best[x] = c
+                        out[v, x] = d
+
+
+def right_winners_numba(total: NDArray[np.uint16], base: NDArray[np.float32]) -> NDArray[np.float32]:
+    """The compiled twin of :func:`right_winners_numpy`."""
+    out = np.empty(total.shape[:2], np.float32)
+    _right_winners(np.ascontiguousarray(total), np.ascontiguousarray(base, dtype=np.float32), out)
+    return out
+
+
+aggregate = aggregate_numba
+
+
+winners = winners_numba
+
+
+right_winners = right_winners_numba
+
+
+@dataclass(frozen=True)
+class SemiGlobal:
+    """The thresholds of the semi-global matcher (``match(..., method='semiglobal')``).
+
+    Attributes
+    ----------
+    sigma : float
+        σ of the ∇²G operator whose signs make the descriptors, pixels of each scale.
+    p1, p2 : int
+        Penalties of a 1 px disparity change and of a larger one along a path, in descriptor bits (of 63).
+    tau : float
+        The change of the left image between neighbours, in grey levels of 255 over the pair's range, that
+        halves ``p2`` (depth changes where intensity does).
+    coarse_range : int
+        The coarsest scale is the first, halving from full resolution, whose disparity range is at most
+        this many pixels (or a quarter of full resolution); it searches its whole range.
+    band : int
+        Each finer scale searches the coarser answer's range over a 3 × 3 neighbourhood, doubled, widened
+        by ``band`` pixels each way...
+    candidates : int
+        ...in a band of this many disparities (centred on the pixel's own guide where that range is wider).
+    warp_sigma : float
+        σ of the Gaussian that smooths the coarser answer into the field each finer scale's right image is
+        warped by, pixels of that scale.
+    uniqueness : float
+        A winner is kept where every candidate more than 1 px from it costs at least ``1 + uniqueness``
+        times as much.
+    refine_sigma : float
+        σ of the ∇²G images of the final gradient refinement, full-resolution pixels.
+    settle : bool
+        Given a ``background``, first settle the pixels it explains on it, as ``method='rounds'`` does.
+    """
+
+    sigma: float = 1.2
+    p1: int = 12
+    p2: int = 128
+    tau: float = 16.0
+    coarse_range: int = 40
+    band: int = 2
+    candidates: int = 8
+    warp_sigma: float = 2.0
+    uniqueness: float = 0.02
+    refine_sigma: float = 2.0
+    settle: bool = True
+    fall_back: bool = True
+
+
+def match_semiglobal(
+    left: NDArray[np.float32],
+    right: NDArray[np.float32],
+    dmin: int,
+    dmax: int,
+    *,
+    vertical_range: int,
+    refine: int,
+    lr_tolerance: float,
+    vguide: VerticalGuide | None,
+    backdrop: Backdrop | None,
+    settings: SemiGlobal,
+) -> Level | None:
+    """Coarse-guides-fine semi-global matching of ∇²G sign descriptors (see ``match``'s Notes).
+
+    The coarsest scale searches its whole range on the right image as it is. Each finer one warps the
+    right ∇²G image once by a smooth field through the coarser answer, ``right(u - g(u), v + e(u))``, and
+    searches a narrow band of whole residual disparities ``r`` in the warped image: a left pixel ``u``
+    matched to warped pixel ``u - r`` lies at disparity ``r + g(u - r)``, exactly, and a surface slanted
+    in depth is no longer sheared under the descriptor's window. The aggregation runs over the residuals,
+    which a smooth surface keeps nearly constant.
+    """
+
+    s = settings
+    h, w = left.shape
+    lo_i = min(float(left.min()), float(right.min()))
+    grey = 255.0 / max(max(float(left.max()), float(right.max())) - lo_i, 1e-12)
+    factor = 1
+    while factor < 4 and (dmax - dmin) / factor > s.coarse_range and min(h, w) // (2 * factor) >= 32:
+        factor *= 2
+    guide: NDArray[np.float32] | None = None
+    lev: Level | None = None
+    while factor >= 1:
+        lf, rf = reduce_image(left, factor), reduce_image(right, factor)
+        hl, wl = lf.shape
+        uu = np.arange(wl, dtype=np.float32)[None, :]
+        vv = np.arange(hl, dtype=np.float32)[:, None]
+        lo_all, hi_all = math.floor(dmin / factor), math.ceil(dmax / factor)
+        dl = sign_descriptors(laplacian_of_gaussian(lf, s.sigma) > 0)
+        rlog = laplacian_of_gaussian(rf, s.sigma)
+        if guide is None:  # the coarsest scale: the whole range, on the right image as it is
+            n = hi_all - lo_all + 1
+            field = np.zeros((hl, wl), np.float32)
+            lo = np.full((hl, wl), lo_all, np.int32)
+            center = np.full((hl, wl), 0.5 * (dmin + dmax), np.float32)
+            seen = np.ones((hl, wl), bool)
+        else:  # a finer one: the right image warped by the coarser answer, a band of residuals around it
+            g = resize_field(guide, (hl, wl)) * 2.0  # the coarser scale's disparities, in this scale's pixels
+            if backdrop is not None:  # nothing lies behind the backdrop: the guide raised to it
+                bd, known, _ = backdrop.at((hl, wl), factor)
+                g = np.where(known & (g < bd), bd, g).astype(np.float32)
+            n = min(s.candidates, hi_all - lo_all + 1)
+            field = cv2.GaussianBlur(g, (0, 0), s.warp_sigma) if s.warp_sigma > 0 else g
+            lo = _residual_band(g, field, s.band, n, lo_all, hi_all)
+            center = field * factor
+        if backdrop is not None:  # nothing lies behind the backdrop: no band starts more than 1 px behind it
+            bd, known, _ = backdrop.at((hl, wl), factor)
+            lo = np.where(known, np.maximum(lo, np.floor(bd - 1.0 - field)), lo)
+            lo = np.clip(lo, np.floor(lo_all - field), np.ceil(hi_all - field) - n + 1).astype(np.int32)
+        if vguide is not None:
+            vfield = (vguide.predict(center, factor) / factor).astype(np.float32)
+        else:
+            vfield = np.zeros((hl, wl), np.float32)
+        if guide is None:
+            dr = sign_descriptors(rlog > 0)
+            offsets = np.rint(vfield).astype(np.int32)
+        else:
+            mx, my = uu - field, vv + vfield
+            seen = (mx >= 0) & (mx <= wl - 1) & (my >= 0) & (my <= hl - 1)
+            dr = sign_descriptors(cv2.remap(rlog, mx, my, cv2.INTER_LINEAR, borderMode=cv2.BORDER_REPLICATE) > 0)
+            offsets = np.zeros((hl, wl), np.int32)
+        # with a vertical table its prediction is taken as it is past the coarsest scale: no search around it
+        vr = vertical_range if guide is None or vguide is None else 0
+        cost = band_costs(dl, dr, lo, n, offsets, vr, seen)
+        total = aggregate(cost, lo, (lf - lo_i) * grey, s.p1, s.p2, s.tau)
+        j, off, best, second = winners(total, lo)
+        back = right_winners(total, lo.astype(np.float32))
+        xr = uu.astype(np.int64) - j
+        inside = (xr >= 0) & (xr < wl)
+        dback = np.take_along_axis(back, np.clip(xr, 0, wl - 1), 1)
+        consistent = inside & (np.abs(dback - j) <= max(1.0, lr_tolerance))
+        valid = consistent & (second >= (1.0 + s.uniqueness) * best)
+        raw = np.take_along_axis(cost, (j - lo)[..., None], 2)[..., 0]
+        agreement = (1.0 - raw.astype(np.float32) / DESCRIPTOR_BITS).astype(np.float32)
+        distinct = ((second - best) / np.maximum(best, 1)).astype(np.float32)
+        r = (j + off).astype(np.float32)  # the residual; the disparity adds the field where it lands
+        at = uu - r
+        if guide is None:
+            d = r
+        else:
+            d = r + cv2.remap(field, at, np.broadcast_to(vv, at.shape).astype(np.float32), cv2.INTER_LINEAR,
+                              borderMode=cv2.BORDER_REPLICATE)
+        if factor > 1:
+            filled = fill_background(np.where(valid, d, np.nan).astype(np.float32), valid) if valid.any() else None
+            guide = filled if filled is not None else np.full((hl, wl), 0.5 * (lo_all + hi_all), np.float32)
+            factor //= 2
+            continue
+        lev = Level(
+            np.where(valid, d, np.nan).astype(np.float32), np.where(valid, vfield, np.nan).astype(np.float32),
+            agreement, distinct, valid, consistent=consistent,
+        )
+        break
+    if lev is None:
+        return None
+    if backdrop is not None and s.settle:
+        # the pixels the backdrop explains settled on it as the rounds settle them: a patch's sign
+        # correlation on the right image warped by the backdrop
+        sigma = sigma_of_width(8.0)
+        level_backdrop = backdrop.at((h, w), 1)
+        settled = settled_by_backdrop(
+            laplacian_of_gaussian(left, sigma) > 0, right, level_backdrop, vguide, sigma=sigma, patch=16,
+            kind=EQUIANGULAR, limits=(0.6, 0.02, math.floor(dmin), math.ceil(dmax), lr_tolerance),
+        )
+        lev = with_settled(lev, settled)
+        if s.fall_back:
+            lev = fallen_back(left, right, lev, settled, level_backdrop)
+    if not lev.valid.any():
+        return None
+    if refine > 0:  # polished where the refinement stays near the match; the match kept where it does not
+        polished = refine_level(left, right, lev, sigma=s.refine_sigma, window=s.refine_sigma * 1.5,
+                           iterations=refine, vertical=vertical_range > 0 or vguide is not None,
+                           left_gradients=backdrop is not None)
+        near = polished.valid & (np.abs(polished.disparity - lev.disparity) < 0.5)
+        lev = replace(
+            lev, disparity=np.where(near, polished.disparity, lev.disparity).astype(np.float32),
+            vertical=np.where(near, polished.vertical, lev.vertical).astype(np.float32),
+        )
+    return lev
+
+
+def _residual_band(
+    guide: NDArray[np.float32], field: NDArray[np.float32], band: int, n: int, lo_all: int, hi_all: int
+) -> NDArray[np.int32]:
+    """The first residual disparity of each pixel's ``n`` candidates in the right image warped by ``field``:
+    the guide's range over 3 × 3 pixels (both sides of an edge), widened by ``band`` and centred in the
+    ``n``, or ``n`` centred on the pixel's own guide where that range is wider; kept inside ``lo_all ..
+    hi_all``."""
+    kernel = np.ones((3, 3), np.uint8)
+    g = np.ascontiguousarray(guide, dtype=np.float32)
+    lo = np.floor(cv2.erode(g, kernel) - field) - band
+    span = np.ceil(cv2.dilate(g, kernel) - field) + band - lo + 1
+    first = np.where(span > n, np.rint(g - field) - n // 2, lo - (n - span) // 2)
+    first = np.clip(first, np.floor(lo_all - field), np.ceil(hi_all - field) - n + 1)
+    return first.astype(np.int32)
