@@ -19,20 +19,33 @@ from _synthetic_stereo import (
 )
 from binpick.bench.stereo import _speed_pair, bad2_pct
 from binpick.errors import InputError
-from binpick.prism._borders import reflected_numpy
-from binpick.prism._gauss import gaussian_kernel, pair_halves_numba, pair_halves_numpy, pair_log_numba, pair_log_numpy
-from binpick.prism._kernels import EQUIANGULAR, PARABOLA
-from binpick.prism._laplace import laplacian_numpy, laplacian_row, laplacian_signs_numpy
-from binpick.prism._lk import rounded_products_numpy, rounded_step_numpy, windowed_step_numba, windowed_step_numpy
-from binpick.prism._warped import (
-    _key_dtype,
+from binpick.prism.correlation import EQUIANGULAR, PARABOLA
+from binpick.prism.fast import (
     bordered,
+    key_dtype,
     rounded_warp_numba,
     rounded_warp_numpy,
     warped_peaks_numba,
     warped_peaks_numpy,
     warped_windows_numba,
     warped_windows_numpy,
+)
+from binpick.prism.filters import (
+    gaussian_kernel,
+    laplacian_numpy,
+    laplacian_row,
+    laplacian_signs_numpy,
+    pair_halves_numba,
+    pair_halves_numpy,
+    pair_log_numba,
+    pair_log_numpy,
+    reflected_numpy,
+)
+from binpick.prism.refinement import (
+    rounded_products_numpy,
+    rounded_step_numpy,
+    windowed_step_numba,
+    windowed_step_numpy,
 )
 
 
@@ -91,7 +104,7 @@ def test_warped_peaks_twins_agree(patch: int, radius: int, kind: int, shape: tup
 
 def test_the_sweeps_keys_are_16_bit_where_a_count_and_a_residual_fit() -> None:
     # patch 32 (counts to 1026) and more than 128 residuals take 32-bit keys: both cases are twin-tested above
-    assert [_key_dtype(p, r) for p, r in ((8, 63), (16, 63), (16, 64), (32, 1))] == [
+    assert [key_dtype(p, r) for p, r in ((8, 63), (16, 63), (16, 64), (32, 1))] == [
         np.uint16, np.uint16, np.uint32, np.uint32]
 
 
@@ -386,3 +399,13 @@ def test_an_integer_pair_read_as_it_is_gives_its_float_copys_map(dtype: type) ->
     assert got.valid.mean() > 0.5
     mixed = bp.prism.match_fast(left, right.astype(np.float32), min_disparity=0, max_disparity=32)  # two dtypes
     np.testing.assert_array_equal(mixed.disparity, ref.disparity)
+
+
+def test_match_fast_is_match_with_the_fast_method() -> None:
+    left, right, _, _ = random_dot_pair((60, 90), seed=3)
+    a = bp.prism.match_fast(left, right, min_disparity=0, max_disparity=16)
+    b = bp.prism.match(left, right, min_disparity=0, max_disparity=16, method="fast")
+    for name in ("disparity", "vertical", "quality", "valid", "distinctiveness"):
+        np.testing.assert_array_equal(getattr(a, name), getattr(b, name))
+    with pytest.raises(InputError, match="method must be"):
+        bp.prism.match(left, right, method="sgbm")

@@ -6,14 +6,15 @@ import numpy as np
 import pytest
 
 from binpick.errors import InputError
-from binpick.prism import _kernels as K
+from binpick.prism import correlation as K
+from binpick.prism import fields, filters, heights, maps, refinement
 from binpick.prism.filters import laplacian_of_gaussian, pack_signs, sigma_of_width
 
 
 @pytest.mark.parametrize("patch", [8, 16, 32])
 def test_pack_rows_numba_matches_numpy(patch: int) -> None:
     signs = np.random.default_rng(patch).random((37, 45)) > 0.5
-    np.testing.assert_array_equal(K.pack_rows_numba(signs, patch), K.pack_rows_numpy(signs, patch))
+    np.testing.assert_array_equal(filters.pack_rows_numba(signs, patch), filters.pack_rows_numpy(signs, patch))
 
 
 def test_pack_layout_holds_the_window_signs() -> None:
@@ -25,26 +26,14 @@ def test_pack_layout_holds_the_window_signs() -> None:
     np.testing.assert_array_equal(bits.astype(bool), window)
 
 
-def test_correlate_numba_matches_numpy() -> None:
-    rng = np.random.default_rng(0)
-    left = K.pack_rows_numpy(rng.random((30, 40)) > 0.5, 16)
-    right = K.pack_rows_numpy(rng.random((30, 40)) > 0.5, 16)
-    d_lo = rng.integers(-5, 10, (30, 40)).astype(np.int32)
-    e_lo = rng.integers(-2, 1, (30, 40)).astype(np.int32)
-    a = K.correlate_numba(left, right, d_lo, 7, e_lo, 3)
-    b = K.correlate_numpy(left, right, d_lo, 7, e_lo, 3)
-    np.testing.assert_array_equal(a, b)
-    assert (a == -1).any() and a.max() > 128
-
-
 @pytest.mark.parametrize(
     ("kind", "patch"), [(K.EQUIANGULAR, 16), (K.PARABOLA, 16), (K.EQUIANGULAR, 8), (K.PARABOLA, 32)]
 )
 def test_band_peaks_numba_matches_numpy(kind: int, patch: int) -> None:
     rng = np.random.default_rng(3 + kind)
     base = rng.random((30, 60)) > 0.5
-    left = K.pack_rows_numpy(base, patch)
-    right = K.pack_rows_numpy(np.roll(base, -4, axis=1) ^ (rng.random((30, 60)) > 0.9), patch)
+    left = filters.pack_rows_numpy(base, patch)
+    right = filters.pack_rows_numpy(np.roll(base, -4, axis=1) ^ (rng.random((30, 60)) > 0.9), patch)
     d_lo = rng.integers(-2, 6, (30, 60)).astype(np.int32)
     d_n = rng.integers(0, 9, (30, 60)).astype(np.int32)  # 0: a pixel not searched
     e_lo = rng.integers(-2, 1, (30, 60)).astype(np.int32)
@@ -83,7 +72,7 @@ def test_plane_points_numba_matches_numpy(distortion: tuple[float, ...]) -> None
     rng = np.random.default_rng(3)
     height = rng.uniform(0.0, 150.0, (36, 48)).astype(np.float32)
     height[rng.random((36, 48)) < 0.2] = np.nan
-    a, b = K.plane_points_numba(cam, height), K.plane_points_numpy(cam, height)
+    a, b = heights.plane_points_numba(cam, height), heights.plane_points_numpy(cam, height)
     np.testing.assert_array_equal(np.isnan(a), np.isnan(b))
     np.testing.assert_allclose(a, b, rtol=0, atol=1e-9)
     np.testing.assert_allclose(a[..., 2], np.where(np.isnan(height), np.nan, height), atol=1e-9)
@@ -97,8 +86,8 @@ def test_fill_rows_numba_matches_numpy(nearest: bool, shape: tuple[int, int]) ->
     valid = rng.random(shape) < 0.3
     valid[4] = False  # a row without any valid entry
     valid[7, :] = True
-    a, ok_a = K.fill_rows_numba(field, valid, nearest)
-    b, ok_b = K.fill_rows_numpy(field, valid, nearest)
+    a, ok_a = fields.fill_rows_numba(field, valid, nearest)
+    b, ok_b = fields.fill_rows_numpy(field, valid, nearest)
     np.testing.assert_array_equal(a, b)
     np.testing.assert_array_equal(ok_a, ok_b)
     assert not ok_a[4] and ok_a[7]
@@ -109,8 +98,8 @@ def test_relax_numba_matches_numpy() -> None:
     start = rng.normal(size=(19, 27)).astype(np.float32)
     known = rng.random((19, 27)) < 0.3
     before = start.copy()
-    a = K.relax_numba(start, known, 9)
-    b = K.relax_numpy(start, known, 9)
+    a = fields.relax_numba(start, known, 9)
+    b = fields.relax_numpy(start, known, 9)
     np.testing.assert_array_equal(start, before)  # the start is not written to
     np.testing.assert_array_equal(a, b)
     np.testing.assert_array_equal(a[known], start[known])
@@ -121,15 +110,13 @@ def test_relax_numba_matches_numpy() -> None:
     ("kind", "patch"), [(K.EQUIANGULAR, 16), (K.PARABOLA, 16), (K.EQUIANGULAR, 8), (K.PARABOLA, 32)]
 )
 def test_residual_peaks_numba_matches_numpy(kind: int, patch: int) -> None:
-    from binpick.prism import _rounds as R
-
     rng = np.random.default_rng(11 + patch + kind)
     base = rng.random((50, 70)) > 0.5
     right = np.roll(base, -3, axis=1) ^ (rng.random((50, 70)) > 0.85)
     lo = rng.integers(-8, 2, (50, 70)).astype(np.int32)
     n = rng.integers(0, 13, (50, 70)).astype(np.int32)  # 0: a pixel not searched
-    a = R.residual_peaks_numba(base, right, lo, n, -6, 6, kind, patch, 5)
-    b = R.residual_peaks_numpy(base, right, lo, n, -6, 6, kind, patch, 5)
+    a = K.residual_peaks_numba(base, right, lo, n, -6, 6, kind, patch, 5)
+    b = K.residual_peaks_numpy(base, right, lo, n, -6, 6, kind, patch, 5)
     for x, y in zip(a, b, strict=True):
         assert x.shape == y.shape and x.dtype == y.dtype
         np.testing.assert_array_equal(x, y)
@@ -141,8 +128,6 @@ def test_residual_peaks_numba_matches_numpy(kind: int, patch: int) -> None:
 
 
 def test_merge_round_numba_matches_numpy() -> None:
-    from binpick.prism import _rounds as R
-
     rng = np.random.default_rng(5)
     h, w = 40, 60
     f32 = lambda a: np.asarray(a, np.float32)  # noqa: E731
@@ -160,7 +145,7 @@ def test_merge_round_numba_matches_numpy() -> None:
         done, disparity, f32(rng.random((h, w))), f32(rng.random((h, w))), f32(rng.random((h, w))),
         (0.75, 0.02, 0, 40, 1.0, 0.5),
     )
-    a, b = R.merge_round_numba(*args), R.merge_round_numpy(*args)
+    a, b = K.merge_round_numba(*args), K.merge_round_numpy(*args)
     for x, y in zip(a[:7], b[:7], strict=True):
         assert x.dtype == y.dtype
         np.testing.assert_array_equal(x, y)
@@ -170,7 +155,7 @@ def test_merge_round_numba_matches_numpy() -> None:
 
 @pytest.mark.parametrize("radius", [3, 10])
 def test_plane_values_numba_matches_numpy(radius: int) -> None:
-    from binpick.prism import _planes
+
 
     rng = np.random.default_rng(radius)
     v, u = np.mgrid[0:45, 0:70]
@@ -178,7 +163,7 @@ def test_plane_values_numba_matches_numpy(radius: int) -> None:
     valid = rng.random(u.shape) < 0.3
     valid[:, 20] = True  # a window holding only this column is degenerate: it takes the mean
     valid[10:30, 40:60] = False  # a hole wider than the smaller window
-    a, b = (f(values, valid, radius, 4) for f in (_planes.plane_values_numba, _planes.plane_values_numpy))
+    a, b = (f(values, valid, radius, 4) for f in (fields.plane_values_numba, fields.plane_values_numpy))
     np.testing.assert_array_equal(a[1], b[1])
     np.testing.assert_allclose(a[0], b[0], rtol=1e-12, atol=1e-12)
     assert a[1].any() and not a[1][valid].any()
@@ -187,7 +172,7 @@ def test_plane_values_numba_matches_numpy(radius: int) -> None:
 
 
 def test_polyval_numba_matches_numpy() -> None:
-    from binpick.prism._kernels import polyval_numba, polyval_numpy
+    polyval_numba, polyval_numpy = heights.polyval_numba, heights.polyval_numpy
 
     rng = np.random.default_rng(9)
     coef = rng.normal(0, 2, (3, 30, 50))
@@ -203,11 +188,11 @@ def test_polyval_numba_matches_numpy() -> None:
 
 
 def test_lk_kernels_numba_match_numpy() -> None:
-    from binpick.prism import _lk
+
 
     rng = np.random.default_rng(8)
     a = [rng.normal(0, 1, (30, 50)).astype(np.float32) for _ in range(4)]
-    for x, y in zip(_lk.lk_products_numba(*a), _lk.lk_products_numpy(*a), strict=True):
+    for x, y in zip(refinement.lk_products_numba(*a), refinement.lk_products_numpy(*a), strict=True):
         np.testing.assert_array_equal(x, y)
     sums = [np.abs(rng.normal(0, 2, (30, 50))).astype(np.float32) for _ in range(2)]
     sxx, syy = sums
@@ -215,7 +200,7 @@ def test_lk_kernels_numba_match_numpy() -> None:
     sxy[:5] = np.sqrt(sxx * syy)[:5]  # singular systems: no step
     d, e, sxr, syr = (rng.normal(0, 1, (30, 50)).astype(np.float32) for _ in range(4))
     args = (d, e, sxx, sxr, syy, sxy, syr)
-    got, want = _lk.lk_step_numba(*args), _lk.lk_step_numpy(*args)
+    got, want = refinement.lk_step_numba(*args), refinement.lk_step_numpy(*args)
     for x, y in zip(got, want, strict=True):
         assert x.dtype == np.float32
         np.testing.assert_array_equal(x, y)
@@ -224,8 +209,6 @@ def test_lk_kernels_numba_match_numpy() -> None:
 
 
 def test_round_bands_numba_matches_numpy() -> None:
-    from binpick.prism import _rounds as R
-
     rng = np.random.default_rng(2)
     h, w = 40, 60
     field = rng.uniform(0, 30, (h, w)).astype(np.float32)
@@ -234,7 +217,7 @@ def test_round_bands_numba_matches_numpy() -> None:
     zero = np.zeros((h, w), np.float32)
     done = rng.random((h, w)) < 0.7
     args = (field, zero, previous, zero, done, 8, (0.01, 4.0), 4, 12)
-    got, want = R.round_bands_numba(*args), R.round_bands_numpy(*args)
+    got, want = K.round_bands_numba(*args), K.round_bands_numpy(*args)
     for x, y in zip(got, want, strict=True):
         assert x.dtype == y.dtype
         np.testing.assert_array_equal(x, y)
@@ -244,30 +227,28 @@ def test_round_bands_numba_matches_numpy() -> None:
 
 
 def test_output_kernels_numba_match_numpy() -> None:
-    from binpick.prism import _outputs as O
-
     rng = np.random.default_rng(7)
     h, w = 37, 53
     disparity = rng.uniform(-3000, 3000, (h, w)).astype(np.float32)
     disparity[:5] = (rng.integers(-64, 64, (5, w)) / 32).astype(np.float32)  # ties at half a code
     disparity[rng.random((h, w)) < 0.1] = np.nan
     valid = rng.random((h, w)) < 0.7
-    codes = O.speckle_codes_numba(disparity, valid)
-    np.testing.assert_array_equal(codes, O.speckle_codes_numpy(disparity, valid))
-    assert codes.dtype == np.int16 and (codes[~valid] == O.NO_CODE).all() and codes.max() == 32000
+    codes = maps.speckle_codes_numba(disparity, valid)
+    np.testing.assert_array_equal(codes, maps.speckle_codes_numpy(disparity, valid))
+    assert codes.dtype == np.int16 and (codes[~valid] == maps.NO_CODE).all() and codes.max() == 32000
     vertical, agreement, distinct = (rng.random((h, w)).astype(np.float32) for _ in range(3))
     for a, b in zip(
-        O.masked_maps_numba(disparity, vertical, agreement, distinct, valid),
-        O.masked_maps_numpy(disparity, vertical, agreement, distinct, valid), strict=True,
+        maps.masked_maps_numba(disparity, vertical, agreement, distinct, valid),
+        maps.masked_maps_numpy(disparity, vertical, agreement, distinct, valid), strict=True,
     ):
         assert a.dtype == b.dtype == np.float32
         np.testing.assert_array_equal(a, b)
     finite = valid & np.isfinite(disparity)
     for nx, ny in ((36, 26), (1, 1), (w, h), (5, 3)):
         for a, b in zip(
-            O.cell_sums_numba(disparity, agreement, finite, nx, ny),
-            O.cell_sums_numpy(disparity, agreement, finite, nx, ny), strict=True,
+            maps.cell_sums_numba(disparity, agreement, finite, nx, ny),
+            maps.cell_sums_numpy(disparity, agreement, finite, nx, ny), strict=True,
         ):
             assert a.shape == (ny, nx)
             np.testing.assert_allclose(a, b, rtol=1e-12, atol=1e-9)
-        assert O.cell_sums_numba(disparity, agreement, finite, nx, ny)[0].sum() == finite.sum()
+        assert maps.cell_sums_numba(disparity, agreement, finite, nx, ny)[0].sum() == finite.sum()

@@ -287,7 +287,7 @@ def test_the_floor_spread_beside_a_bright_part_falls_back_to_the_backdrop() -> N
     # matched within 0.5 px, 0-0.6 %); with windows shifted up to 2 px, 87-97 % (the box's 0.3-2.1 %). The
     # map is made without the bring-forward, which changes the spread it is given (fewer pixels, 211-242
     # against 228-269, and harder ones: 50-63 and 83-97 % fall back).
-    from binpick.prism._settle import fall_back_to_backdrop
+    from binpick.prism.backdrop import fall_back_to_backdrop
     from binpick.prism.fields import warp_right
 
     rows = np.zeros((120, 160), bool)
@@ -397,8 +397,8 @@ def test_bring_forward_moves_the_edges_matched_behind_and_leaves_the_floor() -> 
     # patches straddling its edges match them. Measured before writing the test, seeds 0-3: 67-74 % of
     # those rows brought to within 1 px of the truth; of the floor 0-0.13 % moved, of the strip's other
     # rows none.
-    from binpick.prism import matching
-    from binpick.prism._settle import bring_forward
+    from binpick.prism import backdrop
+    from binpick.prism.backdrop import bring_forward
 
     for seed in (0, 1, 2, 3):
         left, right, d = bright_box_pair(seed, gain=1.0, top=24, box=(50, 70, 30, 140))
@@ -407,10 +407,10 @@ def test_bring_forward_moves_the_edges_matched_behind_and_leaves_the_floor() -> 
         disparity = np.where(edges, 6.0, d).astype(np.float32)
         moved, new_d, new_e = bring_forward(
             left, right, disparity, np.zeros_like(disparity), np.ones(d.shape, bool), None,
-            reach=matching._FORWARD_REACH, jump=matching._FORWARD_JUMP, step=matching._FORWARD_STEP,
-            offsets=matching._FORWARD_OFFSETS,
-            window=matching._ZNCC_WINDOW, shift=matching._ZNCC_SHIFT, least=matching._ZNCC_LEAST,
-            margin=matching._FORWARD_MARGIN,
+            reach=backdrop._FORWARD_REACH, jump=backdrop._FORWARD_JUMP, step=backdrop._FORWARD_STEP,
+            offsets=backdrop._FORWARD_OFFSETS,
+            window=backdrop._ZNCC_WINDOW, shift=backdrop._ZNCC_SHIFT, least=backdrop._ZNCC_LEAST,
+            margin=backdrop._FORWARD_MARGIN,
         )
         assert (np.abs(new_d - d)[edges] <= 1).mean() > 0.6, seed
         assert moved[d < 10].mean() < 0.01 and not moved[(d > 10) & ~edges].any(), seed

@@ -9,8 +9,8 @@ from scipy import ndimage
 
 import binpick as bp
 from binpick.errors import InputError
-from binpick.prism import aggregation, cost
-from binpick.prism.matching import SemiGlobal
+from binpick.prism import SemiGlobal
+from binpick.prism import semiglobal as sg
 from binpick.sim.projector import dots_pattern
 
 SHAPE = (120, 160)
@@ -50,8 +50,8 @@ def _sgm(left, right, lo=0, hi=16, **kw):
 def volume():
     rng = np.random.default_rng(5)
     h, w, n = 17, 29, 6
-    dl = cost.sign_descriptors_numpy(rng.random((h, w)) > 0.5)
-    dr = cost.sign_descriptors_numpy(rng.random((h, w)) > 0.5)
+    dl = sg.sign_descriptors_numpy(rng.random((h, w)) > 0.5)
+    dr = sg.sign_descriptors_numpy(rng.random((h, w)) > 0.5)
     lo = rng.integers(-3, 5, (h, w)).astype(np.int32)
     return rng, dl, dr, lo, n
 
@@ -59,8 +59,8 @@ def volume():
 def test_descriptors_agree_and_hold_each_window():
     rng = np.random.default_rng(0)
     s = rng.random((13, 21)) > 0.5
-    got = cost.sign_descriptors_numba(s)
-    assert np.array_equal(got, cost.sign_descriptors_numpy(s))
+    got = sg.sign_descriptors_numba(s)
+    assert np.array_equal(got, sg.sign_descriptors_numpy(s))
     # each window's centre, row 3 and column 4 from its corner, is bit 3 * 9 + 4
     assert np.array_equal((got >> np.uint64(3 * 9 + 4)) & np.uint64(1), s.astype(np.uint64))
 
@@ -69,24 +69,24 @@ def test_band_costs_agree(volume):
     rng, dl, dr, lo, n = volume
     off = rng.integers(-1, 2, lo.shape).astype(np.int32)
     seen = rng.random(lo.shape) > 0.2
-    c = cost.band_costs_numba(dl, dr, lo, n, off, 1, seen)
-    assert np.array_equal(c, cost.band_costs_numpy(dl, dr, lo, n, off, 1, seen))
-    assert c.max() <= cost.FAR and (c < cost.FAR).any()
+    c = sg.band_costs_numba(dl, dr, lo, n, off, 1, seen)
+    assert np.array_equal(c, sg.band_costs_numpy(dl, dr, lo, n, off, 1, seen))
+    assert c.max() <= sg.FAR and (c < sg.FAR).any()
     # a right image seen nowhere costs FAR everywhere
-    assert (cost.band_costs_numba(dl, dr, lo, n, off, 1, np.zeros_like(seen)) == cost.FAR).all()
+    assert (sg.band_costs_numba(dl, dr, lo, n, off, 1, np.zeros_like(seen)) == sg.FAR).all()
 
 
 def test_aggregation_and_winners_agree(volume):
     rng, dl, dr, lo, n = volume
-    c = cost.band_costs_numpy(dl, dr, lo, n, np.zeros_like(lo), 0, np.ones(lo.shape, bool))
+    c = sg.band_costs_numpy(dl, dr, lo, n, np.zeros_like(lo), 0, np.ones(lo.shape, bool))
     image = (255 * rng.random(lo.shape)).astype(np.float32)
-    total = aggregation.aggregate_numba(c, lo, image, 7, 60, 8.0)
-    assert np.array_equal(total, aggregation.aggregate_numpy(c, lo, image, 7, 60, 8.0))
-    for a, b in zip(aggregation.winners_numba(total, lo), aggregation.winners_numpy(total, lo), strict=True):
+    total = sg.aggregate_numba(c, lo, image, 7, 60, 8.0)
+    assert np.array_equal(total, sg.aggregate_numpy(c, lo, image, 7, 60, 8.0))
+    for a, b in zip(sg.winners_numba(total, lo), sg.winners_numpy(total, lo), strict=True):
         np.testing.assert_array_equal(a, b)
     base = (lo + rng.random(lo.shape)).astype(np.float32)
-    np.testing.assert_array_equal(aggregation.right_winners_numba(total, base),
-                                  aggregation.right_winners_numpy(total, base))
+    np.testing.assert_array_equal(sg.right_winners_numba(total, base),
+                                  sg.right_winners_numpy(total, base))
 
 
 def test_aggregation_of_one_line_is_the_recurrence():
@@ -94,7 +94,7 @@ def test_aggregation_of_one_line_is_the_recurrence():
     c = np.array([[[0, 9], [9, 0], [9, 0]]], np.uint8)
     lo = np.zeros((1, 3), np.int32)
     flat = np.zeros((1, 3), np.float32)
-    got = aggregation.aggregate_numpy(c, lo, flat, 2, 5, 8.0)
+    got = sg.aggregate_numpy(c, lo, flat, 2, 5, 8.0)
     # L→: [0, 9], then [9 + min(0, 9 + 2, 0 + 5) - 0, 0 + min(9, 0 + 2, 5) - 0] = [9, 2],
     #     then [9 + min(9, 2 + 2, 2 + 5) - 2, 0 + min(2, 9 + 2, 7) - 2] = [11, 0]
     # L←: [9, 0], then [9 + min(9, 0 + 2, 5) - 0, 0 + 0 - 0] = [11, 0], then [0 + min(11, 2, 5), 9 + 0] = [2, 9]

@@ -9,7 +9,7 @@ disparities).
 as the kernels allow: the coarsest scale searches the whole range; each finer scale gathers its right
 ∇²G signs through the coarser answer rounded to whole pixels (no resampling, no filtering again) and
 searches ±4 px of residual disparity for every pixel at once with the rounds' running-sum kernel
-(:func:`binpick.prism._rounds.residual_peaks`), left-right checked in the warped frame. The ∇²G is the
+(:func:`binpick.prism.correlation.residual_peaks`), left-right checked in the warped frame. The ∇²G is the
 5-point Laplacian of a Gaussian blur cut at 3 σ (a third of the exact operator's time).
 
 It prints the one pass's time beside StereoBM's in the same process (best of seven, interleaved); on the
@@ -37,11 +37,13 @@ from binpick.bench.stereo import Rectification, _rectified, _speed_pair, bad2_pc
 from binpick.io.scene import Scene
 from binpick.pipeline import calibrate_stereo
 from binpick.prism import HeightTable, bin_disparity, search_range
-from binpick.prism._kernels import EQUIANGULAR
-from binpick.prism._rounds import merge_round, residual_peaks
+from binpick.prism.correlation import EQUIANGULAR
+from binpick.prism.correlation import merge_round, residual_peaks
 from binpick.prism.fields import fill_nearest
 from binpick.prism.filters import sigma_of_width
-from binpick.prism.matching import _reduce, _speckles, _vertical_guide
+from binpick.prism.filters import reduce_image
+from binpick.prism.heights import checked_vertical_guide
+from binpick.prism.maps import speckle_mask
 
 BAND = 4  # px of each finer scale: the residual band around the coarser answer
 Guide = Callable[[np.ndarray, np.ndarray, int], np.ndarray]
@@ -59,7 +61,7 @@ def _gather(signs, du, dv, out):  # pragma: no cover - compiled
 def _signs(image: np.ndarray, width: float, factor: int) -> np.ndarray:
     sigma = math.sqrt(max(sigma_of_width(width) ** 2 - (factor**2 - 1) / 12.0, 0.25)) / factor
     k = 2 * math.ceil(3.0 * sigma) + 1
-    return cv2.Laplacian(cv2.GaussianBlur(_reduce(image, factor), (k, k), sigma), cv2.CV_32F) > 0
+    return cv2.Laplacian(cv2.GaussianBlur(reduce_image(image, factor), (k, k), sigma), cv2.CV_32F) > 0
 
 
 def _own_guide(disparity: np.ndarray, ok: np.ndarray, factor: int) -> np.ndarray:
@@ -73,7 +75,7 @@ def one_pass(
 ) -> np.ndarray:
     """Disparity of the left image (NaN where none); ``table`` gives the vertical offsets of a raw pair."""
     lf, rf = (np.asarray(a, dtype=np.float32) for a in (left, right))
-    vguide = _vertical_guide(table, lf.shape) if table is not None else None
+    vguide = checked_vertical_guide(table, lf.shape) if table is not None else None
     g = None
     for width, factor in zip((32.0, 16.0, 8.0), (4, 2, 1), strict=True):
         sl, sr = _signs(lf, width, factor), _signs(rf, width, factor)
@@ -105,7 +107,7 @@ def one_pass(
         ok = valid & consistent if g is not None else valid
         if factor > 1:
             g = guide(d, ok, factor)
-    ok &= ~_speckles(d, ok, 100)
+    ok &= ~speckle_mask(d, ok, 100)
     return np.where(ok, d, np.nan)
 
 

@@ -7,7 +7,7 @@ With a ``background`` (the pile's bin seen through the two cameras, :func:`binpi
 ``binpick.prism.match`` first matches every pixel of the finest scale on the right image warped by it and
 settles those whose match lies on it; the rounds are left the parts; last, a match in front of the bin
 falls back to it where a small window of the intensities says it lies on it (the floor beside a part;
-switched off here for one row by making ``binpick.prism.matching._FRONT`` infinite). For each setting it
+switched off here for one row by making ``binpick.prism.backdrop._FRONT`` infinite). For each setting it
 prints bad-2 (no estimate counts as bad) over the five piles and on the floor, the bin's walls and the
 parts, the share of the matched pixels more than 1 px off, and the mean time per pile beside StereoBM's
 on the same piles (rectified from the true cameras, rectification included) in the same run, interleaved, best of three.
@@ -19,7 +19,7 @@ import time
 
 import numpy as np
 
-import binpick.prism.matching as matching
+import binpick.prism.backdrop as backdrop
 from binpick.bench.scenes import bench_specs, load
 from binpick.bench.stereo import Rectification, _rectified, bad2_pct, opencv_bm, true_disparity
 from binpick.pipeline import calibrate_stereo
@@ -35,7 +35,7 @@ SETTINGS = {
     "bin, 5 rounds, 8 on the middle scale": {"bin": True, "rounds": 5, "guide_rounds": 8},
 }
 REPEATS = 3
-FRONT = matching._FRONT
+FRONT = backdrop._FRONT
 
 
 def main() -> None:
@@ -59,7 +59,7 @@ def main() -> None:
         for rep in range(REPEATS + 1):  # the first call compiles and fills caches
             for name, opts in SETTINGS.items():
                 kwargs = {k: v for k, v in opts.items() if k not in ("bin", "no_fall_back")}
-                matching._FRONT = np.inf if opts.get("no_fall_back") else FRONT
+                backdrop._FRONT = np.inf if opts.get("no_fall_back") else FRONT
                 t0 = time.perf_counter()
                 dm = match(left, right, min_disparity=lo, max_disparity=hi, heights=table,
                            background=bin_d if opts.get("bin") else None, **kwargs)
@@ -67,7 +67,7 @@ def main() -> None:
                     best[name] = min(best[name], time.perf_counter() - t0)
                 if rep == REPEATS:
                     maps[name].append(np.where(dm.valid, dm.disparity, np.nan))
-            matching._FRONT = FRONT
+            backdrop._FRONT = FRONT
             t0 = time.perf_counter()
             _rectified(opencv_bm, rect)(left, right, min_disparity=rlo, max_disparity=rhi)
             if rep:

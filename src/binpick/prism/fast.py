@@ -615,7 +615,7 @@ def _key_shift_typed(keys):  # pragma: no cover - compiled
     return lambda keys: np.uint32(_SHIFT32)
 
 
-def _key_dtype(patch: int, radius: int) -> type:
+def key_dtype(patch: int, radius: int) -> type:
     """The narrowest key that holds a patch's counts (up to ``patch² + 2``) and the residuals' indices."""
     if patch * patch + 2 < 1 << (16 - _SHIFT16) and 2 * radius + 1 <= 1 << _SHIFT16:
         return np.uint16
@@ -725,7 +725,7 @@ def _peaks_rows(left, right, base, radius, kind, limits, keys, v0, v1, o_d, o_q,
     """Rows ``v0 .. v1 - 1`` of :func:`warped_peaks_numpy`, the patch sums kept running down the columns.
 
     ``right`` has ``radius`` columns of empty windows on either side; ``keys`` is an empty array of the
-    sums' dtype (:func:`_key_dtype`). Every inner loop over the residuals runs over a row with selects only
+    sums' dtype (:func:`key_dtype`). Every inner loop over the residuals runs over a row with selects only
     and writes one array, and every select chooses between values computed before it: numba lowers
     ``x if c else y`` to branches, and a load or a ``min`` inside one, or a select that stores back the value
     it loaded, leaves the loop scalar where the CPU has no masked loads and stores of the width (AVX2 for 16
@@ -892,7 +892,7 @@ def warped_peaks_numba(
     lim = (np.float32(limits[0]), np.float32(limits[1]), np.float32(limits[2]), np.float32(limits[3]),
            min(int(limits[4]), 2 * int(radius) + 1))  # wider accepts no more: 16 bits hold it
     args = (np.ascontiguousarray(left), np.ascontiguousarray(right), np.ascontiguousarray(base, dtype=np.float32),
-            int(radius), int(kind), lim, np.empty(0, _key_dtype(8 * left.dtype.itemsize, int(radius))))
+            int(radius), int(kind), lim, np.empty(0, key_dtype(8 * left.dtype.itemsize, int(radius))))
     if h * w < _SWEEP_PARALLEL_PIXELS or h < 2 * _CHUNKS:
         _peaks_rows(*args, 0, h, *outs)
     else:

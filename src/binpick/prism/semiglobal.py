@@ -135,7 +135,7 @@ def band_costs_numpy(
             inside = (ur >= 0) & (ur < w) & (vr >= 0) & (vr < h)
             inside[inside] = seen[vr[inside], ur[inside]]
             c = np.full((h, w), FAR, np.int64)
-            c[inside] = popcount_numpy(left[inside] ^ right[vr[inside], ur[inside]])
+            c[inside] = popcount_numpy((left[inside] ^ right[vr[inside], ur[inside]])[..., None])  # one word each
             out[..., j] = np.minimum(out[..., j], c)
     return out
 
