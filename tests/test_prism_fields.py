@@ -90,3 +90,20 @@ def test_planes_fill_the_unsupported_holes_by_the_chosen_rule() -> None:
     assert np.array_equal(nearest[valid], f[valid]) and np.array_equal(membrane[valid], f[valid])
     with pytest.raises(InputError):
         fill_planes(f, valid, others="linear")
+
+
+def test_fill_narrow_holes_fills_only_bounded_narrow_holes_from_the_farther_side():
+    from binpick.prism.fields import fill_narrow_holes
+
+    d = np.array([[5, np.nan, np.nan, 9, np.nan, np.nan, np.nan, np.nan, 2, np.nan]], np.float32)
+    e = np.array([[0.1, 0, 0, 0.9, 0, 0, 0, 0, 0.2, 0]], np.float32)
+    valid = np.isfinite(d)
+    got, ge, filled = fill_narrow_holes(d, e, valid, 3)
+    # the 2-wide hole takes 5 (farther than 9), the 4-wide one stays, the open end stays
+    np.testing.assert_array_equal(filled[0], [0, 1, 1, 0, 0, 0, 0, 0, 0, 0])
+    np.testing.assert_array_equal(got[0, 1:3], [5, 5])
+    np.testing.assert_array_equal(ge[0, 1:3], [np.float32(0.1)] * 2)
+    assert np.isnan(got[0, 4:8]).all() and np.isnan(got[0, 9])
+    assert np.array_equal(got[valid], d[valid])
+    wider, _, more = fill_narrow_holes(d, e, valid, 4)
+    assert more[0, 4:8].all() and (wider[0, 4:8] == 2).all()

@@ -54,6 +54,32 @@ def fill_background(field: _F32, valid: NDArray[np.bool_]) -> _F32:
     return np.ascontiguousarray(out, dtype=np.float32)
 
 
+def fill_narrow_holes(
+    field: _F32, other: _F32, valid: NDArray[np.bool_], widest: int
+) -> tuple[_F32, _F32, NDArray[np.bool_]]:
+    """Holes at most ``widest`` pixels wide along their row, between two valid entries, from the smaller.
+
+    As :func:`fill_background` (a narrow hole beside a foreground surface is mostly background the other
+    camera cannot see, or a mismatch the left-right check dropped), but only where a valid entry bounds the
+    hole on both sides within ``widest + 1`` pixels. ``other`` (a second field, e.g. the vertical offsets)
+    is taken from the same side. Returns both fields filled and the mask of the entries filled.
+    """
+    h, w = field.shape
+    idx = np.broadcast_to(np.arange(w), (h, w))
+    left = np.maximum.accumulate(np.where(valid, idx, -1), axis=1)
+    right = np.minimum.accumulate(np.where(valid, idx, w)[:, ::-1], axis=1)[:, ::-1]
+    hole = ~valid & (left >= 0) & (right < w) & (right - left - 1 <= widest)
+    if not hole.any():
+        return field, other, hole
+    rows = np.broadcast_to(np.arange(h)[:, None], (h, w))
+    li, ri = np.clip(left, 0, w - 1), np.clip(right, 0, w - 1)
+    dl, dr = field[rows, li], field[rows, ri]
+    take_left = dl <= dr
+    filled = np.where(hole, np.where(take_left, dl, dr), field).astype(np.float32)
+    taken = np.where(take_left, other[rows, li], other[rows, ri])
+    return filled, np.where(hole, taken, other).astype(np.float32), hole
+
+
 def fill_membrane(field: _F32, valid: NDArray[np.bool_], *, iterations: int = 16) -> _F32:
     """Invalid entries by the membrane (Laplace) interpolation of the valid ones.
 

@@ -19,7 +19,7 @@ from binpick.errors import InputError
 from binpick.prism.backdrop import checked_backdrop
 from binpick.prism.correlation import Subpixel
 from binpick.prism.fast import as_read_pair, checked_fast_options, match_warped
-from binpick.prism.fields import fill_background, fill_nearest
+from binpick.prism.fields import fill_background, fill_narrow_holes, fill_nearest
 from binpick.prism.heights import HeightTable, checked_vertical_guide
 from binpick.prism.maps import DisparityMap, Level, coarse_grid, masked_maps, speckle_mask
 from binpick.prism.rounds import ROUND_DEFAULTS, match_rounds
@@ -249,7 +249,8 @@ def match(
             bring_forward=bool(bring_forward),
         )
     return _finish(
-        lv, (h, w), left_right_check=left_right_check, speckle_size=int(speckle_size), fill=fill, grid_shape=grid_shape
+        lv, (h, w), left_right_check=left_right_check, speckle_size=int(speckle_size), fill=fill, grid_shape=grid_shape,
+        narrow_holes=(semiglobal or SemiGlobal()).narrow_holes if method == "semiglobal" else 0,
     )
 
 
@@ -308,8 +309,11 @@ def _finish(
     speckle_size: int,
     fill: bool,
     grid_shape: tuple[int, int],
+    narrow_holes: int = 0,
 ) -> DisparityMap:
-    """The finest level's matches, checked, cleaned of speckles and filled as asked, as a DisparityMap."""
+    """The finest level's matches, checked, cleaned of speckles and filled as asked (``narrow_holes``: holes
+    up to that many pixels wide along a row, :func:`binpick.prism.fields.fill_narrow_holes`), as a
+    DisparityMap."""
     if lv is None:
         reason = "no scale found a distinct correlation peak (no usable texture?)"
         return _all_invalid(shape, reason, grid_shape)
@@ -321,6 +325,9 @@ def _finish(
     disparity, vertical, quality, distinct = masked_maps(
         lv.disparity, lv.vertical, lv.agreement, lv.distinctiveness, valid
     )
+    if narrow_holes > 0 and not fill and valid.any():
+        disparity, vertical, filled = fill_narrow_holes(disparity, vertical, valid, narrow_holes)
+        valid = valid | filled
     if fill and valid.any():
         disparity = fill_background(disparity, valid)
         vertical = fill_nearest(np.nan_to_num(vertical), valid)

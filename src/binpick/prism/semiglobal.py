@@ -547,6 +547,13 @@ class SemiGlobal:
         σ of the ∇²G images of the final gradient refinement, full-resolution pixels.
     settle : bool
         Given a ``background``, first settle the pixels it explains on it, as ``method='rounds'`` does.
+    fall_back : bool
+        Given a ``background``, a match in front of it falls back to it where the intensities say so.
+    narrow_holes : int
+        Fill the holes left by the tests up to this many pixels wide along a row, between two matches, from
+        the farther of the two (:func:`binpick.prism.fields.fill_narrow_holes`); 0 fills none. 8 was chosen
+        on Middlebury's tsukuba (bad-2 5.20, 4.23, 3.77, 3.66 % with 0, 4, 8, 16) and checked on venus (3.59
+        -> 2.39 %) and the bench piles, whose median height error without the bin 16 lifts past 0.4 mm.
     """
 
     sigma: float = 1.2
@@ -561,6 +568,7 @@ class SemiGlobal:
     refine_sigma: float = 2.0
     settle: bool = True
     fall_back: bool = True
+    narrow_holes: int = 8
 
 
 def match_semiglobal(
