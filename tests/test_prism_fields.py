@@ -93,7 +93,7 @@ def test_planes_fill_the_unsupported_holes_by_the_chosen_rule() -> None:
 
 
 def test_fill_narrow_holes_fills_only_bounded_narrow_holes_from_the_farther_side():
-    from binpick.prism.fields import fill_narrow_holes
+    from binpick.prism.fields import fill_narrow_holes_numpy as fill_narrow_holes
 
     d = np.array([[5, np.nan, np.nan, 9, np.nan, np.nan, np.nan, np.nan, 2, np.nan]], np.float32)
     e = np.array([[0.1, 0, 0, 0.9, 0, 0, 0, 0, 0.2, 0]], np.float32)
@@ -107,3 +107,16 @@ def test_fill_narrow_holes_fills_only_bounded_narrow_holes_from_the_farther_side
     assert np.array_equal(got[valid], d[valid])
     wider, _, more = fill_narrow_holes(d, e, valid, 4)
     assert more[0, 4:8].all() and (wider[0, 4:8] == 2).all()
+
+
+def test_fill_narrow_holes_numba_matches_numpy():
+    from binpick.prism.fields import fill_narrow_holes_numba, fill_narrow_holes_numpy
+
+    rng = np.random.default_rng(4)
+    valid = rng.random((40, 70)) > 0.4
+    d = np.where(valid, rng.uniform(0, 30, valid.shape), np.nan).astype(np.float32)
+    e = rng.uniform(-1, 1, valid.shape).astype(np.float32)
+    for widest in (1, 3, 8):
+        for a, b in zip(fill_narrow_holes_numba(d, e, valid, widest), fill_narrow_holes_numpy(d, e, valid, widest),
+                        strict=True):
+            np.testing.assert_array_equal(a, b)

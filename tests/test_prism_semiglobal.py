@@ -216,3 +216,13 @@ def test_real_pairs_bad2(name, dmax, most):
     dm = _sgm(left, right, 0, dmax)
     bad = ~(np.abs(np.where(dm.valid, dm.disparity, np.nan) - gt) <= 2.0)
     assert 100 * bad[mask].mean() < most
+
+
+def test_residual_band_numba_matches_numpy():
+    rng = np.random.default_rng(8)
+    guide = (rng.uniform(0, 40, (30, 50)) + np.linspace(0, 9, 50)).astype(np.float32)
+    field = (guide + rng.normal(0, 1.3, guide.shape)).astype(np.float32)
+    for band, n in ((2, 8), (1, 4), (3, 12)):
+        got = sg.residual_band_numba(guide, field, band, n, -3, 45)
+        np.testing.assert_array_equal(got, sg.residual_band_numpy(guide, field, band, n, -3, 45))
+        assert got.dtype == np.int32

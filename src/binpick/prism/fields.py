@@ -54,7 +54,7 @@ def fill_background(field: _F32, valid: NDArray[np.bool_]) -> _F32:
     return np.ascontiguousarray(out, dtype=np.float32)
 
 
-def fill_narrow_holes(
+def fill_narrow_holes_numpy(
     field: _F32, other: _F32, valid: NDArray[np.bool_], widest: int
 ) -> tuple[_F32, _F32, NDArray[np.bool_]]:
     """Holes at most ``widest`` pixels wide along their row, between two valid entries, from the smaller.
@@ -78,6 +78,41 @@ def fill_narrow_holes(
     filled = np.where(hole, np.where(take_left, dl, dr), field).astype(np.float32)
     taken = np.where(take_left, other[rows, li], other[rows, ri])
     return filled, np.where(hole, taken, other).astype(np.float32), hole
+
+
+@njit(cache=True, nogil=True)
+def _narrow_holes(field, other, valid, widest, out, out_other, hole):  # pragma: no cover - compiled
+    h, w = field.shape
+    for v in range(h):
+        last = -1  # the last valid column
+        for u in range(w):
+            out[v, u] = field[v, u]
+            out_other[v, u] = other[v, u]
+            hole[v, u] = False
+            if not valid[v, u]:
+                continue
+            if last >= 0 and 0 < u - last - 1 <= widest:
+                left = field[v, last] <= field[v, u]
+                src = last if left else u
+                for x in range(last + 1, u):
+                    out[v, x] = field[v, src]
+                    out_other[v, x] = other[v, src]
+                    hole[v, x] = True
+            last = u
+
+
+def fill_narrow_holes_numba(
+    field: _F32, other: _F32, valid: NDArray[np.bool_], widest: int
+) -> tuple[_F32, _F32, NDArray[np.bool_]]:
+    """The compiled twin of :func:`fill_narrow_holes_numpy`."""
+    out, out_other = np.empty(field.shape, np.float32), np.empty(field.shape, np.float32)
+    hole = np.empty(field.shape, np.bool_)
+    _narrow_holes(np.ascontiguousarray(field, dtype=np.float32), np.ascontiguousarray(other, dtype=np.float32),
+                  np.ascontiguousarray(valid, dtype=np.bool_), int(widest), out, out_other, hole)
+    return out, out_other, hole
+
+
+fill_narrow_holes = fill_narrow_holes_numba
 
 
 def fill_membrane(field: _F32, valid: NDArray[np.bool_], *, iterations: int = 16) -> _F32:
@@ -396,10 +431,10 @@ def fill_rows_numpy(
     return out, valid.any(axis=1)
 
 
-@njit(cache=True, nogil=True, parallel=True)
+@njit(cache=True, nogil=True, parallel=False)
 def _fill_rows_numba(field, valid, nearest, out, row_ok):  # pragma: no cover - compiled
     h, w = field.shape
-    for y in prange(h):  # rows are independent
+    for y in range(h):  # rows are independent
         right = np.empty(w, dtype=np.int64)
         nxt = w
         for x in range(w - 1, -1, -1):

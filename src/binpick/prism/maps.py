@@ -14,7 +14,7 @@ from dataclasses import dataclass, field, replace
 
 import cv2
 import numpy as np
-from numba import njit, prange
+from numba import njit
 from numpy.typing import ArrayLike, NDArray
 
 from binpick._validate import check_shape
@@ -196,10 +196,10 @@ def speckle_codes_numpy(disparity: _F32, valid: NDArray[np.bool_]) -> NDArray[np
     return np.where(valid, np.rint(scaled), NO_CODE).astype(np.int16)
 
 
-@njit(cache=True, nogil=True, parallel=True)
+@njit(cache=True, nogil=True, parallel=False)
 def _speckle_codes(disparity, valid, out):  # pragma: no cover - compiled
     h, w = disparity.shape
-    for v in prange(h):
+    for v in range(h):
         for u in range(w):
             x = disparity[v, u]
             x = np.float32(0.0) if np.isnan(x) else x * np.float32(16)
@@ -244,11 +244,11 @@ def masked_maps_numpy(
     )
 
 
-@njit(cache=True, nogil=True, parallel=True)
+@njit(cache=True, nogil=True, parallel=False)
 def _masked_maps(disparity, vertical, agreement, distinct, valid, o_d, o_e, o_q, o_s):  # pragma: no cover
     h, w = disparity.shape
     nan = np.float32(np.nan)
-    for v in prange(h):
+    for v in range(h):
         for u in range(w):  # every select of values loaded before it: a load in a branch stays scalar on AVX2
             ok, d, e, s = valid[v, u], disparity[v, u], vertical[v, u], distinct[v, u]
             q = min(max(np.float32(2) * agreement[v, u] - np.float32(1), np.float32(0)), np.float32(1))
@@ -301,7 +301,7 @@ def cell_sums_numpy(
     return tuple(s.astype(np.float64).reshape(ny, nx) for s in sums)  # type: ignore[return-value]
 
 
-@njit(cache=True, nogil=True, parallel=True)
+@njit(cache=True, nogil=True, parallel=False)
 def _cell_sums(disparity, quality, valid, nx, ny, n, sd, sq):  # pragma: no cover - compiled
     h, w = disparity.shape
     starts = np.empty(nx + 1, np.int64)  # cell column c holds pixel columns starts[c] .. starts[c + 1] - 1
@@ -313,7 +313,7 @@ def _cell_sums(disparity, quality, valid, nx, ny, n, sd, sq):  # pragma: no cove
     while c <= nx:
         starts[c] = w
         c += 1
-    for cv in prange(ny):  # a row of cells is its own: each cell's pixels are added in the twin's order
+    for cv in range(ny):  # a row of cells is its own: each cell's pixels are added in the twin's order
         for v in range(h):
             if min((v * ny) // h, ny - 1) != cv:
                 continue

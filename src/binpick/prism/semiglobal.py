@@ -70,12 +70,12 @@ def sign_descriptors_numpy(signs: NDArray[np.bool_]) -> NDArray[np.uint64]:
     return out
 
 
-@njit(cache=True, nogil=True, parallel=True)
+@njit(cache=True, nogil=True, parallel=False)
 def _descriptors(signs, out):  # pragma: no cover - compiled
     h, w = signs.shape
     ry, rx = _ROWS // 2, _COLS // 2
     rows = np.empty((h, w), np.uint64)  # each pixel's 9 signs along its row
-    for v in prange(h):
+    for v in range(h):
         for u in range(w):
             acc = np.uint64(0)
             for dx in range(_COLS):
@@ -83,7 +83,7 @@ def _descriptors(signs, out):  # pragma: no cover - compiled
                 if signs[v, x]:
                     acc |= np.uint64(1) << np.uint64(dx)
             rows[v, u] = acc
-    for v in prange(h):
+    for v in range(h):
         for u in range(w):
             acc = np.uint64(0)
             for dy in range(_ROWS):
@@ -140,10 +140,10 @@ def band_costs_numpy(
     return out
 
 
-@njit(cache=True, nogil=True, parallel=True)
+@njit(cache=True, nogil=True, parallel=False)
 def _band_costs(left, right, lo, n, offsets, vr, seen, out):  # pragma: no cover - compiled
     h, w = left.shape
-    for v in prange(h):
+    for v in range(h):
         for u in range(w):
             dl = left[v, u]
             for j in range(n):
@@ -297,14 +297,13 @@ def _row_path(cost, lo, pen, p1, du, out):  # pragma: no cover - compiled
             pr = bufs[2 if k == 0 else (k + 1) % 2, pad + shift - 1 : pad + shift + n + 1]
             top = np.int16(mp + pen[v, u])
             m = big
-            for j in range(n):
+            for j in range(n):  # one loop: the recurrence, its least value and the sum
                 a = pr[j + 1]
                 b = np.int16(min(pr[j], pr[j + 2]) + p1)
                 x = np.int16(np.int16(c[j]) + min(a, min(b, top)) - mp)
                 nx[j] = x
                 m = min(m, x)
-            for j in range(n):
-                o[j] += np.uint16(nx[j])
+                o[j] += np.uint16(x)
             mp = m
 
 
@@ -338,15 +337,14 @@ def _column_path(cost, lo, pen, p1, dv, du, out):  # pragma: no cover - compiled
             mp = pmin[qq]
             top = np.int16(mp + pen[v, u])
             m = big
-            for j in range(n):
+            for j in range(n):  # one loop: the recurrence, its least value and the sum
                 a = pr[j + 1]
                 b = np.int16(min(pr[j], pr[j + 2]) + p1)
                 x = np.int16(np.int16(c[j]) + min(a, min(b, top)) - mp)
                 nx[j] = x
                 m = min(m, x)
+                o[j] += np.uint16(x)
             nmin[u] = m
-            for j in range(n):
-                o[j] += np.uint16(nx[j])
         prev, nxt = nxt, prev
         pmin, nmin = nmin, pmin
 
@@ -365,7 +363,7 @@ def _path(cost, lo, image, p1, p2, tau, dv, du, out):  # pragma: no cover - comp
 def _aggregate(cost, lo, image, p1, p2, tau, split, ahead, back):  # pragma: no cover - compiled
     for t in prange(2):  # four paths on one thread, the four opposite ones on another
         out = ahead if t == 0 else back
-        for k in range(4):
+        for k in range(split.shape[1]):
             _path(cost, lo, image, p1, p2, tau, split[t, k, 0], split[t, k, 1], out)
 
 
@@ -424,10 +422,10 @@ def winners_numpy(
     return (lo + j).astype(np.int32), off.astype(np.float32), best.astype(np.int32), second.astype(np.int32)
 
 
-@njit(cache=True, nogil=True, parallel=True)
+@njit(cache=True, nogil=True, parallel=False)
 def _winners(total, lo, disp, off, best, second):  # pragma: no cover - compiled
     h, w, n = total.shape
-    for v in prange(h):
+    for v in range(h):
         for u in range(w):
             jb = 0
             cb = np.int32(total[v, u, 0])
@@ -482,10 +480,10 @@ def right_winners_numpy(total: NDArray[np.uint16], base: NDArray[np.float32]) ->
     return out
 
 
-@njit(cache=True, nogil=True, parallel=True)
+@njit(cache=True, nogil=True, parallel=False)
 def _right_winners(total, base, out):  # pragma: no cover - compiled
     h, w, n = total.shape
-    for v in prange(h):
+    for v in range(h):
         best = np.full(w, _BIG, np.int32)
         for u in range(w):
             out[v, u] = np.nan
@@ -624,7 +622,7 @@ def match_semiglobal(
                 g = np.where(known & (g < bd), bd, g).astype(np.float32)
             n = min(s.candidates, hi_all - lo_all + 1)
             field = cv2.GaussianBlur(g, (0, 0), s.warp_sigma) if s.warp_sigma > 0 else g
-            lo = _residual_band(g, field, s.band, n, lo_all, hi_all)
+            lo = residual_band(g, field, s.band, n, lo_all, hi_all)
             center = field * factor
         if backdrop is not None:  # nothing lies behind the backdrop: no band starts more than 1 px behind it
             bd, known, _ = backdrop.at((hl, wl), factor)
@@ -701,7 +699,7 @@ def match_semiglobal(
     return lev
 
 
-def _residual_band(
+def residual_band_numpy(
     guide: NDArray[np.float32], field: NDArray[np.float32], band: int, n: int, lo_all: int, hi_all: int
 ) -> NDArray[np.int32]:
     """The first residual disparity of each pixel's ``n`` candidates in the right image warped by ``field``:
@@ -715,3 +713,37 @@ def _residual_band(
     first = np.where(span > n, np.rint(g - field) - n // 2, lo - (n - span) // 2)
     first = np.clip(first, np.floor(lo_all - field), np.ceil(hi_all - field) - n + 1)
     return first.astype(np.int32)
+
+
+@njit(cache=True, nogil=True)
+def _residual_band(guide, field, band, n, lo_all, hi_all, out):  # pragma: no cover - compiled
+    h, w = guide.shape
+    fb, fn, half = np.float32(band), np.float32(n), np.float32(n // 2)
+    f_lo, f_hi = np.float32(lo_all), np.float32(hi_all)
+    for v in range(h):
+        for u in range(w):
+            mn = guide[v, u]
+            mx = mn
+            for y in range(max(v - 1, 0), min(v + 2, h)):
+                for x in range(max(u - 1, 0), min(u + 2, w)):
+                    mn = min(mn, guide[y, x])
+                    mx = max(mx, guide[y, x])
+            f = field[v, u]
+            lo = np.floor(mn - f) - fb
+            span = np.ceil(mx - f) + fb - lo + np.float32(1)
+            first = np.rint(guide[v, u] - f) - half if span > fn else lo - np.floor((fn - span) / np.float32(2))
+            first = min(max(first, np.floor(f_lo - f)), np.ceil(f_hi - f) - fn + np.float32(1))
+            out[v, u] = np.int32(first)
+
+
+def residual_band_numba(
+    guide: NDArray[np.float32], field: NDArray[np.float32], band: int, n: int, lo_all: int, hi_all: int
+) -> NDArray[np.int32]:
+    """The compiled twin of :func:`residual_band_numpy`."""
+    out = np.empty(guide.shape, np.int32)
+    _residual_band(np.ascontiguousarray(guide, dtype=np.float32), np.ascontiguousarray(field, dtype=np.float32),
+                   int(band), int(n), int(lo_all), int(hi_all), out)
+    return out
+
+
+residual_band = residual_band_numba
