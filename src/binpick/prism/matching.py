@@ -28,7 +28,10 @@ from binpick.prism.semiglobal import SemiGlobal, match_semiglobal
 Method = Literal["semiglobal", "rounds", "fast"]
 _BAND = {"semiglobal": 2, "rounds": 2, "fast": 10}  # px: each method's default ``band``
 _SPECKLE_SIZE = {"semiglobal": 100, "rounds": 100, "fast": 0}  # pixels: each method's default ``speckle_size``
-_REFINE = {"semiglobal": 2, "rounds": 4, "fast": 1}  # each method's default ``refine``
+# Each method's default ``refine``. One iteration for the semi-global method, chosen on the bench piles (given
+# the bin, median height error 0.344 / 0.308 / 0.338 mm with two, 0.321 / 0.296 / 0.324 with one) and checked
+# on Middlebury (tsukuba bad-2 3.77 -> 3.82 %, venus 2.39 -> 2.33 %).
+_REFINE = {"semiglobal": 1, "rounds": 4, "fast": 1}
 
 
 def match(
@@ -93,7 +96,7 @@ def match(
         a match the first two move by a pixel or more is dropped unless the refinement converged (with
         ``method='semiglobal'`` it keeps its semi-global match instead, and takes the refined one only
         within half a pixel of it; with ``method='fast'`` any positive number takes one step, see
-        :func:`binpick.prism.fast.match_warped`). Default 2 with ``method='semiglobal'``, 4 with ``'rounds'``,
+        :func:`binpick.prism.fast.match_warped`). Default 1 with ``method='semiglobal'``, 4 with ``'rounds'``,
         1 with ``'fast'``.
     rounds : int, optional
         Most rounds of the match on the warped pair that grow matches into slanted surfaces (see Notes);
