@@ -30,6 +30,23 @@ from binpick.prism.filters import laplacian_of_gaussian
 from binpick.prism.heights import VerticalGuide
 from binpick.prism.maps import Level, taken
 
+__all__ = [
+    "ON_BACKDROP",
+    "Backdrop",
+    "Settled",
+    "bin_disparity",
+    "bring_forward",
+    "brought_forward",
+    "checked_backdrop",
+    "fall_back_to_backdrop",
+    "fallen_back",
+    "not_behind",
+    "settle_on_backdrop",
+    "settled_by_backdrop",
+    "with_settled",
+    "zncc_at",
+]
+
 
 def bin_disparity(left: Camera, right: Camera, bin_spec: Mapping) -> NDArray[np.float32]:
     """Disparity of the bin's floor, inner walls and rim at each pixel of the left camera.

@@ -44,6 +44,24 @@ from binpick.prism.heights import VerticalGuide
 from binpick.prism.maps import Level
 from binpick.prism.refinement import windowed_step
 
+__all__ = [
+    "WORD",
+    "as_read_pair",
+    "bordered",
+    "checked_fast_options",
+    "key_dtype",
+    "match_warped",
+    "rounded_warp",
+    "rounded_warp_numba",
+    "rounded_warp_numpy",
+    "warped_peaks",
+    "warped_peaks_numba",
+    "warped_peaks_numpy",
+    "warped_windows",
+    "warped_windows_numba",
+    "warped_windows_numpy",
+]
+
 # More agreement asked of a match on a warped pair than min_agreement: a warp by a wrong field lines up
 # noise as well as it lines up a surface. On two pairs of unrelated textures (160 x 120) +0 / 0.05 / 0.1 /
 # 0.15 matched 27 / 17 / 9 / 4 % of the pixels (every match false; match: 14 %), the speed pair's bad-2 2.40 /

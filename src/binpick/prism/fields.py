@@ -24,6 +24,13 @@ from numpy.typing import NDArray
 
 from binpick.errors import InputError
 
+__all__ = [
+    "block_sums", "fill_background", "fill_membrane", "fill_narrow_holes", "fill_narrow_holes_numba",
+    "fill_narrow_holes_numpy", "fill_nearest", "fill_planes", "fill_rows", "fill_rows_numba", "fill_rows_numpy",
+    "plane_values", "plane_values_numba", "plane_values_numpy", "relax", "relax_numba", "relax_numpy",
+    "resize_field", "smooth_field", "warp_right",
+]
+
 _F32 = NDArray[np.float32]
 
 

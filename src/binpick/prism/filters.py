@@ -31,6 +31,13 @@ from numpy.typing import NDArray
 from binpick.errors import InputError
 from binpick.prism.fields import block_sums
 
+__all__ = [
+    "along_row", "gaussian_kernel", "laplacian_numpy", "laplacian_of_gaussian", "laplacian_row",
+    "laplacian_signs_numpy", "pack_rows", "pack_rows_numba", "pack_rows_numpy", "pack_signs", "pair_halves",
+    "pair_halves_numba", "pair_halves_numpy", "pair_log", "pair_log_numba", "pair_log_numpy", "reduce_image",
+    "reflected", "reflected_numpy", "row_windows", "sigma_of_width",
+]
+
 
 def sigma_of_width(width: float) -> float:
     """Gaussian σ (px) of a ∇²G operator whose negative centre is ``width`` px across: ``w = 2√2 σ``."""

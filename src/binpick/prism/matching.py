@@ -25,6 +25,12 @@ from binpick.prism.maps import DisparityMap, Level, coarse_grid, masked_maps, sp
 from binpick.prism.rounds import ROUND_DEFAULTS, match_rounds
 from binpick.prism.semiglobal import SemiGlobal, match_semiglobal
 
+__all__ = [
+    "Method",
+    "match",
+    "match_fast",
+]
+
 Method = Literal["semiglobal", "rounds", "fast"]
 _BAND = {"semiglobal": 2, "rounds": 2, "fast": 10}  # px: each method's default ``band``
 _SPECKLE_SIZE = {"semiglobal": 100, "rounds": 100, "fast": 0}  # pixels: each method's default ``speckle_size``

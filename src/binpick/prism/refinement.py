@@ -25,6 +25,12 @@ from binpick.prism.fields import fill_nearest
 from binpick.prism.filters import along_row, laplacian_of_gaussian, reflected
 from binpick.prism.maps import Level
 
+__all__ = [
+    "lk_products", "lk_products_numba", "lk_products_numpy", "lk_step", "lk_step_numba", "lk_step_numpy",
+    "refine_level", "rounded_products_numpy", "rounded_step_numpy", "windowed_step", "windowed_step_numba",
+    "windowed_step_numpy",
+]
+
 _BASIN = 2  # refinement iterations (±0.5 px each) after which a match must lie within 1 px of the sign match
 
 
