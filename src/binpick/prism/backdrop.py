@@ -31,20 +31,9 @@ from binpick.prism.heights import VerticalGuide
 from binpick.prism.maps import Level, taken
 
 __all__ = [
-    "ON_BACKDROP",
-    "Backdrop",
-    "Settled",
-    "bin_disparity",
-    "bring_forward",
-    "brought_forward",
-    "checked_backdrop",
-    "fall_back_to_backdrop",
-    "fallen_back",
-    "not_behind",
-    "settle_on_backdrop",
-    "settled_by_backdrop",
-    "with_settled",
-    "zncc_at",
+    "ON_BACKDROP", "Backdrop", "Settled", "bin_disparity", "bring_forward", "brought_forward", "checked_backdrop",
+    "fall_back_to_backdrop", "fallen_back", "not_behind", "settle_on_backdrop", "settled_by_backdrop",
+    "with_settled", "zncc_at",
 ]
 
 

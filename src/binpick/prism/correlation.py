@@ -28,28 +28,10 @@ from numpy.typing import NDArray
 from binpick.prism.filters import pack_rows_numpy, row_windows
 
 __all__ = [
-    "BACK_CANDIDATES",
-    "EQUIANGULAR",
-    "PARABOLA",
-    "SETTLED",
-    "WARPED_AGREEMENT",
-    "Subpixel",
-    "band_peaks",
-    "band_peaks_numba",
-    "band_peaks_numpy",
-    "correlate_numpy",
-    "merge_round",
-    "merge_round_numba",
-    "merge_round_numpy",
-    "popcount",
-    "popcount_numpy",
-    "residual_peaks",
-    "residual_peaks_numba",
-    "residual_peaks_numpy",
-    "round_bands",
-    "round_bands_numba",
-    "round_bands_numpy",
-    "subpixel_one",
+    "BACK_CANDIDATES", "EQUIANGULAR", "PARABOLA", "SETTLED", "WARPED_AGREEMENT", "Subpixel", "band_peaks",
+    "band_peaks_numba", "band_peaks_numpy", "correlate_numpy", "merge_round", "merge_round_numba",
+    "merge_round_numpy", "popcount", "popcount_numpy", "residual_peaks", "residual_peaks_numba",
+    "residual_peaks_numpy", "round_bands", "round_bands_numba", "round_bands_numpy", "subpixel_one",
 ]
 
 Subpixel = Literal["parabola", "equiangular"]

@@ -45,21 +45,9 @@ from binpick.prism.maps import Level
 from binpick.prism.refinement import windowed_step
 
 __all__ = [
-    "WORD",
-    "as_read_pair",
-    "bordered",
-    "checked_fast_options",
-    "key_dtype",
-    "match_warped",
-    "rounded_warp",
-    "rounded_warp_numba",
-    "rounded_warp_numpy",
-    "warped_peaks",
-    "warped_peaks_numba",
-    "warped_peaks_numpy",
-    "warped_windows",
-    "warped_windows_numba",
-    "warped_windows_numpy",
+    "WORD", "as_read_pair", "bordered", "checked_fast_options", "key_dtype", "match_warped", "rounded_warp",
+    "rounded_warp_numba", "rounded_warp_numpy", "warped_peaks", "warped_peaks_numba", "warped_peaks_numpy",
+    "warped_windows", "warped_windows_numba", "warped_windows_numpy",
 ]
 
 # More agreement asked of a match on a warped pair than min_agreement: a warp by a wrong field lines up

@@ -27,19 +27,9 @@ from binpick.geometry import Camera
 from binpick.prism.maps import DisparityMap, ElevationMap
 
 __all__ = [
-    "DEFAULT_PLATE_HEIGHTS",
-    "HeightTable",
-    "VerticalGuide",
-    "calibrate_heights",
-    "checked_vertical_guide",
-    "load_heights",
-    "plane_points",
-    "plane_points_numba",
-    "plane_points_numpy",
-    "polyval",
-    "polyval_numba",
-    "polyval_numpy",
-    "search_range",
+    "DEFAULT_PLATE_HEIGHTS", "HeightTable", "VerticalGuide", "calibrate_heights", "checked_vertical_guide",
+    "load_heights", "plane_points", "plane_points_numba", "plane_points_numpy", "polyval", "polyval_numba",
+    "polyval_numpy", "search_range",
 ]
 
 DEFAULT_PLATE_HEIGHTS = (0.0, 30.0, 60.0, 90.0, 120.0, 150.0)

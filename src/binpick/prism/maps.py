@@ -22,23 +22,9 @@ from binpick.errors import InputError
 from binpick.geometry.camera import Camera
 
 __all__ = [
-    "NO_CODE",
-    "DisparityMap",
-    "ElevationMap",
-    "Level",
-    "cell_sums",
-    "cell_sums_numba",
-    "cell_sums_numpy",
-    "coarse_grid",
-    "masked_maps",
-    "masked_maps_numba",
-    "masked_maps_numpy",
-    "speckle_codes",
-    "speckle_codes_numba",
-    "speckle_codes_numpy",
-    "speckle_mask",
-    "surface_normals",
-    "taken",
+    "NO_CODE", "DisparityMap", "ElevationMap", "Level", "cell_sums", "cell_sums_numba", "cell_sums_numpy",
+    "coarse_grid", "masked_maps", "masked_maps_numba", "masked_maps_numpy", "speckle_codes", "speckle_codes_numba",
+    "speckle_codes_numpy", "speckle_mask", "surface_normals", "taken",
 ]
 
 

@@ -26,9 +26,7 @@ from binpick.prism.rounds import ROUND_DEFAULTS, match_rounds
 from binpick.prism.semiglobal import SemiGlobal, match_semiglobal
 
 __all__ = [
-    "Method",
-    "match",
-    "match_fast",
+    "Method", "match", "match_fast",
 ]
 
 Method = Literal["semiglobal", "rounds", "fast"]

@@ -45,8 +45,7 @@ from binpick.prism.maps import Level, taken
 from binpick.prism.refinement import refine_level
 
 __all__ = [
-    "ROUND_DEFAULTS",
-    "match_rounds",
+    "ROUND_DEFAULTS", "match_rounds",
 ]
 
 _PLANE_RADIUS = 20  # px: the window of the plane fits that fill a warp's holes

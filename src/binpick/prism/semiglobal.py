@@ -38,29 +38,10 @@ from binpick.prism.maps import Level
 from binpick.prism.refinement import refine_level
 
 __all__ = [
-    "DESCRIPTOR_BITS",
-    "DIRECTIONS",
-    "FAR",
-    "SemiGlobal",
-    "aggregate",
-    "aggregate_numba",
-    "aggregate_numpy",
-    "band_costs",
-    "band_costs_numba",
-    "band_costs_numpy",
-    "match_semiglobal",
-    "residual_band",
-    "residual_band_numba",
-    "residual_band_numpy",
-    "right_winners",
-    "right_winners_numba",
-    "right_winners_numpy",
-    "sign_descriptors",
-    "sign_descriptors_numba",
-    "sign_descriptors_numpy",
-    "winners",
-    "winners_numba",
-    "winners_numpy",
+    "DESCRIPTOR_BITS", "DIRECTIONS", "FAR", "SemiGlobal", "aggregate", "aggregate_numba", "aggregate_numpy",
+    "band_costs", "band_costs_numba", "band_costs_numpy", "match_semiglobal", "residual_band", "residual_band_numba",
+    "residual_band_numpy", "right_winners", "right_winners_numba", "right_winners_numpy", "sign_descriptors",
+    "sign_descriptors_numba", "sign_descriptors_numpy", "winners", "winners_numba", "winners_numpy",
 ]
 
 _ROWS, _COLS = 7, 9
