@@ -71,6 +71,8 @@ def test_band_costs_agree(volume):
     seen = rng.random(lo.shape) > 0.2
     c = sg.band_costs_numba(dl, dr, lo, n, off, 1, seen)
     assert np.array_equal(c, sg.band_costs_numpy(dl, dr, lo, n, off, 1, seen))
+    one_row = sg.band_costs_numba(dl, dr, lo, n, off, 0, seen)
+    assert np.array_equal(one_row, sg.band_costs_numpy(dl, dr, lo, n, off, 0, seen))
     assert c.max() <= sg.FAR and (c < sg.FAR).any()
     # a right image seen nowhere costs FAR everywhere
     assert (sg.band_costs_numba(dl, dr, lo, n, off, 1, np.zeros_like(seen)) == sg.FAR).all()

@@ -155,16 +155,28 @@ def _band_costs(left, right, lo, n, offsets, vr, seen, out):  # pragma: no cover
             dl = left[v, u]
             for j in range(n):
                 out[v, u, j] = FAR
-            for e in range(-vr, vr + 1):
-                y = v + offsets[v, u] + e
+            if vr == 0:  # one row: a branch per candidate is the faster loop
+                y = v + offsets[v, u]
                 if y < 0 or y >= h:
                     continue
                 for j in range(n):
                     x = u - lo[v, u] - j
                     if x >= 0 and x < w and seen[y, x]:
-                        c = popcount(dl ^ right[y, x])
-                        if c < out[v, u, j]:
-                            out[v, u, j] = c
+                        out[v, u, j] = popcount(dl ^ right[y, x])
+                continue
+            # several rows: the candidates inside the image (j0 .. j1 - 1) as a select and a least value,
+            # which vectorise (twice as fast at 320 x 240 x 31 x 3)
+            b = u - lo[v, u]
+            j0, j1 = max(0, b - w + 1), min(n, b + 1)
+            o = out[v, u]
+            for e in range(-vr, vr + 1):
+                y = v + offsets[v, u] + e
+                if y < 0 or y >= h:
+                    continue
+                rr, ss = right[y], seen[y]
+                for j in range(j0, j1):
+                    c = np.uint8(popcount(dl ^ rr[b - j])) if ss[b - j] else np.uint8(FAR)
+                    o[j] = min(o[j], c)
 
 
 def band_costs_numba(
