@@ -84,11 +84,10 @@ def test_aggregation_and_winners_agree(volume):
     image = (255 * rng.random(lo.shape)).astype(np.float32)
     total = sg.aggregate_numba(c, lo, image, 7, 60, 8.0)
     assert np.array_equal(total, sg.aggregate_numpy(c, lo, image, 7, 60, 8.0))
-    for a, b in zip(sg.winners_numba(total, lo), sg.winners_numpy(total, lo), strict=True):
+    got = sg.both_winners_numba(total, lo)
+    for a, b in zip(got, sg.both_winners_numpy(total, lo), strict=True):
         np.testing.assert_array_equal(a, b)
-    base = (lo + rng.random(lo.shape)).astype(np.float32)
-    np.testing.assert_array_equal(sg.right_winners_numba(total, base),
-                                  sg.right_winners_numpy(total, base))
+    assert np.isfinite(got[4]).any() and np.isnan(got[4]).any()  # right pixels no band reaches stay NaN
 
 
 def test_aggregation_of_one_line_is_the_recurrence():

@@ -15,7 +15,8 @@ the disparity matched, placed to a fraction of a pixel by a fit through its neig
 winners, for the left-right check, are read from the same volume.
 
 * :class:`SemiGlobal`, the thresholds; :func:`match_semiglobal`, the method;
-* :func:`sign_descriptors`, :func:`band_costs`, :func:`aggregate`, :func:`winners`, :func:`right_winners`,
+* :func:`sign_descriptors`, :func:`band_costs`, :func:`aggregate`, :func:`both_winners` (:func:`winners_numpy`
+  and :func:`right_winners_numpy` in one pass),
   each a numba kernel beside its numpy twin (``*_numba``, ``*_numpy``) with the same signature and result.
 """
 
@@ -39,9 +40,9 @@ from binpick.prism.refinement import refine_level
 
 __all__ = [
     "DESCRIPTOR_BITS", "DIRECTIONS", "FAR", "SemiGlobal", "aggregate", "aggregate_numba", "aggregate_numpy",
-    "band_costs", "band_costs_numba", "band_costs_numpy", "match_semiglobal", "residual_band", "residual_band_numba",
-    "residual_band_numpy", "right_winners", "right_winners_numba", "right_winners_numpy", "sign_descriptors",
-    "sign_descriptors_numba", "sign_descriptors_numpy", "winners", "winners_numba", "winners_numpy",
+    "band_costs", "band_costs_numba", "band_costs_numpy", "both_winners", "both_winners_numba", "both_winners_numpy",
+    "match_semiglobal", "residual_band", "residual_band_numba", "residual_band_numpy", "right_winners_numpy",
+    "sign_descriptors", "sign_descriptors_numba", "sign_descriptors_numpy", "winners_numpy",
 ]
 
 _ROWS, _COLS = 7, 9
@@ -441,46 +442,6 @@ def winners_numpy(
     return (lo + j).astype(np.int32), off.astype(np.float32), best.astype(np.int32), second.astype(np.int32)
 
 
-@njit(cache=True, nogil=True, parallel=False)
-def _winners(total, lo, disp, off, best, second):  # pragma: no cover - compiled
-    h, w, n = total.shape
-    for v in range(h):
-        for u in range(w):
-            jb = 0
-            cb = np.int32(total[v, u, 0])
-            for j in range(1, n):
-                c = np.int32(total[v, u, j])
-                if c < cb:
-                    cb = c
-                    jb = j
-            s = _BIG
-            for j in range(n):
-                if abs(j - jb) > 1:
-                    s = min(s, np.int32(total[v, u, j]))
-            o = 0.0
-            if jb > 0 and jb < n - 1:
-                cm = np.float64(total[v, u, jb - 1])
-                cp = np.float64(total[v, u, jb + 1])
-                slope = max(cm, cp) - cb
-                if slope > 0:
-                    o = min(max(0.5 * (cm - cp) / slope, -0.5), 0.5)
-            disp[v, u] = lo[v, u] + jb
-            off[v, u] = o
-            best[v, u] = cb
-            second[v, u] = s
-
-
-def winners_numba(
-    total: NDArray[np.uint16], lo: NDArray[np.int32]
-) -> tuple[NDArray[np.int32], NDArray[np.float32], NDArray[np.int32], NDArray[np.int32]]:
-    """The compiled twin of :func:`winners_numpy`."""
-    h, w, _ = total.shape
-    disp, off = np.empty((h, w), np.int32), np.empty((h, w), np.float32)
-    best, second = np.empty((h, w), np.int32), np.empty((h, w), np.int32)
-    _winners(np.ascontiguousarray(total), np.ascontiguousarray(lo, dtype=np.int32), disp, off, best, second)
-    return disp, off, best, second
-
-
 def right_winners_numpy(total: NDArray[np.uint16], base: NDArray[np.float32]) -> NDArray[np.float32]:
     """The winning disparity of each right pixel (module docstring): candidate ``j`` of left pixel
     ``(u, v)`` is disparity ``base + j`` and lands on right pixel ``rint(u - base - j)``; of equal costs the
@@ -499,38 +460,69 @@ def right_winners_numpy(total: NDArray[np.uint16], base: NDArray[np.float32]) ->
     return out
 
 
-@njit(cache=True, nogil=True, parallel=False)
-def _right_winners(total, base, out):  # pragma: no cover - compiled
+def both_winners_numpy(
+    total: NDArray[np.uint16], lo: NDArray[np.int32]
+) -> tuple[NDArray[np.int32], NDArray[np.float32], NDArray[np.int32], NDArray[np.int32], NDArray[np.float32]]:
+    """:func:`winners_numpy` and :func:`right_winners_numpy` of the bands starting at ``lo``: disparity,
+    offset, best, second and each right pixel's winning disparity."""
+    return (*winners_numpy(total, lo), right_winners_numpy(total, lo.astype(np.float32)))
+
+
+@njit(cache=True, nogil=True)
+def _both_winners(total, lo, disp, off, best, second, back):  # pragma: no cover - compiled
     h, w, n = total.shape
+    right = np.empty(w, np.int32)
     for v in range(h):
-        best = np.full(w, _BIG, np.int32)
         for u in range(w):
-            out[v, u] = np.nan
+            right[u] = _BIG
+            back[v, u] = np.nan
         for u in range(w):
+            jb = 0
+            cb = np.int32(total[v, u, 0])
+            b = u - lo[v, u]  # candidate j lands on right pixel b - j
             for j in range(n):
-                d = np.float32(base[v, u]) + np.float32(j)
-                x = np.int64(np.rint(np.float32(u) - d))
-                if x >= 0 and x < w:
-                    c = np.int32(total[v, u, j])
-                    if c < best[x]:
-                        best[x] = c
-                        out[v, x] = d
+                c = np.int32(total[v, u, j])
+                if c < cb:
+                    cb = c
+                    jb = j
+                x = b - j
+                if x >= 0 and x < w and c < right[x]:
+                    right[x] = c
+                    back[v, x] = np.float32(lo[v, u] + j)
+            s = _BIG
+            for j in range(n):
+                if abs(j - jb) > 1:
+                    s = min(s, np.int32(total[v, u, j]))
+            o = 0.0
+            if jb > 0 and jb < n - 1:
+                cm = np.float64(total[v, u, jb - 1])
+                cp = np.float64(total[v, u, jb + 1])
+                slope = max(cm, cp) - cb
+                if slope > 0:
+                    o = min(max(0.5 * (cm - cp) / slope, -0.5), 0.5)
+            disp[v, u] = lo[v, u] + jb
+            off[v, u] = o
+            best[v, u] = cb
+            second[v, u] = s
 
 
-def right_winners_numba(total: NDArray[np.uint16], base: NDArray[np.float32]) -> NDArray[np.float32]:
-    """The compiled twin of :func:`right_winners_numpy`."""
-    out = np.empty(total.shape[:2], np.float32)
-    _right_winners(np.ascontiguousarray(total), np.ascontiguousarray(base, dtype=np.float32), out)
-    return out
+def both_winners_numba(
+    total: NDArray[np.uint16], lo: NDArray[np.int32]
+) -> tuple[NDArray[np.int32], NDArray[np.float32], NDArray[np.int32], NDArray[np.int32], NDArray[np.float32]]:
+    """The compiled twin of :func:`both_winners_numpy`: one pass over the volume."""
+    h, w, _ = total.shape
+    disp, off = np.empty((h, w), np.int32), np.empty((h, w), np.float32)
+    best, second, back = np.empty((h, w), np.int32), np.empty((h, w), np.int32), np.empty((h, w), np.float32)
+    _both_winners(np.ascontiguousarray(total), np.ascontiguousarray(lo, dtype=np.int32), disp, off, best, second, back)
+    return disp, off, best, second, back
 
 
 aggregate = aggregate_numba
+both_winners = both_winners_numba
 
 
-winners = winners_numba
 
 
-right_winners = right_winners_numba
 
 
 @dataclass(frozen=True)
@@ -663,8 +655,7 @@ def match_semiglobal(
         vr = vertical_range if guide is None or vguide is None else 0
         cost = band_costs(dl, dr, lo, n, offsets, vr, seen)
         total = aggregate(cost, lo, (lf - lo_i) * grey, s.p1, s.p2, s.tau)
-        j, off, best, second = winners(total, lo)
-        back = right_winners(total, lo.astype(np.float32))
+        j, off, best, second, back = both_winners(total, lo)
         xr = uu.astype(np.int64) - j
         inside = (xr >= 0) & (xr < wl)
         dback = np.take_along_axis(back, np.clip(xr, 0, wl - 1), 1)
