@@ -15,6 +15,25 @@ middle and at the end, with the growth from the 50th to the last and the p50 lat
 - ``glibc``: glibc's own thresholds (``BINPICK_MALLOC_DEFAULTS=1``);
 - ``kept, 2 arenas`` and ``kept, 1 arena``: freed memory kept, arenas capped with
   ``MALLOC_ARENA_MAX``.
+
+Answer (``serve_memory.py 200 320``, machine shared with an evaluation at load 6–8, so latencies are
+inflated): resident MB after the 50th / 100th / 200th answer and the growth from the 50th to the last
+
+=================  =====  =====  =====  ======  ============
+setting            50th   100th  200th  growth  p50 latency
+=================  =====  =====  =====  ======  ============
+kept               784    845    961    22.5 %  6.5 s
+glibc              715    894    972    35.9 %  12.0 s
+kept, 2 arenas     604    669    764    26.4 %  9.3 s
+kept, 1 arena      566    636    718    26.8 %  7.7 s
+=================  =====  =====  =====  ======  ============
+
+Capping the arenas lowers the level (by up to 220 MB) but not the growth, so the growth is not arenas
+filling one by one; glibc's own thresholds grow more and take twice the time, so keeping freed memory
+stays. The pipeline alone, called in a loop in one process with the last 16 results kept as the server
+keeps them, grows by 82, 73, 43 and 17 MB over picks 0–10, 10–20, 20–30 and 30–40: it levels off, so
+what keeps growing in the server is outside the pipeline's own allocations or slower to level off than
+200 requests show. The reference cycles a pick leaves are trimesh's caches, about 0.1 MB a pick.
 """
 
 from __future__ import annotations
