@@ -37,11 +37,9 @@ from binpick.bench.stereo import Rectification, _rectified, _speed_pair, bad2_pc
 from binpick.io.scene import Scene
 from binpick.pipeline import calibrate_stereo
 from binpick.prism import HeightTable, bin_disparity, search_range
-from binpick.prism.correlation import EQUIANGULAR
-from binpick.prism.correlation import merge_round, residual_peaks
+from binpick.prism.correlation import EQUIANGULAR, merge_round, residual_peaks
 from binpick.prism.fields import fill_nearest
-from binpick.prism.filters import sigma_of_width
-from binpick.prism.filters import reduce_image
+from binpick.prism.filters import reduce_image, sigma_of_width
 from binpick.prism.heights import checked_vertical_guide
 from binpick.prism.maps import speckle_mask
 
