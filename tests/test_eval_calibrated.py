@@ -89,6 +89,7 @@ def test_a_calibrated_clearing_plans_every_view_with_the_cell_calibrated_once(mo
 
     def spy(pile, grasp, **kw):
         calls["executed"].append(grasp)
+        calls.setdefault("target_ids", []).append(kw.get("target_id"))
         return execute(pile, grasp, **kw)
 
     def planned(scene, cfg, **kw):
@@ -105,6 +106,8 @@ def test_a_calibrated_clearing_plans_every_view_with_the_cell_calibrated_once(mo
     assert all(cal is not None and cal["robot"] for cal, _ in calls["planned"])
     first = out["log"][0]
     assert first["cameras"] == "calibrated" and abs(first["cal_base_mm"] - 3.0) < 1e-9
+    # the pick is judged on the part the target region is, not on whichever part lies nearest the hand
+    assert calls["target_ids"][0] == int(first["err_target_part"]) == 1
     result = calls["planned"][0][1]
     assert result.ok, result.reason
     # the robot takes the grasp 3 mm short along world x, from where its base truly stands

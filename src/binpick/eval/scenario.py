@@ -223,7 +223,11 @@ def pick_attempt(
     if result.ok:
         gp = result.intermediates.plan
         grasp = cell.executed(gp.best) if cell else gp.best
-        outcome = execute(pile, grasp if cell else gp, gripper=gp.gripper, seed=seed, render=render)
+        # judged on the part the target region is (the truth's): the hand's centre between the contacts can
+        # lie nearer a neighbour's surface than the target's (a cylinder gripped across its diameter)
+        target_id = int(errors.get("target_part", 0)) or None
+        outcome = execute(pile, grasp if cell else gp, gripper=gp.gripper, target_id=target_id, seed=seed,
+                          render=render)
         row.update(
             lifted=bool(outcome.lifted), collided=bool(outcome.collided_before_close), part=int(outcome.target_id),
             clearance_mm=float(gp.best.clearance), reason=outcome.reason,
