@@ -19,13 +19,10 @@ from binpick.pipeline.robot import as_executed
 __all__ = ["CalibratedCell", "calibrated_scene", "executed_grasp", "view_columns"]
 
 
-def executed_grasp(grasp: Grasp, calibration: dict | None, scene: Scene) -> Grasp:
+def executed_grasp(grasp: Grasp, calibration: dict | None, true_base: NDArray[np.float64] | None) -> Grasp:
     """The grasp where the robot takes it: moved by the hand-eye error (:func:`~binpick.pipeline.robot.
-    as_executed`) when ``calibration`` has a robot and ``scene``'s truth its true base; else as planned."""
-    return _moved(grasp, calibration, scene.truth.get("calibration/world_from_base"))
-
-
-def _moved(grasp: Grasp, calibration: dict | None, true_base: NDArray[np.float64] | None) -> Grasp:
+    as_executed`) when ``calibration`` has a robot and ``true_base`` (where the base truly stands) is known;
+    else as planned."""
     robot = (calibration or {}).get("robot")
     if robot is None or true_base is None:
         return grasp
@@ -60,7 +57,7 @@ class CalibratedCell:
 
     def executed(self, grasp: Grasp) -> Grasp:
         """The grasp where the robot takes it (:func:`executed_grasp`)."""
-        return _moved(grasp, self.calibration, self.true_world_from_base)
+        return executed_grasp(grasp, self.calibration, self.true_world_from_base)
 
 
 def view_columns(scene: Scene, calibration: dict | None) -> dict:

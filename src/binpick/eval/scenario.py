@@ -95,7 +95,7 @@ def evaluate_scene(seed: int, n_objects: int, spec: EvalSpec) -> list[dict]:
     with ``why`` it failed) and the stage times. Plain values only, so rows go straight into a table.
     """
     from binpick.eval.attempt import attempt_errors, explain
-    from binpick.eval.calibrated import calibrated_scene, executed_grasp, view_columns
+    from binpick.eval.calibrated import view_columns
     from binpick.eval.metrics import pick_errors
     from binpick.pipeline import Config, Tables, calibrate_photometric, calibrate_stereo, run
     from binpick.sim import execute, make_scene
@@ -107,7 +107,8 @@ def evaluate_scene(seed: int, n_objects: int, spec: EvalSpec) -> list[dict]:
     render_s = time.perf_counter() - t0
     cfg0 = Config().replace(**spec.options) if spec.options else Config()
     # --calibrated: the pipeline sees the cameras a real cell would have; the truth stays the simulator's
-    view, cal = calibrated_scene(scene) if spec.calibrated else (scene, None)
+    view, cell = _first_view(scene, spec)
+    cal = cell.calibration if cell else None
     seen = view_columns(scene, cal)
     tables = Tables(calibrate_photometric(view, cfg0), calibrate_stereo(view))
     setup = setup_key(spec)
@@ -134,7 +135,7 @@ def evaluate_scene(seed: int, n_objects: int, spec: EvalSpec) -> list[dict]:
         if result.ok:
             plan = result.intermediates.plan
             target_id = int(errors.get("target_part", 0)) or None
-            grasp = executed_grasp(plan.best, cal, scene)  # as planned, unless a calibrated robot base misplaces it
+            grasp = cell.executed(plan.best) if cell else plan.best  # misplaced by a calibrated robot base's error
             out = execute(scene, grasp, gripper=plan.gripper, target_id=target_id, seed=seed)
             row.update(
                 lifted=bool(out.lifted),
@@ -226,8 +227,7 @@ def pick_attempt(
         # judged on the part the target region is (the truth's): the hand's centre between the contacts can
         # lie nearer a neighbour's surface than the target's (a cylinder gripped across its diameter)
         target_id = int(errors.get("target_part", 0)) or None
-        outcome = execute(pile, grasp if cell else gp, gripper=gp.gripper, target_id=target_id, seed=seed,
-                          render=render)
+        outcome = execute(pile, grasp, gripper=gp.gripper, target_id=target_id, seed=seed, render=render)
         row.update(
             lifted=bool(outcome.lifted), collided=bool(outcome.collided_before_close), part=int(outcome.target_id),
             clearance_mm=float(gp.best.clearance), reason=outcome.reason,
