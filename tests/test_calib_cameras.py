@@ -2,6 +2,7 @@
 the bundle's calibration.json and the CLI."""
 
 import json
+import re
 
 import numpy as np
 import pytest
@@ -62,6 +63,35 @@ def test_cameras_are_calibrated_from_the_boards(board_scene):
         # the full-size figures)
         assert -0.045 < doc["cameras"][name]["distortion"][0] < 0.0, name
 
+
+
+def test_the_photometric_camera_is_tied_to_the_stereo_pair_by_the_views_it_shares(board_scene):
+    from binpick.geometry.transforms import rotation_angle
+    from binpick.pipeline.cameras import calibrate_cameras
+
+    assert "calibration/board/stereo/0/photometric" in board_scene.images
+    doc = calibrate_cameras(board_scene)
+    tied = doc["photometric_from_left"]
+    assert tied["views"] >= 4 and tied["rms_px"] <= 0.3
+    photo, left = board_scene.cameras["photometric"], board_scene.cameras["stereo/left"]
+    true = photo.pose.matrix() @ left.pose.inverse().matrix()
+    est = np.asarray(tied["matrix"])
+    # 7 views at 320 x 240, the distance along the optical axes least fixed (docs/calibration.md has the
+    # full-size figures); the cameras are 75 mm apart
+    assert np.linalg.norm(est[:3, 3] - true[:3, 3]) < 6.0
+    assert np.degrees(rotation_angle(est[:3, :3] @ true[:3, :3].T)) < 0.3
+    # the three world poses come from one fit of the floor views, the relative poses held
+    assert doc["cameras"]["photometric"]["world_rms_px"] == doc["cameras"]["stereo/left"]["world_rms_px"]
+    shared = re.compile(r"calibration/board/stereo/\d+/photometric")
+    apart = Scene(
+        cameras=dict(board_scene.cameras),
+        images={r: im for r, im in board_scene.images.items() if not shared.fullmatch(r)},
+        image_cameras=dict(board_scene.image_cameras),
+        calibration=board_scene.calibration,
+    )
+    alone = calibrate_cameras(apart)
+    assert "photometric_from_left" not in alone
+    assert alone["cameras"]["photometric"]["world_rms_px"] != alone["cameras"]["stereo/left"]["world_rms_px"]
 
 def test_world_pose_from_the_floor_board(board_scene):
     from binpick.calib import camera_world_pose, rig_world_pose

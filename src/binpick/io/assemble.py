@@ -43,6 +43,7 @@ _ROLE_PATTERNS = [
     (r"calibration_stereo_(\d+)_(left|right)", "calibration/stereo/{0}/{1}", "stereo/{1}"),
     (r"calibration_board_photometric_(\d+)", "calibration/board/photometric/{0}", "photometric"),
     (r"calibration_board_stereo_(\d+)_(left|right)", "calibration/board/stereo/{0}/{1}", "stereo/{1}"),
+    (r"calibration_board_stereo_(\d+)_photometric", "calibration/board/stereo/{0}/photometric", "photometric"),
     (r"calibration_board_floor_photometric", "calibration/board/floor/photometric", "photometric"),
     (r"calibration_board_floor_stereo_(left|right)", "calibration/board/floor/stereo/{0}", "stereo/{0}"),
     (r"calibration_board_floor_photometric_(\d+)", "calibration/board/floor/photometric/{0}", "photometric"),

@@ -2,6 +2,11 @@
 image roles), written to ``<bundle>/calibration.json``, which ``binpick run`` prefers over the cameras
 in ``scene.json``.
 
+When the photometric camera also saw the stereo views (``calibration/board/stereo/<k>/photometric``), its
+pose relative to the left camera is calibrated from them and the three cameras' world poses are fitted
+to the floor board together; otherwise the photometric camera's world pose comes from its floor view
+alone, whose tilt and sideways shift one view of a flat board 1 m away fixes poorly.
+
 ``calibration.json``::
 
     {"schema": "binpick.calibration/1", "units": "mm",
@@ -9,6 +14,7 @@ in ``scene.json``.
      "cameras": {name: {width, height, fx, fy, cx, cy, distortion, pose, "rms_px", "views",
                         "world_rms_px"}},
      "stereo": {"right_from_left": 4x4, "baseline_mm", "rms_px", "views"},
+     "photometric_from_left": {"matrix": 4x4, "rms_px", "views"},
      "robot": {"world_from_base": 4x4, "flange_from_board": 4x4, "camera", "method", "views",
                "position_residual_mm", "rotation_residual_deg", "rms_px"}}
 """
@@ -24,6 +30,7 @@ from pathlib import Path
 import numpy as np
 
 from binpick.calib import (
+    CameraCalibration,
     ChArUcoBoard,
     Detection,
     board_pose,
@@ -35,7 +42,7 @@ from binpick.calib import (
     rig_world_pose,
     solve_hand_eye,
 )
-from binpick.calib.intrinsics import MIN_CORNERS
+from binpick.calib.intrinsics import MIN_CORNERS, MIN_VIEWS, usable_views
 from binpick.errors import BundleError, CalibrationError
 from binpick.geometry.camera import Camera
 from binpick.geometry.transforms import RigidTransform, rotation_angle
@@ -133,11 +140,17 @@ def calibrate_cameras(scene: Scene) -> dict:
         "stereo/left": _roles(scene, r"calibration/board/stereo/(\d+)/left"),
         "stereo/right": _roles(scene, r"calibration/board/stereo/(\d+)/right"),
     }
+    # the stereo views the photometric camera saw too: they tie it to the pair
+    joint = _roles(scene, r"calibration/board/stereo/(\d+)/photometric")
     dets = {cam: _detect(scene, roles, board) for cam, roles in sets.items()}
+    joint_dets = _detect(scene, joint, board)
     cals, cams, floors = {}, {}, {}
     for name in CAMERAS:
         if not sets[name]:
             continue
+        # not with the stereo views the photometric camera shares: posed for the pair, they are oblique to it
+        # and pull its focal length alone (0.03 % to 0.06 % on the simulated cell); with the left camera's
+        # views of the same poses they fix it (_photometric_from_left)
         cal = calibrate_intrinsics({sets[name][k]: d for k, d in dets[name].items()})
         det, role = _floor_view(scene, name, board)
         world_to_cam, wrms = camera_world_pose(det, cal.K, cal.distortion, world_from_board, view=role)
@@ -182,12 +195,14 @@ def calibrate_cameras(scene: Scene) -> dict:
         # held: two directions fix the tilt
         pair = ("stereo/left", "stereo/right")
         refined = {"stereo/left": (st.left_K, st.left_distortion), "stereo/right": (st.right_K, st.right_distortion)}
-        poses, rms = rig_world_pose(
-            {n: floors[n] for n in pair},
-            refined,
-            {"stereo/left": np.eye(4), "stereo/right": st.right_from_left},
-            world_from_board,
-        )
+        relative = {"stereo/left": np.eye(4), "stereo/right": st.right_from_left}
+        shared = {f"stereo/{k}": d for k, d in joint_dets.items() if k in roles_l}
+        tied = _photometric_from_left(cals, left, shared)
+        if tied is not None:
+            out["photometric_from_left"], refined["photometric"] = tied
+            relative["photometric"] = np.asarray(tied[0]["matrix"])
+            pair = (*pair, "photometric")
+        poses, rms = rig_world_pose({n: floors[n] for n in pair}, refined, relative, world_from_board)
         for n in pair:
             k, dist = refined[n]
             cams[n].update(fx=float(k[0, 0]), fy=float(k[1, 1]), cx=float(k[0, 2]), cy=float(k[1, 2]))
@@ -195,6 +210,24 @@ def calibrate_cameras(scene: Scene) -> dict:
             cams[n]["pose"] = RigidTransform.from_matrix(poses[n]).to_dict()
             cams[n]["world_rms_px"] = rms
     return out
+
+
+def _photometric_from_left(
+    cals: dict[str, CameraCalibration], left: dict[str, Detection], photo: dict[str, Detection]
+) -> tuple[dict, tuple[np.ndarray, np.ndarray]] | None:
+    """The photometric camera's pose relative to the left stereo camera and its intrinsics refined with
+    it, from the stereo views it saw too (``photo``, by the view names of ``left``); None with fewer than
+    MIN_VIEWS of them.
+
+    Alone, its focal length errs by up to some 0.1 % (0.02–0.13 % on simulated cells), which moves its
+    distance to the floor board alike; a board pose that the left camera sees too is one pose, as for the
+    pair, and fixes it to some 0.02–0.03 %.
+    """
+    if "photometric" not in cals or len(usable_views(photo)) < MIN_VIEWS:
+        return None
+    st = calibrate_pair(left, photo, cals["stereo/left"], cals["photometric"])
+    tied = {"matrix": st.right_from_left.tolist(), "rms_px": st.rms_px, "views": len(st.views)}
+    return tied, (st.right_K, st.right_distortion)
 
 
 def calibrate_hand_eye(scene: Scene, calibration: dict) -> dict:

@@ -4,7 +4,8 @@ a person (or the robot's flange) holds it, for camera, stereo, world-pose and ha
 Image roles a board set adds to a scene (DESIGN.md's bundle):
 
 - ``calibration/board/photometric/<k>``: the board held in view of the photometric camera;
-- ``calibration/board/stereo/<k>/left`` and ``.../right``: held where both stereo cameras see it;
+- ``calibration/board/stereo/<k>/left`` and ``.../right``: held where both stereo cameras see it, and
+  ``.../photometric``: the same pose seen by the photometric camera (``BoardSettings.joint_views``);
 - ``calibration/board/floor/<camera>/<k>``: lying on the bin floor at a recorded world pose, a few frames
   per camera (their corners are averaged: each frame's noise is its own);
 - ``calibration/hand_eye/<k>``: held by the robot's flange, seen by the photometric camera, with the
@@ -53,6 +54,11 @@ class BoardSettings:
     board : ChArUcoBoard
     camera_views, stereo_views, hand_eye_views : int
         Board poses for the photometric camera, for the stereo pair, and on the robot's flange.
+    joint_views : bool
+        The stereo pair's board poses are also in the photometric camera's view, and it images them
+        (``calibration/board/stereo/<k>/photometric``): its pose relative to the pair is then
+        calibrated, and the three cameras' world poses are fitted to the floor board together. Alone,
+        one view of the floor board 1 m away fixes the photometric camera's tilt and shift poorly.
     distance_mm : (float, float)
         Range of the board centre's distance from the camera it faces, mm.
     tilt_deg : (float, float)
@@ -84,6 +90,7 @@ class BoardSettings:
     camera_views: int = 15
     stereo_views: int = 15
     hand_eye_views: int = 15
+    joint_views: bool = True
     distance_mm: tuple[float, float] = (600.0, 820.0)
     tilt_deg: tuple[float, float] = (10.0, 40.0)
     min_visible: float = 0.5
@@ -287,9 +294,12 @@ def add_board_sets(
 
     for k, wb in enumerate(held_board_poses([cam_p], s, s.camera_views, rng)):
         shoot(f"calibration/board/photometric/{k}", "photometric", wb)
-    for k, wb in enumerate(held_board_poses([left, right], s, s.stereo_views, rng)):
+    for k, wb in enumerate(held_board_poses([left, right, cam_p] if s.joint_views else [left, right], s,
+                                            s.stereo_views, rng)):
         shoot(f"calibration/board/stereo/{k}/left", "stereo/left", wb)
         shoot(f"calibration/board/stereo/{k}/right", "stereo/right", wb)
+        if s.joint_views:
+            shoot(f"calibration/board/stereo/{k}/photometric", "photometric", wb)
     floor = floor_board_pose(s.board, s.floor_z_mm)
     for name in ("photometric", "stereo/left", "stereo/right"):
         for k in range(s.floor_frames):
@@ -301,7 +311,7 @@ def add_board_sets(
         shoot(f"calibration/hand_eye/{k}", "photometric", wb)
     scene.calibration["cameras"] = {
         "board": s.board.to_dict(),
-        "views": {"photometric": s.camera_views, "stereo": s.stereo_views},
+        "views": {"photometric": s.camera_views, "stereo": s.stereo_views, "joint": s.joint_views},
         "floor": {
             "board_to_world": floor.tolist(),
             "cameras": ["photometric", "stereo/left", "stereo/right"],
