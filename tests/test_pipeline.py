@@ -65,12 +65,15 @@ def test_sequential_and_concurrent_branches_agree(lone_torus_640, lone_result):
 
 
 def test_nothing_to_pick_is_a_normal_result(lone_torus_scene):
-    # the photometric images show only the calibration sphere: no region looks like a doughnut
+    # the photometric images show only the calibration sphere and the stereo pair only the flat plate: no
+    # region looks like a doughnut (stereo alone would stand in where photometric stereo sees nothing)
     src = lone_torus_scene
     sc = bp.io.Scene(cameras=src.cameras, calibration=src.calibration, parts=src.parts)
     for role, im in src.images.items():
         if role.startswith("photometric/"):
             im = src.images["calibration/" + role]
+        elif role.startswith("stereo/"):
+            im = src.images[f"calibration/stereo/0/{role.split('/')[1]}"]
         sc.add_image(role, im, src.image_cameras[role])
     r = bp.pipeline.run(sc)
     assert not r and r.grasp is None

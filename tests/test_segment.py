@@ -36,6 +36,27 @@ def test_face_up_torus_has_euler_number_zero_and_box_one():
     assert face.euler_number == 1
 
 
+
+def test_a_ring_half_in_a_walls_shadow_stays_one_region_across_the_sensors_seam():
+    needle, _ = view([(TORUS, axis_angle([1, 0, 0], np.pi), (0.0, 0.0, 250.0))])
+    n = needle.normals.copy()
+    h, w = needle.shape
+    shadow = np.zeros((h, w), dtype=bool)
+    shadow[:, w // 2 :] = True  # the right half's normals come from stereo, which errs by some 40 degrees
+    tilt = axis_angle([0, 1, 0], np.radians(40.0)).astype(np.float32)
+    n[shadow & needle.valid] = n[shadow & needle.valid] @ tilt.T
+    mixed = NeedleMap.from_normals(n)
+    apart = bp.segment.segment(mixed)
+    assert 0 not in [r.euler_number for r in apart if r.area > 200]  # cut along the seam into two arcs
+    (ring,) = [r for r in bp.segment.segment(mixed, other_source=shadow) if r.area > 200]
+    assert ring.euler_number == 0
+    # the same turn within one sensor's normals is a boundary still
+    assert 0 not in [r.euler_number for r in bp.segment.segment(mixed, other_source=np.zeros_like(shadow))]
+    with pytest.raises(InputError, match="seam_turn_deg"):
+        bp.segment.segment(mixed, other_source=shadow, seam_turn_deg=0)
+    with pytest.raises(InputError, match="other_source"):
+        bp.segment.segment(mixed, other_source=shadow[:-1])
+
 def test_sharp_edges_split_a_box_into_its_faces():
     r = axis_angle([0, 0, 1], 0.4) @ axis_angle([1, 0, 0], 0.6) @ axis_angle([0, 1, 0], 0.5)
     needle, _ = view([(BOX, r, (0.0, 0.0, 250.0))])

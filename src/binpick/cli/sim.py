@@ -100,7 +100,13 @@ def n_images(n_plates: int = 6) -> int:
     return 6 + 3 + 2 + 2 * n_plates
 
 
-BOARD_IMAGES = 15 + 2 * 15 + 3 * 4 + 15  # binpick.sim.boards.BoardSettings' default views and floor frames
+def board_images() -> int:
+    """Images the default board sets render (:class:`binpick.sim.boards.BoardSettings`)."""
+    from binpick.sim.boards import BoardSettings
+
+    s = BoardSettings()
+    stereo = (3 if s.joint_views else 2) * s.stereo_views
+    return s.camera_views + stereo + 3 * s.floor_frames + s.hand_eye_views
 
 
 def add_parser(sub: argparse._SubParsersAction) -> None:
@@ -148,7 +154,7 @@ def run(args: argparse.Namespace) -> int:
         raise BundleError(msg)
     t0 = time.perf_counter()
     boards = getattr(args, "boards", False)
-    tick, close = bar(n_images() + (BOARD_IMAGES if boards else 0), "rendering")
+    tick, close = bar(n_images() + (board_images() if boards else 0), "rendering")
     try:
         scene = make_scene(
             args.seed, args.objects, models(args), progress=tick, boards=boards, units=args.units, **rig_kwargs(args)

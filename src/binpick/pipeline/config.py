@@ -163,6 +163,13 @@ class SegmentConfig:
         default=30.0,
         metadata=doc("A boundary where the normal turns more than this between neighbouring pixels, degrees."),
     )
+    seam_turn_deg: float = field(
+        default=45.0,
+        metadata=doc(
+            "Where the needle map is completed by stereo, the largest turn of the normal between a photometric "
+            "pixel and a stereo one within one region, degrees (two sensors' normals differ by both errors)."
+        ),
+    )
     min_area: int = field(
         default=50,
         metadata=doc("Smallest region kept, pixels."),

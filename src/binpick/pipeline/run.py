@@ -288,7 +288,7 @@ def run(
         t0 = time.perf_counter()
         completed, filled = complete_needle_map(needle, prism.surface_normals(elev, cam_p))
         regions2, candidates2 = _targets(
-            mask_background(completed, background), rank_model, heights_px, area_cap, cfg
+            mask_background(completed, background), rank_model, heights_px, area_cap, cfg, other_source=filled
         )
         timings["stereo_normals"] = time.perf_counter() - t0
         if context.settle is not None:
@@ -351,10 +351,22 @@ def run(
 
 
 def _targets(
-    needle: NeedleMap, model: PartModel | None, heights_px: np.ndarray, area_cap: int, cfg: Config
+    needle: NeedleMap,
+    model: PartModel | None,
+    heights_px: np.ndarray,
+    area_cap: int,
+    cfg: Config,
+    other_source: np.ndarray | None = None,
 ) -> tuple[segment.Regions, list]:
-    """The needle map's regions and the target candidates among them, best first."""
-    regions = segment.segment(needle, max_turn_deg=cfg.segment.max_turn_deg, min_area=cfg.segment.min_area)
+    """The needle map's regions and the target candidates among them, best first; ``other_source`` marks
+    the pixels whose normals stereo gave."""
+    regions = segment.segment(
+        needle,
+        max_turn_deg=cfg.segment.max_turn_deg,
+        min_area=cfg.segment.min_area,
+        other_source=other_source,
+        seam_turn_deg=cfg.segment.seam_turn_deg,
+    )
     candidates = segment.rank_targets(
         regions, model, heights=heights_px, max_area=area_cap, fallback_area=int(cfg.segment.fallback_area * area_cap)
     )

@@ -101,6 +101,8 @@ def segment(
     rim_cos: float = 0.3,
     max_grow: int = 8,
     neck: int = 2,
+    other_source: ArrayLike | None = None,
+    seam_turn_deg: float = 45.0,
 ) -> Regions:
     """Cut a needle map into isolated regions of continuous smooth surface.
 
@@ -129,6 +131,13 @@ def segment(
     neck : int
         Regions joined only through a bridge narrower than ``2 * neck + 1`` pixels are cut apart there
         (two parts that touch where their normals happen to agree); 0 keeps them joined.
+    other_source : (H, W) bool array_like, optional
+        Pixels whose normals come from another sensor than their neighbours' (stereo's surface where
+        photometric stereo is in shadow, :func:`binpick.pipeline.hybrid.complete_needle_map`).
+    seam_turn_deg : float
+        Largest turn of the normal across the seam between ``other_source`` pixels and the others: two
+        sensors' normals differ by both their errors (on a ring half in a wall's shadow, the turn across
+        the seam is 16° median, 45° at the 90th percentile, where the turn within one source is some 4°).
 
     Returns
     -------
@@ -166,9 +175,18 @@ def segment(
     if min_area < 1 or min_hole_area < 0:
         msg = f"min_area must be >= 1 and min_hole_area >= 0, got {min_area} and {min_hole_area}"
         raise InputError(msg)
+    if not 0 < seam_turn_deg < 180:
+        msg = f"seam_turn_deg must be in (0, 180) degrees, got {seam_turn_deg}"
+        raise InputError(msg)
     h, w = needle.shape
     valid = np.asarray(needle.valid, dtype=bool)
     right, down = smooth_neighbours(needle.normals, valid, max_turn_deg)
+    if other_source is not None:
+        other = np.asarray(other_source, dtype=bool)
+        check_shape(other, [h, w], name="other_source")
+        wide_r, wide_d = smooth_neighbours(needle.normals, valid, max(seam_turn_deg, max_turn_deg))
+        right = np.where(other[:, :-1] != other[:, 1:], wide_r, right)
+        down = np.where(other[:-1] != other[1:], wide_d, down)
     # Boundary pixels: next to a sharp turn of the normal, or seen at grazing angle (occluding rims).
     sharp_r, sharp_d = valid[:, :-1] & valid[:, 1:] & ~right, valid[:-1] & valid[1:] & ~down
     boundary = np.zeros((h, w), dtype=bool)
