@@ -87,8 +87,8 @@ class BoardSettings:
     """
 
     board: ChArUcoBoard = field(default_factory=ChArUcoBoard)
-    camera_views: int = 15
-    stereo_views: int = 15
+    camera_views: int = 20
+    stereo_views: int = 20
     hand_eye_views: int = 15
     joint_views: bool = True
     distance_mm: tuple[float, float] = (600.0, 820.0)
