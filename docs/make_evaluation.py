@@ -39,7 +39,11 @@ def strategy_section(ev: Path, k: int) -> list[str]:
     opts = sorted({o for text in recorded for o in str(text).split(",") if o})
     flags = "".join(f" --set {o}" for o in opts)
     joined = ",".join(opts)
-    if "segment.max_targets=1" in joined and "segment.stereo_normals=False" in joined:
+    calibrated = "cameras" in df and bool((df["cameras"].astype(str) == "calibrated").any())
+    if calibrated:
+        flags += " --calibrated"
+        title = "Cameras calibrated from each pile's boards, the grasp executed through the hand-eye base"
+    elif "segment.max_targets=1" in joined and "segment.stereo_normals=False" in joined:
         title = "One target per scene from photometric stereo alone, as the paper"
     elif "segment.max_targets=1" in joined:
         title = "One target per scene, as the paper (`segment.max_targets=1`)"
@@ -64,10 +68,30 @@ def strategy_section(ev: Path, k: int) -> list[str]:
         "",
         f"![success by strategy](img/eval_success{suffix}.png)",
     ]
+    if calibrated:
+        out += ["", calibration_line(scenes)]
     out += note(ev.name)
     if not k:
         out += ["", f"![errors](img/eval_errors{suffix}.png)", "", f"![stage times](img/eval_stage_times{suffix}.png)"]
     return out
+
+
+def calibration_line(scenes) -> str:
+    """How far each pile's calibration lay from the simulator's truth (results.csv's ``cal_*`` columns)."""
+    import numpy as np
+
+    def spread(col: str, unit: str, digits: int = 2) -> str:
+        v = scenes[col].astype(float).to_numpy()
+        p90 = np.percentile(v, 90)
+        return f"median {np.median(v):.{digits}f} {unit}, 90th percentile {p90:.{digits}f}, worst {v.max():.{digits}f}"
+
+    over = int((scenes[["cal_camera_mm", "cal_stereo_mm"]].astype(float).max(axis=1) > 0.5).sum())
+    return (
+        f"The calibration against the simulator's truth, over the {len(scenes)} piles' board sets: the photometric "
+        f"camera's world pose {spread('cal_camera_mm', 'mm')} ({spread('cal_camera_deg', '°', 3)}); the worse "
+        f"stereo camera's {spread('cal_stereo_mm', 'mm')}; the robot base {spread('cal_base_mm', 'mm')} "
+        f"({spread('cal_base_deg', '°', 3)}). A camera lies more than 0.5 mm off in {over} of the {len(scenes)} piles."
+    )
 
 
 def command(cdir: Path, f: dict) -> str:
