@@ -149,7 +149,7 @@ def calibrate_cameras(scene: Scene) -> dict:
         if not sets[name]:
             continue
         # not with the stereo views the photometric camera shares: posed for the pair, they are oblique to it
-        # and pull its focal length alone (0.03 % to 0.06 % on the simulated cell); with the left camera's
+        # and pull its focal length alone (0.03 % to 0.06 % on one simulated cell); with the left camera's
         # views of the same poses they fix it (_photometric_from_left)
         cal = calibrate_intrinsics({sets[name][k]: d for k, d in dets[name].items()})
         det, role = _floor_view(scene, name, board)
@@ -219,9 +219,9 @@ def _photometric_from_left(
     it, from the stereo views it saw too (``photo``, by the view names of ``left``); None with fewer than
     MIN_VIEWS of them.
 
-    Alone, its focal length errs by up to some 0.1 % (0.02–0.13 % on simulated cells), which moves its
-    distance to the floor board alike; a board pose that the left camera sees too is one pose, as for the
-    pair, and fixes it to some 0.02–0.03 %.
+    Alone, its focal length erred by up to 0.13 % on simulated cells, which moves its distance to the
+    floor board alike; a board pose that the left camera sees too is one pose, as for the pair, and with
+    them it erred by at most 0.06 % (docs/calibration.md).
     """
     if "photometric" not in cals or len(usable_views(photo)) < MIN_VIEWS:
         return None
