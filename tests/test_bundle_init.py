@@ -52,6 +52,9 @@ def test_image_roles_from_file_names():
     assert image_role("photometric_2") == ("photometric/2", "photometric")
     assert image_role("calibration_stereo_4_right") == ("calibration/stereo/4/right", "stereo/right")
     assert image_role("calibration_board_floor_stereo_left") == ("calibration/board/floor/stereo/left", "stereo/left")
+    assert image_role("calibration_board_stereo_3_photometric") == (
+        "calibration/board/stereo/3/photometric", "photometric"
+    )
     assert image_role("calibration_board_floor_stereo_right_3") == (
         "calibration/board/floor/stereo/right/3", "stereo/right"
     )

@@ -64,12 +64,13 @@ def test_cameras_are_calibrated_from_the_boards(board_scene):
         assert -0.045 < doc["cameras"][name]["distortion"][0] < 0.0, name
 
 
-
 def test_the_photometric_camera_is_tied_to_the_stereo_pair_by_the_views_it_shares(board_scene):
     from binpick.geometry.transforms import rotation_angle
     from binpick.pipeline.cameras import calibrate_cameras
 
     assert "calibration/board/stereo/0/photometric" in board_scene.images
+    boards = [r for r in board_scene.images if r.startswith(("calibration/board/", "calibration/hand_eye/"))]
+    assert len(boards) == SMALL.n_images() == 7 + 3 * 7 + 3 * 2 + 5
     doc = calibrate_cameras(board_scene)
     tied = doc["photometric_from_left"]
     assert tied["views"] >= 4 and tied["rms_px"] <= 0.3
@@ -92,6 +93,7 @@ def test_the_photometric_camera_is_tied_to_the_stereo_pair_by_the_views_it_share
     alone = calibrate_cameras(apart)
     assert "photometric_from_left" not in alone
     assert alone["cameras"]["photometric"]["world_rms_px"] != alone["cameras"]["stereo/left"]["world_rms_px"]
+
 
 def test_world_pose_from_the_floor_board(board_scene):
     from binpick.calib import camera_world_pose, rig_world_pose

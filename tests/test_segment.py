@@ -36,7 +36,6 @@ def test_face_up_torus_has_euler_number_zero_and_box_one():
     assert face.euler_number == 1
 
 
-
 def test_a_ring_half_in_a_walls_shadow_stays_one_region_across_the_sensors_seam():
     needle, _ = view([(TORUS, axis_angle([1, 0, 0], np.pi), (0.0, 0.0, 250.0))])
     n = needle.normals.copy()
@@ -56,6 +55,7 @@ def test_a_ring_half_in_a_walls_shadow_stays_one_region_across_the_sensors_seam(
         bp.segment.segment(mixed, other_source=shadow, seam_turn_deg=0)
     with pytest.raises(InputError, match="other_source"):
         bp.segment.segment(mixed, other_source=shadow[:-1])
+
 
 def test_sharp_edges_split_a_box_into_its_faces():
     r = axis_angle([0, 0, 1], 0.4) @ axis_angle([1, 0, 0], 0.6) @ axis_angle([0, 1, 0], 0.5)

@@ -100,15 +100,6 @@ def n_images(n_plates: int = 6) -> int:
     return 6 + 3 + 2 + 2 * n_plates
 
 
-def board_images() -> int:
-    """Images the default board sets render (:class:`binpick.sim.boards.BoardSettings`)."""
-    from binpick.sim.boards import BoardSettings
-
-    s = BoardSettings()
-    stereo = (3 if s.joint_views else 2) * s.stereo_views
-    return s.camera_views + stereo + 3 * s.floor_frames + s.hand_eye_views
-
-
 def add_parser(sub: argparse._SubParsersAction) -> None:
     p = sub.add_parser(
         "sim",
@@ -148,13 +139,14 @@ def run(args: argparse.Namespace) -> int:
     from binpick.cli._progress import bar
     from binpick.io import save_bundle
     from binpick.sim import make_scene
+    from binpick.sim.boards import BoardSettings
 
     if args.out.exists() and not args.force:
         msg = f"{args.out} already exists; choose another --out or add --force"
         raise BundleError(msg)
     t0 = time.perf_counter()
     boards = getattr(args, "boards", False)
-    tick, close = bar(n_images() + (board_images() if boards else 0), "rendering")
+    tick, close = bar(n_images() + (BoardSettings().n_images() if boards else 0), "rendering")
     try:
         scene = make_scene(
             args.seed, args.objects, models(args), progress=tick, boards=boards, units=args.units, **rig_kwargs(args)

@@ -52,9 +52,14 @@ class Regions:
 
 
 def smooth_neighbours(
-    normals: NDArray[np.floating], valid: NDArray[np.bool_], max_turn_deg: float
+    normals: NDArray[np.floating],
+    valid: NDArray[np.bool_],
+    max_turn_deg: float,
+    other_source: NDArray[np.bool_] | None = None,
+    seam_turn_deg: float | None = None,
 ) -> tuple[NDArray[np.bool_], NDArray[np.bool_]]:
-    """Which 4-neighbour pairs are joined: both valid and the normal turns by at most ``max_turn_deg``.
+    """Which 4-neighbour pairs are joined: both valid and the normal turns by at most ``max_turn_deg``,
+    or by at most ``seam_turn_deg`` between a pixel of ``other_source`` and one not of it.
 
     Parameters
     ----------
@@ -62,6 +67,10 @@ def smooth_neighbours(
         Unit normals (any values where not ``valid``).
     valid : (H, W) bool ndarray
     max_turn_deg : float
+    other_source : (H, W) bool ndarray, optional
+        Pixels whose normals another sensor gave (:func:`segment`).
+    seam_turn_deg : float, optional
+        The limit across the seam; default ``max_turn_deg``.
 
     Returns
     -------
@@ -72,8 +81,13 @@ def smooth_neighbours(
     """
     n = np.where(valid[..., None], normals, 0.0).astype(np.float64)
     c = np.cos(np.radians(max_turn_deg))
-    right = valid[:, :-1] & valid[:, 1:] & (np.einsum("ijk,ijk->ij", n[:, :-1], n[:, 1:]) >= c)
-    down = valid[:-1] & valid[1:] & (np.einsum("ijk,ijk->ij", n[:-1], n[1:]) >= c)
+    c_r, c_d = c, c
+    if other_source is not None and seam_turn_deg is not None:
+        c_seam = np.cos(np.radians(seam_turn_deg))
+        c_r = np.where(other_source[:, :-1] != other_source[:, 1:], c_seam, c)
+        c_d = np.where(other_source[:-1] != other_source[1:], c_seam, c)
+    right = valid[:, :-1] & valid[:, 1:] & (np.einsum("ijk,ijk->ij", n[:, :-1], n[:, 1:]) >= c_r)
+    down = valid[:-1] & valid[1:] & (np.einsum("ijk,ijk->ij", n[:-1], n[1:]) >= c_d)
     return right, down
 
 
@@ -180,13 +194,11 @@ def segment(
         raise InputError(msg)
     h, w = needle.shape
     valid = np.asarray(needle.valid, dtype=bool)
-    right, down = smooth_neighbours(needle.normals, valid, max_turn_deg)
+    other = None
     if other_source is not None:
         other = np.asarray(other_source, dtype=bool)
         check_shape(other, [h, w], name="other_source")
-        wide_r, wide_d = smooth_neighbours(needle.normals, valid, max(seam_turn_deg, max_turn_deg))
-        right = np.where(other[:, :-1] != other[:, 1:], wide_r, right)
-        down = np.where(other[:-1] != other[1:], wide_d, down)
+    right, down = smooth_neighbours(needle.normals, valid, max_turn_deg, other, max(seam_turn_deg, max_turn_deg))
     # Boundary pixels: next to a sharp turn of the normal, or seen at grazing angle (occluding rims).
     sharp_r, sharp_d = valid[:, :-1] & valid[:, 1:] & ~right, valid[:-1] & valid[1:] & ~down
     boundary = np.zeros((h, w), dtype=bool)

@@ -43,6 +43,7 @@ BOARD_WHITE, BOARD_BLACK = 0.8, 0.04  # albedos of the print's paper and ink
 BOARD_WHITE_LEVEL = 1.0  # radiance at 90 % of the sensor's range: the print's white, lit face on, stays below it
 # the cell's ceiling light while calibrating: straight down, so the bin's walls shade none of its floor
 CEILING_LIGHT = np.array([[0.0, 0.0, 1.0]])
+CAMERAS = ("photometric", "stereo/left", "stereo/right")  # each images the floor board
 
 
 @dataclass(frozen=True)
@@ -104,6 +105,11 @@ class BoardSettings:
     flange_from_board: tuple | None = None
     flange_noise_mm: float = 0.1
     flange_noise_deg: float = 0.01
+
+    def n_images(self) -> int:
+        """Images :func:`add_board_sets` renders with these settings."""
+        stereo = (3 if self.joint_views else 2) * self.stereo_views
+        return self.camera_views + stereo + len(CAMERAS) * self.floor_frames + self.hand_eye_views
 
     def world_from_base(self) -> NDArray[np.float64]:
         """The robot base's true pose in the world (4 × 4, mm)."""
@@ -294,14 +300,14 @@ def add_board_sets(
 
     for k, wb in enumerate(held_board_poses([cam_p], s, s.camera_views, rng)):
         shoot(f"calibration/board/photometric/{k}", "photometric", wb)
-    for k, wb in enumerate(held_board_poses([left, right, cam_p] if s.joint_views else [left, right], s,
-                                            s.stereo_views, rng)):
+    pair_seen_by = [left, right, cam_p] if s.joint_views else [left, right]
+    for k, wb in enumerate(held_board_poses(pair_seen_by, s, s.stereo_views, rng)):
         shoot(f"calibration/board/stereo/{k}/left", "stereo/left", wb)
         shoot(f"calibration/board/stereo/{k}/right", "stereo/right", wb)
         if s.joint_views:
             shoot(f"calibration/board/stereo/{k}/photometric", "photometric", wb)
     floor = floor_board_pose(s.board, s.floor_z_mm)
-    for name in ("photometric", "stereo/left", "stereo/right"):
+    for name in CAMERAS:
         for k in range(s.floor_frames):
             shoot(f"calibration/board/floor/{name}/{k}", name, floor)
     # the hand-eye views show the whole board: one pose per view, from its corners alone
@@ -314,7 +320,7 @@ def add_board_sets(
         "views": {"photometric": s.camera_views, "stereo": s.stereo_views, "joint": s.joint_views},
         "floor": {
             "board_to_world": floor.tolist(),
-            "cameras": ["photometric", "stereo/left", "stereo/right"],
+            "cameras": list(CAMERAS),
             "frames": s.floor_frames,
         },
     }
