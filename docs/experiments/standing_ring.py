@@ -6,10 +6,9 @@ Question: in the fresh clearing range (docs/EVALUATION.md) bin 7208 ends with on
 rim in the open floor, its axis 1.9° from horizontal, and the planner refuses it three times. A real
 ring standing alone on its rim falls over at the slightest tilt. The simulator's parts carry a rolling
 friction of 2 mm (MuJoCo's third friction coefficient, a torque of 2 mm times the contact force; set
-so that cylinders stop rolling and piles settle), where MuJoCo's default is 0.1 mm and hard plastic on
-sheet steel is nearer 0.01 mm. Against the torque of a ring whose centre stands 30 mm over its contact,
-2 mm holds it, statically, up to asin(2 / 30), some 3.8° from upright. So: up to what tilt does a lone
-torus stay standing, for each rolling friction?
+so that cylinders stop rolling and piles settle), where MuJoCo's default is 0.1 mm. Against the torque
+of a ring whose centre stands 30 mm over its contact, 2 mm holds it, statically, up to asin(2 / 30), some
+3.8° from upright. So: up to what tilt does a lone torus stay standing, for each rolling friction?
 
 Answer (4 s of simulated time each; the figure in brackets is the ring's final lean from upright): with
 2 mm a torus set 0.5° and 2° off upright stays standing (leaning 0.9° and 3.5°) and falls from 3°; with

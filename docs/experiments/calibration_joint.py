@@ -1,0 +1,58 @@
+"""Does tying the photometric camera to the stereo pair fix its world pose? (docs/calibration.md, section 1)
+
+Run (the four simulated cells, some 90 s each to render, then some 20 s a cell here):
+``for K in 0 1 2 3; do binpick sim --boards --spp 8 --objects 3 --seed $K --out cell$K; done`` and
+``.venv/bin/python docs/experiments/calibration_joint.py cell0 cell1 cell2 cell3``.
+
+Question: `binpick calibrate cameras` calibrates the photometric camera against the left stereo camera on
+the stereo board poses all three cameras saw (``calibration/board/stereo/<k>/photometric``) and fits the
+three floor views together. How far does each camera's world pose lie from the simulator's truth with
+those shared views, and without them (the same bundle, the shared images left out: the photometric
+camera from its own views and its floor view alone)?
+
+Answer (20 views a camera, the default): with the shared views every camera lies within 0.46 mm /
+0.020° of the truth (photometric 0.23, 0.20, 0.46 and 0.22 mm; left 0.15, 0.25, 0.35, 0.23; right 0.30,
+0.15, 0.27, 0.16), its focal lengths within 0.063 %, principal points within 0.32 px, floor points within
+0.19 mm. Without them the photometric camera lies 0.54, 0.86, 0.15 and 0.17 mm off (focal length up to
+0.099 % off) and its floor points within 0.03 mm: alone, a camera bends its pose to its own focal error,
+which keeps the floor in place and moves the camera. The tie is not better on every cell: it brings the
+photometric camera from 0.54 to 0.23 mm and from 0.86 to 0.20 mm, but from 0.15 to 0.46 mm and from 0.17
+to 0.22 mm, and the pair of cell 3 from 0.10 to 0.23 mm; what it mends is the worst case (0.86 mm to
+0.46 mm).
+"""
+
+from __future__ import annotations
+
+import re
+import sys
+
+from binpick.io import load_bundle
+from binpick.io.scene import Scene
+from binpick.pipeline.cameras import CAMERAS, calibrate_cameras, calibration_errors
+
+SHARED = re.compile(r"calibration/board/stereo/\d+/photometric")
+
+
+def without_shared(scene: Scene) -> Scene:
+    """The bundle without the photometric camera's views of the stereo poses."""
+    images = {r: im for r, im in scene.images.items() if not SHARED.fullmatch(r)}
+    return Scene(cameras=dict(scene.cameras), images=images, image_cameras=dict(scene.image_cameras),
+                 calibration=scene.calibration)
+
+
+def main(folders: list[str]) -> None:
+    for folder in folders:
+        scene = load_bundle(folder)
+        for label, view in (("shared views", scene), ("alone", without_shared(scene))):
+            err = calibration_errors(scene.cameras, calibrate_cameras(view))
+            cells = ", ".join(
+                f"{n} {err[n]['position_mm']:.2f} mm / {err[n]['rotation_deg']:.3f}° "
+                f"(focal {err[n]['focal_pct']:.3f} %, principal point {err[n]['principal_px']:.2f} px, "
+                f"floor {err[n]['floor_mm']:.2f} mm)"
+                for n in CAMERAS
+            )
+            print(f"{folder} {label}: {cells}")
+
+
+if __name__ == "__main__":
+    main(sys.argv[1:])
