@@ -41,15 +41,18 @@ def lone_torus_640():
 
 
 @pytest.fixture(scope="session")
-def served_bundle(small_scene, tmp_path_factory):
-    """``small_scene`` as a bundle with its tables where ``binpick calibrate`` writes them: what the
-    pick service's tests load (tests/test_service*.py, tests/test_fuzz_requests.py)."""
+def served_bundle(tmp_path_factory):
+    """Three tori at 200 × 150 as a bundle with its tables where ``binpick calibrate`` writes them: what
+    the pick service's tests load (tests/test_service*.py, tests/test_fuzz_requests.py). Larger than
+    ``small_scene``: at 160 × 120 the pipeline finds a collision-free grasp only by luck, and the
+    service's tests need one."""
     import binpick as bp
     from binpick.pipeline import calibrate_photometric, calibrate_stereo, table_paths
 
-    path = bp.io.save_bundle(small_scene, tmp_path_factory.mktemp("served") / "cell")
+    scene = bp.sim.make_scene(seed=3, n_objects=3, width=200, height=150, spp=16, noise=False)
+    path = bp.io.save_bundle(scene, tmp_path_factory.mktemp("served") / "cell")
     pp, sp = table_paths(path)
     pp.parent.mkdir()
-    calibrate_photometric(small_scene).save(pp)
-    calibrate_stereo(small_scene).save(sp)
+    calibrate_photometric(scene).save(pp)
+    calibrate_stereo(scene).save(sp)
     return path

@@ -158,9 +158,10 @@ def test_a_cleared_bin_logs_every_attempt_and_resumes_without_redoing_it(tmp_pat
 def test_an_executed_attempt_carries_its_errors_against_the_truth():
     from binpick.eval.scenario import clear_bin, pile_from_state, pile_state
 
-    # one part, images just large enough that the pipeline finds a grasp (at 160 x 120 it finds none)
+    # one part, images just large enough that the pipeline finds a grasp (at 160 x 120 it finds none); in
+    # pile 0 the best grasp touches the floor by 0.0 mm, a margin that a change of the images' noise flips
     small = EvalSpec(strategies=("ring3d",), width=320, height=240, spp=4)
-    r = clear_bin(0, 1, small, max_failures=1)
+    r = clear_bin(1, 1, small, max_failures=1)
     (a,) = r["log"]
     assert a["part"] == 1, a["reason"]
     for col in ("err_target_part", "err_attitude_deg", "err_position_mm", "closing_section_mm", "closing_miss_mm",

@@ -87,7 +87,7 @@ def test_the_report_is_made_on_request(client, answer):
 
 def test_health_and_metrics(client, answer):
     h = client.get("/health").json()
-    assert h["status"] == "ok" and h["images"]["stereo/left"]["width"] == 160 and h["frames"] == ["world", "camera"]
+    assert h["status"] == "ok" and h["images"]["stereo/left"]["width"] == 200 and h["frames"] == ["world", "camera"]
     text = client.get("/metrics").text
     n = int(re.search(r'binpick_requests_total\{method="POST",route="/pick",status="200"\} (\d+)', text).group(1))
     assert n >= 1

@@ -21,7 +21,7 @@ from binpick.io.scene import Scene
 
 __all__ = ["SCENES_VERSION", "SceneSpec", "bench_specs", "load", "scenes"]
 
-SCENES_VERSION = 1  # bump when the simulator's output changes meaning, so cached scenes are rebuilt
+SCENES_VERSION = 2  # bump when the simulator's output changes meaning, so cached scenes are rebuilt
 
 
 @dataclass(frozen=True)

@@ -12,9 +12,15 @@ from binpick._validate import as_image
 from binpick.calib.board import ChArUcoBoard
 from binpick.errors import InputError
 
-__all__ = ["REFINE_PX", "Detection", "detect_board", "mean_of_frames", "to_uint8"]
+__all__ = ["REFINE_PX", "SMOOTH_PX", "Detection", "detect_board", "mean_of_frames", "to_uint8"]
 
 REFINE_PX = 0.01  # the corner refinement's last step, px
+# Gaussian smoothing (sigma, px) before the corners are refined. On a sharp image, one whose pixels
+# integrate the print with little blur, the refinement locks onto the pixel grid: rendered corners of
+# the floor board 1 m away lay 0.085 px (RMS) from their true place, 0.03 px with this smoothing, and
+# the held boards' 0.06-0.07 px became 0.03-0.04 px (docs/experiments/corner_smoothing.py).
+SMOOTH_PX = 1.4
+SMOOTH_PER_SQUARE = 0.03  # and at most this fraction of the board's square in the image
 
 
 @dataclass(frozen=True)
@@ -63,7 +69,9 @@ def to_uint8(image: ArrayLike) -> NDArray[np.uint8]:
     return np.clip(a * (255.0 / top), 0, 255).round().astype(np.uint8)
 
 
-def detect_board(image: ArrayLike, board: ChArUcoBoard, *, refine_px: float = REFINE_PX) -> Detection:
+def detect_board(
+    image: ArrayLike, board: ChArUcoBoard, *, refine_px: float = REFINE_PX, smooth_px: float = SMOOTH_PX
+) -> Detection:
     """The board's inner corners seen in ``image``.
 
     Parameters
@@ -74,6 +82,9 @@ def detect_board(image: ArrayLike, board: ChArUcoBoard, *, refine_px: float = RE
     refine_px : float
         The corner refinement stops when a step is smaller than this (OpenCV's default, 0.1 px, stops
         it short: a camera's world pose from the floor board moves by some 0.2 mm at 1 m).
+    smooth_px : float
+        Gaussian smoothing (sigma, px) of the image the corners are found in (:data:`SMOOTH_PX`);
+        0 for none.
 
     Returns
     -------
@@ -82,14 +93,29 @@ def detect_board(image: ArrayLike, board: ChArUcoBoard, *, refine_px: float = RE
     """
     import cv2
 
-    im = to_uint8(image)
-    b = board.opencv()
+    a = as_image(image)
+    sharp = _detect(to_uint8(a), board, refine_px)
+    if smooth_px <= 0 or len(sharp) < 2:
+        return sharp
+    # a smaller board in the image takes less smoothing: it must keep its markers' bits apart
+    sigma = min(smooth_px, SMOOTH_PER_SQUARE * _square_px(sharp, board))
+    smooth = _detect(to_uint8(cv2.GaussianBlur(a, (0, 0), sigma)), board, refine_px)
+    only = ~np.isin(sharp.ids, smooth.ids)  # found in the sharp image alone: kept as found there
+    ids = np.concatenate([smooth.ids, sharp.ids[only]])
+    uv = np.concatenate([smooth.uv, sharp.uv[only]])
+    order = np.argsort(ids)
+    return Detection(ids[order], uv[order], board.corners()[ids[order]], sharp.image_size)
+
+
+def _detect(im: NDArray[np.uint8], board: ChArUcoBoard, refine_px: float) -> Detection:
+    import cv2
+
     params = cv2.aruco.CharucoParameters()
     params.minMarkers = 2  # a corner counts when both its neighbouring markers are seen
     detector = cv2.aruco.DetectorParameters()
     detector.cornerRefinementMinAccuracy = refine_px
     detector.cornerRefinementMaxIterations = 100
-    corners, ids, _, _ = cv2.aruco.CharucoDetector(b, params, detector).detectBoard(im)
+    corners, ids, _, _ = cv2.aruco.CharucoDetector(board.opencv(), params, detector).detectBoard(im)
     size = (int(im.shape[1]), int(im.shape[0]))
     if ids is None or len(ids) == 0:
         return Detection(np.zeros(0, np.int32), np.zeros((0, 2)), np.zeros((0, 3)), size)
@@ -98,6 +124,16 @@ def detect_board(image: ArrayLike, board: ChArUcoBoard, *, refine_px: float = RE
     ids = ids[order]
     uv = corners.reshape(-1, 2).astype(np.float64)[order]
     return Detection(ids, uv, board.corners()[ids], size)
+
+
+def _square_px(detection: Detection, board: ChArUcoBoard) -> float:
+    """The board's square size in the image (px, the median over its corners' nearest neighbours)."""
+    obj = np.linalg.norm(detection.object_points[:, None] - detection.object_points[None], axis=2)
+    img = np.linalg.norm(detection.uv[:, None] - detection.uv[None], axis=2)
+    np.fill_diagonal(obj, np.inf)
+    nearest = np.argmin(obj, axis=1)
+    rows = np.arange(len(obj))
+    return float(np.median(img[rows, nearest] / obj[rows, nearest]) * board.square_mm)
 
 
 def mean_of_frames(frames: Sequence[Detection]) -> Detection:

@@ -18,7 +18,9 @@ import trimesh
 
 from binpick.geometry.camera import Camera
 
-__all__ = ["PlyCache", "Surface", "camera_to_world_matrix", "render", "render_camera", "write_ply"]
+__all__ = ["LENS_OVERSAMPLING", "PlyCache", "Surface", "camera_to_world_matrix", "render", "render_camera", "write_ply"]
+
+LENS_OVERSAMPLING = 2  # a distorted lens's pixel is integrated over this many sub-pixels a side
 
 _LLVM_CANDIDATES = ("/usr/lib/x86_64-linux-gnu/libLLVM-19.so", "/usr/lib/llvm-19/lib/libLLVM-19.so")
 
@@ -244,21 +246,39 @@ def render(
     return img[..., 0] if img.ndim == 3 else img
 
 
-def render_camera(camera: Camera, surfaces: Sequence[Surface], **kw) -> np.ndarray:
-    """:func:`render` through ``camera``'s lens: a distorted lens is rendered as a wider pinhole image,
-    then remapped (OpenCV's ``remap``, bilinear)."""
+def render_camera(camera: Camera, surfaces: Sequence[Surface], *, spp: int = 64, **kw) -> np.ndarray:
+    """:func:`render` through ``camera``'s lens.
+
+    A distorted lens is rendered as a pinhole image :data:`LENS_OVERSAMPLING` times finer than the
+    lens's pixels (with as many samples in all), and each lens pixel averages that image at points
+    spread over its own area, as a sensor pixel integrates its own footprint. Resampling a pinhole image
+    of lens-sized pixels at the lens pixels' centres instead blurs twice, and the detected board corners
+    of a lens with k1 = -0.02 lay up to 0.03 px inwards of where the lens model puts them, 300 px out
+    (as if k1 were some 0.0025 stronger): the calibrated focal lengths erred by up to 0.08 %.
+    """
     if not camera.has_distortion:
-        return render(camera, surfaces, **kw)
+        return render(camera, surfaces, spp=spp, **kw)
     import cv2
 
-    xy = camera.pixel_rays(camera.pixel_grid().reshape(-1, 2))[:, :2]
+    n = LENS_OVERSAMPLING
+    grid = camera.pixel_grid().reshape(-1, 2)
+    xy = camera.pixel_rays(grid)[:, :2]
     half_w = int(np.ceil(np.abs(xy[:, 0]).max() * camera.fx)) + 2
     half_h = int(np.ceil(np.abs(xy[:, 1]).max() * camera.fy)) + 2
-    wide = Camera(2 * half_w + 1, 2 * half_h + 1, camera.fx, camera.fy, half_w, half_h, camera.pose)
-    img = render(wide, surfaces, **kw)
-    mx = (xy[:, 0] * camera.fx + half_w).reshape(camera.height, camera.width).astype(np.float32)
-    my = (xy[:, 1] * camera.fy + half_h).reshape(camera.height, camera.width).astype(np.float32)
-    return cv2.remap(img, mx, my, cv2.INTER_LINEAR, borderMode=cv2.BORDER_CONSTANT, borderValue=0)
+    # the pinhole image's pixel centres at n x n points of each lens-sized pixel
+    fine = Camera(
+        n * (2 * half_w + 1), n * (2 * half_h + 1), n * camera.fx, n * camera.fy,
+        n * half_w + (n - 1) / 2, n * half_h + (n - 1) / 2, camera.pose,
+    )
+    img = render(fine, surfaces, spp=max(1, -(-spp // (n * n))), **kw)
+    out = np.zeros((camera.height, camera.width), dtype=np.float64)
+    for oy in (np.arange(n) + 0.5) / n - 0.5:
+        for ox in (np.arange(n) + 0.5) / n - 0.5:
+            r = camera.pixel_rays(grid + np.array([ox, oy]))
+            mx = (r[:, 0] * fine.fx + fine.cx).reshape(camera.height, camera.width).astype(np.float32)
+            my = (r[:, 1] * fine.fy + fine.cy).reshape(camera.height, camera.width).astype(np.float32)
+            out += cv2.remap(img, mx, my, cv2.INTER_LINEAR, borderMode=cv2.BORDER_CONSTANT, borderValue=0)
+    return (out / (n * n)).astype(np.float32)
 
 
 class PlyCache:

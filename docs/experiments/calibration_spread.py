@@ -1,0 +1,85 @@
+"""How far from the truth do the cameras and the robot base come over many board sets? (docs/calibration.md)
+
+Run: ``.venv/bin/python docs/experiments/calibration_spread.py 7400 20`` (the board sets of seeds
+7400-7419, those ``binpick eval --calibrated --first-seed 7400`` renders for its piles, without the piles;
+some 3 min a seed on one core, two seeds at a time).
+
+Question: ``binpick calibrate cameras`` and ``hand-eye`` on the board sets of one cell met the aims (world
+poses within 0.5 mm and 0.05°), but over the 50 board sets of the calibrated evaluation a camera lay more
+than 0.5 mm off in 9, up to 1.00 mm. What is the spread now, camera by camera?
+
+Answer, seeds 7400-7419: printed per seed and summarised (median, 90th percentile and worst of each
+camera's world-pose error, the robot base's, and the board sets where a camera lies over 0.5 mm); the
+figures are in docs/calibration.md. The tail had two causes, both found on these board sets. The
+distorted stereo lenses were rendered by resampling a pinhole image at the lens pixels' centres, which
+drew the corners up to 0.03 px inwards 300 px out (as if k1 were 0.0025 stronger) and biased the pair's
+focal lengths by up to 0.08 % (0.8 mm at 1 m); each lens pixel now integrates its own footprint
+(``binpick.sim.mitsuba_scene.render_camera``). And on the sharp rendered images the corner refinement
+locked onto the pixel grid, 0.085 px RMS on the floor board, which moved a camera sideways by up to
+1 mm; the corners are now refined in a smoothed image (``corner_smoothing.py``).
+"""
+
+from __future__ import annotations
+
+import sys
+from concurrent.futures import ProcessPoolExecutor
+
+import numpy as np
+
+from binpick.io.scene import Scene
+from binpick.pipeline.cameras import calibrate_cameras, calibrate_hand_eye, calibration_errors
+from binpick.sim.boards import add_board_sets
+from binpick.sim.mitsuba_scene import PlyCache, Surface
+from binpick.sim.mjcf import Bin
+from binpick.sim.rig import RigSettings, photometric_camera, resolve_preset, stereo_cameras
+from binpick.sim.world import BIN_ALBEDO, bin_meshes
+
+CAMERAS = ("photometric", "stereo/left", "stereo/right")
+
+
+def board_sets(seed: int) -> Scene:
+    """The board sets ``make_scene(seed, boards=True)`` renders, in the empty bin, without the pile."""
+    s = resolve_preset(RigSettings(), seed)
+    left, right = stereo_cameras(s)
+    scene = Scene(cameras={"photometric": photometric_camera(s), "stereo/left": left, "stereo/right": right})
+    plys = PlyCache()
+    try:
+        walls = bin_meshes(Bin())
+        background = [Surface(plys.get(m, smooth=False), np.eye(4), BIN_ALBEDO, smooth=False) for m in walls]
+        scene.truth = add_board_sets(scene, s, background=background, seed=seed)
+    finally:
+        plys.close()
+    return scene
+
+
+def errors(seed: int) -> dict:
+    scene = board_sets(seed)
+    doc = calibrate_cameras(scene)
+    doc["robot"] = calibrate_hand_eye(scene, doc)
+    err = calibration_errors(scene.cameras, doc, truth_arrays=scene.truth)
+    return {"seed": seed, **{n: err[n] for n in CAMERAS}, "base_mm": err["base_position_mm"],
+            "base_deg": err["base_rotation_deg"], "baseline_mm": err["baseline_mm"]}
+
+
+def main(first: int, count: int) -> None:
+    with ProcessPoolExecutor(2) as pool:
+        rows = list(pool.map(errors, range(first, first + count)))
+    for r in rows:
+        cells = ", ".join(f"{n} {r[n]['position_mm']:.2f} mm / {r[n]['rotation_deg']:.3f}° "
+                          f"(focal {r[n]['focal_pct']:.3f} %)" for n in CAMERAS)
+        print(f"{r['seed']}: {cells}, base {r['base_mm']:.2f} mm / {r['base_deg']:.3f}°", flush=True)
+    for n in CAMERAS:
+        mm = np.array([r[n]["position_mm"] for r in rows])
+        deg = np.array([r[n]["rotation_deg"] for r in rows])
+        focal = np.array([r[n]["focal_pct"] for r in rows])
+        print(f"{n}: median {np.median(mm):.2f} mm, p90 {np.percentile(mm, 90):.2f}, worst {mm.max():.2f} mm, "
+              f"within {deg.max():.3f}°, focal within {focal.max():.3f} %")
+    base = np.array([r["base_mm"] for r in rows])
+    print(f"robot base: median {np.median(base):.2f} mm, worst {base.max():.2f} mm / "
+          f"{max(r['base_deg'] for r in rows):.3f}°; baseline within {max(r['baseline_mm'] for r in rows):.3f} mm")
+    over = [r["seed"] for r in rows if max(r[n]["position_mm"] for n in CAMERAS) > 0.5]
+    print(f"a camera over 0.5 mm in {len(over)} of {len(rows)} board sets {over}")
+
+
+if __name__ == "__main__":
+    main(int(sys.argv[1]), int(sys.argv[2]))
