@@ -10,15 +10,16 @@ three floor views together. How far does each camera's world pose lie from the s
 those shared views, and without them (the same bundle, the shared images left out: the photometric
 camera from its own views and its floor view alone)?
 
-Answer (20 views a camera, the default): with the shared views every camera lies within 0.46 mm /
-0.020° of the truth (photometric 0.23, 0.20, 0.46 and 0.22 mm; left 0.15, 0.25, 0.35, 0.23; right 0.30,
-0.15, 0.27, 0.16), its focal lengths within 0.063 %, principal points within 0.32 px, floor points within
-0.19 mm. Without them the photometric camera lies 0.54, 0.86, 0.15 and 0.17 mm off (focal length up to
-0.099 % off) and its floor points within 0.03 mm: alone, a camera bends its pose to its own focal error,
-which keeps the floor in place and moves the camera. The tie is not better on every cell: it brings the
-photometric camera from 0.54 to 0.23 mm and from 0.86 to 0.20 mm, but from 0.15 to 0.46 mm and from 0.17
-to 0.22 mm, and the pair of cell 3 from 0.10 to 0.23 mm; what it mends is the worst case (0.86 mm to
-0.46 mm).
+Answer (20 views a camera, the default; the simulator integrating each distorted lens pixel over its
+footprint and the corners refined in a smoothed image): with the shared views every camera lies within
+0.41 mm / 0.023° of the truth (photometric 0.40, 0.25, 0.34 and 0.40 mm; left 0.34, 0.28, 0.29, 0.38;
+right 0.41, 0.33, 0.33, 0.41), its focal lengths within 0.040 %, principal points within 0.19 px, floor
+points within 0.11 mm. Without them the photometric camera lies 0.50, 0.30, 0.32 and 0.39 mm off (focal
+length up to 0.051 % off) and its floor points within 0.02 mm: alone, a camera bends its pose to its own
+focal error, which keeps the floor in place and moves the camera. Since the lenses and the corners were
+mended the tie matters little: it brings the photometric camera from 0.50 to 0.40 mm on cell 0 and
+leaves the others within 0.05 mm of where they lay alone. (Before, with the corners refined in the sharp
+image, the photometric camera alone lay up to 0.86 mm off and the tie brought it to 0.46 mm.)
 """
 
 from __future__ import annotations

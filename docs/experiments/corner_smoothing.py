@@ -12,14 +12,14 @@ photometric camera), against the board's corners projected through the true came
 smoothed by a Gaussian of sigma 0 (OpenCV's refinement on the image as it is), 0.7, 1.4 and 2 px
 before the corners are refined?
 
-Answer: unsmoothed, the refinement locks onto the pixel grid: the floor board's corners lie 0.07-0.09
-px (RMS) from their true place in every camera and every frame alike (more samples per pixel do not
-change it: 16, 64 and 256 gave 0.088, 0.086 and 0.086 px in one view), which moves a camera's world
-pose by up to 1 mm. Smoothed by 1.4 px they lie some 0.03 px off, and the hand-eye views' 0.05-0.06 px
-become some 0.03 px; at 2 px the hand-eye views get no better and the floor views of some cameras
-worse. ``SMOOTH_PX`` is 1.4, and at most 3 % of a square's size in the image (``SMOOTH_PER_SQUARE``) so
-that a small board keeps its markers' bits apart; a corner found only in the sharp image keeps its
-sharp position.
+Answer (cells 0-3): unsmoothed, the refinement locks onto the pixel grid: the floor board's corners lie
+0.082-0.089 px (RMS) from their true place in every camera, and alike in every frame (more samples per
+pixel do not change it: 16, 64 and 256 gave 0.088, 0.086 and 0.086 px in one view), and the hand-eye
+views' 0.064-0.077 px. Smoothed by 1.4 px the floor views' corners lie 0.031-0.039 px off and the
+hand-eye views' 0.035-0.044 px; by 2 px the hand-eye views are worse again (0.038-0.047 px) and so is the
+photometric camera's floor view (0.036-0.041 px). ``SMOOTH_PX`` is 1.4, and at most 3 % of a square's
+size in the image (``SMOOTH_PER_SQUARE``) so that a small board keeps its markers' bits apart; a corner
+found only in the sharp image keeps its sharp position.
 """
 
 from __future__ import annotations
