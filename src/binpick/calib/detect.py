@@ -12,7 +12,7 @@ from binpick._validate import as_image
 from binpick.calib.board import ChArUcoBoard
 from binpick.errors import InputError
 
-__all__ = ["REFINE_PX", "SMOOTH_PX", "Detection", "detect_board", "mean_of_frames", "to_uint8"]
+__all__ = ["REFINE_PX", "SMOOTH_PER_SQUARE", "SMOOTH_PX", "Detection", "detect_board", "mean_of_frames", "to_uint8"]
 
 REFINE_PX = 0.01  # the corner refinement's last step, px
 # Gaussian smoothing (sigma, px) before the corners are refined. On a sharp image, one whose pixels

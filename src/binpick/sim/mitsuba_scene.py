@@ -252,9 +252,10 @@ def render_camera(camera: Camera, surfaces: Sequence[Surface], *, spp: int = 64,
     A distorted lens is rendered as a pinhole image :data:`LENS_OVERSAMPLING` times finer than the
     lens's pixels (with as many samples in all), and each lens pixel averages that image at points
     spread over its own area, as a sensor pixel integrates its own footprint. Resampling a pinhole image
-    of lens-sized pixels at the lens pixels' centres instead blurs twice, and the detected board corners
-    of a lens with k1 = -0.02 lay up to 0.03 px inwards of where the lens model puts them, 300 px out
-    (as if k1 were some 0.0025 stronger): the calibrated focal lengths erred by up to 0.08 %.
+    of lens-sized pixels bilinearly at the lens pixels' centres instead drew the detected board corners
+    of a lens with k1 = -0.02 up to 0.03 px inwards of where the lens model puts them, 300 px out (as if
+    k1 were some 0.0025 stronger; bicubic resampling left a third of it): the calibrated focal lengths
+    erred by up to 0.08 %.
     """
     if not camera.has_distortion:
         return render(camera, surfaces, spp=spp, **kw)
