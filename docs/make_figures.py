@@ -30,7 +30,7 @@ def main() -> int:
     import imageio.v3 as iio
 
     import binpick as bp
-    from binpick.cli.demo import SCENE_VERSION
+    from binpick._cache import SCENE_VERSION
     from binpick.report.needles import normal_map_rgb
 
     if not DEMO.is_dir():

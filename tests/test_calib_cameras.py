@@ -8,10 +8,11 @@ import numpy as np
 import pytest
 
 from binpick.calib import ChArUcoBoard, Detection, detect_board, mean_of_frames
+from binpick.calib.detect import SMOOTH_PX
 from binpick.errors import InputError
 from binpick.io.scene import Scene
-from binpick.sim.boards import BoardSettings, add_board_sets
-from binpick.sim.rig import RigSettings, photometric_camera, stereo_cameras
+from binpick.sim.boards import CAMERAS, BoardSettings, board_sets_scene
+from binpick.sim.rig import RigSettings
 
 # a board with big squares, so that 320 x 240 images resolve its markers (about 3 px per marker bit)
 SMALL = BoardSettings(
@@ -27,10 +28,7 @@ SMALL = BoardSettings(
 
 @pytest.fixture(scope="module")
 def board_scene() -> Scene:
-    rig = RigSettings(width=320, height=240)
-    left, right = stereo_cameras(rig)
-    scene = Scene(cameras={"photometric": photometric_camera(rig), "stereo/left": left, "stereo/right": right})
-    scene.truth = add_board_sets(scene, rig, SMALL, seed=5)
+    scene = board_sets_scene(RigSettings(width=320, height=240), SMALL, seed=5, in_bin=False)
     scene.meta = {"generator": "binpick.sim"}
     return scene
 
@@ -43,6 +41,25 @@ def test_board_is_detected_where_it_was_rendered(board_scene):
     world = det.object_points @ floor[:3, :3].T + floor[:3, 3]
     err = np.linalg.norm(det.uv - cam.project(world), axis=1)
     assert np.sqrt(np.mean(err**2)) < 0.3
+
+
+def test_corners_refined_in_the_smoothed_image_lie_nearer_their_true_place(board_scene):
+    """On a sharp image the corner refinement locks onto the pixel grid; refined in the smoothed image the
+    corners of the floor frames and the hand-eye views lie nearer where the true cameras project them, and
+    the board's small size in a 320 x 240 image costs no corner found in the sharp one."""
+    floor = np.asarray(board_scene.calibration["cameras"]["floor"]["board_to_world"])
+    views = [(f"calibration/board/floor/{c}/{k}", c, floor) for c in CAMERAS for k in range(SMALL.floor_frames)]
+    held = board_scene.truth["calibration/world_from_board"]
+    views += [(f"calibration/hand_eye/{k}", "photometric", m) for k, m in enumerate(held)]
+    off: dict[float, list[np.ndarray]] = {0.0: [], SMOOTH_PX: []}
+    for role, cam, pose in views:
+        sharp, smooth = (detect_board(board_scene.images[role], SMALL.board, smooth_px=s) for s in off)
+        assert np.isin(sharp.ids, smooth.ids).all(), role
+        for s, det in zip(off, sharp.common(smooth), strict=True):
+            true = board_scene.cameras[cam].project(det.object_points @ pose[:3, :3].T + pose[:3, 3])
+            off[s].append(np.linalg.norm(det.uv - true, axis=1))
+    rms = {s: float(np.sqrt(np.mean(np.concatenate(e) ** 2))) for s, e in off.items()}
+    assert rms[SMOOTH_PX] < 0.9 * rms[0.0], rms
 
 
 def test_cameras_are_calibrated_from_the_boards(board_scene):

@@ -94,29 +94,33 @@ def test_rendered_silhouettes_match_the_truth_through_a_distorted_lens(small_sce
 
 
 def test_a_distorted_lens_draws_board_corners_where_its_model_puts_them():
-    """Each pixel of a distorted lens integrates its own footprint: resampling a pinhole image of
-    lens-sized pixels at the pixel centres drew the outer corners of a k1 = -0.05 lens some 0.03 px
-    inwards (as if k1 were stronger), which biased the calibrated focal length."""
+    """Each pixel of a distorted lens integrates its own footprint. Resampling a pinhole image of
+    lens-sized pixels at the pixel centres drew the outer corners of a k1 = -0.05 lens some 0.03 px inwards
+    as the refinement finds them in the sharp image (docs/experiments/lens_pixels.py): whichever image
+    the corners are refined in, they must lie where the lens model puts them."""
     from binpick.calib import detect_board
+    from binpick.calib.detect import SMOOTH_PX
     from binpick.geometry.camera import Camera
     from binpick.sim.boards import CEILING_LIGHT, BoardSettings, board_surface, held_board_poses
 
     left, _ = bp.sim.stereo_cameras(bp.sim.RigSettings(width=320, height=240))
     cam = Camera.from_dict({**left.to_dict(), "distortion": [-0.05, 0, 0, 0, 0]})
     settings = BoardSettings()
-    radius, radial = [], []
-    for k, wb in enumerate(held_board_poses([cam], settings, 8, np.random.default_rng(1))):
-        img = render_camera(cam, [board_surface(settings.board, wb)], lights=CEILING_LIGHT, spp=16, max_depth=2,
-                            seed=k, sampler="multijitter")
-        det = detect_board(img, settings.board)
-        uv = cam.project(det.object_points @ wb[:3, :3].T + wb[:3, 3])
-        out = uv - [cam.cx, cam.cy]
-        radius.append(np.linalg.norm(out, axis=1))
-        radial.append(np.sum((det.uv - uv) * out, axis=1) / radius[-1])
-    radius, radial = np.concatenate(radius), np.concatenate(radial)
-    outer = radius > 0.6 * radius.max()
-    assert outer.sum() > 40
-    assert abs(radial[outer].mean()) < 0.015
+    poses = held_board_poses([cam], settings, 8, np.random.default_rng(1))
+    images = [render_camera(cam, [board_surface(settings.board, wb)], lights=CEILING_LIGHT, spp=16, max_depth=2,
+                            seed=k, sampler="multijitter") for k, wb in enumerate(poses)]
+    for smooth in (0.0, SMOOTH_PX):
+        radius, radial = [], []
+        for img, wb in zip(images, poses, strict=True):
+            det = detect_board(img, settings.board, smooth_px=smooth)
+            uv = cam.project(det.object_points @ wb[:3, :3].T + wb[:3, 3])
+            out = uv - [cam.cx, cam.cy]
+            radius.append(np.linalg.norm(out, axis=1))
+            radial.append(np.sum((det.uv - uv) * out, axis=1) / radius[-1])
+        r, e = np.concatenate(radius), np.concatenate(radial)
+        outer = r > 0.6 * r.max()
+        assert outer.sum() > 40
+        assert abs(e[outer].mean()) < 0.015, smooth
 
 
 def test_same_seed_same_bytes(small_scene):

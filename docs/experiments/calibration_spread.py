@@ -16,9 +16,9 @@ sets (7411, 7412). The evaluation's run, before the two changes below, had on th
 0.44 and 0.63 mm (photometric), 0.27, 0.54 and 0.71 mm (worse stereo camera) and 3 over 0.5 mm: the tail
 is narrower, the median higher. The tail had two causes, found on the evaluation's worst board sets
 (seeds 7444 and 7400). The distorted stereo lenses were rendered by resampling a pinhole image at the
-lens pixels' centres, which drew the corners up to 0.03 px inwards 300 px out (as if k1 were 0.0025
-stronger) and biased the pair's focal lengths by up to 0.08 % (0.8 mm at 1 m); each lens pixel now
-integrates its own footprint (``binpick.sim.mitsuba_scene.render_camera``). And on the sharp rendered
+lens pixels' centres, and their outer corners were found 0.023 px inwards of where the lens model puts
+them, which the calibration takes as a shorter focal length; each lens pixel now integrates its own
+footprint (``binpick.sim.mitsuba_scene.render_camera``, ``lens_pixels.py``). And on the sharp rendered
 images the corner refinement locked onto the pixel grid, 0.085 px RMS on the floor board, which moved a
 camera sideways by up to 1 mm; the corners are now refined in a smoothed image
 (``corner_smoothing.py``).
@@ -31,34 +31,16 @@ from concurrent.futures import ProcessPoolExecutor
 
 import numpy as np
 
-from binpick.io.scene import Scene
 from binpick.pipeline.cameras import calibrate_cameras, calibrate_hand_eye, calibration_errors
-from binpick.sim.boards import add_board_sets
-from binpick.sim.mitsuba_scene import PlyCache, Surface
-from binpick.sim.mjcf import Bin
-from binpick.sim.rig import RigSettings, photometric_camera, resolve_preset, stereo_cameras
-from binpick.sim.world import BIN_ALBEDO, bin_meshes
+from binpick.sim.boards import board_sets_scene
+from binpick.sim.rig import RigSettings, resolve_preset
 
 CAMERAS = ("photometric", "stereo/left", "stereo/right")
 
 
-def board_sets(seed: int) -> Scene:
-    """The board sets ``make_scene(seed, boards=True)`` renders, in the empty bin, without the pile."""
-    s = resolve_preset(RigSettings(), seed)
-    left, right = stereo_cameras(s)
-    scene = Scene(cameras={"photometric": photometric_camera(s), "stereo/left": left, "stereo/right": right})
-    plys = PlyCache()
-    try:
-        walls = bin_meshes(Bin())
-        background = [Surface(plys.get(m, smooth=False), np.eye(4), BIN_ALBEDO, smooth=False) for m in walls]
-        scene.truth = add_board_sets(scene, s, background=background, seed=seed)
-    finally:
-        plys.close()
-    return scene
-
-
 def errors(seed: int) -> dict:
-    scene = board_sets(seed)
+    # the board sets make_scene(seed, boards=True) renders for a pile, without the pile
+    scene = board_sets_scene(resolve_preset(RigSettings(), seed), seed=seed)
     doc = calibrate_cameras(scene)
     doc["robot"] = calibrate_hand_eye(scene, doc)
     err = calibration_errors(scene.cameras, doc, truth_arrays=scene.truth)

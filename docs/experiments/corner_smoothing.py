@@ -53,7 +53,25 @@ def views(scene: Scene) -> list[tuple[str, str, np.ndarray]]:
     return out
 
 
+def samples_per_pixel() -> None:
+    """The floor board through the 640 x 480 photometric camera (no bin around it) at 16, 64 and 256 spp,
+    its corners refined in the sharp image: Monte Carlo noise falls with the samples, locking does not."""
+    from binpick.sim.boards import CEILING_LIGHT, BoardSettings, board_surface, floor_board_pose
+    from binpick.sim.mitsuba_scene import render_camera
+    from binpick.sim.rig import RigSettings, photometric_camera
+
+    settings = BoardSettings()
+    cam = photometric_camera(RigSettings())
+    pose = floor_board_pose(settings.board, settings.floor_z_mm)
+    for spp in (16, 64, 256):
+        img = render_camera(cam, [board_surface(settings.board, pose)], lights=CEILING_LIGHT, spp=spp, max_depth=2,
+                            seed=5, sampler=settings.sampler)
+        off = rms_off(detect_board(img, settings.board, smooth_px=0), cam, pose)
+        print(f"floor board, {spp} spp, refined sharp: {off:.3f} px")
+
+
 def main(folders: list[str]) -> None:
+    samples_per_pixel()
     for folder in folders:
         scene = load_bundle(folder)
         board = ChArUcoBoard.from_dict(scene.calibration["cameras"]["board"])

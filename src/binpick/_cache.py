@@ -5,7 +5,11 @@ from __future__ import annotations
 import os
 from pathlib import Path
 
-__all__ = ["cache_dir"]
+__all__ = ["SCENE_VERSION", "cache_dir"]
+
+# the rendered scenes the cache holds (the demo's, the benchmarks'): bump when the simulator's images
+# change, so that they are rendered again
+SCENE_VERSION = 2
 
 
 def cache_dir(*parts: str) -> Path:

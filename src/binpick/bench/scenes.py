@@ -16,13 +16,10 @@ import time
 from collections.abc import Iterable, Iterator
 from dataclasses import dataclass, field
 
-from binpick._cache import cache_dir
+from binpick._cache import SCENE_VERSION, cache_dir
 from binpick.io.scene import Scene
 
-__all__ = ["SCENES_VERSION", "SceneSpec", "bench_specs", "load", "scenes"]
-
-SCENES_VERSION = 2  # bump when the simulator's output changes meaning, so cached scenes are rebuilt
-
+__all__ = ["SceneSpec", "bench_specs", "load", "scenes"]
 
 @dataclass(frozen=True)
 class SceneSpec:
@@ -77,10 +74,10 @@ class SceneSpec:
         from binpick.sim import RigSettings
 
         settings = RigSettings.from_dict({**RigSettings().to_dict(), **self.rig_kwargs()}).to_dict()
-        doc = json.dumps({"v": SCENES_VERSION, "n": self.n_objects, "model": self.model, "seed": self.seed,
+        doc = json.dumps({"v": SCENE_VERSION, "n": self.n_objects, "model": self.model, "seed": self.seed,
                           "rig": settings}, sort_keys=True, default=str)
         digest = hashlib.sha256(doc.encode()).hexdigest()[:12]
-        return (f"v{SCENES_VERSION}-{self.kind}-{self.model}-n{self.n_objects}-seed{self.seed}-{self.size}"
+        return (f"v{SCENE_VERSION}-{self.kind}-{self.model}-n{self.n_objects}-seed{self.seed}-{self.size}"
                 f"-spp{self.spp}-{self.material}{'' if self.noise else '-clean'}-{digest}")
 
 

@@ -7,11 +7,10 @@ import sys
 import time
 from pathlib import Path
 
+from binpick._cache import SCENE_VERSION
 from binpick.cli._options import add_config_arguments, config_from_args
 from binpick.cli.sim import add_rig_arguments, models, n_images, rig_kwargs
 from binpick.errors import BinpickError
-
-SCENE_VERSION = 2  # bump when the simulator's output changes, so cached demo scenes are rebuilt
 
 
 def add_parser(sub: argparse._SubParsersAction) -> None:

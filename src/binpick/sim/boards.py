@@ -26,13 +26,16 @@ from binpick.errors import SimulationError
 from binpick.geometry.camera import Camera
 from binpick.geometry.poses import pose_matrix
 from binpick.io.scene import Scene
-from binpick.sim.mitsuba_scene import Surface, render_camera
-from binpick.sim.rig import RigSettings
+from binpick.sim.mitsuba_scene import PlyCache, Surface, render_camera
+from binpick.sim.mjcf import Bin
+from binpick.sim.rig import RigSettings, photometric_camera, stereo_cameras
 from binpick.sim.sensor import expose
+from binpick.sim.world import BIN_ALBEDO, bin_meshes
 
 __all__ = [
     "BoardSettings",
     "add_board_sets",
+    "board_sets_scene",
     "board_surface",
     "floor_board_pose",
     "held_board_poses",
@@ -337,3 +340,32 @@ def add_board_sets(
         "calibration/base_from_flange": np.stack(true),
         "calibration/world_from_board": np.stack(held),
     }
+
+
+def board_sets_scene(
+    rig: RigSettings, settings: BoardSettings | None = None, *, seed: int = 0, in_bin: bool = True
+) -> Scene:
+    """The board sets alone, without a pile: a scene holding the rig's three cameras, the images of
+    :func:`add_board_sets` and their truth, for calibrating a simulated cell without rendering a pile.
+
+    Parameters
+    ----------
+    rig : RigSettings
+        As the pile's rendering resolves it (``binpick.sim.rig.resolve_preset``).
+    settings : BoardSettings, optional
+    seed : int
+        As :func:`add_board_sets`: ``make_scene(seed, ..., boards=True)`` renders the same board sets.
+    in_bin : bool
+        Image the boards in the empty default bin, as ``make_scene`` renders them; False for nothing
+        around them.
+    """
+    left, right = stereo_cameras(rig)
+    scene = Scene(cameras={"photometric": photometric_camera(rig), "stereo/left": left, "stereo/right": right})
+    plys = PlyCache()
+    try:
+        walls = bin_meshes(Bin()) if in_bin else []
+        background = [Surface(plys.get(m, smooth=False), np.eye(4), BIN_ALBEDO, smooth=False) for m in walls]
+        scene.truth = add_board_sets(scene, rig, settings, background=background, seed=seed)
+    finally:
+        plys.close()
+    return scene

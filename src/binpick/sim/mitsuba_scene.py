@@ -7,6 +7,8 @@ stereo must flag as impossible triples.
 
 from __future__ import annotations
 
+import dataclasses
+import functools
 import os
 import tempfile
 from collections.abc import Sequence
@@ -17,10 +19,12 @@ import numpy as np
 import trimesh
 
 from binpick.geometry.camera import Camera
+from binpick.geometry.transforms import RigidTransform
 
 __all__ = ["LENS_OVERSAMPLING", "PlyCache", "Surface", "camera_to_world_matrix", "render", "render_camera", "write_ply"]
 
 LENS_OVERSAMPLING = 2  # a distorted lens's pixel is integrated over this many sub-pixels a side
+DEFAULT_SPP = 64  # path-tracing samples per pixel when a caller gives none
 
 _LLVM_CANDIDATES = ("/usr/lib/x86_64-linux-gnu/libLLVM-19.so", "/usr/lib/llvm-19/lib/libLLVM-19.so")
 
@@ -166,7 +170,7 @@ def render(
     lights: np.ndarray | None = None,
     lamps: Sequence[tuple[np.ndarray, float]] = (),
     projector: dict | None = None,
-    spp: int = 64,
+    spp: int = DEFAULT_SPP,
     max_depth: int = 4,
     seed: int = 0,
     sampler: str = "independent",
@@ -246,40 +250,57 @@ def render(
     return img[..., 0] if img.ndim == 3 else img
 
 
-def render_camera(camera: Camera, surfaces: Sequence[Surface], *, spp: int = 64, **kw) -> np.ndarray:
+def render_camera(camera: Camera, surfaces: Sequence[Surface], *, spp: int = DEFAULT_SPP, **kw) -> np.ndarray:
     """:func:`render` through ``camera``'s lens.
 
     A distorted lens is rendered as a pinhole image :data:`LENS_OVERSAMPLING` times finer than the
     lens's pixels (with as many samples in all), and each lens pixel averages that image at points
-    spread over its own area, as a sensor pixel integrates its own footprint. Resampling a pinhole image
-    of lens-sized pixels bilinearly at the lens pixels' centres instead drew the detected board corners
-    of a lens with k1 = -0.02 up to 0.03 px inwards of where the lens model puts them, 300 px out (as if
-    k1 were some 0.0025 stronger; bicubic resampling left a third of it): the calibrated focal lengths
-    erred by up to 0.08 %.
+    spread over its own area, as a sensor pixel integrates its own footprint. Resampled at the lens
+    pixels' centres instead, the outer board corners of a lens with k1 = -0.02 were found 0.023 px
+    inwards (bilinear) or, refined in a smoothed image, 0.029 px outwards (bicubic) of where the lens
+    model puts them; integrated, they lie where an undistorted lens's do (``docs/experiments/lens_pixels.py``).
     """
     if not camera.has_distortion:
         return render(camera, surfaces, spp=spp, **kw)
     import cv2
 
     n = LENS_OVERSAMPLING
-    grid = camera.pixel_grid().reshape(-1, 2)
-    xy = camera.pixel_rays(grid)[:, :2]
-    half_w = int(np.ceil(np.abs(xy[:, 0]).max() * camera.fx)) + 2
-    half_h = int(np.ceil(np.abs(xy[:, 1]).max() * camera.fy)) + 2
+    fine, maps = _lens_maps(camera.width, camera.height, camera.fx, camera.fy, camera.cx, camera.cy,
+                            tuple(np.asarray(camera.distortion, dtype=float).tolist()))
+    img = render(dataclasses.replace(fine, pose=camera.pose), surfaces, spp=max(1, -(-spp // (n * n))), **kw)
+    out = np.zeros((camera.height, camera.width), dtype=np.float64)
+    for mx, my in maps:
+        out += cv2.remap(img, mx, my, cv2.INTER_LINEAR, borderMode=cv2.BORDER_CONSTANT, borderValue=0)
+    return (out / len(maps)).astype(np.float32)
+
+
+@functools.lru_cache(maxsize=8)
+def _lens_maps(
+    width: int, height: int, fx: float, fy: float, cx: float, cy: float, distortion: tuple[float, ...]
+) -> tuple[Camera, list[tuple[np.ndarray, np.ndarray]]]:
+    """The pinhole camera :func:`render_camera` renders a distorted lens through (its pose the identity),
+    and the remap maps into it from the n x n points of each lens pixel. A lens's every image uses the
+    same maps, and undistorting them is a tenth of a second a map at 640 x 480: they are made once."""
+    lens = Camera(width, height, fx, fy, cx, cy, RigidTransform.identity(), np.asarray(distortion))
+    n = LENS_OVERSAMPLING
+    grid = lens.pixel_grid().reshape(-1, 2)
+    offsets = (np.arange(n) + 0.5) / n - 0.5
+    rays = [lens.pixel_rays(grid + np.array([ox, oy]))[:, :2] for oy in offsets for ox in offsets]
+    reach = np.abs(lens.pixel_rays(grid)[:, :2]).max(axis=0)  # the pixel centres' (the +2 px covers the rest)
+    half_w, half_h = int(np.ceil(reach[0] * fx)) + 2, int(np.ceil(reach[1] * fy)) + 2
     # the pinhole image's pixel centres at n x n points of each lens-sized pixel
     fine = Camera(
-        n * (2 * half_w + 1), n * (2 * half_h + 1), n * camera.fx, n * camera.fy,
-        n * half_w + (n - 1) / 2, n * half_h + (n - 1) / 2, camera.pose,
+        n * (2 * half_w + 1), n * (2 * half_h + 1), n * fx, n * fy,
+        n * half_w + (n - 1) / 2, n * half_h + (n - 1) / 2, RigidTransform.identity(),
     )
-    img = render(fine, surfaces, spp=max(1, -(-spp // (n * n))), **kw)
-    out = np.zeros((camera.height, camera.width), dtype=np.float64)
-    for oy in (np.arange(n) + 0.5) / n - 0.5:
-        for ox in (np.arange(n) + 0.5) / n - 0.5:
-            r = camera.pixel_rays(grid + np.array([ox, oy]))
-            mx = (r[:, 0] * fine.fx + fine.cx).reshape(camera.height, camera.width).astype(np.float32)
-            my = (r[:, 1] * fine.fy + fine.cy).reshape(camera.height, camera.width).astype(np.float32)
-            out += cv2.remap(img, mx, my, cv2.INTER_LINEAR, borderMode=cv2.BORDER_CONSTANT, borderValue=0)
-    return (out / (n * n)).astype(np.float32)
+    maps = [
+        (
+            (r[:, 0] * fine.fx + fine.cx).reshape(height, width).astype(np.float32),
+            (r[:, 1] * fine.fy + fine.cy).reshape(height, width).astype(np.float32),
+        )
+        for r in rays
+    ]
+    return fine, maps
 
 
 class PlyCache:
