@@ -99,7 +99,7 @@ def test_a_distorted_lens_draws_board_corners_where_its_model_puts_them():
     as the refinement finds them in the sharp image (docs/experiments/lens_pixels.py): whichever image
     the corners are refined in, they must lie where the lens model puts them."""
     from binpick.calib import detect_board
-    from binpick.calib.detect import SMOOTH_PX
+    from binpick.calib.detect import SMOOTH_PX, radial_offsets
     from binpick.geometry.camera import Camera
     from binpick.sim.boards import CEILING_LIGHT, BoardSettings, board_surface, held_board_poses
 
@@ -110,14 +110,9 @@ def test_a_distorted_lens_draws_board_corners_where_its_model_puts_them():
     images = [render_camera(cam, [board_surface(settings.board, wb)], lights=CEILING_LIGHT, spp=16, max_depth=2,
                             seed=k, sampler="multijitter") for k, wb in enumerate(poses)]
     for smooth in (0.0, SMOOTH_PX):
-        radius, radial = [], []
-        for img, wb in zip(images, poses, strict=True):
-            det = detect_board(img, settings.board, smooth_px=smooth)
-            uv = cam.project(det.object_points @ wb[:3, :3].T + wb[:3, 3])
-            out = uv - [cam.cx, cam.cy]
-            radius.append(np.linalg.norm(out, axis=1))
-            radial.append(np.sum((det.uv - uv) * out, axis=1) / radius[-1])
-        r, e = np.concatenate(radius), np.concatenate(radial)
+        found = [radial_offsets(detect_board(img, settings.board, smooth_px=smooth), cam, wb)
+                 for img, wb in zip(images, poses, strict=True)]
+        r, e = (np.concatenate(a) for a in zip(*found, strict=True))
         outer = r > 0.6 * r.max()
         assert outer.sum() > 40
         assert abs(e[outer].mean()) < 0.015, smooth

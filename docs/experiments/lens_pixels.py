@@ -32,7 +32,7 @@ from __future__ import annotations
 import numpy as np
 
 from binpick.calib import detect_board
-from binpick.calib.detect import SMOOTH_PX
+from binpick.calib.detect import SMOOTH_PX, radial_offsets
 from binpick.geometry.camera import Camera
 from binpick.sim.boards import CEILING_LIGHT, BoardSettings, board_surface, held_board_poses
 from binpick.sim.mitsuba_scene import render, render_camera
@@ -73,14 +73,9 @@ def main() -> None:
     for label, (cam, draw) in ways.items():
         images = [draw([board_surface(settings.board, wb)], k) for k, wb in enumerate(poses)]
         for smooth in (0.0, SMOOTH_PX):
-            radius, radial = [], []
-            for img, wb in zip(images, poses, strict=True):
-                det = detect_board(img, settings.board, smooth_px=smooth)
-                uv = cam.project(det.object_points @ wb[:3, :3].T + wb[:3, 3])
-                out = uv - [cam.cx, cam.cy]
-                radius.append(np.linalg.norm(out, axis=1))
-                radial.append(np.sum((det.uv - uv) * out, axis=1) / radius[-1])
-            r, e = np.concatenate(radius), np.concatenate(radial)
+            found = [radial_offsets(detect_board(img, settings.board, smooth_px=smooth), cam, wb)
+                     for img, wb in zip(images, poses, strict=True)]
+            r, e = (np.concatenate(a) for a in zip(*found, strict=True))
             outer = r > 0.6 * r.max()
             print(f"{label}, corners refined {'smoothed' if smooth else 'sharp'}: outer corners "
                   f"{e[outer].mean():+.4f} px (± {e[outer].std() / np.sqrt(outer.sum()):.4f}, {outer.sum()} corners "

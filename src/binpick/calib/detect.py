@@ -11,8 +11,18 @@ from numpy.typing import ArrayLike, NDArray
 from binpick._validate import as_image
 from binpick.calib.board import ChArUcoBoard
 from binpick.errors import InputError
+from binpick.geometry.camera import Camera
 
-__all__ = ["REFINE_PX", "SMOOTH_PER_SQUARE", "SMOOTH_PX", "Detection", "detect_board", "mean_of_frames", "to_uint8"]
+__all__ = [
+    "REFINE_PX",
+    "SMOOTH_PER_SQUARE",
+    "SMOOTH_PX",
+    "Detection",
+    "detect_board",
+    "mean_of_frames",
+    "radial_offsets",
+    "to_uint8",
+]
 
 REFINE_PX = 0.01  # the corner refinement's last step, px
 # Gaussian smoothing (sigma, px) before the corners are refined. On a sharp image, one whose pixels
@@ -134,6 +144,24 @@ def _square_px(detection: Detection, board: ChArUcoBoard) -> float:
     nearest = np.argmin(obj, axis=1)
     rows = np.arange(len(obj))
     return float(np.median(img[rows, nearest] / obj[rows, nearest]) * board.square_mm)
+
+
+def radial_offsets(
+    detection: Detection, camera: Camera, world_from_board: ArrayLike
+) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+    """How far each corner found lies from where ``camera`` projects the board at ``world_from_board``,
+    along the line from the principal point (px, positive outwards), and that corner's distance from the
+    principal point (px): a lens model that does not match the images shows as offsets growing with it.
+
+    Returns
+    -------
+    radius, offset : (N,) ndarray
+    """
+    m = np.asarray(world_from_board, dtype=np.float64)
+    uv = camera.project(detection.object_points @ m[:3, :3].T + m[:3, 3])
+    out = uv - [camera.cx, camera.cy]
+    radius = np.linalg.norm(out, axis=1)
+    return radius, np.sum((detection.uv - uv) * out, axis=1) / radius
 
 
 def mean_of_frames(frames: Sequence[Detection]) -> Detection:
