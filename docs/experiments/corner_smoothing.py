@@ -19,7 +19,9 @@ views' 0.064-0.077 px. Smoothed by 1.4 px the floor views' corners lie 0.031-0.0
 hand-eye views' 0.035-0.044 px; by 2 px the hand-eye views are worse again (0.038-0.047 px) and so is the
 photometric camera's floor view (0.036-0.041 px). ``SMOOTH_PX`` is 1.4, and at most 3 % of a square's
 size in the image (``SMOOTH_PER_SQUARE``) so that a small board keeps its markers' bits apart; a corner
-found only in the sharp image keeps its sharp position.
+found only in the sharp image keeps its sharp position. (The corners here are the ChArUco detector's
+own refinement, ``window_per_margin=0``; ``detect_board`` now refines them again in the smoothed image,
+``corner_window.py``.)
 """
 
 from __future__ import annotations
@@ -66,7 +68,7 @@ def samples_per_pixel() -> None:
     for spp in (16, 64, 256):
         img = render_camera(cam, [board_surface(settings.board, pose)], lights=CEILING_LIGHT, spp=spp, max_depth=2,
                             seed=5, sampler=settings.sampler)
-        off = rms_off(detect_board(img, settings.board, smooth_px=0), cam, pose)
+        off = rms_off(detect_board(img, settings.board, smooth_px=0, window_per_margin=0), cam, pose)
         print(f"floor board, {spp} spp, refined sharp: {off:.3f} px")
 
 
@@ -78,8 +80,8 @@ def main(folders: list[str]) -> None:
         groups: dict[str, list[list[float]]] = {}
         for role, cam, pose in views(scene):
             group = "hand-eye" if role.startswith("calibration/hand_eye/") else f"floor {cam}"
-            errs = [rms_off(detect_board(scene.images[role], board, smooth_px=s), scene.cameras[cam], pose)
-                    for s in SIGMAS]
+            found = [detect_board(scene.images[role], board, smooth_px=s, window_per_margin=0) for s in SIGMAS]
+            errs = [rms_off(det, scene.cameras[cam], pose) for det in found]
             groups.setdefault(group, []).append(errs)
         for group, rows in groups.items():
             a = np.array(rows)

@@ -24,7 +24,9 @@ far end, ± its standard error of some 0.002-0.005 px):
 Only (c) draws the corners where (d) does with either refinement: a resampled image's error depends on
 how the detector meets its interpolation, which no choice of interpolation removes. With the old
 rendering and the old (sharp) refinement the outer corners lay 0.023 px inwards, which the calibration
-takes as a stronger barrel distortion and a shorter focal length.
+takes as a stronger barrel distortion and a shorter focal length. (The corners are the ChArUco
+detector's own refinement, ``window_per_margin=0``, as when this was measured; ``corner_window.py``
+measures the refinement ``detect_board`` adds.)
 """
 
 from __future__ import annotations
@@ -73,7 +75,7 @@ def main() -> None:
     for label, (cam, draw) in ways.items():
         images = [draw([board_surface(settings.board, wb)], k) for k, wb in enumerate(poses)]
         for smooth in (0.0, SMOOTH_PX):
-            found = [radial_offsets(detect_board(img, settings.board, smooth_px=smooth), cam, wb)
+            found = [radial_offsets(detect_board(img, settings.board, smooth_px=smooth, window_per_margin=0), cam, wb)
                      for img, wb in zip(images, poses, strict=True)]
             r, e = (np.concatenate(a) for a in zip(*found, strict=True))
             outer = r > 0.6 * r.max()

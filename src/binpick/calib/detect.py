@@ -14,9 +14,12 @@ from binpick.errors import InputError
 from binpick.geometry.camera import Camera
 
 __all__ = [
+    "MAX_WINDOW_PX",
+    "MIN_WINDOW_PX",
     "REFINE_PX",
     "SMOOTH_PER_SQUARE",
     "SMOOTH_PX",
+    "WINDOW_PER_MARGIN",
     "Detection",
     "detect_board",
     "mean_of_frames",
@@ -31,6 +34,15 @@ REFINE_PX = 0.01  # the corner refinement's last step, px
 # the held boards' 0.06-0.07 px became 0.03-0.04 px (docs/experiments/corner_smoothing.py).
 SMOOTH_PX = 1.4
 SMOOTH_PER_SQUARE = 0.03  # and at most this fraction of the board's square in the image
+# The corners found in the smoothed image are refined again in it at full precision, in a window whose
+# half-size is this fraction of the white margin between a square's edge and its marker in the image,
+# at most MAX_WINDOW_PX. The ChArUco detector's own refinement, in its 8-bit copy and its own window, left
+# held boards' corners 0.031 px (RMS) from their true place and the focal lengths 0.03-0.05 % short;
+# refined again they lie 0.021 px off. A window under MIN_WINDOW_PX did worse than the detector's own
+# (3 px on the floor board: 0.039 against 0.034 px), so a board that small keeps the detector's corners
+# (docs/experiments/corner_window.py).
+WINDOW_PER_MARGIN = 0.8
+MIN_WINDOW_PX, MAX_WINDOW_PX = 4, 6
 
 
 @dataclass(frozen=True)
@@ -80,7 +92,12 @@ def to_uint8(image: ArrayLike) -> NDArray[np.uint8]:
 
 
 def detect_board(
-    image: ArrayLike, board: ChArUcoBoard, *, refine_px: float = REFINE_PX, smooth_px: float = SMOOTH_PX
+    image: ArrayLike,
+    board: ChArUcoBoard,
+    *,
+    refine_px: float = REFINE_PX,
+    smooth_px: float = SMOOTH_PX,
+    window_per_margin: float = WINDOW_PER_MARGIN,
 ) -> Detection:
     """The board's inner corners seen in ``image``.
 
@@ -95,6 +112,11 @@ def detect_board(
     smooth_px : float
         Gaussian smoothing (sigma, px) of the image the corners are found in (:data:`SMOOTH_PX`);
         0 for none.
+    window_per_margin : float
+        The corners found in the smoothed image are refined again in it, unquantised, in a window of
+        this fraction of the white margin round a marker (:data:`WINDOW_PER_MARGIN`); 0 keeps the
+        ChArUco detector's own refinement, as does a board whose window would be under
+        :data:`MIN_WINDOW_PX`.
 
     Returns
     -------
@@ -108,8 +130,16 @@ def detect_board(
     if smooth_px <= 0 or len(sharp) < 2:
         return sharp
     # a smaller board in the image takes less smoothing: it must keep its markers' bits apart
-    sigma = min(smooth_px, SMOOTH_PER_SQUARE * _square_px(sharp, board))
-    smooth = _detect(to_uint8(cv2.GaussianBlur(a, (0, 0), sigma)), board, refine_px)
+    square_px = _square_px(sharp, board)
+    sigma = min(smooth_px, SMOOTH_PER_SQUARE * square_px)
+    blurred = cv2.GaussianBlur(a.astype(np.float32), (0, 0), sigma)
+    smooth = _detect(to_uint8(blurred), board, refine_px)
+    margin_px = square_px * (board.square_mm - board.marker_mm) / (2.0 * board.square_mm)
+    half = min(MAX_WINDOW_PX, round(window_per_margin * margin_px))
+    if len(smooth) and half >= MIN_WINDOW_PX:
+        smooth = Detection(
+            smooth.ids, _refine(blurred, smooth.uv, half, refine_px), smooth.object_points, smooth.image_size
+        )
     only = ~np.isin(sharp.ids, smooth.ids)  # found in the sharp image alone: kept as found there
     ids = np.concatenate([smooth.ids, sharp.ids[only]])
     uv = np.concatenate([smooth.uv, sharp.uv[only]])
@@ -134,6 +164,19 @@ def _detect(im: NDArray[np.uint8], board: ChArUcoBoard, refine_px: float) -> Det
     ids = ids[order]
     uv = corners.reshape(-1, 2).astype(np.float64)[order]
     return Detection(ids, uv, board.corners()[ids], size)
+
+
+def _refine(image: NDArray[np.float32], uv: NDArray[np.float64], half: int, step_px: float) -> NDArray[np.float64]:
+    """Corners ``uv`` refined in ``image`` (OpenCV's ``cornerSubPix``, a ``2 half + 1`` px window); a
+    corner that would move by more than half the window keeps its place (the window slid onto an edge)."""
+    import cv2
+
+    pts = np.ascontiguousarray(uv, dtype=np.float32).reshape(-1, 1, 2)
+    crit = (cv2.TERM_CRITERIA_EPS + cv2.TERM_CRITERIA_COUNT, 100, step_px)
+    out = cv2.cornerSubPix(image, pts, (half, half), (-1, -1), crit).reshape(-1, 2).astype(np.float64)
+    stray = np.linalg.norm(out - uv, axis=1) > 0.5 * half
+    out[stray] = uv[stray]
+    return out
 
 
 def _square_px(detection: Detection, board: ChArUcoBoard) -> float:
