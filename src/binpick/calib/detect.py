@@ -24,6 +24,7 @@ __all__ = [
     "detect_board",
     "mean_of_frames",
     "radial_offsets",
+    "square_px",
     "to_uint8",
 ]
 
@@ -38,8 +39,8 @@ SMOOTH_PER_SQUARE = 0.03  # and at most this fraction of the board's square in t
 # half-size is this fraction of the white margin between a square's edge and its marker in the image,
 # at most MAX_WINDOW_PX. The ChArUco detector's own refinement, in its 8-bit copy and its own window, left
 # held boards' corners 0.031 px (RMS) from their true place and the focal lengths 0.03-0.05 % short;
-# refined again they lie 0.021 px off. A window under MIN_WINDOW_PX did worse than the detector's own
-# (3 px on the floor board: 0.039 against 0.034 px), so a board that small keeps the detector's corners
+# refined again they lie 0.020 px off. A window under MIN_WINDOW_PX did worse than the detector's own
+# (3 px on the floor board: 0.037 against 0.034 px), so a board that small keeps the detector's corners
 # (docs/experiments/corner_window.py).
 WINDOW_PER_MARGIN = 0.8
 MIN_WINDOW_PX, MAX_WINDOW_PX = 4, 6
@@ -130,11 +131,11 @@ def detect_board(
     if smooth_px <= 0 or len(sharp) < 2:
         return sharp
     # a smaller board in the image takes less smoothing: it must keep its markers' bits apart
-    square_px = _square_px(sharp, board)
-    sigma = min(smooth_px, SMOOTH_PER_SQUARE * square_px)
+    square = square_px(sharp, board)
+    sigma = min(smooth_px, SMOOTH_PER_SQUARE * square)
     blurred = cv2.GaussianBlur(a.astype(np.float32), (0, 0), sigma)
     smooth = _detect(to_uint8(blurred), board, refine_px)
-    margin_px = square_px * (board.square_mm - board.marker_mm) / (2.0 * board.square_mm)
+    margin_px = square * (board.square_mm - board.marker_mm) / (2.0 * board.square_mm)
     half = min(MAX_WINDOW_PX, round(window_per_margin * margin_px))
     if len(smooth) and half >= MIN_WINDOW_PX:
         smooth = Detection(
@@ -179,7 +180,7 @@ def _refine(image: NDArray[np.float32], uv: NDArray[np.float64], half: int, step
     return out
 
 
-def _square_px(detection: Detection, board: ChArUcoBoard) -> float:
+def square_px(detection: Detection, board: ChArUcoBoard) -> float:
     """The board's square size in the image (px, the median over its corners' nearest neighbours)."""
     obj = np.linalg.norm(detection.object_points[:, None] - detection.object_points[None], axis=2)
     img = np.linalg.norm(detection.uv[:, None] - detection.uv[None], axis=2)
