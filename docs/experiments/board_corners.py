@@ -9,13 +9,13 @@ Question: how far is the photometric camera's world pose, found with its true in
 board's corners, from the truth, for each sampler, with OpenCV's default corner refinement (its last step
 0.1 px) and binpick's (0.01 px), from one frame and from the mean of four?
 
-Current answer (three draws each, mean; the corners refined in the image smoothed by 1.4 px, as
-``detect_board`` does by default): independent samples, one frame, 0.1 px refinement: 1.38 mm / 0.079°;
-multijitter, one frame: 0.51 mm / 0.029°; refined to 0.01 px: 0.32 mm / 0.018°; four frames: 0.14 mm /
-0.008°. The sampler matters most: independent samples leave each pixel on the print's edges a Monte
-Carlo error of several per cent of the contrast, which moves the corners by some 0.1 px. In the
-smoothed image what is left is mostly each frame's own noise, so the mean of four frames halves it;
-refined in the sharp image the corner error was the same in every frame (the refinement locking onto
+Current answer (three draws each, mean; the corners refined in the image smoothed by 1.4 px and refined
+there again, as ``detect_board`` does by default): independent samples, one frame, 0.1 px refinement:
+1.02 mm / 0.058°; multijitter, one frame: 0.21 mm / 0.012°; refined to 0.01 px: 0.15 mm / 0.008°; four
+frames: 0.08 mm / 0.004°. The sampler matters most: independent samples leave each pixel on the print's
+edges a Monte Carlo error of several per cent of the contrast, which moves the corners by some 0.1 px.
+In the smoothed image what is left is mostly each frame's own noise, so the mean of four frames halves
+it; refined in the sharp image the corner error was the same in every frame (the refinement locking onto
 the pixel grid, ``corner_smoothing.py``) and more frames did not help.
 """
 

@@ -11,15 +11,16 @@ those shared views, and without them (the same bundle, the shared images left ou
 camera from its own views and its floor view alone)?
 
 Answer (20 views a camera, the default; the simulator integrating each distorted lens pixel over its
-footprint and the corners refined in a smoothed image): with the shared views every camera lies within
-0.41 mm / 0.023° of the truth (photometric 0.40, 0.25, 0.34 and 0.40 mm; left 0.34, 0.28, 0.29, 0.38;
-right 0.41, 0.33, 0.33, 0.41), its focal lengths within 0.040 %, principal points within 0.19 px, floor
-points within 0.11 mm. Without them the photometric camera lies 0.50, 0.30, 0.32 and 0.39 mm off (focal
-length up to 0.051 % off) and its floor points within 0.02 mm: alone, a camera bends its pose to its own
-focal error, which keeps the floor in place and moves the camera. Since the lenses and the corners were
-mended the tie matters little: it brings the photometric camera from 0.50 to 0.40 mm on cell 0 and
-leaves the others within 0.05 mm of where they lay alone. (Before, with the corners refined in the sharp
-image, the photometric camera alone lay up to 0.86 mm off and the tie brought it to 0.46 mm.)
+footprint, the corners refined in a smoothed image and refined there again, ``corner_window.py``): with
+the shared views every camera lies within 0.29 mm / 0.022° of the truth (photometric 0.27, 0.25, 0.26 and
+0.28 mm; left 0.27, 0.27, 0.27, 0.28; right 0.25, 0.25, 0.25, 0.29), its focal lengths within 0.020 %,
+principal points within 0.21 px, floor points within 0.08 mm. Without them the photometric camera lies
+0.09, 0.17, 0.26 and 0.06 mm off (focal length within 0.018 %) and its floor points within 0.01 mm. The
+tie now costs the photometric camera more than it brings: the whole rig lies 0.19-0.28 mm off along
+world x in every cell, an error the left camera's floor view carries (with its true intrinsics its pose
+from the floor board is 0.24-0.29 mm off along x on cells 0 and 1), and the tie hands it to the
+photometric camera. (With the ChArUco detector's own corners the tie brought the photometric camera from
+0.50 to 0.40 mm on cell 0; before the corners were refined in a smoothed image, from 0.86 to 0.46 mm.)
 """
 
 from __future__ import annotations

@@ -30,6 +30,16 @@ with 0.03 px of Gaussian noise, the same views) spreads them by some 0.018 %, ei
 +0.001/-0.002 % and +0.013/+0.009 % (left). A window over 6 px reaches the markers on the floor board,
 and one of 3 px is worse than the detector's own there, so ``detect_board`` keeps the detector's corners
 when its window would be under ``MIN_WINDOW_PX`` (4 px).
+
+What is left on the floor board is the pixel grid's pull, smaller but there: a column's corners err along
+u by some 0.024 px times sin(2 pi phase), the phase being where they fall within a pixel (cell 0's
+photometric camera: +0.022, +0.006, -0.021, -0.014, +0.013, +0.023, -0.006, -0.022 px at phases 0.27,
+0.05, 0.83, 0.61, 0.39, 0.17, 0.95, 0.73; its right camera, whose columns all fall near phase 0.5, within
+0.009 px). The floor board lies square to every camera's pixel grid, so a column's corners share one
+phase and the pull does not average out over the board; it is the same in every cell. On the left
+camera's phases it stretches the board along u by some 0.01 %, which puts the camera 0.24-0.29 mm off
+along x with its true intrinsics. The rendered pixels integrate the print with no lens blur, which a
+real lens would add and which would weaken the pull.
 """
 
 from __future__ import annotations
@@ -38,7 +48,14 @@ import sys
 
 import numpy as np
 
-from binpick.calib import ChArUcoBoard, Detection, calibrate_intrinsics, detect_board
+from binpick.calib import (
+    ChArUcoBoard,
+    Detection,
+    calibrate_intrinsics,
+    camera_world_pose,
+    detect_board,
+    mean_of_frames,
+)
 from binpick.calib.detect import SMOOTH_PER_SQUARE, SMOOTH_PX, square_px
 from binpick.io import load_bundle
 from binpick.io.scene import Scene
@@ -75,10 +92,33 @@ def views(scene: Scene, seed: int) -> list[tuple[str, str, str, np.ndarray]]:
     return out
 
 
+def floor_phases(scene: Scene, folder: str) -> None:
+    """What is left on the floor board: each camera's mean error along u of the corners of each board
+    column (the frames averaged), beside those corners' sub-pixel phase (0 at a pixel's centre)."""
+    board = ChArUcoBoard.from_dict(scene.calibration["cameras"]["board"])
+    floor = np.asarray(scene.calibration["cameras"]["floor"]["board_to_world"], dtype=np.float64)
+    for cam in CAMERAS:
+        roles = [r for r in sorted(scene.images) if r.startswith(f"calibration/board/floor/{cam}/")]
+        det = mean_of_frames([detect_board(scene.images[r], board) for r in roles])
+        true = scene.cameras[cam].project(det.object_points @ floor[:3, :3].T + floor[:3, 3])
+        col = np.round(det.object_points[:, 0] / board.square_mm).astype(int)
+        cols = np.unique(col)
+        du = " ".join(f"{np.mean(det.uv[col == c, 0] - true[col == c, 0]):+.3f}" for c in cols)
+        phase = " ".join(f"{np.mean(true[col == c, 0] % 1.0):.2f}" for c in cols)
+        c = scene.cameras[cam]
+        pose, _ = camera_world_pose(det, c.K, c.distortion, floor, view=cam)  # with the true intrinsics
+        off = np.linalg.inv(pose)[:3, 3] - c.center
+        print(
+            f"{folder} floor {cam}: error along u by column {du} px; phase {phase}; "
+            f"centre from the floor board alone, true intrinsics, off by {np.round(off, 2)} mm (world)"
+        )
+
+
 def main(pairs: list[str]) -> None:
     sq: dict[tuple[str, object], list[np.ndarray]] = {}
     for folder, seed in zip(pairs[::2], map(int, pairs[1::2]), strict=True):
         scene = load_bundle(folder)
+        floor_phases(scene, folder)
         board = ChArUcoBoard.from_dict(scene.calibration["cameras"]["board"])
         found: dict[str, dict[str, dict[str, Detection]]] = {"photometric": {}, "stereo/left": {}}
         for kind, role, cam, pose in views(scene, seed):

@@ -109,7 +109,8 @@ def detect_board(
     board : ChArUcoBoard
     refine_px : float
         The corner refinement stops when a step is smaller than this (OpenCV's default, 0.1 px, stops
-        it short: a camera's world pose from the floor board moves by some 0.2 mm at 1 m).
+        it short: a camera's world pose from one frame of the floor board errs by 0.21 mm against 0.15 mm,
+        docs/experiments/board_corners.py).
     smooth_px : float
         Gaussian smoothing (sigma, px) of the image the corners are found in (:data:`SMOOTH_PX`);
         0 for none.
