@@ -287,6 +287,22 @@ def test_exclude_target_opens_only_the_space_under_the_target():
     assert np.all(out[changed] > 14.0)
 
 
+def test_part_surfaces_of_a_placed_mesh_match_a_transformed_copy():
+    """Rays cast in the mesh's own frame give the surfaces a world-frame copy of the mesh gives."""
+    from binpick.grasp.placement import part_surfaces
+
+    pose = RigidTransform(axis_angle([1.0, 0.4, 0.0], np.radians(35.0)), [4.0, -3.0, 22.0]).matrix()
+    copy = TORUS.mesh.copy()
+    copy.apply_transform(pose)
+    origin, step, shape = np.array([-40.0, -40.0]), 1.0, (81, 81)
+    placed = part_surfaces(TORUS.mesh, origin, step, shape, pose=pose)
+    world = part_surfaces(copy, origin, step, shape)
+    for a, b in zip(placed, world, strict=True):
+        assert np.array_equal(np.isfinite(a), np.isfinite(b))
+        assert np.isfinite(a).sum() > 1000
+        assert np.allclose(a[np.isfinite(a)], b[np.isfinite(b)], atol=1e-6)
+
+
 def test_flipped_attitude_gives_the_same_plan():
     e, pose = fig19_scene()
     flipped = RigidTransform(pose.rotation @ np.diag([1.0, -1.0, -1.0]), pose.translation)

@@ -71,6 +71,10 @@ def test_a_mix_of_models_is_resolved():
                          enumerate(["nut", "bushing", "nut"], 1)])
     assert [m.name for m in resolve_catalogue(bp.pipeline.Config(), mixed)] == ["nut", "bushing"]
     assert [m.name for m in resolve_catalogue(bp.pipeline.Config(), Scene())] == ["torus"]
+    # made once, not once a pick
+    tori = Scene(parts=[{"id": 1, "model": bp.objects.torus().spec()}])
+    assert resolve_model(bp.pipeline.Config(), tori) is resolve_model(bp.pipeline.Config(), tori)
+    assert resolve_model(bp.pipeline.Config(), Scene()) is resolve_model(bp.pipeline.Config(), Scene())
 
 
 def test_a_mix_named_with_counts_is_drawn_in_proportion():

@@ -65,6 +65,27 @@ def test_a_pick_is_the_result_json_of_the_pipeline_with_an_id(answer, pipeline, 
     assert 0 < st["pipeline_s"] <= st["total_s"]
 
 
+def test_a_pick_leaves_no_mesh_in_a_reference_cycle(pipeline, images):
+    """A mesh in a reference cycle holds its ray-casting structure's native memory until Python's cyclic
+    collector runs, which a service answering picks grew by some 1.3 MB a pick; a pick after the first
+    leaves none (the part model is made once, and placed without a transformed copy)."""
+    import gc
+
+    import trimesh
+
+    pipeline.pick(images)
+    gc.collect()
+    gc.set_debug(gc.DEBUG_SAVEALL)
+    try:
+        pipeline.pick(images)
+        gc.collect()
+        meshes = [o for o in gc.garbage if isinstance(o, trimesh.Trimesh)]
+    finally:
+        gc.set_debug(0)
+        gc.garbage.clear()
+    assert meshes == []
+
+
 def test_an_npz_body_gives_the_same_pick_as_png_files(client, images, answer):
     r = client.post("/pick", content=encode_npz(images), headers={"Content-Type": "application/x-npz"})
     assert r.status_code == 200, r.text

@@ -27,9 +27,23 @@ def _cell_centres(origin: NDArray, step: float, shape: tuple[int, int]) -> tuple
 
 
 def part_surfaces(
-    mesh: trimesh.Trimesh, origin: NDArray, step: float, shape: tuple[int, int]
+    mesh: trimesh.Trimesh,
+    origin: NDArray,
+    step: float,
+    shape: tuple[int, int],
+    pose: NDArray[np.float64] | None = None,
 ) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
-    """Top and bottom surface heights of a world-frame mesh over a grid.
+    """Top and bottom surface heights of a mesh over a grid.
+
+    Parameters
+    ----------
+    mesh : trimesh.Trimesh
+        In the world frame, or in its own frame placed at ``pose``.
+    origin, step, shape
+        The grid: its first cell's centre (world x, y, mm), its spacing (mm), ``(Ny, Nx)``.
+    pose : (4, 4) ndarray, optional
+        The mesh's object-to-world pose. The rays are cast in the mesh's own frame, so that a part
+        model's mesh is placed without a transformed copy (a copy builds its own ray-casting structure).
 
     Returns
     -------
@@ -38,8 +52,11 @@ def part_surfaces(
         mesh is not over the cell.
     """
     origin = np.asarray(origin, dtype=np.float64)
+    m = np.eye(4) if pose is None else np.asarray(pose, dtype=np.float64)
+    rot, shift = m[:3, :3], m[:3, 3]
     xs, ys = _cell_centres(origin, step, shape)
-    lo, hi = mesh.bounds
+    world = mesh.vertices @ rot.T + shift if pose is not None else mesh.vertices
+    lo, hi = world.min(axis=0), world.max(axis=0)
     jj = np.flatnonzero((xs >= lo[0] - step) & (xs <= hi[0] + step))
     ii = np.flatnonzero((ys >= lo[1] - step) & (ys <= hi[1] + step))
     top = np.full(shape, np.nan)
@@ -51,8 +68,10 @@ def part_surfaces(
     above = np.column_stack([xs[gj], ys[gi], np.full(n, hi[2] + 1.0)])
     below = np.column_stack([xs[gj], ys[gi], np.full(n, lo[2] - 1.0)])
     for start, d, out in ((above, -1.0, top), (below, 1.0, bottom)):
-        locs, idx, _ = mesh.ray.intersects_location(start, np.tile([0.0, 0.0, d], (n, 1)), multiple_hits=False)
-        out[gi[idx], gj[idx]] = locs[:, 2]
+        # world to object frame, row-wise: R^T (x - t)
+        starts, ray = (start - shift) @ rot, np.array([0.0, 0.0, d]) @ rot
+        locs, idx, _ = mesh.ray.intersects_location(starts, np.tile(ray, (n, 1)), multiple_hits=False)
+        out[gi[idx], gj[idx]] = (locs @ rot.T + shift)[:, 2]
     return top, bottom
 
 
@@ -90,9 +109,7 @@ def exclude_target(
     -------
     (Ny, Nx) float64 ndarray
     """
-    mesh = model.mesh.copy()
-    mesh.apply_transform(pose.matrix())
-    top, bottom = part_surfaces(mesh, elevation.origin, elevation.step, heights.shape)
+    top, bottom = part_surfaces(model.mesh, elevation.origin, elevation.step, heights.shape, pose=pose.matrix())
     own = np.isfinite(top) & np.isfinite(bottom) & (np.abs(heights - top) <= tol)
     out = np.array(heights, dtype=np.float64)
     out[own] = np.minimum(out[own], bottom[own])
@@ -135,8 +152,9 @@ def _region_cells(region: Region, elevation: ElevationMap, camera: Camera) -> tu
     """World points ``(x, y, z)`` of the elevation cells that the camera sees inside the region."""
     g = elevation.grid
     ii, jj = np.nonzero(np.isfinite(g))
-    pts = np.column_stack([elevation.origin[0] + jj * elevation.step, elevation.origin[1] + ii * elevation.step,
-                           g[ii, jj]])
+    pts = np.column_stack(
+        [elevation.origin[0] + jj * elevation.step, elevation.origin[1] + ii * elevation.step, g[ii, jj]]
+    )
     uv = camera.project(pts)
     ok = np.all(np.isfinite(uv), axis=1)
     safe = np.where(ok[:, None], uv, -1.0)  # points behind the camera fall outside the image, not into a cast
@@ -241,16 +259,28 @@ def locate(
     return RigidTransform(rot, centre)
 
 
-def explained(model: PartModel, rotation: NDArray[np.float64], centre: NDArray[np.float64],
-              points: NDArray[np.float64], *, tol: float = 2.0) -> NDArray[np.bool_]:
+def explained(
+    model: PartModel,
+    rotation: NDArray[np.float64],
+    centre: NDArray[np.float64],
+    points: NDArray[np.float64],
+    *,
+    tol: float = 2.0,
+) -> NDArray[np.bool_]:
     """Which measured points (world, mm) the placed part's top surface explains: within ``tol`` mm of its height."""
     rel = model_heights(model, rotation, points[:, :2] - np.asarray(centre)[:2])
     return np.isfinite(rel) & (np.abs(points[:, 2] - (centre[2] + rel)) <= tol)
 
 
 def _best_explained(
-    model: PartModel, rot: NDArray[np.float64], centre: NDArray[np.float64], pts: NDArray[np.float64], *,
-    min_share: float = 0.6, tol: float = 2.0, max_points: int = 400,
+    model: PartModel,
+    rot: NDArray[np.float64],
+    centre: NDArray[np.float64],
+    pts: NDArray[np.float64],
+    *,
+    min_share: float = 0.6,
+    tol: float = 2.0,
+    max_points: int = 400,
 ) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
     """The centre that explains most of the region's points, and the points near it.
 

@@ -3,6 +3,8 @@
 from __future__ import annotations
 
 import dataclasses
+import functools
+import json
 import os
 import time
 from collections.abc import Callable, Sequence
@@ -53,12 +55,25 @@ def resolve_catalogue(config: Config, scene: Scene) -> list[PartModel]:
     """Every part model the configuration names (a comma list is a mix); 'auto' takes the bundle's
     distinct parts, else the torus."""
     if config.model != "auto":
-        return [objects.get(m.strip(), units=config.units) for m in config.model.split(",") if m.strip()]
+        return [_named_model(m.strip(), config.units) for m in config.model.split(",") if m.strip()]
     specs = []
     for p in scene.parts:
         if p["model"] not in specs:
             specs.append(p["model"])
-    return [objects.from_spec(s) for s in specs] if specs else [objects.torus()]
+    return [_spec_model(json.dumps(s, sort_keys=True)) for s in specs] if specs else [_named_model("torus", "mm")]
+
+
+# A part model is made once per process, not once per pick: a service answers many picks of one part,
+# and each new model's mesh builds its own ray-casting structure (native memory held in a reference
+# cycle until Python's cyclic collector runs, some 1.3 MB a pick at 320 x 240).
+@functools.lru_cache(maxsize=32)
+def _named_model(name: str, units: str) -> PartModel:
+    return objects.get(name, units=units)
+
+
+@functools.lru_cache(maxsize=32)
+def _spec_model(spec_json: str) -> PartModel:
+    return objects.from_spec(json.loads(spec_json))
 
 
 def pixel_heights(camera: Camera, elevation: ElevationMap, *, iterations: int = 3) -> np.ndarray:
@@ -119,8 +134,12 @@ def stereo_elevation(scene: Scene, tables: Tables, cfg: Config) -> tuple[np.ndar
         backdrop = prism.bin_disparity(left, scene.cameras["stereo/right"], bin_spec)
     if cfg.stereo.matcher == "fast":
         disp = prism.match_fast(
-            scene.images["stereo/left"], scene.images["stereo/right"], min_disparity=dmin, max_disparity=dmax,
-            heights=tables.heights, background=backdrop,
+            scene.images["stereo/left"],
+            scene.images["stereo/right"],
+            min_disparity=dmin,
+            max_disparity=dmax,
+            heights=tables.heights,
+            background=backdrop,
         )
     else:
         disp = prism.match(
@@ -278,8 +297,14 @@ def run(
         context = dataclasses.replace(context, points=points_at_heights(cam_p, heights_px))
     if _surface_fit(cfg, catalogue):
         context = dataclasses.replace(
-            context, settle=_Settle({m.name: (m, egi_mod.prototypes(m)) for m in catalogue}, regions, heights_px,
-                                    ~background & np.isfinite(heights_px), walls)
+            context,
+            settle=_Settle(
+                {m.name: (m, egi_mod.prototypes(m)) for m in catalogue},
+                regions,
+                heights_px,
+                ~background & np.isfinite(heights_px),
+                walls,
+            ),
         )
     tried = _try_targets(candidates, needle, None, context)
     if not any(a["plan"] for a in tried) and cfg.segment.stereo_normals:
@@ -465,8 +490,16 @@ def _attempt(target, needle: NeedleMap, completion: NeedleMap | None, ctx: _Cont
         t0 = time.perf_counter()
         st = ctx.settle
         settled = settle_part(
-            target, st.regions, out["needle"], st.heights, st.foreground, camera, st.catalogue,
-            max_step=cfg.attitude.max_step, floor_height=cfg.segment.floor_height, seen=base,
+            target,
+            st.regions,
+            out["needle"],
+            st.heights,
+            st.foreground,
+            camera,
+            st.catalogue,
+            max_step=cfg.attitude.max_step,
+            floor_height=cfg.segment.floor_height,
+            seen=base,
             walls=st.walls,
         )
         add("surface_fit", t0)
