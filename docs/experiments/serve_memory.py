@@ -1,39 +1,39 @@
-"""Where ``binpick serve``'s resident memory goes under load, and which allocator setting holds it flat.
+"""Where ``binpick serve``'s resident memory goes under load, and what held it.
 
 Question: under four concurrent clients the server's resident memory grew 13.6 % from the 50th to the
-254th answer (``binpick bench serve``). Is that a leak, or glibc's malloc keeping freed memory in more
-and more arenas (one per thread that allocates: uvicorn's request threads decode the images, the worker
-thread runs the pipeline, and :func:`binpick.prism.keep_freed_memory` lets each arena keep 256 MB)?
+254th answer (``binpick bench serve``), and 22.5 % from the 50th to the 200th on the 320 × 240 pile. Is
+that a leak, or glibc's malloc keeping freed memory in more and more arenas (one per thread that
+allocates: uvicorn's request threads decode the images, the worker thread runs the pipeline, and
+:func:`binpick.prism.keep_freed_memory` lets each arena keep 256 MB)?
 
-Run: ``.venv/bin/python docs/experiments/serve_memory.py [REQUESTS] [WIDTH]`` (default 200 requests on
-the 320 × 240 benchmark pile; 640 for the full-size one). For each allocator setting it starts
-``binpick serve`` on the benchmark pile, drives four clients through REQUESTS picks
+Run: ``.venv/bin/python docs/experiments/serve_memory.py inprocess [REQUESTS] [WIDTH]`` (the service's
+application in this process, one client, default 200 requests on the 320 × 240 benchmark pile; freed
+memory kept as the command line keeps it): every 25 answers, the resident memory and, from glibc's
+``mallinfo2``, the bytes malloc has handed out and not had back ("in use") and the freed bytes it keeps
+in its heaps; at the end the same after ``malloc_trim(0)``. And
+``.venv/bin/python docs/experiments/serve_memory.py [REQUESTS] [WIDTH]``: for each allocator setting it
+starts ``binpick serve``, drives four clients through REQUESTS picks
 (:func:`binpick.bench.serve.load_test`) and prints the resident memory after the 50th answer, at the
-middle and at the end, with the growth from the 50th to the last and the p50 latency:
+middle and at the end:
 
 - ``kept``: the command line's default (freed memory kept, glibc's arenas);
 - ``glibc``: glibc's own thresholds (``BINPICK_MALLOC_DEFAULTS=1``);
 - ``kept, 2 arenas`` and ``kept, 1 arena``: freed memory kept, arenas capped with
   ``MALLOC_ARENA_MAX``.
 
-Answer (``serve_memory.py 200 320``, machine shared with an evaluation at load 6–8, so latencies are
-inflated): resident MB after the 50th / 100th / 200th answer and the growth from the 50th to the last
-
-=================  =====  =====  =====  ======  ============
-setting            50th   100th  200th  growth  p50 latency
-=================  =====  =====  =====  ======  ============
-kept               784    845    961    22.5 %  6.5 s
-glibc              715    894    972    35.9 %  12.0 s
-kept, 2 arenas     604    669    764    26.4 %  9.3 s
-kept, 1 arena      566    636    718    26.8 %  7.7 s
-=================  =====  =====  =====  ======  ============
-
-Capping the arenas lowers the level (by up to 220 MB) but not the growth, so the growth is not arenas
-filling one by one; glibc's own thresholds grow more and take twice the time, so keeping freed memory
-stays. The pipeline alone, called in a loop in one process with the last 16 results kept as the server
-keeps them, grows by 82, 73, 43 and 17 MB over picks 0–10, 10–20, 20–30 and 30–40: it levels off, so
-what keeps growing in the server is outside the pipeline's own allocations or slower to level off than
-200 requests show. The reference cycles a pick leaves are trimesh's caches, about 0.1 MB a pick.
+Answer. The four servers (``serve_memory.py 200 320``, at a load of 6-8) grew 22.5, 35.9, 26.4 and 26.8 %
+from the 50th to the 200th answer: capping the arenas lowered the level, not the growth. In process the
+cause shows: malloc's in-use bytes rose by 1.28 MB a pick (252 MB after the 25th answer, 443 MB after the
+175th) and fell back to 241 MB at the 199th, when Python's cyclic collector ran; resident memory went
+from 700 MB at the 50th answer to 1012 MB at the 200th (+44 %). The unreachable objects a pick left
+were two trimesh meshes in reference cycles (``gc.DEBUG_SAVEALL``), each holding an Embree ray-casting
+structure in native memory, which tracemalloc does not see (it saw 146.4 MB traced at the 50th answer
+and 146.5 MB at the 149th): the part model, made again for every pick, and a transformed copy of its
+mesh made to place it. With the model made once per process and the placed mesh's rays cast in the
+model's own frame (``binpick.grasp.placement.part_surfaces(pose=)``), in-use bytes stay at 219-220 MB from
+the 25th answer to the 200th, and resident memory goes from 702 MB at the 50th answer to 728 MB at the
+200th (+3.7 %), flat from the 75th. What stays above the in-use bytes is the freed memory malloc keeps
+(283 MB; ``malloc_trim(0)`` hands 236 MB of the resident memory back).
 """
 
 from __future__ import annotations
@@ -54,6 +54,45 @@ SETTINGS = {
     "kept, 2 arenas": {"MALLOC_ARENA_MAX": "2"},
     "kept, 1 arena": {"MALLOC_ARENA_MAX": "1"},
 }
+
+
+def in_process(requests: int, width: int) -> None:
+    """The service's application in this process, one client (the module docstring)."""
+    import ctypes
+
+    from fastapi.testclient import TestClient
+
+    from binpick._allocator import keep_freed_memory
+    from binpick.service import PickPipeline, ServiceSettings, create_app
+
+    class MallInfo2(ctypes.Structure):
+        _fields_ = [(n, ctypes.c_size_t) for n in (
+            "arena", "ordblks", "smblks", "hblks", "hblkhd", "usmblks", "fsmblks", "uordblks", "fordblks", "keepcost")]
+
+    libc = ctypes.CDLL("libc.so.6")
+    libc.mallinfo2.restype = MallInfo2
+    keep_freed_memory()
+    spec = bench_specs(quick=width < 640)[0]
+    body = encode_npz(load(spec))
+    pipeline = PickPipeline.from_bundle(cache_dir("bench-scenes") / spec.key())
+    pipeline.warm()
+
+    def line(label: str) -> None:
+        with open("/proc/self/status") as f:
+            rss = next(int(s.split()[1]) / 1024 for s in f if s.startswith("VmRSS"))
+        m = libc.mallinfo2()
+        print(f"{label:>12}: resident {rss:6.0f} MB, malloc in use {m.uordblks / 2**20:5.0f} MB, "
+              f"kept free {m.fordblks / 2**20:5.0f} MB", flush=True)
+
+    with TestClient(create_app(pipeline, ServiceSettings())) as client:
+        for i in range(1, requests + 1):
+            r = client.post("/pick", content=body, headers={"content-type": "application/x-npz"})
+            if r.status_code != 200:
+                raise SystemExit(f"answer {i}: {r.status_code} {r.text[:200]}")
+            if i % 25 == 0 or i == requests:
+                line(f"answer {i}")
+    libc.malloc_trim(0)
+    line("malloc_trim")
 
 
 def main(requests: int, width: int) -> None:
@@ -84,4 +123,7 @@ def main(requests: int, width: int) -> None:
 
 
 if __name__ == "__main__":
-    main(int(sys.argv[1]) if len(sys.argv) > 1 else 200, int(sys.argv[2]) if len(sys.argv) > 2 else 320)
+    args = sys.argv[1:]
+    run = in_process if args[:1] == ["inprocess"] else main
+    args = args[1:] if run is in_process else args
+    run(int(args[0]) if args else 200, int(args[1]) if len(args) > 1 else 320)
