@@ -252,3 +252,23 @@ def test_output_kernels_numba_match_numpy() -> None:
             assert a.shape == (ny, nx)
             np.testing.assert_allclose(a, b, rtol=1e-12, atol=1e-9)
         assert maps.cell_sums_numba(disparity, agreement, finite, nx, ny)[0].sum() == finite.sum()
+
+
+def test_ray_heights_numba_matches_numpy() -> None:
+    """Rays from a camera 1 m up onto a bumpy, partly unknown elevation map; a few rays leave the grid,
+    one lies level (it meets no cell)."""
+    rng = np.random.default_rng(11)
+    grid = (30 + 20 * np.sin(np.arange(48)[:, None] / 5.0) * np.cos(np.arange(64)[None] / 7.0)).astype(np.float32)
+    grid[rng.random(grid.shape) < 0.15] = np.nan
+    elevation = maps.ElevationMap.from_grid(grid, [-160.0, -120.0], 5.0)
+    h, w = 30, 40
+    u, v = np.meshgrid(np.linspace(-0.17, 0.17, w), np.linspace(-0.13, 0.13, h))
+    rays = np.stack([u, v, -np.ones_like(u)], axis=-1)
+    rays[0, 0] = [1.0, 0.0, 0.0]
+    centre = np.array([3.0, -2.0, 1000.0])
+    for start, iterations in ((25.0, 3), (0.0, 1), (60.0, 5)):
+        got = maps.ray_heights_numba(elevation, centre, rays, start, iterations)
+        want = maps.ray_heights_numpy(elevation, centre, rays, start, iterations)
+        assert got.dtype == want.dtype == np.float32
+        np.testing.assert_array_equal(got, want)
+    assert np.isnan(got[0, 0]) and np.isnan(got).any() and np.isfinite(got).mean() > 0.5

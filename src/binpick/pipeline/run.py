@@ -31,6 +31,7 @@ from binpick.pipeline.part_fit import settle_part
 from binpick.pipeline.result import Attitude, Intermediates, PickResult, Target
 from binpick.pipeline.robot import robot_targets
 from binpick.prism import ElevationMap
+from binpick.prism.maps import ray_heights
 
 __all__ = [
     "height_steps",
@@ -82,15 +83,8 @@ def pixel_heights(camera: Camera, elevation: ElevationMap, *, iterations: int = 
     Fixed-point iteration from the median height: the ray's world XY at height z, the elevation there,
     again. ``(H, W)`` float32, NaN where the elevation map knows nothing.
     """
-    rays = camera.grid_rays("world")
-    c = camera.center
-    z = np.full(rays.shape[:2], np.nanmedian(elevation.grid) if np.isfinite(elevation.grid).any() else 0.0)
-    for _ in range(iterations):
-        s = (z - c[2]) / rays[..., 2]
-        xy = c[:2] + s[..., None] * rays[..., :2]
-        h = elevation.sample(xy)
-        z = np.where(np.isfinite(h), h, z)
-    return np.where(np.isfinite(h), z, np.nan).astype(np.float32)
+    start = float(np.nanmedian(elevation.grid)) if np.isfinite(elevation.grid).any() else 0.0
+    return ray_heights(elevation, camera.center, camera.grid_rays("world"), start, iterations)
 
 
 def height_steps(heights: np.ndarray, max_step: float) -> np.ndarray:

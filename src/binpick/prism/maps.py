@@ -6,6 +6,7 @@
 * A disparity map's last steps, each a kernel beside its numpy twin: :func:`speckle_codes` (for
   ``cv2.filterSpeckles``, :func:`speckle_mask`), :func:`masked_maps` (the map's arrays, NaN or 0 where
   invalid, in one pass) and :func:`cell_sums` (the coarse grid's sums, :func:`coarse_grid`).
+* :func:`ray_heights`: where each of a camera's rays meets an elevation map, a kernel beside its twin.
 """
 
 from __future__ import annotations
@@ -23,7 +24,8 @@ from binpick.geometry.camera import Camera
 
 __all__ = [
     "NO_CODE", "DisparityMap", "ElevationMap", "Level", "cell_sums", "cell_sums_numba", "cell_sums_numpy",
-    "coarse_grid", "masked_maps", "masked_maps_numba", "masked_maps_numpy", "speckle_codes", "speckle_codes_numba",
+    "coarse_grid", "masked_maps", "masked_maps_numba", "masked_maps_numpy", "ray_heights", "ray_heights_numba",
+    "ray_heights_numpy", "speckle_codes", "speckle_codes_numba",
     "speckle_codes_numpy", "speckle_mask", "surface_normals", "taken",
 ]
 
@@ -478,3 +480,75 @@ def taken(
         agreement=take(agreement, lev.agreement), distinctiveness=take(distinctiveness, lev.distinctiveness),
         valid=lev.valid | where, consistent=None if lev.consistent is None else lev.consistent | where,
     )
+
+
+def ray_heights_numpy(
+    elevation: ElevationMap, centre: ArrayLike, rays: NDArray[np.float64], start: float, iterations: int = 3
+) -> NDArray[np.float32]:
+    """World height where each ray from ``centre`` meets the elevation surface (nearest cell).
+
+    Fixed-point iteration from the height ``start``: the ray's world ``(x, y)`` at height ``z``, the
+    elevation there, again; a ray over an unknown cell keeps its last height.
+
+    Parameters
+    ----------
+    elevation : ElevationMap
+    centre : (3,) array_like
+        The rays' common origin (a camera's optical centre), world mm.
+    rays : (H, W, 3) float64 ndarray
+        World directions (any length, z not 0).
+    start : float
+        The height the iteration starts from, mm.
+    iterations : int
+
+    Returns
+    -------
+    (H, W) float32 ndarray
+        NaN where the last step found no known cell.
+    """
+    c = np.asarray(centre, dtype=np.float64)
+    z = np.full(rays.shape[:2], float(start))
+    h = np.full(rays.shape[:2], np.nan, dtype=np.float32)
+    for _ in range(iterations):
+        with np.errstate(divide="ignore", invalid="ignore"):  # a level ray meets no cell
+            s = (z - c[2]) / rays[..., 2]
+            xy = c[:2] + s[..., None] * rays[..., :2]
+        h = elevation.sample(xy)
+        z = np.where(np.isfinite(h), h, z)
+    return np.where(np.isfinite(h), z, np.nan).astype(np.float32)
+
+
+@njit(cache=True, nogil=True, parallel=False, error_model="numpy")  # a level ray divides by 0: no hit
+def _ray_heights(grid, ox, oy, step, c, rays, start, iterations, out):  # pragma: no cover - compiled
+    ny, nx = grid.shape
+    h, w = out.shape
+    for v in range(h):
+        for u in range(w):
+            z = start
+            found = np.nan
+            for _ in range(iterations):
+                s = (z - c[2]) / rays[v, u, 2]
+                j = np.rint((c[0] + s * rays[v, u, 0] - ox) / step)
+                i = np.rint((c[1] + s * rays[v, u, 1] - oy) / step)
+                found = np.nan
+                if 0 <= i < ny and 0 <= j < nx:
+                    found = np.float64(grid[int(i), int(j)])
+                if np.isfinite(found):
+                    z = found
+            out[v, u] = np.float32(z) if np.isfinite(found) else np.float32(np.nan)
+
+
+def ray_heights_numba(
+    elevation: ElevationMap, centre: ArrayLike, rays: NDArray[np.float64], start: float, iterations: int = 3
+) -> NDArray[np.float32]:
+    """The compiled twin of :func:`ray_heights_numpy` (same signature, same result)."""
+    out = np.empty(rays.shape[:2], np.float32)
+    _ray_heights(
+        np.ascontiguousarray(elevation.grid, dtype=np.float32), float(elevation.origin[0]),
+        float(elevation.origin[1]), float(elevation.step), np.asarray(centre, dtype=np.float64),
+        np.ascontiguousarray(rays, dtype=np.float64), float(start), int(iterations), out,
+    )
+    return out
+
+
+ray_heights = ray_heights_numba
