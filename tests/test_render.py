@@ -118,6 +118,22 @@ def test_a_distorted_lens_draws_board_corners_where_its_model_puts_them():
         assert abs(e[outer].mean()) < 0.015, smooth
 
 
+def test_a_lens_blur_softens_edges_and_keeps_the_light():
+    """``blur_px`` puts a Gaussian filter in place of each pixel's box: the board's edges spread over more
+    pixels, the image's mean stays, for a pinhole and for a distorted lens."""
+    from binpick.sim.boards import CEILING_LIGHT, BoardSettings, board_surface, floor_board_pose
+
+    settings = BoardSettings()
+    board = [board_surface(settings.board, floor_board_pose(settings.board))]
+    rig = bp.sim.RigSettings(width=160, height=120)
+    for cam in (bp.sim.photometric_camera(rig), bp.sim.stereo_cameras(rig)[0]):
+        sharp, soft = (render_camera(cam, board, lights=CEILING_LIGHT, spp=16, max_depth=2, seed=1,
+                                     sampler="multijitter", blur_px=b) for b in (0.0, 0.8))
+        edge = [np.percentile(np.abs(np.diff(a, axis=1)), 99) for a in (sharp, soft)]
+        assert edge[1] < 0.85 * edge[0], edge
+        assert abs(soft.mean() / sharp.mean() - 1) < 0.01
+
+
 def test_same_seed_same_bytes(small_scene):
     again = bp.sim.make_scene(seed=3, n_objects=3, width=160, height=120, spp=16, noise=False)
     for k, im in small_scene.images.items():

@@ -121,8 +121,10 @@ def camera_to_world_matrix(cam: Camera) -> np.ndarray:
     return m
 
 
-def _sensor(cam: Camera, spp: int, seed: int, sampler: str = "independent") -> dict:
+def _sensor(cam: Camera, spp: int, seed: int, sampler: str = "independent", blur_px: float = 0.0) -> dict:
     mi = _mi()
+    # a box filter integrates each pixel over its area; a Gaussian one stands for a lens's blur as well
+    rfilter = {"type": "gaussian", "stddev": float(blur_px)} if blur_px > 0 else {"type": "box"}
     fov = float(np.degrees(2 * np.arctan(cam.width / (2 * cam.fx))))
     return {
         "type": "perspective",
@@ -138,7 +140,7 @@ def _sensor(cam: Camera, spp: int, seed: int, sampler: str = "independent") -> d
             "width": cam.width,
             "height": cam.height,
             "pixel_format": "luminance",
-            "rfilter": {"type": "box"},
+            "rfilter": rfilter,
         },
         "sampler": {"type": sampler, "sample_count": int(spp), "seed": int(seed)},
     }
@@ -174,6 +176,7 @@ def render(
     max_depth: int = 4,
     seed: int = 0,
     sampler: str = "independent",
+    blur_px: float = 0.0,
 ) -> np.ndarray:
     """Path-trace one linear grey image.
 
@@ -196,6 +199,11 @@ def render(
     sampler : str
         Mitsuba's sampler: ``'independent'``, or a stratified one (``'multijitter'``, ``'stratified'``,
         ``'ldsampler'``) whose few samples a pixel integrate a sharp edge much as a sensor pixel does.
+    blur_px : float
+        0 (the default): each pixel integrates the image over its own area (a box filter), with no lens
+        blur. Above 0: a Gaussian reconstruction filter of that standard deviation, in pixels, in its
+        place, a stand-in for a lens's blur (``docs/experiments/lens_blur.py``; :func:`render_camera`
+        scales it to its finer image for a distorted lens, whose pixels then average their areas).
 
     Returns
     -------
@@ -206,7 +214,7 @@ def render(
     scene: dict = {
         "type": "scene",
         "integrator": {"type": "path", "max_depth": int(max_depth)},
-        "sensor": _sensor(camera, spp, seed, sampler),
+        "sensor": _sensor(camera, spp, seed, sampler, blur_px),
     }
     for k, s in enumerate(surfaces):
         to_world = mi.ScalarTransform4f(np.asarray(s.to_world).tolist())
@@ -262,6 +270,8 @@ def render_camera(camera: Camera, surfaces: Sequence[Surface], *, spp: int = DEF
     """
     if not camera.has_distortion:
         return render(camera, surfaces, spp=spp, **kw)
+    if kw.get("blur_px"):  # in the finer pinhole image's pixels
+        kw = {**kw, "blur_px": kw["blur_px"] * LENS_OVERSAMPLING}
     import cv2
 
     n = LENS_OVERSAMPLING
