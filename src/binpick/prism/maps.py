@@ -512,8 +512,7 @@ def ray_heights_numpy(
     for _ in range(iterations):
         with np.errstate(divide="ignore", invalid="ignore"):  # a level ray meets no cell
             s = (z - c[2]) / rays[..., 2]
-            xy = c[:2] + s[..., None] * rays[..., :2]
-        h = elevation.sample(xy)
+            h = elevation.sample(c[:2] + s[..., None] * rays[..., :2])
         z = np.where(np.isfinite(h), h, z)
     return np.where(np.isfinite(h), z, np.nan).astype(np.float32)
 
