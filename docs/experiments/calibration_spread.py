@@ -8,21 +8,21 @@ Question: ``binpick calibrate cameras`` and ``hand-eye`` on the board sets of on
 poses within 0.5 mm and 0.05°), but over the 50 board sets of the calibrated evaluation a camera lay more
 than 0.5 mm off in 9, up to 1.00 mm. What is the spread now, camera by camera?
 
-Answer, seeds 7400-7419: the photometric camera's world pose lies 0.34 mm from the truth at the median,
-0.47 mm at the 90th percentile, 0.50 mm at worst (within 0.022°); the worse stereo camera's 0.37, 0.48
-and 0.54 mm (within 0.021°); the robot base 0.19 mm at the median, 0.32 mm / 0.029° at worst; focal
-lengths within 0.057 %, the baseline within 0.036 mm. A camera lies over 0.5 mm in 2 of the 20 board
-sets (7411, 7412). The evaluation's run, before the two changes below, had on the same 20 seeds 0.25,
-0.44 and 0.63 mm (photometric), 0.27, 0.54 and 0.71 mm (worse stereo camera) and 3 over 0.5 mm: the tail
-is narrower, the median higher. The tail had two causes, found on the evaluation's worst board sets
-(seeds 7444 and 7400). The distorted stereo lenses were rendered by resampling a pinhole image at the
-lens pixels' centres, and their outer corners were found 0.023 px inwards of where the lens model puts
-them, which the calibration takes as a shorter focal length; each lens pixel now integrates its own
-footprint (``binpick.sim.mitsuba_scene.render_camera``, ``lens_pixels.py``). And on the sharp rendered
-images the corner refinement locked onto the pixel grid, 0.085 px RMS on the floor board, which moved a
-camera sideways by up to 1 mm; the corners are now refined in a smoothed image
-(``corner_smoothing.py``).
-"""
+Answer, seeds 7400-7419, with the ChArUco detector's own corner refinement (``corner_window.py`` adds a
+second one since; docs/calibration.md, section 5, has all 50 board sets calibrated with it): the photometric
+camera's world pose lies 0.34 mm from the truth at the median, 0.47 mm at the 90th percentile, 0.50 mm at
+worst (within 0.022°); the worse stereo camera's 0.37, 0.48 and 0.54 mm (within 0.021°); the robot base 0.19
+mm at the median, 0.32 mm / 0.029° at worst; focal lengths within 0.057 %, the baseline within 0.036 mm. A
+camera lies over 0.5 mm in 2 of the 20 board sets (7411, 7412). The evaluation's run, before the two changes
+below, had on the same 20 seeds 0.25, 0.44 and 0.63 mm (photometric), 0.27, 0.54 and 0.71 mm (worse stereo
+camera) and 3 over 0.5 mm: the tail is narrower, the median higher. The tail had two causes, found on the
+evaluation's worst board sets (seeds 7444 and 7400). The distorted stereo lenses were rendered by resampling
+a pinhole image at the lens pixels' centres, and their outer corners were found 0.023 px inwards of where
+the lens model puts them, which the calibration takes as a shorter focal length; each lens pixel now
+integrates its own footprint (``binpick.sim.mitsuba_scene.render_camera``, ``lens_pixels.py``). And on the
+sharp rendered images the corner refinement locked onto the pixel grid, 0.085 px RMS on the floor board,
+which moved a camera sideways by up to 1 mm; the corners are now refined in a smoothed image
+(``corner_smoothing.py``). """
 
 from __future__ import annotations
 
