@@ -22,7 +22,8 @@ the lens model puts them, which the calibration takes as a shorter focal length;
 integrates its own footprint (``binpick.sim.mitsuba_scene.render_camera``, ``lens_pixels.py``). And on the
 sharp rendered images the corner refinement locked onto the pixel grid, 0.085 px RMS on the floor board,
 which moved a camera sideways by up to 1 mm; the corners are now refined in a smoothed image
-(``corner_smoothing.py``). """
+(``corner_smoothing.py``).
+"""
 
 from __future__ import annotations
 
