@@ -166,3 +166,19 @@ def test_region_map_figure_outlines_the_target(tmp_path):
     assert "target 2" in fig.axes[0].get_title() or "target 1" in fig.axes[0].get_title()
     no = bp.segment.select_target(regions, euler_number=-3)
     assert "no target" in region_map_figure(regions, no).axes[0].get_title()
+
+
+def test_grow_numba_matches_numpy() -> None:
+    from binpick.segment.kernels import grow_numba, grow_numpy
+
+    rng = np.random.default_rng(3)
+    h, w = 41, 57
+    comp = np.where(rng.random((h, w)) < 0.2, rng.integers(0, 6, (h, w)), -1).astype(np.int64)
+    valid = rng.random((h, w)) < 0.85
+    right, down = rng.random((h, w - 1)) < 0.7, rng.random((h - 1, w)) < 0.7
+    for steps in (0, 1, 3, 40):
+        got, want = grow_numba(comp, valid, right, down, steps), grow_numpy(comp, valid, right, down, steps)
+        assert got.dtype == want.dtype == np.int64
+        np.testing.assert_array_equal(got, want)
+    assert (got >= 0).sum() > 3 * (comp >= 0).sum()  # it grew
+    assert np.array_equal(got[comp >= 0], comp[comp >= 0])  # labelled pixels keep their label

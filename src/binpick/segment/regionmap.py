@@ -16,6 +16,7 @@ from binpick._validate import check_shape
 from binpick.errors import InputError
 from binpick.objects.model import PartModel
 from binpick.photometric.needle import NeedleMap
+from binpick.segment.kernels import grow
 from binpick.segment.regions import Region
 
 __all__ = ["Regions", "euler_number", "segment", "select_target", "smooth_neighbours"]
@@ -212,7 +213,7 @@ def segment(
     comp = _components(core, right, down)
     if neck > 0:
         comp = _split_necks(comp, core, right, down, neck, max(1, min_area // 2))
-    comp = _grow(comp, valid, right, down, max_grow)
+    comp = grow(comp, valid, right, down, max_grow)
     rest = _components(valid & (comp < 0), right, down)
     comp = np.where(rest >= 0, rest + comp.max() + 1, comp).ravel()
     ids, counts = np.unique(comp[comp >= 0], return_counts=True)
@@ -279,33 +280,6 @@ def _components(mask: NDArray[np.bool_], right: NDArray[np.bool_], down: NDArray
     graph = sparse.coo_matrix((np.ones(len(src), dtype=np.int8), (src, dst)), shape=(h * w, h * w))
     _, comp = connected_components(graph, directed=False)
     return np.where(mask.ravel(), comp, -1).reshape(h, w)
-
-
-def _grow(
-    comp: NDArray[np.int64], valid: NDArray[np.bool_], right: NDArray[np.bool_], down: NDArray[np.bool_], steps: int
-) -> NDArray[np.int64]:
-    """Hand boundary pixels, one ring per step, to a neighbouring region they join smoothly."""
-    comp = comp.copy()
-    # whether the edge to each of the four neighbours (right, left, below, above) is smooth, per pixel
-    smooth = (
-        np.pad(right, ((0, 0), (0, 1))), np.pad(right, ((0, 0), (1, 0))),
-        np.pad(down, ((0, 1), (0, 0))), np.pad(down, ((1, 0), (0, 0))),
-    )
-    for _ in range(steps):
-        free = valid & (comp < 0)
-        if not free.any():
-            break
-        new = np.full_like(comp, -1)
-        # the label of each of the four neighbours, in the order of ``smooth``
-        padded = np.pad(comp, 1, constant_values=-1)
-        labels = (padded[1:-1, 2:], padded[1:-1, :-2], padded[2:, 1:-1], padded[:-2, 1:-1])
-        for lab, ok in zip(labels, smooth, strict=True):
-            take = free & (new < 0) & ok & (lab >= 0)
-            new[take] = lab[take]
-        if not (new >= 0).any():
-            break
-        comp = np.where(new >= 0, new, comp)
-    return comp
 
 
 def _region(labels: NDArray[np.int32], k: int, box: tuple[slice, slice], min_hole_area: int) -> Region:
