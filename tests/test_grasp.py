@@ -413,3 +413,20 @@ def test_bad_input():
                                        np.array([0, 0, 31, 23]))
     with pytest.raises(InputError, match="failed"):
         bp.grasp.locate(region, failed, e, TORUS, cam)
+
+
+def test_palm_gaps_numba_matches_numpy():
+    from binpick.grasp.clearance import palm_gaps_numba, palm_gaps_numpy
+
+    rng = np.random.default_rng(4)
+    m = 23
+    position = rng.uniform([-80, -60, 10], [80, 60, 40], (m, 3))
+    frames = [np.linalg.qr(rng.normal(size=(3, 3)))[0] for _ in range(m)]
+    closing, width, back = (np.array([f[:, k] for f in frames]) for k in range(3))
+    u = np.linspace(-1, 1, 9)[None, :] * rng.uniform(40, 60, (m, 1))
+    v, t = np.linspace(-12, 12, 3), np.linspace(40, 160, 16)
+    heights = rng.uniform(0, 50, (61, 81))
+    args = (position, closing, width, back, u, v, t, heights, np.array([-100.0, -75.0]), 2.5)
+    got, want = palm_gaps_numba(*args), palm_gaps_numpy(*args)
+    np.testing.assert_array_equal(got, want)
+    assert (got < 0).any() and (got > 0).any()

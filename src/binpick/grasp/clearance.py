@@ -31,6 +31,9 @@ __all__ = [
     "hand_clearance",
     "highest_obstacle",
     "highest_obstacle_numpy",
+    "palm_gaps",
+    "palm_gaps_numba",
+    "palm_gaps_numpy",
 ]
 
 _MAX_LEVELS = 256
@@ -415,7 +418,6 @@ def hand_clearance(
     """
     if len(configs) == 0:
         return np.zeros(0)
-    ny, nx = heights.shape
     nu, nv, nt = samples
     # the palm spans the fully opened jaws whatever the grasp's opening
     half_c = np.full((len(configs), 1), gripper.max_opening / 2 + gripper.finger_thickness)
@@ -426,12 +428,88 @@ def hand_clearance(
     reach = int(np.ceil(0.5 * spacing / step - 0.5))  # cells beyond the sample's own that it stands for
     if reach > 0:
         heights = ndimage.maximum_filter(heights, size=2 * reach + 1, mode="nearest")
-    n = -configs.approach
-    wd = configs.width_direction
-    p = (configs.position[:, None, None, None, :] + u[:, :, None, None, None] * configs.closing[:, None, None, None, :]
-         + v[None, None, :, None, None] * wd[:, None, None, None, :]
-         + t[None, None, None, :, None] * n[:, None, None, None, :])  # (M, nu, nv, nt, 3)
+    frames = (configs.position, configs.closing, configs.width_direction, -configs.approach)
+    return palm_gaps(*frames, u, v, t, heights, np.asarray(origin, dtype=np.float64), float(step))
+
+
+def palm_gaps_numpy(
+    position: NDArray[np.float64],
+    closing: NDArray[np.float64],
+    width: NDArray[np.float64],
+    back: NDArray[np.float64],
+    u: NDArray[np.float64],
+    v: NDArray[np.float64],
+    t: NDArray[np.float64],
+    heights: NDArray[np.float64],
+    origin: NDArray[np.float64],
+    step: float,
+) -> NDArray[np.float64]:
+    """Each configuration's smallest height of its palm samples over the height grid (nearest cell).
+
+    Parameters
+    ----------
+    position, closing, width, back : (M, 3) ndarray
+        Each configuration's grasp point and its closing, width and backwards (against the approach)
+        directions.
+    u : (M, nu) ndarray
+        Sample offsets along the closing direction, per configuration, mm.
+    v, t : (nv,) and (nt,) ndarray
+        Sample offsets along the width and backwards, mm.
+    heights : (Ny, Nx) ndarray
+        World heights, every cell finite.
+    origin, step
+        Of the height grid, mm.
+
+    Returns
+    -------
+    (M,) float64 ndarray
+        The smallest ``z`` of a sample minus the height of the cell under it, mm.
+    """
+    ny, nx = heights.shape
+    p = (position[:, None, None, None, :] + u[:, :, None, None, None] * closing[:, None, None, None, :]
+         + v[None, None, :, None, None] * width[:, None, None, None, :]
+         + t[None, None, None, :, None] * back[:, None, None, None, :])  # (M, nu, nv, nt, 3)
     j = np.clip(np.rint((p[..., 0] - origin[0]) / step), 0, nx - 1).astype(np.int64)
     i = np.clip(np.rint((p[..., 1] - origin[1]) / step), 0, ny - 1).astype(np.int64)
     gap = p[..., 2] - heights[i, j]
-    return gap.reshape(len(configs), -1).min(axis=1)
+    return gap.reshape(len(position), -1).min(axis=1)
+
+
+@numba.njit(cache=True, nogil=True)
+def _palm_gaps(position, closing, width, back, u, v, t, heights, origin, step, out):  # pragma: no cover
+    ny, nx = heights.shape
+    for m in range(position.shape[0]):
+        best = np.inf
+        for a in range(u.shape[1]):
+            for b in range(v.shape[0]):
+                for c in range(t.shape[0]):
+                    x = position[m, 0] + u[m, a] * closing[m, 0] + v[b] * width[m, 0] + t[c] * back[m, 0]
+                    y = position[m, 1] + u[m, a] * closing[m, 1] + v[b] * width[m, 1] + t[c] * back[m, 1]
+                    z = position[m, 2] + u[m, a] * closing[m, 2] + v[b] * width[m, 2] + t[c] * back[m, 2]
+                    j = min(max(np.rint((x - origin[0]) / step), 0.0), nx - 1.0)
+                    i = min(max(np.rint((y - origin[1]) / step), 0.0), ny - 1.0)
+                    best = min(best, z - heights[int(i), int(j)])
+        out[m] = best
+
+
+def palm_gaps_numba(
+    position: NDArray[np.float64],
+    closing: NDArray[np.float64],
+    width: NDArray[np.float64],
+    back: NDArray[np.float64],
+    u: NDArray[np.float64],
+    v: NDArray[np.float64],
+    t: NDArray[np.float64],
+    heights: NDArray[np.float64],
+    origin: NDArray[np.float64],
+    step: float,
+) -> NDArray[np.float64]:
+    """The compiled twin of :func:`palm_gaps_numpy` (same signature, same result)."""
+    c = np.ascontiguousarray
+    out = np.empty(len(position))
+    arrays = (position, closing, width, back, u, v, t, heights, origin)
+    _palm_gaps(*(c(a, dtype=np.float64) for a in arrays), float(step), out)
+    return out
+
+
+palm_gaps = palm_gaps_numba
