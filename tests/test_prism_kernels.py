@@ -272,3 +272,20 @@ def test_ray_heights_numba_matches_numpy() -> None:
         assert got.dtype == want.dtype == np.float32
         np.testing.assert_array_equal(got, want)
     assert np.isnan(got[0, 0]) and np.isnan(got).any() and np.isfinite(got).mean() > 0.5
+
+
+def test_elevation_grid_kernels_numba_match_numpy() -> None:
+    rng = np.random.default_rng(12)
+    points = np.column_stack([rng.uniform(-50, 50, 4000), rng.uniform(-40, 40, 4000), rng.uniform(0, 30, 4000)])
+    points[rng.random(points.shape) < 0.1] = np.nan
+    points[:7, 2] = np.inf
+    grid_points = points.reshape(40, 100, 3)
+    got, want = maps.finite_points_numba(grid_points), maps.finite_points_numpy(grid_points)
+    np.testing.assert_array_equal(got, want)
+    assert np.isfinite(got).all() and 0.6 * len(points) < len(got) < 0.8 * len(points)
+    grids = (((0.0, 0.0), 5.0, (3, 4)), ((-40.0, -30.0), 2.0, (31, 41)), ((-60.0, -50.0), 1.0, (101, 121)))
+    for origin, step, shape in grids:
+        a, b = maps.cell_means_numba(got, origin, step, shape), maps.cell_means_numpy(got, origin, step, shape)
+        assert a.dtype == b.dtype == np.float32
+        np.testing.assert_array_equal(a, b)
+    assert np.isnan(a).any() and np.isfinite(a).any()  # the 1 mm grid has empty cells

@@ -24,7 +24,7 @@ from numpy.typing import ArrayLike, NDArray
 from binpick._validate import as_image
 from binpick.errors import CalibrationError, InputError
 from binpick.geometry import Camera
-from binpick.prism.maps import DisparityMap, ElevationMap
+from binpick.prism.maps import DisparityMap, ElevationMap, cell_means, finite_points
 
 __all__ = [
     "DEFAULT_PLATE_HEIGHTS", "HeightTable", "VerticalGuide", "calibrate_heights", "checked_vertical_guide",
@@ -300,8 +300,7 @@ def _rasterise(
     points: NDArray[np.float64], step: float, bounds: tuple[float, float, float, float] | None
 ) -> tuple[NDArray[np.float32], NDArray[np.float64], float]:
     """Mean height of the points in each cell of a regular world XY grid."""
-    ok = np.isfinite(points).all(axis=-1)
-    p = points[ok]
+    p = finite_points(points)
     if bounds is None:
         if p.size == 0:
             return np.full((1, 1), np.nan, np.float32), np.zeros(2), float(step)
@@ -313,15 +312,7 @@ def _rasterise(
         msg = f"bounds must be (x_min, x_max, y_min, y_max) with min < max, got {bounds}"
         raise InputError(msg)
     nx, ny = int(np.floor((x1 - x0) / step)) + 1, int(np.floor((y1 - y0) / step)) + 1
-    j = np.rint((p[:, 0] - x0) / step).astype(np.int64)
-    i = np.rint((p[:, 1] - y0) / step).astype(np.int64)
-    inside = (i >= 0) & (i < ny) & (j >= 0) & (j < nx)
-    cell = i[inside] * nx + j[inside]
-    n = np.bincount(cell, minlength=nx * ny)
-    s = np.bincount(cell, weights=p[inside, 2], minlength=nx * ny)
-    with np.errstate(invalid="ignore", divide="ignore"):
-        grid = np.where(n > 0, s / n, np.nan).reshape(ny, nx).astype(np.float32)
-    return grid, np.array([x0, y0]), float(step)
+    return cell_means(p, (x0, y0), step, (ny, nx)), np.array([x0, y0]), float(step)
 
 
 def calibrate_heights(

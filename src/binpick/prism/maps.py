@@ -6,7 +6,8 @@
 * A disparity map's last steps, each a kernel beside its numpy twin: :func:`speckle_codes` (for
   ``cv2.filterSpeckles``, :func:`speckle_mask`), :func:`masked_maps` (the map's arrays, NaN or 0 where
   invalid, in one pass) and :func:`cell_sums` (the coarse grid's sums, :func:`coarse_grid`).
-* :func:`ray_heights`: where each of a camera's rays meets an elevation map, a kernel beside its twin.
+* :func:`ray_heights`: where each of a camera's rays meets an elevation map; :func:`finite_points` and
+  :func:`cell_means`, an elevation map's grid from world points. Kernels beside their numpy twins.
 """
 
 from __future__ import annotations
@@ -23,10 +24,32 @@ from binpick.errors import InputError
 from binpick.geometry.camera import Camera
 
 __all__ = [
-    "NO_CODE", "DisparityMap", "ElevationMap", "Level", "cell_sums", "cell_sums_numba", "cell_sums_numpy",
-    "coarse_grid", "masked_maps", "masked_maps_numba", "masked_maps_numpy", "ray_heights", "ray_heights_numba",
-    "ray_heights_numpy", "speckle_codes", "speckle_codes_numba",
-    "speckle_codes_numpy", "speckle_mask", "surface_normals", "taken",
+    "NO_CODE",
+    "DisparityMap",
+    "ElevationMap",
+    "Level",
+    "cell_means",
+    "cell_means_numba",
+    "cell_means_numpy",
+    "cell_sums",
+    "cell_sums_numba",
+    "cell_sums_numpy",
+    "coarse_grid",
+    "finite_points",
+    "finite_points_numba",
+    "finite_points_numpy",
+    "masked_maps",
+    "masked_maps_numba",
+    "masked_maps_numpy",
+    "ray_heights",
+    "ray_heights_numba",
+    "ray_heights_numpy",
+    "speckle_codes",
+    "speckle_codes_numba",
+    "speckle_codes_numpy",
+    "speckle_mask",
+    "surface_normals",
+    "taken",
 ]
 
 
@@ -551,3 +574,85 @@ def ray_heights_numba(
 
 
 ray_heights = ray_heights_numba
+
+
+def finite_points_numpy(points: NDArray[np.float64]) -> NDArray[np.float64]:
+    """The ``(N, 3)`` rows of ``(..., 3)`` points whose three coordinates are all finite, in order."""
+    p = np.asarray(points, dtype=np.float64).reshape(-1, 3)
+    return p[np.isfinite(p).all(axis=1)]
+
+
+@njit(cache=True, nogil=True)
+def _finite_points(p, out):  # pragma: no cover - compiled
+    n = 0
+    for r in range(p.shape[0]):
+        x, y, z = p[r, 0], p[r, 1], p[r, 2]
+        if np.isfinite(x) and np.isfinite(y) and np.isfinite(z):
+            out[n, 0], out[n, 1], out[n, 2] = x, y, z
+            n += 1
+    return n
+
+
+def finite_points_numba(points: NDArray[np.float64]) -> NDArray[np.float64]:
+    """The compiled twin of :func:`finite_points_numpy` (same signature, same result)."""
+    p = np.ascontiguousarray(points, dtype=np.float64).reshape(-1, 3)
+    out = np.empty_like(p)
+    return out[: _finite_points(p, out)]
+
+
+finite_points = finite_points_numba
+
+
+def cell_means_numpy(
+    points: NDArray[np.float64], origin: tuple[float, float], step: float, shape: tuple[int, int]
+) -> NDArray[np.float32]:
+    """Mean ``z`` of the ``(N, 3)`` points in each cell of a grid (nearest cell centre); NaN where none.
+
+    Parameters
+    ----------
+    points : (N, 3) float64 ndarray
+        Finite world points, mm.
+    origin : (float, float)
+        World ``(x, y)`` of the first cell's centre, mm.
+    step : float
+        Cell size, mm.
+    shape : (int, int)
+        ``(Ny, Nx)``; points outside are left out.
+    """
+    ny, nx = shape
+    j = np.rint((points[:, 0] - origin[0]) / step).astype(np.int64)
+    i = np.rint((points[:, 1] - origin[1]) / step).astype(np.int64)
+    inside = (i >= 0) & (i < ny) & (j >= 0) & (j < nx)
+    cell = i[inside] * nx + j[inside]
+    n = np.bincount(cell, minlength=nx * ny)
+    s = np.bincount(cell, weights=points[inside, 2], minlength=nx * ny)
+    with np.errstate(invalid="ignore", divide="ignore"):
+        return np.where(n > 0, s / n, np.nan).reshape(ny, nx).astype(np.float32)
+
+
+@njit(cache=True, nogil=True)
+def _cell_means(points, x0, y0, step, n, s, out):  # pragma: no cover - compiled
+    ny, nx = out.shape
+    for r in range(points.shape[0]):
+        j = np.rint((points[r, 0] - x0) / step)
+        i = np.rint((points[r, 1] - y0) / step)
+        if 0 <= i < ny and 0 <= j < nx:
+            n[int(i), int(j)] += 1
+            s[int(i), int(j)] += points[r, 2]
+    for i in range(ny):
+        for j in range(nx):
+            out[i, j] = np.float32(s[i, j] / n[i, j]) if n[i, j] > 0 else np.float32(np.nan)
+
+
+def cell_means_numba(
+    points: NDArray[np.float64], origin: tuple[float, float], step: float, shape: tuple[int, int]
+) -> NDArray[np.float32]:
+    """The compiled twin of :func:`cell_means_numpy` (same signature, same result)."""
+    ny, nx = shape
+    out = np.empty((ny, nx), np.float32)
+    _cell_means(np.ascontiguousarray(points, dtype=np.float64), float(origin[0]), float(origin[1]), float(step),
+                np.zeros((ny, nx), np.int64), np.zeros((ny, nx), np.float64), out)
+    return out
+
+
+cell_means = cell_means_numba
