@@ -28,6 +28,7 @@ from __future__ import annotations
 import re
 import sys
 
+from binpick.geometry.camera import Camera
 from binpick.io import load_bundle
 from binpick.io.scene import Scene
 from binpick.pipeline.cameras import CAMERAS, calibrate_cameras, calibration_errors
@@ -46,10 +47,13 @@ def main(folders: list[str]) -> None:
     for folder in folders:
         scene = load_bundle(folder)
         for label, view in (("shared views", scene), ("alone", without_shared(scene))):
-            err = calibration_errors(scene.cameras, calibrate_cameras(view))
+            doc = calibrate_cameras(view)
+            err = calibration_errors(scene.cameras, doc)
+            # the optical centre's offset along world x, which every camera shares (the floor board's pull)
+            dx = {n: Camera.from_dict(doc["cameras"][n]).center[0] - scene.cameras[n].center[0] for n in CAMERAS}
             cells = ", ".join(
-                f"{n} {err[n]['position_mm']:.2f} mm / {err[n]['rotation_deg']:.3f}° "
-                f"(focal {err[n]['focal_pct']:.3f} %, principal point {err[n]['principal_px']:.2f} px, "
+                f"{n} {err[n]['position_mm']:.2f} mm / {err[n]['rotation_deg']:.3f}° (x {dx[n]:+.2f} mm, "
+                f"focal {err[n]['focal_pct']:.3f} %, principal point {err[n]['principal_px']:.2f} px, "
                 f"floor {err[n]['floor_mm']:.2f} mm)"
                 for n in CAMERAS
             )

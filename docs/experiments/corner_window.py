@@ -37,8 +37,8 @@ photometric camera: +0.022, +0.006, -0.021, -0.014, +0.013, +0.023, -0.006, -0.0
 0.05, 0.83, 0.61, 0.39, 0.17, 0.95, 0.73; its right camera, whose columns all fall near phase 0.5, within
 0.009 px). The floor board lies square to every camera's pixel grid, so a column's corners share one
 phase and the pull does not average out over the board; it is the same in every cell. On the left
-camera's phases it stretches the board along u by some 0.01 %, which puts the camera 0.24-0.29 mm off
-along x with its true intrinsics. The rendered pixels integrate the print with no lens blur, which a
+camera's phases (its columns err by -0.024 to +0.021 px) it puts the camera 0.29 mm off along x with
+its true intrinsics on cell 0 (0.24 mm on cell 1). The rendered pixels integrate the print with no lens blur, which a
 real lens would add and which would weaken the pull.
 """
 
@@ -56,7 +56,7 @@ from binpick.calib import (
     detect_board,
     mean_of_frames,
 )
-from binpick.calib.detect import SMOOTH_PER_SQUARE, SMOOTH_PX, square_px
+from binpick.calib.detect import refine_corners, smoothing_sigma, square_px
 from binpick.io import load_bundle
 from binpick.io.scene import Scene
 from binpick.sim.boards import CAMERAS, BoardSettings, held_board_poses
@@ -68,11 +68,8 @@ def refined(image: np.ndarray, det: Detection, board: ChArUcoBoard, half: int) -
     """The detector's corners refined again in the smoothed image, in a ``2 half + 1`` px window."""
     import cv2
 
-    sigma = min(SMOOTH_PX, SMOOTH_PER_SQUARE * square_px(det, board))
-    smooth = cv2.GaussianBlur(np.asarray(image, dtype=np.float32), (0, 0), sigma)
-    pts = det.uv.astype(np.float32).reshape(-1, 1, 2)
-    crit = (cv2.TERM_CRITERIA_EPS + cv2.TERM_CRITERIA_COUNT, 100, 0.01)
-    return cv2.cornerSubPix(smooth, pts, (half, half), (-1, -1), crit).reshape(-1, 2)
+    sigma = smoothing_sigma(square_px(det, board))
+    return refine_corners(cv2.GaussianBlur(np.asarray(image, dtype=np.float32), (0, 0), sigma), det.uv, half)
 
 
 def views(scene: Scene, seed: int) -> list[tuple[str, str, str, np.ndarray]]:

@@ -24,6 +24,8 @@ __all__ = [
     "detect_board",
     "mean_of_frames",
     "radial_offsets",
+    "refine_corners",
+    "smoothing_sigma",
     "square_px",
     "to_uint8",
 ]
@@ -131,16 +133,14 @@ def detect_board(
     sharp = _detect(to_uint8(a), board, refine_px)
     if smooth_px <= 0 or len(sharp) < 2:
         return sharp
-    # a smaller board in the image takes less smoothing: it must keep its markers' bits apart
     square = square_px(sharp, board)
-    sigma = min(smooth_px, SMOOTH_PER_SQUARE * square)
-    blurred = cv2.GaussianBlur(a.astype(np.float32), (0, 0), sigma)
+    blurred = cv2.GaussianBlur(a.astype(np.float32), (0, 0), smoothing_sigma(square, smooth_px))
     smooth = _detect(to_uint8(blurred), board, refine_px)
     margin_px = square * (board.square_mm - board.marker_mm) / (2.0 * board.square_mm)
     half = min(MAX_WINDOW_PX, round(window_per_margin * margin_px))
     if len(smooth) and half >= MIN_WINDOW_PX:
         smooth = Detection(
-            smooth.ids, _refine(blurred, smooth.uv, half, refine_px), smooth.object_points, smooth.image_size
+            smooth.ids, refine_corners(blurred, smooth.uv, half, refine_px), smooth.object_points, smooth.image_size
         )
     only = ~np.isin(sharp.ids, smooth.ids)  # found in the sharp image alone: kept as found there
     ids = np.concatenate([smooth.ids, sharp.ids[only]])
@@ -168,7 +168,15 @@ def _detect(im: NDArray[np.uint8], board: ChArUcoBoard, refine_px: float) -> Det
     return Detection(ids, uv, board.corners()[ids], size)
 
 
-def _refine(image: NDArray[np.float32], uv: NDArray[np.float64], half: int, step_px: float) -> NDArray[np.float64]:
+def smoothing_sigma(square: float, smooth_px: float = SMOOTH_PX) -> float:
+    """The Gaussian sigma (px) the corners are found with, for a board whose squares are ``square`` px:
+    ``smooth_px``, less for a board small in the image, which must keep its markers' bits apart."""
+    return min(smooth_px, SMOOTH_PER_SQUARE * square)
+
+
+def refine_corners(
+    image: NDArray[np.float32], uv: NDArray[np.float64], half: int, step_px: float = REFINE_PX
+) -> NDArray[np.float64]:
     """Corners ``uv`` refined in ``image`` (OpenCV's ``cornerSubPix``, a ``2 half + 1`` px window); a
     corner that would move by more than half the window keeps its place (the window slid onto an edge)."""
     import cv2
