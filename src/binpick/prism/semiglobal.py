@@ -30,6 +30,7 @@ import numpy as np
 from numba import njit, prange
 from numpy.typing import NDArray
 
+from binpick.errors import InputError
 from binpick.prism.backdrop import Backdrop, fallen_back, settled_by_backdrop, with_settled
 from binpick.prism.correlation import EQUIANGULAR, popcount, popcount_numpy
 from binpick.prism.fields import fill_background, resize_field
@@ -39,7 +40,7 @@ from binpick.prism.maps import Level
 from binpick.prism.refinement import refine_level
 
 __all__ = [
-    "DESCRIPTOR_BITS", "DIRECTIONS", "FAR", "SemiGlobal", "aggregate", "aggregate_numba", "aggregate_numpy",
+    "AXES", "DESCRIPTOR_BITS", "DIRECTIONS", "FAR", "SemiGlobal", "aggregate", "aggregate_numba", "aggregate_numpy",
     "band_costs", "band_costs_numba", "band_costs_numpy", "both_winners", "both_winners_numba", "both_winners_numpy",
     "match_semiglobal", "residual_band", "residual_band_numba", "residual_band_numpy", "right_winners_numpy",
     "sign_descriptors", "sign_descriptors_numba", "sign_descriptors_numpy", "winners_numpy",
@@ -202,8 +203,15 @@ band_costs = band_costs_numba
 DIRECTIONS = ((0, 1), (0, -1), (1, -1), (1, 0), (1, 1), (-1, -1), (-1, 0), (-1, 1))
 
 
-# the compiled twin's two threads: the four paths that run down (and along the rows to the right), the four up
-_SPLIT = np.array([[(0, 1), (1, -1), (1, 0), (1, 1)], [(0, -1), (-1, -1), (-1, 0), (-1, 1)]], np.int64)
+# the four paths along the rows and the columns alone (``paths=4``)
+AXES = ((0, 1), (0, -1), (1, 0), (-1, 0))
+
+
+# the compiled twin's two threads: the paths that run down (and along the rows to the right), the ones up
+_SPLIT = {
+    8: np.array([[(0, 1), (1, -1), (1, 0), (1, 1)], [(0, -1), (-1, -1), (-1, 0), (-1, 1)]], np.int64),
+    4: np.array([[(0, 1), (1, 0)], [(0, -1), (-1, 0)]], np.int64),
+}
 
 
 _BIG = 1 << 20
@@ -213,9 +221,11 @@ _BIG16 = 8000  # the compiled paths' stand-in for _BIG: int16, and above any pat
 
 
 def aggregate_numpy(
-    cost: NDArray[np.uint8], lo: NDArray[np.int32], image: NDArray[np.float32], p1: int, p2: int, tau: float
+    cost: NDArray[np.uint8], lo: NDArray[np.int32], image: NDArray[np.float32], p1: int, p2: int, tau: float,
+    paths: int = 8,
 ) -> NDArray[np.uint16]:
-    """The sum over :data:`DIRECTIONS` of the path costs ``L_r`` (module docstring).
+    """The sum over :data:`DIRECTIONS` (``paths=8``) or :data:`AXES` (``paths=4``) of the path costs
+    ``L_r`` (module docstring).
 
     Parameters
     ----------
@@ -229,15 +239,18 @@ def aggregate_numpy(
         The penalties of a 1 px change of disparity and of a larger one, ``0 < p1 <= p2``.
     tau : float
         The intensity change (grey levels) that halves ``P2``.
+    paths : {8, 4}
+        The eight directions, or the rows' and the columns' four alone.
 
     Returns
     -------
     (H, W, N) uint16 ndarray
     """
+    _check_paths(paths)
     h, w, n = cost.shape
     out = np.zeros((h, w, n), np.int64)
     idx = np.arange(n)
-    for dv, du in DIRECTIONS:
+    for dv, du in DIRECTIONS if paths == 8 else AXES:
         # a path's pixels advance a row (or, along the rows, a column) a step: every path of a direction
         # steps together, vectorised over the other axis
         horizontal = dv == 0
@@ -275,6 +288,12 @@ def aggregate_numpy(
             acc[s] += cur
             prev, prev_lo, prev_min, prev_im = cur, lo_s, cur.min(1), im_s
     return out.astype(np.uint16)
+
+
+def _check_paths(paths: int) -> None:
+    if paths not in _SPLIT:
+        msg = f"paths must be 8 or 4, got {paths!r}"
+        raise InputError(msg)
 
 
 def _jump_penalty(change: NDArray, p1: int, p2: int, tau: float) -> NDArray[np.int64]:
@@ -388,14 +407,15 @@ def _aggregate(cost, lo, image, p1, p2, tau, split, ahead, back):  # pragma: no 
 
 
 def aggregate_numba(
-    cost: NDArray[np.uint8], lo: NDArray[np.int32], image: NDArray[np.float32], p1: int, p2: int, tau: float
+    cost: NDArray[np.uint8], lo: NDArray[np.int32], image: NDArray[np.float32], p1: int, p2: int, tau: float,
+    paths: int = 8,
 ) -> NDArray[np.uint16]:
-    """The compiled twin of :func:`aggregate_numpy`: the four paths that run down the image (along the
-    rows left to right, and down) in one pass over the rows, the four that run up in another, on a
-    thread each."""
+    """The compiled twin of :func:`aggregate_numpy`: the paths that run down the image (along the rows
+    left to right, and down) on one thread, the ones that run up on another."""
+    _check_paths(paths)
     ahead, back = np.zeros(cost.shape, np.uint16), np.zeros(cost.shape, np.uint16)
     _aggregate(np.ascontiguousarray(cost, dtype=np.uint8), np.ascontiguousarray(lo, dtype=np.int32),
-               np.ascontiguousarray(image, dtype=np.float32), np.int32(p1), np.int32(p2), float(tau), _SPLIT, ahead,
+               np.ascontiguousarray(image, dtype=np.float32), np.int32(p1), np.int32(p2), float(tau), _SPLIT[paths], ahead,
                back)
     ahead += back
     return ahead
@@ -563,6 +583,12 @@ class SemiGlobal:
         the farther of the two (:func:`binpick.prism.fields.fill_narrow_holes`); 0 fills none. 8 was chosen
         on Middlebury's tsukuba (bad-2 5.20, 4.23, 3.77, 3.66 % with 0, 4, 8, 16) and checked on venus (3.59
         -> 2.39 %) and the bench piles, whose median height error without the bin 16 lifts past 0.4 mm.
+    paths : {4, 8}
+        The aggregation's path directions: the rows and the columns both ways, or those and the two
+        diagonals. Four were chosen on the bench piles (bad-2 without the bin 12.9 against 18.2 % under the
+        random texture, 13.0 against 17.5 % under laser dots, 12.5 against 18.2 % under speckle; given the
+        bin 0.51-0.63 against 0.54-0.66 %) and checked on Middlebury (tsukuba 3.77 against 3.82 %, venus
+        2.79 against 2.33 %); they take about half the aggregation's time.
     """
 
     sigma: float = 1.2
@@ -578,6 +604,7 @@ class SemiGlobal:
     settle: bool = True
     fall_back: bool = True
     narrow_holes: int = 8
+    paths: int = 4
 
 
 def match_semiglobal(
@@ -654,7 +681,7 @@ def match_semiglobal(
         # with a vertical table its prediction is taken as it is past the coarsest scale: no search around it
         vr = vertical_range if guide is None or vguide is None else 0
         cost = band_costs(dl, dr, lo, n, offsets, vr, seen)
-        total = aggregate(cost, lo, (lf - lo_i) * grey, s.p1, s.p2, s.tau)
+        total = aggregate(cost, lo, (lf - lo_i) * grey, s.p1, s.p2, s.tau, s.paths)
         j, off, best, second, back = both_winners(total, lo)
         xr = uu.astype(np.int64) - j
         inside = (xr >= 0) & (xr < wl)
