@@ -191,14 +191,21 @@ def _spied(monkeypatch, name: str, key: str) -> list:
     return seen
 
 
-def test_the_fast_matcher_option_runs_the_pipeline_on_match_fast(lone_torus_640, monkeypatch):
-    heights = _spied(monkeypatch, "match_fast", "heights")
-    monkeypatch.setattr(bp.prism, "match", lambda *a, **k: pytest.fail("the full matcher ran"))
-    result = bp.pipeline.run(lone_torus_640, Config().replace(**{"stereo.matcher": "fast"}))
-    assert heights and heights[-1] is not None  # with the height table's vertical offsets
-    backdrops = _spied(monkeypatch, "match_fast", "background")
-    bp.pipeline.run(lone_torus_640, Config().replace(**{"stereo.matcher": "fast"}))
-    assert backdrops[-1] is not None  # and the bin, as the full matcher takes it
+@pytest.mark.parametrize(("matcher", "method", "preset"), [("fast", "semiglobal", "fast"),
+                                                           ("semiglobal", "semiglobal", "accurate")])
+def test_the_matcher_option_chooses_matchs_method_and_preset(lone_torus_640, monkeypatch, matcher, method, preset):
+    calls = []
+    real = bp.prism.match
+
+    def spy(*args, **kwargs):
+        calls.append(kwargs)
+        return real(*args, **kwargs)
+
+    monkeypatch.setattr(bp.prism, "match", spy)
+    result = bp.pipeline.run(lone_torus_640, Config().replace(**{"stereo.matcher": matcher}))
+    got = calls[-1]
+    assert (got["method"], got["preset"]) == (method, preset)
+    assert got["heights"] is not None and got["background"] is not None  # the tables' offsets and the bin
     assert result.ok, result.reason
     with pytest.raises(InputError, match=r"stereo\.matcher must be one of full, semiglobal, fast"):
         Config().replace(**{"stereo.matcher": "sgbm"})

@@ -1,4 +1,4 @@
-"""The allocator setting the fast matcher's figures are measured under (binpick.prism.keep_freed_memory)."""
+"""The allocator setting the matchers are measured under (binpick.prism.keep_freed_memory)."""
 
 from __future__ import annotations
 

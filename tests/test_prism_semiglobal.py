@@ -78,12 +78,13 @@ def test_band_costs_agree(volume):
     assert (sg.band_costs_numba(dl, dr, lo, n, off, 1, np.zeros_like(seen)) == sg.FAR).all()
 
 
-def test_aggregation_and_winners_agree(volume):
+@pytest.mark.parametrize("paths", [4, 8])
+def test_aggregation_and_winners_agree(volume, paths):
     rng, dl, dr, lo, n = volume
     c = sg.band_costs_numpy(dl, dr, lo, n, np.zeros_like(lo), 0, np.ones(lo.shape, bool))
     image = (255 * rng.random(lo.shape)).astype(np.float32)
-    total = sg.aggregate_numba(c, lo, image, 7, 60, 8.0)
-    assert np.array_equal(total, sg.aggregate_numpy(c, lo, image, 7, 60, 8.0))
+    total = sg.aggregate_numba(c, lo, image, 7, 60, 8.0, paths)
+    assert np.array_equal(total, sg.aggregate_numpy(c, lo, image, 7, 60, 8.0, paths))
     got = sg.both_winners_numba(total, lo)
     for a, b in zip(got, sg.both_winners_numpy(total, lo), strict=True):
         np.testing.assert_array_equal(a, b)
@@ -95,13 +96,18 @@ def test_aggregation_of_one_line_is_the_recurrence():
     c = np.array([[[0, 9], [9, 0], [9, 0]]], np.uint8)
     lo = np.zeros((1, 3), np.int32)
     flat = np.zeros((1, 3), np.float32)
-    got = sg.aggregate_numpy(c, lo, flat, 2, 5, 8.0)
+    got = sg.aggregate_numpy(c, lo, flat, 2, 5, 8.0, paths=8)
     # L→: [0, 9], then [9 + min(0, 9 + 2, 0 + 5) - 0, 0 + min(9, 0 + 2, 5) - 0] = [9, 2],
     #     then [9 + min(9, 2 + 2, 2 + 5) - 2, 0 + min(2, 9 + 2, 7) - 2] = [11, 0]
     # L←: [9, 0], then [9 + min(9, 0 + 2, 5) - 0, 0 + 0 - 0] = [11, 0], then [0 + min(11, 2, 5), 9 + 0] = [2, 9]
     # the six vertical and diagonal paths of a single row see each pixel alone: 6 × C
     expected = np.array([[0, 9], [9, 2], [11, 0]]) + np.array([[2, 9], [11, 0], [9, 0]]) + 6 * c[0]
     np.testing.assert_array_equal(got[0], expected)
+    # the rows and the columns alone: the two vertical paths, 2 × C
+    four = sg.aggregate_numpy(c, lo, flat, 2, 5, 8.0, paths=4)
+    np.testing.assert_array_equal(four[0], expected - 4 * c[0])
+    with pytest.raises(InputError, match="paths must be 8 or 4"):
+        sg.aggregate_numba(c, lo, flat, 2, 5, 8.0, paths=6)
 
 
 # --- the matcher -------------------------------------------------------------------------------------
@@ -205,7 +211,7 @@ def _middlebury_root():
 @pytest.mark.skipif(_middlebury_root() is None, reason="Middlebury 2001 data not found (BINPICK_DATA)")
 @pytest.mark.parametrize(("name", "dmax", "most"), [("tsukuba", 16, 6.0), ("venus", 20, 4.5)])
 def test_real_pairs_bad2(name, dmax, most):
-    # measured 5.2 and 3.6 % (StereoSGBM in binpick bench stereo: 4.0 and 5.9 %)
+    # measured 3.8 and 2.8 % (StereoSGBM in binpick bench stereo: 4.0 and 5.9 %)
     import imageio.v3 as iio
 
     d = _middlebury_root() / name

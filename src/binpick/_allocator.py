@@ -1,11 +1,10 @@
-"""The C allocator's handling of freed memory, which decides much of a fast matcher's time on some machines.
+"""The C allocator's handling of freed memory, which decides much of a matcher's time on some machines.
 
 A 640 × 480 match makes and frees dozens of full-size float32 images (1.2 MB each) in OpenCV, numpy and
 the compiled kernels. glibc's malloc returns a freed block that large, or a heap top that large, to the
 operating system, and a later image of that size faults its pages in again, zeroed: thousands of page
-faults a :func:`binpick.prism.match_fast` call, where StereoBM, whose buffers live in its matcher, faults
-a few dozen times. Asking malloc to keep what it frees takes the faults to none
-(``docs/experiments/stereo_speed.py`` times a match with and without it).
+faults a :func:`binpick.prism.match` call, where StereoBM, whose buffers live in its matcher, faults
+a few dozen times. Asking malloc to keep what it frees takes the faults to none.
 """
 
 from __future__ import annotations
@@ -33,7 +32,7 @@ def keep_freed_memory() -> bool:
     whole process (the same as the environment variables ``MALLOC_MMAP_THRESHOLD_=33554432
     MALLOC_TRIM_THRESHOLD_=268435456``). The process then keeps up to 256 MB of freed memory it would
     otherwise give back. ``binpick``'s command line calls it at start unless the environment variable
-    ``BINPICK_MALLOC_DEFAULTS`` is set; a program calling :func:`binpick.prism.match_fast` in a loop gains
+    ``BINPICK_MALLOC_DEFAULTS`` is set; a program calling :func:`binpick.prism.match` in a loop gains
     the same by calling it once.
 
     Returns

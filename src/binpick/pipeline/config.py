@@ -127,8 +127,8 @@ class StereoConfig:
         metadata=doc(
             "'full': binpick.prism.match(method='rounds') (rounds, hole search, fall-back, bring-forward); "
             "'semiglobal': binpick.prism.match, ∇²G sign costs aggregated semi-globally, coarse guiding fine, the "
-            "bin's pixels settled on it; 'fast': binpick.prism.match_fast, the paper's core alone, faster and less "
-            "accurate ('binpick bench stereo' measures them; rounds and guide_rounds apply to 'full' alone)."
+            "bin's pixels settled on it; 'fast': the same with preset='fast', a scale coarser and no gradient "
+            "refinement ('binpick bench stereo' measures them; rounds and guide_rounds apply to 'full' alone)."
         ),
     )
     bin_backdrop: bool = field(

@@ -126,23 +126,18 @@ def stereo_elevation(scene: Scene, tables: Tables, cfg: Config) -> tuple[np.ndar
     backdrop = None
     if cfg.stereo.bin_backdrop and bin_spec and "stereo/right" in scene.cameras:
         backdrop = prism.bin_disparity(left, scene.cameras["stereo/right"], bin_spec)
-    if cfg.stereo.matcher == "fast":
-        disp = prism.match_fast(
-            scene.images["stereo/left"], scene.images["stereo/right"], min_disparity=dmin, max_disparity=dmax,
-            heights=tables.heights, background=backdrop,
-        )
-    else:
-        disp = prism.match(
-            scene.images["stereo/left"],
-            scene.images["stereo/right"],
-            min_disparity=dmin,
-            max_disparity=dmax,
-            heights=tables.heights,
-            rounds=cfg.stereo.rounds,
-            guide_rounds=cfg.stereo.guide_rounds,
-            background=backdrop,
-            method="semiglobal" if cfg.stereo.matcher == "semiglobal" else "rounds",
-        )
+    disp = prism.match(
+        scene.images["stereo/left"],
+        scene.images["stereo/right"],
+        min_disparity=dmin,
+        max_disparity=dmax,
+        heights=tables.heights,
+        rounds=cfg.stereo.rounds,
+        guide_rounds=cfg.stereo.guide_rounds,
+        background=backdrop,
+        method="rounds" if cfg.stereo.matcher == "full" else "semiglobal",
+        preset="fast" if cfg.stereo.matcher == "fast" else "accurate",
+    )
     t1 = time.perf_counter()
     elev = tables.heights.elevation(disp, grid_step=cfg.stereo.grid_step, camera=left)
     return disp, elev, t1 - t0, time.perf_counter() - t1

@@ -1,13 +1,13 @@
 """PRISM binocular stereo (Nishihara 1984; Ikeuchi et al. 1986, sec. 2.2).
 
-``match`` finds the disparity of a stereo pair from the signs of its ∇²G images, coarse guiding fine, by
-one of three methods: ``method='semiglobal'`` (the default) by census-like sign descriptors whose Hamming
-cost is aggregated along eight paths inside each finer scale's band, ``method='rounds'`` by binary
-correlation of patches grown into slanted surfaces by rounds of warped matches, and ``method='fast'`` by
-the paper's core in a few passes of one kernel per scale (``match_fast`` is ``match(method='fast')``);
-``docs/stereo.md`` compares them. ``calibrate_heights`` measures the tables that turn disparity into height
-from a flat plate at known heights; ``HeightTable.elevation`` makes the elevation map. ``keep_freed_memory``
-asks glibc's malloc to keep what it frees, which the fast method's speed depends on.
+``match`` finds the disparity of a stereo pair from the signs of its ∇²G images, coarse guiding fine:
+by default (``method='semiglobal'``) by census-like sign descriptors whose Hamming cost is aggregated
+semi-globally inside each finer scale's band (``preset='fast'`` for a quicker, coarser search;
+``match_fast`` is ``match(preset='fast')``), or with ``method='rounds'`` by binary correlation of patches
+grown into slanted surfaces by rounds of warped matches; ``docs/stereo.md`` compares them.
+``calibrate_heights`` measures the tables that turn disparity into height from a flat plate at known
+heights; ``HeightTable.elevation`` makes the elevation map. ``keep_freed_memory`` asks glibc's malloc to
+keep what it frees (a process that matches in a loop then does not fault its buffers in again).
 """
 
 from binpick._allocator import keep_freed_memory

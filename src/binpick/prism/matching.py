@@ -2,9 +2,9 @@
 
 The left and right images are convolved with ∇²G; the signs of the result are matched at several scales,
 the coarse scale guiding the finer ones; each match carries a quality measure. :func:`match` checks the
-input, runs the method asked for (:mod:`binpick.prism.semiglobal`, :mod:`binpick.prism.rounds`,
-:mod:`binpick.prism.fast`) and makes the map the same way for all of them: the left-right check, the
-speckle filter, the optional fill and the coarse grid.
+input, runs the method asked for (:mod:`binpick.prism.semiglobal`, :mod:`binpick.prism.rounds`) and makes
+the map the same way for both: the left-right check, the speckle filter, the optional fill and the coarse
+grid.
 """
 
 from __future__ import annotations
@@ -14,11 +14,10 @@ from typing import Literal
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from binpick._validate import as_image, image_as_read
+from binpick._validate import as_image
 from binpick.errors import InputError
 from binpick.prism.backdrop import checked_backdrop
 from binpick.prism.correlation import Subpixel
-from binpick.prism.fast import as_read_pair, checked_fast_options, match_warped
 from binpick.prism.fields import fill_background, fill_narrow_holes, fill_nearest
 from binpick.prism.heights import HeightTable, checked_vertical_guide
 from binpick.prism.maps import DisparityMap, Level, coarse_grid, masked_maps, speckle_mask
@@ -26,16 +25,21 @@ from binpick.prism.rounds import ROUND_DEFAULTS, match_rounds
 from binpick.prism.semiglobal import SemiGlobal, match_semiglobal
 
 __all__ = [
-    "Method", "match", "match_fast",
+    "PRESETS", "Method", "Preset", "match", "match_fast",
 ]
 
-Method = Literal["semiglobal", "rounds", "fast"]
-_BAND = {"semiglobal": 2, "rounds": 2, "fast": 10}  # px: each method's default ``band``
-_SPECKLE_SIZE = {"semiglobal": 100, "rounds": 100, "fast": 0}  # pixels: each method's default ``speckle_size``
+Method = Literal["semiglobal", "rounds"]
+Preset = Literal["accurate", "fast"]
 # Each method's default ``refine``. One iteration for the semi-global method, chosen on the bench piles (given
 # the bin, median height error 0.344 / 0.308 / 0.338 mm with two, 0.321 / 0.296 / 0.324 with one) and checked
 # on Middlebury (tsukuba bad-2 3.77 -> 3.82 %, venus 2.39 -> 2.33 %).
-_REFINE = {"semiglobal": 1, "rounds": 4, "fast": 1}
+_REFINE = {"semiglobal": 1, "rounds": 4}
+# The semi-global matcher's settings and ``refine`` of each ``preset``: 'fast' starts a scale coarser
+# where the range allows and skips the gradient refinement.
+PRESETS: dict[str, tuple[SemiGlobal, int]] = {
+    "accurate": (SemiGlobal(), _REFINE["semiglobal"]),
+    "fast": (SemiGlobal(coarse_range=16), 0),
+}
 
 
 def match(
@@ -47,7 +51,7 @@ def match(
     vertical_range: int = 1,
     widths: tuple[float, ...] = (32.0, 16.0, 8.0),
     patch: int = 16,
-    band: int | None = None,
+    band: int = 2,
     min_agreement: float = 0.6,
     min_distinctiveness: float = 0.02,
     subpixel: Subpixel = "equiangular",
@@ -56,17 +60,16 @@ def match(
     guide_rounds: int | None = None,
     left_right_check: bool = True,
     left_right_tolerance: float = 1.0,
-    speckle_size: int | None = None,
+    speckle_size: int = 100,
     fill: bool = False,
     heights: HeightTable | None = None,
     grid_shape: tuple[int, int] = (36, 26),
     background: ArrayLike | None = None,
     method: Method = "semiglobal",
     semiglobal: SemiGlobal | None = None,
+    preset: Preset = "accurate",
     hole_search: bool = True,
     bring_forward: bool = True,
-    passes: tuple[int, ...] = (3, 1, 1),
-    follow_band: int | None = None,
 ) -> DisparityMap:
     """Dense disparity of a stereo pair by ∇²G sign correlation, coarse guiding fine.
 
@@ -85,9 +88,9 @@ def match(
         on the image reduced by ``round(w / widths[-1])``, so the operator is ``widths[-1]`` wide there.
     patch : {8, 16, 32}
         Side of the correlation patch in pixels of each scale's image.
-    band : int, optional
-        Half width, in pixels of the finer scale, of the disparity band searched around the coarser answer:
-        default 2, or 10 with ``method='fast'`` (its finest scale's band decides where a pile's edges land).
+    band : int
+        ``'rounds'``: half width, in pixels of the finer scale, of the disparity band searched around the
+        coarser answer.
     min_agreement : float
         Least fraction of agreeing signs at the peak (0.5 is chance) for a valid match; the final match
         on the warped pair (see Notes) asks for 0.15 more.
@@ -99,9 +102,8 @@ def match(
         Iterations of gradient refinement of the sub-pixel match on the finest ∇²G images (0: signs only);
         a match the first two move by a pixel or more is dropped unless the refinement converged (with
         ``method='semiglobal'`` it keeps its semi-global match instead, and takes the refined one only
-        within half a pixel of it; with ``method='fast'`` any positive number takes one step, see
-        :func:`binpick.prism.fast.match_warped`). Default 1 with ``method='semiglobal'``, 4 with ``'rounds'``,
-        1 with ``'fast'``.
+        within half a pixel of it). Default 1 with ``method='semiglobal'`` (0 with ``preset='fast'``), 4 with
+        ``'rounds'``.
     rounds : int, optional
         Most rounds of the match on the warped pair that grow matches into slanted surfaces (see Notes);
         1 matches the warped pair once. Default 5, or 2 with a ``background``.
@@ -112,10 +114,10 @@ def match(
     left_right_check : bool
         Also match right to left and keep only matches that agree within ``left_right_tolerance`` px.
     left_right_tolerance : float
-        Pixels (a whole number with ``method='fast'``).
-    speckle_size : int, optional
+        Pixels.
+    speckle_size : int
         Drop islands of matches smaller than this many pixels (4-connected, neighbours within 1 px of
-        disparity): isolated mismatches. 0 keeps them. Default 100, or 0 with ``method='fast'``.
+        disparity): isolated mismatches. 0 keeps them.
     fill : bool
         Give every pixel a disparity: an unmatched pixel takes the smaller (farther) of the nearest
         matched disparities to its left and right on its row, as an occluded pixel would. Filled pixels
@@ -128,33 +130,28 @@ def match(
     background : (H, W) array_like, optional
         Disparity of what nothing in the scene lies behind, pixels, NaN where unknown — a calibrated bin's
         floor, walls and rim (:func:`binpick.prism.bin_disparity`). See Notes.
-    method : {'semiglobal', 'rounds', 'fast'}
+    method : {'semiglobal', 'rounds'}
         ``'semiglobal'`` (the default): the ∇²G signs of each pixel's 7 × 9 window as a census-like binary
-        descriptor, the Hamming cost aggregated along eight paths (Hirschmüller 2008); the coarsest scale
+        descriptor, the Hamming cost aggregated along the rows and the columns (Hirschmüller 2008's paths,
+        ``SemiGlobal.paths``); the coarsest scale
         searches the whole range, each finer one the narrow band the coarser answer guides it to, on the
         right ∇²G warped once by that answer (Rothermel et al. 2012's hierarchical form), so that slanted
         surfaces line up; given a ``background``, the pixels it explains are settled on it and fall back to
         it as with ``'rounds'``. ``widths``, ``patch``, ``band``, ``min_agreement``, ``min_distinctiveness``,
         ``subpixel``, ``rounds``, ``guide_rounds``, ``hole_search`` and ``bring_forward`` do not apply to it.
         ``'rounds'``: the patches' sign correlation, grown into slanted surfaces by rounds of warped matches
-        (see Notes). ``'fast'``: the paper's core alone, every scale matched in ``passes`` passes of one
-        kernel on the right signs warped by the last answer (:func:`binpick.prism.fast.match_warped`); without
-        ``heights`` it searches no vertical offset (``vertical_range`` does not apply), and ``rounds``,
-        ``guide_rounds``, ``hole_search``, ``bring_forward`` and ``semiglobal`` do not apply to it.
-        ``binpick bench stereo`` compares them (``docs/stereo.md``).
+        (see Notes); ``semiglobal`` and ``preset`` do not apply to it. ``binpick bench stereo`` compares
+        them (``docs/stereo.md``).
     semiglobal : SemiGlobal, optional
-        The semi-global matcher's thresholds (default ``SemiGlobal()``).
+        The semi-global matcher's thresholds; default those of ``preset``.
+    preset : {'accurate', 'fast'}
+        ``'semiglobal'``: the thresholds and ``refine`` of :data:`PRESETS`; ``'fast'`` starts a scale coarser
+        where the disparity range allows and skips the gradient refinement (``binpick bench stereo``
+        measures both). Explicit ``semiglobal`` and ``refine`` take precedence.
     hole_search : bool
         ``'rounds'``: search the pixels still without a match over the whole range at the finest scale.
     bring_forward : bool
         ``'rounds'``: bring forward the matches behind a neighbour's near a step where the intensities say so.
-    passes : tuple of int
-        ``'fast'``: passes of each scale, one whole number >= 1 per width. The first searches the whole range
-        (the coarsest scale) or ``±band`` around the coarser answer; each further pass ``±follow_band``
-        around the scale's own last answer.
-    follow_band : int, optional
-        ``'fast'``: half width of the band of a scale's further passes, from 1 to ``band``; default
-        ``min(4, band)``.
 
     Returns
     -------
@@ -168,8 +165,7 @@ def match(
     InputError
         Images of different sizes, smaller than 16 × 16 or with non-finite pixels; an empty or too wide
         disparity range; a negative vertical range; bad scale widths; a background of another size or
-        with infinite entries; an unknown ``method``; with ``method='fast'``, ``passes`` not one whole
-        number >= 1 per width or ``follow_band`` outside ``1 .. band``.
+        with infinite entries; an unknown ``method`` or ``preset``.
 
     Notes
     -----
@@ -204,14 +200,15 @@ def match(
     >>> round(float(np.nanmedian(dm.disparity)), 1)
     5.0
     """
-    if method not in _BAND:
-        msg = f"method must be 'semiglobal', 'rounds' or 'fast', got {method!r}"
+    if method not in _REFINE:
+        msg = f"method must be 'semiglobal' or 'rounds', got {method!r}"
         raise InputError(msg)
-    band = _BAND[method] if band is None else band
-    speckle_size = _SPECKLE_SIZE[method] if speckle_size is None else speckle_size
-    lf, rf, factors = _checked_pair(
-        left, right, min_disparity, max_disparity, vertical_range, widths, band, subpixel, as_read=method == "fast"
-    )
+    if preset not in PRESETS:
+        msg = f"preset must be one of {', '.join(PRESETS)}, got {preset!r}"
+        raise InputError(msg)
+    preset_settings, preset_refine = PRESETS[preset]
+    settings = semiglobal if semiglobal is not None else preset_settings
+    lf, rf, factors = _checked_pair(left, right, min_disparity, max_disparity, vertical_range, widths, band, subpixel)
     h, w = lf.shape
     default_rounds, default_guide_rounds = ROUND_DEFAULTS[background is not None]
     rounds = default_rounds if rounds is None else rounds
@@ -222,15 +219,13 @@ def match(
     if not float(guide_rounds).is_integer() or guide_rounds < 0:
         msg = f"guide_rounds must be a whole number >= 0, got {guide_rounds}"
         raise InputError(msg)
-    refine = _REFINE[method] if refine is None else refine
+    if refine is None:
+        refine = preset_refine if method == "semiglobal" else _REFINE[method]
     if not float(refine).is_integer() or refine < 0:
         msg = f"refine must be a whole number >= 0, got {refine}"
         raise InputError(msg)
     dmin, dmax = int(min_disparity), int(max_disparity)
     widths = tuple(float(x) for x in widths)
-    if method == "fast":
-        options = checked_fast_options(passes, len(widths), band, follow_band, patch, left_right_tolerance)
-        lf, rf = as_read_pair(lf, rf)
     if (reason := _texture_reason(lf, rf)) is not None:
         return _all_invalid((h, w), reason, grid_shape)
     vguide = checked_vertical_guide(heights, (h, w)) if heights is not None else None
@@ -239,13 +234,7 @@ def match(
         lv = match_semiglobal(
             lf, rf, dmin, dmax, vertical_range=int(vertical_range), refine=int(refine),
             lr_tolerance=float(left_right_tolerance), vguide=vguide, backdrop=backdrop,
-            settings=semiglobal or SemiGlobal(),
-        )
-    elif method == "fast":
-        lv = match_warped(
-            lf, rf, dmin, dmax, widths=widths, factors=factors, patch=patch, band=band,
-            min_agreement=min_agreement, min_distinctiveness=min_distinctiveness, subpixel=subpixel,
-            refine=refine > 0, vguide=vguide, backdrop=backdrop, **options,
+            settings=settings,
         )
     else:
         lv = match_rounds(
@@ -257,17 +246,14 @@ def match(
         )
     return _finish(
         lv, (h, w), left_right_check=left_right_check, speckle_size=int(speckle_size), fill=fill, grid_shape=grid_shape,
-        narrow_holes=(semiglobal or SemiGlobal()).narrow_holes if method == "semiglobal" else 0,
+        narrow_holes=settings.narrow_holes if method == "semiglobal" else 0,
     )
 
 
 def match_fast(left: ArrayLike, right: ArrayLike, **options: object) -> DisparityMap:
-    """:func:`match` with ``method='fast'``: the paper's core alone, a few passes of one kernel a scale.
-
-    ``match_fast(left, right, **options)`` is ``match(left, right, method='fast', **options)``; see
-    :func:`match` for the options and what they do.
-    """
-    return match(left, right, method="fast", **options)  # type: ignore[arg-type]
+    """:func:`match` with ``preset='fast'``: ``match_fast(left, right, **options)`` is
+    ``match(left, right, preset='fast', **options)``; see :func:`match` for the options."""
+    return match(left, right, preset="fast", **options)  # type: ignore[arg-type]
 
 
 def _checked_pair(
@@ -279,14 +265,10 @@ def _checked_pair(
     widths: tuple[float, ...],
     band: int,
     subpixel: str,
-    *,
-    as_read: bool = False,
 ) -> tuple[NDArray, NDArray, list[int]]:
-    """The pair as float32 images and each scale's reduction factor, or InputError naming what is wrong;
-    ``as_read``: 8- and 16-bit images as they are (:func:`binpick._validate.image_as_read`)."""
-    read = image_as_read if as_read else as_image
-    lf = read(left, name="left")
-    rf = read(right, name="right")
+    """The pair as float32 images and each scale's reduction factor, or InputError naming what is wrong."""
+    lf = as_image(left, name="left")
+    rf = as_image(right, name="right")
     if lf.shape != rf.shape:
         msg = f"left and right images differ in size: {lf.shape} and {rf.shape}; give a pair of equal size"
         raise InputError(msg)

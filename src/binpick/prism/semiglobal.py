@@ -415,8 +415,8 @@ def aggregate_numba(
     _check_paths(paths)
     ahead, back = np.zeros(cost.shape, np.uint16), np.zeros(cost.shape, np.uint16)
     _aggregate(np.ascontiguousarray(cost, dtype=np.uint8), np.ascontiguousarray(lo, dtype=np.int32),
-               np.ascontiguousarray(image, dtype=np.float32), np.int32(p1), np.int32(p2), float(tau), _SPLIT[paths], ahead,
-               back)
+               np.ascontiguousarray(image, dtype=np.float32), np.int32(p1), np.int32(p2), float(tau), _SPLIT[paths],
+               ahead, back)
     ahead += back
     return ahead
 
