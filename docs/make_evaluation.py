@@ -43,6 +43,8 @@ def strategy_section(ev: Path, k: int) -> list[str]:
     if calibrated:
         flags += " --calibrated"
         title = "Cameras calibrated from each pile's boards, the grasp executed through the hand-eye base"
+    elif projector := next((o.split("=", 1)[1] for o in opts if o.startswith("rig.projector=")), None):
+        title = f"The stereo pair under the `{projector}` projector"
     elif "segment.max_targets=1" in joined and "segment.stereo_normals=False" in joined:
         title = "One target per scene from photometric stereo alone, as the paper"
     elif "segment.max_targets=1" in joined:

@@ -45,11 +45,13 @@ def served_bundle(tmp_path_factory):
     """Three tori at 200 × 150 as a bundle with its tables where ``binpick calibrate`` writes them: what
     the pick service's tests load (tests/test_service*.py, tests/test_fuzz_requests.py). Larger than
     ``small_scene``: at 160 × 120 the pipeline finds a collision-free grasp only by luck, and the
-    service's tests need one."""
+    service's tests need one. At 200 × 150 it is still a matter of the pile: of seeds 5-13 the
+    semi-global matcher's pipeline picks in 12 and 13, the rounds matcher's in 5, 9, 11, 12 and 13;
+    seed 12 picks with both."""
     import binpick as bp
     from binpick.pipeline import calibrate_photometric, calibrate_stereo, table_paths
 
-    scene = bp.sim.make_scene(seed=3, n_objects=3, width=200, height=150, spp=16, noise=False)
+    scene = bp.sim.make_scene(seed=12, n_objects=3, width=200, height=150, spp=16, noise=False)
     path = bp.io.save_bundle(scene, tmp_path_factory.mktemp("served") / "cell")
     pp, sp = table_paths(path)
     pp.parent.mkdir()

@@ -207,7 +207,7 @@ def test_the_matcher_option_chooses_matchs_method_and_preset(lone_torus_640, mon
     assert (got["method"], got["preset"]) == (method, preset)
     assert got["heights"] is not None and got["background"] is not None  # the tables' offsets and the bin
     assert result.ok, result.reason
-    with pytest.raises(InputError, match=r"stereo\.matcher must be one of full, semiglobal, fast"):
+    with pytest.raises(InputError, match=r"stereo\.matcher must be one of semiglobal, fast, full"):
         Config().replace(**{"stereo.matcher": "sgbm"})
 
 

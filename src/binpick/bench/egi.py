@@ -263,7 +263,7 @@ def scene_inputs(
     table = calibrate_stereo(scene)
     lo, hi = table.search_range
     disp = prism.match(scene.images["stereo/left"], scene.images["stereo/right"], min_disparity=lo,
-                       max_disparity=hi, heights=table, method="rounds")  # as the pipeline's default matcher
+                       max_disparity=hi, heights=table)  # as the pipeline's default matcher
     elev = table.elevation(disp, grid_step=cfg.stereo.grid_step, camera=scene.cameras["stereo/left"])
     heights = pixel_heights(cam, elev)
     keep = needle.valid & ~(heights < cfg.segment.floor_height)

@@ -26,7 +26,7 @@ __all__ = [
 ]
 
 PhotometricMode = Literal["brightness", "albedo_free"]
-StereoMatcher = Literal["full", "semiglobal", "fast"]
+StereoMatcher = Literal["semiglobal", "fast", "full"]
 GraspStrategy = Literal["auto", "simple", "ring2d", "ring3d", "antipodal"]
 SurfaceFit = Literal["auto", "on", "off"]
 LengthUnit = Literal["mm", "cm", "m", "inch"]
@@ -123,12 +123,13 @@ class StereoConfig:
         metadata=doc("Spacing of the elevation map's world XY grid, mm."),
     )
     matcher: StereoMatcher = field(
-        default="full",
+        default="semiglobal",
         metadata=doc(
-            "'full': binpick.prism.match(method='rounds') (rounds, hole search, fall-back, bring-forward); "
             "'semiglobal': binpick.prism.match, ∇²G sign costs aggregated semi-globally, coarse guiding fine, the "
             "bin's pixels settled on it; 'fast': the same with preset='fast', a scale coarser and no gradient "
-            "refinement ('binpick bench stereo' measures them; rounds and guide_rounds apply to 'full' alone)."
+            "refinement; 'full': binpick.prism.match(method='rounds') (rounds, hole search, fall-back, "
+            "bring-forward), the pipeline's matcher before the semi-global one ('binpick bench stereo' measures "
+            "them; rounds and guide_rounds apply to 'full' alone)."
         ),
     )
     bin_backdrop: bool = field(

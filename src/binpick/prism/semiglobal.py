@@ -1,11 +1,12 @@
-"""``match(..., method='semiglobal')``: ∇²G sign descriptors, their Hamming cost aggregated along eight paths.
+"""``match(..., method='semiglobal')``: ∇²G sign descriptors, their Hamming cost aggregated along paths.
 
 Each pixel's descriptor is the ∇²G signs of the ``7 × 9`` window around it, 63 bits in one ``uint64``
 (a census-like binary descriptor of the band-passed image); the cost of a left pixel at disparity ``d`` is
 the number of bits in which it differs from right pixel ``(u - d, v + e)``, minimised over the vertical
 offsets searched. Each pixel searches its own band of ``N`` disparities from ``lo[v, u]``: the band a
 coarser scale guides it to, on the right image warped by the coarser answer (Rothermel et al. 2012's
-hierarchical form). Along each path direction ``r`` the aggregated cost is (Hirschmüller 2008)
+hierarchical form). Along each path direction ``r`` (the rows and the columns both ways, and with
+``paths=8`` the two diagonals) the aggregated cost is (Hirschmüller 2008)
 
     ``L_r(p, d) = C(p, d) + min(L_r(q, d), L_r(q, d ± 1) + P1, min_k L_r(q, k) + P2) - min_k L_r(q, k)``
 

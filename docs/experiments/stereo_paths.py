@@ -1,0 +1,83 @@
+"""How many path directions the semi-global matcher aggregates, and what its fast preset gives up.
+
+Question: Hirschmüller's eight paths (the rows, the columns and the two diagonals, both ways) or the rows
+and the columns alone? The aggregation is a third of the matcher's time on a 640 × 480 pile, and each
+path costs the same.
+
+Command: ``PYTHONPATH=src python docs/experiments/stereo_paths.py`` (the Middlebury pairs when
+``BINPICK_DATA`` holds them, the bench's speed pair, and the bench's first matte pile under each projector,
+:func:`binpick.bench.stereo.projector_scenes`, rendered and cached on first use). Each row is ``match``
+with its defaults but one setting; it prints bad-2 (%, pixels without an estimate counted bad), and on the
+piles the median height error (mm), without and with the bin as ``background``.
+
+Answer (this machine, one run): four paths are as good given the bin and better without it. Bad-2 without
+the bin is 12.9 / 13.0 / 12.5 % under the random texture, laser dots and speckle with four, against 18.2 /
+17.5 / 18.2 % with eight; given the bin 0.51 / 0.63 / 0.55 against 0.55 / 0.66 / 0.54 %, the median height
+error 0.28-0.29 mm both. On Middlebury tsukuba 3.77 against 3.82 %, venus 2.79 against 2.33 % (StereoSGBM
+4.0 and 5.9). Four became the default (``SemiGlobal.paths``). The fast preset (``preset='fast'``) keeps
+bad-2 and doubles the median height error without the gradient refinement (0.72-0.83 mm without the bin,
+0.34-0.41 mm with it); ``binpick bench stereo`` times both beside StereoSGBM.
+"""
+
+from __future__ import annotations
+
+from dataclasses import replace
+
+import numpy as np
+
+from binpick.bench import stereo as bs
+from binpick.pipeline import calibrate_stereo
+from binpick.prism import SemiGlobal, bin_disparity, match
+
+ROWS: list[tuple[str, dict]] = [
+    ("paths=8", {"semiglobal": replace(SemiGlobal(), paths=8)}),
+    ("paths=4 (default)", {}),
+    ("preset='fast'", {"preset": "fast"}),
+]
+
+
+def _pairs() -> list[tuple[str, np.ndarray, np.ndarray, np.ndarray, np.ndarray, int]]:
+    out = []
+    root = bs.find_data("middlebury2001", needs=("tsukuba", "venus"))
+    if root is not None:
+        for name, dmax in (("tsukuba", 16), ("venus", 20)):
+            left, right, gt, mask, _ = bs._middlebury(root, name)
+            out.append((name, left, right, gt, mask, dmax))
+    left, right, truth = bs._speed_pair(640, 480, 128)
+    out.append(("speed/640x480/d128", left, right, truth, np.isfinite(truth), 128))
+    return out
+
+
+def main() -> None:
+    pairs = _pairs()
+    piles = list(bs.projector_scenes())
+    print("| setting | " + " | ".join(p[0] for p in pairs) + " | " + " | ".join(k for k, _ in piles) + " |")
+    for label, options in ROWS:
+        cells = []
+        for _, left, right, truth, mask, dmax in pairs:
+            dm = match(left, right, min_disparity=0, max_disparity=dmax, vertical_range=0, **options)
+            cells.append(f"{bs.bad2_pct(np.where(dm.valid, dm.disparity, np.nan), truth, mask):.2f}")
+        for _, scene in piles:
+            cells.append(_pile(scene, options))
+        print(f"| {label} | " + " | ".join(cells) + " |")
+
+
+def _pile(scene, options: dict) -> str:
+    table = calibrate_stereo(scene)
+    lo, hi = table.search_range
+    td = bs.true_disparity(scene)
+    seen = np.asarray(scene.truth["stereo/visible_right"], bool)
+    th = np.where(seen, np.asarray(scene.truth["stereo/left/points"])[..., 2], np.nan)
+    cams = (scene.cameras["stereo/left"], scene.cameras["stereo/right"])
+    out = []
+    for background in (None, bin_disparity(*cams, scene.meta["bin"])):
+        dm = match(scene.images["stereo/left"], scene.images["stereo/right"], min_disparity=lo, max_disparity=hi,
+                   heights=table, background=background, **options)
+        d = np.where(dm.valid, dm.disparity, np.nan)
+        err = np.abs(table.height(d) - th)
+        out.append(f"{bs.bad2_pct(d, td, np.isfinite(td)):.2f} % / {np.nanmedian(err):.2f} mm")
+    return ", bin ".join(out)
+
+
+if __name__ == "__main__":
+    main()
