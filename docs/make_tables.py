@@ -53,9 +53,9 @@ TABLES: dict[str, Table] = {
         + _rows(("speed/640x480/d128",), ("bad2_pct", "time_ratio_sgbm")),
         (
             ("prism", "semi-global"),
-            ("prism_bin", "semi-global, bin known"),
+            ("prism_bin", "semi-global, bin known (the pipeline's)"),
             ("prism_rounds", "rounds"),
-            ("prism_rounds_bin", "rounds, bin known (the pipeline's)"),
+            ("prism_rounds_bin", "rounds, bin known"),
             ("opencv_bm", "OpenCV BM"),
             ("opencv_sgbm", "OpenCV SGBM"),
         ),

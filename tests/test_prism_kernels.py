@@ -76,6 +76,8 @@ def test_plane_points_numba_matches_numpy(distortion: tuple[float, ...]) -> None
     np.testing.assert_array_equal(np.isnan(a), np.isnan(b))
     np.testing.assert_allclose(a, b, rtol=0, atol=1e-9)
     np.testing.assert_allclose(a[..., 2], np.where(np.isnan(height), np.nan, height), atol=1e-9)
+    known = ~np.isnan(height)
+    np.testing.assert_allclose(cam.project(a[known]), cam.pixel_grid()[known], atol=1e-6)  # each on its own ray
 
 
 @pytest.mark.parametrize("nearest", [True, False])

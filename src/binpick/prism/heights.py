@@ -509,7 +509,8 @@ def plane_points_numpy(camera: Camera, height: NDArray[np.float32]) -> NDArray[n
     Parameters
     ----------
     camera : Camera
-        Of the image size of ``height``; its rays are undistorted by :meth:`Camera.pixel_rays`.
+        Of the image size of ``height``; its rays (undistorted, turned into the world) are
+        :meth:`Camera.grid_rays`, made once per camera.
     height : (H, W) float32 ndarray
         World z of each pixel's plane, mm; NaN where unknown.
 
@@ -518,8 +519,7 @@ def plane_points_numpy(camera: Camera, height: NDArray[np.float32]) -> NDArray[n
     (H, W, 3) float64 ndarray
         World XYZ, mm; NaN where the height is unknown.
     """
-    rays = camera.pixel_rays(camera.pixel_grid())  # camera frame, z = 1, undistorted
-    world_dirs = rays @ camera.pose.rotation  # R^T r
+    world_dirs = camera.grid_rays("world")
     c = camera.center
     with np.errstate(divide="ignore", invalid="ignore"):
         t = (height.astype(np.float64) - c[2]) / world_dirs[..., 2]
@@ -527,50 +527,22 @@ def plane_points_numpy(camera: Camera, height: NDArray[np.float32]) -> NDArray[n
 
 
 @njit(cache=True, nogil=True)
-def _plane_points_numba(height, fx, fy, cx, cy, dist, rot, c, iterations, out):  # pragma: no cover - compiled
+def _plane_points_numba(height, dirs, c, out):  # pragma: no cover - compiled
     h, w = height.shape
-    k1, k2, p1, p2, k3 = dist[0], dist[1], dist[2], dist[3], dist[4]
     for v in range(h):
-        yd = (v - cy) / fy
         for u in range(w):
-            z = height[v, u]
-            if np.isnan(z):
-                out[v, u, 0] = np.nan
-                out[v, u, 1] = np.nan
-                out[v, u, 2] = np.nan
-                continue
-            xd = (u - cx) / fx
-            x = xd
-            y = yd
-            for _ in range(iterations):  # Camera.undistort's fixed point, pixel by pixel, until it stands
-                r2 = x * x + y * y
-                radial = 1 + r2 * (k1 + r2 * (k2 + r2 * k3))
-                dx = 2 * p1 * x * y + p2 * (r2 + 2 * x * x)
-                dy = p1 * (r2 + 2 * y * y) + 2 * p2 * x * y
-                xn, yn = (xd - dx) / radial, (yd - dy) / radial
-                if xn == x and yn == y:
-                    break
-                x, y = xn, yn
-            # world direction R^T (x, y, 1)
-            d0 = rot[0, 0] * x + rot[1, 0] * y + rot[2, 0]
-            d1 = rot[0, 1] * x + rot[1, 1] * y + rot[2, 1]
-            d2 = rot[0, 2] * x + rot[1, 2] * y + rot[2, 2]
-            t = (np.float64(z) - c[2]) / d2
-            out[v, u, 0] = c[0] + t * d0
-            out[v, u, 1] = c[1] + t * d1
-            out[v, u, 2] = c[2] + t * d2
+            t = (np.float64(height[v, u]) - c[2]) / dirs[v, u, 2]  # NaN where the height is
+            for k in range(3):
+                out[v, u, k] = c[k] + t * dirs[v, u, k]
 
 
 def plane_points_numba(camera: Camera, height: NDArray[np.float32]) -> NDArray[np.float64]:
-    """The compiled twin of :func:`plane_points_numpy` (same signature, same result to rounding)."""
+    """The compiled twin of :func:`plane_points_numpy` (same signature, same result)."""
     h, w = height.shape
     out = np.empty((h, w, 3), dtype=np.float64)
-    iterations = 20 if camera.has_distortion else 0
     _plane_points_numba(
-        np.ascontiguousarray(height, dtype=np.float32), float(camera.fx), float(camera.fy), float(camera.cx),
-        float(camera.cy), np.ascontiguousarray(camera.distortion, dtype=np.float64),
-        np.ascontiguousarray(camera.pose.rotation, dtype=np.float64),
-        np.ascontiguousarray(camera.center, dtype=np.float64), iterations, out,
+        np.ascontiguousarray(height, dtype=np.float32), camera.grid_rays("world"),
+        np.ascontiguousarray(camera.center, dtype=np.float64), out,
     )
     return out
 
