@@ -91,6 +91,21 @@ def test_aggregation_and_winners_agree(volume, paths):
     assert np.isfinite(got[4]).any() and np.isnan(got[4]).any()  # right pixels no band reaches stay NaN
 
 
+def test_level_tests_agree(volume):
+    rng, dl, dr, lo, n = volume
+    c = sg.band_costs_numpy(dl, dr, lo, n, np.zeros_like(lo), 0, np.ones(lo.shape, bool))
+    total = sg.aggregate_numpy(c, lo, (255 * rng.random(lo.shape)).astype(np.float32), 7, 60, 8.0)
+    winners = sg.both_winners_numpy(total, lo)
+    for tolerance, uniqueness in ((1.0, 0.02), (2.5, 0.3)):
+        got = sg.level_tests_numba(*winners, c, lo, tolerance, uniqueness)
+        for a, b in zip(got, sg.level_tests_numpy(*winners, c, lo, tolerance, uniqueness), strict=True):
+            np.testing.assert_array_equal(a, b)
+        consistent, valid = got[0], got[1]
+        assert consistent.any() and not consistent.all() and (valid <= consistent).all()
+    kept = [sg.level_tests_numba(*winners, c, lo, 1.0, u)[1].sum() for u in (0.0, 0.3)]
+    assert kept[1] < kept[0]  # a stricter uniqueness keeps fewer
+
+
 def test_aggregation_of_one_line_is_the_recurrence():
     # one row, two candidates of the same band: by hand, the path left to right
     c = np.array([[[0, 9], [9, 0], [9, 0]]], np.uint8)

@@ -17,7 +17,7 @@ winners, for the left-right check, are read from the same volume.
 
 * :class:`SemiGlobal`, the thresholds; :func:`match_semiglobal`, the method;
 * :func:`sign_descriptors`, :func:`band_costs`, :func:`aggregate`, :func:`both_winners` (:func:`winners_numpy`
-  and :func:`right_winners_numpy` in one pass),
+  and :func:`right_winners_numpy` in one pass), :func:`level_tests` (the left-right and uniqueness tests),
   each a numba kernel beside its numpy twin (``*_numba``, ``*_numpy``) with the same signature and result.
 """
 
@@ -43,6 +43,7 @@ from binpick.prism.refinement import refine_level
 __all__ = [
     "AXES", "DESCRIPTOR_BITS", "DIRECTIONS", "FAR", "SemiGlobal", "aggregate", "aggregate_numba", "aggregate_numpy",
     "band_costs", "band_costs_numba", "band_costs_numpy", "both_winners", "both_winners_numba", "both_winners_numpy",
+    "level_tests", "level_tests_numba", "level_tests_numpy",
     "match_semiglobal", "residual_band", "residual_band_numba", "residual_band_numpy", "right_winners_numpy",
     "sign_descriptors", "sign_descriptors_numba", "sign_descriptors_numpy", "winners_numpy",
 ]
@@ -538,8 +539,78 @@ def both_winners_numba(
     return disp, off, best, second, back
 
 
+def level_tests_numpy(
+    disparity: NDArray[np.int32], offset: NDArray[np.float32], best: NDArray[np.int32], second: NDArray[np.int32],
+    back: NDArray[np.float32], cost: NDArray[np.uint8], lo: NDArray[np.int32], tolerance: float, uniqueness: float,
+) -> tuple[NDArray[np.bool_], NDArray[np.bool_], NDArray[np.float32], NDArray[np.float32], NDArray[np.float32]]:
+    """The tests of a scale's winners (:func:`both_winners_numpy`'s outputs) and the maps they keep.
+
+    Returns
+    -------
+    consistent : (H, W) bool ndarray
+        The right pixel the winner lands on lies in the image, and its own winner is within ``tolerance``
+        (at least 1) px of it: the left-right check.
+    valid : (H, W) bool ndarray
+        Consistent, and every candidate more than 1 px from the winner costs at least ``1 + uniqueness``
+        times as much.
+    agreement : (H, W) float32 ndarray
+        The share of the winner's descriptor bits that agree (``1 - cost / 63``, unaggregated).
+    distinct : (H, W) float32 ndarray
+        ``(second - best) / max(best, 1)``.
+    residual : (H, W) float32 ndarray
+        The winner placed to a fraction of a pixel, ``disparity + offset``.
+    """
+    w = disparity.shape[1]
+    xr = np.arange(w, dtype=np.int64)[None, :] - disparity
+    inside = (xr >= 0) & (xr < w)
+    dback = np.take_along_axis(back, np.clip(xr, 0, w - 1), 1)
+    consistent = inside & (np.abs(dback - disparity) <= max(1.0, tolerance))
+    valid = consistent & (second >= (1.0 + uniqueness) * best)
+    raw = np.take_along_axis(cost, (disparity - lo)[..., None], 2)[..., 0]
+    agreement = (1.0 - raw.astype(np.float32) / DESCRIPTOR_BITS).astype(np.float32)
+    distinct = ((second - best) / np.maximum(best, 1)).astype(np.float32)
+    return consistent, valid, agreement, distinct, (disparity + offset).astype(np.float32)
+
+
+@njit(cache=True, nogil=True)
+def _level_tests(disp, off, best, second, back, cost, lo, tol, ratio, consistent, valid, agreement, distinct,
+                 residual):  # pragma: no cover - compiled
+    h, w = disp.shape
+    bits = np.float32(DESCRIPTOR_BITS)
+    one = np.float32(1.0)
+    for v in range(h):
+        for u in range(w):
+            j = disp[v, u]
+            x = u - j
+            ok = False
+            if x >= 0 and x < w:
+                ok = abs(np.float64(back[v, x]) - np.float64(j)) <= tol  # NaN: not consistent
+            consistent[v, u] = ok
+            valid[v, u] = ok and np.float64(second[v, u]) >= ratio * np.float64(best[v, u])
+            agreement[v, u] = one - np.float32(cost[v, u, j - lo[v, u]]) / bits
+            distinct[v, u] = np.float32(np.float64(second[v, u] - best[v, u]) / np.float64(max(best[v, u], 1)))
+            residual[v, u] = np.float32(np.float64(j) + np.float64(off[v, u]))
+
+
+def level_tests_numba(
+    disparity: NDArray[np.int32], offset: NDArray[np.float32], best: NDArray[np.int32], second: NDArray[np.int32],
+    back: NDArray[np.float32], cost: NDArray[np.uint8], lo: NDArray[np.int32], tolerance: float, uniqueness: float,
+) -> tuple[NDArray[np.bool_], NDArray[np.bool_], NDArray[np.float32], NDArray[np.float32], NDArray[np.float32]]:
+    """The compiled twin of :func:`level_tests_numpy`: one pass."""
+    shape = disparity.shape
+    consistent, valid = np.empty(shape, np.bool_), np.empty(shape, np.bool_)
+    agreement, distinct, residual = (np.empty(shape, np.float32) for _ in range(3))
+    c = np.ascontiguousarray
+    _level_tests(c(disparity, dtype=np.int32), c(offset, dtype=np.float32), c(best, dtype=np.int32),
+                 c(second, dtype=np.int32), c(back, dtype=np.float32), c(cost, dtype=np.uint8), c(lo, dtype=np.int32),
+                 max(1.0, float(tolerance)), 1.0 + float(uniqueness), consistent, valid, agreement, distinct,
+                 residual)
+    return consistent, valid, agreement, distinct, residual
+
+
 aggregate = aggregate_numba
 both_winners = both_winners_numba
+level_tests = level_tests_numba
 
 
 
@@ -684,15 +755,9 @@ def match_semiglobal(
         cost = band_costs(dl, dr, lo, n, offsets, vr, seen)
         total = aggregate(cost, lo, (lf - lo_i) * grey, s.p1, s.p2, s.tau, s.paths)
         j, off, best, second, back = both_winners(total, lo)
-        xr = uu.astype(np.int64) - j
-        inside = (xr >= 0) & (xr < wl)
-        dback = np.take_along_axis(back, np.clip(xr, 0, wl - 1), 1)
-        consistent = inside & (np.abs(dback - j) <= max(1.0, lr_tolerance))
-        valid = consistent & (second >= (1.0 + s.uniqueness) * best)
-        raw = np.take_along_axis(cost, (j - lo)[..., None], 2)[..., 0]
-        agreement = (1.0 - raw.astype(np.float32) / DESCRIPTOR_BITS).astype(np.float32)
-        distinct = ((second - best) / np.maximum(best, 1)).astype(np.float32)
-        r = (j + off).astype(np.float32)  # the residual; the disparity adds the field where it lands
+        # r, the residual: the disparity adds the field where it lands
+        consistent, valid, agreement, distinct, r = level_tests(j, off, best, second, back, cost, lo, lr_tolerance,
+                                                               s.uniqueness)
         at = uu - r
         if guide is None:
             d = r
