@@ -2,9 +2,11 @@
 
 Runs :func:`binpick.pipeline.run` (default configuration, tables calibrated once per scene beforehand)
 on the piles of :mod:`binpick.bench.scenes`, once with the photometric and PRISM branches in two
-threads (``concurrent``, the default) and once one after the other (``sequential``,
-``Config(concurrent=False)``), the two runs of each scene back to back. One untimed run first compiles
-the kernels and fills the EGI cache.
+threads (``concurrent``, ``Config(concurrent=True)``) and once one after the other (``sequential``, the
+default), the two runs of each scene back to back. One untimed run first compiles
+the kernels and fills the EGI cache, and each scene is run once untimed before its timed runs, as a
+pick service runs with its cameras' per-pixel rays made (:meth:`binpick.geometry.Camera.grid_rays`):
+the figures are a warm pick's.
 
 Cases
 -----
@@ -18,7 +20,7 @@ Cases
     pair over the pipeline's disparity range, best of 5 calls, median over the piles; ``latency`` of
     each method is followed by ``latency_ratio_bm``, its median latency over this time.
 ``sim/pile``, ``sim/pile/<material>``
-    What the concurrent runs found (method ``binpick``; the sequential runs must give the same answer,
+    What the sequential runs found (method ``binpick``; the concurrent runs must give the same answer,
     else the benchmark stops): ``success_pct`` (a grasp returned), ``target_ok_pct`` (the target region
     is one real part: at least 95 % of its pixels), ``attitude_median_deg`` and ``position_median_mm``
     (estimated pose against the truth, over the scenes with a right target), ``pick_success_pct``
@@ -87,6 +89,7 @@ def timing_records(piles: Sequence[tuple[SceneSpec, Scene]], *, execute: bool = 
     results, bm = [], []
     for (_, scene), tab in zip(piles, tables, strict=True):
         found = {}
+        run(scene, cfg, tables=tab)  # the scene's cameras' rays made, as a running service has them: not timed
         for method, concurrent in METHODS.items():
             r = run(scene, replace(cfg, concurrent=concurrent), tables=tab)
             timings[method].append(r.timings)
@@ -94,7 +97,7 @@ def timing_records(piles: Sequence[tuple[SceneSpec, Scene]], *, execute: bool = 
         if json.dumps(found["concurrent"].grasp, default=str) != json.dumps(found["sequential"].grasp, default=str):
             msg = "the concurrent and sequential pipelines chose different grasps on the same scene"
             raise RuntimeError(msg)
-        results.append(found["concurrent"])
+        results.append(found["sequential"])
         bm.append(stereo_bm_seconds(scene, tab, opencv_bm))
     yield record(BENCH, f"sim/{size}/calibration", "binpick", "seconds", float(np.median(calib)))
     for stage in STAGES:

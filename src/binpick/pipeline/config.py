@@ -338,8 +338,12 @@ class Config:
         metadata=doc("Length unit of a part file named in model (a bundle's parts carry their own)."),
     )
     concurrent: bool = field(
-        default=True,
-        metadata=doc("Run the photometric and stereo branches at the same time, as the paper's two Lisp machines did."),
+        default=False,
+        metadata=doc(
+            "Run the photometric and stereo branches at the same time, as the paper's two Lisp machines did. "
+            "Off by default: the lookup table's needle map takes a few ms, and a warm pick in two threads took "
+            "0.25 s against 0.22 s in one ('binpick bench pipeline', 640 x 480)."
+        ),
     )
     photometric: PhotometricConfig = field(default_factory=PhotometricConfig)
     stereo: StereoConfig = field(default_factory=StereoConfig)

@@ -173,7 +173,8 @@ def run(
 ) -> PickResult:
     """Find a part in the pile, its attitude and height, and a collision-free grasp.
 
-    The photometric branch (needle map) and the PRISM branch (elevation map) run concurrently; then
+    The photometric branch (needle map) and the PRISM branch (elevation map), one after the other or, with
+    ``Config.concurrent``, at the same time as the paper's two machines ran them; then
     segmentation, target selection, the detailed needle map over the target, EGI matching and grasp
     planning follow (Ikeuchi et al. 1986, Fig. 10 and sec. 2.4).
 

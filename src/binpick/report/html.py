@@ -106,7 +106,7 @@ _TIMING_LABELS = {
     "photometric": "photometric stereo: needle map (lookup table)",
     "stereo": "PRISM stereo: disparity",
     "elevation": "PRISM: heights and elevation map",
-    "vision_branches": "the two branches, run concurrently (wall)",
+    "vision_branches": "the two branches (wall)",
     "segmentation": "segmentation and target selection",
     "detailed_needle_map": "detailed needle map over the target",
     "egi": "EGI and attitude matching",
@@ -314,8 +314,8 @@ def _build_sections(result: Any, figs: _Figures, scene: Any, errors: dict) -> li
     sections.append(s)
 
     s = _Section("prism", "5. PRISM stereo: the elevation map",
-                 "∇²G sign correlation, coarse guides fine, then two calibration tables turn disparity into height "
-                 "(sec. 2.2). This branch runs concurrently with photometric stereo.")
+                 "∇²G signs matched semi-globally, coarse guides fine, then two calibration tables turn disparity "
+                 "into height (sec. 2.2).")
     if disp is not None:
         s.figures.append(figs.draw(
             "disparity", "Disparity and match quality",
