@@ -37,13 +37,14 @@ def strategy_section(ev: Path, k: int) -> list[str]:
     scenes = df.drop_duplicates(["seed", "objects"])
     recorded = df.get("options", pd.Series(dtype=str)).dropna()
     opts = sorted({o for text in recorded for o in str(text).split(",") if o})
-    flags = "".join(f" --set {o}" for o in opts)
+    rigs = sorted({o for text in df.get("rig", pd.Series(dtype=str)).dropna() for o in str(text).split(",") if o})
+    flags = "".join(f" --set rig.{o}" for o in rigs) + "".join(f" --set {o}" for o in opts)
     joined = ",".join(opts)
     calibrated = "cameras" in df and bool((df["cameras"].astype(str) == "calibrated").any())
     if calibrated:
         flags += " --calibrated"
         title = "Cameras calibrated from each pile's boards, the grasp executed through the hand-eye base"
-    elif projector := next((o.split("=", 1)[1] for o in opts if o.startswith("rig.projector=")), None):
+    elif projector := next((o.split("=", 1)[1] for o in rigs if o.startswith("projector=")), None):
         title = f"The stereo pair under the `{projector}` projector"
     elif "segment.max_targets=1" in joined and "segment.stereo_normals=False" in joined:
         title = "One target per scene from photometric stereo alone, as the paper"

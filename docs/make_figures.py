@@ -54,9 +54,9 @@ def main() -> int:
 
 
 def stereo_errors_figure(scene: object, path: Path) -> None:
-    """Where each matcher is off by more than 2 px on the demo pile: PRISM with one round of the warped
-    match (without and with the middle scale's rounds), PRISM's defaults, PRISM given the bin (as the
-    pipeline matches), and SGBM on the pair rectified from the true cameras."""
+    """Where each matcher is off by more than 2 px on the demo pile: PRISM's semi-global and rounds
+    methods without the bin, the rounds given the bin, the semi-global given the bin (as the pipeline
+    matches), and SGBM on the pair rectified from the true cameras."""
     import matplotlib
 
     matplotlib.use("Agg")
@@ -72,17 +72,16 @@ def stereo_errors_figure(scene: object, path: Path) -> None:
     lo, hi = table.search_range
     rng = dict(min_disparity=lo, max_disparity=hi)
     maps = {}
+    bin_d = bp.prism.bin_disparity(scene.cameras["stereo/left"], scene.cameras["stereo/right"], scene.meta["bin"])
     settings = (
-        ("PRISM, one round, no guide rounds", dict(rounds=1, guide_rounds=0)),
-        ("PRISM, one round", dict(rounds=1)),
-        ("PRISM (defaults)", {}),
+        ("PRISM semi-global", {}),
+        ("PRISM rounds", dict(method="rounds")),
+        ("PRISM rounds given the bin", dict(method="rounds", background=bin_d)),
+        ("PRISM semi-global given the bin (the pipeline's)", dict(background=bin_d)),
     )
     for name, opts in settings:
         dm = bp.prism.match(left, right, vertical_range=1, heights=table, **rng, **opts)
         maps[name] = np.where(dm.valid, dm.disparity, np.nan)
-    bin_d = bp.prism.bin_disparity(scene.cameras["stereo/left"], scene.cameras["stereo/right"], scene.meta["bin"])
-    dm = bp.prism.match(left, right, vertical_range=1, heights=table, background=bin_d, **rng)
-    maps["PRISM given the bin (the pipeline's)"] = np.where(dm.valid, dm.disparity, np.nan)
     rect = Rectification(scene.cameras["stereo/left"], scene.cameras["stereo/right"])
     rlo, rhi = bp.prism.search_range(*rect.disparity_range(table.plate_heights))
     dr = _rectified(opencv_sgbm, rect)(left, right, min_disparity=rlo, max_disparity=rhi)

@@ -69,7 +69,7 @@ TABLES: dict[str, Table] = {
         "pipeline.jsonl",
         _rows(("sim/640x480/latency",), ("seconds", "latency_ratio_bm"))
         + _rows(("sim/pile",), ("attitude_median_deg", "position_median_mm", "pick_success_pct")),
-        (("concurrent", "branches concurrent"), ("sequential", "sequential"), ("binpick", "binpick")),
+        (("concurrent", "branches concurrent"), ("sequential", "sequential (the default)"), ("binpick", "binpick")),
     ),
 }
 

@@ -34,6 +34,15 @@ def test_an_interrupted_eval_resumes_without_redoing_or_losing_scenes(tmp_path):
     assert runs[0]["workers"] == runs[1]["workers"]
 
 
+def test_each_row_records_the_rig_settings_it_was_rendered_with(tmp_path):
+    from dataclasses import replace
+
+    out = tmp_path / "ev"
+    run_eval(1, [2], out, replace(TINY, rig={"projector": "none"}), workers=1)
+    row = read_rows(out / "results.csv")[0]
+    assert row["rig"] == "projector=none" and row["options"] == ""
+
+
 def test_a_run_resumed_elsewhere_is_noted(tmp_path):
     from binpick.eval.environment import environment, record_environment
 

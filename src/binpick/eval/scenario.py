@@ -127,6 +127,7 @@ def evaluate_scene(seed: int, n_objects: int, spec: EvalSpec) -> list[dict]:
             "reason": result.reason,
             "render_s": render_s,
             "options": options_text(spec.options),
+            "rig": options_text(spec.rig),
             "setup": setup,
             **seen,
         }
@@ -311,6 +312,7 @@ def clear_bin(
         "strategy": strategy,
         "model": spec.model,
         "options": options_text(spec.options),
+        "rig": options_text(spec.rig),
         "setup": setup_key(spec),
         "picked": picked,
         "attempts": len(attempts),
