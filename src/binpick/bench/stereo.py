@@ -142,7 +142,7 @@ def bad2_pct(disparity: ArrayLike, truth: ArrayLike, mask: ArrayLike) -> float:
 
 # Seconds idle before each timed call. After a parallel kernel, numba's OpenMP threads spin for a while
 # waiting for the next (some 9 ms), and OpenCV's threads briefly too: a method timed while another's
-# threads still spin loses a core to them. docs/experiments/stereo_speed.py times it both ways.
+# threads still spin loses a core to them.
 _SETTLE_S = 0.02
 
 
