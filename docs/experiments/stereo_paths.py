@@ -14,9 +14,10 @@ Answer (this machine, one run): four paths are as good given the bin and better 
 the bin is 12.9 / 13.0 / 12.5 % under the random texture, laser dots and speckle with four, against 18.2 /
 17.5 / 18.2 % with eight; given the bin 0.51 / 0.63 / 0.55 against 0.55 / 0.66 / 0.54 %, the median height
 error 0.28-0.29 mm both. On Middlebury tsukuba 3.77 against 3.82 %, venus 2.79 against 2.33 % (StereoSGBM
-4.0 and 5.9). Four became the default (``SemiGlobal.paths``). The fast preset (``preset='fast'``) keeps
-bad-2 and doubles the median height error without the gradient refinement (0.72-0.83 mm without the bin,
-0.34-0.41 mm with it); ``binpick bench stereo`` times both beside StereoSGBM.
+4.0 and 5.9). Four became the default (``SemiGlobal.paths``). The fast preset (``preset='fast'``) gives the
+bin's pixels as well (0.45-0.49 %) but misses more without the bin (14.7-22.2 %) and on venus (3.93 %), and
+without the gradient refinement its median height error is 0.34-0.41 mm given the bin, 0.82-0.87 mm
+without it. Its time is not in ``binpick bench stereo``.
 """
 
 from __future__ import annotations
@@ -40,9 +41,9 @@ def _pairs() -> list[tuple[str, np.ndarray, np.ndarray, np.ndarray, np.ndarray, 
     out = []
     root = bs.find_data("middlebury2001", needs=("tsukuba", "venus"))
     if root is not None:
-        for name, dmax in (("tsukuba", 16), ("venus", 20)):
-            left, right, gt, mask, _ = bs._middlebury(root, name)
-            out.append((name, left, right, gt, mask, dmax))
+        for name in ("tsukuba", "venus"):
+            left, right, gt, mask, levels = bs._middlebury(root, name)
+            out.append((name, left, right, gt, mask, levels if name == "tsukuba" else 20))  # as the bench
     left, right, truth = bs._speed_pair(640, 480, 128)
     out.append(("speed/640x480/d128", left, right, truth, np.isfinite(truth), 128))
     return out

@@ -146,8 +146,8 @@ def match(
         The semi-global matcher's thresholds; default those of ``preset``.
     preset : {'accurate', 'fast'}
         ``'semiglobal'``: the thresholds and ``refine`` of :data:`PRESETS`; ``'fast'`` starts a scale coarser
-        where the disparity range allows and skips the gradient refinement (``binpick bench stereo``
-        measures both). Explicit ``semiglobal`` and ``refine`` take precedence.
+        where the disparity range allows and skips the gradient refinement, at a coarser height
+        (``docs/experiments/stereo_paths.py``). Explicit ``semiglobal`` and ``refine`` take precedence.
     hole_search : bool
         ``'rounds'``: search the pixels still without a match over the whole range at the finest scale.
     bring_forward : bool
