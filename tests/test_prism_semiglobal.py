@@ -215,6 +215,8 @@ def test_thresholds_are_one_frozen_dataclass(dots):
     left, right, _d = dots
     smooth = _sgm(left, right, semiglobal=dataclasses.replace(s, p2=400))
     assert smooth.valid.mean() > 0.5  # a stiffer prior still matches
+    with pytest.raises(InputError, match="paths must be 8 or 4, got 6"):
+        SemiGlobal(paths=6)
 
 
 def _middlebury_root():

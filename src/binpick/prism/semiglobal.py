@@ -678,6 +678,9 @@ class SemiGlobal:
     narrow_holes: int = 8
     paths: int = 4
 
+    def __post_init__(self) -> None:
+        _check_paths(self.paths)
+
 
 def match_semiglobal(
     left: NDArray[np.float32],
