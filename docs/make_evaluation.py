@@ -45,7 +45,8 @@ def strategy_section(ev: Path, k: int) -> list[str]:
         flags += " --calibrated"
         title = "Cameras calibrated from each pile's boards, the grasp executed through the hand-eye base"
     elif projector := next((o.split("=", 1)[1] for o in rigs if o.startswith("projector=")), None):
-        title = f"The stereo pair under the `{projector}` projector"
+        matcher = "the rounds matcher" if "stereo.matcher=full" in joined else "the semi-global matcher"
+        title = f"The stereo pair under the `{projector}` projector, {matcher}"
     elif "segment.max_targets=1" in joined and "segment.stereo_normals=False" in joined:
         title = "One target per scene from photometric stereo alone, as the paper"
     elif "segment.max_targets=1" in joined:
