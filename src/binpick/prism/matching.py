@@ -9,6 +9,8 @@ grid.
 
 from __future__ import annotations
 
+from collections.abc import Mapping
+from types import MappingProxyType
 from typing import Literal
 
 import numpy as np
@@ -36,10 +38,10 @@ Preset = Literal["accurate", "fast"]
 _REFINE = {"semiglobal": 1, "rounds": 4}
 # The semi-global matcher's settings and ``refine`` of each ``preset``: 'fast' starts a scale coarser
 # where the range allows and skips the gradient refinement.
-PRESETS: dict[str, tuple[SemiGlobal, int]] = {
+PRESETS: Mapping[str, tuple[SemiGlobal, int]] = MappingProxyType({
     "accurate": (SemiGlobal(), _REFINE["semiglobal"]),
     "fast": (SemiGlobal(coarse_range=16), 0),
-}
+})
 
 
 def match(
