@@ -342,7 +342,7 @@ class Config:
         metadata=doc(
             "Run the photometric and stereo branches at the same time, as the paper's two Lisp machines did. "
             "Off by default: the lookup table's needle map takes a few ms, and a warm pick in two threads took "
-            "0.25 s against 0.22 s in one ('binpick bench pipeline', 640 x 480)."
+            "0.235 s against 0.223 s in one ('binpick bench pipeline', 640 x 480)."
         ),
     )
     photometric: PhotometricConfig = field(default_factory=PhotometricConfig)
