@@ -54,7 +54,7 @@ def strategy_section(ev: Path, k: int) -> list[str]:
     else:
         title = "binpick's defaults: up to four target regions tried in turn, stereo normals in shadow"
     suffix = f"_{k}" if k else ""
-    for name in ("success", "errors", "stage_times"):
+    for name in ("success", "errors", "stage_times") if not k else ("success",):  # the pictures the page shows
         if (ev / f"{name}.png").is_file():
             shutil.copy(ev / f"{name}.png", IMG / f"eval_{name}{suffix}.png")
     first = int(scenes["seed"].min()) if len(scenes) else 0

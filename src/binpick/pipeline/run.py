@@ -283,8 +283,14 @@ def run(
         context = dataclasses.replace(context, points=points_at_heights(cam_p, heights_px))
     if _surface_fit(cfg, catalogue):
         context = dataclasses.replace(
-            context, settle=_Settle({m.name: (m, egi_mod.prototypes(m)) for m in catalogue}, regions, heights_px,
-                                    ~background & np.isfinite(heights_px), walls)
+            context,
+            settle=_Settle(
+                {m.name: (m, egi_mod.prototypes(m)) for m in catalogue},
+                regions,
+                heights_px,
+                ~background & np.isfinite(heights_px),
+                walls,
+            ),
         )
     tried = _try_targets(candidates, needle, None, context)
     if not any(a["plan"] for a in tried) and cfg.segment.stereo_normals:
@@ -470,8 +476,16 @@ def _attempt(target, needle: NeedleMap, completion: NeedleMap | None, ctx: _Cont
         t0 = time.perf_counter()
         st = ctx.settle
         settled = settle_part(
-            target, st.regions, out["needle"], st.heights, st.foreground, camera, st.catalogue,
-            max_step=cfg.attitude.max_step, floor_height=cfg.segment.floor_height, seen=base,
+            target,
+            st.regions,
+            out["needle"],
+            st.heights,
+            st.foreground,
+            camera,
+            st.catalogue,
+            max_step=cfg.attitude.max_step,
+            floor_height=cfg.segment.floor_height,
+            seen=base,
             walls=st.walls,
         )
         add("surface_fit", t0)
