@@ -47,6 +47,8 @@ def strategy_section(ev: Path, k: int) -> list[str]:
     elif projector := next((o.split("=", 1)[1] for o in rigs if o.startswith("projector=")), None):
         matcher = "the rounds matcher" if "stereo.matcher=full" in joined else "the semi-global matcher"
         title = f"The stereo pair under the `{projector}` projector, {matcher}"
+    elif "preset=realistic" in rigs:
+        title = "A realistic rig: near lamps, vignetting, a response curve, 8 or 12 bits"
     elif "segment.max_targets=1" in joined and "segment.stereo_normals=False" in joined:
         title = "One target per scene from photometric stereo alone, as the paper"
     elif "segment.max_targets=1" in joined:

@@ -15,7 +15,7 @@ import binpick.photometric as pm
 from binpick.errors import CalibrationError, InputError
 from binpick.geometry import Camera
 from binpick.photometric import LookupTable
-from binpick.photometric._kernels import lookup_numba, lookup_numpy
+from binpick.photometric._kernels import lookup_numba, lookup_numpy, map_codes
 from binpick.photometric.nearlight import point_maps
 
 CAM = Camera.looking_at((0, 0, 1000), (0, 0, 0), width=160, height=120, fov_x_deg=20.0)
@@ -273,8 +273,9 @@ def test_eight_bit_calibration_is_not_mostly_impossible() -> None:
 
 # --- the compiled lookup with per-pixel maps agrees with numpy --------------------------------------
 
+@pytest.mark.parametrize("coded", [False, True])
 @pytest.mark.parametrize("albedo_free", [False, True])
-def test_numba_matches_numpy_with_maps(albedo_free: bool, near_table: LookupTable) -> None:
+def test_numba_matches_numpy_with_maps(albedo_free: bool, coded: bool, near_table: LookupTable) -> None:
     rng = np.random.default_rng(3)
     h, w = 61, 71  # more pixels than a block of the kernel
     images = rng.uniform(0.0, 1.2, (3, h, w)).astype(np.float32)
@@ -286,7 +287,8 @@ def test_numba_matches_numpy_with_maps(albedo_free: bool, near_table: LookupTabl
     lo = np.full(c, 0.05 if not albedo_free else 0.1, np.float32)
     inv_step = (bins / (1.0 - lo) if not albedo_free else bins / 0.5).astype(np.float32)
     args = (images, np.zeros((0, 0), bool), index.astype(np.int32), cells, lo, inv_step, bins,
-            np.full(3, 0.05, np.float32), np.full(3, 1.0, np.float32), albedo_free, maps)
+            np.full(3, 0.05, np.float32), np.full(3, 1.0, np.float32), albedo_free,
+            map_codes(maps) if coded else maps)
     ref, fast = lookup_numpy(*args), lookup_numba(*args)
     for x, y in zip(ref, fast, strict=True):
         if x.dtype.kind == "f":
@@ -294,6 +296,19 @@ def test_numba_matches_numpy_with_maps(albedo_free: bool, near_table: LookupTabl
         else:
             np.testing.assert_array_equal(x, y)
     assert (ref[3] == 4).any() and (ref[3] == 0).any()
+
+
+def test_map_codes_stand_for_the_maps_within_half_a_step() -> None:
+    rng = np.random.default_rng(4)
+    maps = (np.eye(3).reshape(9, 1) + rng.normal(0, 0.3, (9, 5000))).astype(np.float32)
+    maps[4] = 0.25  # an element that does not change over the image
+    codes = map_codes(maps)
+    assert codes.codes.dtype == np.uint16 and codes.codes.shape == maps.shape
+    err = np.abs(codes.decoded() - maps)
+    span = maps.max(1) - maps.min(1)
+    assert (err.max(1) <= 0.5 * span / 65535 * 1.01 + 1e-7).all()
+    assert err[4].max() == 0.0
+    assert map_codes(np.zeros((9, 0), np.float32)).codes.shape == (9, 0)
 
 
 def test_masked_apply_is_the_whole_map_inside_the_mask(near_table: LookupTable) -> None:

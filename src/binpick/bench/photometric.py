@@ -12,7 +12,7 @@ Cases
     ``median_deg`` and ``mean_deg`` are over the lit pixels that both methods solve.
 ``speed/640x480``, ``speed/2048x1536``
     ``mpx_per_s`` of ``table.apply`` (the pipeline's mode; ``table_near`` with a per-pixel near-light
-    map) and of ``least_squares``, best of several runs, one core.
+    map) and of ``least_squares``, best of 30 runs taken in turn (one of each method, then again), one core.
 ``detail/640x480``
     ``seconds`` of the detailed pass over one target region of ~10k pixels: ``table.refine`` then
     ``apply`` inside the region, against ``least_squares`` inside it.
@@ -104,8 +104,8 @@ def records(*, quick: bool = False) -> Iterator[dict]:
     else:
         yield from _diligent(root)
     for w, h in SPEED_SIZES:
-        yield from _speed(w, h, repeats=3 if quick else 10)
-    yield from _detail(640, 480, repeats=3 if quick else 10)
+        yield from _speed(w, h, repeats=3 if quick else 30)
+    yield from _detail(640, 480, repeats=3 if quick else 30)
     from binpick.bench.scenes import scenes
 
     # the first pile of each material only: a scene is rendered when it is reached
@@ -318,9 +318,7 @@ def _speed(w: int, h: int, *, repeats: int) -> Iterator[dict]:
         "table_near": lambda: near.apply(scene),
         "least_squares": lambda: least_squares(scene, lights),
     }
-    for method, fn in runs.items():
-        fn()  # compile and warm the caches
-        best = min(_seconds(fn) for _ in range(repeats))
+    for method, best in _best_seconds(runs, repeats).items():
         yield record(BENCH, f"speed/{w}x{h}", method, "mpx_per_s", w * h / 1e6 / best)
 
 
@@ -336,9 +334,7 @@ def _detail(w: int, h: int, *, repeats: int) -> Iterator[dict]:
         "table": lambda: table.refine(scene, region).apply(scene, mask=region),
         "least_squares": lambda: least_squares(scene, lights, mask=region),
     }
-    for method, fn in runs.items():
-        fn()
-        best = min(_seconds(fn) for _ in range(repeats))
+    for method, best in _best_seconds(runs, repeats).items():
         yield record(BENCH, f"detail/{w}x{h}", method, "seconds", best)
 
 
@@ -349,10 +345,18 @@ def _near_maps(w: int, h: int) -> NDArray[np.float32]:
     return (m + rng.normal(0, 0.01, m.shape)).astype(np.float32)
 
 
-def _seconds(fn: Callable[[], object]) -> float:
-    t0 = time.perf_counter()
-    fn()
-    return time.perf_counter() - t0
+def _best_seconds(runs: dict[str, Callable[[], object]], repeats: int) -> dict[str, float]:
+    """Each run's best time of ``repeats``, the runs taken in turn: this machine's speed drifts by tens of
+    per cent over seconds, which would fall on one method if each ran its repeats in a row."""
+    for fn in runs.values():
+        fn()  # compile and warm the caches
+    best = dict.fromkeys(runs, np.inf)
+    for _ in range(repeats):
+        for method, fn in runs.items():
+            t0 = time.perf_counter()
+            fn()
+            best[method] = min(best[method], time.perf_counter() - t0)
+    return best
 
 
 def _speed_scene(w: int, h: int) -> tuple[NDArray[np.float32], NDArray[np.float32], NDArray[np.float64]]:

@@ -24,10 +24,11 @@ dark, saturation : (3,) float32 ndarray
     A channel below ``dark`` is shadow, one at or above ``saturation`` is saturated.
 albedo_free : bool
     Index by the triple itself (False) or by its normalised coordinates ``(a, b) / (a + b + c)`` (True).
-transform : (9, H * W) float32 ndarray, optional
+transform : (9, H * W) float32 ndarray or MapCodes, optional
     Per pixel, a 3 × 3 map applied to the triple after the shadow and saturation checks and before
     indexing (the near-light maps of :mod:`binpick.photometric.nearlight`), planar: row ``3 i + j`` holds
-    element ``(i, j)`` of every pixel's map. None or (9, 0): none.
+    element ``(i, j)`` of every pixel's map; or the same maps as 16-bit codes (:func:`map_codes`). None or
+    (9, 0): none.
 
 Returns
 -------
@@ -42,21 +43,54 @@ boundary; a product by a reciprocal stands in for each division.
 
 from __future__ import annotations
 
+from typing import NamedTuple
+
 import numba
 import numpy as np
-from numpy.typing import NDArray
+from numpy.typing import ArrayLike, NDArray
 
 from binpick.photometric.needle import Reason
 
-__all__ = ["lookup_numba", "lookup_numpy"]
+__all__ = ["MapCodes", "lookup_numba", "lookup_numpy", "map_codes"]
 
 _OK, _MASKED, _SHADOW, _SATURATED, _IMPOSSIBLE = (
     int(Reason.OK), int(Reason.MASKED), int(Reason.SHADOW), int(Reason.SATURATED), int(Reason.IMPOSSIBLE),
 )
 
 _NO_MAP = np.zeros((9, 0), dtype=np.float32)
+_NO_CODES = np.zeros((9, 0), dtype=np.uint16)
+_CODE_MAX = 65535
 _BLOCK = 2048  # pixels a block: its cells and codes stay in L1 between the passes
 LookupResult = tuple[NDArray[np.float32], NDArray[np.bool_], NDArray[np.float32], NDArray[np.uint8]]
+
+
+class MapCodes(NamedTuple):
+    """Per-pixel 3 × 3 maps as 16-bit codes: element ``e`` of pixel ``p`` is ``lo[e] + scale[e] * codes[e, p]``.
+
+    Half the bytes of float32 maps. The lookup reads the maps as nine streams, and that pass is bound by
+    memory, not arithmetic; a code's step is its element's range over the image over 65535, some 1e-5 of
+    the element, far below a table cell.
+    """
+
+    codes: NDArray[np.uint16]
+    lo: NDArray[np.float32]
+    scale: NDArray[np.float32]
+
+    def decoded(self) -> NDArray[np.float32]:
+        """The ``(9, N)`` float32 maps the codes stand for, in the kernel's order of operations."""
+        return self.lo[:, None] + self.scale[:, None] * self.codes.astype(np.float32)
+
+
+def map_codes(maps: ArrayLike) -> MapCodes:
+    """The ``(9, N)`` maps (planar, as ``transform``) as :class:`MapCodes`, each element over its own range."""
+    m = np.asarray(maps, dtype=np.float64)
+    if m.shape[1] == 0:
+        return MapCodes(_NO_CODES, np.zeros(9, np.float32), np.ones(9, np.float32))
+    lo = m.min(axis=1).astype(np.float32)
+    span = m.max(axis=1) - lo
+    scale = np.where(span > 0, span / _CODE_MAX, 1.0).astype(np.float32)
+    codes = np.rint((m - lo[:, None]) / scale[:, None].astype(np.float64))
+    return MapCodes(np.clip(codes, 0, _CODE_MAX).astype(np.uint16), lo, scale)
 
 
 def _cell_coordinates(
@@ -82,7 +116,7 @@ def lookup_numpy(
     dark: NDArray[np.float32],
     saturation: NDArray[np.float32],
     albedo_free: bool,
-    transform: NDArray[np.float32] | None = None,
+    transform: NDArray[np.float32] | MapCodes | None = None,
 ) -> LookupResult:
     """The reference lookup in plain numpy (see the module docstring for the arguments)."""
     images = np.asarray(images, dtype=np.float32)
@@ -90,6 +124,8 @@ def lookup_numpy(
     _, h, w = images.shape
     reason = np.full((h, w), _OK, dtype=np.uint8)
     mapped = images
+    if isinstance(transform, MapCodes):
+        transform = transform.decoded()
     if transform is not None and transform.shape[1]:
         t = np.asarray(transform, dtype=np.float32).reshape(9, h, w)
         a, b, c = images
@@ -169,11 +205,31 @@ def _block_codes(
             mag[i] = m
 
 
+@numba.njit(cache=True, nogil=True, error_model="numpy", inline="always")
+def _block_map(transform, k, start, size, r0, r1, r2, out):  # pragma: no cover - compiled
+    """Row ``k // 3`` of each pixel's map applied to its triple, over a block (one loop: vector code)."""
+    ta, tb, tc = transform[k, start:start + size], transform[k + 1, start:start + size], transform[
+        k + 2, start:start + size]
+    for i in range(size):
+        out[i] = (ta[i] * r0[i] + tb[i] * r1[i]) + tc[i] * r2[i]
+
+
+@numba.njit(cache=True, nogil=True, error_model="numpy", inline="always")
+def _block_map_codes(codes, lo, scale, k, start, size, r0, r1, r2, out):  # pragma: no cover - compiled
+    """:func:`_block_map` with the maps as 16-bit codes, decoded as :meth:`MapCodes.decoded` does."""
+    ca, cb, cc = codes[k, start:start + size], codes[k + 1, start:start + size], codes[k + 2, start:start + size]
+    la, lb, lc = lo[k], lo[k + 1], lo[k + 2]
+    sa, sb, sc = scale[k], scale[k + 1], scale[k + 2]
+    for i in range(size):
+        out[i] = ((la + sa * np.float32(ca[i])) * r0[i] + (lb + sb * np.float32(cb[i])) * r1[i]) + (
+            lc + sc * np.float32(cc[i])) * r2[i]
+
+
 # error_model="numpy": no zero-division check per pixel (a lit triple's sum is positive)
 @numba.njit(cache=True, nogil=True, error_model="numpy")
 def _lookup_kernel(
-    images, mask, index, cells, lo, inv_step, bins, dark, saturation, albedo_free, transform,
-    out_n, out_v, out_a, out_r,
+    images, mask, index, cells, lo, inv_step, bins, dark, saturation, albedo_free, transform, codes, code_lo,
+    code_scale, out_n, out_v, out_a, out_r,
 ):  # pragma: no cover - compiled; agreement with lookup_numpy is tested
     _, h, w = images.shape
     n = h * w
@@ -183,6 +239,7 @@ def _lookup_kernel(
     use_mask = mask.shape[0] > 0
     mk = mask.reshape(-1)
     use_map = transform.shape[1] > 0
+    use_codes = codes.shape[1] > 0
     nan = np.float32(np.nan)
     masked = np.int32(-_MASKED)
     flat = np.empty(_BLOCK, np.int32)
@@ -192,13 +249,16 @@ def _lookup_kernel(
     for start in range(0, n, _BLOCK):
         size = min(_BLOCK, n - start)
         r0, r1, r2 = im[0, start:start + size], im[1, start:start + size], im[2, start:start + size]
-        if use_map:
+        if use_map or use_codes:
             x, y, z = mapped_a[:size], mapped_b[:size], mapped_c[:size]
-            for k, out in ((0, x), (3, y), (6, z)):
-                ta, tb, tc = transform[k, start:start + size], transform[k + 1, start:start + size], transform[
-                    k + 2, start:start + size]
-                for i in range(size):
-                    out[i] = (ta[i] * r0[i] + tb[i] * r1[i]) + tc[i] * r2[i]
+            if use_codes:
+                _block_map_codes(codes, code_lo, code_scale, 0, start, size, r0, r1, r2, x)
+                _block_map_codes(codes, code_lo, code_scale, 3, start, size, r0, r1, r2, y)
+                _block_map_codes(codes, code_lo, code_scale, 6, start, size, r0, r1, r2, z)
+            else:
+                _block_map(transform, 0, start, size, r0, r1, r2, x)
+                _block_map(transform, 3, start, size, r0, r1, r2, y)
+                _block_map(transform, 6, start, size, r0, r1, r2, z)
             _block_codes(r0, r1, r2, x, y, z, albedo_free, lo, inv_step, bins, dark, saturation, flat[:size],
                          mag[:size])
         else:
@@ -239,7 +299,7 @@ def lookup_numba(
     dark: NDArray[np.float32],
     saturation: NDArray[np.float32],
     albedo_free: bool,
-    transform: NDArray[np.float32] | None = None,
+    transform: NDArray[np.float32] | MapCodes | None = None,
 ) -> LookupResult:
     """The compiled lookup, one core (see the module docstring for the arguments)."""
     _, h, w = images.shape
@@ -247,10 +307,13 @@ def lookup_numba(
     out_v = np.empty((h, w), dtype=np.bool_)
     out_a = np.empty((h, w), dtype=np.float32)
     out_r = np.empty((h, w), dtype=np.uint8)
+    codes = transform if isinstance(transform, MapCodes) else MapCodes(_NO_CODES, np.zeros(9, np.float32),
+                                                                        np.ones(9, np.float32))
+    maps = _NO_MAP if transform is None or isinstance(transform, MapCodes) else transform
     _lookup_kernel(
         np.ascontiguousarray(images, dtype=np.float32), np.ascontiguousarray(mask, dtype=np.bool_), index, cells,
         np.asarray(lo, dtype=np.float32), np.asarray(inv_step, dtype=np.float32), bins, dark, saturation,
-        bool(albedo_free), _NO_MAP if transform is None else np.ascontiguousarray(transform, dtype=np.float32),
-        out_n, out_v, out_a, out_r,
+        bool(albedo_free), np.ascontiguousarray(maps, dtype=np.float32), np.ascontiguousarray(codes.codes),
+        codes.lo, codes.scale, out_n, out_v, out_a, out_r,
     )
     return out_n, out_v, out_a, out_r

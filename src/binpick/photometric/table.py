@@ -34,7 +34,7 @@ from scipy.spatial import cKDTree
 
 from binpick._validate import as_image_stack, check_shape
 from binpick.errors import CalibrationError, InputError
-from binpick.photometric._kernels import lookup_numba
+from binpick.photometric._kernels import MapCodes, lookup_numba, map_codes
 from binpick.photometric.images import (
     as_mask,
     bilinear,
@@ -145,6 +145,7 @@ class LookupTable:
     _cells: NDArray[np.float32] = field(init=False, repr=False)
     _lo32: NDArray[np.float32] = field(init=False, repr=False)
     _inv_step32: NDArray[np.float32] = field(init=False, repr=False)
+    _codes: MapCodes | None = field(init=False, repr=False)
 
     def __post_init__(self) -> None:
         # Normal and reciprocal magnitude side by side: the lookup then reads one cache line per pixel,
@@ -155,6 +156,8 @@ class LookupTable:
         object.__setattr__(self, "_cells", np.ascontiguousarray(cells))
         object.__setattr__(self, "_lo32", self.lo.astype(np.float32))
         object.__setattr__(self, "_inv_step32", (1.0 / self.step).astype(np.float32))
+        # the near-light maps as the lookup reads them: 16-bit codes, half the memory traffic of float32
+        object.__setattr__(self, "_codes", None if self.transform is None else map_codes(self.transform))
 
     @property
     def bins(self) -> tuple[int, ...]:
@@ -235,20 +238,17 @@ class LookupTable:
 
     def _maps(
         self, points: ArrayLike | None, mask: NDArray[np.bool_], win: tuple[slice, slice]
-    ) -> NDArray[np.float32] | None:
-        """The per-pixel maps of the window ``win``, those of its pixels (inside ``mask``, the window's)
-        whose surface point is known taken at that point."""
+    ) -> NDArray[np.float32] | MapCodes | None:
+        """The per-pixel maps of the window ``win``: the plane's, as 16-bit codes; or, when some of its
+        pixels (inside ``mask``, the window's) have a known surface point, float32 maps taken at those
+        points and the plane's codes decoded at the rest (so that those pixels look up as without points)."""
         h, w = self.image_shape
         if points is not None:
             p = np.asarray(points, dtype=np.float64)
             check_shape(p, [h, w, 3], name="points")
-        if self.transform is None:
-            return None
-        maps = self.transform
-        if (win[0].stop - win[0].start, win[1].stop - win[1].start) != (h, w):
-            maps = np.ascontiguousarray(maps.reshape(9, h, w)[:, win[0], win[1]]).reshape(9, -1)
-        if points is None:
-            return maps
+        codes = self._window_codes(win)
+        if codes is None or points is None:
+            return codes
         from binpick.photometric.nearlight import NearLights, point_maps
 
         q = np.ascontiguousarray(p[win[0], win[1]]).reshape(-1, 3)
@@ -258,11 +258,20 @@ class LookupTable:
             known &= mask.reshape(-1)
         flat = np.flatnonzero(known)
         if not flat.size:
-            return maps
-        maps = maps.copy() if maps is self.transform else maps
+            return codes
+        maps = codes.decoded()
         lights = NearLights.from_dict(self.provenance["near_lights"])
         maps[:, flat] = point_maps(lights, q[flat]).reshape(-1, 9).T
         return maps
+
+    def _window_codes(self, win: tuple[slice, slice]) -> MapCodes | None:
+        """The plane's maps of the window ``win`` as 16-bit codes (None under distant lights)."""
+        h, w = self.image_shape
+        codes = self._codes
+        if codes is None or (win[0].stop - win[0].start, win[1].stop - win[1].start) == (h, w):
+            return codes
+        window = np.ascontiguousarray(codes.codes.reshape(9, h, w)[:, win[0], win[1]]).reshape(9, -1)
+        return MapCodes(window, codes.lo, codes.scale)
 
     def _linear(
         self, images: ArrayLike | Sequence[ArrayLike], exposure: float | ArrayLike | None,
@@ -344,8 +353,9 @@ class LookupTable:
             raise InputError(msg)
         if self.fine is not None and bins is None:
             return self.fine
-        if self.transform is not None:
-            tri = np.einsum("nij,nj->ni", self._maps(None, rc, win)[:, rc.reshape(-1)].T.reshape(-1, 3, 3), tri)
+        if (codes := self._window_codes(win)) is not None:
+            maps = codes.decoded()[:, rc.reshape(-1)]
+            tri = np.einsum("nij,nj->ni", maps.T.reshape(-1, 3, 3), tri)
         coords = _index_coordinates(tri[lit].astype(np.float64), self.mode)
         reach = self.tolerance + 0.5 * float(np.linalg.norm(self.step))
         hi_parent = self.lo + self.step * np.asarray(self.index.shape)
