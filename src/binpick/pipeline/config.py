@@ -194,7 +194,7 @@ class SegmentConfig:
         metadata=doc("A target whose EGI matches the part's prototypes worse than this is not taken for the part."),
     )
     fallback_area: float = field(
-        default=0.25,
+        default=0.1,
         metadata=doc(
             "After the regions with the part's Euler number, try others at least this share of a part's largest "
             "image area (a doughnut whose hole is covered has Euler number 1)."
@@ -317,9 +317,21 @@ class AttitudeConfig:
         default=4.0,
         metadata=doc("Largest height step (mm) across the boundary of two regions of the same part."),
     )
+    fallback_fit_cost: float = field(
+        default=5.0,
+        metadata=doc(
+            "When above 0, a fallback target (a region of another Euler number than the part's, see "
+            "segment.fallback_area) is settled by the surface fit even where surface_fit is off, and taken when "
+            "the fit costs at most this (mm²) though its EGI match scores under segment.min_score: a part partly "
+            "hidden or in shadow shows too little of itself for its EGI. 0: off."
+        ),
+    )
 
     def __post_init__(self) -> None:
         _check_choices(self, "attitude")
+        if not self.fallback_fit_cost >= 0:
+            msg = f"attitude.fallback_fit_cost must be >= 0 mm² (0: off), got {self.fallback_fit_cost}"
+            raise InputError(msg)
 
 
 @dataclass(frozen=True)

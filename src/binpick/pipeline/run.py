@@ -281,7 +281,8 @@ def run(
     context = _Context(images, tables, cam_p, elev_bin, model, protos, cfg, timings, say, tuple(exclude))
     if cfg.photometric.stereo_heights and tables.photometric.transform is not None:
         context = dataclasses.replace(context, points=points_at_heights(cam_p, heights_px))
-    if _surface_fit(cfg, catalogue):
+    fit_all = _surface_fit(cfg, catalogue)
+    if fit_all or (cfg.attitude.fallback_fit_cost > 0 and len(catalogue) == 1):
         context = dataclasses.replace(
             context,
             settle=_Settle(
@@ -291,6 +292,7 @@ def run(
                 ~background & np.isfinite(heights_px),
                 walls,
             ),
+            fit_all=fit_all,
         )
     tried = _try_targets(candidates, needle, None, context)
     if not any(a["plan"] for a in tried) and cfg.segment.stereo_normals:
@@ -399,6 +401,8 @@ class _Context:
     say: Progress
     exclude: tuple = ()
     settle: _Settle | None = None
+    # every target is settled by the surface fit (else only fallbacks, attitude.fallback_fit_cost)
+    fit_all: bool = False
     # the surface point each photometric pixel sees, from stereo's heights (the detailed pass's near lights)
     points: np.ndarray | None = None
 
@@ -465,13 +469,16 @@ def _attempt(target, needle: NeedleMap, completion: NeedleMap | None, ctx: _Cont
     if not attitude:
         out["reason"] = f"no attitude: {attitude.reason}"
         return out
-    if attitude.score < cfg.segment.min_score:
-        out["reason"] = (
-            f"the region does not look like the part: EGI match score {attitude.score:.2f} < {cfg.segment.min_score}"
-        )
+    low = attitude.score < cfg.segment.min_score
+    refused = f"the region does not look like the part: EGI match score {attitude.score:.2f} < {cfg.segment.min_score}"
+    # a fallback (another Euler number than the part's) may show too little of the part for its EGI: the
+    # surface fit decides, when asked to
+    fallback = cfg.attitude.fallback_fit_cost > 0 and target.euler_number != model.euler_number
+    if low and not (fallback and ctx.settle is not None):
+        out["reason"] = refused
         return out
     pose = None
-    if ctx.settle is not None:
+    if ctx.settle is not None and (ctx.fit_all or fallback):
         say("surface fit")
         t0 = time.perf_counter()
         st = ctx.settle
@@ -489,6 +496,11 @@ def _attempt(target, needle: NeedleMap, completion: NeedleMap | None, ctx: _Cont
             walls=st.walls,
         )
         add("surface_fit", t0)
+        fit = settled.recognition.fit if settled.recognition else None
+        if low and (settled.pose is None or fit is None or fit.cost > cfg.attitude.fallback_fit_cost):
+            cost = f"{fit.cost:.1f} mm²" if fit else "nothing"
+            out["reason"] = f"{refused}, and its surface fit costs {cost} (at most {cfg.attitude.fallback_fit_cost})"
+            return out
         if settled.pose is not None:
             model, pose, attitude = settled.model, settled.pose, settled.attitude
             out.update(egi=settled.egi, attitude=attitude, model=model, grown=settled.target)
