@@ -160,6 +160,36 @@ def test_a_part_seen_by_stereo_alone_is_still_planned(torus_by_the_wall):
     assert e["target_part"] == 1 and e["attitude_deg"] < 10
 
 
+@pytest.fixture(scope="module")
+def steep_torus():
+    """A lone torus standing 75° off the floor: photometric stereo sees its rim only, an Euler-1 region of
+    some 15 % of a part's image area, whose EGI alone does not settle the attitude."""
+    from binpick.geometry import RigidTransform
+    from binpick.geometry.transforms import axis_angle
+
+    pose = RigidTransform(axis_angle([1.0, 0.0, 0.0], np.radians(75.0)), [0.0, 100.0, 41.0])
+    pile = bp.sim.Pile.placed(bp.objects.torus(), [pose])
+    settings = bp.sim.RigSettings(width=640, height=480, spp=4, noise=False)
+    return bp.sim.render_pile(pile, settings, seed=0, interreflection=False)
+
+
+def test_a_steep_lone_torus_is_taken_as_a_fallback_settled_by_the_surface_fit(steep_torus):
+    old = Config().replace(**{"attitude.fallback_fit_cost": 0.0, "segment.fallback_area": 0.25})
+    refused = bp.pipeline.run(steep_torus, old)
+    assert not refused.ok and refused.reason.startswith("no target region"), refused.reason
+    r = bp.pipeline.run(steep_torus)
+    assert r.ok, r.reason
+    assert r.target.euler_number != 0  # a fallback: the doughnut's hole is not seen
+    e = bp.eval.pick_errors(r, steep_torus)
+    assert e["target_part"] == 1 and e["attitude_deg"] < 5 and e["position_mm"] < 3
+    # its EGI alone scores under segment.min_score: the surface fit's cost took it, and refuses it when asked
+    assert r.attitude.score < Config().segment.min_score
+    strict = bp.pipeline.run(steep_torus, Config().replace(**{"attitude.fallback_fit_cost": 1e-3}))
+    assert not strict.ok and "surface fit costs" in strict.reason, strict.reason
+    with pytest.raises(InputError, match="fallback_fit_cost"):
+        Config().replace(**{"attitude.fallback_fit_cost": -1.0})
+
+
 def test_bin_walls_cover_every_cell_that_reaches_past_the_inner_face():
     from binpick.pipeline.bin_walls import with_bin_walls
     from binpick.prism import ElevationMap
