@@ -101,9 +101,19 @@ def calibration_line(scenes) -> str:
 
 
 def command(cdir: Path, f: dict) -> str:
+    """The clearing run's command, with the ``--set`` options and rig settings its bins recorded."""
+    import pandas as pd
+
     model = f" --model {f['model']}" if f["model"] != "torus" else ""
+    bins = pd.read_csv(cdir / "clearing.csv")
+
+    def recorded(column: str) -> list[str]:
+        texts = bins[column].dropna() if column in bins else []
+        return sorted({o for text in texts for o in str(text).split(",") if o})
+
+    flags = "".join(f" --set rig.{o}" for o in recorded("rig")) + "".join(f" --set {o}" for o in recorded("options"))
     return (
-        f"binpick eval --clear --scenes {f['bins']} --objects {f['objects']} --strategy {f['strategy']}{model} "
+        f"binpick eval --clear --scenes {f['bins']} --objects {f['objects']} --strategy {f['strategy']}{model}{flags} "
         f"--first-seed {f['first_seed']} --out {cdir}"
     )
 
