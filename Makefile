@@ -41,14 +41,14 @@ figures: demo
 	$(VENV)/bin/python docs/make_figures.py
 
 # docs/EVALUATION.md: strategies compared over simulated piles, picks executed in MuJoCo (Dask), and bins
-# cleared on development ranges (7100..., 7200..., 7700...) and fresh ones (tori 7900..., cylinders 7300...).
+# cleared on development ranges (7100..., 7200..., 7700...) and fresh ones (tori 7900..., cylinders 7300... and 7800...).
 # The page is written from the eval/ folders and the notes in docs/evaluation/ only; the runs resume.
 EVAL_SCENES ?= 30
 EVAL_BINS ?= $(shell [ $(EVAL_SCENES) -lt 20 ] && echo $(EVAL_SCENES) || echo 20)
 EVAL_CAL_SCENES ?= $(shell [ $(EVAL_SCENES) -lt 50 ] && echo $(EVAL_SCENES) || echo 50)
 EVAL_CYLINDER_BINS ?= $(shell [ $(EVAL_SCENES) -lt 10 ] && echo $(EVAL_SCENES) || echo 10)
 EVAL_PROJECTOR_SCENES ?= $(shell [ $(EVAL_SCENES) -lt 40 ] && echo $(EVAL_SCENES) || echo 40)
-EVAL_DIRS := eval/piles10 eval/piles10-paper eval/cal-tori50 eval/projector-random eval/projector-random-rounds eval/projector-dots eval/projector-speckle eval/rig-realistic eval/clear-tori-dev eval/clear-tori-fresh eval/clear-cylinders-fresh eval/clear-tori-7700 eval/clear-tori-7900
+EVAL_DIRS := eval/piles10 eval/piles10-paper eval/cal-tori50 eval/projector-random eval/projector-random-rounds eval/projector-dots eval/projector-speckle eval/rig-realistic eval/clear-tori-dev eval/clear-tori-fresh eval/clear-cylinders-fresh eval/clear-tori-7700 eval/clear-tori-7900 eval/clear-cylinders-7800
 evaluation: $(STAMP)
 	$(VENV)/bin/binpick eval --scenes $(EVAL_SCENES) --objects 10 --strategy simple,ring2d,ring3d --out eval/piles10
 	$(VENV)/bin/binpick eval --scenes $(EVAL_SCENES) --objects 10 --strategy simple,ring2d,ring3d --set segment.max_targets=1 --set segment.stereo_normals=false --out eval/piles10-paper
@@ -61,6 +61,7 @@ evaluation: $(STAMP)
 	$(VENV)/bin/binpick eval --clear --scenes $(EVAL_CYLINDER_BINS) --objects 10 --model cylinder --strategy antipodal --first-seed 7300 --out eval/clear-cylinders-fresh
 	$(VENV)/bin/binpick eval --clear --scenes $(EVAL_BINS) --objects 10 --strategy ring3d --set segment.fallback_area=0.25 --set attitude.fallback_fit_cost=0 --first-seed 7700 --out eval/clear-tori-7700
 	$(VENV)/bin/binpick eval --clear --scenes $(EVAL_BINS) --objects 10 --strategy ring3d --first-seed 7900 --out eval/clear-tori-7900
+	$(VENV)/bin/binpick eval --clear --scenes $(EVAL_CYLINDER_BINS) --objects 10 --model cylinder --strategy antipodal --first-seed 7800 --out eval/clear-cylinders-7800
 	$(VENV)/bin/python docs/make_evaluation.py $(EVAL_DIRS) > docs/EVALUATION.md.tmp
 	mv docs/EVALUATION.md.tmp docs/EVALUATION.md
 
