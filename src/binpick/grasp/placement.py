@@ -152,9 +152,8 @@ def _region_cells(region: Region, elevation: ElevationMap, camera: Camera) -> tu
     """World points ``(x, y, z)`` of the elevation cells that the camera sees inside the region."""
     g = elevation.grid
     ii, jj = np.nonzero(np.isfinite(g))
-    pts = np.column_stack(
-        [elevation.origin[0] + jj * elevation.step, elevation.origin[1] + ii * elevation.step, g[ii, jj]]
-    )
+    pts = np.column_stack([elevation.origin[0] + jj * elevation.step, elevation.origin[1] + ii * elevation.step,
+                           g[ii, jj]])
     uv = camera.project(pts)
     ok = np.all(np.isfinite(uv), axis=1)
     safe = np.where(ok[:, None], uv, -1.0)  # points behind the camera fall outside the image, not into a cast
@@ -259,28 +258,16 @@ def locate(
     return RigidTransform(rot, centre)
 
 
-def explained(
-    model: PartModel,
-    rotation: NDArray[np.float64],
-    centre: NDArray[np.float64],
-    points: NDArray[np.float64],
-    *,
-    tol: float = 2.0,
-) -> NDArray[np.bool_]:
+def explained(model: PartModel, rotation: NDArray[np.float64], centre: NDArray[np.float64],
+              points: NDArray[np.float64], *, tol: float = 2.0) -> NDArray[np.bool_]:
     """Which measured points (world, mm) the placed part's top surface explains: within ``tol`` mm of its height."""
     rel = model_heights(model, rotation, points[:, :2] - np.asarray(centre)[:2])
     return np.isfinite(rel) & (np.abs(points[:, 2] - (centre[2] + rel)) <= tol)
 
 
 def _best_explained(
-    model: PartModel,
-    rot: NDArray[np.float64],
-    centre: NDArray[np.float64],
-    pts: NDArray[np.float64],
-    *,
-    min_share: float = 0.6,
-    tol: float = 2.0,
-    max_points: int = 400,
+    model: PartModel, rot: NDArray[np.float64], centre: NDArray[np.float64], pts: NDArray[np.float64], *,
+    min_share: float = 0.6, tol: float = 2.0, max_points: int = 400,
 ) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
     """The centre that explains most of the region's points, and the points near it.
 

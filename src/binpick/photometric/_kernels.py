@@ -58,7 +58,6 @@ _OK, _MASKED, _SHADOW, _SATURATED, _IMPOSSIBLE = (
 )
 
 _NO_MAP = np.zeros((9, 0), dtype=np.float32)
-_NO_CODES = np.zeros((9, 0), dtype=np.uint16)
 _CODE_MAX = 65535
 _BLOCK = 2048  # pixels a block: its cells and codes stay in L1 between the passes
 LookupResult = tuple[NDArray[np.float32], NDArray[np.bool_], NDArray[np.float32], NDArray[np.uint8]]
@@ -81,11 +80,14 @@ class MapCodes(NamedTuple):
         return self.lo[:, None] + self.scale[:, None] * self.codes.astype(np.float32)
 
 
+_NO_MAP_CODES = MapCodes(np.zeros((9, 0), dtype=np.uint16), np.zeros(9, np.float32), np.ones(9, np.float32))
+
+
 def map_codes(maps: ArrayLike) -> MapCodes:
     """The ``(9, N)`` maps (planar, as ``transform``) as :class:`MapCodes`, each element over its own range."""
     m = np.asarray(maps, dtype=np.float64)
     if m.shape[1] == 0:
-        return MapCodes(_NO_CODES, np.zeros(9, np.float32), np.ones(9, np.float32))
+        return _NO_MAP_CODES
     lo = m.min(axis=1).astype(np.float32)
     span = m.max(axis=1) - lo
     scale = np.where(span > 0, span / _CODE_MAX, 1.0).astype(np.float32)
@@ -307,8 +309,7 @@ def lookup_numba(
     out_v = np.empty((h, w), dtype=np.bool_)
     out_a = np.empty((h, w), dtype=np.float32)
     out_r = np.empty((h, w), dtype=np.uint8)
-    codes = transform if isinstance(transform, MapCodes) else MapCodes(_NO_CODES, np.zeros(9, np.float32),
-                                                                        np.ones(9, np.float32))
+    codes = transform if isinstance(transform, MapCodes) else _NO_MAP_CODES
     maps = _NO_MAP if transform is None or isinstance(transform, MapCodes) else transform
     _lookup_kernel(
         np.ascontiguousarray(images, dtype=np.float32), np.ascontiguousarray(mask, dtype=np.bool_), index, cells,

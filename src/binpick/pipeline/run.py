@@ -283,15 +283,10 @@ def run(
         context = dataclasses.replace(context, points=points_at_heights(cam_p, heights_px))
     fit_all = _surface_fit(cfg, catalogue)
     if fit_all or (cfg.attitude.fallback_fit_cost > 0 and len(catalogue) == 1):
+        # the target's model has its prototypes loaded already (a disk read each)
+        entries = {m.name: (m, protos if m is model else egi_mod.prototypes(m)) for m in catalogue}
         context = dataclasses.replace(
-            context,
-            settle=_Settle(
-                {m.name: (m, egi_mod.prototypes(m)) for m in catalogue},
-                regions,
-                heights_px,
-                ~background & np.isfinite(heights_px),
-                walls,
-            ),
+            context, settle=_Settle(entries, regions, heights_px, ~background & np.isfinite(heights_px), walls),
             fit_all=fit_all,
         )
     tried = _try_targets(candidates, needle, None, context)
@@ -473,8 +468,10 @@ def _attempt(target, needle: NeedleMap, completion: NeedleMap | None, ctx: _Cont
     refused = f"the region does not look like the part: EGI match score {attitude.score:.2f} < {cfg.segment.min_score}"
     # a fallback (another Euler number than the part's) may show too little of the part for its EGI: the
     # surface fit decides, when asked to
-    fallback = cfg.attitude.fallback_fit_cost > 0 and target.euler_number != model.euler_number
-    if low and not (fallback and ctx.settle is not None):
+    fallback = (
+        ctx.settle is not None and cfg.attitude.fallback_fit_cost > 0 and target.euler_number != model.euler_number
+    )
+    if low and not fallback:
         out["reason"] = refused
         return out
     pose = None
@@ -483,23 +480,17 @@ def _attempt(target, needle: NeedleMap, completion: NeedleMap | None, ctx: _Cont
         t0 = time.perf_counter()
         st = ctx.settle
         settled = settle_part(
-            target,
-            st.regions,
-            out["needle"],
-            st.heights,
-            st.foreground,
-            camera,
-            st.catalogue,
-            max_step=cfg.attitude.max_step,
-            floor_height=cfg.segment.floor_height,
-            seen=base,
+            target, st.regions, out["needle"], st.heights, st.foreground, camera, st.catalogue,
+            max_step=cfg.attitude.max_step, floor_height=cfg.segment.floor_height, seen=base,
             walls=st.walls,
         )
         add("surface_fit", t0)
-        fit = settled.recognition.fit if settled.recognition else None
-        if low and (settled.pose is None or fit is None or fit.cost > cfg.attitude.fallback_fit_cost):
-            cost = f"{fit.cost:.1f} mm²" if fit else "nothing"
-            out["reason"] = f"{refused}, and its surface fit costs {cost} (at most {cfg.attitude.fallback_fit_cost})"
+        # a pose comes with a fit (settle_part)
+        fit = settled.recognition.fit if settled.pose is not None else None
+        if low and (fit is None or fit.cost > cfg.attitude.fallback_fit_cost):
+            most = cfg.attitude.fallback_fit_cost
+            fitted = f"its surface fit costs {fit.cost:.1f} mm² (at most {most})" if fit else "no surface fit holds"
+            out["reason"] = f"{refused}, and {fitted}"
             return out
         if settled.pose is not None:
             model, pose, attitude = settled.model, settled.pose, settled.attitude
