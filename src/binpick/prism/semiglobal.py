@@ -753,8 +753,9 @@ def match_semiglobal(
             seen = (mx >= 0) & (mx <= wl - 1) & (my >= 0) & (my <= hl - 1)
             dr = sign_descriptors(cv2.remap(rlog, mx, my, cv2.INTER_LINEAR, borderMode=cv2.BORDER_REPLICATE) > 0)
             offsets = np.zeros((hl, wl), np.int32)
-        # with a vertical table its prediction is taken as it is past the coarsest scale: no search around it
-        vr = vertical_range if guide is None or vguide is None else 0
+        # with a vertical table its prediction is taken as it is, at every scale: no search around it (at the
+        # coarsest, searching a row either side of it too raised bad-2 on the bench piles, 11.6 -> 12.9 %)
+        vr = vertical_range if vguide is None else 0
         cost = band_costs(dl, dr, lo, n, offsets, vr, seen)
         total = aggregate(cost, lo, (lf - lo_i) * grey, s.p1, s.p2, s.tau, s.paths)
         j, off, best, second, back = both_winners(total, lo)
