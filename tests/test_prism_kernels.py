@@ -8,7 +8,7 @@ import pytest
 from binpick.errors import InputError
 from binpick.prism import correlation as K
 from binpick.prism import fields, filters, heights, maps, refinement
-from binpick.prism.filters import laplacian_of_gaussian, pack_signs, sigma_of_width
+from binpick.prism.filters import image_noise, laplacian_of_gaussian, log_noise_gain, pack_signs, sigma_of_width
 
 
 @pytest.mark.parametrize("patch", [8, 16, 32])
@@ -61,6 +61,23 @@ def test_laplacian_of_gaussian_zero_on_constant_and_sign_of_a_dot() -> None:
         laplacian_of_gaussian(flat, 0.0)
     with pytest.raises(InputError):
         pack_signs(flat > 0, patch=12)
+
+
+def test_image_noise_is_found_beside_a_texture_and_the_operator_passes_its_gain() -> None:
+    rng = np.random.default_rng(4)
+    h, w = 120, 160
+    v, u = np.mgrid[0:h, 0:w]
+    image = 100.0 + 0.3 * u + 0.2 * v  # a plane: no noise of its own
+    image[:, : w // 2] += 40.0 * rng.random((h, w // 2))  # a strong texture over half the image
+    assert image_noise(image.astype(np.float32)) < 0.01  # the texture is not read as noise
+    noisy = (image + rng.normal(0.0, 2.0, (h, w))).astype(np.float32)
+    assert image_noise(noisy[:, w // 2 :]) == pytest.approx(2.0, rel=0.15)
+    assert image_noise(noisy) == pytest.approx(2.0, rel=0.25)
+    assert image_noise(np.full((40, 40), 7.0, np.float32)) == 0.0
+    white = rng.standard_normal((200, 200)).astype(np.float32)
+    for sigma in (1.2, 2.0):
+        inner = laplacian_of_gaussian(white, sigma)[20:-20, 20:-20]
+        assert float(inner.std()) == pytest.approx(log_noise_gain(sigma), rel=0.05)
 
 
 @pytest.mark.parametrize("distortion", [(0.0, 0.0, 0.0, 0.0, 0.0), (-0.05, 0.01, 0.002, -0.001, 0.003)])

@@ -50,19 +50,37 @@ def _sgm(left, right, lo=0, hi=16, **kw):
 def volume():
     rng = np.random.default_rng(5)
     h, w, n = 17, 29, 6
-    dl = sg.sign_descriptors_numpy(rng.random((h, w)) > 0.5)
-    dr = sg.sign_descriptors_numpy(rng.random((h, w)) > 0.5)
+    dl = sg.sign_descriptors_numpy(rng.standard_normal((h, w)).astype(np.float32), 0.3)
+    dr = sg.sign_descriptors_numpy(rng.standard_normal((h, w)).astype(np.float32), 0.3)
     lo = rng.integers(-3, 5, (h, w)).astype(np.int32)
     return rng, dl, dr, lo, n
 
 
 def test_descriptors_agree_and_hold_each_window():
     rng = np.random.default_rng(0)
-    s = rng.random((13, 21)) > 0.5
-    got = sg.sign_descriptors_numba(s)
-    assert np.array_equal(got, sg.sign_descriptors_numpy(s))
-    # each window's centre, row 3 and column 4 from its corner, is bit 3 * 9 + 4
-    assert np.array_equal((got >> np.uint64(3 * 9 + 4)) & np.uint64(1), s.astype(np.uint64))
+    log = rng.standard_normal((13, 21)).astype(np.float32)
+    for t in (0.0, 0.5):
+        got = sg.sign_descriptors_numba(log, t)
+        assert np.array_equal(got, sg.sign_descriptors_numpy(log, t))
+        # each window's centre, row 3 and column 4 from its corner, is bit 3 * 9 + 4: signed where |value| > t
+        centre = (got >> np.uint64(3 * 9 + 4)) & np.uint64(1)
+        assert np.array_equal(centre[..., 0], (log > t).astype(np.uint64))
+        assert np.array_equal(centre[..., 1], (log < -t).astype(np.uint64))
+    assert not (got[..., 0] & got[..., 1]).any()  # never both signs
+
+
+def test_ternary_costs_count_opposite_signs_twice():
+    rng = np.random.default_rng(2)
+    a = rng.standard_normal((9, 11)).astype(np.float32)
+    b = rng.standard_normal((9, 11)).astype(np.float32)
+    da, db = sg.sign_descriptors_numpy(a, 0.0), sg.sign_descriptors_numpy(b, 0.0)
+    # signed everywhere, the cost is twice the Hamming distance of the positive bits (the binary census)
+    ham = np.array([bin(int(x)).count("1") for x in (da[..., 0] ^ db[..., 0]).ravel()]).reshape(9, 11)
+    assert np.array_equal(sg.ternary_costs_numpy(da, db), 2 * ham)
+    assert np.array_equal(sg.ternary_costs_numpy(da, da), np.zeros((9, 11)))
+    # an unsigned window against a signed one costs 1 a position: 63 in all
+    none = sg.sign_descriptors_numpy(np.zeros((9, 11), np.float32), 0.0)
+    assert (sg.ternary_costs_numpy(none, da) == sg.DESCRIPTOR_BITS).all()
 
 
 def test_band_costs_agree(volume):
@@ -217,6 +235,29 @@ def test_thresholds_are_one_frozen_dataclass(dots):
     assert smooth.valid.mean() > 0.5  # a stiffer prior still matches
     with pytest.raises(InputError, match="paths must be 8 or 4, got 6"):
         SemiGlobal(paths=6)
+    with pytest.raises(InputError, match="noise_threshold must be >= 0"):
+        SemiGlobal(noise_threshold=-1.0)
+
+
+def test_noise_has_no_sign_and_a_tie_is_no_match():
+    # two unrelated noise images: under the noise threshold hardly a position is signed and they cost
+    # next to nothing against each other; signed everywhere they cost half of FAR
+    rng = np.random.default_rng(9)
+    a, b = (100.0 + rng.normal(0.0, 2.0, SHAPE).astype(np.float32) for _ in range(2))
+    logs = [bp.prism.filters.laplacian_of_gaussian(x, 1.2) for x in (a, b)]
+    threshold = 3.0 * bp.prism.filters.image_noise(a) * bp.prism.filters.log_noise_gain(1.2)
+    da, db = (sg.sign_descriptors_numpy(x, threshold) for x in logs)
+    share = np.mean([bin(int(x)).count("1") for x in (da[..., 0] | da[..., 1]).ravel()]) / 63
+    assert share < 0.01
+    assert sg.ternary_costs_numpy(da, db).mean() < 2.0
+    signed = [sg.sign_descriptors_numpy(x, 0.0) for x in logs]
+    assert sg.ternary_costs_numpy(*signed).mean() == pytest.approx(sg.FAR / 2, rel=0.1)
+    # equal costs over a band: no winner
+    total = np.zeros((3, 5, 6), np.uint16)
+    lo = np.zeros((3, 5), np.int32)
+    winners = sg.both_winners_numpy(total, lo)
+    for fn in (sg.level_tests_numpy, sg.level_tests_numba):
+        assert not fn(*winners, np.zeros((3, 5, 6), np.uint8), lo, 1.0, 0.02)[1].any()
 
 
 def _middlebury_root():

@@ -4,6 +4,8 @@ The PRISM matcher does not match zero-crossing contours: it matches the *sign* o
 with a Laplacian of a Gaussian.
 
 * :func:`laplacian_of_gaussian`, :func:`sigma_of_width`, :func:`reduce_image` (area averages).
+* :func:`image_noise` (the image's noise, Immerkær 1996) and :func:`log_noise_gain` (how much of it the
+  ∇²G operator passes): the signs too near zero to trust.
 * :func:`pack_signs` (:func:`pack_rows`, :func:`row_windows`): every pixel gets the ``p × p`` signs of the
   patch around it as ``p * p / 64`` ``uint64`` words, so that the binary correlation of two patches is an
   XOR and a popcount per word.
@@ -23,8 +25,8 @@ from numpy.typing import NDArray
 from binpick.errors import InputError
 
 __all__ = [
-    "laplacian_of_gaussian", "pack_rows", "pack_rows_numba", "pack_rows_numpy", "pack_signs", "reduce_image",
-    "row_windows", "sigma_of_width",
+    "image_noise", "laplacian_of_gaussian", "log_noise_gain", "pack_rows", "pack_rows_numba", "pack_rows_numpy",
+    "pack_signs", "reduce_image", "row_windows", "sigma_of_width",
 ]
 
 
@@ -48,6 +50,16 @@ def laplacian_of_gaussian(image: NDArray[np.float32], sigma: float) -> NDArray[n
         The filtered image; borders are reflected. The operator is scaled by ``σ²`` so that its
         response does not shrink with scale; only the sign matters for matching.
     """
+    g, g2 = _log_kernels(sigma)
+    src = np.ascontiguousarray(image, dtype=np.float32)
+    border = cv2.BORDER_REFLECT_101
+    a = cv2.sepFilter2D(src, cv2.CV_32F, g2, g, borderType=border)
+    b = cv2.sepFilter2D(src, cv2.CV_32F, g, g2, borderType=border)
+    return cv2.add(a, b)
+
+
+def _log_kernels(sigma: float) -> tuple[NDArray[np.float32], NDArray[np.float32]]:
+    """The 1-D Gaussian and ``σ² G''`` (zero DC) whose two outer products sum to the ∇²G operator."""
     if not sigma > 0:
         msg = f"∇²G needs a positive sigma, got {sigma}"
         raise InputError(msg)
@@ -57,12 +69,56 @@ def laplacian_of_gaussian(image: NDArray[np.float32], sigma: float) -> NDArray[n
     g /= g.sum()
     g2 = (x * x / sigma**2 - 1.0) * g  # σ² G''(x)
     g2 -= g2.mean() * g / g.mean()  # zero DC, so a constant image gives exactly 0 up to rounding
-    g32, g2_32 = g.astype(np.float32), g2.astype(np.float32)
+    return g.astype(np.float32), g2.astype(np.float32)
+
+
+def log_noise_gain(sigma: float) -> float:
+    """The standard deviation of :func:`laplacian_of_gaussian` of unit white noise: the operator's L2 norm.
+
+    Parameters
+    ----------
+    sigma : float
+        Gaussian standard deviation in pixels (> 0).
+
+    Returns
+    -------
+    float
+    """
+    g, g2 = (k.astype(np.float64) for k in _log_kernels(sigma))
+    return float(np.sqrt(np.sum((np.outer(g2, g) + np.outer(g, g2)) ** 2)))
+
+
+_NOISE_BLOCK = 16  # px: the blocks whose noise estimates are ranked
+
+
+_NOISE_PERCENTILE = 10.0  # the block ranked: a texture raises a block's estimate, the noise is in every one
+
+
+def image_noise(image: NDArray[np.float32]) -> float:
+    """The standard deviation of an image's noise, in its grey levels (Immerkær 1996), robust to texture.
+
+    Immerkær's estimate is the mean absolute response to a 3 × 3 operator that cancels planes and
+    second-order surfaces, ``σ = √(π/2) / 6 · mean |I ∗ N|``; an image's texture raises it too, so it is
+    taken in ``16 × 16`` blocks and the tenth percentile of the blocks kept: the noise is in every block,
+    the texture (a projected pattern, an edge) is not.
+
+    Parameters
+    ----------
+    image : (H, W) float32 ndarray
+        At least 3 × 3.
+
+    Returns
+    -------
+    float
+        σ of the noise; 0 for an image with none (a constant, or any plane).
+    """
+    k = np.array([[1, -2, 1], [-2, 4, -2], [1, -2, 1]], np.float32)
     src = np.ascontiguousarray(image, dtype=np.float32)
-    border = cv2.BORDER_REFLECT_101
-    a = cv2.sepFilter2D(src, cv2.CV_32F, g2_32, g32, borderType=border)
-    b = cv2.sepFilter2D(src, cv2.CV_32F, g32, g2_32, borderType=border)
-    return cv2.add(a, b)
+    r = np.abs(cv2.filter2D(src, cv2.CV_32F, k, borderType=cv2.BORDER_REFLECT_101))[1:-1, 1:-1]
+    b = _NOISE_BLOCK
+    hb, wb = max(1, r.shape[0] // b), max(1, r.shape[1] // b)
+    blocks = cv2.resize(r[: hb * b, : wb * b] if min(r.shape) >= b else r, (wb, hb), interpolation=cv2.INTER_AREA)
+    return float(np.percentile(blocks, _NOISE_PERCENTILE)) * math.sqrt(math.pi / 2.0) / 6.0
 
 
 def pack_signs(signs: NDArray[np.bool_], *, patch: int = 16) -> NDArray[np.uint64]:

@@ -1,9 +1,12 @@
 """``match(..., method='semiglobal')``: ∇²G sign descriptors, their Hamming cost aggregated along paths.
 
-Each pixel's descriptor is the ∇²G signs of the ``7 × 9`` window around it, 63 bits in one ``uint64``
-(a census-like binary descriptor of the band-passed image); the cost of a left pixel at disparity ``d`` is
-the number of bits in which it differs from right pixel ``(u - d, v + e)``, minimised over the vertical
-offsets searched. Each pixel searches its own band of ``N`` disparities from ``lo[v, u]``: the band a
+Each pixel's descriptor is the ∇²G signs of the ``7 × 9`` window around it, a census-like descriptor of
+the band-passed image in two ``uint64`` of 63 bits: where ∇²G is positive, and where it is negative. A
+value within ``noise_threshold`` times the image noise's ∇²G (:func:`binpick.prism.filters.image_noise`) of
+zero is neither: its sign is the noise's. The cost of a left pixel at disparity ``d`` against right pixel
+``(u - d, v + e)`` counts 2 for each of the 63 positions where the two have opposite signs and 1 where one
+has a sign and the other none (a ternary census, Stein 2004), minimised over the vertical offsets
+searched. Each pixel searches its own band of ``N`` disparities from ``lo[v, u]``: the band a
 coarser scale guides it to, on the right image warped by the coarser answer (Rothermel et al. 2012's
 hierarchical form). Along each path direction ``r`` (the rows and the columns both ways, and with
 ``paths=8`` the two diagonals) the aggregated cost is (Hirschmüller 2008)
@@ -35,7 +38,7 @@ from binpick.errors import InputError
 from binpick.prism.backdrop import Backdrop, fallen_back, settled_by_backdrop, with_settled
 from binpick.prism.correlation import EQUIANGULAR, popcount, popcount_numpy
 from binpick.prism.fields import fill_background, resize_field
-from binpick.prism.filters import laplacian_of_gaussian, reduce_image, sigma_of_width
+from binpick.prism.filters import image_noise, laplacian_of_gaussian, log_noise_gain, reduce_image, sigma_of_width
 from binpick.prism.heights import VerticalGuide
 from binpick.prism.maps import Level
 from binpick.prism.refinement import refine_level
@@ -45,7 +48,7 @@ __all__ = [
     "band_costs", "band_costs_numba", "band_costs_numpy", "both_winners", "both_winners_numba", "both_winners_numpy",
     "level_tests", "level_tests_numba", "level_tests_numpy",
     "match_semiglobal", "residual_band", "residual_band_numba", "residual_band_numpy", "right_winners_numpy",
-    "sign_descriptors", "sign_descriptors_numba", "sign_descriptors_numpy", "winners_numpy",
+    "sign_descriptors", "sign_descriptors_numba", "sign_descriptors_numpy", "ternary_costs_numpy", "winners_numpy",
 ]
 
 _ROWS, _COLS = 7, 9
@@ -54,60 +57,91 @@ _ROWS, _COLS = 7, 9
 DESCRIPTOR_BITS = _ROWS * _COLS  # 63
 
 
-FAR = DESCRIPTOR_BITS  # the cost of a candidate whose right pixel lies outside the image
+FAR = 2 * DESCRIPTOR_BITS  # the greatest cost, and that of a candidate whose right pixel lies outside the image
 
 
-def sign_descriptors_numpy(signs: NDArray[np.bool_]) -> NDArray[np.uint64]:
-    """Each pixel's ``7 × 9`` window of signs as the bits of one ``uint64`` (row-major, the window's first
-    sign the lowest bit; borders replicated).
+def sign_descriptors_numpy(log: NDArray[np.float32], threshold: float) -> NDArray[np.uint64]:
+    """Each pixel's ``7 × 9`` window of ternary ∇²G signs (row-major, the window's first sign the lowest bit;
+    borders replicated).
 
     Parameters
     ----------
-    signs : (H, W) bool ndarray
+    log : (H, W) float32 ndarray
+        The ∇²G image.
+    threshold : float
+        Values within this of zero (``|v| <= threshold``) have no sign; 0 leaves only exact zeros without.
 
     Returns
     -------
-    (H, W) uint64 ndarray
+    (H, W, 2) uint64 ndarray
+        The positions where the value is above ``threshold``, and where it is below ``-threshold``.
     """
-    h, w = signs.shape
+    h, w = log.shape
     ry, rx = _ROWS // 2, _COLS // 2
-    p = np.pad(signs, ((ry, ry), (rx, rx)), mode="edge").astype(np.uint64)
-    out = np.zeros((h, w), np.uint64)
+    p = np.pad(np.asarray(log, dtype=np.float32), ((ry, ry), (rx, rx)), mode="edge")
+    t = np.float32(threshold)
+    out = np.zeros((h, w, 2), np.uint64)
     bit = 0
     for dy in range(_ROWS):
         for dx in range(_COLS):
-            out |= p[dy : dy + h, dx : dx + w] << np.uint64(bit)
+            win = p[dy : dy + h, dx : dx + w]
+            out[..., 0] |= (win > t).astype(np.uint64) << np.uint64(bit)
+            out[..., 1] |= (win < -t).astype(np.uint64) << np.uint64(bit)
             bit += 1
     return out
 
 
 @njit(cache=True, nogil=True, parallel=False)
-def _descriptors(signs, out):  # pragma: no cover - compiled
-    h, w = signs.shape
+def _descriptors(log, t, out):  # pragma: no cover - compiled
+    h, w = log.shape
     ry, rx = _ROWS // 2, _COLS // 2
-    rows = np.empty((h, w), np.uint64)  # each pixel's 9 signs along its row
+    rows = np.empty((2, h, w), np.uint16)  # each pixel's 9 signs along its row, positive and negative
+    one, top = np.uint16(1), np.uint16(_COLS - 1)
     for v in range(h):
-        for u in range(w):
-            acc = np.uint64(0)
-            for dx in range(_COLS):
-                x = min(max(u + dx - rx, 0), w - 1)
-                if signs[v, x]:
-                    acc |= np.uint64(1) << np.uint64(dx)
-            rows[v, u] = acc
+        pos = np.uint16(0)
+        neg = np.uint16(0)
+        # the window slides a pixel a step: its signs shift down a bit and the new one enters at the top
+        for k in range(w + _COLS - 1):
+            val = log[v, min(max(k - rx, 0), w - 1)]
+            pos = (pos >> one) | (np.uint16(val > t) << top)
+            neg = (neg >> one) | (np.uint16(val < -t) << top)
+            if k >= _COLS - 1:
+                rows[0, v, k - _COLS + 1] = pos
+                rows[1, v, k - _COLS + 1] = neg
+    acc_pos, acc_neg = np.empty(w, np.uint64), np.empty(w, np.uint64)
     for v in range(h):
+        acc_pos[:] = 0
+        acc_neg[:] = 0
+        for dy in range(_ROWS):
+            y = min(max(v + dy - ry, 0), h - 1)
+            b = np.uint64(dy * _COLS)
+            row_pos, row_neg = rows[0, y], rows[1, y]
+            for u in range(w):
+                acc_pos[u] |= np.uint64(row_pos[u]) << b
+                acc_neg[u] |= np.uint64(row_neg[u]) << b
         for u in range(w):
-            acc = np.uint64(0)
-            for dy in range(_ROWS):
-                y = min(max(v + dy - ry, 0), h - 1)
-                acc |= rows[y, u] << np.uint64(dy * _COLS)
-            out[v, u] = acc
+            out[v, u, 0] = acc_pos[u]
+            out[v, u, 1] = acc_neg[u]
 
 
-def sign_descriptors_numba(signs: NDArray[np.bool_]) -> NDArray[np.uint64]:
+def sign_descriptors_numba(log: NDArray[np.float32], threshold: float) -> NDArray[np.uint64]:
     """The compiled twin of :func:`sign_descriptors_numpy`."""
-    out = np.empty(signs.shape, np.uint64)
-    _descriptors(np.ascontiguousarray(signs, dtype=np.bool_), out)
+    out = np.empty((*log.shape, 2), np.uint64)
+    _descriptors(np.ascontiguousarray(log, dtype=np.float32), np.float32(threshold), out)
     return out
+
+
+def ternary_costs_numpy(a: NDArray[np.uint64], b: NDArray[np.uint64]) -> NDArray[np.int64]:
+    """The cost of descriptors ``a`` against ``b`` (``(..., 2)`` each, module docstring): 2 a position of
+    opposite signs, 1 a position signed in one only."""
+    strong = (a[..., 0] & b[..., 1]) | (a[..., 1] & b[..., 0])
+    half = (a[..., 0] | a[..., 1]) ^ (b[..., 0] | b[..., 1])
+    return 2 * popcount_numpy(strong[..., None]) + popcount_numpy(half[..., None])
+
+
+@njit(cache=True, nogil=True)
+def _ternary_cost(ap, an, bp, bn):  # pragma: no cover - compiled
+    return 2 * popcount((ap & bn) | (an & bp)) + popcount((ap | an) ^ (bp | bn))
 
 
 def band_costs_numpy(
@@ -118,7 +152,7 @@ def band_costs_numpy(
 
     Parameters
     ----------
-    left, right : (H, W) uint64 ndarray
+    left, right : (H, W, 2) uint64 ndarray
         Descriptors (:func:`sign_descriptors_numpy`).
     lo : (H, W) int32 ndarray
         The first disparity of each pixel's band.
@@ -133,10 +167,10 @@ def band_costs_numpy(
     Returns
     -------
     (H, W, n) uint8 ndarray
-        The least Hamming distance over the offsets searched; :data:`FAR` where the right pixel lies
-        outside the image or is not ``seen`` at every offset.
+        The least cost (:func:`ternary_costs_numpy`) over the offsets searched; :data:`FAR` where the right
+        pixel lies outside the image or is not ``seen`` at every offset.
     """
-    h, w = left.shape
+    h, w = left.shape[:2]
     vv, uu = np.mgrid[0:h, 0:w]
     out = np.full((h, w, n), FAR, np.uint8)
     for j in range(n):
@@ -146,17 +180,17 @@ def band_costs_numpy(
             inside = (ur >= 0) & (ur < w) & (vr >= 0) & (vr < h)
             inside[inside] = seen[vr[inside], ur[inside]]
             c = np.full((h, w), FAR, np.int64)
-            c[inside] = popcount_numpy((left[inside] ^ right[vr[inside], ur[inside]])[..., None])  # one word each
+            c[inside] = ternary_costs_numpy(left[inside], right[vr[inside], ur[inside]])
             out[..., j] = np.minimum(out[..., j], c)
     return out
 
 
 @njit(cache=True, nogil=True, parallel=False)
 def _band_costs(left, right, lo, n, offsets, vr, seen, out):  # pragma: no cover - compiled
-    h, w = left.shape
+    h, w = left.shape[:2]
     for v in range(h):
         for u in range(w):
-            dl = left[v, u]
+            lp, ln = left[v, u, 0], left[v, u, 1]
             for j in range(n):
                 out[v, u, j] = FAR
             if vr == 0:  # one row: a branch per candidate is the faster loop
@@ -166,7 +200,7 @@ def _band_costs(left, right, lo, n, offsets, vr, seen, out):  # pragma: no cover
                 for j in range(n):
                     x = u - lo[v, u] - j
                     if x >= 0 and x < w and seen[y, x]:
-                        out[v, u, j] = popcount(dl ^ right[y, x])
+                        out[v, u, j] = _ternary_cost(lp, ln, right[y, x, 0], right[y, x, 1])
                 continue
             # several rows: the candidates inside the image (j0 .. j1 - 1) as a select and a least value,
             # which vectorise (twice as fast at 320 x 240 x 31 x 3)
@@ -179,7 +213,7 @@ def _band_costs(left, right, lo, n, offsets, vr, seen, out):  # pragma: no cover
                     continue
                 rr, ss = right[y], seen[y]
                 for j in range(j0, j1):
-                    c = np.uint8(popcount(dl ^ rr[b - j])) if ss[b - j] else np.uint8(FAR)
+                    c = np.uint8(_ternary_cost(lp, ln, rr[b - j, 0], rr[b - j, 1])) if ss[b - j] else np.uint8(FAR)
                     o[j] = min(o[j], c)
 
 
@@ -188,7 +222,7 @@ def band_costs_numba(
     offsets: NDArray[np.int32], vertical_range: int, seen: NDArray[np.bool_],
 ) -> NDArray[np.uint8]:
     """The compiled twin of :func:`band_costs_numpy`."""
-    out = np.empty((*left.shape, n), np.uint8)
+    out = np.empty((*left.shape[:2], n), np.uint8)
     c = np.ascontiguousarray
     _band_costs(c(left), c(right), c(lo, dtype=np.int32), int(n), c(offsets, dtype=np.int32), int(vertical_range),
                 c(seen, dtype=np.bool_), out)
@@ -551,10 +585,10 @@ def level_tests_numpy(
         The right pixel the winner lands on lies in the image, and its own winner is within ``tolerance``
         (at least 1) px of it: the left-right check.
     valid : (H, W) bool ndarray
-        Consistent, and every candidate more than 1 px from the winner costs at least ``1 + uniqueness``
-        times as much.
+        Consistent, and every candidate more than 1 px from the winner costs more, and at least
+        ``1 + uniqueness`` times as much (a tie, as between unsigned windows, is no match).
     agreement : (H, W) float32 ndarray
-        The share of the winner's descriptor bits that agree (``1 - cost / 63``, unaggregated).
+        How far the winner's descriptors agree, unaggregated: ``1 - cost / FAR`` (1 all, 0 every sign opposite).
     distinct : (H, W) float32 ndarray
         ``(second - best) / max(best, 1)``.
     residual : (H, W) float32 ndarray
@@ -565,9 +599,9 @@ def level_tests_numpy(
     inside = (xr >= 0) & (xr < w)
     dback = np.take_along_axis(back, np.clip(xr, 0, w - 1), 1)
     consistent = inside & (np.abs(dback - disparity) <= max(1.0, tolerance))
-    valid = consistent & (second >= (1.0 + uniqueness) * best)
+    valid = consistent & (second >= (1.0 + uniqueness) * best) & (second > best)
     raw = np.take_along_axis(cost, (disparity - lo)[..., None], 2)[..., 0]
-    agreement = (1.0 - raw.astype(np.float32) / DESCRIPTOR_BITS).astype(np.float32)
+    agreement = (1.0 - raw.astype(np.float32) / FAR).astype(np.float32)
     distinct = ((second - best) / np.maximum(best, 1)).astype(np.float32)
     return consistent, valid, agreement, distinct, (disparity + offset).astype(np.float32)
 
@@ -576,7 +610,7 @@ def level_tests_numpy(
 def _level_tests(disp, off, best, second, back, cost, lo, tol, ratio, consistent, valid, agreement, distinct,
                  residual):  # pragma: no cover - compiled
     h, w = disp.shape
-    bits = np.float32(DESCRIPTOR_BITS)
+    bits = np.float32(FAR)
     one = np.float32(1.0)
     for v in range(h):
         for u in range(w):
@@ -586,7 +620,8 @@ def _level_tests(disp, off, best, second, back, cost, lo, tol, ratio, consistent
             if x >= 0 and x < w:
                 ok = abs(np.float64(back[v, x]) - np.float64(j)) <= tol  # NaN: not consistent
             consistent[v, u] = ok
-            valid[v, u] = ok and np.float64(second[v, u]) >= ratio * np.float64(best[v, u])
+            sb = np.float64(second[v, u])
+            valid[v, u] = ok and second[v, u] > best[v, u] and sb >= ratio * np.float64(best[v, u])
             agreement[v, u] = one - np.float32(cost[v, u, j - lo[v, u]]) / bits
             distinct[v, u] = np.float32(np.float64(second[v, u] - best[v, u]) / np.float64(max(best[v, u], 1)))
             residual[v, u] = np.float32(np.float64(j) + np.float64(off[v, u]))
@@ -625,8 +660,17 @@ class SemiGlobal:
     ----------
     sigma : float
         σ of the ∇²G operator whose signs make the descriptors, pixels of each scale.
+    noise_threshold : float
+        A ∇²G value within this many standard deviations of the image noise's ∇²G of zero has no sign (the
+        noise is estimated once on the full-resolution pair, :func:`binpick.prism.filters.image_noise`, and
+        falls with each halving); 0 signs every value. 3 was chosen on the bench piles: bad-2 without the
+        bin under the random texture, laser dots, speckle and flood light 11.6, 11.4, 11.3, 69.0 % with 0,
+        10.5, 10.8, 10.5, 63.7 with 2, 10.9, 11.0, 11.2, 60.9 with 3, 10.8, 11.3, 11.6, 59.6 with 4; given the
+        bin 48.8 % under flood light with 0, 39.8 with 3 and 0.48-0.63 % under the patterns with any;
+        Middlebury tsukuba 3.77, 3.55, 3.49, 3.57 %, venus 2.79, 2.13, 2.19, 2.23 %.
     p1, p2 : int
-        Penalties of a 1 px disparity change and of a larger one along a path, in descriptor bits (of 63).
+        Penalties of a 1 px disparity change and of a larger one along a path, in the costs' units (a
+        position of opposite signs costs 2, :data:`FAR` in all).
     tau : float
         The change of the left image between neighbours, in grey levels of 255 over the pair's range, that
         halves ``p2`` (depth changes where intensity does).
@@ -664,8 +708,9 @@ class SemiGlobal:
     """
 
     sigma: float = 1.2
-    p1: int = 12
-    p2: int = 128
+    noise_threshold: float = 3.0
+    p1: int = 24
+    p2: int = 256
     tau: float = 16.0
     coarse_range: int = 40
     band: int = 2
@@ -680,6 +725,9 @@ class SemiGlobal:
 
     def __post_init__(self) -> None:
         _check_paths(self.paths)
+        if not self.noise_threshold >= 0:
+            msg = f"noise_threshold must be >= 0 (0 signs every value), got {self.noise_threshold!r}"
+            raise InputError(msg)
 
 
 def match_semiglobal(
@@ -714,13 +762,15 @@ def match_semiglobal(
         factor *= 2
     guide: NDArray[np.float32] | None = None
     lev: Level | None = None
+    noise = 0.5 * (image_noise(left) + image_noise(right)) * s.noise_threshold * log_noise_gain(s.sigma)
     while factor >= 1:
         lf, rf = reduce_image(left, factor), reduce_image(right, factor)
         hl, wl = lf.shape
         uu = np.arange(wl, dtype=np.float32)[None, :]
         vv = np.arange(hl, dtype=np.float32)[:, None]
         lo_all, hi_all = math.floor(dmin / factor), math.ceil(dmax / factor)
-        dl = sign_descriptors(laplacian_of_gaussian(lf, s.sigma) > 0)
+        threshold = noise / factor  # an area average of factor² pixels: the noise falls by factor
+        dl = sign_descriptors(laplacian_of_gaussian(lf, s.sigma), threshold)
         rlog = laplacian_of_gaussian(rf, s.sigma)
         if guide is None:  # the coarsest scale: the whole range, on the right image as it is
             n = hi_all - lo_all + 1
@@ -746,12 +796,12 @@ def match_semiglobal(
         else:
             vfield = np.zeros((hl, wl), np.float32)
         if guide is None:
-            dr = sign_descriptors(rlog > 0)
+            dr = sign_descriptors(rlog, threshold)
             offsets = np.rint(vfield).astype(np.int32)
         else:
             mx, my = uu - field, vv + vfield
             seen = (mx >= 0) & (mx <= wl - 1) & (my >= 0) & (my <= hl - 1)
-            dr = sign_descriptors(cv2.remap(rlog, mx, my, cv2.INTER_LINEAR, borderMode=cv2.BORDER_REPLICATE) > 0)
+            dr = sign_descriptors(cv2.remap(rlog, mx, my, cv2.INTER_LINEAR, borderMode=cv2.BORDER_REPLICATE), threshold)
             offsets = np.zeros((hl, wl), np.int32)
         # with a vertical table its prediction is taken as it is, at every scale: no search around it (at the
         # coarsest, searching a row either side of it too raised bad-2 on the bench piles, 11.6 -> 12.9 %)
