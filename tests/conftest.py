@@ -46,7 +46,7 @@ def served_bundle(tmp_path_factory):
     the pick service's tests load (tests/test_service*.py, tests/test_fuzz_requests.py). Larger than
     ``small_scene``: at 160 × 120 the pipeline finds a collision-free grasp only by luck, and the
     service's tests need one. At 200 × 150 it is still a matter of the pile: of seeds 5-13 the
-    semi-global matcher's pipeline picks in 12 and 13, the rounds matcher's in 5, 9, 11, 12 and 13;
+    semi-global matcher's pipeline picks in 9, 11, 12 and 13, the rounds matcher's in 5, 9, 11, 12 and 13;
     seed 12 picks with both."""
     import binpick as bp
     from binpick.pipeline import calibrate_photometric, calibrate_stereo, table_paths

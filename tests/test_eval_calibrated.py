@@ -8,11 +8,13 @@ import numpy as np
 from binpick.eval import EvalSpec
 from binpick.geometry.poses import pose_matrix
 
-TINY = EvalSpec(strategies=("ring3d",), width=320, height=240, spp=16, rig={"noise": False}, calibrated=True)
+# the lone torus at 640 x 480 (tests/conftest.py's lone_torus_640): at 320 x 240 its pick hangs on a tenth of a
+# millimetre of finger clearance, which any change to the stereo heights can take away
+TINY = EvalSpec(strategies=("ring3d",), width=640, height=480, spp=4, rig={"noise": False}, calibrated=True)
 TRUE_BASE = pose_matrix(np.eye(3), [-650.0, 120.0, -250.0])
 
 
-def test_a_calibrated_eval_executes_through_the_calibrated_base(monkeypatch, lone_torus_scene):
+def test_a_calibrated_eval_executes_through_the_calibrated_base(monkeypatch, lone_torus_640):
     import binpick.eval.calibrated
     import binpick.pipeline
     import binpick.sim
@@ -24,9 +26,9 @@ def test_a_calibrated_eval_executes_through_the_calibrated_base(monkeypatch, lon
     def make_scene(seed, n_objects, model, *, boards=False, **kw):
         # the shared lone torus (its seed, size and rendering); no board sets: the calibration is given below
         calls["boards"] = boards
-        assert (seed, n_objects, model) == (1, 1, "torus") and kw["width"] == 320
+        assert (seed, n_objects, model) == (1, 1, "torus") and kw["width"] == 640
         return dataclasses.replace(
-            lone_torus_scene, truth={**lone_torus_scene.truth, "calibration/world_from_base": TRUE_BASE}
+            lone_torus_640, truth={**lone_torus_640.truth, "calibration/world_from_base": TRUE_BASE}
         )
 
     def calibrated_scene(scene):
@@ -63,7 +65,7 @@ def test_a_calibrated_eval_executes_through_the_calibrated_base(monkeypatch, lon
     np.testing.assert_allclose(calls["executed"].approach, result.grasp.approach, atol=1e-12)
 
 
-def test_a_calibrated_clearing_plans_every_view_with_the_cell_calibrated_once(monkeypatch, lone_torus_scene):
+def test_a_calibrated_clearing_plans_every_view_with_the_cell_calibrated_once(monkeypatch, lone_torus_640):
     import binpick.eval.calibrated
     import binpick.pipeline
     import binpick.sim
@@ -76,7 +78,7 @@ def test_a_calibrated_clearing_plans_every_view_with_the_cell_calibrated_once(mo
         # the shared lone torus is this pile's first view (seed 1, one torus); no board sets are rendered
         calls["boards"].append(boards)
         return dataclasses.replace(
-            lone_torus_scene, truth={**lone_torus_scene.truth, "calibration/world_from_base": TRUE_BASE}
+            lone_torus_640, truth={**lone_torus_640.truth, "calibration/world_from_base": TRUE_BASE}
         )
 
     def calibrated_scene(scene):

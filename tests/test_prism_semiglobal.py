@@ -269,7 +269,7 @@ def _middlebury_root():
 @pytest.mark.skipif(_middlebury_root() is None, reason="Middlebury 2001 data not found (BINPICK_DATA)")
 @pytest.mark.parametrize(("name", "dmax", "most"), [("tsukuba", 16, 6.0), ("venus", 20, 4.5)])
 def test_real_pairs_bad2(name, dmax, most):
-    # measured 3.8 and 2.8 % (StereoSGBM in binpick bench stereo: 4.0 and 5.9 %)
+    # measured 3.55 and 2.13 % (StereoSGBM in binpick bench stereo: 4.0 and 5.9 %)
     import imageio.v3 as iio
 
     d = _middlebury_root() / name

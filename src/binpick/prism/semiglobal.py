@@ -663,11 +663,14 @@ class SemiGlobal:
     noise_threshold : float
         A ∇²G value within this many standard deviations of the image noise's ∇²G of zero has no sign (the
         noise is estimated once on the full-resolution pair, :func:`binpick.prism.filters.image_noise`, and
-        falls with each halving); 0 signs every value. 3 was chosen on the bench piles: bad-2 without the
+        falls with each halving); 0 signs every value. 2 was chosen on the bench piles: bad-2 without the
         bin under the random texture, laser dots, speckle and flood light 11.6, 11.4, 11.3, 69.0 % with 0,
-        10.5, 10.8, 10.5, 63.7 with 2, 10.9, 11.0, 11.2, 60.9 with 3, 10.8, 11.3, 11.6, 59.6 with 4; given the
-        bin 48.8 % under flood light with 0, 39.8 with 3 and 0.48-0.63 % under the patterns with any;
-        Middlebury tsukuba 3.77, 3.55, 3.49, 3.57 %, venus 2.79, 2.13, 2.19, 2.23 %.
+        11.1, 11.0, 10.6, 67.3 with 1, 10.5, 10.8, 10.5, 63.7 with 2, 10.9, 11.0, 11.2, 60.9 with 3; given the
+        bin 48.8, 46.8, 44.7, 39.8 % under flood light and 0.48-0.63 % under the patterns with any. 3 would
+        suit flood light better, but the estimate reads a texture of a pixel's grain as noise too (at 200 ×
+        150 the random texture leaves half the positions unsigned at 3), and the pipeline on the nine 200
+        × 150 piles of seeds 5-13 picked in 4 with 0 and with 2, in 3 with 1 and in 1 with 3.
+        Middlebury tsukuba 3.77, 3.73, 3.55, 3.49 %, venus 2.79, 2.18, 2.13, 2.19 % with 0, 1, 2, 3.
     p1, p2 : int
         Penalties of a 1 px disparity change and of a larger one along a path, in the costs' units (a
         position of opposite signs costs 2, :data:`FAR` in all).
@@ -708,7 +711,7 @@ class SemiGlobal:
     """
 
     sigma: float = 1.2
-    noise_threshold: float = 3.0
+    noise_threshold: float = 2.0
     p1: int = 24
     p2: int = 256
     tau: float = 16.0
