@@ -10,14 +10,15 @@ Command: ``PYTHONPATH=src python docs/experiments/stereo_paths.py`` (the Middleb
 with its defaults but one setting; it prints bad-2 (%, pixels without an estimate counted bad), and on the
 piles the median height error (mm), without and with the bin as ``background``.
 
-Answer (this machine, one run): four paths are as good given the bin and better without it. Bad-2 without
-the bin is 12.9 / 13.0 / 12.5 % under the random texture, laser dots and speckle with four, against 18.2 /
-17.5 / 18.2 % with eight; given the bin 0.51 / 0.63 / 0.55 against 0.55 / 0.66 / 0.54 %, the median height
-error 0.28-0.29 mm both. On Middlebury tsukuba 3.77 against 3.82 %, venus 2.79 against 2.33 % (StereoSGBM
-4.0 and 5.9). Four became the default (``SemiGlobal.paths``). The fast preset (``preset='fast'``) gives the
-bin's pixels as well (0.45-0.49 %) but misses more without the bin (14.7-22.2 %) and on venus (3.93 %), and
-without the gradient refinement its median height error is 0.34-0.41 mm given the bin, 0.82-0.87 mm
-without it. Its time is not in ``binpick bench stereo``.
+Answer (this machine, one run, with the ternary descriptors of ``stereo_noise.py``): four paths are as good
+given the bin and better without it. Bad-2 without the bin is 10.5 / 10.8 / 10.5 % under the random
+texture, laser dots and speckle with four, against 15.3 / 15.5 / 15.3 % with eight; given the bin 0.50 /
+0.60 / 0.49 against 0.49 / 0.61 / 0.49 %, the median height error 0.28 mm both. On Middlebury tsukuba 3.55
+against 3.86 %, venus 2.13 against 2.05 % (StereoSGBM 4.0 and 5.9). Four are the default
+(``SemiGlobal.paths``). The fast preset (``preset='fast'``) gives the bin's pixels as well (0.47-0.50 %) but
+misses more without the bin (13.3-20.1 %) and on venus (3.32 %), and without the gradient refinement its
+median height error is 0.34-0.41 mm given the bin, 0.78-0.83 mm without it. Its time is not in
+``binpick bench stereo``.
 """
 
 from __future__ import annotations
@@ -50,10 +51,15 @@ def _pairs() -> list[tuple[str, np.ndarray, np.ndarray, np.ndarray, np.ndarray, 
 
 
 def main() -> None:
+    table(ROWS)
+
+
+def table(rows: list[tuple[str, dict]]) -> None:
+    """Print one row of figures for each ``(label, match options)``."""
     pairs = _pairs()
     piles = list(bs.projector_scenes())
     print("| setting | " + " | ".join(p[0] for p in pairs) + " | " + " | ".join(k for k, _ in piles) + " |")
-    for label, options in ROWS:
+    for label, options in rows:
         cells = []
         for _, left, right, truth, mask, dmax in pairs:
             dm = match(left, right, min_disparity=0, max_disparity=dmax, vertical_range=0, **options)

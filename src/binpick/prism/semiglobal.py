@@ -880,14 +880,18 @@ def _residual_band(guide, field, band, n, lo_all, hi_all, out):  # pragma: no co
     h, w = guide.shape
     fb, fn, half = np.float32(band), np.float32(n), np.float32(n // 2)
     f_lo, f_hi = np.float32(lo_all), np.float32(hi_all)
-    for v in range(h):
+    row_min, row_max = np.empty((h, w), np.float32), np.empty((h, w), np.float32)
+    for v in range(h):  # the 3 x 3 range in two passes: along the row, then down the column
+        g = guide[v]
         for u in range(w):
-            mn = guide[v, u]
-            mx = mn
-            for y in range(max(v - 1, 0), min(v + 2, h)):
-                for x in range(max(u - 1, 0), min(u + 2, w)):
-                    mn = min(mn, guide[y, x])
-                    mx = max(mx, guide[y, x])
+            a, b, c = g[max(u - 1, 0)], g[u], g[min(u + 1, w - 1)]
+            row_min[v, u] = min(a, min(b, c))
+            row_max[v, u] = max(a, max(b, c))
+    for v in range(h):
+        up, down = max(v - 1, 0), min(v + 1, h - 1)
+        for u in range(w):
+            mn = min(row_min[up, u], min(row_min[v, u], row_min[down, u]))
+            mx = max(row_max[up, u], max(row_max[v, u], row_max[down, u]))
             f = field[v, u]
             lo = np.floor(mn - f) - fb
             span = np.ceil(mx - f) + fb - lo + np.float32(1)
