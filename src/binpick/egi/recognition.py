@@ -118,8 +118,9 @@ def recognize(
         cost = np.inf
         if points is not None and att:
             hyps = hypotheses([att.rotation] + [c[0] for c in att.candidates], model, egi.viewer)
-            # every entry without the wide retry; the winner then with it
-            fit = fit_surface(model, hyps, points, camera=camera, depth=depth, retry_cost=None, seen=seen)
+            # with several entries, every one without the wide retry; those near the best then with it
+            fit = fit_surface(model, hyps, points, camera=camera, depth=depth,
+                              retry_cost=retry_cost if len(names) == 1 else None, seen=seen)
             cost = fit.cost if fit else np.inf
         scores[name] = {"egi": float(att.score), "area_ok": gates[name][0], "euler_ok": gates[name][1],
                         "cost": float(cost)}
@@ -131,9 +132,10 @@ def recognize(
         # the entries whose fit is poor but within twice the best are searched wider, then compared again
         low = min(v["cost"] for v in scores.values())
         for name, (att, fit, hyps) in tried.items():
-            if fit is None or not fit or not retry_cost < fit.cost <= 2 * low:
+            if len(names) == 1 or fit is None or not fit or not retry_cost < fit.cost <= 2 * low:
                 continue
-            again = fit_surface(catalogue[name][0], [fit.rotation, *hyps], points, camera=camera, depth=depth,
+            # the hypotheses were searched: the wider search starts from their best fit alone
+            again = fit_surface(catalogue[name][0], [fit.rotation], points, camera=camera, depth=depth,
                                 retry_cost=retry_cost, seen=seen)
             if again and again.cost < fit.cost:
                 tried[name] = (att, again, hyps)

@@ -16,11 +16,12 @@ import numpy as np
 import trimesh
 from numpy.typing import ArrayLike, NDArray
 from scipy.ndimage import minimum_filter
-from scipy.spatial import cKDTree
 
+from binpick.egi.icp import icp, shift_to_surface
 from binpick.errors import InputError
 from binpick.geometry.camera import Camera
 from binpick.geometry.transforms import axis_angle
+from binpick.objects.distance_grid import distance_grid
 from binpick.objects.model import PartModel
 
 __all__ = ["SurfaceFit", "ambiguous_turns", "fit_surface", "hypotheses"]
@@ -61,13 +62,13 @@ class SurfaceFit:
 
 
 @cache
-def _samples(mesh_key: str, mesh: trimesh.Trimesh, n: int) -> tuple[NDArray, NDArray, cKDTree]:
+def _samples(mesh_key: str, mesh: trimesh.Trimesh, n: int) -> tuple[NDArray, NDArray]:
     pts, faces = trimesh.sample.sample_surface_even(mesh, n, seed=np.random.default_rng(0))
     normals = np.asarray(mesh.face_normals)[faces]
-    return np.asarray(pts), normals, cKDTree(pts)
+    return np.asarray(pts), normals
 
 
-def _model_samples(model: PartModel, n: int) -> tuple[NDArray, NDArray, cKDTree]:
+def _model_samples(model: PartModel, n: int) -> tuple[NDArray, NDArray]:
     return _samples(model.mesh_hash, model.mesh, n)
 
 
@@ -124,6 +125,7 @@ def _visible(pc: NDArray, nrm_c: NDArray, view: NDArray, cell: float) -> NDArray
     return p[height >= top[key] - cell]
 
 
+_MOVED = np.radians(10.0)  # a retry's best this far from the best before it is another attitude
 _GRID = np.stack(np.meshgrid(*[np.array([-3.0, 0.0, 3.0])] * 3, indexing="ij"), -1).reshape(-1, 3)
 
 
@@ -143,61 +145,6 @@ def _cube_rotations() -> list[NDArray[np.float64]]:
     return out
 
 
-def _shift(obs: NDArray, r: NDArray, t: NDArray, pts: NDArray, tree: cKDTree, steps: int = 5,
-           reach: float = 15.0) -> NDArray:
-    """The translation moved by the median offset of the observed points from their nearest samples, a few
-    times: point-to-point pairs pull along flat faces too, where point-to-plane pairs let the part slide."""
-    for _ in range(steps):
-        q = (obs - t) @ r
-        d, j = tree.query(q, distance_upper_bound=reach)
-        near = np.isfinite(d)
-        if near.sum() < 20:
-            break
-        step = np.median((q[near] - pts[j[near]]) @ r.T, axis=0)
-        t = t + step
-        if np.linalg.norm(step) < 0.05:
-            break
-    return t
-
-
-def _icp(
-    obs: NDArray, r: NDArray, t: NDArray, pts: NDArray, nrm: NDArray, tree: cKDTree, iterations: int, trim: float,
-    reach: float = 15.0,
-) -> tuple[NDArray, NDArray, float]:
-    """Point-to-plane ICP of the observed points ``obs`` (camera frame) on the model's samples; points
-    further than ``reach`` mm from every sample are left out (and the tree's search stops there)."""
-    rms = np.inf
-    r_prev, t_prev = r, t
-    for _ in range(iterations):
-        q = (obs - t) @ r  # observed points in the object frame
-        d, j = tree.query(q, distance_upper_bound=reach)
-        near = np.isfinite(d)
-        if near.sum() < 20:
-            break
-        keep = near & (d <= np.quantile(d[near], trim))
-        qk, pk, nk = q[keep], pts[j[keep]], nrm[j[keep]]
-        res = np.einsum("ij,ij->i", qk - pk, nk)
-        err = float(np.sqrt(np.mean(res**2)))
-        if err > rms:  # the last step made the fit worse (a plane sliding, a wrong match): undo it, stop
-            r, t = r_prev, t_prev
-            break
-        rms = err
-        jac = np.concatenate([np.cross(qk, nk), nk], axis=1)
-        try:
-            x = np.linalg.solve(jac.T @ jac + 1e-3 * len(res) * np.eye(6), -jac.T @ res)
-        except np.linalg.LinAlgError:
-            break
-        rd = axis_angle(x[:3], np.linalg.norm(x[:3])) if np.linalg.norm(x[:3]) > 1e-12 else np.eye(3)
-        # object-frame update q' = Rd q + v of the observed points: the part turns the other way
-        r_prev, t_prev = r, t
-        r_new = r @ rd.T
-        t = t - r_new @ x[3:]
-        r = r_new
-        if np.linalg.norm(x[:3]) < 1e-4 and np.linalg.norm(x[3:]) < 1e-3:
-            break
-    return r, t, rms
-
-
 def _project(camera: Camera, pc: NDArray) -> NDArray:
     with np.errstate(divide="ignore", invalid="ignore"):
         xy = pc[:, :2] / pc[:, 2:3]
@@ -206,33 +153,37 @@ def _project(camera: Camera, pc: NDArray) -> NDArray:
 
 
 def _free_space(
-    r: NDArray, t: NDArray, pts: NDArray, nrm: NDArray, camera: Camera, depth: NDArray, margin: float,
+    r: NDArray, ts: NDArray, pts: NDArray, nrm: NDArray, camera: Camera, depth: NDArray, margin: float,
     seen: NDArray | None = None, cos_max: float = 1.0,
-) -> float:
-    """Share of the placed model's camera-facing samples that stand in front of the measured surface by
-    more than ``margin``: the camera would have seen them, and saw something further away. With the
-    measured normals ``seen`` ((H, W, 3), NaN unknown), a sample whose pixel shows its normal (within the
-    angle whose cosine is ``cos_max``) was seen whatever the depth says: stereo loses thin walls and
-    edges that photometric stereo sees."""
-    pc = pts @ r.T + t
-    nc = nrm @ r.T
+) -> NDArray:
+    """For the model turned by ``r`` and placed at each of the ``(K, 3)`` translations ``ts``: the share
+    of its camera-facing samples that stand in front of the measured surface by more than ``margin``
+    (the camera would have seen them, and saw something further away). With the measured normals
+    ``seen`` ((H, W, 3), NaN unknown), a sample whose pixel shows its normal (within the angle whose
+    cosine is ``cos_max``) was seen whatever the depth says: stereo loses thin walls and edges that
+    photometric stereo sees."""
+    k = len(ts)
+    pc = ((pts @ r.T)[None] + ts[:, None]).reshape(-1, 3)
+    nc = np.tile(nrm @ r.T, (k, 1))
     facing = np.einsum("ij,ij->i", nc, pc) < 0
-    pc, nc = pc[facing], nc[facing]
-    if len(pc) == 0:
-        return 1.0
-    uv = np.rint(_project(camera, pc)).astype(np.int64)
+    uv = np.rint(_project(camera, pc[facing])).astype(np.int64)
     h, w = depth.shape
     inside = (uv[:, 0] >= 0) & (uv[:, 0] < w) & (uv[:, 1] >= 0) & (uv[:, 1] < h)
-    z = np.full(len(pc), np.nan)
+    z = np.full(len(uv), np.nan)
     z[inside] = depth[uv[inside, 1], uv[inside, 0]]
     known = np.isfinite(z)
-    if not known.any():
-        return 0.0
-    ahead = known & (pc[:, 2] < z - margin)
+    ahead = known & (pc[facing, 2] < z - margin)
     if seen is not None and ahead.any():
         n_seen = seen[uv[ahead, 1], uv[ahead, 0]]
-        ahead[ahead] = ~(np.einsum("ij,ij->i", n_seen, nc[ahead]) >= cos_max)
-    return float(np.sum(ahead) / np.sum(known))
+        ahead[ahead] = ~(np.einsum("ij,ij->i", n_seen, nc[facing][ahead]) >= cos_max)
+    which = np.repeat(np.arange(k), len(pts))[facing]
+    n_known = np.bincount(which[known], minlength=k)
+    n_ahead = np.bincount(which[ahead], minlength=k)
+    n_facing = np.bincount(which, minlength=k)
+    with np.errstate(invalid="ignore", divide="ignore"):
+        share = n_ahead / n_known
+    # no facing sample: nothing of the part could be seen there; none on a known pixel: nothing to say
+    return np.where(n_facing == 0, 1.0, np.where(n_known == 0, 0.0, share))
 
 
 def fit_surface(
@@ -309,7 +260,8 @@ def fit_surface(
         return SurfaceFit(nan3, np.full(3, np.nan), np.inf, np.inf, -1, (), why)
     if len(obs) > max_points:
         obs = obs[:: int(np.ceil(len(obs) / max_points))]
-    pts, nrm, tree = _model_samples(model, n_samples)
+    pts, nrm = _model_samples(model, n_samples)
+    grid = distance_grid(model)
     if depth is not None:
         # the nearest surface seen within a pixel: a sample that projects onto the part's silhouette edge
         # is not free space in front of the floor
@@ -324,38 +276,44 @@ def fit_surface(
     centre = np.median(obs, axis=0)
     view = -centre / np.linalg.norm(centre)
     cell = np.sqrt(model.mesh.area / n_samples) * 2
-    def cost_of(r: NDArray, t: NDArray, free: bool = True) -> float:
-        d, _ = tree.query((obs - t) @ r, distance_upper_bound=cap)
-        c = float(np.mean(np.minimum(d, cap) ** 2))
-        if free and camera is not None and depth is not None:
-            c += cap**2 * _free_space(r, t, pts, nrm, camera, depth, margin, seen, cos_seen)
+    def point_costs(rs: NDArray, ts: NDArray) -> NDArray:
+        # the points' capped mean squared distance from the part at each of the (K, 3, 3), (K, 3) poses
+        d, _ = grid.query(((obs[None] - ts[:, None]) @ rs).reshape(-1, 3))
+        return np.mean(np.minimum(np.nan_to_num(np.abs(d), nan=cap), cap).reshape(len(ts), -1) ** 2, axis=1)
+
+    def costs_of(r: NDArray, ts: NDArray) -> NDArray:
+        # the whole cost of the part turned by r at each of the (K, 3) translations ts
+        c = point_costs(np.broadcast_to(r, (len(ts), 3, 3)), ts)
+        if camera is not None and depth is not None:
+            c = c + cap**2 * _free_space(r, ts, pts, nrm, camera, depth, margin, seen, cos_seen)
         return c
 
     def search(starts_r: Sequence[NDArray]) -> tuple[list[float], tuple]:
         # a few steps from every hypothesis, then the best few to the end
-        starts = []
-        for r0 in starts_r:
-            r0 = np.asarray(r0, dtype=np.float64)
-            seen = _visible(pts @ r0.T, nrm @ r0.T, view, cell)
-            t0 = centre - (np.median(seen, axis=0) if len(seen) else np.zeros(3))
-            t0 = _shift(obs, r0, t0, pts, tree)
-            r, t, _ = _icp(obs, r0, t0, pts, nrm, tree, min(4, iterations), trim)
-            # ranked by the points alone: four steps leave a right start a few mm off, which the free-space
-            # term punishes more than a wrong start that fits
-            starts.append((r, t, cost_of(r, t, free=False)))
-        costs = [c for *_, c in starts]
+        rs = np.stack([np.asarray(r0, dtype=np.float64) for r0 in starts_r])
+        ts = np.empty((len(rs), 3))
+        for i, r0 in enumerate(rs):
+            vis = _visible(pts @ r0.T, nrm @ r0.T, view, cell)
+            ts[i] = centre - (np.median(vis, axis=0) if len(vis) else np.zeros(3))
+        ts = shift_to_surface(obs, rs, ts, grid)
+        rs, ts, _ = icp(obs, rs, ts, grid, iterations=min(4, iterations), trim=trim)
+        # ranked by the points alone: four steps leave a right start a few mm off, which the free-space
+        # term punishes more than a wrong start that fits
+        costs = [float(c) for c in point_costs(rs, ts)]
+        order = np.argsort(costs)[:n_best]
+        rb, tb, _ = icp(obs, rs[order], ts[order], grid, iterations=iterations, trim=trim)
+        # ICP on flat faces and smoothed heights stops a few mm off along them: the best of a grid of
+        # shifts by the whole cost (free space included), then ICP again
+        for j in range(len(order)):
+            shifts = tb[j] + _GRID
+            tb[j] = shifts[int(np.argmin(costs_of(rb[j], shifts)))]
+        rb, tb, rms = icp(obs, rb, tb, grid, iterations=iterations, trim=trim)
         best = None
-        for k in np.argsort(costs)[:n_best]:
-            r, t, rms = _icp(obs, starts[k][0], starts[k][1], pts, nrm, tree, iterations, trim)
-            # ICP on flat faces and smoothed heights stops a few mm off along them: the best of a grid of
-            # shifts by the whole cost (free space included), then ICP again
-            shifts = [t + d for d in _GRID]
-            t = shifts[int(np.argmin([cost_of(r, x) for x in shifts]))]
-            r, t, rms = _icp(obs, r, t, pts, nrm, tree, iterations, trim)
-            c = cost_of(r, t)
+        for j, k in enumerate(order):
+            c = float(costs_of(rb[j], tb[j][None])[0])
             costs[k] = c
             if best is None or c < best[2]:
-                best = (r, t, c, rms, int(k))
+                best = (rb[j], tb[j], c, float(rms[j]), int(k))
         return costs, best
 
     costs, best = search(rotations)
@@ -366,8 +324,13 @@ def fit_surface(
         cube = _cube_rotations()
         more = [r_b @ g for g in cube[1:]] + [g @ r_b for g in cube[1:]]
         more_costs, again = search(more)
-        if again[2] < best[2]:
-            best = (*again[:4], len(rotations) + again[4])
         costs = costs + more_costs
+        if again[2] >= best[2]:
+            break
+        # a second search from the turns of the same attitude would be the same search
+        moved = model.symmetry.attitude_error(again[0], best[0]) > _MOVED
+        best = (*again[:4], len(rotations) + again[4])
+        if not moved:
+            break
     r, t, cost, rms, k = best
     return SurfaceFit(r, t, cost, rms, k, tuple(costs))
