@@ -17,6 +17,7 @@ import trimesh
 from numpy.typing import ArrayLike, NDArray
 from scipy.ndimage import minimum_filter
 
+from binpick.egi._fit_kernels import free_space
 from binpick.egi.icp import icp, shift_to_surface
 from binpick.errors import InputError
 from binpick.geometry.camera import Camera
@@ -145,13 +146,6 @@ def _cube_rotations() -> list[NDArray[np.float64]]:
     return out
 
 
-def _project(camera: Camera, pc: NDArray) -> NDArray:
-    with np.errstate(divide="ignore", invalid="ignore"):
-        xy = pc[:, :2] / pc[:, 2:3]
-    xy = camera.distort(xy)
-    return np.stack([camera.fx * xy[:, 0] + camera.cx, camera.fy * xy[:, 1] + camera.cy], axis=1)
-
-
 def _free_space(
     r: NDArray, ts: NDArray, pts: NDArray, nrm: NDArray, camera: Camera, depth: NDArray, margin: float,
     seen: NDArray | None = None, cos_max: float = 1.0,
@@ -162,28 +156,12 @@ def _free_space(
     ``seen`` ((H, W, 3), NaN unknown), a sample whose pixel shows its normal (within the angle whose
     cosine is ``cos_max``) was seen whatever the depth says: stereo loses thin walls and edges that
     photometric stereo sees."""
-    k = len(ts)
-    pc = ((pts @ r.T)[None] + ts[:, None]).reshape(-1, 3)
-    nc = np.tile(nrm @ r.T, (k, 1))
-    facing = np.einsum("ij,ij->i", nc, pc) < 0
-    uv = np.rint(_project(camera, pc[facing])).astype(np.int64)
-    h, w = depth.shape
-    inside = (uv[:, 0] >= 0) & (uv[:, 0] < w) & (uv[:, 1] >= 0) & (uv[:, 1] < h)
-    z = np.full(len(uv), np.nan)
-    z[inside] = depth[uv[inside, 1], uv[inside, 0]]
-    known = np.isfinite(z)
-    ahead = known & (pc[facing, 2] < z - margin)
-    if seen is not None and ahead.any():
-        n_seen = seen[uv[ahead, 1], uv[ahead, 0]]
-        ahead[ahead] = ~(np.einsum("ij,ij->i", n_seen, nc[facing][ahead]) >= cos_max)
-    which = np.repeat(np.arange(k), len(pts))[facing]
-    n_known = np.bincount(which[known], minlength=k)
-    n_ahead = np.bincount(which[ahead], minlength=k)
-    n_facing = np.bincount(which, minlength=k)
-    with np.errstate(invalid="ignore", divide="ignore"):
-        share = n_ahead / n_known
-    # no facing sample: nothing of the part could be seen there; none on a known pixel: nothing to say
-    return np.where(n_facing == 0, 1.0, np.where(n_known == 0, 0.0, share))
+    intrinsics = np.array([camera.fx, camera.fy, camera.cx, camera.cy], dtype=np.float64)
+    distortion = np.asarray(camera.distortion, dtype=np.float64) if camera.has_distortion else np.zeros(5)
+    normals = np.zeros((0, 0, 3)) if seen is None else seen
+    return free_space(np.ascontiguousarray(pts @ r.T), np.ascontiguousarray(nrm @ r.T),
+                      np.ascontiguousarray(ts, dtype=np.float64), intrinsics, distortion, depth, margin, normals,
+                      cos_max)
 
 
 def fit_surface(
