@@ -61,7 +61,7 @@ def recognize(
     depth: NDArray[np.float64] | None = None,
     area_margin: float = 1.2,
     n_refine: int = 4,
-    retry_cost: float = 1.0,
+    retry_cost: float = 1.4,
     seen: NDArray[np.float64] | None = None,
 ) -> Recognition:
     """The catalogue part that explains a region best.
@@ -89,7 +89,8 @@ def recognize(
     n_refine : int
         As in :func:`match`.
     retry_cost : float
-        As in :func:`fit_surface`, for the entries within twice the best cost.
+        As in :func:`fit_surface`: for the one entry of a catalogue of one, else for the entries within
+        twice the best cost.
 
     Returns
     -------

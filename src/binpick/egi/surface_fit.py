@@ -8,6 +8,7 @@ a hole, a hub on one face).
 
 from __future__ import annotations
 
+import warnings
 from collections.abc import Sequence
 from dataclasses import dataclass, field
 from functools import cache
@@ -107,23 +108,32 @@ def hypotheses(
     return out
 
 
-def _visible(pc: NDArray, nrm_c: NDArray, view: NDArray, cell: float) -> NDArray:
-    """The samples (camera frame, about the origin) a viewer along ``view`` sees: facing it and nearest to
-    it in their ``cell``-sized patch of the view plane (a z-buffer)."""
-    facing = nrm_c @ view > 0
-    p = pc[facing]
-    if len(p) == 0:
-        return p
+def _visible_centres(rs: NDArray, pts: NDArray, nrm: NDArray, view: NDArray, cell: float) -> NDArray:
+    """For each of the ``(K, 3, 3)`` rotations of the model's samples: the median (camera frame, about the
+    origin) of the samples a viewer along ``view`` sees, those facing it and nearest to it in their
+    ``cell``-sized patch of the view plane (a z-buffer); zero where none faces it."""
+    k, m = len(rs), len(pts)
+    pc = pts @ np.transpose(rs, (0, 2, 1))  # (K, M, 3)
+    facing = (nrm @ np.transpose(rs, (0, 2, 1))) @ view > 0
     e1 = np.cross(view, [1.0, 0, 0] if abs(view[0]) < 0.9 else [0, 1.0, 0])
     e1 /= np.linalg.norm(e1)
     e2 = np.cross(view, e1)
-    ij = np.floor(np.stack([p @ e1, p @ e2], 1) / cell).astype(np.int64)
-    ij -= ij.min(axis=0)
-    key = ij[:, 0] * (ij[:, 1].max() + 1) + ij[:, 1]
-    height = p @ view
-    top = np.full(key.max() + 1, -np.inf)
+    ij = np.floor(np.stack([pc @ e1, pc @ e2], -1) / cell).astype(np.int64)  # (K, M, 2)
+    big = np.iinfo(np.int64).max // 4
+    ij -= np.where(facing[..., None], ij, big).min(axis=1, keepdims=True)
+    ij = np.where(facing[..., None], ij, 0)
+    span = int(ij[..., 1].max()) + 1
+    cells = int(ij[..., 0].max()) * span + span
+    key = (np.arange(k)[:, None] * cells + ij[..., 0] * span + ij[..., 1])[facing]
+    height = (pc @ view)[facing]
+    top = np.full(k * cells, -np.inf)
     np.maximum.at(top, key, height)
-    return p[height >= top[key] - cell]
+    vis = np.zeros((k, m), dtype=bool)
+    vis[facing] = height >= top[key] - cell
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", RuntimeWarning)  # a start that shows nothing: its row is NaN
+        centres = np.nanmedian(np.where(vis[..., None], pc, np.nan), axis=1)
+    return np.nan_to_num(centres)
 
 
 _MOVED = np.radians(10.0)  # a retry's best this far from the best before it is another attitude
@@ -177,8 +187,8 @@ def fit_surface(
     cap: float = 3.0,
     margin: float = 3.0,
     max_points: int = 800,
-    n_best: int = 5,
-    retry_cost: float | None = 1.0,
+    n_best: int = 3,
+    retry_cost: float | None = 1.4,
     seen: NDArray[np.float64] | None = None,
     seen_angle: float = 0.6,
 ) -> SurfaceFit:
@@ -207,11 +217,15 @@ def fit_surface(
     max_points : int
         Observed points used at most (evenly thinned).
     n_best : int
-        Hypotheses taken on after the first four steps.
+        Hypotheses taken on after the first four steps (on rendered brackets the winner was always among
+        the first three).
     retry_cost : float or None
-        When the best cost exceeds this (mm²; a right fit under 0.5 mm of noise costs about 0.3-0.5), the
-        search is run again (twice at most) from the best fit turned by each of the cube's 24 rotations, in the
-        object frame and in the camera frame: none of the hypotheses was near.
+        When the best cost exceeds this (mm²), the search is run again from the best fit turned by each of
+        the cube's 24 rotations, in the object frame and in the camera frame: none of the hypotheses was
+        near. Once more if that moved the best to another attitude (a second search from the turns of the
+        same attitude would be the same search) and it still costs more. On rendered bracket piles right
+        fits cost 0.66-1.83 mm² and the fits turned from them by the cube's rotations that settle wrong
+        1.49 mm² and more; on ray-cast views (0.5 mm of noise) right fits cost about 0.2-0.5.
     seen : (H, W, 3) ndarray, optional
         The camera's measured normals (photometric stereo; NaN unknown): a model sample in front of the
         measured ``depth`` is not counted as free space where its pixel shows the sample's normal within
@@ -269,10 +283,7 @@ def fit_surface(
     def search(starts_r: Sequence[NDArray]) -> tuple[list[float], tuple]:
         # a few steps from every hypothesis, then the best few to the end
         rs = np.stack([np.asarray(r0, dtype=np.float64) for r0 in starts_r])
-        ts = np.empty((len(rs), 3))
-        for i, r0 in enumerate(rs):
-            vis = _visible(pts @ r0.T, nrm @ r0.T, view, cell)
-            ts[i] = centre - (np.median(vis, axis=0) if len(vis) else np.zeros(3))
+        ts = centre - _visible_centres(rs, pts, nrm, view, cell)
         ts = shift_to_surface(obs, rs, ts, grid)
         rs, ts, _ = icp(obs, rs, ts, grid, iterations=min(4, iterations), trim=trim)
         # ranked by the points alone: four steps leave a right start a few mm off, which the free-space
