@@ -8,7 +8,6 @@ a hole, a hub on one face).
 
 from __future__ import annotations
 
-import warnings
 from collections.abc import Sequence
 from dataclasses import dataclass, field
 from functools import cache
@@ -108,32 +107,23 @@ def hypotheses(
     return out
 
 
-def _visible_centres(rs: NDArray, pts: NDArray, nrm: NDArray, view: NDArray, cell: float) -> NDArray:
-    """For each of the ``(K, 3, 3)`` rotations of the model's samples: the median (camera frame, about the
-    origin) of the samples a viewer along ``view`` sees, those facing it and nearest to it in their
-    ``cell``-sized patch of the view plane (a z-buffer); zero where none faces it."""
-    k, m = len(rs), len(pts)
-    pc = pts @ np.transpose(rs, (0, 2, 1))  # (K, M, 3)
-    facing = (nrm @ np.transpose(rs, (0, 2, 1))) @ view > 0
+def _visible(pc: NDArray, nrm_c: NDArray, view: NDArray, cell: float) -> NDArray:
+    """The samples (camera frame, about the origin) a viewer along ``view`` sees: facing it and nearest to
+    it in their ``cell``-sized patch of the view plane (a z-buffer)."""
+    facing = nrm_c @ view > 0
+    p = pc[facing]
+    if len(p) == 0:
+        return p
     e1 = np.cross(view, [1.0, 0, 0] if abs(view[0]) < 0.9 else [0, 1.0, 0])
     e1 /= np.linalg.norm(e1)
     e2 = np.cross(view, e1)
-    ij = np.floor(np.stack([pc @ e1, pc @ e2], -1) / cell).astype(np.int64)  # (K, M, 2)
-    big = np.iinfo(np.int64).max // 4
-    ij -= np.where(facing[..., None], ij, big).min(axis=1, keepdims=True)
-    ij = np.where(facing[..., None], ij, 0)
-    span = int(ij[..., 1].max()) + 1
-    cells = int(ij[..., 0].max()) * span + span
-    key = (np.arange(k)[:, None] * cells + ij[..., 0] * span + ij[..., 1])[facing]
-    height = (pc @ view)[facing]
-    top = np.full(k * cells, -np.inf)
+    ij = np.floor(np.stack([p @ e1, p @ e2], 1) / cell).astype(np.int64)
+    ij -= ij.min(axis=0)
+    key = ij[:, 0] * (ij[:, 1].max() + 1) + ij[:, 1]
+    height = p @ view
+    top = np.full(key.max() + 1, -np.inf)
     np.maximum.at(top, key, height)
-    vis = np.zeros((k, m), dtype=bool)
-    vis[facing] = height >= top[key] - cell
-    with warnings.catch_warnings():
-        warnings.simplefilter("ignore", RuntimeWarning)  # a start that shows nothing: its row is NaN
-        centres = np.nanmedian(np.where(vis[..., None], pc, np.nan), axis=1)
-    return np.nan_to_num(centres)
+    return p[height >= top[key] - cell]
 
 
 _MOVED = np.radians(10.0)  # a retry's best this far from the best before it is another attitude
@@ -283,7 +273,10 @@ def fit_surface(
     def search(starts_r: Sequence[NDArray]) -> tuple[list[float], tuple]:
         # a few steps from every hypothesis, then the best few to the end
         rs = np.stack([np.asarray(r0, dtype=np.float64) for r0 in starts_r])
-        ts = centre - _visible_centres(rs, pts, nrm, view, cell)
+        ts = np.empty((len(rs), 3))
+        for i, r0 in enumerate(rs):
+            vis = _visible(pts @ r0.T, nrm @ r0.T, view, cell)
+            ts[i] = centre - (np.median(vis, axis=0) if len(vis) else np.zeros(3))
         ts = shift_to_surface(obs, rs, ts, grid)
         rs, ts, _ = icp(obs, rs, ts, grid, iterations=min(4, iterations), trim=trim)
         # ranked by the points alone: four steps leave a right start a few mm off, which the free-space
