@@ -9,6 +9,9 @@ ground-truth normals; :func:`pile_records` takes any arrays, e.g. the simulator'
 ``catalogue/<part>/pile``, ``catalogue/mixed``
     The whole pipeline on rendered piles, picks executed in MuJoCo (:func:`catalogue_pick_records`; not
     in :func:`records`, which stays quick enough to run often).
+``catalogue/<part>/latency``
+    The pick latency of a catalogue part beside the torus's on piles rendered in the same run
+    (:func:`catalogue_latency_records`; not in :func:`records`).
 ``catalogue/<part>/pile/raycast``, ``catalogue/mixed/raycast``
     Piles of a catalogue part (or of bracket, nut and bushing mixed) settled in MuJoCo, ray cast from the
     rig's camera at 640 × 480: true normals, depth with Gaussian noise (stereo's error), the bin floor
@@ -46,6 +49,7 @@ from binpick.objects import PartModel, box, cylinder, torus
 from binpick.photometric import NeedleMap
 
 __all__ = [
+    "catalogue_latency_records",
     "catalogue_pick_records",
     "catalogue_records",
     "catalogue_views",
@@ -455,3 +459,40 @@ def catalogue_pick_records(
             yield record(BENCH, case, method, "class_correct_pct", 100.0 * sum(r["class_ok"] for r in rs) / n)
         yield record(BENCH, case, method, "seconds", float(np.nanmedian([r["seconds"] for r in rs])))
         yield record(BENCH, case, method, "scenes", float(len(rs)))
+
+
+def catalogue_latency_records(
+    models: Sequence[str] = ("bracket",), n_scenes: int = 2, *, n_objects: int = 8, first_seed: int = 0,
+    spp: int = 8, repeats: int = 3,
+) -> Iterator[dict]:
+    """A catalogue part's pick latency beside the torus's, in the same run.
+
+    Piles of ``n_objects`` tori and of each part are rendered on the same seeds (640 × 480, ``spp``
+    samples) and calibrated once; each is planned once to load its tables and caches, then ``repeats``
+    times in turn with the others (so a change of the machine's load falls on all alike), with the
+    default configuration (the surface fit on for the catalogue parts, the ``auto`` grasp strategy).
+    Case ``catalogue/<part>/latency``; method ``torus`` and ``egi_icp``, metric ``seconds`` (the median
+    over scenes of each scene's median latency, without calibration); method ``egi_icp``, metric
+    ``latency_vs_torus_ratio`` (the part's seconds over the torus's).
+    """
+    from binpick.pipeline import Config, Tables, calibrate_photometric, calibrate_stereo, run
+    from binpick.sim import make_scene
+
+    names = ["torus", *models]
+    cells = []
+    for name in names:
+        for seed in range(first_seed, first_seed + n_scenes):
+            scene = make_scene(seed, n_objects, name, interreflection=False, spp=spp)
+            tables = Tables(calibrate_photometric(scene), calibrate_stereo(scene))
+            cfg = Config(model=name)
+            run(scene, cfg, tables=tables)
+            cells.append((name, scene, cfg, tables, []))
+    for _ in range(repeats):
+        for _, scene, cfg, tables, times in cells:
+            times.append(run(scene, cfg, tables=tables).timings["latency"])
+    seconds = {n: float(np.median([np.median(t) for m, *_, t in cells if m == n])) for n in names}
+    for name in models:
+        case = f"catalogue/{name}/latency"
+        yield record(BENCH, case, "torus", "seconds", seconds["torus"])
+        yield record(BENCH, case, "egi_icp", "seconds", seconds[name])
+        yield record(BENCH, case, "egi_icp", "latency_vs_torus_ratio", seconds[name] / seconds["torus"])

@@ -1,5 +1,5 @@
-"""The distance grid's lookup: each point's signed distance to the surface from the nearest voxel
-centre's distance and gradient (a first-order expansion), and that gradient.
+"""The distance grid's lookup: each point's signed distance to the surface and its gradient, interpolated
+trilinearly between the eight voxel centres about it.
 :func:`grid_query_numpy` is the reference; :func:`grid_query` the numba kernel with the same signature
 (a test checks they agree)."""
 
@@ -32,14 +32,23 @@ def grid_query_numpy(
     Returns
     -------
     d, n : (N,) and (N, 3) ndarray
-        Signed distances (NaN off the grid) and the nearest voxel's gradient (zero off the grid).
+        Trilinear signed distances (NaN off the grid) and the trilinear gradient made unit (zero off the
+        grid). Both are continuous across the voxels, so an ICP on them has no steps to stop on.
     """
-    idx = np.rint((points - origin) / spacing).astype(np.int64)
-    shape = np.asarray(distance.shape)
-    inside = np.all((idx >= 0) & (idx < shape), axis=1)
-    flat = np.ravel_multi_index(tuple(np.where(inside[:, None], idx, 0).T), distance.shape)
-    n = direction.reshape(-1, 3)[flat].astype(np.float64)
-    d = distance.ravel()[flat] + np.sum(n * (points - (origin + idx * spacing)), axis=1)
+    f = (points - origin) / spacing
+    i0 = np.floor(f).astype(np.int64)
+    w = f - i0
+    inside = np.all((i0 >= 0) & (i0 < np.asarray(distance.shape) - 1), axis=1)
+    i0[~inside] = 0
+    d = np.zeros(len(points))
+    n = np.zeros((len(points), 3))
+    for corner in range(8):
+        c = np.array([(corner >> 2) & 1, (corner >> 1) & 1, corner & 1])
+        wt = np.prod(np.where(c, w, 1 - w), axis=1)
+        i, j, k = (i0 + c).T
+        d += wt * distance[i, j, k]
+        n += wt[:, None] * direction[i, j, k]
+    n /= np.maximum(np.linalg.norm(n, axis=1), 1e-12)[:, None]
     d[~inside] = np.nan
     n[~inside] = 0.0
     return d, n
@@ -55,20 +64,33 @@ def grid_query(
     m = points.shape[0]
     d = np.empty(m)
     n = np.zeros((m, 3))
-    c = np.empty(3)
-    ijk = np.empty(3, dtype=np.int64)
+    i0 = np.empty(3, dtype=np.int64)
+    w = np.empty(3)
     for p in range(m):
+        ok = True
         for a in range(3):
-            ijk[a] = np.int64(np.rint((points[p, a] - origin[a]) / spacing))
-            c[a] = origin[a] + ijk[a] * spacing
-        if ijk[0] < 0 or ijk[0] >= ni or ijk[1] < 0 or ijk[1] >= nj or ijk[2] < 0 or ijk[2] >= nk:
+            f = (points[p, a] - origin[a]) / spacing
+            fl = np.floor(f)
+            i0[a] = np.int64(fl) if np.isfinite(fl) else -1
+            w[a] = f - fl
+        if i0[0] < 0 or i0[0] >= ni - 1 or i0[1] < 0 or i0[1] >= nj - 1 or i0[2] < 0 or i0[2] >= nk - 1:
+            ok = False
+        if not ok:
             d[p] = np.nan
             continue
-        i, j, k = ijk[0], ijk[1], ijk[2]
-        s = np.float64(distance[i, j, k])
-        for a in range(3):
-            g = np.float64(direction[i, j, k, a])
-            n[p, a] = g
-            s += g * (points[p, a] - c[a])
+        s = 0.0
+        gx = 0.0
+        gy = 0.0
+        gz = 0.0
+        for corner in range(8):
+            ci, cj, ck = (corner >> 2) & 1, (corner >> 1) & 1, corner & 1
+            wt = (w[0] if ci else 1 - w[0]) * (w[1] if cj else 1 - w[1]) * (w[2] if ck else 1 - w[2])
+            i, j, k = i0[0] + ci, i0[1] + cj, i0[2] + ck
+            s += wt * distance[i, j, k]
+            gx += wt * direction[i, j, k, 0]
+            gy += wt * direction[i, j, k, 1]
+            gz += wt * direction[i, j, k, 2]
+        norm = max(np.sqrt(gx * gx + gy * gy + gz * gz), 1e-12)
         d[p] = s
+        n[p, 0], n[p, 1], n[p, 2] = gx / norm, gy / norm, gz / norm
     return d, n

@@ -43,8 +43,9 @@ class DistanceGrid:
         """Signed distance (mm, positive outside; NaN off the grid) and outward unit normal (zero off the
         grid) of the nearest surface point for ``(N, 3)`` object-frame points.
 
-        The distance is the field's first-order expansion about the nearest voxel centre, exact beside a
-        flat face; the nearest surface point is ``points - distance * normal``.
+        Both are interpolated trilinearly between the voxel centres (exact beside a flat face, and
+        continuous, so an ICP on them has no steps to stop on); the nearest surface point is
+        ``points - distance * normal``.
         """
         p = np.ascontiguousarray(points, dtype=np.float64).reshape(-1, 3)
         return grid_query(self.origin, self.spacing, self.distance, self.direction, p)
