@@ -2,6 +2,7 @@
 
 import numpy as np
 import pytest
+import trimesh
 
 import binpick as bp
 from binpick.egi._raycast import render_normals
@@ -62,3 +63,63 @@ def test_too_few_points_or_bad_shapes():
     assert not fit and "fewer than 20" in fit.reason
     with pytest.raises(InputError, match=r"\(N, 3\)"):
         bp.egi.fit_surface(box, [np.eye(3)], np.zeros((5, 2)))
+
+
+def test_the_retry_rescues_a_turned_over_start(bracket):
+    r = axis_angle((1, 0.3, 0), 2.6) @ axis_angle((0, 0, 1), 0.4)
+    t = np.array([4.0, -3.0, 250.0])
+    _, _, points, depth = _view(bracket, r, t)
+    start = r @ axis_angle((1, 0, 0), np.pi)  # turned over about the object's x axis
+    stuck = bp.egi.fit_surface(bracket, [start], points, camera=CAM, depth=depth, retry_cost=None)
+    assert np.degrees(bracket.symmetry.attitude_error(r, stuck.rotation)) > 90
+    fit = bp.egi.fit_surface(bracket, [start], points, camera=CAM, depth=depth)
+    assert np.degrees(bracket.symmetry.attitude_error(r, fit.rotation)) < 1.0
+    assert np.linalg.norm(fit.translation - t) < 1.0
+    assert fit.index > 0 and len(fit.costs) == 1 + 46  # the start, then its 23 + 23 cube turns
+
+
+def test_batched_icp_runs_every_start_as_if_alone(bracket):
+    from binpick.egi.icp import icp, shift_to_surface
+    from binpick.objects.distance_grid import distance_grid
+
+    grid = distance_grid(bracket)
+    rng = np.random.default_rng(3)
+    r, t = random_rotation(rng), np.array([3.0, -2.0, 250.0])
+    on, _ = trimesh.sample.sample_surface(bracket.mesh, 500, seed=rng)
+    obs = on @ r.T + t + rng.normal(0, 0.3, on.shape)
+    rs = np.stack([axis_angle(rng.normal(size=3), a) @ r for a in np.linspace(0.05, 2.5, 8)])
+    ts = t + rng.normal(0, 3, (8, 3))
+    ts = shift_to_surface(obs, rs, ts, grid)
+    for k in range(8):
+        np.testing.assert_allclose(shift_to_surface(obs, rs[k : k + 1], ts[k : k + 1], grid)[0],
+                                   shift_to_surface(obs, rs, ts, grid)[k], atol=1e-9)
+    r_all, t_all, e_all = icp(obs, rs, ts, grid, iterations=20, trim=0.8)
+    for k in range(8):
+        r1, t1, e1 = icp(obs, rs[k : k + 1], ts[k : k + 1], grid, iterations=20, trim=0.8)
+        np.testing.assert_allclose(r1[0], r_all[k], atol=1e-9)
+        np.testing.assert_allclose(t1[0], t_all[k], atol=1e-9)
+        assert e1[0] == pytest.approx(e_all[k])
+    assert np.degrees(bracket.symmetry.attitude_error(r, r_all[0])) < 0.5  # the nearest start converges
+
+
+def test_free_space_kernel_agrees_with_numpy_reference(bracket):
+    from binpick.egi._fit_kernels import free_space, free_space_numpy
+
+    cam = Camera(160, 120, 250.0, 250.0, 79.5, 59.5, distortion=np.array([-0.1, 0.02, 0.001, -0.001, 0.0]))
+    r = axis_angle((1, 0.3, 0), 2.6)
+    t = np.array([4.0, -3.0, 250.0])
+    img = render_normals([(bracket, RigidTransform(r, t))], cam)
+    depth = np.where(img.ids == 1, img.depth, 450.0)
+    depth[:10] = np.nan
+    seen = np.where(img.ids[..., None] == 1, img.normals, np.nan)
+    rng = np.random.default_rng(0)
+    pts, _ = trimesh.sample.sample_surface(bracket.mesh, 3000, seed=rng)
+    nrm = bracket.mesh.face_normals[bracket.mesh.nearest.on_surface(pts)[2]]
+    intrinsics = np.array([cam.fx, cam.fy, cam.cx, cam.cy])
+    for turn in (r, axis_angle((0, 1, 0), np.pi) @ r):
+        ts = t + rng.normal(0, 5, (27, 3))
+        for normals in (seen, np.zeros((0, 0, 3))):
+            args = (pts @ turn.T, nrm @ turn.T, ts, intrinsics, cam.distortion, depth, 3.0, normals, 0.8)
+            fast, ref = free_space(*args), free_space_numpy(*args)
+            np.testing.assert_allclose(fast, ref, atol=1e-12)
+            assert (ref > 0).any() and (ref < 1).any()  # not all one way
