@@ -213,9 +213,9 @@ def fit_surface(
         When the best cost exceeds this (mm²), the search is run again from the best fit turned by each of
         the cube's 24 rotations, in the object frame and in the camera frame: none of the hypotheses was
         near. Once more if that moved the best to another attitude (a second search from the turns of the
-        same attitude would be the same search) and it still costs more. On rendered bracket piles right
-        fits cost 0.66-1.83 mm² and the fits turned from them by the cube's rotations that settle wrong
-        1.49 mm² and more; on ray-cast views (0.5 mm of noise) right fits cost about 0.2-0.5.
+        same attitude would be the same search) and it still costs more. On five rendered bracket piles
+        right fits cost 0.64-1.73 mm², and the fits from the truth turned by the cube's rotations that
+        settled wrong 1.53 mm² and more.
     seen : (H, W, 3) ndarray, optional
         The camera's measured normals (photometric stereo; NaN unknown): a model sample in front of the
         measured ``depth`` is not counted as free space where its pixel shows the sample's normal within

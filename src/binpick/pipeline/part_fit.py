@@ -79,6 +79,12 @@ def grow_to_part(
         if len(uu) and max(np.ptp(uu), np.ptp(vv)) <= diameter_px:
             mask = union
             joined |= {int(x) for x in np.unique(labels[mask]) if x > 0} | {-1}
+    # every union taken holds the target and spans at most its diameter, so it lies in this window; a
+    # region that reaches the window's edge spans more with the target and is not taken
+    vv, uu = np.nonzero(target.mask)
+    m = int(np.ceil(diameter_px)) + gap + 2
+    win = np.s_[max(int(vv.min()) - m, 0) : int(vv.max()) + m + 1, max(int(uu.min()) - m, 0) : int(uu.max()) + m + 1]
+    labels, h, mask = labels[win], h[win], mask[win]
     while True:
         ring = binary_dilation(mask, iterations=gap) & ~mask
         best = None
@@ -105,6 +111,9 @@ def grow_to_part(
         joined.add(int(lab))
     if len(joined) == 1:
         return target
+    whole = np.zeros_like(target.mask)
+    whole[win] = mask
+    mask = whole
     vv, uu = np.nonzero(mask)
     u0, u1, v0, v1 = int(uu.min()), int(uu.max()), int(vv.min()), int(vv.max())
     return replace(
