@@ -35,10 +35,11 @@ def test_the_flip_an_egi_cannot_see_is_settled_by_the_surface(bracket):
     near = axis_angle((0.2, 1, 0.1), np.radians(6)) @ r  # the right attitude, 6° off
     turns = [r @ g for g in bp.egi.surface_fit.ambiguous_turns(bracket)]  # its flips and half turns
     fit = bp.egi.fit_surface(bracket, [*turns, near], points, camera=CAM, depth=depth)
-    assert fit.index == 3
+    k = len(turns)
+    assert fit.index == k
     assert np.degrees(bracket.symmetry.attitude_error(r, fit.rotation)) < 1.0
     assert np.linalg.norm(fit.translation - t) < 1.5  # a pixel here is 1 mm across
-    assert fit.cost < min(c for k, c in enumerate(fit.costs) if k != 3) / 2
+    assert fit.cost < min(c for j, c in enumerate(fit.costs) if j != k) / 2
 
 
 def test_attitude_of_a_known_view_is_recovered_modulo_symmetry():

@@ -74,17 +74,20 @@ def _model_samples(model: PartModel, n: int) -> tuple[NDArray, NDArray]:
 
 
 def ambiguous_turns(model: PartModel) -> list[NDArray[np.float64]]:
-    """Object-frame half turns about the part's principal axes of inertia: the turns that keep an EGI
-    nearly unchanged for plates and blocks (a flip, a half turn) but not, in general, the part."""
+    """Object-frame half turns about the part's principal axes of inertia, then about the axes of its own
+    frame: the turns that keep an EGI nearly unchanged for plates and blocks (a flip, a half turn) but
+    not, in general, the part. A part from CAD is drawn with its faces along its frame's axes, and an
+    L's principal axes lean off them: on rendered bracket piles the half turns about the frame's axes
+    put a start near the truth where those about the principal axes did not (two targets of five)."""
     _, vecs = np.linalg.eigh(model.mesh.moment_inertia)
-    return [axis_angle(vecs[:, k], np.pi) for k in range(3)]
+    return [axis_angle(vecs[:, k], np.pi) for k in range(3)] + [axis_angle(np.eye(3)[k], np.pi) for k in range(3)]
 
 
 def hypotheses(
     rotations: Sequence[NDArray[np.float64]], model: PartModel, viewer: ArrayLike, *, min_angle: float = 0.09
 ) -> list[NDArray[np.float64]]:
-    """The EGI's best attitudes, each also half turned about the part's principal axes and rolled half a
-    turn about the viewing direction; those within ``min_angle`` (modulo symmetry) of one listed dropped.
+    """The EGI's best attitudes, each also half turned by :func:`ambiguous_turns` and rolled half a turn
+    about the viewing direction; those within ``min_angle`` (modulo symmetry) of one listed dropped.
 
     Parameters
     ----------
