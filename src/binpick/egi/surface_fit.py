@@ -39,7 +39,8 @@ class SurfaceFit:
     translation : (3,) ndarray
         Object-to-camera translation (the part's centre of mass in the camera frame), mm.
     cost : float
-        Mean squared point distance (capped), mm², plus the free-space penalty.
+        Mean squared distance of the points from the part's surface (capped), mm², plus the free-space
+        penalty.
     rms : float
         Root mean square point-to-plane distance of the inliers, mm.
     index : int
@@ -200,7 +201,8 @@ def fit_surface(
     iterations : int
         ICP steps for each of the ``n_best`` hypotheses that fit best after four steps.
     n_samples : int
-        Surface samples of the mesh.
+        Surface samples of the mesh for the free-space test and the starts' visible centres (distances
+        to the surface come from the part's :func:`~binpick.objects.distance_grid.distance_grid`).
     trim : float
         Share of the nearest point pairs each step solves with.
     cap : float
