@@ -78,8 +78,8 @@ def ambiguous_turns(model: PartModel) -> list[NDArray[np.float64]]:
     """Object-frame half turns about the part's principal axes of inertia, then about the axes of its own
     frame: the turns that keep an EGI nearly unchanged for plates and blocks (a flip, a half turn) but
     not, in general, the part. A part from CAD is drawn with its faces along its frame's axes, and an
-    L's principal axes lean off them: on rendered bracket piles the half turns about the frame's axes
-    put a start near the truth where those about the principal axes did not (two targets of five)."""
+    L's principal axes lean off them, and on rendered bracket piles a half turn about a frame axis is
+    often the start near the truth."""
     _, vecs = np.linalg.eigh(model.mesh.moment_inertia)
     return [axis_angle(vecs[:, k], np.pi) for k in range(3)] + [axis_angle(np.eye(3)[k], np.pi) for k in range(3)]
 
@@ -218,9 +218,9 @@ def fit_surface(
         When the best cost exceeds this (mm²), the search is run again from the best fit turned by each of
         the cube's 24 rotations, in the object frame and in the camera frame: none of the hypotheses was
         near. Once more if that moved the best to another attitude (a second search from the turns of the
-        same attitude would be the same search) and it still costs more. On five rendered bracket piles
-        right fits cost 0.64-1.73 mm², and the fits from the truth turned by the cube's rotations that
-        settled wrong 1.53 mm² and more.
+        same attitude would be the same search) and it still costs more. On rendered bracket piles right
+        fits cost 0.64-1.73 mm², and fits that settle on a wrong attitude 1.53 mm² and more
+        (docs/parts.md).
     seen : (H, W, 3) ndarray, optional
         The camera's measured normals (photometric stereo; NaN unknown): a model sample in front of the
         measured ``depth`` is not counted as free space where its pixel shows the sample's normal within
