@@ -23,6 +23,15 @@ def _query(grid: DistanceGrid, obs: NDArray, rs: NDArray, ts: NDArray) -> tuple[
     return q, d.reshape(q.shape[:2]), n.reshape(q.shape)
 
 
+def _median_of_numbers(x: NDArray, count: NDArray) -> NDArray:
+    """Median along axis 1 of ``(K, N, 3)`` ``x`` over the ``count[k]`` numbers of each row (the rest NaN),
+    as numpy.nanmedian gives it, without its Python loop over rows."""
+    srt = np.sort(x, axis=1)  # NaN sorts last
+    lo = ((count - 1) // 2)[:, None, None]
+    hi = (count // 2)[:, None, None]
+    return (np.take_along_axis(srt, lo, axis=1)[:, 0] + np.take_along_axis(srt, hi, axis=1)[:, 0]) / 2
+
+
 def shift_to_surface(
     obs: NDArray[np.float64], rs: NDArray[np.float64], ts: NDArray[np.float64], grid: DistanceGrid, *,
     steps: int = 5, reach: float = 15.0,
@@ -56,8 +65,8 @@ def shift_to_surface(
         _, d, n = _query(grid, obs, rs[idx], ts[idx])
         near = np.abs(d) <= reach  # NaN (off the grid) is not
         enough = near.sum(axis=1) >= 20
-        off = np.where(near[..., None], d[..., None] * n, np.nan)
-        step_obj = np.nanmedian(off[enough], axis=1)  # a row with enough has 20 numbers or more
+        off = np.where(near[..., None], d[..., None] * n, np.nan)[enough]
+        step_obj = _median_of_numbers(off, near.sum(axis=1)[enough])
         step = (rs[idx[enough]] @ step_obj[..., None])[..., 0]  # object to camera frame
         ts[idx[enough]] += step
         active[idx[~enough]] = False
