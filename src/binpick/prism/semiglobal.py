@@ -663,7 +663,8 @@ class SemiGlobal:
     noise_threshold : float
         A ∇²G value within this many standard deviations of the image noise's ∇²G of zero has no sign (the
         noise is estimated once on the full-resolution pair, :func:`binpick.prism.filters.image_noise`, and
-        falls with each halving); 0 signs every value. 2 was chosen on the bench piles: bad-2 without the
+        falls with each halving); 0 signs every value. 2 was chosen on the bench piles
+        (``docs/experiments/stereo_noise.py``): bad-2 without the
         bin under the random texture, laser dots, speckle and flood light 11.6, 11.4, 11.3, 69.0 % with 0,
         11.1, 11.0, 10.6, 67.3 with 1, 10.5, 10.8, 10.5, 63.7 with 2, 10.9, 11.0, 11.2, 60.9 with 3; given the
         bin 48.8, 46.8, 44.7, 39.8 % under flood light and 0.48-0.63 % under the patterns with any. 3 would
