@@ -10,7 +10,7 @@ from binpick.geometry.poses import pose_matrix
 
 # the lone torus at 640 x 480 (tests/conftest.py's lone_torus_640): at 320 x 240 its pick hangs on a tenth of a
 # millimetre of finger clearance, which any change to the stereo heights can take away
-TINY = EvalSpec(strategies=("ring3d",), width=640, height=480, spp=4, rig={"noise": False}, calibrated=True)
+LONE_TORUS = EvalSpec(strategies=("ring3d",), width=640, height=480, spp=4, rig={"noise": False}, calibrated=True)
 TRUE_BASE = pose_matrix(np.eye(3), [-650.0, 120.0, -250.0])
 
 
@@ -53,7 +53,7 @@ def test_a_calibrated_eval_executes_through_the_calibrated_base(monkeypatch, lon
     monkeypatch.setattr(binpick.sim, "execute", spy)
     monkeypatch.setattr(binpick.pipeline, "run", planned)
     monkeypatch.setattr(binpick.eval.calibrated, "calibrated_scene", calibrated_scene)
-    row = evaluate_scene(1, 1, TINY)[0]  # a lone torus
+    row = evaluate_scene(1, 1, LONE_TORUS)[0]  # a lone torus
     assert calls["boards"] is True
     assert row["cameras"] == "calibrated" and row["robot_base"] == "hand-eye"
     assert abs(row["cal_base_mm"] - 3.0) < 1e-9 and row["cal_camera_mm"] < 1e-9
@@ -102,7 +102,7 @@ def test_a_calibrated_clearing_plans_every_view_with_the_cell_calibrated_once(mo
     monkeypatch.setattr(binpick.sim, "execute", spy)
     monkeypatch.setattr(binpick.pipeline, "run", planned)
     monkeypatch.setattr(binpick.eval.calibrated, "calibrated_scene", calibrated_scene)
-    out = clear_bin(1, 1, TINY, max_failures=2)
+    out = clear_bin(1, 1, LONE_TORUS, max_failures=2)
     assert calls["boards"][0] is True and not any(calls["boards"][1:])  # boards in the first view only
     assert calls["calibrated"] == 1 and out["attempts"] == len(calls["planned"]) >= 1
     assert all(cal is not None and cal["robot"] for cal, _ in calls["planned"])

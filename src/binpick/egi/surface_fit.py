@@ -161,7 +161,7 @@ def _free_space(
     cosine is ``cos_max``) was seen whatever the depth says: stereo loses thin walls and edges that
     photometric stereo sees."""
     intrinsics = np.array([camera.fx, camera.fy, camera.cx, camera.cy], dtype=np.float64)
-    distortion = np.asarray(camera.distortion, dtype=np.float64) if camera.has_distortion else np.zeros(5)
+    distortion = np.asarray(camera.distortion, dtype=np.float64)  # five coefficients, zeros for a pinhole
     normals = np.zeros((0, 0, 3)) if seen is None else seen
     return free_space(np.ascontiguousarray(pts @ r.T), np.ascontiguousarray(nrm @ r.T),
                       np.ascontiguousarray(ts, dtype=np.float64), intrinsics, distortion, depth, margin, normals,
