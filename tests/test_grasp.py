@@ -114,6 +114,19 @@ def test_mesh_configurations_box_and_friction():
         mesh_configurations(broken, Gripper())
 
 
+def test_mesh_configurations_grip_a_hollow_part_across_its_outside():
+    # Every ray from a gear blank's rim passes the axis and meets the bore first; the pair across the
+    # 40 mm rim is the ray's last exit.
+    gear = bp.objects.get("gear").mesh
+    c = mesh_configurations(gear, Gripper(), n_points=600, n_rotations=8, seed=0)
+    across = (c.opening > 39.5) & (np.abs(c.closing[:, 2]) < 0.02)
+    assert across.any()
+    # Approached along the bore's axis, as a gear lying flat is taken from above.
+    assert np.any(across & (np.abs(c.approach[:, 2]) > 0.99))
+    # Both contacts on the rim (20 mm from the axis), not on the bore's wall (5 mm).
+    assert np.all(np.hypot(c.contacts[across, :, 0], c.contacts[across, :, 1]) > 19.5)
+
+
 # --- the clearance kernel ---------------------------------------------------------------------------
 
 

@@ -201,11 +201,12 @@ def mesh_configurations(
 ) -> Configurations:
     """Legal grasp configurations of any watertight mesh, by the paper's search (sec. 3.2).
 
-    From surface points P (sampled evenly by area) a ray goes along ``-n(P)`` to the far side Q. The
-    pair is kept when both normals lie on the line PQ within the friction angle ``arctan(friction)``
-    (or within ``collinearity_tol`` when friction is 0 or smaller than it: the paper's conservative
-    rule for unknown friction) and its width fits the gripper. For each pair, ``n_rotations``
-    approaches about the line PQ are tried and the legal rotations kept: those where neither finger,
+    From surface points P (sampled evenly by area) a ray goes along ``-n(P)``; each point Q where it
+    leaves the part (the far side, or a bore's wall on the way) makes a pair with P. The pair is kept
+    when both normals lie on the line PQ within the friction angle ``arctan(friction)`` (or within
+    ``collinearity_tol`` when friction is 0 or smaller than it: the paper's conservative rule for
+    unknown friction) and its width fits the gripper. For each pair, ``n_rotations`` approaches about
+    the line PQ are tried and the legal rotations kept: those where neither finger,
     swept over its length towards the hand, enters the part itself.
 
     Parameters
@@ -266,9 +267,11 @@ def mesh_configurations(
     p = tri[:, 0] + uv[:, :1] * (tri[:, 1] - tri[:, 0]) + uv[:, 1:] * (tri[:, 2] - tri[:, 0])
     n_p = _smooth_normals(mesh, p, f_p, sharp)
 
-    # Ray from just inside P along -n to the far side Q.
+    # Rays from just inside P along -n; every point where a ray leaves the part is a candidate Q. The
+    # first exit alone would pair a hollow part's outside with its bore wall and never with the far
+    # outside: a gear blank or a nut would have no grasp across its diameter.
     eps = 1e-4 * float(mesh.scale)
-    locs, ray_idx, f_q = mesh.ray.intersects_location(p - eps * n_p, -n_p, multiple_hits=False)
+    locs, ray_idx, f_q = mesh.ray.intersects_location(p - eps * n_p, -n_p, multiple_hits=True)
     if len(ray_idx) == 0:
         return Configurations.empty(("pair", "theta"))
     p, n_p, q = p[ray_idx], n_p[ray_idx], locs
