@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from binpick.bench import egi, grasp, photometric, pipeline, scenes, stereo
+from binpick.bench import catalogue, egi, grasp, photometric, pipeline, scenes, stereo
 
 TINY = scenes.SceneSpec("pile", "matte", 0, n_objects=4, width=160, height=120, spp=4)
 
@@ -125,3 +125,14 @@ def test_pipeline_bench_runs_both_methods(tiny) -> None:
     ratio = next(r["value"] for r in recs if r["metric"] == "latency_ratio_bm" and r["method"] == "concurrent")
     assert bm > 0 and ratio == pytest.approx(latency / bm)
     assert ("sim/pile", "binpick", "success_pct") in keys
+
+
+def test_catalogue_raycast_case_settles_the_nut() -> None:
+    recs = list(catalogue.catalogue_records(n_piles=1, parts=["nut"], mixed=False))
+    got = {(r["method"], r["metric"]): r["value"] for r in recs}
+    assert {r["case"] for r in recs} == {"catalogue/nut/pile/raycast"}
+    assert {r["bench"] for r in recs} == {"catalogue"}
+    assert got[("egi_icp", "targets")] == 3
+    # The aims on the attitude stage: within 3° (modulo D6) and the centre within 1 mm.
+    assert got[("egi_icp", "attitude_median_deg")] <= 3.0
+    assert got[("egi_icp", "centre_median_mm")] <= 1.0

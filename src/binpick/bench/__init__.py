@@ -14,7 +14,7 @@ from binpick.errors import InputError
 
 __all__ = ["NAMES", "format_table", "record", "run"]
 
-NAMES = ("photometric", "stereo", "egi", "grasp", "pipeline", "serve")
+NAMES = ("photometric", "stereo", "egi", "catalogue", "grasp", "pipeline", "serve")
 
 
 def record(bench: str, case: str, method: str, metric: str, value: float) -> dict:
