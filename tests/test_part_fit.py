@@ -116,3 +116,39 @@ def test_a_bracket_beside_a_nut_with_its_upright_lost_by_stereo_is_not_turned_ov
     assert st.model.name == "bracket"
     assert np.degrees(br.symmetry.attitude_error(pb.rotation, st.pose.rotation)) < 3.0
     assert np.linalg.norm(st.pose.translation - pb.translation) < 1.5
+
+
+def test_a_gear_lying_hub_up_is_not_turned_over():
+    """A gear blank lying flat with its hub towards the camera. The hub stands 6 mm above the disc, a height
+    step, so the hub's top is cut into regions of its own inside the disc's ring; on a rendered pile, with
+    the ring alone the gear turned over (hub down, out of sight) fitted as well as the truth (1.03 against
+    1.06 mm²). The hub's faces, inside the ring's hole and in front of it, are the part's own and join."""
+    from scipy.ndimage import binary_fill_holes, gaussian_filter
+
+    from binpick.pipeline.run import height_steps
+
+    gear = bp.objects.get("gear")
+    pg = RigidTransform(axis_angle((1, 0.3, 0), 0.12), [5.0, -8.0, -gear.mesh.bounds[0][2] + 1.0])
+    img = render_normals([(gear, CAM.pose @ pg)], CAM)
+    rays = CAM.pixel_rays(CAM.pixel_grid())
+    floor = -CAM.center[2] / (rays @ CAM.pose.rotation)[..., 2]
+    h = _world_heights(np.where(img.ids > 0, img.depth, floor))
+    h = gaussian_filter(h, 0.5) + np.random.default_rng(0).normal(0, 0.3, h.shape)  # a sharp step at the hub
+    background = (h < 4.0) | height_steps(h, 4.0)
+    needle = NeedleMap.from_normals(np.where((img.ids > 0)[..., None], img.normals, np.nan))
+    masked = NeedleMap.from_normals(np.where(((img.ids > 0) & ~background)[..., None], img.normals, np.nan))
+    regions = bp.segment.segment(masked, min_area=10)
+    ring = max(regions, key=lambda r: r.area)
+    assert ring.euler_number == 0  # the disc's face; the hub's top is cut off, in regions of its own
+    assert np.mean(h[ring.mask] > 15.0) < 0.02
+    hub = (img.ids == 1) & (h > 15.0) & ~background
+    assert np.mean(ring.mask[hub]) < 0.02
+    grown = grow_to_part(ring, regions, h, gear, CAM)  # the hub's faces join across their 6 mm step
+    assert np.mean(grown.mask[hub]) > 0.8
+    # the bore, seen through the hub and below it, does not
+    floor_seen = (img.ids == 0) & binary_fill_holes(img.ids == 1)
+    assert floor_seen.any() and not np.any(grown.mask & floor_seen)
+    cat = {"gear": (gear, bp.egi.prototypes(gear, n_views=60, n_rays=48))}
+    st = settle_part(ring, regions, needle, h, ~background & np.isfinite(h), CAM, cat, seen=needle)
+    assert np.degrees(gear.symmetry.attitude_error(pg.rotation, st.pose.rotation)) < 3.0
+    assert np.linalg.norm(st.pose.translation - pg.translation) < 1.5

@@ -14,7 +14,7 @@ from dataclasses import dataclass, replace
 
 import numpy as np
 from numpy.typing import NDArray
-from scipy.ndimage import binary_dilation, label
+from scipy.ndimage import binary_dilation, binary_fill_holes, label
 
 from binpick import egi as egi_mod
 from binpick.egi.attitude import Attitude
@@ -52,8 +52,10 @@ def grow_to_part(
     """The target region with every neighbouring region on the same part.
 
     A neighbour (within ``gap`` pixels) joins when the median height difference across the shared
-    boundary is under ``max_step`` mm and the union stays within the part's image diameter (its bounding
-    sphere at the target's depth); neighbours are taken nearest in height first, repeatedly. With a
+    boundary is under ``max_step`` mm, or when it lies in a hole of the target and stands in front of it
+    (a gear's hub inside its disc's ring: a step stereo sees, but nothing else stands there without
+    covering the target), and the union stays within the part's image diameter (its bounding sphere at
+    the target's depth); neighbours are taken nearest in height first, repeatedly. With a
     ``foreground`` mask (pixels above the floor and off any height step), its connected component
     through the target is taken first when it fits the part's image diameter: faces too small to be
     regions of their own join too.
@@ -87,6 +89,7 @@ def grow_to_part(
     labels, h, mask = labels[win], h[win], mask[win]
     while True:
         ring = binary_dilation(mask, iterations=gap) & ~mask
+        filled = binary_fill_holes(mask)
         best = None
         for lab in np.unique(labels[ring]):
             if lab <= 0 or lab in joined:
@@ -96,8 +99,12 @@ def grow_to_part(
             near_mask = binary_dilation(other, iterations=gap) & mask
             known_o, known_m = h[near_other], h[near_mask]
             known_o, known_m = known_o[np.isfinite(known_o)], known_m[np.isfinite(known_m)]
-            step = abs(np.median(known_o) - np.median(known_m)) if len(known_o) and len(known_m) else np.inf
-            if not np.isfinite(step) or step > max_step:
+            rise = np.median(known_o) - np.median(known_m) if len(known_o) and len(known_m) else np.nan
+            step = abs(rise)
+            # a face in the target's hole that stands in front of it is the part's own (a hub, a sleeve):
+            # anything else there would cover the target too
+            inside = rise > 0 and not np.any(other & ~filled)
+            if not np.isfinite(step) or (step > max_step and not inside):
                 continue
             union = mask | other
             vv, uu = np.nonzero(union)
