@@ -219,8 +219,8 @@ def fit_surface(
         the cube's 24 rotations, in the object frame and in the camera frame: none of the hypotheses was
         near. Once more if that moved the best to another attitude (a second search from the turns of the
         same attitude would be the same search) and it still costs more. On rendered bracket piles right
-        fits cost 0.64-1.73 mm², and fits that settle on a wrong attitude 1.53 mm² and more
-        (docs/parts.md).
+        fits cost 0.68-2.42 mm², and fits that settle on a wrong attitude 1.31 mm² and more
+        (docs/experiments/retry_cost.py).
     seen : (H, W, 3) ndarray, optional
         The camera's measured normals (photometric stereo; NaN unknown): a model sample in front of the
         measured ``depth`` is not counted as free space where its pixel shows the sample's normal within
