@@ -25,6 +25,9 @@ def test_a_lone_torus_is_found_and_grasped(lone_result, lone_torus_640):
     assert e["attitude_deg"] < 8
     assert e["position_mm"] < 2
     assert e["grasp_off_tube_mm"] < 2  # the fingers close across the tube, not beside it
+    assert e["class_correct"] == 1.0
+    named_a_nut = dataclasses.replace(r, model=bp.objects.get("nut").spec())
+    assert bp.eval.pick_errors(named_a_nut, lone_torus_640)["class_correct"] == 0.0
     g = r.grasp
     assert g.clearance > 0 and g.opening < 50
     assert np.dot(g.approach, [0, 0, -1]) > 0.5

@@ -80,6 +80,8 @@ def pick_errors(result: object, scene: Scene) -> dict[str, float]:
     model = from_spec(part["model"])
     pose = RigidTransform.from_dict(part["pose"])
     cam = scene.cameras["photometric"]
+    # on a mixed pile the pipeline names the target's class; 1 where that is the part the target shows
+    out["class_correct"] = float(result.model == part["model"])  # type: ignore[attr-defined]
     if result.attitude is not None:  # type: ignore[attr-defined]
         r_cam_true = cam.pose.rotation @ pose.rotation
         err = model.symmetry.attitude_error(r_cam_true, result.attitude.rotation_camera)  # type: ignore[attr-defined]
