@@ -40,8 +40,15 @@ def strategy_section(ev: Path, k: int) -> list[str]:
     rigs = sorted({o for text in df.get("rig", pd.Series(dtype=str)).dropna() for o in str(text).split(",") if o})
     flags = "".join(f" --set rig.{o}" for o in rigs) + "".join(f" --set {o}" for o in opts)
     joined = ",".join(opts)
+    model = str(df["model"].iloc[0]) if "model" in df and len(df) else "torus"
+    if model != "torus":
+        flags = f" --model {model}" + flags
     calibrated = "cameras" in df and bool((df["cameras"].astype(str) == "calibrated").any())
-    if calibrated:
+    if "," in model:
+        title = f"A mixed bin of the catalogue's {', '.join(f'`{m}`' for m in model.split(','))}"
+    elif model != "torus":
+        title = f"The catalogue's `{model}`"
+    elif calibrated:
         flags += " --calibrated"
         title = "Cameras calibrated from each pile's boards, the grasp executed through the hand-eye base"
     elif projector := next((o.split("=", 1)[1] for o in rigs if o.startswith("projector=")), None):
@@ -76,6 +83,8 @@ def strategy_section(ev: Path, k: int) -> list[str]:
     ]
     if calibrated:
         out += ["", calibration_line(scenes)]
+    if model != "torus":
+        out += ["", part_line(df)]
     out += note(ev.name)
     if not k:
         out += ["", f"![errors](img/eval_errors{suffix}.png)", "", f"![stage times](img/eval_stage_times{suffix}.png)"]
@@ -98,6 +107,29 @@ def calibration_line(scenes) -> str:
         f"stereo camera's {spread('cal_stereo_mm', 'mm')}; the robot base {spread('cal_base_mm', 'mm')} "
         f"({spread('cal_base_deg', '°', 3)}). A camera lies more than 0.5 mm off in {over} of the {len(scenes)} piles."
     )
+
+
+def part_line(df) -> str:
+    """A mesh part's attitude and centre errors over the targets (modulo its symmetry), and on a mixed bin
+    how often the target's class was named right (results.csv's ``err_*`` columns)."""
+    import numpy as np
+
+    att = df["err_attitude_deg"].astype(float).dropna().to_numpy() if "err_attitude_deg" in df else np.zeros(0)
+    pos = df["err_position_mm"].astype(float).dropna().to_numpy() if "err_position_mm" in df else np.zeros(0)
+    if not len(att):
+        return "No target's attitude was measured."
+    line = (
+        f"Over the {len(att)} targets, modulo the part's symmetry: attitude {np.median(att):.2f}° median, "
+        f"{np.percentile(att, 90):.2f}° at the 90th percentile, {att.max():.1f}° at worst"
+    )
+    if len(pos):
+        line += (f"; the part's centre {np.median(pos):.2f} mm off at the median, "
+                 f"{np.percentile(pos, 90):.2f} mm at the 90th")
+    line += "."
+    if "err_class_correct" in df and "," in str(df["model"].iloc[0]):
+        c = df["err_class_correct"].astype(float).dropna()
+        line += f" The target's class was named right for {int(c.sum())} of {len(c)} ({100 * c.mean():.1f} %)."
+    return line
 
 
 def command(cdir: Path, f: dict) -> str:
