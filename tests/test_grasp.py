@@ -127,6 +127,25 @@ def test_mesh_configurations_grip_a_hollow_part_across_its_outside():
     assert np.all(np.hypot(c.contacts[across, :, 0], c.contacts[across, :, 1]) > 19.5)
 
 
+def test_a_finger_through_a_thin_wall_enters_the_part():
+    # A tube lying along x (22 mm outside, 14 mm bore). Pinching its 4 mm side wall from above puts the
+    # inner finger in the bore, and its length up through the tube's top wall (z 7 to 11 mm over the tips).
+    import trimesh
+
+    from binpick.grasp.configurations import fingers_enter_part
+
+    outer = trimesh.creation.cylinder(radius=11.0, height=60.0, sections=64)
+    bore = trimesh.creation.cylinder(radius=7.0, height=70.0, sections=64)
+    tube = outer.difference(bore)
+    tube.apply_transform(trimesh.transformations.rotation_matrix(np.pi / 2, [0, 1, 0]))
+    down, across = np.array([[0.0, 0.0, -1.0]]), np.array([[0.0, 1.0, 0.0]])
+    wall = Configurations(np.array([[0.0, 9.0, 0.0]]), down, across, np.array([4.0]))
+    assert fingers_enter_part(tube, wall, Gripper()).tolist() == [True]
+    # across the whole tube from above, both fingers stay outside it
+    whole = Configurations(np.array([[0.0, 0.0, 0.0]]), down, across, np.array([22.0]))
+    assert fingers_enter_part(tube, whole, Gripper()).tolist() == [False]
+
+
 # --- the clearance kernel ---------------------------------------------------------------------------
 
 

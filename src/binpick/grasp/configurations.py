@@ -317,8 +317,8 @@ def fingers_enter_part(mesh: trimesh.Trimesh, configs: Configurations, gripper: 
     Returns
     -------
     (M,) bool ndarray
-        True where some of the 3 x 3 x 4 samples of a finger's volume (thickness, width, length)
-        lie inside the mesh.
+        True where some of the 3 x 3 x 4 samples of a finger's volume (thickness, width, length), or of
+        the samples every 2 mm along its middle line, lie inside the mesh.
     """
     mid, approach, closing, opening = configs.position, configs.approach, configs.closing, configs.opening
     if len(mid) == 0:
@@ -328,6 +328,12 @@ def fingers_enter_part(mesh: trimesh.Trimesh, configs: Configurations, gripper: 
     w = np.array([-0.5, 0.0, 0.5]) * gripper.finger_width
     t = np.linspace(0.0, 1.0, 4) * gripper.finger_length
     cc, ww, tt = (x.ravel() for x in np.meshgrid(c, w, t, indexing="ij"))
+    # and the finger's middle line every 2 mm: the lattice's 13 mm steps along the finger pass through a
+    # thin wall (a tube's, over a finger in its bore) without a sample inside it
+    line = np.linspace(0.0, gripper.finger_length, int(np.ceil(gripper.finger_length / 2.0)) + 1)
+    cc = np.concatenate([cc, np.full(len(line), c[1])])
+    ww = np.concatenate([ww, np.zeros(len(line))])
+    tt = np.concatenate([tt, line])
     hits = np.zeros(len(mid), dtype=bool)
     for side in (-1.0, 1.0):
         off = side * (opening[:, None] / 2 + cc[None, :])  # (M, S)

@@ -18,7 +18,7 @@ if TYPE_CHECKING:
 
 __all__ = ["legal_grasps"]
 
-_FORMAT = 2
+_FORMAT = 3
 # The configurations already read or searched in this process, by cache file name: the planner asks for
 # them on every target, and a service plans many.
 _LOADED: dict[str, Configurations] = {}
