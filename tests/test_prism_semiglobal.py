@@ -124,6 +124,51 @@ def test_level_tests_agree(volume):
     assert kept[1] < kept[0]  # a stricter uniqueness keeps fewer
 
 
+def test_window_costs_agree_and_each_window_holds_the_centre(volume):
+    rng, dl, dr, lo, _n = volume
+    seen = rng.random(lo.shape) > 0.2
+    windowed = rng.random(lo.shape) > 0.3
+    for rows, cols in ((5, 5), (3, 5), (7, 9)):
+        masks = sg.window_masks(rows, cols)
+        centre = np.uint64(1 << (3 * 9 + 4))
+        assert len(masks) == {(5, 5): 15, (3, 5): 15, (7, 9): 1}[rows, cols]
+        assert all(m & centre for m in masks) and all(bin(int(m)).count("1") == rows * cols for m in masks)
+        got = sg.window_costs_numba(dl, dr, lo, seen, windowed, masks)
+        for a, b in zip(got, sg.window_costs_numpy(dl, dr, lo, seen, windowed, masks), strict=True):
+            np.testing.assert_array_equal(a, b)
+    cost, least = got
+    # the whole window (7 x 9) is the descriptor's cost; unscored pixels cost FAR
+    assert np.array_equal(least[windowed], cost[windowed]) and (least[~windowed] == sg.FAR).all()
+    ok = cost < sg.FAR
+    x = np.arange(lo.shape[1])[None, :] - lo
+    vv = np.broadcast_to(np.arange(lo.shape[0])[:, None], lo.shape)
+    assert np.array_equal(cost[ok], sg.ternary_costs_numpy(dl[ok], dr[vv[ok], x[ok]]))
+    # a smaller window costs at most the whole one
+    _, small = sg.window_costs_numba(dl, dr, lo, seen, windowed, sg.window_masks(5, 5))
+    assert (small[windowed & ok] <= cost[windowed & ok]).all()
+
+
+def test_a_background_settles_the_floor_and_a_part_keeps_its_own():
+    # the laser-dot surface is the floor; a square 6 px in front of it is a part lying on it
+    left, right, d = laser_dot_pair(seed=3, shape=(120, 160))
+    v, u = np.mgrid[0:120, 0:160]
+    part = (np.abs(v - 60) < 20) & (np.abs(u - 80) < 25)
+    background = np.where(part, d - 6.0, d).astype(np.float32)
+    inner = np.zeros(d.shape, bool)
+    inner[10:-10, 20:-10] = True
+    for s in (SemiGlobal(), SemiGlobal(settle=False), SemiGlobal(fall_back=False)):
+        dm = _sgm(left, right, background=background, semiglobal=s)
+        ok = dm.valid & (np.abs(dm.disparity - d) <= 0.5)
+        assert ok[inner].mean() > 0.97
+    # unrefined, the settled pixels take the background's disparity as it is: the floor's, not the part's
+    dm = _sgm(left, right, background=background, refine=0)
+    on = dm.valid & (dm.disparity == background)
+    assert on[inner & ~part].mean() > 0.9 and not on[part].any()
+    # a background that is the floor everywhere, but the part is not there: nothing moves onto it
+    dm = _sgm(left, right, background=d - 6.0)
+    assert (dm.valid & (np.abs(dm.disparity - d) <= 0.5))[inner].mean() > 0.97
+
+
 def test_aggregation_of_one_line_is_the_recurrence():
     # one row, two candidates of the same band: by hand, the path left to right
     c = np.array([[[0, 9], [9, 0], [9, 0]]], np.uint8)

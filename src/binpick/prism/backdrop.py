@@ -15,7 +15,7 @@ from __future__ import annotations
 
 import json
 from collections.abc import Callable, Mapping, Sequence
-from dataclasses import dataclass, replace
+from dataclasses import dataclass, field, replace
 from typing import NamedTuple
 
 import cv2
@@ -234,15 +234,27 @@ class Backdrop:
     """The disparity nothing lies behind (a calibrated bin), brought to each scale."""
 
     disparity: NDArray[np.float32]  # full resolution, NaN where unknown
+    # each level's, made once: a match asks for a scale's several times
+    _levels: dict = field(default_factory=dict, init=False, repr=False, compare=False)
 
     def at(self, shape: tuple[int, int], factor: int) -> tuple[NDArray[np.float32], NDArray[np.bool_], int]:
-        """In the pixels of a level reduced by ``factor`` to ``shape``: values, where known, the factor."""
+        """In the pixels of a level reduced by ``factor`` to ``shape``: values, where known, the factor
+        (read only)."""
+        key = (tuple(shape), factor)
+        if key not in self._levels:
+            self._levels[key] = self._at(shape, factor)
+        return self._levels[key]
+
+    def _at(self, shape: tuple[int, int], factor: int) -> tuple[NDArray[np.float32], NDArray[np.bool_], int]:
         size = (shape[1], shape[0])
         known = np.isfinite(self.disparity)
         d = cv2.resize(np.where(known, self.disparity, 0).astype(np.float32), size, interpolation=cv2.INTER_AREA)
         # Known only where the whole block is: a block across the bin's edge has no single disparity.
         seen = cv2.resize(known.astype(np.float32), size, interpolation=cv2.INTER_AREA) > 0.99
-        return (d / factor).astype(np.float32), seen, factor
+        out = (d / factor).astype(np.float32)
+        out.setflags(write=False)
+        seen.setflags(write=False)
+        return out, seen, factor
 
 
 def not_behind(

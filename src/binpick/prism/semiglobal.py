@@ -18,10 +18,16 @@ between ``q`` and ``p``: ``P2(p, q) = max(P1, P2 τ / (τ + |I(p) - I(q)|))``. T
 the disparity matched, placed to a fraction of a pixel by a fit through its neighbours; the right image's
 winners, for the left-right check, are read from the same volume.
 
+Given a backdrop (a calibrated bin), the finest scale's pixels it explains take its disparity, decided
+on the same descriptors: a pixel's cost at the backdrop (on the right ∇²G image warped by it) against
+its winner's, and, for a match in front of it, the best of the ``5 × 5`` windows inside the descriptor
+that hold the pixel at either (:class:`SemiGlobal`'s ``settle`` and ``fall_back``).
+
 * :class:`SemiGlobal`, the thresholds; :func:`match_semiglobal`, the method;
 * :func:`sign_descriptors`, :func:`band_costs`, :func:`aggregate`, :func:`both_winners` (:func:`winners_numpy`
   and :func:`right_winners_numpy` in one pass), :func:`level_tests` (the left-right and uniqueness tests),
-  each a numba kernel beside its numpy twin (``*_numba``, ``*_numpy``) with the same signature and result.
+  :func:`window_costs` (a descriptor's cost whole and over its windows, :func:`window_masks`), each a numba
+  kernel beside its numpy twin (``*_numba``, ``*_numpy``) with the same signature and result.
 """
 
 from __future__ import annotations
@@ -35,12 +41,12 @@ from numba import njit, prange
 from numpy.typing import NDArray
 
 from binpick.errors import InputError
-from binpick.prism.backdrop import Backdrop, fallen_back, settled_by_backdrop, with_settled
-from binpick.prism.correlation import EQUIANGULAR, popcount, popcount_numpy
+from binpick.prism.backdrop import Backdrop
+from binpick.prism.correlation import popcount, popcount_numpy
 from binpick.prism.fields import fill_background, resize_field
-from binpick.prism.filters import image_noise, laplacian_of_gaussian, log_noise_gain, reduce_image, sigma_of_width
+from binpick.prism.filters import image_noise, laplacian_of_gaussian, log_noise_gain, reduce_image
 from binpick.prism.heights import VerticalGuide
-from binpick.prism.maps import Level
+from binpick.prism.maps import Level, taken
 from binpick.prism.refinement import refine_level
 
 __all__ = [
@@ -48,7 +54,8 @@ __all__ = [
     "band_costs", "band_costs_numba", "band_costs_numpy", "both_winners", "both_winners_numba", "both_winners_numpy",
     "level_tests", "level_tests_numba", "level_tests_numpy",
     "match_semiglobal", "residual_band", "residual_band_numba", "residual_band_numpy", "right_winners_numpy",
-    "sign_descriptors", "sign_descriptors_numba", "sign_descriptors_numpy", "ternary_costs_numpy", "winners_numpy",
+    "sign_descriptors", "sign_descriptors_numba", "sign_descriptors_numpy", "ternary_costs_numpy", "window_costs",
+    "window_costs_numba", "window_costs_numpy", "window_masks", "winners_numpy",
 ]
 
 _ROWS, _COLS = 7, 9
@@ -643,6 +650,104 @@ def level_tests_numba(
     return consistent, valid, agreement, distinct, residual
 
 
+def window_masks(rows: int, cols: int) -> NDArray[np.uint64]:
+    """The positions of every ``rows × cols`` window inside the descriptor's ``7 × 9`` that holds its
+    centre, each as the descriptor's bits (row-major, the window's first sign the lowest bit)."""
+    out = []
+    for top in range(_ROWS - rows + 1):
+        for first in range(_COLS - cols + 1):
+            if top <= _ROWS // 2 < top + rows and first <= _COLS // 2 < first + cols:
+                m = 0
+                for dy in range(top, top + rows):
+                    for dx in range(first, first + cols):
+                        m |= 1 << (dy * _COLS + dx)
+                out.append(m)
+    return np.array(out, np.uint64)
+
+
+def window_costs_numpy(
+    left: NDArray[np.uint64], right: NDArray[np.uint64], shift: NDArray[np.int32], seen: NDArray[np.bool_],
+    windowed: NDArray[np.bool_], masks: NDArray[np.uint64],
+) -> tuple[NDArray[np.uint8], NDArray[np.uint8]]:
+    """The cost of each left pixel ``(u, v)`` against right pixel ``(u - shift, v)``, over the whole
+    descriptor and over its best window.
+
+    Parameters
+    ----------
+    left, right : (H, W, 2) uint64 ndarray
+        Descriptors (:func:`sign_descriptors_numpy`).
+    shift : (H, W) int32 ndarray
+    seen : (H, W) bool ndarray
+        The right pixels that hold a point of the right image.
+    windowed : (H, W) bool ndarray
+        The left pixels whose windows are scored.
+    masks : (K,) uint64 ndarray
+        The windows (:func:`window_masks`).
+
+    Returns
+    -------
+    cost : (H, W) uint8 ndarray
+        :func:`ternary_costs_numpy` of the two descriptors.
+    least : (H, W) uint8 ndarray
+        The least cost of the positions of one window, over ``masks`` (shiftable windows that all hold the
+        pixel: one clear of a depth edge beside it tells the pixel's side); :data:`FAR` where not
+        ``windowed``.
+
+    Both are :data:`FAR` where the right pixel lies outside the image or is not ``seen``.
+    """
+    h, w = left.shape[:2]
+    vv, uu = np.mgrid[0:h, 0:w]
+    x = uu - shift
+    ok = (x >= 0) & (x < w)
+    ok[ok] = seen[vv[ok], x[ok]]
+    a, b = left[ok], right[vv[ok], x[ok]]
+    strong = (a[:, 0] & b[:, 1]) | (a[:, 1] & b[:, 0])
+    half = (a[:, 0] | a[:, 1]) ^ (b[:, 0] | b[:, 1])
+
+    def weighed(m: np.uint64) -> NDArray[np.int64]:
+        return 2 * popcount_numpy((strong & m)[:, None]) + popcount_numpy((half & m)[:, None])
+
+    cost, least = np.full((h, w), FAR, np.uint8), np.full((h, w), FAR, np.uint8)
+    cost[ok] = weighed(np.uint64(2**DESCRIPTOR_BITS - 1))
+    if len(masks):
+        least[ok] = np.where(windowed[ok], np.min([weighed(m) for m in masks], axis=0), FAR)
+    return cost, least
+
+
+@njit(cache=True, nogil=True)
+def _window_costs(left, right, shift, seen, windowed, masks, cost, least):  # pragma: no cover - compiled
+    h, w = left.shape[:2]
+    for v in range(h):
+        for u in range(w):
+            x = u - shift[v, u]
+            c, m = FAR, FAR
+            if x >= 0 and x < w and seen[v, x]:
+                ap, an, bp, bn = left[v, u, 0], left[v, u, 1], right[v, x, 0], right[v, x, 1]
+                strong = (ap & bn) | (an & bp)
+                half = (ap | an) ^ (bp | bn)
+                c = 2 * popcount(strong) + popcount(half)
+                if windowed[v, u]:
+                    for k in masks:
+                        m = min(m, 2 * popcount(strong & k) + popcount(half & k))
+            cost[v, u] = c
+            least[v, u] = m
+
+
+def window_costs_numba(
+    left: NDArray[np.uint64], right: NDArray[np.uint64], shift: NDArray[np.int32], seen: NDArray[np.bool_],
+    windowed: NDArray[np.bool_], masks: NDArray[np.uint64],
+) -> tuple[NDArray[np.uint8], NDArray[np.uint8]]:
+    """The compiled twin of :func:`window_costs_numpy`."""
+    cost, least = np.empty(left.shape[:2], np.uint8), np.empty(left.shape[:2], np.uint8)
+    c = np.ascontiguousarray
+    _window_costs(c(left), c(right), c(shift, dtype=np.int32), c(seen, dtype=np.bool_), c(windowed, dtype=np.bool_),
+                  c(masks, dtype=np.uint64), cost, least)
+    return cost, least
+
+
+window_costs = window_costs_numba
+
+
 aggregate = aggregate_numba
 both_winners = both_winners_numba
 level_tests = level_tests_numba
@@ -695,9 +800,20 @@ class SemiGlobal:
     refine_sigma : float
         σ of the ∇²G images of the final gradient refinement, full-resolution pixels.
     settle : bool
-        Given a ``background``, first settle the pixels it explains on it, as ``method='rounds'`` does.
+        Given a ``background``, the pixels it explains take its disparity: where the cost of a pixel's
+        descriptor at the backdrop's disparity (on the right ∇²G image warped by it) is at most
+        ``settle_cost`` and at most the winner's unaggregated cost plus ``settle_margin`` (any, where the
+        tests left no winner).
+    settle_margin, settle_cost : int
+        In the costs' units. 4 and 50 were chosen on the bench piles given the bin (bad-2 under the random
+        texture, laser dots and speckle 0.62, 0.78, 0.72 % with the margin 0, 0.65, 0.79, 0.75 with 2,
+        0.65, 0.78, 0.74 with 4, 0.64, 0.81, 0.73 with 8, the median height error 0.26 mm with each; 0.68,
+        0.79, 0.79 % with the cost 30, 0.63, 0.78, 0.73 with 50, the same with none).
     fall_back : bool
-        Given a ``background``, a match in front of it falls back to it where the intensities say so.
+        Given a ``background``, a match more than 1 px in front of it falls back to it where its best
+        ``5 × 5`` window of the descriptor (of the 15 that hold the pixel, :func:`window_masks`) costs less
+        at the backdrop than at the match: the window clear of a part's edge tells a floor pixel beside
+        it, which its whole ``7 × 9`` window, mostly on the part, does not.
     narrow_holes : int
         Fill the holes left by the tests up to this many pixels wide along a row, between two matches, from
         the farther of the two (:func:`binpick.prism.fields.fill_narrow_holes`); 0 fills none. 8 was chosen
@@ -723,6 +839,8 @@ class SemiGlobal:
     uniqueness: float = 0.02
     refine_sigma: float = 2.0
     settle: bool = True
+    settle_margin: int = 4
+    settle_cost: int = 50
     fall_back: bool = True
     narrow_holes: int = 8
     paths: int = 4
@@ -831,21 +949,11 @@ def match_semiglobal(
             np.where(valid, d, np.nan).astype(np.float32), np.where(valid, vfield, np.nan).astype(np.float32),
             agreement, distinct, valid, consistent=consistent,
         )
+        if backdrop is not None and s.settle:
+            lev = _on_backdrop(lev, dl, rlog, dr, j, seen, backdrop, vguide, threshold, s)
         break
     if lev is None:
         return None
-    if backdrop is not None and s.settle:
-        # the pixels the backdrop explains settled on it as the rounds settle them: a patch's sign
-        # correlation on the right image warped by the backdrop
-        sigma = sigma_of_width(8.0)
-        level_backdrop = backdrop.at((h, w), 1)
-        settled = settled_by_backdrop(
-            laplacian_of_gaussian(left, sigma) > 0, right, level_backdrop, vguide, sigma=sigma, patch=16,
-            kind=EQUIANGULAR, limits=(0.6, 0.02, math.floor(dmin), math.ceil(dmax), lr_tolerance),
-        )
-        lev = with_settled(lev, settled)
-        if s.fall_back:
-            lev = fallen_back(left, right, lev, settled, level_backdrop)
     if not lev.valid.any():
         return None
     if refine > 0:  # polished where the refinement stays near the match; the match kept where it does not
@@ -858,6 +966,45 @@ def match_semiglobal(
             vertical=np.where(near, polished.vertical, lev.vertical).astype(np.float32),
         )
     return lev
+
+
+_FALL_BACK_WINDOW = (5, 5)  # rows, columns (SemiGlobal.fall_back)
+
+
+def _on_backdrop(
+    lev: Level, left_descriptors: NDArray[np.uint64], right_log: NDArray[np.float32],
+    right_descriptors: NDArray[np.uint64], winner: NDArray[np.int32], seen: NDArray[np.bool_], backdrop: Backdrop,
+    vguide: VerticalGuide | None, threshold: float, s: SemiGlobal,
+) -> Level:
+    """The finest level with the pixels the backdrop explains on it (:class:`SemiGlobal`'s ``settle`` and
+    ``fall_back``): ``right_descriptors``, ``winner`` and ``seen`` are the scale's warped right
+    descriptors, whole residual winners and seen right pixels."""
+    h, w = lev.disparity.shape
+    bd, known, _ = backdrop.at((h, w), 1)
+    bd = np.where(known, bd, 0).astype(np.float32)
+    if vguide is not None:
+        # the table's offset at the backdrop from half resolution, a quarter of the polynomial's work: on
+        # the bench piles within 0.03 px of the full-resolution one at 99 % of the bin's pixels
+        half = backdrop.at((h // 2, w // 2), 2)[0] * 2
+        eb = cv2.resize(vguide.predict(half, 2), (w, h), interpolation=cv2.INTER_LINEAR)
+    else:
+        eb = np.zeros((h, w), np.float32)
+    mx = np.arange(w, dtype=np.float32)[None, :] - bd
+    my = np.arange(h, dtype=np.float32)[:, None] + eb
+    inside = known & (mx >= 0) & (mx <= w - 1) & (my >= 0) & (my <= h - 1)
+    behind = sign_descriptors(cv2.remap(right_log, mx, my, cv2.INTER_LINEAR, borderMode=cv2.BORDER_REPLICATE),
+                              threshold)
+    front = lev.valid & inside & (np.where(lev.valid, lev.disparity, 0) > bd + 1.0)
+    masks = window_masks(*_FALL_BACK_WINDOW) if s.fall_back else np.zeros(0, np.uint64)
+    cost, least = window_costs(left_descriptors, behind, np.zeros((h, w), np.int32), inside, front, masks)
+    own = np.where(lev.valid, np.rint((1.0 - lev.agreement) * FAR), FAR)
+    on = inside & (cost <= np.minimum(own + s.settle_margin, s.settle_cost))
+    if s.fall_back:
+        front &= ~on
+        _, at_match = window_costs(left_descriptors, right_descriptors, winner, seen, front, masks)
+        on |= front & (least < at_match)
+    agreement = np.where(on, 1.0 - cost.astype(np.float32) / FAR, lev.agreement).astype(np.float32)
+    return taken(lev, on, bd, eb.astype(np.float32), agreement, lev.distinctiveness)
 
 
 def residual_band_numpy(
