@@ -39,7 +39,11 @@ def test_result_shapes_types_and_masks(dots) -> None:
     assert np.isnan(dm.disparity[~dm.valid]).all() and np.isfinite(dm.disparity[dm.valid]).all()
     assert np.isnan(dm.distinctiveness[~dm.valid]).all() and (dm.quality[~dm.valid] == 0).all()
     assert (dm.quality[dm.valid] > 0).all() and (dm.quality <= 1).all()
-    assert (dm.vertical[dm.valid] == 0).all() and np.isnan(dm.vertical[~dm.valid]).all() and not dm.valid.all()
+    # without a table the vertical offset is the winner's row of those searched (vertical_range=1): a
+    # rectified pair's is 0 but at a few of its pixels
+    e = dm.vertical[dm.valid]
+    assert (np.abs(e) <= 1).all() and np.mean(np.abs(e) <= 0.5) > 0.95 and np.median(np.abs(e)) < 0.25
+    assert np.isnan(dm.vertical[~dm.valid]).all() and not dm.valid.all()
     assert dm.grid["disparity"].shape == (26, 36)
 
 

@@ -148,6 +148,33 @@ def test_window_costs_agree_and_each_window_holds_the_centre(volume):
     assert (small[windowed & ok] <= cost[windowed & ok]).all()
 
 
+def test_winner_rows_agree_and_find_the_row(volume):
+    rng, dl, dr, lo, _n = volume
+    offsets = rng.integers(-1, 2, lo.shape).astype(np.int32)
+    seen = rng.random(lo.shape) > 0.2
+    for vr in (1, 3):
+        got = sg.winner_rows_numba(dl, dr, lo, offsets, vr, seen)
+        np.testing.assert_array_equal(got, sg.winner_rows_numpy(dl, dr, lo, offsets, vr, seen))
+        assert (np.abs(got - offsets) <= vr + 0.5).all()
+    # the right descriptors two rows down: the row found is 2 wherever that row is inside the image
+    shifted = np.roll(dl, 2, axis=0)
+    rows = sg.winner_rows_numba(dl, shifted, np.zeros_like(lo), np.zeros_like(lo), 3, np.ones(lo.shape, bool))
+    assert np.allclose(rows[:-3], 2.0, atol=0.5)
+
+
+def test_without_a_table_the_rows_searched_give_the_vertical_offset():
+    # the right image 5 px left and 3 rows down: a rolled pair, which the plates' tables are measured on
+    left, _right, _d = laser_dot_pair(seed=4, noise=0.0)
+    right = np.roll(np.roll(left, -5, axis=1), 3, axis=0)
+    dm = bp.prism.match(left, right, min_disparity=-8, max_disparity=16, vertical_range=8)
+    inner = np.zeros(left.shape, bool)
+    inner[12:-12, 12:-12] = True
+    good = dm.valid & inner
+    assert good.sum() > 0.9 * inner.sum()
+    assert np.mean(np.abs(dm.disparity[good] - 5.0) < 0.5) > 0.95
+    assert np.mean(np.abs(dm.vertical[good] - 3.0) < 0.5) > 0.95
+
+
 def test_a_background_settles_the_floor_and_a_part_keeps_its_own():
     # the laser-dot surface is the floor; a square 6 px in front of it is a part lying on it
     left, right, d = laser_dot_pair(seed=3, shape=(120, 160))

@@ -26,7 +26,8 @@ that hold the pixel at either (:class:`SemiGlobal`'s ``settle`` and ``fall_back`
 * :class:`SemiGlobal`, the thresholds; :func:`match_semiglobal`, the method;
 * :func:`sign_descriptors`, :func:`band_costs`, :func:`aggregate`, :func:`both_winners` (:func:`winners_numpy`
   and :func:`right_winners_numpy` in one pass), :func:`level_tests` (the left-right and uniqueness tests),
-  :func:`window_costs` (a descriptor's cost whole and over its windows, :func:`window_masks`), each a numba
+  :func:`window_costs` (a descriptor's cost whole and over its windows, :func:`window_masks`),
+  :func:`winner_rows` (the vertical offset of each winner, where rows are searched), each a numba
   kernel beside its numpy twin (``*_numba``, ``*_numpy``) with the same signature and result.
 """
 
@@ -55,7 +56,8 @@ __all__ = [
     "level_tests", "level_tests_numba", "level_tests_numpy",
     "match_semiglobal", "residual_band", "residual_band_numba", "residual_band_numpy", "right_winners_numpy",
     "sign_descriptors", "sign_descriptors_numba", "sign_descriptors_numpy", "ternary_costs_numpy", "window_costs",
-    "window_costs_numba", "window_costs_numpy", "window_masks", "winners_numpy",
+    "window_costs_numba", "window_costs_numpy", "window_masks", "winner_rows", "winner_rows_numba",
+    "winner_rows_numpy", "winners_numpy",
 ]
 
 _ROWS, _COLS = 7, 9
@@ -748,6 +750,80 @@ def window_costs_numba(
 window_costs = window_costs_numba
 
 
+def winner_rows_numpy(
+    left: NDArray[np.uint64], right: NDArray[np.uint64], winner: NDArray[np.int32], offsets: NDArray[np.int32],
+    vertical_range: int, seen: NDArray[np.bool_],
+) -> NDArray[np.float32]:
+    """The vertical offset of each left pixel's winner: of right pixels ``(u - winner, v + offsets + e)``,
+    ``|e| <= vertical_range``, the row whose descriptor costs least (:func:`ternary_costs_numpy`; the first
+    of equal costs), placed to a fraction of a row by the equiangular fit through its neighbours (none at
+    the search's ends or on a flat), as ``offsets + e``; ``offsets`` where no row is inside the image and
+    ``seen``."""
+    h, w = left.shape[:2]
+    vv, uu = np.mgrid[0:h, 0:w]
+    x = uu - winner
+    rows = []
+    for e in range(-vertical_range, vertical_range + 1):
+        y = vv + offsets + e
+        ok = (x >= 0) & (x < w) & (y >= 0) & (y < h)
+        ok[ok] = seen[y[ok], x[ok]]
+        c = np.full((h, w), FAR, np.int64)
+        c[ok] = ternary_costs_numpy(left[ok], right[y[ok], x[ok]])
+        rows.append(c)
+    c = np.stack(rows, -1).astype(np.float64)
+    k = np.argmin(c, 2)
+    n = c.shape[2]
+    c0 = np.take_along_axis(c, k[..., None], 2)[..., 0]
+    cm = np.take_along_axis(c, np.clip(k - 1, 0, n - 1)[..., None], 2)[..., 0]
+    cp = np.take_along_axis(c, np.clip(k + 1, 0, n - 1)[..., None], 2)[..., 0]
+    slope = np.maximum(cm, cp) - c0
+    with np.errstate(invalid="ignore", divide="ignore"):
+        frac = np.where(slope > 0, 0.5 * (cm - cp) / slope, 0.0)
+    frac = np.where((k > 0) & (k < n - 1), np.clip(frac, -0.5, 0.5), 0.0)
+    out = offsets + (k - vertical_range) + frac
+    return np.where(c0 < FAR, out, offsets).astype(np.float32)
+
+
+@njit(cache=True, nogil=True)
+def _winner_rows(left, right, winner, offsets, vr, seen, out):  # pragma: no cover - compiled
+    h, w = left.shape[:2]
+    n = 2 * vr + 1
+    c = np.empty(n, np.int64)
+    for v in range(h):
+        for u in range(w):
+            x = u - winner[v, u]
+            kb = 0
+            for k in range(n):
+                y = v + offsets[v, u] + k - vr
+                c[k] = FAR
+                if x >= 0 and x < w and y >= 0 and y < h and seen[y, x]:
+                    c[k] = _ternary_cost(left[v, u, 0], left[v, u, 1], right[y, x, 0], right[y, x, 1])
+                if c[k] < c[kb]:
+                    kb = k
+            frac = 0.0
+            if kb > 0 and kb < n - 1:
+                cm, c0, cp = np.float64(c[kb - 1]), np.float64(c[kb]), np.float64(c[kb + 1])
+                slope = max(cm, cp) - c0
+                if slope > 0:
+                    frac = min(max(0.5 * (cm - cp) / slope, -0.5), 0.5)
+            out[v, u] = np.float32(offsets[v, u] + kb - vr + frac) if c[kb] < FAR else np.float32(offsets[v, u])
+
+
+def winner_rows_numba(
+    left: NDArray[np.uint64], right: NDArray[np.uint64], winner: NDArray[np.int32], offsets: NDArray[np.int32],
+    vertical_range: int, seen: NDArray[np.bool_],
+) -> NDArray[np.float32]:
+    """The compiled twin of :func:`winner_rows_numpy`."""
+    out = np.empty(left.shape[:2], np.float32)
+    c = np.ascontiguousarray
+    _winner_rows(c(left), c(right), c(winner, dtype=np.int32), c(offsets, dtype=np.int32), int(vertical_range),
+                 c(seen, dtype=np.bool_), out)
+    return out
+
+
+winner_rows = winner_rows_numba
+
+
 aggregate = aggregate_numba
 both_winners = both_winners_numba
 level_tests = level_tests_numba
@@ -883,6 +959,8 @@ def match_semiglobal(
     while factor < 4 and (dmax - dmin) / factor > s.coarse_range and min(h, w) // (2 * factor) >= 32:
         factor *= 2
     guide: NDArray[np.float32] | None = None
+    # without a table, the rows searched about the coarser scale's winners' rows (none at the coarsest)
+    rows_guide: NDArray[np.float32] | None = None
     lev: Level | None = None
     noise = 0.5 * (image_noise(left) + image_noise(right)) * s.noise_threshold * log_noise_gain(s.sigma)
     while factor >= 1:
@@ -915,6 +993,8 @@ def match_semiglobal(
             lo = np.clip(lo, np.floor(lo_all - field), np.ceil(hi_all - field) - n + 1).astype(np.int32)
         if vguide is not None:
             vfield = (vguide.predict(center, factor) / factor).astype(np.float32)
+        elif rows_guide is not None:
+            vfield = resize_field(rows_guide, (hl, wl)) * 2.0
         else:
             vfield = np.zeros((hl, wl), np.float32)
         if guide is None:
@@ -928,6 +1008,11 @@ def match_semiglobal(
         # with a vertical table its prediction is taken as it is, at every scale: no search around it (at the
         # coarsest, searching a row either side of it too raised bad-2 on the bench piles, 11.6 -> 12.9 %)
         vr = vertical_range if vguide is None else 0
+        if rows_guide is not None:
+            # without one, a finer scale searches a row either side of the coarser winners' rows: on the
+            # bench's dots plates, the pile's median height error through their tables 0.27, 0.27, 0.30 mm
+            # searching 1, 2 and every row of vertical_range (8) there
+            vr = min(vr, 1)
         cost = band_costs(dl, dr, lo, n, offsets, vr, seen)
         total = aggregate(cost, lo, (lf - lo_i) * grey, s.p1, s.p2, s.tau, s.paths)
         j, off, best, second, back = both_winners(total, lo)
@@ -935,14 +1020,20 @@ def match_semiglobal(
         consistent, valid, agreement, distinct, r = level_tests(j, off, best, second, back, cost, lo, lr_tolerance,
                                                                s.uniqueness)
         at = uu - r
+        at_v = np.broadcast_to(vv, at.shape).astype(np.float32)
         if guide is None:
             d = r
         else:
-            d = r + cv2.remap(field, at, np.broadcast_to(vv, at.shape).astype(np.float32), cv2.INTER_LINEAR,
-                              borderMode=cv2.BORDER_REPLICATE)
+            d = r + cv2.remap(field, at, at_v, cv2.INTER_LINEAR, borderMode=cv2.BORDER_REPLICATE)
+        if vguide is None and vr > 0:  # the winners' rows, in the right image as warped, are the offsets
+            rows = winner_rows(dl, dr, j, offsets, vr, seen)
+            vfield = rows if guide is None else rows + cv2.remap(vfield, at, at_v, cv2.INTER_LINEAR,
+                                                                 borderMode=cv2.BORDER_REPLICATE)
         if factor > 1:
             filled = fill_background(np.where(valid, d, np.nan).astype(np.float32), valid) if valid.any() else None
             guide = filled if filled is not None else np.full((hl, wl), 0.5 * (lo_all + hi_all), np.float32)
+            if vguide is None and vr > 0 and valid.any():
+                rows_guide = fill_background(np.where(valid, vfield, np.nan).astype(np.float32), valid)
             factor //= 2
             continue
         lev = Level(
