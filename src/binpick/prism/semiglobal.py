@@ -882,14 +882,19 @@ class SemiGlobal:
         tests left no winner).
     settle_margin, settle_cost : int
         In the costs' units. 4 and 50 were chosen on the bench piles given the bin (bad-2 under the random
-        texture, laser dots and speckle 0.62, 0.78, 0.72 % with the margin 0, 0.65, 0.79, 0.75 with 2,
-        0.65, 0.78, 0.74 with 4, 0.64, 0.81, 0.73 with 8, the median height error 0.26 mm with each; 0.68,
-        0.79, 0.79 % with the cost 30, 0.63, 0.78, 0.73 with 50, the same with none).
+        texture, laser dots and speckle 0.66, 0.79, 0.78 % with the margin 0, 0.65, 0.79, 0.75 with 2,
+        0.65, 0.78, 0.74 with 4, 0.64, 0.81, 0.73 with 8, with the cost 40; the median height error
+        0.25-0.27 mm with each; with the margin 4, 0.68, 0.79, 0.79 % with the cost 30, 0.63, 0.78, 0.73
+        with 50, 0.64, 0.78, 0.74 with none). A settled pixel takes the bin's disparity itself: the best of
+        ±1 px around it gave bad-2 0.62, 0.78, 0.72 % but the median height error 0.29 mm.
     fall_back : bool
         Given a ``background``, a match more than 1 px in front of it falls back to it where its best
         ``5 × 5`` window of the descriptor (of the 15 that hold the pixel, :func:`window_masks`) costs less
         at the backdrop than at the match: the window clear of a part's edge tells a floor pixel beside
-        it, which its whole ``7 × 9`` window, mostly on the part, does not.
+        it, which its whole ``7 × 9`` window, mostly on the part, does not. On the bench piles given the bin
+        (random texture, laser dots; the settling then searching ±1 px around the bin) bad-2 0.82, 0.86 %
+        without it, 0.62, 0.77 with 5 × 5 windows, 0.68, 0.83 with 3 × 5, 0.65, 0.75 with 5 × 7, 0.72,
+        0.83 with 3 × 3.
     narrow_holes : int
         Fill the holes left by the tests up to this many pixels wide along a row, between two matches, from
         the farther of the two (:func:`binpick.prism.fields.fill_narrow_holes`); 0 fills none. 8 was chosen
