@@ -3,6 +3,8 @@ their numpy twins, and the matcher on synthetic laser-dot pairs, swapped, textur
 
 from __future__ import annotations
 
+from dataclasses import replace
+
 import numpy as np
 import pytest
 from scipy import ndimage
@@ -183,16 +185,17 @@ def test_a_background_settles_the_floor_and_a_part_keeps_its_own():
     background = np.where(part, d - 6.0, d).astype(np.float32)
     inner = np.zeros(d.shape, bool)
     inner[10:-10, 20:-10] = True
-    for s in (SemiGlobal(), SemiGlobal(settle=False), SemiGlobal(fall_back=False)):
+    own = SemiGlobal(settle_by="descriptors")
+    for s in (SemiGlobal(), own, SemiGlobal(settle=False), replace(own, fall_back=False)):
         dm = _sgm(left, right, background=background, semiglobal=s)
         ok = dm.valid & (np.abs(dm.disparity - d) <= 0.5)
         assert ok[inner].mean() > 0.97
     # unrefined, the settled pixels take the background's disparity as it is: the floor's, not the part's
-    dm = _sgm(left, right, background=background, refine=0)
+    dm = _sgm(left, right, background=background, refine=0, semiglobal=own)
     on = dm.valid & (dm.disparity == background)
     assert on[inner & ~part].mean() > 0.9 and not on[part].any()
     # a background that is the floor everywhere, but the part is not there: nothing moves onto it
-    dm = _sgm(left, right, background=d - 6.0)
+    dm = _sgm(left, right, background=d - 6.0, semiglobal=own)
     assert (dm.valid & (np.abs(dm.disparity - d) <= 0.5))[inner].mean() > 0.97
 
 

@@ -138,10 +138,10 @@ def match(
         ``SemiGlobal.paths``); the coarsest scale
         searches the whole range, each finer one the narrow band the coarser answer guides it to, on the
         right ∇²G warped once by that answer (Rothermel et al. 2012's hierarchical form), so that slanted
-        surfaces line up; given a ``background``, the pixels whose descriptors it explains take its disparity
-        (``SemiGlobal.settle``, ``SemiGlobal.fall_back``). ``widths``, ``patch``, ``band``, ``min_agreement``,
-        ``min_distinctiveness``, ``subpixel``, ``rounds``, ``guide_rounds``, ``hole_search`` and
-        ``bring_forward`` do not apply to it.
+        surfaces line up; given a ``background``, the pixels it explains are settled on it and fall back to
+        it as with ``'rounds'`` (or as its own descriptors say, ``SemiGlobal.settle_by``). ``widths``,
+        ``patch``, ``band``, ``min_agreement``, ``min_distinctiveness``, ``subpixel``, ``rounds``,
+        ``guide_rounds``, ``hole_search`` and ``bring_forward`` do not apply to it.
         ``'rounds'``: the patches' sign correlation, grown into slanted surfaces by rounds of warped matches
         (see Notes); ``semiglobal`` and ``preset`` do not apply to it. ``binpick bench stereo`` compares
         them (``docs/stereo.md``).

@@ -35,6 +35,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass, replace
+from typing import Literal
 
 import cv2
 import numpy as np
@@ -42,10 +43,10 @@ from numba import njit, prange
 from numpy.typing import NDArray
 
 from binpick.errors import InputError
-from binpick.prism.backdrop import Backdrop
-from binpick.prism.correlation import popcount, popcount_numpy
+from binpick.prism.backdrop import Backdrop, fallen_back, settled_by_backdrop, with_settled
+from binpick.prism.correlation import EQUIANGULAR, popcount, popcount_numpy
 from binpick.prism.fields import fill_background, resize_field
-from binpick.prism.filters import image_noise, laplacian_of_gaussian, log_noise_gain, reduce_image
+from binpick.prism.filters import image_noise, laplacian_of_gaussian, log_noise_gain, reduce_image, sigma_of_width
 from binpick.prism.heights import VerticalGuide
 from binpick.prism.maps import Level, taken
 from binpick.prism.refinement import refine_level
@@ -875,8 +876,20 @@ class SemiGlobal:
         times as much.
     refine_sigma : float
         σ of the ∇²G images of the final gradient refinement, full-resolution pixels.
+    settle_by : {'patches', 'descriptors'}
+        How the pixels a ``background`` explains are found. ``'patches'`` (the default): as
+        ``method='rounds'`` settles them, a 16-pixel patch's sign correlation on the right image warped by
+        it, and a match in front of it falls back to it where a 5 × 5 window of the intensities says so.
+        ``'descriptors'``: on the matcher's own descriptors, as ``settle``, ``settle_margin``,
+        ``settle_cost`` and ``fall_back`` say below; on the bench piles given the bin a seventh of the
+        match's time (the patches nearly a third) and about as accurate (bad-2 0.63-0.78 against
+        0.49-0.60 %, the median height error 0.25-0.27 against 0.28 mm, 25.7 against 44.7 % under flood
+        light), but on the 320 × 240 piles of
+        the pipeline's tests, whose parts have less texture, it moves most of a part's pixels onto the
+        bin (a part's descriptor costs as little there as at its match).
     settle : bool
-        Given a ``background``, the pixels it explains take its disparity: where the cost of a pixel's
+        Given a ``background``, settle the pixels it explains on it (``settle_by``). With
+        ``'descriptors'`` the pixels it explains take its disparity: where the cost of a pixel's
         descriptor at the backdrop's disparity (on the right ∇²G image warped by it) is at most
         ``settle_cost`` and at most the winner's unaggregated cost plus ``settle_margin`` (any, where the
         tests left no winner).
@@ -888,7 +901,8 @@ class SemiGlobal:
         with 50, 0.64, 0.78, 0.74 with none). A settled pixel takes the bin's disparity itself: the best of
         ±1 px around it gave bad-2 0.62, 0.78, 0.72 % but the median height error 0.29 mm.
     fall_back : bool
-        Given a ``background``, a match more than 1 px in front of it falls back to it where its best
+        Given a ``background``, a match in front of it falls back to it (``settle_by``). With
+        ``'descriptors'``: a match more than 1 px in front of it falls back to it where its best
         ``5 × 5`` window of the descriptor (of the 15 that hold the pixel, :func:`window_masks`) costs less
         at the backdrop than at the match: the window clear of a part's edge tells a floor pixel beside
         it, which its whole ``7 × 9`` window, mostly on the part, does not. On the bench piles given the bin
@@ -919,6 +933,7 @@ class SemiGlobal:
     warp_sigma: float = 2.0
     uniqueness: float = 0.02
     refine_sigma: float = 2.0
+    settle_by: Literal["patches", "descriptors"] = "patches"
     settle: bool = True
     settle_margin: int = 4
     settle_cost: int = 50
@@ -928,6 +943,9 @@ class SemiGlobal:
 
     def __post_init__(self) -> None:
         _check_paths(self.paths)
+        if self.settle_by not in ("patches", "descriptors"):
+            msg = f"settle_by must be 'patches' or 'descriptors', got {self.settle_by!r}"
+            raise InputError(msg)
         if not self.noise_threshold >= 0:
             msg = f"noise_threshold must be >= 0 (0 signs every value), got {self.noise_threshold!r}"
             raise InputError(msg)
@@ -1045,11 +1063,23 @@ def match_semiglobal(
             np.where(valid, d, np.nan).astype(np.float32), np.where(valid, vfield, np.nan).astype(np.float32),
             agreement, distinct, valid, consistent=consistent,
         )
-        if backdrop is not None and s.settle:
+        if backdrop is not None and s.settle and s.settle_by == "descriptors":
             lev = _on_backdrop(lev, dl, rlog, dr, j, seen, backdrop, vguide, threshold, s)
         break
     if lev is None:
         return None
+    if backdrop is not None and s.settle and s.settle_by == "patches":
+        # the pixels the backdrop explains settled on it as the rounds settle them: a patch's sign
+        # correlation on the right image warped by the backdrop
+        sigma = sigma_of_width(8.0)
+        level_backdrop = backdrop.at((h, w), 1)
+        settled = settled_by_backdrop(
+            laplacian_of_gaussian(left, sigma) > 0, right, level_backdrop, vguide, sigma=sigma, patch=16,
+            kind=EQUIANGULAR, limits=(0.6, 0.02, math.floor(dmin), math.ceil(dmax), lr_tolerance),
+        )
+        lev = with_settled(lev, settled)
+        if s.fall_back:
+            lev = fallen_back(left, right, lev, settled, level_backdrop)
     if not lev.valid.any():
         return None
     if refine > 0:  # polished where the refinement stays near the match; the match kept where it does not
