@@ -884,9 +884,9 @@ class SemiGlobal:
         ``settle_cost`` and ``fall_back`` say below; on the bench piles given the bin a seventh of the
         match's time (the patches nearly a third) and about as accurate (bad-2 0.63-0.78 against
         0.49-0.60 %, the median height error 0.25-0.27 against 0.28 mm, 25.7 against 44.7 % under flood
-        light), but on the 320 × 240 piles of
-        the pipeline's tests, whose parts have less texture, it moves most of a part's pixels onto the
-        bin (a part's descriptor costs as little there as at its match).
+        light), but on the 320 × 240 piles of the pipeline's tests, whose parts have less texture, it
+        moves most of a part's pixels onto the bin (a part's descriptor costs as little there as at its
+        match).
     settle : bool
         Given a ``background``, settle the pixels it explains on it (``settle_by``). With
         ``'descriptors'`` the pixels it explains take its disparity: where the cost of a pixel's
