@@ -3,6 +3,8 @@ their numpy twins, and the matcher on synthetic laser-dot pairs, swapped, textur
 
 from __future__ import annotations
 
+from dataclasses import replace
+
 import numpy as np
 import pytest
 from scipy import ndimage
@@ -122,6 +124,79 @@ def test_level_tests_agree(volume):
         assert consistent.any() and not consistent.all() and (valid <= consistent).all()
     kept = [sg.level_tests_numba(*winners, c, lo, 1.0, u)[1].sum() for u in (0.0, 0.3)]
     assert kept[1] < kept[0]  # a stricter uniqueness keeps fewer
+
+
+def test_window_costs_agree_and_each_window_holds_the_centre(volume):
+    rng, dl, dr, lo, _n = volume
+    seen = rng.random(lo.shape) > 0.2
+    windowed = rng.random(lo.shape) > 0.3
+    for rows, cols in ((5, 5), (3, 5), (7, 9)):
+        masks = sg.window_masks(rows, cols)
+        centre = np.uint64(1 << (3 * 9 + 4))
+        assert len(masks) == {(5, 5): 15, (3, 5): 15, (7, 9): 1}[rows, cols]
+        assert all(m & centre for m in masks) and all(bin(int(m)).count("1") == rows * cols for m in masks)
+        got = sg.window_costs_numba(dl, dr, lo, seen, windowed, masks)
+        for a, b in zip(got, sg.window_costs_numpy(dl, dr, lo, seen, windowed, masks), strict=True):
+            np.testing.assert_array_equal(a, b)
+    cost, least = got
+    # the whole window (7 x 9) is the descriptor's cost; unscored pixels cost FAR
+    assert np.array_equal(least[windowed], cost[windowed]) and (least[~windowed] == sg.FAR).all()
+    ok = cost < sg.FAR
+    x = np.arange(lo.shape[1])[None, :] - lo
+    vv = np.broadcast_to(np.arange(lo.shape[0])[:, None], lo.shape)
+    assert np.array_equal(cost[ok], sg.ternary_costs_numpy(dl[ok], dr[vv[ok], x[ok]]))
+    # a smaller window costs at most the whole one
+    _, small = sg.window_costs_numba(dl, dr, lo, seen, windowed, sg.window_masks(5, 5))
+    assert (small[windowed & ok] <= cost[windowed & ok]).all()
+
+
+def test_winner_rows_agree_and_find_the_row(volume):
+    rng, dl, dr, lo, _n = volume
+    offsets = rng.integers(-1, 2, lo.shape).astype(np.int32)
+    seen = rng.random(lo.shape) > 0.2
+    for vr in (1, 3):
+        got = sg.winner_rows_numba(dl, dr, lo, offsets, vr, seen)
+        np.testing.assert_array_equal(got, sg.winner_rows_numpy(dl, dr, lo, offsets, vr, seen))
+        assert (np.abs(got - offsets) <= vr + 0.5).all()
+    # the right descriptors two rows down: the row found is 2 wherever that row is inside the image
+    shifted = np.roll(dl, 2, axis=0)
+    rows = sg.winner_rows_numba(dl, shifted, np.zeros_like(lo), np.zeros_like(lo), 3, np.ones(lo.shape, bool))
+    assert np.allclose(rows[:-3], 2.0, atol=0.5)
+
+
+def test_without_a_table_the_rows_searched_give_the_vertical_offset():
+    # the right image 5 px left and 3 rows down: a rolled pair, which the plates' tables are measured on
+    left, _right, _d = laser_dot_pair(seed=4, noise=0.0)
+    right = np.roll(np.roll(left, -5, axis=1), 3, axis=0)
+    dm = bp.prism.match(left, right, min_disparity=-8, max_disparity=16, vertical_range=8)
+    inner = np.zeros(left.shape, bool)
+    inner[12:-12, 12:-12] = True
+    good = dm.valid & inner
+    assert good.sum() > 0.9 * inner.sum()
+    assert np.mean(np.abs(dm.disparity[good] - 5.0) < 0.5) > 0.95
+    assert np.mean(np.abs(dm.vertical[good] - 3.0) < 0.5) > 0.95
+
+
+def test_a_background_settles_the_floor_and_a_part_keeps_its_own():
+    # the laser-dot surface is the floor; a square 6 px in front of it is a part lying on it
+    left, right, d = laser_dot_pair(seed=3, shape=(120, 160))
+    v, u = np.mgrid[0:120, 0:160]
+    part = (np.abs(v - 60) < 20) & (np.abs(u - 80) < 25)
+    background = np.where(part, d - 6.0, d).astype(np.float32)
+    inner = np.zeros(d.shape, bool)
+    inner[10:-10, 20:-10] = True
+    own = SemiGlobal(settle_by="descriptors")
+    for s in (SemiGlobal(), own, SemiGlobal(settle=False), replace(own, fall_back=False)):
+        dm = _sgm(left, right, background=background, semiglobal=s)
+        ok = dm.valid & (np.abs(dm.disparity - d) <= 0.5)
+        assert ok[inner].mean() > 0.97
+    # unrefined, the settled pixels take the background's disparity as it is: the floor's, not the part's
+    dm = _sgm(left, right, background=background, refine=0, semiglobal=own)
+    on = dm.valid & (dm.disparity == background)
+    assert on[inner & ~part].mean() > 0.9 and not on[part].any()
+    # a background that is the floor everywhere, but the part is not there: nothing moves onto it
+    dm = _sgm(left, right, background=d - 6.0, semiglobal=own)
+    assert (dm.valid & (np.abs(dm.disparity - d) <= 0.5))[inner].mean() > 0.97
 
 
 def test_aggregation_of_one_line_is_the_recurrence():

@@ -18,16 +18,24 @@ between ``q`` and ``p``: ``P2(p, q) = max(P1, P2 τ / (τ + |I(p) - I(q)|))``. T
 the disparity matched, placed to a fraction of a pixel by a fit through its neighbours; the right image's
 winners, for the left-right check, are read from the same volume.
 
+Given a backdrop (a calibrated bin), the finest scale's pixels it explains take its disparity, decided
+on the same descriptors: a pixel's cost at the backdrop (on the right ∇²G image warped by it) against
+its winner's, and, for a match in front of it, the best of the ``5 × 5`` windows inside the descriptor
+that hold the pixel at either (:class:`SemiGlobal`'s ``settle`` and ``fall_back``).
+
 * :class:`SemiGlobal`, the thresholds; :func:`match_semiglobal`, the method;
 * :func:`sign_descriptors`, :func:`band_costs`, :func:`aggregate`, :func:`both_winners` (:func:`winners_numpy`
   and :func:`right_winners_numpy` in one pass), :func:`level_tests` (the left-right and uniqueness tests),
-  each a numba kernel beside its numpy twin (``*_numba``, ``*_numpy``) with the same signature and result.
+  :func:`window_costs` (a descriptor's cost whole and over its windows, :func:`window_masks`),
+  :func:`winner_rows` (the vertical offset of each winner, where rows are searched), each a numba
+  kernel beside its numpy twin (``*_numba``, ``*_numpy``) with the same signature and result.
 """
 
 from __future__ import annotations
 
 import math
 from dataclasses import dataclass, replace
+from typing import Literal
 
 import cv2
 import numpy as np
@@ -40,7 +48,7 @@ from binpick.prism.correlation import EQUIANGULAR, popcount, popcount_numpy
 from binpick.prism.fields import fill_background, resize_field
 from binpick.prism.filters import image_noise, laplacian_of_gaussian, log_noise_gain, reduce_image, sigma_of_width
 from binpick.prism.heights import VerticalGuide
-from binpick.prism.maps import Level
+from binpick.prism.maps import Level, taken
 from binpick.prism.refinement import refine_level
 
 __all__ = [
@@ -48,7 +56,9 @@ __all__ = [
     "band_costs", "band_costs_numba", "band_costs_numpy", "both_winners", "both_winners_numba", "both_winners_numpy",
     "level_tests", "level_tests_numba", "level_tests_numpy",
     "match_semiglobal", "residual_band", "residual_band_numba", "residual_band_numpy", "right_winners_numpy",
-    "sign_descriptors", "sign_descriptors_numba", "sign_descriptors_numpy", "ternary_costs_numpy", "winners_numpy",
+    "sign_descriptors", "sign_descriptors_numba", "sign_descriptors_numpy", "ternary_costs_numpy", "window_costs",
+    "window_costs_numba", "window_costs_numpy", "window_masks", "winner_rows", "winner_rows_numba",
+    "winner_rows_numpy", "winners_numpy",
 ]
 
 _ROWS, _COLS = 7, 9
@@ -643,6 +653,178 @@ def level_tests_numba(
     return consistent, valid, agreement, distinct, residual
 
 
+def window_masks(rows: int, cols: int) -> NDArray[np.uint64]:
+    """The positions of every ``rows × cols`` window inside the descriptor's ``7 × 9`` that holds its
+    centre, each as the descriptor's bits (row-major, the window's first sign the lowest bit)."""
+    out = []
+    for top in range(_ROWS - rows + 1):
+        for first in range(_COLS - cols + 1):
+            if top <= _ROWS // 2 < top + rows and first <= _COLS // 2 < first + cols:
+                m = 0
+                for dy in range(top, top + rows):
+                    for dx in range(first, first + cols):
+                        m |= 1 << (dy * _COLS + dx)
+                out.append(m)
+    return np.array(out, np.uint64)
+
+
+def window_costs_numpy(
+    left: NDArray[np.uint64], right: NDArray[np.uint64], shift: NDArray[np.int32], seen: NDArray[np.bool_],
+    windowed: NDArray[np.bool_], masks: NDArray[np.uint64],
+) -> tuple[NDArray[np.uint8], NDArray[np.uint8]]:
+    """The cost of each left pixel ``(u, v)`` against right pixel ``(u - shift, v)``, over the whole
+    descriptor and over its best window.
+
+    Parameters
+    ----------
+    left, right : (H, W, 2) uint64 ndarray
+        Descriptors (:func:`sign_descriptors_numpy`).
+    shift : (H, W) int32 ndarray
+    seen : (H, W) bool ndarray
+        The right pixels that hold a point of the right image.
+    windowed : (H, W) bool ndarray
+        The left pixels whose windows are scored.
+    masks : (K,) uint64 ndarray
+        The windows (:func:`window_masks`).
+
+    Returns
+    -------
+    cost : (H, W) uint8 ndarray
+        :func:`ternary_costs_numpy` of the two descriptors.
+    least : (H, W) uint8 ndarray
+        The least cost of the positions of one window, over ``masks`` (shiftable windows that all hold the
+        pixel: one clear of a depth edge beside it tells the pixel's side); :data:`FAR` where not
+        ``windowed``.
+
+    Both are :data:`FAR` where the right pixel lies outside the image or is not ``seen``.
+    """
+    h, w = left.shape[:2]
+    vv, uu = np.mgrid[0:h, 0:w]
+    x = uu - shift
+    ok = (x >= 0) & (x < w)
+    ok[ok] = seen[vv[ok], x[ok]]
+    a, b = left[ok], right[vv[ok], x[ok]]
+    strong = (a[:, 0] & b[:, 1]) | (a[:, 1] & b[:, 0])
+    half = (a[:, 0] | a[:, 1]) ^ (b[:, 0] | b[:, 1])
+
+    def weighed(m: np.uint64) -> NDArray[np.int64]:
+        return 2 * popcount_numpy((strong & m)[:, None]) + popcount_numpy((half & m)[:, None])
+
+    cost, least = np.full((h, w), FAR, np.uint8), np.full((h, w), FAR, np.uint8)
+    cost[ok] = weighed(np.uint64(2**DESCRIPTOR_BITS - 1))
+    if len(masks):
+        least[ok] = np.where(windowed[ok], np.min([weighed(m) for m in masks], axis=0), FAR)
+    return cost, least
+
+
+@njit(cache=True, nogil=True)
+def _window_costs(left, right, shift, seen, windowed, masks, cost, least):  # pragma: no cover - compiled
+    h, w = left.shape[:2]
+    for v in range(h):
+        for u in range(w):
+            x = u - shift[v, u]
+            c, m = FAR, FAR
+            if x >= 0 and x < w and seen[v, x]:
+                ap, an, bp, bn = left[v, u, 0], left[v, u, 1], right[v, x, 0], right[v, x, 1]
+                strong = (ap & bn) | (an & bp)
+                half = (ap | an) ^ (bp | bn)
+                c = 2 * popcount(strong) + popcount(half)
+                if windowed[v, u]:
+                    for k in masks:
+                        m = min(m, 2 * popcount(strong & k) + popcount(half & k))
+            cost[v, u] = c
+            least[v, u] = m
+
+
+def window_costs_numba(
+    left: NDArray[np.uint64], right: NDArray[np.uint64], shift: NDArray[np.int32], seen: NDArray[np.bool_],
+    windowed: NDArray[np.bool_], masks: NDArray[np.uint64],
+) -> tuple[NDArray[np.uint8], NDArray[np.uint8]]:
+    """The compiled twin of :func:`window_costs_numpy`."""
+    cost, least = np.empty(left.shape[:2], np.uint8), np.empty(left.shape[:2], np.uint8)
+    c = np.ascontiguousarray
+    _window_costs(c(left), c(right), c(shift, dtype=np.int32), c(seen, dtype=np.bool_), c(windowed, dtype=np.bool_),
+                  c(masks, dtype=np.uint64), cost, least)
+    return cost, least
+
+
+window_costs = window_costs_numba
+
+
+def winner_rows_numpy(
+    left: NDArray[np.uint64], right: NDArray[np.uint64], winner: NDArray[np.int32], offsets: NDArray[np.int32],
+    vertical_range: int, seen: NDArray[np.bool_],
+) -> NDArray[np.float32]:
+    """The vertical offset of each left pixel's winner: of right pixels ``(u - winner, v + offsets + e)``,
+    ``|e| <= vertical_range``, the row whose descriptor costs least (:func:`ternary_costs_numpy`; the first
+    of equal costs), placed to a fraction of a row by the equiangular fit through its neighbours (none at
+    the search's ends or on a flat), as ``offsets + e``; ``offsets`` where no row is inside the image and
+    ``seen``."""
+    h, w = left.shape[:2]
+    vv, uu = np.mgrid[0:h, 0:w]
+    x = uu - winner
+    rows = []
+    for e in range(-vertical_range, vertical_range + 1):
+        y = vv + offsets + e
+        ok = (x >= 0) & (x < w) & (y >= 0) & (y < h)
+        ok[ok] = seen[y[ok], x[ok]]
+        c = np.full((h, w), FAR, np.int64)
+        c[ok] = ternary_costs_numpy(left[ok], right[y[ok], x[ok]])
+        rows.append(c)
+    c = np.stack(rows, -1).astype(np.float64)
+    k = np.argmin(c, 2)
+    n = c.shape[2]
+    c0 = np.take_along_axis(c, k[..., None], 2)[..., 0]
+    cm = np.take_along_axis(c, np.clip(k - 1, 0, n - 1)[..., None], 2)[..., 0]
+    cp = np.take_along_axis(c, np.clip(k + 1, 0, n - 1)[..., None], 2)[..., 0]
+    slope = np.maximum(cm, cp) - c0
+    with np.errstate(invalid="ignore", divide="ignore"):
+        frac = np.where(slope > 0, 0.5 * (cm - cp) / slope, 0.0)
+    frac = np.where((k > 0) & (k < n - 1), np.clip(frac, -0.5, 0.5), 0.0)
+    out = offsets + (k - vertical_range) + frac
+    return np.where(c0 < FAR, out, offsets).astype(np.float32)
+
+
+@njit(cache=True, nogil=True)
+def _winner_rows(left, right, winner, offsets, vr, seen, out):  # pragma: no cover - compiled
+    h, w = left.shape[:2]
+    n = 2 * vr + 1
+    c = np.empty(n, np.int64)
+    for v in range(h):
+        for u in range(w):
+            x = u - winner[v, u]
+            kb = 0
+            for k in range(n):
+                y = v + offsets[v, u] + k - vr
+                c[k] = FAR
+                if x >= 0 and x < w and y >= 0 and y < h and seen[y, x]:
+                    c[k] = _ternary_cost(left[v, u, 0], left[v, u, 1], right[y, x, 0], right[y, x, 1])
+                if c[k] < c[kb]:
+                    kb = k
+            frac = 0.0
+            if kb > 0 and kb < n - 1:
+                cm, c0, cp = np.float64(c[kb - 1]), np.float64(c[kb]), np.float64(c[kb + 1])
+                slope = max(cm, cp) - c0
+                if slope > 0:
+                    frac = min(max(0.5 * (cm - cp) / slope, -0.5), 0.5)
+            out[v, u] = np.float32(offsets[v, u] + kb - vr + frac) if c[kb] < FAR else np.float32(offsets[v, u])
+
+
+def winner_rows_numba(
+    left: NDArray[np.uint64], right: NDArray[np.uint64], winner: NDArray[np.int32], offsets: NDArray[np.int32],
+    vertical_range: int, seen: NDArray[np.bool_],
+) -> NDArray[np.float32]:
+    """The compiled twin of :func:`winner_rows_numpy`."""
+    out = np.empty(left.shape[:2], np.float32)
+    c = np.ascontiguousarray
+    _winner_rows(c(left), c(right), c(winner, dtype=np.int32), c(offsets, dtype=np.int32), int(vertical_range),
+                 c(seen, dtype=np.bool_), out)
+    return out
+
+
+winner_rows = winner_rows_numba
+
+
 aggregate = aggregate_numba
 both_winners = both_winners_numba
 level_tests = level_tests_numba
@@ -694,10 +876,39 @@ class SemiGlobal:
         times as much.
     refine_sigma : float
         σ of the ∇²G images of the final gradient refinement, full-resolution pixels.
+    settle_by : {'patches', 'descriptors'}
+        How the pixels a ``background`` explains are found. ``'patches'`` (the default): as
+        ``method='rounds'`` settles them, a 16-pixel patch's sign correlation on the right image warped by
+        it, and a match in front of it falls back to it where a 5 × 5 window of the intensities says so.
+        ``'descriptors'``: on the matcher's own descriptors, as ``settle``, ``settle_margin``,
+        ``settle_cost`` and ``fall_back`` say below; on the bench piles given the bin a seventh of the
+        match's time (the patches nearly a third) and about as accurate (bad-2 0.63-0.78 against
+        0.49-0.60 %, the median height error 0.25-0.27 against 0.28 mm, 25.7 against 44.7 % under flood
+        light), but on the 320 × 240 piles of the pipeline's tests, whose parts have less texture, it
+        moves most of a part's pixels onto the bin (a part's descriptor costs as little there as at its
+        match).
     settle : bool
-        Given a ``background``, first settle the pixels it explains on it, as ``method='rounds'`` does.
+        Given a ``background``, settle the pixels it explains on it (``settle_by``). With
+        ``'descriptors'`` the pixels it explains take its disparity: where the cost of a pixel's
+        descriptor at the backdrop's disparity (on the right ∇²G image warped by it) is at most
+        ``settle_cost`` and at most the winner's unaggregated cost plus ``settle_margin`` (any, where the
+        tests left no winner).
+    settle_margin, settle_cost : int
+        In the costs' units. 4 and 50 were chosen on the bench piles given the bin (bad-2 under the random
+        texture, laser dots and speckle 0.66, 0.79, 0.78 % with the margin 0, 0.65, 0.79, 0.75 with 2,
+        0.65, 0.78, 0.74 with 4, 0.64, 0.81, 0.73 with 8, with the cost 40; the median height error
+        0.25-0.27 mm with each; with the margin 4, 0.68, 0.79, 0.79 % with the cost 30, 0.63, 0.78, 0.73
+        with 50, 0.64, 0.78, 0.74 with none). A settled pixel takes the bin's disparity itself: the best of
+        ±1 px around it gave bad-2 0.62, 0.78, 0.72 % but the median height error 0.29 mm.
     fall_back : bool
-        Given a ``background``, a match in front of it falls back to it where the intensities say so.
+        Given a ``background``, a match in front of it falls back to it (``settle_by``). With
+        ``'descriptors'``: a match more than 1 px in front of it falls back to it where its best
+        ``5 × 5`` window of the descriptor (of the 15 that hold the pixel, :func:`window_masks`) costs less
+        at the backdrop than at the match: the window clear of a part's edge tells a floor pixel beside
+        it, which its whole ``7 × 9`` window, mostly on the part, does not. On the bench piles given the bin
+        (random texture, laser dots; the settling then searching ±1 px around the bin) bad-2 0.82, 0.86 %
+        without it, 0.62, 0.77 with 5 × 5 windows, 0.68, 0.83 with 3 × 5, 0.65, 0.75 with 5 × 7, 0.72,
+        0.83 with 3 × 3.
     narrow_holes : int
         Fill the holes left by the tests up to this many pixels wide along a row, between two matches, from
         the farther of the two (:func:`binpick.prism.fields.fill_narrow_holes`); 0 fills none. 8 was chosen
@@ -722,13 +933,19 @@ class SemiGlobal:
     warp_sigma: float = 2.0
     uniqueness: float = 0.02
     refine_sigma: float = 2.0
+    settle_by: Literal["patches", "descriptors"] = "patches"
     settle: bool = True
+    settle_margin: int = 4
+    settle_cost: int = 50
     fall_back: bool = True
     narrow_holes: int = 8
     paths: int = 4
 
     def __post_init__(self) -> None:
         _check_paths(self.paths)
+        if self.settle_by not in ("patches", "descriptors"):
+            msg = f"settle_by must be 'patches' or 'descriptors', got {self.settle_by!r}"
+            raise InputError(msg)
         if not self.noise_threshold >= 0:
             msg = f"noise_threshold must be >= 0 (0 signs every value), got {self.noise_threshold!r}"
             raise InputError(msg)
@@ -765,6 +982,8 @@ def match_semiglobal(
     while factor < 4 and (dmax - dmin) / factor > s.coarse_range and min(h, w) // (2 * factor) >= 32:
         factor *= 2
     guide: NDArray[np.float32] | None = None
+    # without a table, the rows searched about the coarser scale's winners' rows (none at the coarsest)
+    rows_guide: NDArray[np.float32] | None = None
     lev: Level | None = None
     noise = 0.5 * (image_noise(left) + image_noise(right)) * s.noise_threshold * log_noise_gain(s.sigma)
     while factor >= 1:
@@ -797,6 +1016,8 @@ def match_semiglobal(
             lo = np.clip(lo, np.floor(lo_all - field), np.ceil(hi_all - field) - n + 1).astype(np.int32)
         if vguide is not None:
             vfield = (vguide.predict(center, factor) / factor).astype(np.float32)
+        elif rows_guide is not None:
+            vfield = resize_field(rows_guide, (hl, wl)) * 2.0
         else:
             vfield = np.zeros((hl, wl), np.float32)
         if guide is None:
@@ -810,6 +1031,11 @@ def match_semiglobal(
         # with a vertical table its prediction is taken as it is, at every scale: no search around it (at the
         # coarsest, searching a row either side of it too raised bad-2 on the bench piles, 11.6 -> 12.9 %)
         vr = vertical_range if vguide is None else 0
+        if rows_guide is not None:
+            # without one, a finer scale searches a row either side of the coarser winners' rows: on the
+            # bench's dots plates, the pile's median height error through their tables 0.27, 0.27, 0.30 mm
+            # searching 1, 2 and every row of vertical_range (8) there
+            vr = min(vr, 1)
         cost = band_costs(dl, dr, lo, n, offsets, vr, seen)
         total = aggregate(cost, lo, (lf - lo_i) * grey, s.p1, s.p2, s.tau, s.paths)
         j, off, best, second, back = both_winners(total, lo)
@@ -817,24 +1043,32 @@ def match_semiglobal(
         consistent, valid, agreement, distinct, r = level_tests(j, off, best, second, back, cost, lo, lr_tolerance,
                                                                s.uniqueness)
         at = uu - r
+        at_v = np.broadcast_to(vv, at.shape).astype(np.float32)
         if guide is None:
             d = r
         else:
-            d = r + cv2.remap(field, at, np.broadcast_to(vv, at.shape).astype(np.float32), cv2.INTER_LINEAR,
-                              borderMode=cv2.BORDER_REPLICATE)
+            d = r + cv2.remap(field, at, at_v, cv2.INTER_LINEAR, borderMode=cv2.BORDER_REPLICATE)
+        if vguide is None and vr > 0:  # the winners' rows, in the right image as warped, are the offsets
+            rows = winner_rows(dl, dr, j, offsets, vr, seen)
+            vfield = rows if guide is None else rows + cv2.remap(vfield, at, at_v, cv2.INTER_LINEAR,
+                                                                 borderMode=cv2.BORDER_REPLICATE)
         if factor > 1:
             filled = fill_background(np.where(valid, d, np.nan).astype(np.float32), valid) if valid.any() else None
             guide = filled if filled is not None else np.full((hl, wl), 0.5 * (lo_all + hi_all), np.float32)
+            if vguide is None and vr > 0 and valid.any():
+                rows_guide = fill_background(np.where(valid, vfield, np.nan).astype(np.float32), valid)
             factor //= 2
             continue
         lev = Level(
             np.where(valid, d, np.nan).astype(np.float32), np.where(valid, vfield, np.nan).astype(np.float32),
             agreement, distinct, valid, consistent=consistent,
         )
+        if backdrop is not None and s.settle and s.settle_by == "descriptors":
+            lev = _on_backdrop(lev, dl, rlog, dr, j, seen, backdrop, vguide, threshold, s)
         break
     if lev is None:
         return None
-    if backdrop is not None and s.settle:
+    if backdrop is not None and s.settle and s.settle_by == "patches":
         # the pixels the backdrop explains settled on it as the rounds settle them: a patch's sign
         # correlation on the right image warped by the backdrop
         sigma = sigma_of_width(8.0)
@@ -858,6 +1092,45 @@ def match_semiglobal(
             vertical=np.where(near, polished.vertical, lev.vertical).astype(np.float32),
         )
     return lev
+
+
+_FALL_BACK_WINDOW = (5, 5)  # rows, columns (SemiGlobal.fall_back)
+
+
+def _on_backdrop(
+    lev: Level, left_descriptors: NDArray[np.uint64], right_log: NDArray[np.float32],
+    right_descriptors: NDArray[np.uint64], winner: NDArray[np.int32], seen: NDArray[np.bool_], backdrop: Backdrop,
+    vguide: VerticalGuide | None, threshold: float, s: SemiGlobal,
+) -> Level:
+    """The finest level with the pixels the backdrop explains on it (:class:`SemiGlobal`'s ``settle`` and
+    ``fall_back``): ``right_descriptors``, ``winner`` and ``seen`` are the scale's warped right
+    descriptors, whole residual winners and seen right pixels."""
+    h, w = lev.disparity.shape
+    bd, known, _ = backdrop.at((h, w), 1)
+    bd = np.where(known, bd, 0).astype(np.float32)
+    if vguide is not None:
+        # the table's offset at the backdrop from half resolution, a quarter of the polynomial's work: on
+        # the bench piles within 0.03 px of the full-resolution one at 99 % of the bin's pixels
+        half = backdrop.at((h // 2, w // 2), 2)[0] * 2
+        eb = cv2.resize(vguide.predict(half, 2), (w, h), interpolation=cv2.INTER_LINEAR)
+    else:
+        eb = np.zeros((h, w), np.float32)
+    mx = np.arange(w, dtype=np.float32)[None, :] - bd
+    my = np.arange(h, dtype=np.float32)[:, None] + eb
+    inside = known & (mx >= 0) & (mx <= w - 1) & (my >= 0) & (my <= h - 1)
+    behind = sign_descriptors(cv2.remap(right_log, mx, my, cv2.INTER_LINEAR, borderMode=cv2.BORDER_REPLICATE),
+                              threshold)
+    front = lev.valid & inside & (np.where(lev.valid, lev.disparity, 0) > bd + 1.0)
+    masks = window_masks(*_FALL_BACK_WINDOW) if s.fall_back else np.zeros(0, np.uint64)
+    cost, least = window_costs(left_descriptors, behind, np.zeros((h, w), np.int32), inside, front, masks)
+    own = np.where(lev.valid, np.rint((1.0 - lev.agreement) * FAR), FAR)
+    on = inside & (cost <= np.minimum(own + s.settle_margin, s.settle_cost))
+    if s.fall_back:
+        front &= ~on
+        _, at_match = window_costs(left_descriptors, right_descriptors, winner, seen, front, masks)
+        on |= front & (least < at_match)
+    agreement = np.where(on, 1.0 - cost.astype(np.float32) / FAR, lev.agreement).astype(np.float32)
+    return taken(lev, on, bd, eb.astype(np.float32), agreement, lev.distinctiveness)
 
 
 def residual_band_numpy(
