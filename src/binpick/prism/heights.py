@@ -406,18 +406,13 @@ def calibrate_heights(
         w = shape[1]
         lo = -(w // 4) if min_disparity is None else int(min_disparity)
         hi = w // 4 if max_disparity is None else int(max_disparity)
-        dm = match(lf, rf, min_disparity=lo, max_disparity=hi, vertical_range=vertical_range, **opts)
+        # the plates' tables from the rounds matcher: a flat plate under the random texture is its best case
+        dm = match(
+            lf, rf, min_disparity=lo, max_disparity=hi, vertical_range=vertical_range, **{"method": "rounds", **opts}
+        )
         sub = np.zeros(shape, bool)
         sub[::sample_step, ::sample_step] = True
         m = dm.valid & sub
-        if dm.valid.any():
-            # only the columns whose plate point the right camera sees at any of the plate's disparities:
-            # beside the image's edge the semi-global matcher keeps a match that lands inside it (on the
-            # bench's dots plates 46 % of the first 64 columns a pixel or more off the plate; the median
-            # height error of the pile's heights through the tables 0.57 mm with them, 0.27 without)
-            d_lo, d_hi = np.percentile(dm.disparity[dm.valid], [1.0, 99.0])
-            cols = np.arange(w)
-            m &= ((cols - d_hi >= 0) & (cols - d_lo <= w - 1))[None, :]
         valid_pct.append(100.0 * float(dm.valid.mean()))
         if dm.valid.mean() < 0.1:
             msg = (
