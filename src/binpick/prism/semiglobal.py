@@ -184,15 +184,23 @@ def band_costs_numpy(
     vv, uu = np.mgrid[0:h, 0:w]
     out = np.full((h, w, n), FAR, np.uint8)
     for j in range(n):
-        ur = uu - (lo + j)
         for e in range(-vertical_range, vertical_range + 1):
-            vr = vv + offsets + e
-            inside = (ur >= 0) & (ur < w) & (vr >= 0) & (vr < h)
-            inside[inside] = seen[vr[inside], ur[inside]]
-            c = np.full((h, w), FAR, np.int64)
-            c[inside] = ternary_costs_numpy(left[inside], right[vr[inside], ur[inside]])
-            out[..., j] = np.minimum(out[..., j], c)
+            out[..., j] = np.minimum(out[..., j], _costs_at(left, right, uu - (lo + j), vv + offsets + e, seen))
     return out
+
+
+def _costs_at(
+    left: NDArray[np.uint64], right: NDArray[np.uint64], x: NDArray[np.int_], y: NDArray[np.int_],
+    seen: NDArray[np.bool_],
+) -> NDArray[np.int64]:
+    """Each left pixel's cost (:func:`ternary_costs_numpy`) against right pixel ``(x, y)``; :data:`FAR` where
+    that lies outside the image or is not ``seen``."""
+    h, w = left.shape[:2]
+    ok = (x >= 0) & (x < w) & (y >= 0) & (y < h)
+    ok[ok] = seen[y[ok], x[ok]]
+    c = np.full((h, w), FAR, np.int64)
+    c[ok] = ternary_costs_numpy(left[ok], right[y[ok], x[ok]])
+    return c
 
 
 @njit(cache=True, nogil=True, parallel=False)
@@ -763,14 +771,7 @@ def winner_rows_numpy(
     h, w = left.shape[:2]
     vv, uu = np.mgrid[0:h, 0:w]
     x = uu - winner
-    rows = []
-    for e in range(-vertical_range, vertical_range + 1):
-        y = vv + offsets + e
-        ok = (x >= 0) & (x < w) & (y >= 0) & (y < h)
-        ok[ok] = seen[y[ok], x[ok]]
-        c = np.full((h, w), FAR, np.int64)
-        c[ok] = ternary_costs_numpy(left[ok], right[y[ok], x[ok]])
-        rows.append(c)
+    rows = [_costs_at(left, right, x, vv + offsets + e, seen) for e in range(-vertical_range, vertical_range + 1)]
     c = np.stack(rows, -1).astype(np.float64)
     k = np.argmin(c, 2)
     n = c.shape[2]
