@@ -84,7 +84,7 @@ def strategy_section(ev: Path, k: int) -> list[str]:
     if calibrated:
         out += ["", calibration_line(scenes)]
     if model != "torus":
-        out += ["", part_line(df)]
+        out += ["", part_line(df, mixed="," in model)]
     out += note(ev.name)
     if not k:
         out += ["", f"![errors](img/eval_errors{suffix}.png)", "", f"![stage times](img/eval_stage_times{suffix}.png)"]
@@ -109,7 +109,7 @@ def calibration_line(scenes) -> str:
     )
 
 
-def part_line(df) -> str:
+def part_line(df, *, mixed: bool) -> str:
     """A mesh part's attitude and centre errors over the targets (modulo its symmetry), and on a mixed bin
     how often the target's class was named right (results.csv's ``err_*`` columns)."""
     import numpy as np
@@ -126,7 +126,7 @@ def part_line(df) -> str:
         line += (f"; the part's centre {np.median(pos):.2f} mm off at the median, "
                  f"{np.percentile(pos, 90):.2f} mm at the 90th")
     line += "."
-    if "err_class_correct" in df and "," in str(df["model"].iloc[0]):
+    if mixed and "err_class_correct" in df:
         c = df["err_class_correct"].astype(float).dropna()
         line += f" The target's class was named right for {int(c.sum())} of {len(c)} ({100 * c.mean():.1f} %)."
     return line

@@ -56,7 +56,8 @@ def fits_from_turns(seed: int) -> tuple[list[float], list[float]] | None:
     pts = camera_points(cam, heights)
     obs = pts[part_points(wide.mask, foreground, heights, floor_height=cfg.segment.floor_height, walls=walls)]
     obs = obs[np.isfinite(obs).all(axis=1)]
-    seen = np.where(inter.needle.valid[..., None], inter.needle.normals, np.nan)
+    needle = inter.needle_completed if inter.needle_completed is not None else inter.needle  # as the pipeline
+    seen = np.where(needle.valid[..., None], needle.normals, np.nan)
     right, wrong = [], []
     for turn in Rotation.create_group("O").as_matrix():
         fit = fit_surface(model, [truth @ turn], obs, camera=cam, depth=pts[..., 2], seen=seen, retry_cost=None)

@@ -24,6 +24,8 @@ from __future__ import annotations
 
 import time
 from collections.abc import Iterator, Sequence
+from functools import lru_cache
+from typing import TYPE_CHECKING
 
 import numpy as np
 
@@ -32,6 +34,10 @@ from binpick.bench import record
 from binpick.egi._raycast import render_normals
 from binpick.objects import PartModel
 from binpick.photometric import NeedleMap
+
+if TYPE_CHECKING:
+    from binpick.io.scene import Scene
+    from binpick.pipeline import Tables
 
 __all__ = [
     "MIXED",
@@ -166,6 +172,17 @@ def _mixed_records(n_piles: int, seed: int) -> Iterator[dict]:
     yield from _figures(case, errors, seconds, centre)
 
 
+@lru_cache(maxsize=32)
+def _rendered(seed: int, n_objects: int, model: str, spp: int) -> tuple[Scene, Tables]:
+    """A rendered pile (640 × 480, no interreflection) and its calibrated tables, made once a process: the
+    pick and the latency cases plan the same piles."""
+    from binpick.pipeline import Tables, calibrate_photometric, calibrate_stereo
+    from binpick.sim import make_scene
+
+    scene = make_scene(seed, n_objects, model, interreflection=False, spp=spp)
+    return scene, Tables(calibrate_photometric(scene), calibrate_stereo(scene))
+
+
 def catalogue_pick_records(
     models: Sequence[str], n_scenes: int, *, n_objects: int = 8, first_seed: int = 0, spp: int = 16,
     methods: Sequence[str] = ("egi", "egi_icp"),
@@ -180,14 +197,13 @@ def catalogue_pick_records(
     latency without calibration).
     """
     from binpick.eval.metrics import pick_errors
-    from binpick.pipeline import Config, Tables, calibrate_photometric, calibrate_stereo, run
-    from binpick.sim import execute, make_scene
+    from binpick.pipeline import Config, run
+    from binpick.sim import execute
 
     case = "catalogue/mixed" if len(models) > 1 else f"catalogue/{models[0]}/pile"
     rows: dict[str, list[dict]] = {m: [] for m in methods}
     for seed in range(first_seed, first_seed + n_scenes):
-        scene = make_scene(seed, n_objects, list(models), interreflection=False, spp=spp)
-        tables = Tables(calibrate_photometric(scene), calibrate_stereo(scene))
+        scene, tables = _rendered(seed, n_objects, ",".join(models), spp)
         for method in methods:
             cfg = Config(model=",".join(models)).replace(**{
                 "attitude.surface_fit": "on" if method == "egi_icp" else "off", "grasp.strategy": "antipodal"})
@@ -195,8 +211,6 @@ def catalogue_pick_records(
             err = pick_errors(result, scene)
             row = {"lifted": False, "seconds": result.timings.get("latency", np.nan), **err}
             k = int(err.get("target_part", 0))
-            truth = next((p["model"] for p in scene.parts if p["id"] == k), None)
-            row["class_ok"] = truth is not None and truth == result.model
             if result.ok:
                 out = execute(scene, result.intermediates.plan, target_id=k or None, seed=seed)
                 row["lifted"] = bool(out.lifted)
@@ -212,7 +226,8 @@ def catalogue_pick_records(
         if cen:
             yield record(BENCH, case, method, "centre_median_mm", float(np.median(cen)))
         if len(models) > 1:
-            yield record(BENCH, case, method, "class_correct_pct", 100.0 * sum(r["class_ok"] for r in rs) / n)
+            right = sum(r.get("class_correct", 0.0) for r in rs)  # no target part found: not right
+            yield record(BENCH, case, method, "class_correct_pct", 100.0 * right / n)
         yield record(BENCH, case, method, "seconds", float(np.nanmedian([r["seconds"] for r in rs])))
         yield record(BENCH, case, method, "scenes", float(len(rs)))
 
@@ -231,15 +246,13 @@ def catalogue_latency_records(
     over scenes of each scene's median latency, without calibration); method ``egi_icp``, metric
     ``latency_vs_torus_ratio`` (the part's seconds over the torus's).
     """
-    from binpick.pipeline import Config, Tables, calibrate_photometric, calibrate_stereo, run
-    from binpick.sim import make_scene
+    from binpick.pipeline import Config, run
 
     names = ["torus", *models]
     cells = []
     for name in names:
         for seed in range(first_seed, first_seed + n_scenes):
-            scene = make_scene(seed, n_objects, name, interreflection=False, spp=spp)
-            tables = Tables(calibrate_photometric(scene), calibrate_stereo(scene))
+            scene, tables = _rendered(seed, n_objects, name, spp)
             cfg = Config(model=name)
             run(scene, cfg, tables=tables)
             cells.append((name, scene, cfg, tables, []))

@@ -101,10 +101,11 @@ def grow_to_part(
             known_o, known_m = known_o[np.isfinite(known_o)], known_m[np.isfinite(known_m)]
             rise = np.median(known_o) - np.median(known_m) if len(known_o) and len(known_m) else np.nan
             step = abs(rise)
+            if not np.isfinite(step):
+                continue
             # a face in the target's hole that stands in front of it is the part's own (a hub, a sleeve):
             # anything else there would cover the target too
-            inside = rise > 0 and not np.any(other & ~filled)
-            if not np.isfinite(step) or (step > max_step and not inside):
+            if step > max_step and not (rise > 0 and not np.any(other & ~filled)):
                 continue
             union = mask | other
             vv, uu = np.nonzero(union)
