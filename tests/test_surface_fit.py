@@ -3,6 +3,7 @@
 import numpy as np
 import pytest
 import trimesh
+from scipy.ndimage import binary_fill_holes
 
 import binpick as bp
 from binpick.egi._raycast import render_normals
@@ -117,10 +118,57 @@ def test_free_space_kernel_agrees_with_numpy_reference(bracket):
     pts, _ = trimesh.sample.sample_surface(bracket.mesh, 3000, seed=rng)
     nrm = bracket.mesh.face_normals[bracket.mesh.nearest.on_surface(pts)[2]]
     intrinsics = np.array([cam.fx, cam.fy, cam.cx, cam.cy])
+    holes = binary_fill_holes(img.ids == 1) & (img.ids != 1)
+    assert holes.any()
     for turn in (r, axis_angle((0, 1, 0), np.pi) @ r):
         ts = t + rng.normal(0, 5, (27, 3))
         for normals in (seen, np.zeros((0, 0, 3))):
-            args = (pts @ turn.T, nrm @ turn.T, ts, intrinsics, cam.distortion, depth, 3.0, normals, 0.8)
-            fast, ref = free_space(*args), free_space_numpy(*args)
-            np.testing.assert_allclose(fast, ref, atol=1e-12)
-            assert (ref > 0).any() and (ref < 1).any()  # not all one way
+            for apart in (holes, np.zeros((0, 0), dtype=bool)):
+                args = (pts @ turn.T, nrm @ turn.T, ts, intrinsics, cam.distortion, depth, 3.0, normals, 0.8, apart)
+                fast, ref = free_space(*args), free_space_numpy(*args)
+                np.testing.assert_allclose(fast, ref, atol=1e-12)
+                assert (ref > 0).any() and (ref < 1).any()  # not all one way
+
+
+def test_free_space_counts_each_sample_by_its_foreshortening():
+    from binpick.egi._fit_kernels import free_space, free_space_numpy
+
+    # one sample faces the camera, the other is seen nearly edge on (cosine 0.1); the measured surface is
+    # far behind the first and at the second
+    pc = np.array([[0.0, 0.0, 250.0], [25.0, 0.0, 250.0]])
+    ray = pc[1] / np.linalg.norm(pc[1])
+    across = np.cross(ray, (0.0, 1.0, 0.0))
+    nc = np.array([[0.0, 0.0, -1.0], -0.1 * ray + np.sqrt(1 - 0.01) * across])
+    intrinsics = np.array([10.0, 10.0, 1.0, 1.0])  # the samples fall on pixels (1, 1) and (2, 1)
+    depth = np.array([[300.0, 300.0, 250.0]] * 3)
+    none_n, none_m = np.zeros((0, 0, 3)), np.zeros((0, 0), dtype=bool)
+    for fn in (free_space, free_space_numpy):
+        share = fn(pc, nc, np.zeros((1, 3)), intrinsics, np.zeros(5), depth, 3.0, none_n, 1.0, none_m)
+        assert share[0] == pytest.approx(1 / 1.1)  # by count it would be one half
+
+
+def test_a_plate_seen_from_below_is_not_turned_end_for_end_over_its_holes(bracket):
+    # the bracket's base turned to the camera: its outline is the same turned end for end about its own
+    # axis, and only the bolt holes tell; stereo fills them (the depth there is the plate's)
+    r = axis_angle((1, 0.2, 0), 0.15) @ axis_angle((0, 0, 1), 0.5)
+    t = np.array([2.0, -1.0, 250.0])
+    img, mask, points, depth = _view(bracket, r, t)
+    holes = binary_fill_holes(mask) & ~mask
+    assert holes.sum() > 30
+    vv, uu = np.nonzero(mask)
+    coef, *_ = np.linalg.lstsq(np.column_stack([uu, vv, np.ones_like(uu)]), img.depth[mask], rcond=None)
+    hv, hu = np.nonzero(holes)
+    depth[holes] = coef[0] * hu + coef[1] * hv + coef[2]
+    turned = r @ axis_angle((0, 0, 1), np.pi)
+    margin = {}
+    for key, apart in (("without", None), ("with", holes)):
+        right = bp.egi.fit_surface(bracket, [r], points, camera=CAM, depth=depth, retry_cost=None, apart=apart)
+        wrong = bp.egi.fit_surface(bracket, [turned], points, camera=CAM, depth=depth, retry_cost=None, apart=apart)
+        assert np.degrees(bracket.symmetry.attitude_error(r, wrong.rotation)) > 170  # it stays turned
+        margin[key] = wrong.cost - right.cost
+    # the turned fit's plate over the holes is free space: its cost rises by the holes' share of the view
+    assert margin["with"] > margin["without"] + 0.2
+    fit = bp.egi.fit_surface(bracket, [turned, r], points, camera=CAM, depth=depth, retry_cost=None, apart=holes)
+    assert fit.index == 1
+    with pytest.raises(InputError, match="apart"):
+        bp.egi.fit_surface(bracket, [r], points, camera=CAM, depth=depth, apart=holes[:10])

@@ -63,6 +63,7 @@ def recognize(
     n_refine: int = 4,
     retry_cost: float = 1.4,
     seen: NDArray[np.float64] | None = None,
+    apart: NDArray[np.bool_] | None = None,
 ) -> Recognition:
     """The catalogue part that explains a region best.
 
@@ -83,7 +84,7 @@ def recognize(
         The region's surface area in mm² (its EGI's ``total_area`` times a pixel's footprint at its depth).
     euler_number : int, optional
         The region's Euler number.
-    points, camera, depth, seen
+    points, camera, depth, seen, apart
         As in :func:`fit_surface`.
     area_margin : float
     n_refine : int
@@ -121,7 +122,7 @@ def recognize(
             hyps = hypotheses([att.rotation] + [c[0] for c in att.candidates], model, egi.viewer)
             # with several entries, every one without the wide retry; those near the best then with it
             fit = fit_surface(model, hyps, points, camera=camera, depth=depth,
-                              retry_cost=retry_cost if len(names) == 1 else None, seen=seen)
+                              retry_cost=retry_cost if len(names) == 1 else None, seen=seen, apart=apart)
             cost = fit.cost if fit else np.inf
         scores[name] = {"egi": float(att.score), "area_ok": gates[name][0], "euler_ok": gates[name][1],
                         "cost": float(cost)}
@@ -137,7 +138,7 @@ def recognize(
                 continue
             # the hypotheses were searched: the wider search starts from their best fit alone
             again = fit_surface(catalogue[name][0], [fit.rotation], points, camera=camera, depth=depth,
-                                retry_cost=retry_cost, seen=seen)
+                                retry_cost=retry_cost, seen=seen, apart=apart)
             if again and again.cost < fit.cost:
                 tried[name] = (att, again, hyps)
                 scores[name]["cost"] = float(again.cost)

@@ -152,20 +152,22 @@ def _cube_rotations() -> list[NDArray[np.float64]]:
 
 def _free_space(
     r: NDArray, ts: NDArray, pts: NDArray, nrm: NDArray, camera: Camera, depth: NDArray, margin: float,
-    seen: NDArray | None = None, cos_max: float = 1.0,
+    seen: NDArray | None = None, cos_max: float = 1.0, apart: NDArray | None = None,
 ) -> NDArray:
     """For the model turned by ``r`` and placed at each of the ``(K, 3)`` translations ``ts``: the share
-    of its camera-facing samples that stand in front of the measured surface by more than ``margin``
-    (the camera would have seen them, and saw something further away). With the measured normals
-    ``seen`` ((H, W, 3), NaN unknown), a sample whose pixel shows its normal (within the angle whose
-    cosine is ``cos_max``) was seen whatever the depth says: stereo loses thin walls and edges that
-    photometric stereo sees."""
+    of its camera-facing surface (as the image sees it) that stands in front of the measured surface by
+    more than ``margin`` (the camera would have seen it, and saw something further away). With the
+    measured normals ``seen`` ((H, W, 3), NaN unknown), a sample whose pixel shows its normal (within the
+    angle whose cosine is ``cos_max``) was seen whatever the depth says: stereo loses thin walls and
+    edges that photometric stereo sees. On the ``apart`` pixels ((H, W) bool: a hole of the part's
+    region) a sample is free space unless something stands in front of it."""
     intrinsics = np.array([camera.fx, camera.fy, camera.cx, camera.cy], dtype=np.float64)
     distortion = np.asarray(camera.distortion, dtype=np.float64)  # five coefficients, zeros for a pinhole
     normals = np.zeros((0, 0, 3)) if seen is None else seen
+    holes = np.zeros((0, 0), dtype=bool) if apart is None else apart
     return free_space(np.ascontiguousarray(pts @ r.T), np.ascontiguousarray(nrm @ r.T),
                       np.ascontiguousarray(ts, dtype=np.float64), intrinsics, distortion, depth, margin, normals,
-                      cos_max)
+                      cos_max, holes)
 
 
 def fit_surface(
@@ -185,6 +187,7 @@ def fit_surface(
     retry_cost: float | None = 1.4,
     seen: NDArray[np.float64] | None = None,
     seen_angle: float = 0.6,
+    apart: NDArray[np.bool_] | None = None,
 ) -> SurfaceFit:
     """ICP of the part's mesh on measured surface points from each hypothesis; the best fit.
 
@@ -225,6 +228,11 @@ def fit_surface(
         The camera's measured normals (photometric stereo; NaN unknown): a model sample in front of the
         measured ``depth`` is not counted as free space where its pixel shows the sample's normal within
         ``seen_angle`` (radians).
+    apart : (H, W) bool ndarray, optional
+        Pixels known not to show the part: the holes of its region, where the camera sees through the
+        part (a bracket's bolt holes). A model sample that falls there is free space unless the measured
+        surface stands more than ``margin`` in front of it. Stereo fills small holes, so without this a
+        plate seen from below fits as well turned end for end, its holes where the region has none.
 
     Returns
     -------
@@ -259,6 +267,11 @@ def fit_surface(
         if depth is None or seen.shape != (*depth.shape, 3):
             msg = f"seen must be (H, W, 3) normals beside a depth of (H, W), got {seen.shape}"
             raise InputError(msg)
+    if apart is not None:
+        apart = np.asarray(apart, dtype=bool)
+        if depth is None or apart.shape != depth.shape:
+            msg = f"apart must be an (H, W) mask beside a depth of (H, W), got {apart.shape}"
+            raise InputError(msg)
     cos_seen = float(np.cos(seen_angle))
     centre = np.median(obs, axis=0)
     view = -centre / np.linalg.norm(centre)
@@ -272,7 +285,7 @@ def fit_surface(
         # the whole cost of the part turned by r at each of the (K, 3) translations ts
         c = point_costs(np.broadcast_to(r, (len(ts), 3, 3)), ts)
         if camera is not None and depth is not None:
-            c = c + cap**2 * _free_space(r, ts, pts, nrm, camera, depth, margin, seen, cos_seen)
+            c = c + cap**2 * _free_space(r, ts, pts, nrm, camera, depth, margin, seen, cos_seen, apart)
         return c
 
     def search(starts_r: Sequence[NDArray]) -> tuple[list[float], tuple]:

@@ -323,7 +323,8 @@ class AttitudeConfig:
             "When above 0, a fallback target (a region of another Euler number than the part's, see "
             "segment.fallback_area) is settled by the surface fit even where surface_fit is off, and taken when "
             "the fit costs at most this (mm²) though its EGI match scores under segment.min_score: a part partly "
-            "hidden or in shadow shows too little of itself for its EGI. 0: off."
+            "hidden or in shadow shows too little of itself for its EGI. A part without a fixed Euler number (a "
+            "mesh part) has no fallback targets; with the surface fit on, its fit decides in the same way. 0: off."
         ),
     )
 

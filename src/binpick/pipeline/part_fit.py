@@ -203,8 +203,10 @@ def settle_part(
     steps: :func:`part_points`), then :func:`binpick.egi.recognize` matches every entry by EGI and
     settles each by ICP on the points; the best fit wins. ``seen`` is the whole view's needle map
     (``needle`` may hold the target's pixels only): where it shows a placed part's normal, the part is
-    not in free space in front of the measured surface. ``walls``: the pixels that see the bin's walls,
-    never taken as the part's.
+    not in free space in front of the measured surface. The holes of the target grown by regions are
+    where the camera sees through the part: their points are not the part's, and a pose that puts the
+    part's surface there pays as for free space.
+    ``walls``: the pixels that see the bin's walls, never taken as the part's.
     """
     seen_normals = np.where((seen if seen is not None else needle).valid[..., None],
                             (seen if seen is not None else needle).normals, np.nan)
@@ -215,13 +217,17 @@ def settle_part(
         grown = grow_to_part(target, regions, heights, size, camera, max_step=max_step)
         wide = grow_to_part(grown, regions, heights, size, camera, max_step=max_step, foreground=foreground)
         e = egi_mod.histogram(needle, grown.mask, camera=camera)
-        obs = pts[part_points(wide.mask, foreground, heights, floor_height=floor_height, walls=walls)]
+        # the camera sees through the part's holes: stereo fills them, the regions do not (the foreground
+        # pass would take them in)
+        holes = binary_fill_holes(grown.mask) & ~grown.mask
+        mask = part_points(wide.mask, foreground, heights, floor_height=floor_height, walls=walls) & ~holes
+        obs = pts[mask]
         obs = obs[np.isfinite(obs).all(axis=1)]
         z = float(np.median(obs[:, 2])) if len(obs) else float("nan")
         area = e.total_area * (z / camera.fx) * (z / camera.fy) if np.isfinite(z) else None
         rec = egi_mod.recognize(e, entries, area_mm2=area, euler_number=grown.euler_number,
                                 points=obs if len(obs) >= 20 else None, camera=camera, depth=depth,
-                                seen=seen_normals)
+                                seen=seen_normals, apart=holes)
         return grown, e, rec
 
     big = max((m for m, _ in catalogue.values()), key=lambda m: m.bounding_radius)

@@ -467,10 +467,10 @@ def _attempt(target, needle: NeedleMap, completion: NeedleMap | None, ctx: _Cont
     low = attitude.score < cfg.segment.min_score
     refused = f"the region does not look like the part: EGI match score {attitude.score:.2f} < {cfg.segment.min_score}"
     # a fallback (another Euler number than the part's) may show too little of the part for its EGI: the
-    # surface fit decides, when asked to
-    fallback = (
-        ctx.settle is not None and cfg.attitude.fallback_fit_cost > 0 and target.euler_number != model.euler_number
-    )
+    # surface fit decides, when asked to; a part whose silhouette has no fixed Euler number has no fallback
+    # targets, and its fit decides whenever the surface fit is on
+    other = target.euler_number != model.euler_number if model.euler_number is not None else ctx.fit_all
+    fallback = ctx.settle is not None and cfg.attitude.fallback_fit_cost > 0 and other
     if low and not fallback:
         out["reason"] = refused
         return out
