@@ -152,3 +152,38 @@ def test_a_gear_lying_hub_up_is_not_turned_over():
     st = settle_part(ring, regions, needle, h, ~background & np.isfinite(h), CAM, cat, seen=needle)
     assert np.degrees(gear.symmetry.attitude_error(pg.rotation, st.pose.rotation)) < 3.0
     assert np.linalg.norm(st.pose.translation - pg.translation) < 1.5
+
+
+def test_a_shaft_beside_another_is_fitted_on_its_own_points():
+    """Two stepped shafts lying side by side, touching, the other turned end for end. Their heights
+    continue across the line where they touch, so the target grows over both, and the fit on the union
+    can settle on the neighbour; one that explains under half of the target's own points is replaced by
+    the fit of the target alone."""
+    from scipy.ndimage import gaussian_filter
+
+    from binpick.pipeline.part_fit import explained
+    from binpick.pipeline.run import height_steps
+
+    shaft = bp.objects.get("shaft")
+    lying = axis_angle((0, 1, 0), np.pi / 2)
+    p1 = RigidTransform(lying, [0.0, 0.0, 10.0])
+    p2 = RigidTransform(axis_angle((0, 0, 1), np.pi) @ lying, [0.0, 20.2, 10.0])
+    img = render_normals([(shaft, CAM.pose @ p1), (shaft, CAM.pose @ p2)], CAM)
+    rays = CAM.pixel_rays(CAM.pixel_grid())
+    floor = -CAM.center[2] / (rays @ CAM.pose.rotation)[..., 2]
+    h = _world_heights(np.where(img.ids > 0, img.depth, floor))
+    h = gaussian_filter(h, 1.5) + np.random.default_rng(0).normal(0, 0.3, h.shape)
+    background = (h < 4.0) | height_steps(h, 4.0)
+    needle = NeedleMap.from_normals(np.where((img.ids > 0)[..., None], img.normals, np.nan))
+    masked = NeedleMap.from_normals(np.where(((img.ids > 0) & ~background)[..., None], img.normals, np.nan))
+    regions = bp.segment.segment(masked, min_area=10)
+    target = max((r for r in regions if np.mean(img.ids[r.mask] == 1) > 0.9), key=lambda r: r.area)
+    cat = {"shaft": (shaft, bp.egi.prototypes(shaft, n_views=60, n_rays=48))}
+    fg = (img.ids > 0) & (h > 4.0)  # stereo's smoothing fills the groove where they touch
+    grown = grow_to_part(target, regions, h, shaft, CAM, foreground=fg)
+    assert np.mean(img.ids[grown.mask] == 2) > 0.3  # the growing took in the neighbour
+    st = settle_part(target, regions, needle, h, fg, CAM, cat, seen=needle)
+    own = camera_points(CAM, h)[target.mask]
+    assert explained(shaft, st.recognition.fit, own[np.isfinite(own).all(axis=1)]) > 0.5
+    assert np.degrees(shaft.symmetry.attitude_error(p1.rotation, st.pose.rotation)) < 3.0
+    assert np.linalg.norm(st.pose.translation - p1.translation) < 1.5

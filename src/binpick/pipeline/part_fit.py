@@ -20,12 +20,13 @@ from binpick import egi as egi_mod
 from binpick.egi.attitude import Attitude
 from binpick.geometry.camera import Camera
 from binpick.geometry.transforms import RigidTransform
+from binpick.objects.distance_grid import distance_grid
 from binpick.objects.model import PartModel
 from binpick.photometric.needle import NeedleMap
 from binpick.segment.regionmap import Regions, euler_number
 from binpick.segment.regions import Region
 
-__all__ = ["Settled", "camera_points", "grow_to_part", "part_points", "settle_part"]
+__all__ = ["Settled", "camera_points", "explained", "grow_to_part", "part_points", "settle_part"]
 
 
 def camera_points(camera: Camera, heights: NDArray[np.float64]) -> NDArray[np.float64]:
@@ -182,6 +183,15 @@ class Settled:
     recognition: egi_mod.Recognition
 
 
+def explained(model: PartModel, fit: egi_mod.SurfaceFit, points: NDArray[np.float64], *, within: float = 2.0) -> float:
+    """The share of ``points`` (camera frame, mm) within ``within`` mm of the part's surface at the fitted
+    pose; 1 for no points."""
+    if len(points) == 0:
+        return 1.0
+    d, _ = distance_grid(model).query((points - fit.translation) @ fit.rotation)
+    return float(np.mean(np.abs(np.nan_to_num(d, nan=np.inf)) < within))
+
+
 def settle_part(
     target: Region,
     regions: Regions,
@@ -195,6 +205,7 @@ def settle_part(
     floor_height: float = 4.0,
     seen: NeedleMap | None = None,
     walls: NDArray[np.bool_] | None = None,
+    min_explained: float = 0.5,
 ) -> Settled:
     """Which catalogue part the target shows, its attitude and its pose.
 
@@ -206,16 +217,23 @@ def settle_part(
     not in free space in front of the measured surface. The holes of the target grown by regions are
     where the camera sees through the part: their points are not the part's, and a pose that puts the
     part's surface there pays as for free space.
-    ``walls``: the pixels that see the bin's walls, never taken as the part's.
+    ``walls``: the pixels that see the bin's walls, never taken as the part's. When the fit explains
+    under ``min_explained`` of the target's own points (:func:`explained`), the growing took in a
+    neighbour and the fit went to it: the target is fitted alone, and that fit kept if it explains more.
     """
     seen_normals = np.where((seen if seen is not None else needle).valid[..., None],
                             (seen if seen is not None else needle).normals, np.nan)
     pts = camera_points(camera, heights)
     depth = pts[..., 2]
+    own = pts[target.mask]
+    own = own[np.isfinite(own).all(axis=1)]
 
-    def recognise(size: PartModel, entries: Mapping) -> tuple[Region, egi_mod.EGI, egi_mod.Recognition]:
-        grown = grow_to_part(target, regions, heights, size, camera, max_step=max_step)
-        wide = grow_to_part(grown, regions, heights, size, camera, max_step=max_step, foreground=foreground)
+    def recognise(
+        size: PartModel, entries: Mapping, *, grow: bool = True
+    ) -> tuple[Region, egi_mod.EGI, egi_mod.Recognition]:
+        grown = grow_to_part(target, regions, heights, size, camera, max_step=max_step) if grow else target
+        wide = grow_to_part(grown, regions, heights, size, camera, max_step=max_step,
+                            foreground=foreground) if grow else target
         e = egi_mod.histogram(needle, grown.mask, camera=camera)
         # the camera sees through the part's holes: stereo fills them, the regions do not (the foreground
         # pass would take them in)
@@ -238,6 +256,13 @@ def settle_part(
         grown2, e2, rec2 = recognise(catalogue[rec.name][0], {rec.name: catalogue[rec.name]})
         if rec2 and rec2.fit:
             grown, e, rec = grown2, e2, replace(rec2, scores=rec.scores)
+    if rec and rec.fit and explained(catalogue[rec.name][0], rec.fit, own) < min_explained:
+        # grown over a neighbour that continues it (two shafts side by side), the fit may settle on the
+        # neighbour: the target alone then
+        alone = recognise(catalogue[rec.name][0], {rec.name: catalogue[rec.name]}, grow=False)
+        if alone[2] and alone[2].fit and (explained(catalogue[rec.name][0], alone[2].fit, own)
+                                          > explained(catalogue[rec.name][0], rec.fit, own)):
+            grown, e, rec = *alone[:2], replace(alone[2], scores=rec.scores)
     model = catalogue[rec.name][0] if rec else big
     if not rec:
         return Settled(model, grown, e, rec.attitude, None, rec)
