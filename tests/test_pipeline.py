@@ -282,3 +282,20 @@ def test_wall_pixels_are_the_walls_seen_and_not_a_part_standing_in_front_of_one(
     assert wall_pixels(cam, floor, bin_spec)[px(3)]  # without the block it sees the wall
     assert wall.any() and not wall.all()
     assert not wall_pixels(cam, elev, None).any()
+
+
+def test_surface_fit_off_is_off_for_a_mesh_part():
+    # a mesh part's silhouette has no fixed Euler number: no target of it is a fallback for the fit
+    from binpick.geometry import RigidTransform
+    from binpick.geometry.transforms import axis_angle
+
+    bracket = bp.objects.get("bracket")
+    pose = RigidTransform(axis_angle([0.0, 0.0, 1.0], 0.4), [0.0, 100.0, -bracket.mesh.bounds[0][2]])
+    pile = bp.sim.Pile.placed(bracket, [pose])
+    scene = bp.sim.render_pile(pile, bp.sim.RigSettings(width=320, height=240, spp=4, noise=False), seed=0,
+                               interreflection=False)
+    assert bracket.euler_number is None
+    on = bp.pipeline.run(scene, Config(model="bracket"))
+    assert "surface_fit" in on.timings
+    off = bp.pipeline.run(scene, Config(model="bracket").replace(**{"attitude.surface_fit": "off"}))
+    assert "surface_fit" not in off.timings
