@@ -187,3 +187,18 @@ def test_a_shaft_beside_another_is_fitted_on_its_own_points():
     assert explained(shaft, st.recognition.fit, own[np.isfinite(own).all(axis=1)]) > 0.5
     assert np.degrees(shaft.symmetry.attitude_error(p1.rotation, st.pose.rotation)) < 3.0
     assert np.linalg.norm(st.pose.translation - p1.translation) < 1.5
+
+
+def test_enclosed_is_the_holes_of_the_mask():
+    from scipy.ndimage import binary_fill_holes
+
+    from binpick.pipeline.part_fit import enclosed
+
+    rng = np.random.default_rng(0)
+    for _ in range(30):
+        m = np.zeros((60, 80), dtype=bool)
+        y, x = rng.integers(0, 50, 2)
+        m[y : y + rng.integers(1, 20), x : x + rng.integers(1, 40)] = True
+        m[rng.random(m.shape) < 0.05] = False
+        np.testing.assert_array_equal(enclosed(m), binary_fill_holes(m) & ~m)
+    assert not enclosed(np.zeros((4, 4), dtype=bool)).any()

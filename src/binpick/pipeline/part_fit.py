@@ -26,7 +26,7 @@ from binpick.photometric.needle import NeedleMap
 from binpick.segment.regionmap import Regions, euler_number
 from binpick.segment.regions import Region
 
-__all__ = ["Settled", "camera_points", "explained", "grow_to_part", "part_points", "settle_part"]
+__all__ = ["Settled", "camera_points", "enclosed", "explained", "grow_to_part", "part_points", "settle_part"]
 
 
 def camera_points(camera: Camera, heights: NDArray[np.float64]) -> NDArray[np.float64]:
@@ -183,6 +183,17 @@ class Settled:
     recognition: egi_mod.Recognition
 
 
+def enclosed(mask: NDArray[np.bool_]) -> NDArray[np.bool_]:
+    """The pixels off ``mask`` that it encloses (its holes), filled within its bounding box."""
+    out = np.zeros_like(mask, dtype=bool)
+    vv, uu = np.nonzero(mask)
+    if len(uu) == 0:
+        return out
+    win = np.s_[int(vv.min()) : int(vv.max()) + 1, int(uu.min()) : int(uu.max()) + 1]
+    out[win] = binary_fill_holes(mask[win]) & ~mask[win]
+    return out
+
+
 def explained(model: PartModel, fit: egi_mod.SurfaceFit, points: NDArray[np.float64], *, within: float = 2.0) -> float:
     """The share of ``points`` (camera frame, mm) within ``within`` mm of the part's surface at the fitted
     pose; 1 for no points."""
@@ -237,7 +248,7 @@ def settle_part(
         e = egi_mod.histogram(needle, grown.mask, camera=camera)
         # the camera sees through the part's holes: stereo fills them, the regions do not (the foreground
         # pass would take them in)
-        holes = binary_fill_holes(grown.mask) & ~grown.mask
+        holes = enclosed(grown.mask)
         mask = part_points(wide.mask, foreground, heights, floor_height=floor_height, walls=walls) & ~holes
         obs = pts[mask]
         obs = obs[np.isfinite(obs).all(axis=1)]
