@@ -225,12 +225,12 @@ def settle_part(
     steps: :func:`part_points`), then :func:`binpick.egi.recognize` matches every entry by EGI and
     settles each by ICP on the points; the best fit wins. ``seen`` is the whole view's needle map
     (``needle`` may hold the target's pixels only): where it shows a placed part's normal, the part is
-    not in free space in front of the measured surface. The holes of the target grown by regions are
-    where the camera sees through the part: their points are not the part's, and a pose that puts the
-    part's surface there pays as for free space.
-    ``walls``: the pixels that see the bin's walls, never taken as the part's. When the fit explains
-    under ``min_explained`` of the target's own points (:func:`explained`), the growing took in a
-    neighbour and the fit went to it: the target is fitted alone, and that fit kept if it explains more.
+    not in free space in front of the measured surface. ``walls``: the pixels that see the bin's walls,
+    never taken as the part's. The holes of the target grown by regions are where the camera sees through
+    the part: their points are not the part's, and a pose that puts the part's surface there pays as for
+    free space. When the fit explains under ``min_explained`` of the target's own points
+    (:func:`explained`), the growing took in a neighbour and the fit went to it: the target is fitted
+    alone, and that fit kept if it explains more.
     """
     seen_normals = np.where((seen if seen is not None else needle).valid[..., None],
                             (seen if seen is not None else needle).normals, np.nan)
@@ -267,12 +267,12 @@ def settle_part(
         grown2, e2, rec2 = recognise(catalogue[rec.name][0], {rec.name: catalogue[rec.name]})
         if rec2 and rec2.fit:
             grown, e, rec = grown2, e2, replace(rec2, scores=rec.scores)
-    if rec and rec.fit and explained(catalogue[rec.name][0], rec.fit, own) < min_explained:
+    share = explained(catalogue[rec.name][0], rec.fit, own) if rec and rec.fit else 1.0
+    if share < min_explained:
         # grown over a neighbour that continues it (two shafts side by side), the fit may settle on the
         # neighbour: the target alone then
         alone = recognise(catalogue[rec.name][0], {rec.name: catalogue[rec.name]}, grow=False)
-        if alone[2] and alone[2].fit and (explained(catalogue[rec.name][0], alone[2].fit, own)
-                                          > explained(catalogue[rec.name][0], rec.fit, own)):
+        if alone[2] and alone[2].fit and explained(catalogue[rec.name][0], alone[2].fit, own) > share:
             grown, e, rec = *alone[:2], replace(alone[2], scores=rec.scores)
     model = catalogue[rec.name][0] if rec else big
     if not rec:
