@@ -189,6 +189,10 @@ def test_an_executed_attempt_carries_its_errors_against_the_truth():
 def test_replay_arguments_are_checked_before_anything_runs(tmp_path, capsys):
     from binpick.cli import main
 
+    assert main(["eval", "--model", "bracket,nosuchpart", "--out", str(tmp_path / "m")]) == 2
+    assert "unknown part model 'nosuchpart'" in capsys.readouterr().err
+    assert not (tmp_path / "m").exists()
+
     assert main(["eval", "--out", str(tmp_path / "c"), "--replay", "7101:2"]) == 2
     assert "add --clear" in capsys.readouterr().err
     with pytest.raises(SystemExit):
