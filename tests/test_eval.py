@@ -192,6 +192,11 @@ def test_replay_arguments_are_checked_before_anything_runs(tmp_path, capsys):
     assert main(["eval", "--model", "bracket,nosuchpart", "--out", str(tmp_path / "m")]) == 2
     assert "unknown part model 'nosuchpart'" in capsys.readouterr().err
     assert not (tmp_path / "m").exists()
+    from binpick.errors import InputError
+    from binpick.eval import EvalSpec
+
+    with pytest.raises(InputError, match="nosuchpart"):
+        EvalSpec(model="nut:2,nosuchpart")
 
     assert main(["eval", "--out", str(tmp_path / "c"), "--replay", "7101:2"]) == 2
     assert "add --clear" in capsys.readouterr().err

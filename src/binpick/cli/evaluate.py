@@ -125,16 +125,6 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
     p.set_defaults(func=run)
 
 
-def _check_models(model: str) -> None:
-    """Refuse an unknown part before any cluster starts (each scene would record the same error)."""
-    from binpick.objects import get
-    from binpick.sim.scene import expand_mix
-
-    mix = expand_mix(model)
-    for name in dict.fromkeys([mix] if isinstance(mix, str) else mix):
-        get(name)
-
-
 def run(args: argparse.Namespace) -> int:
     from tqdm import tqdm
 
@@ -147,7 +137,6 @@ def run(args: argparse.Namespace) -> int:
     if bad or not strategies:
         msg = f"unknown strategy {bad}; choose from {', '.join(STRATEGIES)}"
         raise InputError(msg)
-    _check_models(args.model)
     spec = EvalSpec(
         strategies=strategies,
         model=args.model,

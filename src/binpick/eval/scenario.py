@@ -82,6 +82,15 @@ class EvalSpec:
     """Plan with cameras calibrated from each pile's rendered boards and the robot base from its hand-eye
     views, and execute as the robot takes the grasp (:mod:`binpick.eval.calibrated`)."""
 
+    def __post_init__(self) -> None:
+        # an unknown part is refused here, before any scene runs (each would record the same error)
+        from binpick.objects import get
+        from binpick.sim.scene import expand_mix
+
+        mix = expand_mix(self.model)
+        for name in dict.fromkeys([mix] if isinstance(mix, str) else mix):
+            get(name)
+
     def rig_kwargs(self) -> dict:
         return {"width": self.width, "height": self.height, "spp": self.spp, **self.rig}
 
