@@ -53,7 +53,9 @@ def refine_level(
     scrambles the window and cannot be corrected by it. Each iteration warps the right ∇²G image by the
     current ``(d, e)`` and solves, per pixel, the Gaussian-weighted least squares for the correction.
     A match that moves by a pixel or more from the sign match in the first two iterations is dropped,
-    unless the last iteration moves it by less than 0.1 px (it converged).
+    unless the last iteration moves it by less than 0.1 px (it converged). With ``vertical`` the
+    vertical offset is solved for too; without it the level's own offsets, a height table's prediction
+    (or none), are warped by as they are, and one equation a pixel is solved.
 
     With ``left_gradients`` the equations take the gradients of the *left* ∇²G image instead of the warped
     right one's (the inverse compositional form of Baker and Matthews, for a translation): their window
@@ -77,7 +79,8 @@ def refine_level(
         return cv2.GaussianBlur(a, (k, k), s, borderType=cv2.BORDER_REFLECT_101)
 
     d0 = fill_nearest(np.nan_to_num(lev.disparity), lev.valid)
-    e0 = fill_nearest(np.nan_to_num(lev.vertical), lev.valid) if vertical else np.zeros_like(d0)
+    # without ``vertical`` the level's own offsets (a height table's prediction, or none) are warped by as they are
+    e0 = fill_nearest(np.nan_to_num(lev.vertical), lev.valid)
 
     def smooth(f: NDArray[np.float32]) -> NDArray[np.float32]:
         med = cv2.medianBlur(np.ascontiguousarray(f, dtype=np.float32), 5)

@@ -204,7 +204,7 @@ def match_rounds(
     if refine > 0:
         result = refine_level(
             left, right, result, sigma=sigma_of_width(widths[-1]) / 2.0, window=3.0 * patch / 16.0,
-            iterations=refine, vertical=vertical_range > 0 or vguide is not None, left_gradients=backdrop is not None,
+            iterations=refine, vertical=vertical_range > 0 and vguide is None, left_gradients=backdrop is not None,
         )
     return result
 

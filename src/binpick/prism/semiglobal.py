@@ -1085,7 +1085,7 @@ def match_semiglobal(
         return None
     if refine > 0:  # polished where the refinement stays near the match; the match kept where it does not
         polished = refine_level(left, right, lev, sigma=s.refine_sigma, window=s.refine_sigma * 1.5,
-                           iterations=refine, vertical=vertical_range > 0 or vguide is not None,
+                           iterations=refine, vertical=vertical_range > 0 and vguide is None,
                            left_gradients=backdrop is not None)
         near = polished.valid & (np.abs(polished.disparity - lev.disparity) < 0.5)
         lev = replace(
