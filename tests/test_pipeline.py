@@ -299,3 +299,28 @@ def test_surface_fit_off_is_off_for_a_mesh_part():
     assert "surface_fit" in on.timings
     off = bp.pipeline.run(scene, Config(model="bracket").replace(**{"attitude.surface_fit": "off"}))
     assert "surface_fit" not in off.timings
+
+
+def test_a_target_whose_grasp_barely_clears_gives_way_to_a_clearer_one(small_scene, monkeypatch):
+    # small_scene's first target has a grasp clearing its neighbours by under 1 mm, and no other target has a
+    # grasp: the planner is stubbed so that the second target's plan clears by more
+    plans: list = []
+    real = bp.grasp.plan
+
+    def stub(*args, **kwargs):
+        gp = real(*args, **kwargs)
+        if plans and plans[0]:
+            gp = dataclasses.replace(plans[0], best=dataclasses.replace(plans[0].best, clearance=9.0))
+        plans.append(gp)
+        return gp
+
+    first = bp.pipeline.run(small_scene, Config().replace(**{"grasp.min_clearance": 0.0}))
+    assert first.ok and first.target.tried == 1 and first.grasp.clearance < 6.0  # the first grasp is taken
+    alone = bp.pipeline.run(small_scene)
+    assert alone.target.tried > 1 and alone.target.rank == 1  # the others tried; none clears more
+    monkeypatch.setattr(bp.grasp, "plan", stub)
+    r = bp.pipeline.run(small_scene)
+    assert r.ok and r.target.rank == 2 and r.target.tried == 2  # 9 mm >= grasp.min_clearance: no further
+    assert r.grasp.clearance == 9.0
+    with pytest.raises(InputError, match="min_clearance"):
+        Config().replace(**{"grasp.min_clearance": -1.0})

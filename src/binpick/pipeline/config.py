@@ -249,6 +249,14 @@ class GraspConfig:
         default=0.0,
         metadata=doc("Coefficient of friction at the contacts; 0 demands exactly collinear normals (sec. 3.1)."),
     )
+    min_clearance: float = field(
+        default=6.0,
+        metadata=doc(
+            "A target whose best grasp has less finger clearance than this, mm, is kept aside while the next "
+            "target regions are tried (up to segment.max_targets); the grasp with the most clearance is taken. "
+            "0 takes the first target with a grasp."
+        ),
+    )
 
     def __post_init__(self) -> None:
         _check_choices(self, "grasp")
@@ -259,6 +267,9 @@ class GraspConfig:
             raise InputError(msg)
         if self.friction < 0:
             msg = f"grasp.friction must be >= 0, got {self.friction}"
+            raise InputError(msg)
+        if not self.min_clearance >= 0:
+            msg = f"grasp.min_clearance must be >= 0 mm, got {self.min_clearance}"
             raise InputError(msg)
 
 

@@ -314,7 +314,7 @@ def run(
         result.reason = f"no target region: {why}"
         timings["latency"] = time.perf_counter() - t_start
         return result
-    chosen = next((a for a in tried if a["plan"]), tried[0])
+    chosen = _chosen(tried)
     timings["latency"] = time.perf_counter() - t_start
     target = chosen["target"]
     if chosen.get("model") is not None:  # the class recognised in a mix
@@ -421,15 +421,29 @@ def _surface_fit(cfg: Config, catalogue: list[PartModel]) -> bool:
 
 
 def _try_targets(candidates: list, needle: NeedleMap, completion: NeedleMap | None, ctx: _Context) -> list[dict]:
-    """Attempt the candidates in turn, up to ``segment.max_targets``, until one has a grasp plan."""
+    """Attempt the candidates in turn, up to ``segment.max_targets``, until one has a grasp plan whose best
+    grasp has at least ``grasp.min_clearance`` of finger clearance (:func:`_chosen` takes among them)."""
     tried: list[dict] = []
+    least = ctx.cfg.grasp.min_clearance
     for k, cand in enumerate(candidates[: max(1, ctx.cfg.segment.max_targets)]):
         attempt = _attempt(cand, needle, completion, ctx)
         tried.append(attempt)
-        if attempt["plan"]:
+        plan = attempt["plan"]
+        if plan and plan.best.clearance >= least:
             break
-        ctx.say(f"target {k + 1}: {attempt['reason']}; trying the next region")
+        if plan:
+            ctx.say(f"target {k + 1}: its best grasp clears by {plan.best.clearance:.1f} mm (< {least}); "
+                    "trying the next region")
+        else:
+            ctx.say(f"target {k + 1}: {attempt['reason']}; trying the next region")
     return tried
+
+
+def _chosen(tried: list[dict]) -> dict:
+    """The attempt whose grasp has the most finger clearance (the first of equal ones); the first attempt
+    when none has a grasp."""
+    planned = [a for a in tried if a["plan"]]
+    return max(planned, key=lambda a: a["plan"].best.clearance) if planned else tried[0]
 
 
 def _attempt(target, needle: NeedleMap, completion: NeedleMap | None, ctx: _Context) -> dict:
