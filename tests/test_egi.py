@@ -119,6 +119,14 @@ def test_prototypes_are_cached_on_disk(tables):
     again = bp.egi.prototypes(TORUS)
     np.testing.assert_array_equal(again.masses, tables["torus"].masses)
     assert os.environ["BINPICK_CACHE"] in str(folder)
+    # read once a process while the file stays as it is, and shared read-only
+    assert np.shares_memory(bp.egi.prototypes(TORUS).masses, again.masses)
+    assert not again.masses.flags.writeable
+    for path in folder.glob(f"torus_{TORUS.mesh_hash}_*.npz"):  # rewritten, as a newer binpick would
+        os.utime(path, ns=(path.stat().st_atime_ns, path.stat().st_mtime_ns + 1_000_000))
+    fresh = bp.egi.prototypes(TORUS)
+    assert not np.shares_memory(fresh.masses, again.masses)
+    np.testing.assert_array_equal(fresh.masses, again.masses)
 
 
 @pytest.mark.parametrize("name", ["torus", "box"])

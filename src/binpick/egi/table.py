@@ -8,7 +8,8 @@ import json
 import logging
 import os
 from dataclasses import dataclass, field
-from functools import cached_property
+from functools import cached_property, lru_cache
+from pathlib import Path
 from typing import Literal
 
 import numpy as np
@@ -215,6 +216,17 @@ def fold_views(views: NDArray[np.float64], group: tuple[NDArray[np.float64], ...
     return views[orbit.argmax(axis=1) == ident]
 
 
+@lru_cache(maxsize=32)
+def _read_table(path: str, mtime_ns: int, size: int) -> dict[str, NDArray]:
+    """A cached table's arrays, read once a process while the file is unchanged (a pick reads its parts'
+    tables every time; decompressing them took 12 ms of a bracket's pick). Read-only: the tables share them."""
+    with np.load(Path(path)) as z:
+        arrays = {k: z[k] for k in z.files}
+    for a in arrays.values():
+        a.flags.writeable = False
+    return arrays
+
+
 def prototypes(
     model: PartModel,
     *,
@@ -277,8 +289,8 @@ def prototypes(
     key = hashlib.sha256(json.dumps(params, sort_keys=True).encode()).hexdigest()[:12]
     path = cache_dir("egi") / f"{model.name}_{model.mesh_hash}_{key}.npz" if cache else None
     if path is not None and path.exists():
-        with np.load(path) as z:
-            arrays = {k: z[k] for k in z.files}
+        stat = path.stat()
+        arrays = _read_table(str(path), stat.st_mtime_ns, stat.st_size)
         return PrototypeTable(
             model.name, model.mesh_hash, model.symmetry, kind, sphere, params=params, **arrays
         )
