@@ -62,11 +62,13 @@ def strategy_section(ev: Path, k: int) -> list[str]:
         title = "One target per scene, as the paper (`segment.max_targets=1`)"
     else:
         title = "binpick's defaults: up to four target regions tried in turn, stereo normals in shadow"
+    first = int(scenes["seed"].min()) if len(scenes) else 0
+    if first and model != "torus":  # a part's fresh range beside its seeds 0-39
+        title += f", seeds {first}–{int(scenes['seed'].max())}"
     suffix = f"_{k}" if k else ""
     for name in ("success", "errors", "stage_times") if not k else ("success",):  # the pictures the page shows
         if (ev / f"{name}.png").is_file():
             shutil.copy(ev / f"{name}.png", IMG / f"eval_{name}{suffix}.png")
-    first = int(scenes["seed"].min()) if len(scenes) else 0
     seed_flag = f" --first-seed {first}" if first else ""
     out = [
         "",

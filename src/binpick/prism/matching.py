@@ -104,7 +104,8 @@ def match(
         Iterations of gradient refinement of the sub-pixel match on the finest ∇²G images (0: signs only);
         a match the first two move by a pixel or more is dropped unless the refinement converged (with
         ``method='semiglobal'`` it keeps its semi-global match instead, and takes the refined one only
-        within half a pixel of it). Default 1 with ``method='semiglobal'`` (0 with ``preset='fast'``), 4 with
+        within half a pixel of it). With ``heights`` it refines the disparity alone and keeps the table's
+        vertical offsets. Default 1 with ``method='semiglobal'`` (0 with ``preset='fast'``), 4 with
         ``'rounds'``.
     rounds : int, optional
         Most rounds of the match on the warped pair that grow matches into slanted surfaces (see Notes);
