@@ -57,7 +57,8 @@ class Target:
     bbox : (4,) tuple of int
         ``(u0, v0, u1, v1)``, pixels.
     rank : int
-        1 for the first-ranked candidate; more when earlier candidates had no grasp.
+        1 for the first-ranked candidate; more when earlier candidates had no grasp, or one that cleared
+        its neighbours by less (``grasp.min_clearance``).
     tried : int
         Candidate regions attempted.
     needle : str
