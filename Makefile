@@ -48,7 +48,7 @@ EVAL_BINS ?= $(shell [ $(EVAL_SCENES) -lt 20 ] && echo $(EVAL_SCENES) || echo 20
 EVAL_CAL_SCENES ?= $(shell [ $(EVAL_SCENES) -lt 50 ] && echo $(EVAL_SCENES) || echo 50)
 EVAL_CYLINDER_BINS ?= $(shell [ $(EVAL_SCENES) -lt 10 ] && echo $(EVAL_SCENES) || echo 10)
 EVAL_PROJECTOR_SCENES ?= $(shell [ $(EVAL_SCENES) -lt 40 ] && echo $(EVAL_SCENES) || echo 40)
-EVAL_DIRS := eval/piles10 eval/piles10-paper eval/cal-tori50 eval/projector-random eval/projector-random-rounds eval/projector-dots eval/projector-speckle eval/rig-realistic eval/catalogue-bracket eval/catalogue-gear eval/catalogue-bushing eval/catalogue-tee eval/catalogue-nut eval/catalogue-shaft eval/catalogue-mixed eval/clear-tori-dev eval/clear-tori-fresh eval/clear-cylinders-fresh eval/clear-tori-7700 eval/clear-tori-7900 eval/clear-cylinders-7800
+EVAL_DIRS := eval/piles10 eval/piles10-paper eval/cal-tori50 eval/projector-random eval/projector-random-rounds eval/projector-dots eval/projector-speckle eval/rig-realistic eval/catalogue-bracket eval/catalogue-gear eval/catalogue-bushing eval/catalogue-tee eval/catalogue-nut eval/catalogue-shaft eval/catalogue-mixed eval/catalogue-mixed-100 eval/clear-tori-dev eval/clear-tori-fresh eval/clear-cylinders-fresh eval/clear-tori-7700 eval/clear-tori-7900 eval/clear-cylinders-7800
 evaluation: $(STAMP)
 	$(VENV)/bin/binpick eval --scenes $(EVAL_SCENES) --objects 10 --strategy simple,ring2d,ring3d --out eval/piles10
 	$(VENV)/bin/binpick eval --scenes $(EVAL_SCENES) --objects 10 --strategy simple,ring2d,ring3d --set segment.max_targets=1 --set segment.stereo_normals=false --out eval/piles10-paper
@@ -58,6 +58,7 @@ evaluation: $(STAMP)
 	$(VENV)/bin/binpick eval --scenes $(EVAL_PROJECTOR_SCENES) --objects 10 --strategy ring3d --set rig.preset=realistic --out eval/rig-realistic
 	for m in bracket gear bushing tee nut shaft; do $(VENV)/bin/binpick eval --scenes $(EVAL_PROJECTOR_SCENES) --objects 10 --strategy antipodal --model $$m --out eval/catalogue-$$m || exit 1; done
 	$(VENV)/bin/binpick eval --scenes $(EVAL_PROJECTOR_SCENES) --objects 10 --strategy antipodal --model bracket,nut,bushing --out eval/catalogue-mixed
+	$(VENV)/bin/binpick eval --scenes $(EVAL_PROJECTOR_SCENES) --objects 10 --strategy antipodal --model bracket,nut,bushing --first-seed 100 --out eval/catalogue-mixed-100
 	$(VENV)/bin/binpick eval --clear --scenes $(EVAL_BINS) --objects 10 --strategy ring3d --first-seed 7100 --out eval/clear-tori-dev
 	$(VENV)/bin/binpick eval --clear --scenes $(EVAL_BINS) --objects 10 --strategy ring3d --first-seed 7200 --out eval/clear-tori-fresh
 	$(VENV)/bin/binpick eval --clear --scenes $(EVAL_CYLINDER_BINS) --objects 10 --model cylinder --strategy antipodal --first-seed 7300 --out eval/clear-cylinders-fresh
