@@ -301,26 +301,34 @@ def test_surface_fit_off_is_off_for_a_mesh_part():
     assert "surface_fit" not in off.timings
 
 
-def test_a_target_whose_grasp_barely_clears_gives_way_to_a_clearer_one(small_scene, monkeypatch):
-    # small_scene's first target has a grasp clearing its neighbours by under 1 mm, and no other target has a
-    # grasp: the planner is stubbed so that the second target's plan clears by more
+@pytest.fixture(scope="module")
+def three_tori():
+    # the service's pile (tests/conftest.py, served_bundle): its first target's best grasp clears by 5.7 mm,
+    # and one more target reaches the planner, which finds no grasp for it
+    return bp.sim.make_scene(seed=12, n_objects=3, width=200, height=150, spp=16, noise=False)
+
+
+def test_a_target_whose_grasp_barely_clears_gives_way_to_a_clearer_one(three_tori, monkeypatch):
     plans: list = []
     real = bp.grasp.plan
 
     def stub(*args, **kwargs):
-        gp = real(*args, **kwargs)
-        if plans and plans[0]:
-            gp = dataclasses.replace(plans[0], best=dataclasses.replace(plans[0].best, clearance=9.0))
+        # the first plan clears by 0.5 mm; a second target's, the first's grasp again, by 9 mm
+        gp = real(*args, **kwargs) if not plans else plans[0]
+        if gp:
+            gp = dataclasses.replace(gp, best=dataclasses.replace(gp.best, clearance=9.0 if plans else 0.5))
         plans.append(gp)
         return gp
 
-    first = bp.pipeline.run(small_scene, Config().replace(**{"grasp.min_clearance": 0.0}))
-    assert first.ok and first.target.tried == 1 and first.grasp.clearance < 6.0  # the first grasp is taken
-    alone = bp.pipeline.run(small_scene)
-    assert alone.target.tried > 1 and alone.target.rank == 1  # the others tried; none clears more
+    alone = bp.pipeline.run(three_tori)
+    assert alone.ok and alone.grasp.clearance < 6.0
+    assert alone.target.tried > 1 and alone.target.rank == 1  # the others tried; none has a clearer grasp
     monkeypatch.setattr(bp.grasp, "plan", stub)
-    r = bp.pipeline.run(small_scene)
-    assert r.ok and r.target.rank == 2 and r.target.tried == 2  # 9 mm >= grasp.min_clearance: no further
-    assert r.grasp.clearance == 9.0
+    first = bp.pipeline.run(three_tori, Config().replace(**{"grasp.min_clearance": 0.0}))
+    assert first.ok and first.target.tried == 1 and first.grasp.clearance == 0.5  # the first grasp is taken
+    plans.clear()
+    r = bp.pipeline.run(three_tori)
+    # the next target that reaches the planner gets the 9 mm grasp: it is taken, and no further target tried
+    assert len(plans) == 2 and r.ok and r.target.rank == r.target.tried >= 2 and r.grasp.clearance == 9.0
     with pytest.raises(InputError, match="min_clearance"):
         Config().replace(**{"grasp.min_clearance": -1.0})
