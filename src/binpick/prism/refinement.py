@@ -79,8 +79,9 @@ def refine_level(
         return cv2.GaussianBlur(a, (k, k), s, borderType=cv2.BORDER_REFLECT_101)
 
     d0 = fill_nearest(np.nan_to_num(lev.disparity), lev.valid)
-    # without ``vertical`` the level's own offsets (a height table's prediction, or none) are warped by as they are
-    e0 = fill_nearest(np.nan_to_num(lev.vertical), lev.valid)
+    # without ``vertical`` the level's own offsets (a height table's prediction) are warped by as they are
+    ev = np.nan_to_num(lev.vertical)
+    e0 = fill_nearest(ev, lev.valid) if vertical or ev.any() else np.zeros_like(d0)
 
     def smooth(f: NDArray[np.float32]) -> NDArray[np.float32]:
         med = cv2.medianBlur(np.ascontiguousarray(f, dtype=np.float32), 5)
