@@ -303,8 +303,8 @@ def test_surface_fit_off_is_off_for_a_mesh_part():
 
 @pytest.fixture(scope="module")
 def three_tori():
-    # the service's pile (tests/conftest.py, served_bundle): its first target's best grasp clears by 5.7 mm,
-    # and one more target reaches the planner, which finds no grasp for it
+    # the service's pile (tests/conftest.py, served_bundle): its first target has a grasp, and more targets
+    # reach the planner after it
     return bp.sim.make_scene(seed=12, n_objects=3, width=200, height=150, spp=16, noise=False)
 
 
@@ -320,9 +320,16 @@ def test_a_target_whose_grasp_barely_clears_gives_way_to_a_clearer_one(three_tor
         plans.append(gp)
         return gp
 
-    alone = bp.pipeline.run(three_tori)
-    assert alone.ok and alone.grasp.clearance < 6.0
-    assert alone.target.tried > 1 and alone.target.rank == 1  # the others tried; none has a clearer grasp
+    seen: list = []
+
+    def spy(*args, **kwargs):
+        seen.append(real(*args, **kwargs))
+        return seen[-1]
+
+    monkeypatch.setattr(bp.grasp, "plan", spy)
+    every = bp.pipeline.run(three_tori, Config().replace(**{"grasp.min_clearance": 1e3}))  # no grasp clears so far
+    assert every.ok and every.target.tried >= 2  # every candidate, up to segment.max_targets
+    assert every.grasp.clearance == max(g.best.clearance for g in seen if g)  # the clearest of those found
     monkeypatch.setattr(bp.grasp, "plan", stub)
     first = bp.pipeline.run(three_tori, Config().replace(**{"grasp.min_clearance": 0.0}))
     assert first.ok and first.target.tried == 1 and first.grasp.clearance == 0.5  # the first grasp is taken
