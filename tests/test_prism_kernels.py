@@ -308,3 +308,21 @@ def test_elevation_grid_kernels_numba_match_numpy() -> None:
         assert a.dtype == b.dtype == np.float32
         np.testing.assert_array_equal(a, b)
     assert np.isnan(a).any() and np.isfinite(a).any()  # the 1 mm grid has empty cells
+
+
+def test_refinement_without_the_vertical_unknown_warps_by_the_levels_offsets():
+    # a height table's vertical offset (1.5 px) is given with the level and not solved for: the refinement
+    # must warp the right image by it, or its disparity is solved on rows 1.5 px apart
+    import cv2
+
+    rng = np.random.default_rng(3)
+    left = cv2.GaussianBlur(rng.random((120, 160)).astype(np.float32), (0, 0), 1.0)
+    vv, uu = np.mgrid[0:120, 0:160].astype(np.float32)
+    right = cv2.remap(left, uu + 5.3, vv - 1.5, cv2.INTER_CUBIC, borderMode=cv2.BORDER_REFLECT_101)
+    ones = np.ones(left.shape, np.float32)
+    lev = maps.Level(5.0 * ones, 1.5 * ones, ones, ones, np.ones(left.shape, bool))
+    out = refinement.refine_level(left, right, lev, sigma=2.0, window=3.0, iterations=3, vertical=False)
+    inner = np.s_[20:-20, 20:-20]
+    assert out.valid[inner].mean() > 0.95
+    assert np.median(np.abs(out.disparity[inner] - 5.3)) < 0.05
+    np.testing.assert_array_equal(out.vertical[out.valid], 1.5)  # kept as given
