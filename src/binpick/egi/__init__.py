@@ -2,6 +2,7 @@
 (Ikeuchi et al. 1986, sec. 2.3 and sec. 2.4 steps 5-6)."""
 
 from binpick.egi.attitude import Attitude
+from binpick.egi.face_settle import FaceSettle, face_overlap, settle_on_face
 from binpick.egi.gaussian_image import EGI, histogram
 from binpick.egi.matching import Classification, classify, match, match_brute_force, polish
 from binpick.egi.recognition import Recognition, recognize
@@ -12,10 +13,12 @@ __all__ = [
     "EGI",
     "Attitude",
     "Classification",
+    "FaceSettle",
     "PrototypeTable",
     "Recognition",
     "SurfaceFit",
     "classify",
+    "face_overlap",
     "fit_surface",
     "histogram",
     "hypotheses",
@@ -24,4 +27,5 @@ __all__ = [
     "polish",
     "prototypes",
     "recognize",
+    "settle_on_face",
 ]

@@ -324,6 +324,14 @@ class AttitudeConfig:
             "part but the torus and the sphere, and for a mix of models)."
         ),
     )
+    face_settle: bool = field(
+        default=True,
+        metadata=doc(
+            "Where the target region is one flat face of the fitted part (a nut or a gear face up), settle the "
+            "surface fit's pose on it: the face's tilt from the region's photometric normals, its turn about its "
+            "normal from its outline. Stereo points on a plane cannot fix that turn."
+        ),
+    )
     max_step: float = field(
         default=4.0,
         metadata=doc("Largest height step (mm) across the boundary of two regions of the same part."),

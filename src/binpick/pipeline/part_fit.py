@@ -173,6 +173,9 @@ class Settled:
     pose : RigidTransform or None
         Object-to-world pose (the surface fit's translation).
     recognition : Recognition
+    on_face : FaceSettle or None
+        How the pose was settled on the target's flat face (falsy, with why, where it was not); None
+        when that was not asked or nothing was fitted.
     """
 
     model: PartModel
@@ -181,6 +184,7 @@ class Settled:
     attitude: Attitude
     pose: RigidTransform | None
     recognition: egi_mod.Recognition
+    on_face: egi_mod.FaceSettle | None = None
 
 
 def enclosed(mask: NDArray[np.bool_]) -> NDArray[np.bool_]:
@@ -217,6 +221,7 @@ def settle_part(
     seen: NeedleMap | None = None,
     walls: NDArray[np.bool_] | None = None,
     min_explained: float = 0.5,
+    face_settle: bool = True,
 ) -> Settled:
     """Which catalogue part the target shows, its attitude and its pose.
 
@@ -230,7 +235,9 @@ def settle_part(
     the part: their points are not the part's, and a pose that puts the part's surface there pays as for
     free space. When the fit explains under ``min_explained`` of the target's own points
     (:func:`explained`), the growing took in a neighbour and the fit went to it: the target is fitted
-    alone, and that fit kept if it explains more.
+    alone, and that fit kept if it explains more. With ``face_settle``, where the target region is one flat
+    face of the part its pose is settled on it (:func:`binpick.egi.settle_on_face`: the face's tilt from
+    the measured normals, its turn from its outline).
     """
     seen_normals = np.where((seen if seen is not None else needle).valid[..., None],
                             (seen if seen is not None else needle).normals, np.nan)
@@ -280,7 +287,14 @@ def settle_part(
     fit = rec.fit
     if fit is None or not fit:
         return Settled(model, grown, e, rec.attitude, None, rec)
+    on_face = None
+    if face_settle:
+        normals = np.where(needle.valid[..., None], needle.normals, np.nan)
+        on_face = egi_mod.settle_on_face(model, fit.rotation, fit.translation, target.mask, normals, camera)
+        if on_face:
+            fit = replace(fit, rotation=on_face.rotation, translation=on_face.translation)
+            rec = replace(rec, fit=fit)
     cam_to_world = camera.pose.inverse()
     pose = cam_to_world @ RigidTransform(fit.rotation, fit.translation)
     att = Attitude(fit.rotation, rec.attitude.score, rec.attitude.candidates)
-    return Settled(model, grown, e, att, pose, rec)
+    return Settled(model, grown, e, att, pose, rec, on_face)

@@ -496,7 +496,7 @@ def _attempt(target, needle: NeedleMap, completion: NeedleMap | None, ctx: _Cont
         settled = settle_part(
             target, st.regions, out["needle"], st.heights, st.foreground, camera, st.catalogue,
             max_step=cfg.attitude.max_step, floor_height=cfg.segment.floor_height, seen=base,
-            walls=st.walls,
+            walls=st.walls, face_settle=cfg.attitude.face_settle,
         )
         add("surface_fit", t0)
         # a pose comes with a fit (settle_part)
