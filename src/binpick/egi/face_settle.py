@@ -11,7 +11,7 @@ three of six piles, docs/experiments/nut_turn.py).
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import cv2
 import numpy as np
@@ -20,7 +20,7 @@ from scipy.ndimage import uniform_filter1d
 
 from binpick.errors import InputError
 from binpick.geometry.camera import Camera
-from binpick.geometry.transforms import axis_angle
+from binpick.geometry.transforms import RigidTransform, axis_angle
 from binpick.objects.model import PartModel
 
 __all__ = ["FaceSettle", "face_overlap", "settle_on_face"]
@@ -78,15 +78,21 @@ def face_overlap(
     pixel's covered share, so the score moves smoothly with sub-pixel shifts of the outline; ``region`` is
     ``box``'s ``(y0, y1, x0, x1)`` crop of the region, as floats or bools.
     """
+    return _overlap(replace(camera, pose=RigidTransform.identity()), triangles,
+                    np.asarray(region, dtype=np.float32), box, supersample)
+
+
+def _overlap(viewer: Camera, triangles: NDArray, region: NDArray[np.float32], box: tuple[int, int, int, int],
+             s: int) -> float:
+    # ``viewer``: the camera with the identity pose, so that camera-frame points project directly
     y0, y1, x0, x1 = box
-    s = supersample
-    uv = camera.project(camera.camera_to_world(triangles.reshape(-1, 3))).reshape(-1, 3, 2) - [x0, y0]
-    cover = np.zeros(((y1 - y0) * s, (x1 - x0) * s), np.uint8)
+    uv = viewer.project(triangles.reshape(-1, 3)).reshape(-1, 3, 2) - [x0, y0]
+    cover = np.zeros(((y1 - y0) * s, (x1 - x0) * s), np.float32)
     # pixel centres are at integers: sub-pixel i of pixel x has its centre at (i + 0.5) / s - 0.5
     for tri in np.round(((uv + 0.5) * s - 0.5) * 8).astype(np.int32):
-        cv2.fillConvexPoly(cover, tri, 1, lineType=cv2.LINE_8, shift=3)
-    c = cover.reshape(y1 - y0, s, x1 - x0, s).mean(axis=(1, 3))
-    return float(np.minimum(c, region).sum() / max(np.maximum(c, region).sum(), 1e-9))
+        cv2.fillConvexPoly(cover, tri, 1.0, lineType=cv2.LINE_8, shift=3)
+    c = cv2.resize(cover, (x1 - x0, y1 - y0), interpolation=cv2.INTER_AREA)
+    return float(np.minimum(c, region).sum() / max(float(np.maximum(c, region).sum()), 1e-9))
 
 
 def settle_on_face(
@@ -179,7 +185,8 @@ def settle_on_face(
     h, w = mask.shape
     pad = max(4, int(0.3 * max(np.ptp(ys), np.ptp(xs))))
     box = (max(ys.min() - pad, 0), min(ys.max() + pad + 1, h), max(xs.min() - pad, 0), min(xs.max() + pad + 1, w))
-    crop = mask[box[0]:box[1], box[2]:box[3]].astype(np.float64)
+    crop = mask[box[0]:box[1], box[2]:box[3]].astype(np.float32)
+    viewer = replace(camera, pose=RigidTransform.identity())
     cos_face = np.cos(np.radians(face_angle))
     best = None
     for facet in mesh.facets:
@@ -187,7 +194,7 @@ def settle_on_face(
         centre = verts[faces[facet]].mean(axis=(0, 1))
         if n @ mean < cos_face or n @ centre >= 0:  # not along the region's normal, or facing away
             continue
-        score = face_overlap(camera, verts[faces[facet]], crop, box, supersample)
+        score = _overlap(viewer, verts[faces[facet]], crop, box, supersample)
         if best is None or score > best[0]:
             best = (score, facet)
     if best is None:
@@ -209,11 +216,11 @@ def settle_on_face(
     axis_obj = r1.T @ measured
     round_about = sym.spherical or (sym.axis is not None and abs(sym.axis @ axis_obj) > np.cos(np.radians(1.0)))
     turn = 0.0
-    overlap = face_overlap(camera, tilted + pivot, crop, box, supersample)
+    overlap = _overlap(viewer, tilted + pivot, crop, box, supersample)
     if not round_about and turn_range > 0:
         angles = np.arange(-turn_range, turn_range + turn_step / 2, turn_step)
         turns = [axis_angle(measured, np.radians(a)) for a in angles]
-        scores = np.array([face_overlap(camera, tilted @ q.T + pivot, crop, box, supersample) for q in turns])
+        scores = np.array([_overlap(viewer, tilted @ q.T + pivot, crop, box, supersample) for q in turns])
         k = int(np.argmax(uniform_filter1d(scores, 3, mode="nearest")))
         turn, overlap = float(angles[k]), float(scores[k])
         r1 = turns[k] @ r1
