@@ -187,22 +187,20 @@ def settle_on_face(
     box = (max(ys.min() - pad, 0), min(ys.max() + pad + 1, h), max(xs.min() - pad, 0), min(xs.max() + pad + 1, w))
     crop = mask[box[0]:box[1], box[2]:box[3]].astype(np.float32)
     viewer = replace(camera, pose=RigidTransform.identity())
-    cos_face = np.cos(np.radians(face_angle))
-    best = None
-    for facet in mesh.facets:
-        n = face_normals[facet[0]]
-        centre = verts[faces[facet]].mean(axis=(0, 1))
-        if n @ mean < cos_face or n @ centre >= 0:  # not along the region's normal, or facing away
-            continue
-        score = _overlap(viewer, verts[faces[facet]], crop, box, supersample)
-        if best is None or score > best[0]:
-            best = (score, facet)
-    if best is None:
+    cos_face, cos_normal = np.cos(np.radians(face_angle)), np.cos(np.radians(normal_angle))
+    # not along the region's normal, or facing away
+    facets = [f for f in mesh.facets if face_normals[f[0]] @ mean >= cos_face
+              and face_normals[f[0]] @ verts[faces[f]].mean(axis=(0, 1)) < 0]
+    if not facets:
         return left(f"no flat face of the part within {face_angle}° of the region's normal")
-    start, facet = best
+    shares = [float(np.mean(seen @ face_normals[f[0]] > cos_normal)) for f in facets]
+    if max(shares) < min_share:  # whichever face overlaps most, too few of the normals are on it
+        return left(f"the region is not one flat face: at most {max(shares):.0%} of its normals on one")
+    overlaps = [_overlap(viewer, verts[faces[f]], crop, box, supersample) for f in facets]
+    k = int(np.argmax(overlaps))
+    start, facet, share = overlaps[k], facets[k], shares[k]
     n_face = face_normals[facet[0]]
-    close = seen[seen @ n_face > np.cos(np.radians(normal_angle))]
-    share = len(close) / len(seen)
+    close = seen[seen @ n_face > cos_normal]
     if share < min_share or start < min_overlap:
         return left(f"the region is not one flat face: {share:.0%} of its normals on the face, overlap {start:.2f}")
     measured = _unit(close.mean(axis=0))
