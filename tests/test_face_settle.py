@@ -12,11 +12,11 @@ CAM = Camera(160, 120, 600.0, 600.0, 79.5, 59.5)  # a nut 24 mm across flats is 
 FACE_UP = np.diag([1.0, -1.0, -1.0])  # object z towards the camera
 
 
-def _face_view(model, r, t, seed=0, noise=0.01):
-    """The region of the face whose normal is the object's +z (the face the camera sees face on), and the
-    measured normals: the rendered ones with noise."""
+def _face_view(model, r, t, seed=0, noise=0.01, face=(0.0, 0.0, 1.0)):
+    """The region of the face whose normal is the object's ``face`` direction (the face the camera sees face
+    on), and the measured normals: the rendered ones with noise."""
     img = render_normals([(model, RigidTransform(r, t))], CAM)
-    top = r @ np.array([0.0, 0.0, 1.0])
+    top = r @ np.asarray(face)
     region = (img.ids == 1) & (np.nan_to_num(img.normals) @ top > np.cos(np.radians(3)))
     rng = np.random.default_rng(seed)
     n = img.normals + rng.normal(0, noise, img.normals.shape)
@@ -43,6 +43,27 @@ def test_a_nut_face_up_gets_its_turn_and_tilt_back():
     assert 2.0 < out.tilt < 4.0 and abs(out.turn + 8.0) < 1.5
     assert np.linalg.norm(out.translation - t) < 1.0
     assert out.overlap > 0.8
+
+
+def test_a_bracket_fitted_far_off_its_base_is_settled_on_it():
+    # the base seen from below, its two bolt holes in the region; the fit 12° off its tilt and 6° off its turn
+    bracket = bp.objects.get("bracket")
+    r = axis_angle((0.3, 1, 0), np.radians(8)) @ axis_angle((0, 0, 1), 0.7)
+    t = np.array([-20.0, 0.0, 300.0])
+    region, normals = _face_view(bracket, r, t, face=(0.0, 0.0, -1.0))
+    # turned about the base's centre, where the stereo points hold the face
+    off = axis_angle((1, 0, 0), np.radians(12)) @ r @ axis_angle((0, 0, 1), np.radians(6)) @ r.T
+    m = bracket.mesh
+    base = np.asarray(m.face_normals)[:, 2] < -0.999
+    centre = (m.triangles_center[base] * m.area_faces[base][:, None]).sum(axis=0) / m.area_faces[base].sum()
+    pivot = r @ centre + t
+    start, t_start = off @ r, off @ (t - pivot) + pivot
+    assert _error(bracket, r, start) > 12.0
+    out = bp.egi.settle_on_face(bracket, start, t_start, region, normals, CAM)
+    assert out, out.reason
+    assert _error(bracket, r, out.rotation) < 1.5
+    assert out.tilt > 10.0
+    assert np.linalg.norm(out.translation - t) < 1.0
 
 
 def test_a_round_face_is_tilted_but_not_turned():

@@ -103,7 +103,7 @@ def settle_on_face(
     normals: ArrayLike,
     camera: Camera,
     *,
-    face_angle: float = 10.0,
+    face_angle: float = 20.0,
     normal_angle: float = 6.0,
     min_share: float = 0.6,
     min_overlap: float = 0.5,
@@ -113,13 +113,14 @@ def settle_on_face(
 ) -> FaceSettle:
     """Settle a fitted pose on the flat face of the part that the target region shows.
 
-    1. The face: of the part's flat faces (its mesh's facets) that face the camera within ``face_angle``
-       degrees of the region's mean measured normal, the one whose outline overlaps the region most
-       (:func:`face_overlap`). The region shows it when at least ``min_share`` of its measured normals lie
-       within ``normal_angle`` degrees of the face's and the overlap is at least ``min_overlap``; else the
-       pose is left as it was.
-    2. Tilt: the pose is turned about the face's centre so that the face's normal is the mean of those
-       measured normals.
+    1. The face: the region is one flat face when at least ``min_share`` of its measured normals lie within
+       ``normal_angle`` degrees of one normal (the mean of those near the region's mean, taken twice). Of the
+       part's flat faces (its mesh's facets) within ``face_angle`` degrees of that normal and facing the
+       camera, the one whose outline overlaps the region most (:func:`face_overlap`) is taken, if the
+       overlap is at least ``min_overlap``; else the pose is left as it was. The fitted tilt can be 10° or
+       more off where the stereo points are few or smoothed over the face's edges, hence the wide
+       ``face_angle``.
+    2. Tilt: the pose is turned about the face's centre so that the face's normal is that measured normal.
     3. Turn: unless the part is round about that normal, the pose is turned about it by the angle within
        ``± turn_range`` degrees (steps of ``turn_step``) whose outline overlaps the region most, the overlap
        smoothed over three steps.
@@ -176,7 +177,6 @@ def settle_on_face(
     seen = seen[np.isfinite(seen).all(axis=1)]
     if len(seen) < 20:
         return left("fewer than 20 measured normals on the region")
-    mean = _unit(seen.mean(axis=0))
     mesh = model.mesh
     verts = np.asarray(mesh.vertices) @ r0.T + t0
     faces = np.asarray(mesh.faces)
@@ -188,22 +188,27 @@ def settle_on_face(
     crop = mask[box[0]:box[1], box[2]:box[3]].astype(np.float32)
     viewer = replace(camera, pose=RigidTransform.identity())
     cos_face, cos_normal = np.cos(np.radians(face_angle)), np.cos(np.radians(normal_angle))
-    # not along the region's normal, or facing away
-    facets = [f for f in mesh.facets if face_normals[f[0]] @ mean >= cos_face
+    # the plane most of the region's normals lie on: their mean, then the mean of those near it, twice
+    measured = _unit(seen.mean(axis=0))
+    for _ in range(2):
+        close = seen @ measured > cos_normal
+        if not close.any():
+            break
+        measured = _unit(seen[close].mean(axis=0))
+    share = float(np.mean(seen @ measured > cos_normal))
+    if share < min_share:
+        return left(f"the region is not one flat face: {share:.0%} of its normals within {normal_angle}° of one")
+    # the part's flat faces along that normal and facing the camera; the one whose outline overlaps most
+    facets = [f for f in mesh.facets if face_normals[f[0]] @ measured >= cos_face
               and face_normals[f[0]] @ verts[faces[f]].mean(axis=(0, 1)) < 0]
     if not facets:
         return left(f"no flat face of the part within {face_angle}° of the region's normal")
-    shares = [float(np.mean(seen @ face_normals[f[0]] > cos_normal)) for f in facets]
-    if max(shares) < min_share:  # whichever face overlaps most, too few of the normals are on it
-        return left(f"the region is not one flat face: at most {max(shares):.0%} of its normals on one")
     overlaps = [_overlap(viewer, verts[faces[f]], crop, box, supersample) for f in facets]
     k = int(np.argmax(overlaps))
-    start, facet, share = overlaps[k], facets[k], shares[k]
+    start, facet = overlaps[k], facets[k]
     n_face = face_normals[facet[0]]
-    close = seen[seen @ n_face > cos_normal]
-    if share < min_share or start < min_overlap:
-        return left(f"the region is not one flat face: {share:.0%} of its normals on the face, overlap {start:.2f}")
-    measured = _unit(close.mean(axis=0))
+    if start < min_overlap:
+        return left(f"the region is not the part's flat face: their overlap is {start:.2f}")
     tri_area = np.asarray(mesh.area_faces)[facet]
     pivot = (verts[faces[facet]].mean(axis=1) * tri_area[:, None]).sum(axis=0) / tri_area.sum()
     tilt = _onto(n_face, measured)
