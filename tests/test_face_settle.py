@@ -43,6 +43,11 @@ def test_a_nut_face_up_gets_its_turn_and_tilt_back():
     assert 2.0 < out.tilt < 4.0 and abs(out.turn + 8.0) < 1.5
     assert np.linalg.norm(out.translation - t) < 1.0
     assert out.overlap > 0.8
+    # a fit on the top face's points may stop anywhere within the hexagon's 60° period: the search spans it
+    far = r @ axis_angle((0, 0, 1), np.radians(26))
+    assert _error(nut, r, far) > 25.0
+    assert _error(nut, r, bp.egi.settle_on_face(nut, far, t, region, normals, CAM).rotation) < 1.0
+    assert _error(nut, r, bp.egi.settle_on_face(nut, far, t, region, normals, CAM, turn_range=15).rotation) > 10
 
 
 def test_a_bracket_fitted_far_off_its_base_is_settled_on_it():

@@ -107,7 +107,7 @@ def settle_on_face(
     normal_angle: float = 6.0,
     min_share: float = 0.6,
     min_overlap: float = 0.5,
-    turn_range: float = 15.0,
+    turn_range: float | None = None,
     turn_step: float = 0.5,
     supersample: int = 4,
 ) -> FaceSettle:
@@ -123,7 +123,10 @@ def settle_on_face(
     2. Tilt: the pose is turned about the face's centre so that the face's normal is that measured normal.
     3. Turn: unless the part is round about that normal, the pose is turned about it by the angle within
        ``± turn_range`` degrees (steps of ``turn_step``) whose outline overlaps the region most, the overlap
-       smoothed over three steps.
+       smoothed over three steps. By default (None) that is half the angle between the part's symmetric
+       turns about the face's normal where it has three or more (30° for a hex nut: a fit on the top face's
+       points may stop anywhere in that period), else 15°: the part's shape off the face holds the fit's
+       turn, and the smoothed heights leave it a few degrees off.
 
     The face is drawn without the rest of the part in front of it: a face that the part itself hides in
     part overlaps the region less and is less likely chosen.
@@ -139,8 +142,10 @@ def settle_on_face(
         Measured unit normals, camera frame, NaN unknown (a needle map's).
     camera : Camera
         The camera both were seen by.
-    face_angle, normal_angle, turn_range, turn_step : float
+    face_angle, normal_angle, turn_step : float
         Degrees.
+    turn_range : float or None
+        Degrees; None for the default above.
     min_share, min_overlap : float
     supersample : int
         Sub-pixels a side for the outline's overlap.
@@ -165,7 +170,7 @@ def settle_on_face(
     if mask.ndim != 2 or nmap.shape != (*mask.shape, 3):
         msg = f"normals must be (H, W, 3) beside an (H, W) region, got {nmap.shape} and {mask.shape}"
         raise InputError(msg)
-    if supersample < 1 or turn_step <= 0 or turn_range < 0:
+    if supersample < 1 or turn_step <= 0 or (turn_range is not None and turn_range < 0):
         msg = (f"supersample >= 1, turn_step > 0 and turn_range >= 0 are needed, got {supersample}, {turn_step} "
                f"and {turn_range}")
         raise InputError(msg)
@@ -218,6 +223,9 @@ def settle_on_face(
     sym = model.symmetry
     axis_obj = r1.T @ measured
     round_about = sym.spherical or (sym.axis is not None and abs(sym.axis @ axis_obj) > np.cos(np.radians(1.0)))
+    if turn_range is None:
+        order = sum(1 for g in sym.group if g @ axis_obj @ axis_obj > np.cos(np.radians(1.0)))
+        turn_range = 180.0 / order if order >= 3 else 15.0
     turn = 0.0
     overlap = _overlap(viewer, tilted + pivot, crop, box, supersample)
     if not round_about and turn_range > 0:
