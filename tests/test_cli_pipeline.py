@@ -74,3 +74,15 @@ def test_config_print_and_bad_option(tmp_path):
     bad.write_text('[grasp]\nstrategy = "grab"\n')
     r = _cli("run", str(tmp_path), "--config", str(bad))
     assert r.returncode == 2 and "grasp.strategy must be one of" in r.stderr.strip().splitlines()[-1]
+
+
+def test_the_summary_lists_every_stage_it_timed():
+    from types import SimpleNamespace
+
+    from binpick.cli._output import summary
+
+    timings = {"photometric": 0.01, "stereo": 0.3, "egi": 0.05, "surface_fit": 0.2, "grasp": 0.07, "latency": 0.7}
+    result = SimpleNamespace(target=None, attitude=None, pose=None, grasp=None, timings=timings, ok=False,
+                             reason="no grasp")
+    line = next(ln for ln in summary(result).splitlines() if "stage times" in ln)
+    assert "surface_fit 200" in line and "egi 50" in line and "grasp 70" in line

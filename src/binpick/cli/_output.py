@@ -76,7 +76,8 @@ def summary(result, errors: dict | None = None, outcome=None) -> str:
         rows.append(
             ("executed (MuJoCo)", what + (", touched a neighbour first" if outcome.collided_before_close else ""))
         )
-    stages = ["photometric", "stereo", "elevation", "segmentation", "detailed_needle_map", "egi", "grasp"]
+    stages = ["photometric", "stereo", "elevation", "segmentation", "detailed_needle_map", "egi", "surface_fit",
+              "grasp"]
     times = ", ".join(f"{s} {1000 * result.timings[s]:.0f}" for s in stages if s in result.timings)
     rows.append(("stage times (ms)", times))
     rows.append(
