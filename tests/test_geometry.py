@@ -110,3 +110,18 @@ def test_grid_rays_are_the_pixel_rays_made_once_read_only_and_not_pickled():
     assert "_rays" not in back.__dict__ and back.to_dict() == cam.to_dict()
     with pytest.raises(InputError, match="frame"):
         cam.grid_rays("robot")
+
+
+def test_rotation_between_takes_one_direction_to_the_other():
+    from binpick.geometry import rotation_angle, rotation_between
+
+    rng = np.random.default_rng(4)
+    for u, v in [rng.normal(size=(2, 3)) for _ in range(5)]:
+        u, v = u / np.linalg.norm(u), v / np.linalg.norm(v)
+        r = rotation_between(u, v)
+        np.testing.assert_allclose(r @ u, v, atol=1e-12)
+        np.testing.assert_allclose(r @ r.T, np.eye(3), atol=1e-12)
+        assert np.isclose(rotation_angle(r), np.arccos(u @ v))  # the smallest: about u x v
+    z = np.array([0.0, 0.0, 1.0])
+    np.testing.assert_allclose(rotation_between(z, z), np.eye(3))
+    np.testing.assert_allclose(rotation_between(z, -z) @ z, -z, atol=1e-12)  # opposite: a half turn

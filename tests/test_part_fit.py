@@ -61,6 +61,13 @@ def test_settle_part_finds_the_class_and_the_pose(nut_view):
     assert st.model.name == "nut"
     assert np.degrees(nut.symmetry.attitude_error(pose_w.rotation, st.pose.rotation)) < 3.0
     assert np.linalg.norm(st.pose.translation - pose_w.translation) < 1.0
+    # the largest region is one of the nut's flat faces: the pose was settled on it, the fit kept as costed
+    assert st.on_face, st.on_face.reason
+    np.testing.assert_allclose(st.attitude.rotation, st.on_face.rotation)
+    assert not np.allclose(st.recognition.fit.rotation, st.on_face.rotation)
+    off = settle_part(first, regions, needle, noisy, img.ids > 0, CAM, cat, face_settle=False)
+    assert off.on_face is None
+    np.testing.assert_allclose(off.attitude.rotation, off.recognition.fit.rotation)
 
 
 def test_a_mix_of_models_is_resolved():

@@ -2,7 +2,7 @@
 (Ikeuchi et al. 1986, sec. 2.3 and sec. 2.4 steps 5-6)."""
 
 from binpick.egi.attitude import Attitude
-from binpick.egi.face_settle import FaceSettle, face_overlap, settle_on_face
+from binpick.egi.face_settle import FaceSettle, settle_on_face
 from binpick.egi.gaussian_image import EGI, histogram
 from binpick.egi.matching import Classification, classify, match, match_brute_force, polish
 from binpick.egi.recognition import Recognition, recognize
@@ -18,7 +18,6 @@ __all__ = [
     "Recognition",
     "SurfaceFit",
     "classify",
-    "face_overlap",
     "fit_surface",
     "histogram",
     "hypotheses",

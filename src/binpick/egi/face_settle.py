@@ -20,10 +20,10 @@ from scipy.ndimage import uniform_filter1d
 
 from binpick.errors import InputError
 from binpick.geometry.camera import Camera
-from binpick.geometry.transforms import RigidTransform, axis_angle
+from binpick.geometry.transforms import RigidTransform, axis_angle, rotation_between
 from binpick.objects.model import PartModel
 
-__all__ = ["FaceSettle", "face_overlap", "settle_on_face"]
+__all__ = ["FaceSettle", "settle_on_face"]
 
 
 @dataclass(frozen=True)
@@ -61,30 +61,12 @@ def _unit(v: NDArray) -> NDArray:
     return v / np.linalg.norm(v)
 
 
-def _onto(a: NDArray, b: NDArray) -> NDArray[np.float64]:
-    """The smallest rotation taking unit vector ``a`` to unit vector ``b``."""
-    axis = np.cross(a, b)
-    s = float(np.linalg.norm(axis))
-    return np.eye(3) if s < 1e-12 else axis_angle(axis / s, float(np.arctan2(s, a @ b)))
-
-
-def face_overlap(
-    camera: Camera, triangles: NDArray[np.float64], region: NDArray[np.bool_], box: tuple[int, int, int, int],
-    supersample: int = 4,
-) -> float:
-    """Soft intersection over union of camera-frame ``(T, 3, 3)`` triangles with a region, in a pixel box.
-
-    The triangles are filled at ``supersample`` times the image's resolution and averaged down to each
-    pixel's covered share, so the score moves smoothly with sub-pixel shifts of the outline; ``region`` is
-    ``box``'s ``(y0, y1, x0, x1)`` crop of the region, as floats or bools.
-    """
-    return _overlap(replace(camera, pose=RigidTransform.identity()), triangles,
-                    np.asarray(region, dtype=np.float32), box, supersample)
-
-
 def _overlap(viewer: Camera, triangles: NDArray, region: NDArray[np.float32], box: tuple[int, int, int, int],
              s: int) -> float:
-    # ``viewer``: the camera with the identity pose, so that camera-frame points project directly
+    """Soft intersection over union of camera-frame ``(T, 3, 3)`` triangles with ``box``'s ``(y0, y1, x0,
+    x1)`` crop of a region, for a ``viewer`` whose pose is the identity (camera-frame points project
+    directly). The triangles are filled at ``s`` times the image's resolution and averaged down to each
+    pixel's covered share, so the score moves smoothly with sub-pixel shifts of the outline."""
     y0, y1, x0, x1 = box
     uv = viewer.project(triangles.reshape(-1, 3)).reshape(-1, 3, 2) - [x0, y0]
     cover = np.zeros(((y1 - y0) * s, (x1 - x0) * s), np.float32)
@@ -116,10 +98,10 @@ def settle_on_face(
     1. The face: the region is one flat face when at least ``min_share`` of its measured normals lie within
        ``normal_angle`` degrees of one normal (the mean of those near the region's mean, taken twice). Of the
        part's flat faces (its mesh's facets) within ``face_angle`` degrees of that normal and facing the
-       camera, the one whose outline overlaps the region most (:func:`face_overlap`) is taken, if the
-       overlap is at least ``min_overlap``; else the pose is left as it was. The fitted tilt can be 10° or
-       more off where the stereo points are few or smoothed over the face's edges, hence the wide
-       ``face_angle``.
+       camera, the one whose outline overlaps the region most (a soft intersection over union, the face
+       filled at ``supersample`` × ``supersample`` sub-pixels a pixel) is taken, if the overlap is at least
+       ``min_overlap``; else the pose is left as it was. The wide ``face_angle``: on rendered bracket piles
+       fits of a flat face came 10.6-13.7° off (the evaluation's seeds 10, 21 and 38).
     2. Tilt: the pose is turned about the face's centre so that the face's normal is that measured normal.
     3. Turn: unless the part is round about that normal, the pose is turned about it by the angle within
        ``± turn_range`` degrees (steps of ``turn_step``) whose outline overlaps the region most, the overlap
@@ -216,7 +198,7 @@ def settle_on_face(
         return left(f"the region is not the part's flat face: their overlap is {start:.2f}")
     tri_area = np.asarray(mesh.area_faces)[facet]
     pivot = (verts[faces[facet]].mean(axis=1) * tri_area[:, None]).sum(axis=0) / tri_area.sum()
-    tilt = _onto(n_face, measured)
+    tilt = rotation_between(n_face, measured)
     r1 = tilt @ r0
     t1 = tilt @ (t0 - pivot) + pivot
     tilted = (verts[faces[facet]] - pivot) @ tilt.T

@@ -20,7 +20,7 @@ from binpick.egi._raycast import orthographic_view
 from binpick.egi.gaussian_image import EGI, egi_from_samples, foreshortening_weights
 from binpick.errors import InputError
 from binpick.geometry.sphere import GeodesicSphere
-from binpick.geometry.transforms import axis_angle
+from binpick.geometry.transforms import rotation_between
 from binpick.objects.model import PartModel
 from binpick.objects.symmetry import Symmetry
 
@@ -153,7 +153,7 @@ class PrototypeTable:
             gi, vi = np.divmod(flat, len(self.views))
             return vi.astype(np.int64), group[gi].copy()
         if self.kind == "spherical":
-            s = np.stack([_rotation_between(self.views[0], x) for x in d]) if b else np.zeros((0, 3, 3))
+            s = np.stack([rotation_between(self.views[0], x) for x in d]) if b else np.zeros((0, 3, 3))
             return np.zeros(b, dtype=np.int64), s
         a, e, f = self._axis_frame
         s1 = np.broadcast_to(np.eye(3), (b, 3, 3)).copy()
@@ -175,15 +175,6 @@ def _rotations_about(a: NDArray[np.float64], angles: NDArray[np.float64]) -> NDA
     k = np.array([[0, -a[2], a[1]], [a[2], 0, -a[0]], [-a[1], a[0], 0]])
     s, c = np.sin(angles)[:, None, None], np.cos(angles)[:, None, None]
     return np.eye(3) + s * k + (1 - c) * (k @ k)
-
-
-def _rotation_between(u: NDArray[np.float64], v: NDArray[np.float64]) -> NDArray[np.float64]:
-    """A rotation taking unit ``u`` to unit ``v``."""
-    axis = np.cross(u, v)
-    s, c = np.linalg.norm(axis), float(np.dot(u, v))
-    if s < 1e-12:
-        return np.eye(3) if c > 0 else axis_angle(_perpendicular(u), np.pi)
-    return axis_angle(axis, np.arctan2(s, c))
 
 
 def _views(model: PartModel, n_views: int | None) -> tuple[ViewKind, NDArray[np.float64]]:

@@ -10,6 +10,7 @@ from binpick.geometry.transforms import (
     quat_to_matrix,
     random_rotation,
     rotation_angle,
+    rotation_between,
 )
 
 __all__ = [
@@ -22,4 +23,5 @@ __all__ = [
     "quat_to_matrix",
     "random_rotation",
     "rotation_angle",
+    "rotation_between",
 ]

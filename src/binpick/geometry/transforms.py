@@ -21,6 +21,7 @@ __all__ = [
     "quat_to_matrix",
     "random_rotation",
     "rotation_angle",
+    "rotation_between",
 ]
 
 
@@ -40,6 +41,20 @@ def rotation_angle(r: ArrayLike) -> float:
     """Angle in radians of a rotation matrix (geodesic distance from the identity)."""
     c = (np.trace(np.asarray(r, dtype=np.float64)) - 1.0) / 2.0
     return float(np.arccos(np.clip(c, -1.0, 1.0)))
+
+
+def rotation_between(u: ArrayLike, v: ArrayLike) -> NDArray[np.float64]:
+    """The smallest rotation taking unit vector ``u`` to unit vector ``v`` (a half turn about an axis
+    perpendicular to ``u`` when they are opposite)."""
+    a, b = np.asarray(u, dtype=np.float64), np.asarray(v, dtype=np.float64)
+    axis = np.cross(a, b)
+    s, c = float(np.linalg.norm(axis)), float(np.dot(a, b))
+    if s < 1e-12:
+        if c > 0:
+            return np.eye(3)
+        helper = np.array([1.0, 0, 0]) if abs(a[0]) < 0.9 else np.array([0, 1.0, 0])
+        axis = helper - np.dot(helper, a) * a
+    return axis_angle(axis, float(np.arctan2(s, c)))
 
 
 def random_rotation(rng: np.random.Generator) -> NDArray[np.float64]:

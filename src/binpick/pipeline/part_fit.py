@@ -169,9 +169,10 @@ class Settled:
         The target grown over the part's other faces (the EGI's pixels).
     egi : EGI
     attitude : Attitude
-        Object-to-camera rotation of the surface fit (score: the EGI match's); falsy when nothing fitted.
+        Object-to-camera rotation of the surface fit, settled on its face where ``on_face`` is truthy
+        (score: the EGI match's); falsy when nothing fitted.
     pose : RigidTransform or None
-        Object-to-world pose (the surface fit's translation).
+        Object-to-world pose of the same.
     recognition : Recognition
     on_face : FaceSettle or None
         How the pose was settled on the target's flat face (falsy, with why, where it was not); None
@@ -287,14 +288,14 @@ def settle_part(
     fit = rec.fit
     if fit is None or not fit:
         return Settled(model, grown, e, rec.attitude, None, rec)
+    # the recognition keeps the fit as costed; the pose is the settled one
+    placed = RigidTransform(fit.rotation, fit.translation)
     on_face = None
     if face_settle:
         normals = np.where(needle.valid[..., None], needle.normals, np.nan)
         on_face = egi_mod.settle_on_face(model, fit.rotation, fit.translation, target.mask, normals, camera)
         if on_face:
-            fit = replace(fit, rotation=on_face.rotation, translation=on_face.translation)
-            rec = replace(rec, fit=fit)
-    cam_to_world = camera.pose.inverse()
-    pose = cam_to_world @ RigidTransform(fit.rotation, fit.translation)
-    att = Attitude(fit.rotation, rec.attitude.score, rec.attitude.candidates)
+            placed = RigidTransform(on_face.rotation, on_face.translation)
+    pose = camera.pose.inverse() @ placed
+    att = Attitude(placed.rotation, rec.attitude.score, rec.attitude.candidates)
     return Settled(model, grown, e, att, pose, rec, on_face)
