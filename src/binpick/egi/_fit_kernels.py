@@ -88,20 +88,21 @@ def free_space_numpy(
     return np.where(n_facing == 0, 1.0, np.where(w_known == 0, 0.0, share))
 
 
-@numba.njit(cache=True)
+@numba.njit(cache=True, nogil=True, parallel=True)
 def free_space(
     pc: NDArray[np.float64], nc: NDArray[np.float64], ts: NDArray[np.float64], intrinsics: NDArray[np.float64],
     distortion: NDArray[np.float64], depth: NDArray[np.float64], margin: float, seen: NDArray[np.float64],
     cos_max: float, apart: NDArray[np.bool_],
 ) -> NDArray[np.float64]:  # pragma: no cover - compiled
-    """As :func:`free_space_numpy`."""
+    """As :func:`free_space_numpy`; the translations are shared among the cores (each is summed by one, in
+    the samples' order, so the result does not depend on how)."""
     fx, fy, cx, cy = intrinsics[0], intrinsics[1], intrinsics[2], intrinsics[3]
     k1, k2, p1, p2, k3 = distortion[0], distortion[1], distortion[2], distortion[3], distortion[4]
     h, w = depth.shape
     use_seen = seen.shape[0] > 0
     use_apart = apart.shape[0] > 0
     out = np.empty(len(ts))
-    for j in range(len(ts)):
+    for j in numba.prange(len(ts)):
         n_facing = 0
         w_known = 0.0
         w_ahead = 0.0

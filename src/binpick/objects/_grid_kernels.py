@@ -54,38 +54,38 @@ def grid_query_numpy(
     return d, n
 
 
-@numba.njit(cache=True)
+@numba.njit(cache=True, nogil=True, parallel=True)
 def grid_query(
     origin: NDArray[np.float64], spacing: float, distance: NDArray[np.float32], direction: NDArray[np.float32],
     points: NDArray[np.float64],
 ) -> tuple[NDArray[np.float64], NDArray[np.float64]]:  # pragma: no cover - compiled
-    """As :func:`grid_query_numpy`."""
+    """As :func:`grid_query_numpy`; the points are shared among the cores (each point's lookup is its own,
+    so the result does not depend on how)."""
     ni, nj, nk = distance.shape
     m = points.shape[0]
     d = np.empty(m)
     n = np.zeros((m, 3))
-    i0 = np.empty(3, dtype=np.int64)
-    w = np.empty(3)
-    for p in range(m):
-        ok = True
-        for a in range(3):
-            f = (points[p, a] - origin[a]) / spacing
-            fl = np.floor(f)
-            i0[a] = np.int64(fl) if np.isfinite(fl) else -1
-            w[a] = f - fl
-        if i0[0] < 0 or i0[0] >= ni - 1 or i0[1] < 0 or i0[1] >= nj - 1 or i0[2] < 0 or i0[2] >= nk - 1:
-            ok = False
-        if not ok:
+    for p in numba.prange(m):
+        fi = (points[p, 0] - origin[0]) / spacing
+        fj = (points[p, 1] - origin[1]) / spacing
+        fk = (points[p, 2] - origin[2]) / spacing
+        li, lj, lk = np.floor(fi), np.floor(fj), np.floor(fk)
+        if not (np.isfinite(li) and np.isfinite(lj) and np.isfinite(lk)):
             d[p] = np.nan
             continue
+        i0, j0, k0 = np.int64(li), np.int64(lj), np.int64(lk)
+        if i0 < 0 or i0 >= ni - 1 or j0 < 0 or j0 >= nj - 1 or k0 < 0 or k0 >= nk - 1:
+            d[p] = np.nan
+            continue
+        wi, wj, wk = fi - li, fj - lj, fk - lk
         s = 0.0
         gx = 0.0
         gy = 0.0
         gz = 0.0
         for corner in range(8):
             ci, cj, ck = (corner >> 2) & 1, (corner >> 1) & 1, corner & 1
-            wt = (w[0] if ci else 1 - w[0]) * (w[1] if cj else 1 - w[1]) * (w[2] if ck else 1 - w[2])
-            i, j, k = i0[0] + ci, i0[1] + cj, i0[2] + ck
+            wt = (wi if ci else 1 - wi) * (wj if cj else 1 - wj) * (wk if ck else 1 - wk)
+            i, j, k = i0 + ci, j0 + cj, k0 + ck
             s += wt * distance[i, j, k]
             gx += wt * direction[i, j, k, 0]
             gy += wt * direction[i, j, k, 1]
