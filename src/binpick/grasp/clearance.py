@@ -205,7 +205,7 @@ def _block_max(heights: NDArray[np.float64]) -> NDArray[np.float64]:
     return pad.reshape(by, _BLOCK, bx, _BLOCK).max(axis=(1, 3))
 
 
-@numba.njit(cache=True, nogil=True)
+@numba.njit(cache=True, nogil=True, parallel=True)
 def _highest_numba(heights, coarse, origin, step, position, approach, closing, opening, lattice_c, lattice_w,
                    reach, levels):  # pragma: no cover - compiled
     m_total = opening.shape[0]
@@ -213,7 +213,7 @@ def _highest_numba(heights, coarse, origin, step, position, approach, closing, o
     out = np.empty(m_total)
     c_hi = lattice_c[lattice_c.shape[0] - 1]
     w_hi = max(abs(lattice_w[0]), abs(lattice_w[lattice_w.shape[0] - 1]))
-    for m in range(m_total):
+    for m in numba.prange(m_total):  # each configuration is its own walk: the cores share them
         ax, ay, az = approach[m, 0], approach[m, 1], approach[m, 2]
         cx, cy, cz = closing[m, 0], closing[m, 1], closing[m, 2]
         wx, wy, wz = ay * cz - az * cy, az * cx - ax * cz, ax * cy - ay * cx

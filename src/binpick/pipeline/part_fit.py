@@ -29,13 +29,18 @@ from binpick.segment.regions import Region
 __all__ = ["Settled", "camera_points", "enclosed", "explained", "grow_to_part", "part_points", "settle_part"]
 
 
-def camera_points(camera: Camera, heights: NDArray[np.float64]) -> NDArray[np.float64]:
+def camera_points(
+    camera: Camera, heights: NDArray[np.float64], mask: NDArray[np.bool_] | None = None
+) -> NDArray[np.float64]:
     """``(H, W, 3)`` camera-frame points where each pixel's ray meets the measured world ``heights`` (NaN
-    where unknown), mm."""
+    where unknown), mm; with a ``mask``, the ``(N, 3)`` points of its pixels only."""
     rays = camera.grid_rays()
-    down = rays @ camera.pose.rotation  # world directions of the rays (R^T d)
+    h = np.asarray(heights, dtype=np.float64)
+    if mask is not None:
+        rays, h = rays[mask], h[mask]
+    down = rays @ camera.pose.rotation[:, 2]  # the rays' world z components (R^T d)
     with np.errstate(divide="ignore", invalid="ignore"):
-        s = (np.asarray(heights, dtype=np.float64) - camera.center[2]) / down[..., 2]
+        s = (h - camera.center[2]) / down
     return rays * s[..., None]
 
 
@@ -68,8 +73,8 @@ def grow_to_part(
     """
     h = np.asarray(heights, dtype=np.float64)
     mask = target.mask.copy()
-    pts = camera_points(camera, h)
-    z = np.nanmedian(pts[..., 2][mask]) if np.isfinite(pts[..., 2][mask]).any() else np.nan
+    z_own = camera_points(camera, h, mask)[:, 2]
+    z = np.nanmedian(z_own) if np.isfinite(z_own).any() else np.nan
     if not np.isfinite(z):
         return target
     diameter_px = 2 * model.bounding_radius * max(camera.fx, camera.fy) / z
