@@ -12,10 +12,10 @@ from collections.abc import Sequence
 from dataclasses import dataclass, field
 from functools import cache
 
+import cv2
 import numpy as np
 import trimesh
 from numpy.typing import ArrayLike, NDArray
-from scipy.ndimage import minimum_filter
 
 from binpick.egi._fit_kernels import free_space
 from binpick.egi.icp import icp, shift_to_surface
@@ -260,7 +260,8 @@ def fit_surface(
     if depth is not None:
         # the nearest surface seen within a pixel: a sample that projects onto the part's silhouette edge
         # is not free space in front of the floor
-        near = minimum_filter(np.where(np.isfinite(depth), depth, np.inf), size=3)
+        near = cv2.erode(np.where(np.isfinite(depth), depth, np.inf), np.ones((3, 3), np.uint8),
+                         borderType=cv2.BORDER_REPLICATE)
         depth = np.where(np.isfinite(near), near, np.nan)
     if seen is not None:
         seen = np.asarray(seen, dtype=np.float64)
