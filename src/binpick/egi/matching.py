@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import weakref
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
 
@@ -22,7 +21,11 @@ __all__ = ["Classification", "classify", "match", "match_brute_force", "polish",
 _COARSE = (1, 12.0)
 _FINE = (2, 60.0)
 
-_TABLE_POINTS: weakref.WeakKeyDictionary = weakref.WeakKeyDictionary()
+# A table's pooled views, keyed by the id of its masses with the masses kept beside them (so the id is not
+# reused): every table read from one cached file shares its masses, and prototypes() makes a new table a
+# pick, whose views pooled again took 16 ms of each.
+_TABLE_POINTS: dict[tuple[int, int, float], tuple[NDArray, list]] = {}
+_TABLE_POINTS_KEPT = 64
 
 
 def _aggregate(masses: NDArray, cell_normals: NDArray, level: int) -> tuple[NDArray, NDArray]:
@@ -57,14 +60,17 @@ def _point_set(masses: NDArray, cell_normals: NDArray, level: int, kappa: float)
 
 
 def _table_points(table: PrototypeTable, level: int, kappa: float) -> list[_PointSet]:
-    per_table = _TABLE_POINTS.setdefault(table, {})
-    key = (level, kappa)
-    if key not in per_table:
-        per_table[key] = [
+    key = (id(table.masses), level, kappa)
+    held = _TABLE_POINTS.get(key)
+    if held is None or held[0] is not table.masses:
+        points = [
             _point_set(table.masses[i], table.cell_normals[i].astype(np.float64), level, kappa)
             for i in range(len(table))
         ]
-    return per_table[key]
+        if len(_TABLE_POINTS) >= _TABLE_POINTS_KEPT:
+            _TABLE_POINTS.pop(next(iter(_TABLE_POINTS)), None)
+        held = _TABLE_POINTS[key] = (table.masses, points)
+    return held[1]
 
 
 def _scores(proto: _PointSet, obs: _PointSet, rotations: NDArray, kappa: float) -> NDArray[np.float64]:
