@@ -138,7 +138,13 @@ def icp(
             break
         idx, q, n, w, res, cnt = idx[go], q[go], n[go], w[go], res[go], cnt[go]
         rms[idx] = err[go]
-        jac = np.concatenate([np.cross(q, n), n], axis=2) * w[..., None]
+        jac = np.empty((*q.shape[:2], 6))
+        # q × n by components, as numpy.cross computes it, without its axis shuffling
+        jac[..., 0] = q[..., 1] * n[..., 2] - q[..., 2] * n[..., 1]
+        jac[..., 1] = q[..., 2] * n[..., 0] - q[..., 0] * n[..., 2]
+        jac[..., 2] = q[..., 0] * n[..., 1] - q[..., 1] * n[..., 0]
+        jac[..., 3:] = n
+        jac *= w[..., None]
         jac_t = np.transpose(jac, (0, 2, 1))
         lhs = jac_t @ jac + 1e-3 * cnt[:, None, None] * np.eye(6)
         x = np.linalg.solve(lhs, -(jac_t @ res[..., None]))[..., 0]
