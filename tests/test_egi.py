@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 import os
 
 import numpy as np
@@ -127,6 +128,22 @@ def test_prototypes_are_cached_on_disk(tables):
     fresh = bp.egi.prototypes(TORUS)
     assert not np.shares_memory(fresh.masses, again.masses)
     np.testing.assert_array_equal(fresh.masses, again.masses)
+
+
+def test_matching_pools_a_cached_table_once_for_every_table_read_from_it(tables):
+    from binpick.egi.matching import _table_points
+
+    first, second = bp.egi.prototypes(BOX), bp.egi.prototypes(BOX)
+    assert first is not second  # a pick makes a new table from the same file
+    assert _table_points(first, 2, 60.0) is _table_points(second, 2, 60.0)
+    # a table of other masses (here a copy) is pooled on its own, to the same points
+    copy = dataclasses.replace(first, masses=first.masses.copy())
+    assert _table_points(copy, 2, 60.0) is not _table_points(first, 2, 60.0)
+    for a, b in zip(_table_points(copy, 2, 60.0), _table_points(first, 2, 60.0), strict=True):
+        np.testing.assert_array_equal(a.points, b.points)
+    r = axis_angle([0.3, 0.5, 0.8], 0.7)
+    np.testing.assert_array_equal(bp.egi.match(_egi(BOX, r), second).rotation,
+                                  bp.egi.match(_egi(BOX, r), first).rotation)
 
 
 @pytest.mark.parametrize("name", ["torus", "box"])
