@@ -376,17 +376,21 @@ def select_target(
 def _ranked(fits: list[Region], h: NDArray[np.float64] | None, area_tie: float) -> list[Region]:
     """Largest first; among areas within ``area_tie`` of the largest left, the topmost first."""
     left, out = list(fits), []
+    tops: dict[int, float] = {}  # each region's median height, found once (a pile has many ties)
+
+    def top(r: Region) -> float:
+        if id(r) not in tops:
+            own = h[r.mask]
+            tops[id(r)] = float(np.nanmedian(own)) if np.isfinite(own).any() else -np.inf
+        return tops[id(r)]
+
     while left:
         largest = max(r.area for r in left)
         ties = [r for r in left if r.area >= (1 - area_tie) * largest]
         if h is None or len(ties) == 1:
             pick = max(ties, key=lambda r: r.area)
         else:
-            with np.errstate(all="ignore"):
-                tops = [
-                    np.nanmedian(np.where(r.mask, h, np.nan)) if np.isfinite(h[r.mask]).any() else -np.inf for r in ties
-                ]
-            pick = ties[int(np.argmax(tops))]
+            pick = ties[int(np.argmax([top(r) for r in ties]))]
         out.append(pick)
         left = [r for r in left if r is not pick]
     return out
