@@ -38,6 +38,10 @@ def test_camera_points_meet_the_heights(nut_view):
     pts = camera_points(CAM, heights)
     m = img.ids > 0
     np.testing.assert_allclose(pts[..., 2][m], img.depth[m], atol=1e-3)
+    # a mask gives its pixels' points alone, the same ones
+    own = camera_points(CAM, heights, m)
+    assert own.shape == (int(m.sum()), 3)
+    np.testing.assert_allclose(own, pts[m], rtol=1e-12)
 
 
 def test_the_target_grows_over_the_parts_faces(nut_view):

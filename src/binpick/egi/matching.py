@@ -22,8 +22,8 @@ _COARSE = (1, 12.0)
 _FINE = (2, 60.0)
 
 # A table's pooled views, keyed by the id of its masses with the masses kept beside them (so the id is not
-# reused): every table read from one cached file shares its masses, and prototypes() makes a new table a
-# pick, whose views pooled again took 16 ms of each.
+# reused): prototypes() makes a new table a pick, but every table read from one cached file shares its
+# masses, so the views are pooled once a process.
 _TABLE_POINTS: dict[tuple[int, int, float], tuple[NDArray, list]] = {}
 _TABLE_POINTS_KEPT = 64
 
