@@ -48,3 +48,33 @@ def test_kernel_agrees_with_numpy_reference(bracket):
     assert np.array_equal(np.isnan(fast[0]), np.isnan(ref[0])) and np.isnan(ref[0]).any()
     np.testing.assert_allclose(fast[0], ref[0], atol=1e-9)
     np.testing.assert_array_equal(fast[1], ref[1])
+
+
+def test_grid_is_kept_on_disk_and_read_back_the_same(bracket):
+    from binpick._cache import cache_dir
+    from binpick.objects import distance_grid as module
+
+    built = distance_grid(bracket)
+    files = list(cache_dir("grids").glob(f"{bracket.mesh_hash}_1_15_v*.npz"))
+    assert len(files) == 1
+    module._grid.cache_clear()  # as a new process would
+    read = distance_grid(bracket)
+    assert read is not built
+    for a, b in ((read.distance, built.distance), (read.direction, built.direction), (read.origin, built.origin)):
+        np.testing.assert_array_equal(a, b)
+    assert read.spacing == built.spacing
+    # a damaged file is built again and rewritten
+    files[0].write_bytes(b"not a grid")
+    module._grid.cache_clear()
+    again = distance_grid(bracket)
+    np.testing.assert_array_equal(again.distance, built.distance)
+    module._grid.cache_clear()
+    np.testing.assert_array_equal(distance_grid(bracket).direction, built.direction)
+
+
+def test_grid_without_the_disk_cache_writes_nothing(bracket):
+    from binpick._cache import cache_dir
+
+    grid = distance_grid(bracket, margin=12.0, cache=False)
+    assert np.isfinite(grid.distance).all()
+    assert not list(cache_dir("grids").glob(f"{bracket.mesh_hash}_1_12_v*.npz"))

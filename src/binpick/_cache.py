@@ -1,4 +1,5 @@
-"""The user cache folder (rendered default scene, convex decompositions, EGI prototype tables)."""
+"""The user cache folder (rendered default scene, convex decompositions, EGI prototype tables, legal grasps,
+distance grids)."""
 
 from __future__ import annotations
 

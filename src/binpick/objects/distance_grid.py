@@ -4,6 +4,8 @@ fit's ICP, instead of tree searches."""
 
 from __future__ import annotations
 
+import os
+import zipfile
 from dataclasses import dataclass
 from functools import cache
 
@@ -12,6 +14,7 @@ import trimesh
 from numpy.typing import NDArray
 from scipy.spatial import cKDTree
 
+from binpick._cache import cache_dir
 from binpick.objects._grid_kernels import grid_query
 from binpick.objects.model import PartModel
 
@@ -51,19 +54,47 @@ class DistanceGrid:
         return grid_query(self.origin, self.spacing, self.distance, self.direction, p)
 
 
-def distance_grid(model: PartModel, *, spacing: float = 1.0, margin: float = 15.0) -> DistanceGrid:
+def distance_grid(
+    model: PartModel, *, spacing: float = 1.0, margin: float = 15.0, cache: bool = True
+) -> DistanceGrid:
     """The part's :class:`DistanceGrid` over its bounding box grown by ``margin`` mm, built once per mesh
-    and parameters in a process (about a second for a catalogue part).
+    and parameters (about a second for a catalogue part) and kept in memory; with ``cache``, also on disk
+    in ``cache_dir('grids')`` by the mesh hash and the parameters, so that a new process (a ``binpick run``)
+    reads it in milliseconds.
 
     Voxels within 4 mm of the surface take their nearest point from 200 000 random surface samples (0.2
     mm apart on a catalogue part), the others from 4000; beside a face the distance is that to the
     face's plane, so the samples' spacing does not show in it.
     """
-    return _grid(model.mesh_hash, model.mesh, float(spacing), float(margin))
+    return _grid(model.mesh_hash, model.mesh, float(spacing), float(margin), bool(cache))
+
+
+_FORMAT = 1  # bump when the grid's construction changes, so that cached grids are built again
 
 
 @cache
-def _grid(mesh_key: str, mesh: trimesh.Trimesh, spacing: float, margin: float) -> DistanceGrid:
+def _grid(mesh_key: str, mesh: trimesh.Trimesh, spacing: float, margin: float, on_disk: bool) -> DistanceGrid:
+    path = cache_dir("grids") / f"{mesh_key}_{spacing:g}_{margin:g}_v{_FORMAT}.npz" if on_disk else None
+    if path is not None and path.exists():
+        try:
+            with np.load(path) as z:
+                return DistanceGrid(z["origin"], float(z["spacing"]), z["distance"], z["direction"])
+        except (OSError, ValueError, KeyError, zipfile.BadZipFile):
+            pass  # unreadable (another binpick's format, a damaged disk): built again and rewritten
+    grid = _build(mesh, spacing, margin)
+    if path is not None:
+        # written beside and renamed, so that a reader never sees half a file; a cache that cannot be
+        # written (a full or read-only disk) costs the next process the build, not this pick
+        tmp = path.with_suffix(f".{os.getpid()}.tmp.npz")
+        try:
+            np.savez(tmp, origin=grid.origin, spacing=grid.spacing, distance=grid.distance, direction=grid.direction)
+            tmp.replace(path)
+        except OSError:
+            tmp.unlink(missing_ok=True)
+    return grid
+
+
+def _build(mesh: trimesh.Trimesh, spacing: float, margin: float) -> DistanceGrid:
     lo, hi = np.asarray(mesh.bounds, dtype=np.float64)
     axes = [np.arange(lo[i] - margin, hi[i] + margin + spacing, spacing) for i in range(3)]
     centres = np.stack(np.meshgrid(*axes, indexing="ij"), -1).reshape(-1, 3)
