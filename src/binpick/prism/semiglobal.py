@@ -203,10 +203,10 @@ def _costs_at(
     return c
 
 
-@njit(cache=True, nogil=True, parallel=False)
+@njit(cache=True, nogil=True, parallel=True)
 def _band_costs(left, right, lo, n, offsets, vr, seen, out):  # pragma: no cover - compiled
     h, w = left.shape[:2]
-    for v in range(h):
+    for v in prange(h):
         for u in range(w):
             lp, ln = left[v, u, 0], left[v, u, 1]
             for j in range(n):
@@ -542,11 +542,11 @@ def both_winners_numpy(
     return (*winners_numpy(total, lo), right_winners_numpy(total, lo.astype(np.float32)))
 
 
-@njit(cache=True, nogil=True)
+@njit(cache=True, nogil=True, parallel=True)
 def _both_winners(total, lo, disp, off, best, second, back):  # pragma: no cover - compiled
     h, w, n = total.shape
-    right = np.empty(w, np.int32)
-    for v in range(h):
+    for v in prange(h):
+        right = np.empty(w, np.int32)
         for u in range(w):
             right[u] = _BIG
             back[v, u] = np.nan
