@@ -125,3 +125,15 @@ def test_rotation_between_takes_one_direction_to_the_other():
     z = np.array([0.0, 0.0, 1.0])
     np.testing.assert_allclose(rotation_between(z, z), np.eye(3))
     np.testing.assert_allclose(rotation_between(z, -z) @ z, -z, atol=1e-12)  # opposite: a half turn
+    x = np.array([1.0, 0.0, 0.0])
+    np.testing.assert_allclose(rotation_between(x, -x) @ x, -x, atol=1e-12)  # the other helper axis
+
+
+def test_perpendicular_is_a_unit_vector_at_right_angles():
+    from binpick.geometry import perpendicular
+
+    rng = np.random.default_rng(5)
+    for a in [*rng.normal(size=(5, 3)), [1.0, 0.0, 0.0], [0.0, 1.0, 0.0], [-1.0, 0.0, 0.0]]:
+        a = np.asarray(a) / np.linalg.norm(a)
+        e = perpendicular(a)
+        assert abs(e @ a) < 1e-12 and np.isclose(np.linalg.norm(e), 1.0)

@@ -20,7 +20,7 @@ from binpick.egi._raycast import orthographic_view
 from binpick.egi.gaussian_image import EGI, egi_from_samples, foreshortening_weights
 from binpick.errors import InputError
 from binpick.geometry.sphere import GeodesicSphere
-from binpick.geometry.transforms import rotation_between
+from binpick.geometry.transforms import perpendicular, rotation_between
 from binpick.objects.model import PartModel
 from binpick.objects.symmetry import Symmetry
 
@@ -41,12 +41,6 @@ def fibonacci_sphere(n: int) -> NDArray[np.float64]:
     r = np.sqrt(1 - z * z)
     phi = np.pi * (3 - np.sqrt(5)) * i
     return np.stack([r * np.cos(phi), r * np.sin(phi), z], 1)
-
-
-def _perpendicular(a: NDArray[np.float64]) -> NDArray[np.float64]:
-    helper = np.array([1.0, 0, 0]) if abs(a[0]) < 0.9 else np.array([0, 1.0, 0])
-    e = helper - np.dot(helper, a) * a
-    return e / np.linalg.norm(e)
 
 
 @dataclass(frozen=True, eq=False)
@@ -120,7 +114,7 @@ class PrototypeTable:
             self.symmetry.axis if self.symmetry.axis is not None else [0, 0, 1.0], dtype=np.float64
         )
         a = a / np.linalg.norm(a)
-        e = _perpendicular(a)
+        e = perpendicular(a)
         return a, e, np.cross(a, e)
 
     def canonical(self, directions: NDArray[np.float64]) -> tuple[NDArray[np.int64], NDArray[np.float64]]:
@@ -184,7 +178,7 @@ def _views(model: PartModel, n_views: int | None) -> tuple[ViewKind, NDArray[np.
     if sym.axis is not None:
         a = np.asarray(sym.axis, dtype=np.float64)
         a = a / np.linalg.norm(a)
-        e = _perpendicular(a)
+        e = perpendicular(a)
         top = np.pi / 2 if len(sym.group) > 1 else np.pi
         n = 31 if n_views is None else n_views
         th = np.linspace(0, top, n)

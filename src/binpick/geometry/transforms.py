@@ -18,6 +18,7 @@ __all__ = [
     "axis_angle",
     "look_at",
     "matrix_to_quat",
+    "perpendicular",
     "quat_to_matrix",
     "random_rotation",
     "rotation_angle",
@@ -43,6 +44,14 @@ def rotation_angle(r: ArrayLike) -> float:
     return float(np.arccos(np.clip(c, -1.0, 1.0)))
 
 
+def perpendicular(a: ArrayLike) -> NDArray[np.float64]:
+    """A unit vector perpendicular to unit vector ``a``."""
+    a = np.asarray(a, dtype=np.float64)
+    helper = np.array([1.0, 0, 0]) if abs(a[0]) < 0.9 else np.array([0, 1.0, 0])
+    e = helper - np.dot(helper, a) * a
+    return e / np.linalg.norm(e)
+
+
 def rotation_between(u: ArrayLike, v: ArrayLike) -> NDArray[np.float64]:
     """The smallest rotation taking unit vector ``u`` to unit vector ``v`` (a half turn about an axis
     perpendicular to ``u`` when they are opposite)."""
@@ -52,8 +61,7 @@ def rotation_between(u: ArrayLike, v: ArrayLike) -> NDArray[np.float64]:
     if s < 1e-12:
         if c > 0:
             return np.eye(3)
-        helper = np.array([1.0, 0, 0]) if abs(a[0]) < 0.9 else np.array([0, 1.0, 0])
-        axis = helper - np.dot(helper, a) * a
+        axis = perpendicular(a)
     return axis_angle(axis, float(np.arctan2(s, c)))
 
 

@@ -11,7 +11,7 @@ from numpy.typing import NDArray
 from scipy.spatial import cKDTree
 
 from binpick._cache import cache_dir
-from binpick.geometry.transforms import axis_angle
+from binpick.geometry.transforms import axis_angle, perpendicular
 from binpick.objects.model import mesh_hash
 from binpick.objects.symmetry import Symmetry
 
@@ -111,12 +111,6 @@ def _close(generators: list[NDArray[np.float64]], max_order: int) -> list[NDArra
     return list(group)
 
 
-def _perpendicular(a: NDArray[np.float64]) -> NDArray[np.float64]:
-    helper = np.array([1.0, 0, 0]) if abs(a[0]) < 0.9 else np.array([0, 1.0, 0])
-    e = helper - (helper @ a) * a
-    return e / np.linalg.norm(e)
-
-
 def find_symmetry(
     mesh: trimesh.Trimesh,
     *,
@@ -198,7 +192,7 @@ def _search(mesh: trimesh.Trimesh, *, tol: float, max_order: int, n_samples: int
         a = revolution[0]
         # any half turn about a perpendicular axis would do; try a few, the part's own axes first
         perps = [x - (x @ a) * a for x in axes]
-        perps = _unique_axes([p for p in perps if np.linalg.norm(p) > 1e-3] + [_perpendicular(a)])
+        perps = _unique_axes([p for p in perps if np.linalg.norm(p) > 1e-3] + [perpendicular(a)])
         flip = next((axis_angle(p, np.pi) for p in perps[:8] if passes(p, np.pi)), None)
         group = (np.eye(3),) if flip is None else (np.eye(3), flip)
         return Symmetry(axis=a, group=group)
