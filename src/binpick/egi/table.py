@@ -6,7 +6,6 @@ from __future__ import annotations
 import hashlib
 import json
 import logging
-import os
 from dataclasses import dataclass, field
 from functools import cached_property, lru_cache
 from pathlib import Path
@@ -15,7 +14,7 @@ from typing import Literal
 import numpy as np
 from numpy.typing import NDArray
 
-from binpick._cache import cache_dir
+from binpick._cache import cache_dir, save_npz
 from binpick.egi._raycast import orthographic_view
 from binpick.egi.gaussian_image import EGI, egi_from_samples, foreshortening_weights
 from binpick.errors import InputError
@@ -294,9 +293,6 @@ def prototypes(
         "inertia": np.stack([e.inertia for e in egis]),
         "total_areas": np.array([e.total_area for e in egis]),
     }
-    if path is not None:
-        tmp = path.with_suffix(f".{os.getpid()}.tmp.npz")
-        np.savez_compressed(tmp, **arrays)
-        tmp.replace(path)
+    if path is not None and save_npz(path, arrays, compressed=True):
         log.info("EGI prototypes for %s written to %s", model.name, path)
     return PrototypeTable(model.name, model.mesh_hash, model.symmetry, kind, sphere, params=params, **arrays)

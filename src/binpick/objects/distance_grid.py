@@ -4,7 +4,6 @@ fit's ICP, instead of tree searches."""
 
 from __future__ import annotations
 
-import os
 import zipfile
 from dataclasses import dataclass
 from functools import cache
@@ -14,7 +13,7 @@ import trimesh
 from numpy.typing import NDArray
 from scipy.spatial import cKDTree
 
-from binpick._cache import cache_dir
+from binpick._cache import cache_dir, save_npz
 from binpick.objects._grid_kernels import grid_query
 from binpick.objects.model import PartModel
 
@@ -83,14 +82,8 @@ def _grid(mesh_key: str, mesh: trimesh.Trimesh, spacing: float, margin: float, o
             pass  # unreadable (another binpick's format, a damaged disk): built again and rewritten
     grid = _build(mesh, spacing, margin)
     if path is not None:
-        # written beside and renamed, so that a reader never sees half a file; a cache that cannot be
-        # written (a full or read-only disk) costs the next process the build, not this pick
-        tmp = path.with_suffix(f".{os.getpid()}.tmp.npz")
-        try:
-            np.savez(tmp, origin=grid.origin, spacing=grid.spacing, distance=grid.distance, direction=grid.direction)
-            tmp.replace(path)
-        except OSError:
-            tmp.unlink(missing_ok=True)
+        save_npz(path, {"origin": grid.origin, "spacing": grid.spacing, "distance": grid.distance,
+                        "direction": grid.direction})
     return grid
 
 

@@ -4,12 +4,11 @@ from __future__ import annotations
 
 import hashlib
 import json
-import os
 from typing import TYPE_CHECKING
 
 import numpy as np
 
-from binpick._cache import cache_dir
+from binpick._cache import cache_dir, save_npz
 from binpick.objects.model import PartModel
 
 if TYPE_CHECKING:
@@ -61,10 +60,8 @@ def legal_grasps(
     else:
         c = mesh_configurations(model.mesh, gripper, friction=friction, seed=seed)
         if path is not None:
-            tmp = path.with_suffix(f".{os.getpid()}.tmp.npz")
-            np.savez(tmp, position=c.position, approach=c.approach, closing=c.closing, opening=c.opening,
-                     **{f"p_{k}": v for k, v in c.params.items()})
-            tmp.replace(path)
+            save_npz(path, {"position": c.position, "approach": c.approach, "closing": c.closing,
+                            "opening": c.opening, **{f"p_{k}": v for k, v in c.params.items()}})
     if cache:
         for a in (c.position, c.approach, c.closing, c.opening, *c.params.values()):
             a.setflags(write=False)  # shared by every later call: a caller that writes into it must copy

@@ -9,7 +9,7 @@ from pathlib import Path
 import numpy as np
 import trimesh
 
-from binpick._cache import cache_dir
+from binpick._cache import cache_dir, save_npz
 from binpick.errors import MeshError
 from binpick.objects.intersections import self_intersections
 from binpick.objects.model import CollisionGeom, PartModel, mesh_hash
@@ -89,9 +89,7 @@ def convex_decomposition(mesh: trimesh.Trimesh, *, threshold: float = 0.05, seed
         coacd.Mesh(np.asarray(mesh.vertices), np.asarray(mesh.faces)), threshold=threshold, seed=seed
     )
     pieces = [np.asarray(v, dtype=np.float64) for v, _ in parts]
-    tmp = path.with_suffix(".tmp.npz")
-    np.savez(tmp, **{f"p{i}": p for i, p in enumerate(pieces)})
-    tmp.replace(path)
+    save_npz(path, {f"p{i}": p for i, p in enumerate(pieces)})
     return pieces
 
 

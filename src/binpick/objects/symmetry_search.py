@@ -10,7 +10,7 @@ import trimesh
 from numpy.typing import NDArray
 from scipy.spatial import cKDTree
 
-from binpick._cache import cache_dir
+from binpick._cache import cache_dir, save_text
 from binpick.geometry.transforms import axis_angle, perpendicular
 from binpick.objects.model import mesh_hash
 from binpick.objects.symmetry import Symmetry
@@ -163,9 +163,7 @@ def find_symmetry(
             return _from_json(json.loads(path.read_text()))
     sym = _search(mesh, tol=tol, max_order=max_order, n_samples=n_samples, n_normals=n_normals, seed=seed)
     if path is not None:
-        tmp = path.with_suffix(".tmp")
-        tmp.write_text(json.dumps(sym.to_dict()))
-        tmp.replace(path)
+        save_text(path, json.dumps(sym.to_dict()))
     return sym
 
 
