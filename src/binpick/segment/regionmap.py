@@ -349,28 +349,36 @@ def select_target(
     >>> bool(target), target.reason
     (False, 'no regions: the needle map has no valid surface of at least the minimum area')
     """
+    fits, h, why = _qualifying(regions, model, euler_number, heights, min_area, max_area)
+    return _ranked(fits, h, area_tie)[0] if fits else Region.none(regions.shape, why)
+
+
+def _qualifying(
+    regions: Regions, model: PartModel | None, euler_number: int | None, heights: ArrayLike | None,
+    min_area: int, max_area: int | None,
+) -> tuple[list[Region], NDArray[np.float64] | None, str]:
+    """The regions that may be the target (:func:`select_target`'s rules), the heights as an array, and why
+    none qualifies when none does."""
     if not isinstance(regions, Regions):
         msg = f"select_target needs the Regions from segment(), got {type(regions).__name__}"
         raise InputError(msg)
-    shape = regions.shape
     h = None
     if heights is not None:
         h = np.asarray(heights, dtype=np.float64)
-        check_shape(h, list(shape), name="heights")
+        check_shape(h, list(regions.shape), name="heights")
     if len(regions) == 0:
-        return Region.none(shape, "no regions: the needle map has no valid surface of at least the minimum area")
+        return [], h, "no regions: the needle map has no valid surface of at least the minimum area"
     want = euler_number if euler_number is not None else (model.euler_number if model is not None else None)
     top = max_area if max_area is not None else np.inf
     fits = [r for r in regions if (want is None or r.euler_number == want) and min_area <= r.area <= top]
-    if not fits:
-        found = sorted({r.euler_number for r in regions})
-        within = f"area in [{min_area}, {top}] px" if max_area is not None else f"area >= {min_area} px"
-        msg = (
-            f"none of the {len(regions)} regions has Euler number {want} and {within} "
-            f"(Euler numbers found: {found}, largest area {max(r.area for r in regions)} px)"
-        )
-        return Region.none(shape, msg)
-    return _ranked(fits, h, area_tie)[0]
+    if fits:
+        return fits, h, ""
+    found = sorted({r.euler_number for r in regions})
+    within = f"area in [{min_area}, {top}] px" if max_area is not None else f"area >= {min_area} px"
+    return [], h, (
+        f"none of the {len(regions)} regions has Euler number {want} and {within} "
+        f"(Euler numbers found: {found}, largest area {max(r.area for r in regions)} px)"
+    )
 
 
 def _ranked(fits: list[Region], h: NDArray[np.float64] | None, area_tie: float) -> list[Region]:
@@ -419,22 +427,9 @@ def rank_targets(
     list of Region
         Empty when nothing qualifies (:func:`select_target` says why).
     """
-    first = select_target(
-        regions,
-        model,
-        euler_number=euler_number,
-        heights=heights,
-        min_area=min_area,
-        max_area=max_area,
-        area_tie=area_tie,
-    )
-    if not first and fallback_area is None:
-        return []
-    h = None if heights is None else np.asarray(heights, dtype=np.float64)
-    want = euler_number if euler_number is not None else (model.euler_number if model is not None else None)
+    fits, h, _ = _qualifying(regions, model, euler_number, heights, min_area, max_area)
+    out = _ranked(fits, h, area_tie)
     top = max_area if max_area is not None else np.inf
-    fits = [r for r in regions if (want is None or r.euler_number == want) and min_area <= r.area <= top]
-    out = _ranked(fits, h, area_tie) if first else []
     if fallback_area is not None:
         taken = {r.label for r in out}
         rest = [r for r in regions if r.label not in taken and max(min_area, fallback_area) <= r.area <= top]
