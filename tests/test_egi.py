@@ -136,11 +136,12 @@ def test_matching_pools_a_cached_table_once_for_every_table_read_from_it(tables)
     first, second = bp.egi.prototypes(BOX), bp.egi.prototypes(BOX)
     assert first is not second  # a pick makes a new table from the same file
     assert _table_points(first, 2, 60.0) is _table_points(second, 2, 60.0)
-    # a table of other masses (here a copy) is pooled on its own, to the same points
-    copy = dataclasses.replace(first, masses=first.masses.copy())
-    assert _table_points(copy, 2, 60.0) is not _table_points(first, 2, 60.0)
-    for a, b in zip(_table_points(copy, 2, 60.0), _table_points(first, 2, 60.0), strict=True):
-        np.testing.assert_array_equal(a.points, b.points)
+    # a table of other masses or cell normals (here copies) is pooled on its own, to the same points
+    for field in ("masses", "cell_normals"):
+        copy = dataclasses.replace(first, **{field: getattr(first, field).copy()})
+        assert _table_points(copy, 2, 60.0) is not _table_points(first, 2, 60.0)
+        for a, b in zip(_table_points(copy, 2, 60.0), _table_points(first, 2, 60.0), strict=True):
+            np.testing.assert_array_equal(a.points, b.points)
     r = axis_angle([0.3, 0.5, 0.8], 0.7)
     np.testing.assert_array_equal(bp.egi.match(_egi(BOX, r), second).rotation,
                                   bp.egi.match(_egi(BOX, r), first).rotation)

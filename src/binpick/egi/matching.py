@@ -21,10 +21,10 @@ __all__ = ["Classification", "classify", "match", "match_brute_force", "polish",
 _COARSE = (1, 12.0)
 _FINE = (2, 60.0)
 
-# A table's pooled views, keyed by the id of its masses with the masses kept beside them (so the id is not
-# reused): prototypes() makes a new table a pick, but every table read from one cached file shares its
-# masses, so the views are pooled once a process.
-_TABLE_POINTS: dict[tuple[int, int, float], tuple[NDArray, list]] = {}
+# A table's pooled views, keyed by what they are made of, its masses and cell normals (by id, the arrays kept
+# beside them so that the ids are not reused): prototypes() makes a new table a pick, but every table read
+# from one cached file shares those arrays, so the views are pooled once a process.
+_TABLE_POINTS: dict[tuple[int, int, int, float], tuple[NDArray, NDArray, list]] = {}
 _TABLE_POINTS_KEPT = 64
 
 
@@ -60,17 +60,17 @@ def _point_set(masses: NDArray, cell_normals: NDArray, level: int, kappa: float)
 
 
 def _table_points(table: PrototypeTable, level: int, kappa: float) -> list[_PointSet]:
-    key = (id(table.masses), level, kappa)
+    key = (id(table.masses), id(table.cell_normals), level, kappa)
     held = _TABLE_POINTS.get(key)
-    if held is None or held[0] is not table.masses:
+    if held is None or held[0] is not table.masses or held[1] is not table.cell_normals:
         points = [
             _point_set(table.masses[i], table.cell_normals[i].astype(np.float64), level, kappa)
             for i in range(len(table))
         ]
         if len(_TABLE_POINTS) >= _TABLE_POINTS_KEPT:
             _TABLE_POINTS.pop(next(iter(_TABLE_POINTS)), None)
-        held = _TABLE_POINTS[key] = (table.masses, points)
-    return held[1]
+        held = _TABLE_POINTS[key] = (table.masses, table.cell_normals, points)
+    return held[2]
 
 
 def _scores(proto: _PointSet, obs: _PointSet, rotations: NDArray, kappa: float) -> NDArray[np.float64]:
