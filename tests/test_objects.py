@@ -43,6 +43,21 @@ def test_symmetry_attitude_error():
     assert bp.objects.sphere().symmetry.attitude_error(r, np.eye(3)) == 0
 
 
+def test_symmetry_attitude_errors_match_one_by_one():
+    rng = np.random.default_rng(3)
+    syms = [bp.objects.torus().symmetry, bp.objects.box((10, 20, 30)).symmetry, bp.objects.box((10, 10, 10)).symmetry,
+            bp.objects.cylinder(5, 20).symmetry, bp.objects.sphere().symmetry]
+    for sym in syms:
+        for _ in range(10):
+            r = random_rotation(rng)
+            others = np.stack([random_rotation(rng) for _ in range(6)] + [r @ g for g in sym.group])
+            got = sym.attitude_errors(r, others)
+            assert got.shape == (len(others),)
+            assert np.allclose(got, [sym.attitude_error(r, o) for o in others], atol=1e-6)
+            assert np.all(got[6:] < 1e-6)  # the symmetries of r are r
+        assert sym.attitude_errors(np.eye(3), np.zeros((0, 3, 3))).shape == (0,)
+
+
 def test_primitives_and_specs_round_trip():
     for name in ("torus", "cylinder", "box", "sphere"):
         m = bp.objects.get(name)

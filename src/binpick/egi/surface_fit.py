@@ -106,7 +106,7 @@ def hypotheses(
     out: list[NDArray[np.float64]] = []
     for r in rotations:
         for h in (r, roll @ r, *(r @ t for t in turns)):
-            if all(model.symmetry.attitude_error(h, o) > min_angle for o in out):
+            if not out or bool(np.all(model.symmetry.attitude_errors(h, np.stack(out)) > min_angle)):
                 out.append(h)
     return out
 

@@ -86,6 +86,21 @@ class Symmetry:
             return float(np.arccos(np.clip(c, -1.0, 1.0)))
         return min(rotation_angle(a.T @ b @ g) for g in self.group)
 
+    def attitude_errors(self, r: ArrayLike, others: ArrayLike) -> NDArray[np.float64]:
+        """:meth:`attitude_error` of ``r`` against each of the ``(K, 3, 3)`` ``others``, radians: ``(K,)``."""
+        a = np.asarray(r, dtype=np.float64)
+        b = np.asarray(others, dtype=np.float64).reshape(-1, 3, 3)
+        if self.spherical or len(b) == 0:
+            return np.zeros(len(b))
+        if self.axis is not None:
+            c = (b @ self.axis) @ (a @ self.axis)
+            if len(self.group) > 1:
+                c = np.abs(c)
+            return np.arccos(np.clip(c, -1.0, 1.0))
+        # trace(a.T b g) for every other and group element; the largest trace is the smallest angle
+        traces = np.einsum("kmij,ij->km", b[:, None] @ np.stack(self.group)[None], a)
+        return np.arccos(np.clip((traces.max(axis=1) - 1.0) / 2.0, -1.0, 1.0))
+
     def to_dict(self) -> dict:
         return {
             "axis": None if self.axis is None else self.axis.tolist(),

@@ -12,9 +12,10 @@ from __future__ import annotations
 from collections.abc import Mapping
 from dataclasses import dataclass, replace
 
+import cv2
 import numpy as np
 from numpy.typing import NDArray
-from scipy.ndimage import binary_dilation, binary_fill_holes, label
+from scipy.ndimage import label
 
 from binpick import egi as egi_mod
 from binpick.egi.attitude import Attitude
@@ -23,6 +24,7 @@ from binpick.geometry.transforms import RigidTransform
 from binpick.objects.distance_grid import distance_grid
 from binpick.objects.model import PartModel
 from binpick.photometric.needle import NeedleMap
+from binpick.segment.morphology import dilated, filled_holes
 from binpick.segment.regionmap import Regions, euler_number
 from binpick.segment.regions import Region
 
@@ -89,20 +91,20 @@ def grow_to_part(
             joined |= {int(x) for x in np.unique(labels[mask]) if x > 0} | {-1}
     # every union taken holds the target and spans at most its diameter, so it lies in this window; a
     # region that reaches the window's edge spans more with the target and is not taken
-    vv, uu = np.nonzero(target.mask)
+    x, y, bw, bh = cv2.boundingRect(np.ascontiguousarray(target.mask, dtype=bool).view(np.uint8))
     m = int(np.ceil(diameter_px)) + gap + 2
-    win = np.s_[max(int(vv.min()) - m, 0) : int(vv.max()) + m + 1, max(int(uu.min()) - m, 0) : int(uu.max()) + m + 1]
+    win = np.s_[max(y - m, 0) : y + bh - 1 + m + 1, max(x - m, 0) : x + bw - 1 + m + 1]
     labels, h, mask = labels[win], h[win], mask[win]
     while True:
-        ring = binary_dilation(mask, iterations=gap) & ~mask
-        filled = binary_fill_holes(mask)
+        ring = dilated(mask, gap) & ~mask
+        filled = None  # the target's holes, made when a neighbour's step asks
         best = None
         for lab in np.unique(labels[ring]):
             if lab <= 0 or lab in joined:
                 continue
             other = labels == lab
             near_other = ring & other
-            near_mask = binary_dilation(other, iterations=gap) & mask
+            near_mask = dilated(other, gap) & mask
             known_o, known_m = h[near_other], h[near_mask]
             known_o, known_m = known_o[np.isfinite(known_o)], known_m[np.isfinite(known_m)]
             rise = np.median(known_o) - np.median(known_m) if len(known_o) and len(known_m) else np.nan
@@ -111,8 +113,12 @@ def grow_to_part(
                 continue
             # a face in the target's hole that stands in front of it is the part's own (a hub, a sleeve):
             # anything else there would cover the target too
-            if step > max_step and not (rise > 0 and not np.any(other & ~filled)):
-                continue
+            if step > max_step:
+                if not rise > 0:
+                    continue
+                filled = filled_holes(mask) if filled is None else filled
+                if np.any(other & ~filled):
+                    continue
             union = mask | other
             vv, uu = np.nonzero(union)
             if max(np.ptp(uu), np.ptp(vv)) > diameter_px:
@@ -154,7 +160,7 @@ def part_points(
     """
     part = np.asarray(part, dtype=bool)
     with np.errstate(invalid="ignore"):
-        steps = binary_dilation(part, iterations=reach) & ~np.asarray(foreground, dtype=bool) & (
+        steps = dilated(part, reach) & ~np.asarray(foreground, dtype=bool) & (
             np.asarray(heights) > floor_height)
     if walls is not None:
         steps &= ~np.asarray(walls, dtype=bool)
@@ -194,14 +200,9 @@ class Settled:
 
 
 def enclosed(mask: NDArray[np.bool_]) -> NDArray[np.bool_]:
-    """The pixels off ``mask`` that it encloses (its holes), filled within its bounding box."""
-    out = np.zeros_like(mask, dtype=bool)
-    vv, uu = np.nonzero(mask)
-    if len(uu) == 0:
-        return out
-    win = np.s_[int(vv.min()) : int(vv.max()) + 1, int(uu.min()) : int(uu.max()) + 1]
-    out[win] = binary_fill_holes(mask[win]) & ~mask[win]
-    return out
+    """The pixels off ``mask`` that it encloses (its holes)."""
+    m = np.asarray(mask, dtype=bool)
+    return filled_holes(m) & ~m
 
 
 def explained(model: PartModel, fit: egi_mod.SurfaceFit, points: NDArray[np.float64], *, within: float = 2.0) -> float:
