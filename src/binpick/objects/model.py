@@ -92,6 +92,14 @@ class PartModel:
         """Radius (mm) of the smallest origin-centred sphere holding the part."""
         return float(np.linalg.norm(self.mesh.vertices, axis=1).max())
 
+    @cached_property
+    def narrow_width(self) -> float:
+        """A width (mm) that every view of the part is narrower than across some direction: the diagonal
+        of the two shorter sides of its oriented bounding box (a view's width across the direction at
+        right angles to the box's longest side is at most that)."""
+        sides = np.sort(np.asarray(self.mesh.bounding_box_oriented.primitive.extents, dtype=np.float64))
+        return float(np.hypot(sides[0], sides[1]))
+
     def spec(self) -> dict:
         """JSON description from which :func:`binpick.objects.from_spec` rebuilds the model."""
         if "catalogue" in self.params:

@@ -46,6 +46,20 @@ def camera_points(
     return rays * s[..., None]
 
 
+def _min_width(vv: NDArray[np.int64], uu: NDArray[np.int64]) -> float:
+    """The least width (pixels) of the pixels ``(vv, uu)`` over all directions: across one of their convex
+    hull's edges (rotating calipers), a pixel's own width included."""
+    pts = np.stack([uu, vv], axis=1).astype(np.float64)
+    hull = cv2.convexHull(pts.astype(np.float32)).reshape(-1, 2).astype(np.float64)
+    if len(hull) < 3:
+        return 1.0
+    edges = np.roll(hull, -1, axis=0) - hull
+    lengths = np.linalg.norm(edges, axis=1)
+    normals = np.stack([-edges[:, 1], edges[:, 0]], axis=1)[lengths > 0] / lengths[lengths > 0, None]
+    spans = hull @ normals.T
+    return float((spans.max(axis=0) - spans.min(axis=0)).min()) + 1.0
+
+
 def grow_to_part(
     target: Region,
     regions: Regions,
@@ -80,13 +94,19 @@ def grow_to_part(
     if not np.isfinite(z):
         return target
     diameter_px = 2 * model.bounding_radius * max(camera.fx, camera.fy) / z
+    # every view of the part is narrower than this across some direction: two parts side by side are not
+    # (a shaft and the shaft beside it); a tenth and a pixel either side for the regions' ragged edges
+    width_px = 1.1 * model.narrow_width * max(camera.fx, camera.fy) / z + 2.0
+
+    def fits(vv: NDArray[np.int64], uu: NDArray[np.int64]) -> bool:
+        return bool(len(uu)) and max(np.ptp(uu), np.ptp(vv)) <= diameter_px and _min_width(vv, uu) <= width_px
     labels = regions.labels
     joined = {target.label}
     if foreground is not None:
         comp, _ = label(np.asarray(foreground, dtype=bool) | mask)
         union = np.isin(comp, np.unique(comp[mask])) & (comp > 0)
         vv, uu = np.nonzero(union)
-        if len(uu) and max(np.ptp(uu), np.ptp(vv)) <= diameter_px:
+        if fits(vv, uu):
             mask = union
             joined |= {int(x) for x in np.unique(labels[mask]) if x > 0} | {-1}
     # every union taken holds the target and spans at most its diameter, so it lies in this window; a
@@ -121,7 +141,7 @@ def grow_to_part(
                     continue
             union = mask | other
             vv, uu = np.nonzero(union)
-            if max(np.ptp(uu), np.ptp(vv)) > diameter_px:
+            if not fits(vv, uu):
                 continue
             if best is None or step < best[0]:
                 best = (step, lab, union)
