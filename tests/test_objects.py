@@ -58,6 +58,22 @@ def test_symmetry_attitude_errors_match_one_by_one():
         assert sym.attitude_errors(np.eye(3), np.zeros((0, 3, 3))).shape == (0,)
 
 
+def test_narrow_width_bounds_every_view_across_some_direction():
+    b = bp.objects.box((50, 30, 20))
+    assert np.isclose(b.narrow_width, np.hypot(30, 20), rtol=1e-6)
+    rng = np.random.default_rng(1)
+    for _ in range(20):
+        # a view's outline across the direction at right angles to the long side and the view is at most that
+        r = random_rotation(rng)
+        view = r.T @ np.array([0.0, 0.0, 1.0])  # the viewing direction in the box's frame
+        across = np.cross(view, [1.0, 0.0, 0.0])
+        if np.linalg.norm(across) < 1e-6:
+            continue
+        across /= np.linalg.norm(across)
+        span = np.ptp(b.mesh.vertices @ across)
+        assert span <= b.narrow_width + 1e-9
+
+
 def test_primitives_and_specs_round_trip():
     for name in ("torus", "cylinder", "box", "sphere"):
         m = bp.objects.get(name)

@@ -167,9 +167,10 @@ def test_a_gear_lying_hub_up_is_not_turned_over():
 
 def test_a_shaft_beside_another_is_fitted_on_its_own_points():
     """Two stepped shafts lying side by side, touching, the other turned end for end. Their heights
-    continue across the line where they touch, so the target grows over both, and the fit on the union
-    can settle on the neighbour; one that explains under half of the target's own points is replaced by
-    the fit of the target alone."""
+    continue across the line where they touch, and the union of the two fits inside a shaft's bounding
+    sphere; but it is wider than any view of one shaft across its narrowest direction (the diagonal of
+    its two shorter sides, 28 mm), so the target does not grow over the neighbour. On rendered shaft
+    piles that growth fitted the target to its neighbours' points, turned end for end or 35 mm off."""
     from scipy.ndimage import gaussian_filter
 
     from binpick.pipeline.part_fit import explained
@@ -192,7 +193,9 @@ def test_a_shaft_beside_another_is_fitted_on_its_own_points():
     cat = {"shaft": (shaft, bp.egi.prototypes(shaft, n_views=60, n_rays=48))}
     fg = (img.ids > 0) & (h > 4.0)  # stereo's smoothing fills the groove where they touch
     grown = grow_to_part(target, regions, h, shaft, CAM, foreground=fg)
-    assert np.mean(img.ids[grown.mask] == 2) > 0.3  # the growing took in the neighbour
+    assert np.mean(img.ids[grown.mask] == 2) < 0.02  # the neighbour is not taken in...
+    assert np.mean(grown.mask[img.ids == 1]) > 0.4  # ...while the target's own faces are
+    assert shaft.narrow_width < 30.0 < 2 * shaft.bounding_radius
     st = settle_part(target, regions, needle, h, fg, CAM, cat, seen=needle)
     own = camera_points(CAM, h)[target.mask]
     assert explained(shaft, st.recognition.fit, own[np.isfinite(own).all(axis=1)]) > 0.5
