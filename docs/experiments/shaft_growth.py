@@ -1,0 +1,77 @@
+"""Why shaft picks failed: the target grew over the touching shafts beside it.
+
+Question: in ``binpick eval --scenes 40 --objects 10 --strategy antipodal --model shaft`` four piles of 40
+failed (seeds 9, 14, 20, 31): fitted end for end (170°, 26 mm off), 35 mm off onto a neighbour, 16° off,
+and 3° off with the fingers closing beside the part. What did the surface fit see?
+
+Command: ``PYTHONPATH=src python docs/experiments/shaft_growth.py`` (the evaluation's piles of those seeds
+and four that lifted, 0, 2, 4, 6, rendered as ``binpick eval`` renders them: 640 × 480, 16 samples a pixel,
+no interreflection; a few minutes). For each pile the pipeline picks its target; printed is the share of
+the target grown by regions (``grow_to_part``, the EGI's pixels) that lies on the target part, and the share
+of the part's visible pixels it covers, with the width rule (``PartModel.narrow_width``) and without it
+(the bounding sphere alone), then the pick's attitude and centre errors.
+
+Answer (this machine, one run): a shaft lying flat shows its three diameters as three regions behind
+steps of 6 and 4 mm, so the target is its widest section alone (43-51 % of the part's pixels). Without the
+width rule, on the four failed piles the growth took in the touching shafts whose heights run on across
+the line where they touch, and fitted the part to their points: the grown target lay 14, 39, 22 and 100 %
+on the target part (seed 31's growth through the foreground pass: 46 %), against 100, 100, 59 and 100 % on
+the four that lifted. A union of two shafts side by side fits inside one shaft's bounding sphere (94 mm
+across) but not across its narrowest direction (28 mm). With the rule the grown targets of all eight lie
+on their part alone, and the four failed piles fit within 1.1° and 1.4 mm (seed 9: 0.68° and 1.09 mm;
+14: 0.23°, 1.02; 20: 0.92°, 0.99, on another target; 31: 1.02°, 1.36). docs/parts.md and EVALUATION.md
+give the 40-pile figures.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from binpick.eval.metrics import pick_errors
+from binpick.objects.model import PartModel
+from binpick.pipeline import Config, Tables, calibrate_photometric, calibrate_stereo, part_fit, run
+from binpick.segment import Region
+from binpick.sim import make_scene
+
+SEEDS = (9, 14, 20, 31, 0, 2, 4, 6)
+
+
+def grown_on_part(seed: int, *, width_rule: bool) -> str:
+    """One pile's grown target against the truth, and the pick's errors, as a line."""
+    scene = make_scene(seed, 10, "shaft", interreflection=False, width=640, height=480, spp=16)
+    tables = Tables(calibrate_photometric(scene), calibrate_stereo(scene))
+    grown: list[np.ndarray] = []
+    original = part_fit.grow_to_part
+
+    def recording(*args: object, **kwargs: object) -> Region:
+        out = original(*args, **kwargs)
+        if kwargs.get("foreground") is None:
+            grown.append(out.mask)
+        return out
+
+    saved = PartModel.narrow_width
+    part_fit.grow_to_part = recording
+    if not width_rule:
+        PartModel.narrow_width = property(lambda self: float("inf"))  # type: ignore[method-assign,assignment]
+    try:
+        result = run(scene, Config(model="shaft"), tables=tables)
+    finally:
+        part_fit.grow_to_part = original
+        PartModel.narrow_width = saved  # type: ignore[method-assign]
+    errors = pick_errors(result, scene)
+    part = np.asarray(scene.truth["photometric/instances"]) == int(errors["target_part"])
+    mask = grown[0]
+    on = 100 * float(np.mean(part[mask]))
+    covered = 100 * float((part & mask).sum() / part.sum())
+    return (f"seed {seed:2d} {'with' if width_rule else 'without'} the rule: grown {on:5.1f} % on the part, "
+            f"{covered:5.1f} % of it; attitude {errors['attitude_deg']:6.2f}°, centre {errors['position_mm']:5.2f} mm")
+
+
+def main() -> None:
+    for seed in SEEDS:
+        for rule in (False, True):
+            print(grown_on_part(seed, width_rule=rule))
+
+
+if __name__ == "__main__":
+    main()
