@@ -28,6 +28,7 @@ from __future__ import annotations
 import numpy as np
 
 from binpick.eval.metrics import pick_errors
+from binpick.io.scene import Scene
 from binpick.objects.model import PartModel
 from binpick.pipeline import Config, Tables, calibrate_photometric, calibrate_stereo, part_fit, run
 from binpick.segment import Region
@@ -36,17 +37,14 @@ from binpick.sim import make_scene
 SEEDS = (9, 14, 20, 31, 0, 2, 4, 6)
 
 
-def grown_on_part(seed: int, *, width_rule: bool) -> str:
+def grown_on_part(seed: int, scene: Scene, tables: Tables, *, width_rule: bool) -> str:
     """One pile's grown target against the truth, and the pick's errors, as a line."""
-    scene = make_scene(seed, 10, "shaft", interreflection=False, width=640, height=480, spp=16)
-    tables = Tables(calibrate_photometric(scene), calibrate_stereo(scene))
     grown: list[np.ndarray] = []
     original = part_fit.grow_to_part
 
     def recording(*args: object, **kwargs: object) -> Region:
         out = original(*args, **kwargs)
-        if kwargs.get("foreground") is None:
-            grown.append(out.mask)
+        grown.append(out.mask)  # by regions, then through the foreground (the fit's points)
         return out
 
     saved = PartModel.narrow_width
@@ -60,17 +58,19 @@ def grown_on_part(seed: int, *, width_rule: bool) -> str:
         PartModel.narrow_width = saved  # type: ignore[method-assign]
     errors = pick_errors(result, scene)
     part = np.asarray(scene.truth["photometric/instances"]) == int(errors["target_part"])
-    mask = grown[0]
-    on = 100 * float(np.mean(part[mask]))
-    covered = 100 * float((part & mask).sum() / part.sum())
+    shares = [(100 * float(np.mean(part[m])), 100 * float((part & m).sum() / part.sum())) for m in grown[:2]]
+    (on, covered), (on_wide, _) = shares
     return (f"seed {seed:2d} {'with' if width_rule else 'without'} the rule: grown {on:5.1f} % on the part, "
-            f"{covered:5.1f} % of it; attitude {errors['attitude_deg']:6.2f}°, centre {errors['position_mm']:5.2f} mm")
+            f"{covered:5.1f} % of it (through the foreground {on_wide:5.1f} % on it); "
+            f"attitude {errors['attitude_deg']:6.2f}°, centre {errors['position_mm']:5.2f} mm")
 
 
 def main() -> None:
     for seed in SEEDS:
+        scene = make_scene(seed, 10, "shaft", interreflection=False, width=640, height=480, spp=16)
+        tables = Tables(calibrate_photometric(scene), calibrate_stereo(scene))
         for rule in (False, True):
-            print(grown_on_part(seed, width_rule=rule))
+            print(grown_on_part(seed, scene, tables, width_rule=rule))
 
 
 if __name__ == "__main__":
