@@ -7,20 +7,23 @@ and 3° off with the fingers closing beside the part. What did the surface fit s
 Command: ``PYTHONPATH=src python docs/experiments/shaft_growth.py`` (the evaluation's piles of those seeds
 and four that lifted, 0, 2, 4, 6, rendered as ``binpick eval`` renders them: 640 × 480, 16 samples a pixel,
 no interreflection; a few minutes). For each pile the pipeline picks its target; printed is the share of
-the target grown by regions (``grow_to_part``, the EGI's pixels) that lies on the target part, and the share
-of the part's visible pixels it covers, with the width rule (``PartModel.narrow_width``) and without it
-(the bounding sphere alone), then the pick's attitude and centre errors.
+the target grown by regions (``grow_to_part``, the EGI's pixels) that lies on the target part, the share of
+the part's visible pixels it covers, and the share on the part of the target grown on through the
+foreground (the fit's points), with the width rule (``PartModel.narrow_width``) and without it (the
+bounding sphere alone), then the pick's attitude and centre errors.
 
 Answer (this machine, one run): a shaft lying flat shows its three diameters as three regions behind
-steps of 6 and 4 mm, so the target is its widest section alone (43-51 % of the part's pixels). Without the
-width rule, on the four failed piles the growth took in the touching shafts whose heights run on across
-the line where they touch, and fitted the part to their points: the grown target lay 14, 39, 22 and 100 %
-on the target part (seed 31's growth through the foreground pass: 46 %), against 100, 100, 59 and 100 % on
-the four that lifted. A union of two shafts side by side fits inside one shaft's bounding sphere (94 mm
-across) but not across its narrowest direction (28 mm). With the rule the grown targets of all eight lie
-on their part alone, and the four failed piles fit within 1.1° and 1.4 mm (seed 9: 0.68° and 1.09 mm;
-14: 0.23°, 1.02; 20: 0.92°, 0.99, on another target; 31: 1.02°, 1.36). docs/parts.md and EVALUATION.md
-give the 40-pile figures.
+steps of 6 and 4 mm, so the target region is its widest section alone (45 % of the part's pixels on seed
+0). Without the width rule, on the four failed piles the growth took in the touching shafts beside it,
+whose heights run on across the line where they touch, and the part was fitted to their points: the
+target grown by regions lay 13.9, 39.5 and 21.5 % on the target part on seeds 9, 14 and 20, and on seed
+31 the foreground pass took it to 46.2 %; on the piles that lifted, 100, 99.9, 59.4 and 99.8 % (through
+the foreground 87.0, 99.9, 50.4, 94.4 %). A union of two shafts side by side fits inside one shaft's
+bounding sphere (94 mm across) but not across its narrowest direction (28 mm). With the rule the four
+failed piles' targets lie 99.1, 68.4, 99.2 and 99.8 % on their part, and their fits come within 1.1° and
+1.4 mm (seed 9: 0.68°, 1.09 mm, from 169.77° and 26.04 mm; 14: 0.23°, 1.02 mm; 20: 0.92°, 0.99 mm;
+31: 1.02°, 1.36 mm); seed 4's target is 99.6 % on its part (0.24°, 0.26 mm, from 0.28° and 0.68 mm), and
+seeds 0, 2 and 6 are unchanged. docs/parts.md and docs/EVALUATION.md give the 40-pile figures.
 """
 
 from __future__ import annotations
