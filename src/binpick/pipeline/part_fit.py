@@ -262,11 +262,11 @@ def settle_part(
     the part: their points are not the part's, and a pose that puts the part's surface there pays as for
     free space. When the fit explains under ``min_explained`` of the target's own points
     (:func:`explained`), the growing took in a neighbour and the fit went to it: the target is fitted
-    alone, and that fit kept if it explains more (right fits explain 97-100 % of them on rendered piles; a
-    bracket and a shaft whose targets grew over a touching neighbour's face explained 74 % and 61 %, and their
-    targets alone 97 % and 100 %, within 0.4° and 0.9 mm). With ``face_settle``, where the target region is one flat
-    face of the part its pose is settled on it (:func:`binpick.egi.settle_on_face`: the face's tilt from
-    the measured normals, its turn from its outline).
+    alone, and that fit kept if it explains more (on the rendered piles looked at, right fits explained
+    97-100 %; a bracket and a shaft whose targets grew over a touching neighbour's face explained 74 % and
+    61 %, and their targets alone 97 % and 100 %, within 0.4° and 0.9 mm). With ``face_settle``, where the
+    target region is one flat face of the part its pose is settled on it (:func:`binpick.egi.settle_on_face`:
+    the face's tilt from the measured normals, its turn from its outline).
     """
     seen_normals = np.where((seen if seen is not None else needle).valid[..., None],
                             (seen if seen is not None else needle).normals, np.nan)
