@@ -165,12 +165,14 @@ def test_a_gear_lying_hub_up_is_not_turned_over():
     assert np.linalg.norm(st.pose.translation - pg.translation) < 1.5
 
 
-def test_a_shaft_beside_another_is_fitted_on_its_own_points():
+def test_a_shaft_beside_another_is_fitted_on_its_own_points(monkeypatch):
     """Two stepped shafts lying side by side, touching, the other turned end for end. Their heights
     continue across the line where they touch, and the union of the two fits inside a shaft's bounding
     sphere; but it is wider than any view of one shaft across its narrowest direction (the diagonal of
     its two shorter sides, 28 mm), so the target does not grow over the neighbour. On rendered shaft
-    piles that growth fitted the target to its neighbours' points, turned end for end or 35 mm off."""
+    piles that growth fitted the target to its neighbours' points, turned end for end or 35 mm off. Where
+    a growth does take in a neighbour (here, with the width rule off), the fit that explains under 90 % of
+    the target's own points gives way to the target's own fit."""
     from scipy.ndimage import gaussian_filter
 
     from binpick.pipeline.part_fit import explained
@@ -196,9 +198,19 @@ def test_a_shaft_beside_another_is_fitted_on_its_own_points():
     assert np.mean(img.ids[grown.mask] == 2) < 0.02  # the neighbour is not taken in...
     assert np.mean(grown.mask[img.ids == 1]) > 0.4  # ...while the target's own faces are
     assert shaft.narrow_width < 30.0 < 2 * shaft.bounding_radius
-    st = settle_part(target, regions, needle, h, fg, CAM, cat, seen=needle)
     own = camera_points(CAM, h)[target.mask]
-    assert explained(shaft, st.recognition.fit, own[np.isfinite(own).all(axis=1)]) > 0.5
+    own = own[np.isfinite(own).all(axis=1)]
+    st = settle_part(target, regions, needle, h, fg, CAM, cat, seen=needle)
+    assert explained(shaft, st.recognition.fit, own) > 0.9
+    assert np.degrees(shaft.symmetry.attitude_error(p1.rotation, st.pose.rotation)) < 3.0
+    assert np.linalg.norm(st.pose.translation - p1.translation) < 1.5
+    # without the width rule the target grows over the neighbour; the fit of the union explains too little
+    # of the target's own points, and the target fitted alone is taken instead
+    monkeypatch.setattr(type(shaft), "narrow_width", property(lambda self: float("inf")))
+    grown = grow_to_part(target, regions, h, shaft, CAM, foreground=fg)
+    assert np.mean(img.ids[grown.mask] == 2) > 0.3
+    st = settle_part(target, regions, needle, h, fg, CAM, cat, seen=needle)
+    assert explained(shaft, st.recognition.fit, own) > 0.9
     assert np.degrees(shaft.symmetry.attitude_error(p1.rotation, st.pose.rotation)) < 3.0
     assert np.linalg.norm(st.pose.translation - p1.translation) < 1.5
 
