@@ -8,8 +8,6 @@ from dataclasses import dataclass, field
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from binpick.geometry.transforms import rotation_angle
-
 __all__ = ["Symmetry"]
 
 
@@ -75,16 +73,7 @@ class Symmetry:
         For a part with an axis of revolution this is the angle between the two axes, modulo the flip
         when the part has one: the free rotation about the axis carries no information.
         """
-        a, b = np.asarray(r_true, dtype=np.float64), np.asarray(r_est, dtype=np.float64)
-        if self.spherical:
-            return 0.0
-        if self.axis is not None:
-            ua, ub = a @ self.axis, b @ self.axis
-            c = float(np.dot(ua, ub))
-            if len(self.group) > 1:
-                c = abs(c)
-            return float(np.arccos(np.clip(c, -1.0, 1.0)))
-        return min(rotation_angle(a.T @ b @ g) for g in self.group)
+        return float(self.attitude_errors(r_true, np.asarray(r_est, dtype=np.float64)[None])[0])
 
     def attitude_errors(self, r: ArrayLike, others: ArrayLike) -> NDArray[np.float64]:
         """:meth:`attitude_error` of ``r`` against each of the ``(K, 3, 3)`` ``others``, radians: ``(K,)``."""
