@@ -49,8 +49,7 @@ def camera_points(
 def _min_width(vv: NDArray[np.int64], uu: NDArray[np.int64]) -> float:
     """The least width (pixels) of the pixels ``(vv, uu)`` over all directions: across one of their convex
     hull's edges (rotating calipers), a pixel's own width included."""
-    pts = np.stack([uu, vv], axis=1).astype(np.float64)
-    hull = cv2.convexHull(pts.astype(np.float32)).reshape(-1, 2).astype(np.float64)
+    hull = cv2.convexHull(np.stack([uu, vv], axis=1).astype(np.float32)).reshape(-1, 2).astype(np.float64)
     if len(hull) < 3:
         return 1.0
     edges = np.roll(hull, -1, axis=0) - hull
